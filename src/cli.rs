@@ -1,0 +1,249 @@
+//! Command-line definitions and the commands themselves; the only place that prints.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use serde::Serialize;
+
+use feedtta::render::{PanoramaOptions, render_panorama};
+use feedtta::sim::observe;
+use feedtta::world::{InstructionStyle, Split, World};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "feedtta",
+    version,
+    about = "Teach a navigation agent with success/fail feedback (FeedTTA)"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Summarise a world split: scenes, viewpoints, episodes, path lengths, vocabulary.
+    World(WorldArgs),
+    /// Render the start panorama of an episode to a PNG.
+    Render(RenderArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct WorldArgs {
+    /// World to load: `synth` or `synth:SEED`.
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    /// Split: train, val-seen or val-unseen.
+    #[arg(long, default_value = "val-unseen")]
+    pub split: String,
+    /// Also write the summary as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    /// Instruction id, `<path_id>_<k>` (see `feedtta world`).
+    #[arg(long)]
+    pub episode: String,
+    /// Output PNG file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Width of one of the 36 view tiles in pixels (height is 3/4 of it).
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(32..=640))]
+    pub tile_width: u32,
+}
+
+/// An error the user caused by naming something that does not exist: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+fn load_world(spec: &str) -> anyhow::Result<World> {
+    World::from_spec(spec).map_err(|e| UsageError(e.to_string()).into())
+}
+
+fn parse_split(s: &str) -> anyhow::Result<Split> {
+    s.parse::<Split>()
+        .map_err(|e| UsageError(e.to_string()).into())
+}
+
+#[derive(Debug, Serialize)]
+pub struct WorldSummary {
+    pub world: String,
+    pub split: Split,
+    pub scenes: usize,
+    pub viewpoints: usize,
+    pub edges: usize,
+    pub floors_mean: f64,
+    pub rooms_mean: f64,
+    pub objects: usize,
+    pub paths: usize,
+    pub instructions: usize,
+    pub goal_oriented_paths: usize,
+    pub step_by_step_paths: usize,
+    pub mean_path_length_m: f64,
+    pub mean_path_moves: f64,
+    pub vocabulary_size: usize,
+    /// Percentage of this split's word types that also occur in train instructions.
+    pub vocabulary_overlap_with_train: f64,
+    pub words_absent_from_train: Vec<String>,
+}
+
+pub fn summarize_world(world: &World, split: Split) -> WorldSummary {
+    let scenes: Vec<_> = world.scenes_of(split).collect();
+    let episodes = world.episodes(split);
+    let n_eps = episodes.len().max(1) as f64;
+    let vocab = world.vocabulary(split);
+    let train = world.vocabulary(Split::Train);
+    let absent: Vec<String> = vocab.difference(&train).cloned().collect();
+    let rooms = |s: &&feedtta::world::Scene| {
+        s.regions
+            .iter()
+            .filter(|r| r.kind != "hallway" && r.kind != "stairs")
+            .count()
+    };
+    WorldSummary {
+        world: world.name.clone(),
+        split,
+        scenes: scenes.len(),
+        viewpoints: scenes.iter().map(|s| s.viewpoints.len()).sum(),
+        edges: scenes.iter().map(|s| s.graph.num_edges()).sum(),
+        floors_mean: scenes.iter().map(|s| s.num_floors() as f64).sum::<f64>()
+            / scenes.len().max(1) as f64,
+        rooms_mean: scenes.iter().map(|s| rooms(s) as f64).sum::<f64>()
+            / scenes.len().max(1) as f64,
+        objects: scenes.iter().map(|s| s.objects.len()).sum(),
+        paths: episodes.len(),
+        instructions: episodes.iter().map(|e| e.instructions.len()).sum(),
+        goal_oriented_paths: episodes
+            .iter()
+            .filter(|e| e.style == InstructionStyle::GoalOriented)
+            .count(),
+        step_by_step_paths: episodes
+            .iter()
+            .filter(|e| e.style == InstructionStyle::StepByStep)
+            .count(),
+        mean_path_length_m: episodes
+            .iter()
+            .map(|e| {
+                world.scenes[e.scene]
+                    .graph
+                    .distance(e.start(), e.goal_viewpoint())
+            })
+            .sum::<f64>()
+            / n_eps,
+        mean_path_moves: episodes
+            .iter()
+            .map(|e| (e.path.len() - 1) as f64)
+            .sum::<f64>()
+            / n_eps,
+        vocabulary_size: vocab.len(),
+        vocabulary_overlap_with_train: if vocab.is_empty() {
+            100.0
+        } else {
+            100.0 * (vocab.len() - absent.len()) as f64 / vocab.len() as f64
+        },
+        words_absent_from_train: absent,
+    }
+}
+
+fn print_summary(s: &WorldSummary, world: &World) {
+    println!("world {}  split {}", s.world, s.split);
+    println!("  scenes             {}", s.scenes);
+    println!("  viewpoints         {} ({} edges)", s.viewpoints, s.edges);
+    println!("  floors per scene   {:.2}", s.floors_mean);
+    println!("  rooms per scene    {:.2}", s.rooms_mean);
+    println!("  objects            {}", s.objects);
+    println!(
+        "  episodes           {} instructions over {} paths ({} goal-oriented, {} step-by-step)",
+        s.instructions, s.paths, s.goal_oriented_paths, s.step_by_step_paths
+    );
+    println!(
+        "  mean path length   {:.2} m ({:.2} moves)",
+        s.mean_path_length_m, s.mean_path_moves
+    );
+    println!(
+        "  vocabulary         {} words, {:.1} % shared with train",
+        s.vocabulary_size, s.vocabulary_overlap_with_train
+    );
+    if !s.words_absent_from_train.is_empty() {
+        let shown: Vec<&str> = s
+            .words_absent_from_train
+            .iter()
+            .take(12)
+            .map(String::as_str)
+            .collect();
+        let more = s.words_absent_from_train.len().saturating_sub(shown.len());
+        let tail = if more > 0 {
+            format!(" (+{more} more)")
+        } else {
+            String::new()
+        };
+        println!("  never in train     {}{tail}", shown.join(", "));
+    }
+    let split = s.split;
+    if let Some(e) = world.episodes(split).first() {
+        println!(
+            "  first episode      {}: {}",
+            e.instr_id(0),
+            e.instructions[0]
+        );
+    }
+}
+
+pub fn world(args: &WorldArgs) -> anyhow::Result<()> {
+    let split = parse_split(&args.split)?;
+    let world = load_world(&args.world)?;
+    let summary = summarize_world(&world, split);
+    print_summary(&summary, &world);
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
+    let world = load_world(&args.world)?;
+    let (split, task) = world
+        .find_task(&args.episode)
+        .map_err(|e| UsageError(format!("{e} in world {}", args.world)))?;
+    let episode = &world.episodes(split)[task.episode];
+    let scene = &world.scenes[episode.scene];
+    let pano = observe(scene, episode.start(), episode.heading);
+    let opts = PanoramaOptions {
+        tile_width: args.tile_width,
+        tile_height: args.tile_width * 3 / 4,
+        centre_on_heading: true,
+    };
+    let img = render_panorama(scene, &pano, &opts);
+    let png = img.encode_png()?;
+    std::fs::write(&args.out, &png).with_context(|| format!("writing {}", args.out.display()))?;
+    println!(
+        "{} ({}x{} px): start of {} in {} ({split}): {}",
+        args.out.display(),
+        img.width,
+        img.height,
+        args.episode,
+        scene.id,
+        episode.instructions[task.instruction]
+    );
+    Ok(())
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Some(Command::World(a)) => world(&a),
+        Some(Command::Render(a)) => render(&a),
+        // Until the annotator exists, a bare `feedtta` summarises the default world.
+        None => world(&WorldArgs {
+            world: "synth".into(),
+            split: "val-unseen".into(),
+            json: None,
+        }),
+    }
+}

@@ -1,0 +1,9 @@
+//! feedtta: teach a vision-language navigation agent with binary episodic feedback.
+//!
+//! The engine (world, sim, metrics, render, and later policy, learner and session) knows
+//! nothing about terminals, HTTP or Rerun; front ends drive it.
+
+pub mod metrics;
+pub mod render;
+pub mod sim;
+pub mod world;

@@ -1,0 +1,199 @@
+//! The panorama picture: the 36 discretised views of a viewpoint as a 12×3 grid of tiles
+//! (rows looking up, level, down), centred on the agent's heading, with each visible object
+//! drawn as its box in its own (lit) colour and labelled with its name, a numbered marker for
+//! each navigable direction, and the region each direction leads to.
+//!
+//! The same function draws real scans: it needs only the viewpoint's object sightings (names
+//! and boxes, as REVERIE's `BBox` files give them); colours and room surfaces are used when
+//! the scene has them and replaced by neutral greys and name-derived colours when it does not.
+
+use super::image::{RgbImage, contrast, shade};
+use crate::sim::Panorama;
+use crate::world::{Scene, VIEW_HEIGHT, VIEW_VFOV_DEG, VIEW_WIDTH, view_direction, wrap_angle};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PanoramaOptions {
+    /// Size of one view tile in pixels (the view's 640×480 image scaled down).
+    pub tile_width: u32,
+    pub tile_height: u32,
+    /// Put the agent's heading in the middle column (otherwise column 0 is heading 0°).
+    pub centre_on_heading: bool,
+}
+
+impl Default for PanoramaOptions {
+    fn default() -> Self {
+        PanoramaOptions {
+            tile_width: 128,
+            tile_height: 96,
+            centre_on_heading: true,
+        }
+    }
+}
+
+const HEADER: u32 = 14;
+const FOOTER: u32 = 14;
+const GRID: [u8; 3] = [20, 20, 20];
+const MARKER: [u8; 3] = [255, 220, 0];
+const AGENT: [u8; 3] = [230, 30, 30];
+
+/// Image size for `opts`.
+pub fn panorama_size(opts: &PanoramaOptions) -> (u32, u32) {
+    (12 * opts.tile_width, HEADER + 3 * opts.tile_height + FOOTER)
+}
+
+/// A stable colour for objects whose scene gives none (real scans): derived from the name.
+fn name_colour(name: &str) -> [u8; 3] {
+    let mut h: u32 = 2166136261;
+    for b in name.bytes() {
+        h = (h ^ b as u32).wrapping_mul(16777619);
+    }
+    [
+        90 + (h & 0x7f) as u8,
+        90 + ((h >> 8) & 0x7f) as u8,
+        90 + ((h >> 16) & 0x7f) as u8,
+    ]
+}
+
+fn truncate_to(text: &str, max_px: u32) -> String {
+    let max_chars = ((max_px + 1) / 6) as usize;
+    text.chars().take(max_chars).collect()
+}
+
+/// Draws the panorama `pano` of `scene`.
+pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -> RgbImage {
+    let (tw, th) = (opts.tile_width as i64, opts.tile_height as i64);
+    let (w, h) = panorama_size(opts);
+    let mut img = RgbImage::new(w, h, [40, 40, 40]);
+    let light = scene.lighting;
+    let region = scene.region_of(pano.viewpoint);
+    let wall = light.apply(region.and_then(|r| r.wall_rgb).unwrap_or([150, 150, 150]));
+    let floor = light.apply(region.and_then(|r| r.floor_rgb).unwrap_or([105, 105, 105]));
+    let ceiling = shade(wall, 1.1);
+    let agent_bin = if opts.centre_on_heading {
+        ((pano.heading.rem_euclid(std::f64::consts::TAU) / 30f64.to_radians()).round() as i64)
+            .rem_euclid(12)
+    } else {
+        6
+    };
+    let column_of_bin = |bin: i64| (bin - agent_bin + 6).rem_euclid(12);
+    let sx = opts.tile_width as f32 / VIEW_WIDTH as f32;
+    let sy = opts.tile_height as f32 / VIEW_HEIGHT as f32;
+    let focal = (VIEW_HEIGHT as f64 / 2.0) / (VIEW_VFOV_DEG.to_radians() / 2.0).tan();
+
+    // Header: heading of each column relative to the agent.
+    for col in 0..12i64 {
+        let rel = (col - 6) * 30;
+        let label = match rel {
+            0 => "AHEAD".to_string(),
+            180 | -180 => "BEHIND".to_string(),
+            r if r > 0 => format!("R{r}"),
+            r => format!("L{}", -r),
+        };
+        let x = col * tw + (tw - super::font::text_width(&label, 1) as i64) / 2;
+        let fg = if rel == 0 { AGENT } else { [220, 220, 220] };
+        img.draw_text(x, 4, &label, 1, fg);
+    }
+    for view in 0..36u8 {
+        let bin = (view % 12) as i64;
+        let row = (view / 12) as i64;
+        let x0 = column_of_bin(bin) * tw;
+        let y0 = HEADER as i64 + (2 - row) * th;
+        // Room surfaces: ceiling above, walls at eye level, floor below.
+        match row {
+            2 => {
+                img.fill_rect(x0, y0, tw, th * 6 / 10, ceiling);
+                img.fill_rect(x0, y0 + th * 6 / 10, tw, th - th * 6 / 10, wall);
+            }
+            1 => {
+                img.fill_rect(x0, y0, tw, th * 7 / 10, wall);
+                img.fill_rect(x0, y0 + th * 7 / 10, tw, th - th * 7 / 10, floor);
+            }
+            _ => img.fill_rect(x0, y0, tw, th, floor),
+        }
+        let mut objects = pano.views[view as usize].objects.clone();
+        objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
+        for (o, bb) in &objects {
+            let obj = &scene.objects[*o];
+            let c = light.apply(
+                obj.attributes
+                    .rgb
+                    .unwrap_or_else(|| name_colour(&obj.category)),
+            );
+            let bx = x0 + (bb[0] * sx) as i64;
+            let by = y0 + (bb[1] * sy) as i64;
+            let bw = ((bb[2] * sx) as i64).max(2);
+            let bh = ((bb[3] * sy) as i64).max(2);
+            img.fill_rect(bx, by, bw, bh, c);
+            img.stroke_rect(bx, by, bw, bh, shade(c, 0.45));
+        }
+        // Labels after all boxes so none is painted over.
+        for (o, bb) in &objects {
+            let obj = &scene.objects[*o];
+            let label = truncate_to(&obj.category, opts.tile_width.saturating_sub(4));
+            let c = light.apply(
+                obj.attributes
+                    .rgb
+                    .unwrap_or_else(|| name_colour(&obj.category)),
+            );
+            let bx = (x0 + (bb[0] * sx) as i64).clamp(x0 + 2, x0 + tw - 2);
+            let by = (y0 + (bb[1] * sy) as i64 + 2).clamp(y0 + 2, y0 + th - 10);
+            let lw = super::font::text_width(&label, 1) as i64;
+            let lx = bx.min(x0 + tw - lw - 2);
+            img.draw_label(lx, by, &label, contrast(shade(c, 0.6)), shade(c, 0.6));
+        }
+        img.stroke_rect(x0, y0, tw, th, GRID);
+    }
+    // The agent's heading: a red frame around the level view it faces.
+    let ax = column_of_bin(agent_bin) * tw;
+    let ay = HEADER as i64 + th;
+    img.stroke_rect(ax, ay, tw, th, AGENT);
+    img.stroke_rect(ax + 1, ay + 1, tw - 2, th - 2, AGENT);
+    // Candidate markers at the direction of each navigable viewpoint.
+    for (i, c) in pano.candidates.iter().enumerate() {
+        let (vh, ve) = view_direction(c.view);
+        let dh = wrap_angle(c.heading - vh);
+        let de = c.rel_elevation - ve;
+        let px = VIEW_WIDTH as f64 / 2.0 + focal * dh.tan();
+        let py = VIEW_HEIGHT as f64 / 2.0 - focal * de.tan() / dh.cos();
+        let bin = (c.view % 12) as i64;
+        let row = (c.view / 12) as i64;
+        let x = column_of_bin(bin) * tw + (px as f32 * sx) as i64;
+        let y = HEADER as i64 + (2 - row) * th + (py as f32 * sy) as i64;
+        img.fill_disc(x, y, 7, [0, 0, 0]);
+        img.fill_disc(x, y, 6, MARKER);
+        let n = (i + 1).to_string();
+        img.draw_text(
+            x - super::font::text_width(&n, 1) as i64 / 2,
+            y - 3,
+            &n,
+            1,
+            [0, 0, 0],
+        );
+        let target = scene.region_of(c.viewpoint);
+        if target.map(|r| &r.id) != region.map(|r| &r.id)
+            && let Some(t) = target
+        {
+            let label = truncate_to(&t.kind, opts.tile_width.saturating_sub(4));
+            let lw = super::font::text_width(&label, 1) as i64;
+            img.draw_label(x - lw / 2, y + 10, &label, [0, 0, 0], MARKER);
+        }
+    }
+    // Footer: where this is.
+    let vp = &scene.viewpoints[pano.viewpoint];
+    let footer = format!(
+        "{}  {}  FLOOR {}  HEADING {:.0}",
+        scene.id,
+        vp.id,
+        vp.floor + 1,
+        pano.heading.to_degrees().rem_euclid(360.0)
+    );
+    let place = region.map(|r| r.kind.as_str()).unwrap_or("");
+    img.draw_text(
+        4,
+        (h - FOOTER + 4) as i64,
+        &format!("{footer}  {place}"),
+        1,
+        [230, 230, 230],
+    );
+    img
+}

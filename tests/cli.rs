@@ -1,0 +1,96 @@
+//! The command line: `world` and `render`, their JSON and exit codes.
+
+use std::process::Command;
+
+fn feedtta() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_feedtta"))
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("feedtta-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn world_prints_a_summary_and_writes_json() {
+    let json = tmp("w.json");
+    let out = feedtta()
+        .args([
+            "world",
+            "--world",
+            "synth:7",
+            "--split",
+            "val-unseen",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("val-unseen") && text.contains("mean path length"));
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(j["split"], "val-unseen");
+    assert_eq!(j["scenes"], 16);
+    assert!(j["instructions"].as_u64().unwrap() >= 2000);
+    assert!(j["vocabulary_overlap_with_train"].as_f64().unwrap() < 100.0);
+    assert!(!j["words_absent_from_train"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn unknown_names_exit_2_with_a_message_naming_them() {
+    for (args, name) in [
+        (
+            vec!["world", "--world", "synth:7", "--split", "no-such-split"],
+            "no-such-split",
+        ),
+        (vec!["world", "--world", "mars"], "mars"),
+        (vec!["world", "--world", "synth:x1"], "synth:x1"),
+        (
+            vec![
+                "render",
+                "--world",
+                "synth:7",
+                "--episode",
+                "999999_0",
+                "--out",
+                "/dev/null",
+            ],
+            "999999_0",
+        ),
+    ] {
+        let out = feedtta().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(name), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn render_writes_the_start_panorama() {
+    let png = tmp("pano.png");
+    let out = feedtta()
+        .args([
+            "render",
+            "--world",
+            "synth:7",
+            "--episode",
+            "0_20_0",
+            "--out",
+        ])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+}

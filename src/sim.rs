@@ -247,3 +247,65 @@ impl<'s> Sim<'s> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::World;
+
+    fn scene() -> Scene {
+        World::from_spec("synth:3").unwrap().scenes.swap_remove(0)
+    }
+
+    #[test]
+    fn moving_faces_the_direction_of_travel_and_records_the_trajectory() {
+        let s = scene();
+        let mut sim = Sim::new(&s, 0, 0.0, DEFAULT_STEP_CAP).unwrap();
+        let c = sim.candidates()[0].clone();
+        assert_eq!(c.view, view_index(c.heading, c.rel_elevation));
+        sim.step(Action::Move(0)).unwrap();
+        assert_eq!(sim.state().viewpoint, c.viewpoint);
+        assert!((sim.state().heading - c.heading.rem_euclid(std::f64::consts::TAU)).abs() < 1e-12);
+        // Straight back is now behind the agent.
+        let back = sim.candidates().iter().find(|b| b.viewpoint == 0).unwrap();
+        assert!(back.rel_heading.abs() > 3.0);
+        sim.step(Action::Stop).unwrap();
+        assert!(sim.is_done());
+        assert_eq!(sim.step(Action::Stop), Err(SimError::EpisodeOver));
+        let json = serde_json::to_value(sim.trajectory("7_1")).unwrap();
+        assert_eq!(json["instr_id"], "7_1");
+        assert_eq!(json["trajectory"][0][0], s.viewpoints[0].id.as_str());
+        assert_eq!(json["trajectory"].as_array().unwrap().len(), 2);
+    }
+
+    #[test]
+    fn the_step_cap_ends_the_episode_and_bad_actions_are_refused() {
+        let s = scene();
+        let mut sim = Sim::new(&s, 0, 0.0, 3).unwrap();
+        let n = sim.candidates().len();
+        assert_eq!(
+            sim.step(Action::Move(n)),
+            Err(SimError::NoSuchCandidate { index: n, count: n })
+        );
+        for _ in 0..3 {
+            sim.step(Action::Move(0)).unwrap();
+        }
+        assert!(sim.is_done());
+        assert_eq!(sim.path().len(), 4);
+        assert_eq!(sim.step(Action::Move(0)), Err(SimError::EpisodeOver));
+        assert!(Sim::new(&s, s.viewpoints.len(), 0.0, 3).is_err());
+    }
+
+    #[test]
+    fn the_panorama_lists_each_sighting_in_each_of_its_views() {
+        let s = scene();
+        let vp = (0..s.viewpoints.len())
+            .find(|&v| !s.sightings[v].is_empty())
+            .unwrap();
+        let pano = observe(&s, vp, 1.0);
+        let listed: usize = pano.views.iter().map(|v| v.objects.len()).sum();
+        let expected: usize = s.sightings[vp].iter().map(|x| x.views.len()).sum();
+        assert_eq!(listed, expected);
+        assert_eq!(pano.views.len(), NUM_VIEWS);
+    }
+}

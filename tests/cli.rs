@@ -63,6 +63,30 @@ fn unknown_names_exit_2_with_a_message_naming_them() {
             ],
             "999999_0",
         ),
+        (
+            vec![
+                "render",
+                "--world",
+                "synth:7",
+                "--scene",
+                "atlantis",
+                "--out",
+                "/dev/null",
+            ],
+            "atlantis",
+        ),
+        (
+            vec![
+                "render",
+                "--scene",
+                "s0t00",
+                "--viewpoint",
+                "v999",
+                "--out",
+                "/dev/null",
+            ],
+            "v999",
+        ),
     ] {
         let out = feedtta().args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -75,14 +99,7 @@ fn unknown_names_exit_2_with_a_message_naming_them() {
 fn render_writes_the_start_panorama() {
     let png = tmp("pano.png");
     let out = feedtta()
-        .args([
-            "render",
-            "--world",
-            "synth:7",
-            "--episode",
-            "0_20_0",
-            "--out",
-        ])
+        .args(["render", "--world", "synth:7", "--episode", "0_0", "--out"])
         .arg(&png)
         .output()
         .unwrap();
@@ -93,4 +110,24 @@ fn render_writes_the_start_panorama() {
     );
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
+    let out = feedtta()
+        .args([
+            "render",
+            "--scene",
+            "s0u03",
+            "--viewpoint",
+            "v010",
+            "--heading",
+            "90",
+            "--out",
+        ])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("v010"));
 }

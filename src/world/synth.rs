@@ -1491,23 +1491,20 @@ impl EpisodeSampler<'_> {
                     None => step_instruction(scene, &path, heading, &mut ph),
                 })
                 .collect();
-            let (id, style, goal) = match target {
+            // Synthetic paths are unique per target, so unlike REVERIE (`<path_id>_<objId>`)
+            // the path id alone names an episode, whatever its goal.
+            let (style, goal) = match target {
                 Some(o) => (
-                    format!("{path_id}_{}", scene.objects[o].id),
                     InstructionStyle::GoalOriented,
                     Goal::Object {
                         object: o,
                         obj_id: scene.objects[o].id.clone(),
                     },
                 ),
-                None => (
-                    path_id.to_string(),
-                    InstructionStyle::StepByStep,
-                    Goal::Viewpoint,
-                ),
+                None => (InstructionStyle::StepByStep, Goal::Viewpoint),
             };
             out.push(Episode {
-                id,
+                id: path_id.to_string(),
                 path_id: path_id.to_string(),
                 scene: self.scene_index,
                 scan: scene.id.clone(),

@@ -16,7 +16,7 @@ pub struct RoomOutline {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FloorMap {
     pub floor: u8,
-    /// `[xmin, ymin, xmax, ymax]` of everything on the floor, with a 1 m margin.
+    /// `[xmin, ymin, xmax, ymax]` covering every room and viewpoint (with a 1 m margin).
     pub bounds: [f64; 4],
     pub rooms: Vec<RoomOutline>,
     /// Viewpoints on this floor with their 2-D positions.
@@ -61,16 +61,17 @@ impl TopDown {
                 stair_nodes: Vec::new(),
             })
             .collect();
-        let grow = |b: &mut [f64; 4], p: [f64; 2]| {
-            b[0] = b[0].min(p[0] - 1.0);
-            b[1] = b[1].min(p[1] - 1.0);
-            b[2] = b[2].max(p[0] + 1.0);
-            b[3] = b[3].max(p[1] + 1.0);
+        // Bounds cover every viewpoint with a 1 m margin, and every room outline.
+        let grow = |b: &mut [f64; 4], p: [f64; 2], margin: f64| {
+            b[0] = b[0].min(p[0] - margin);
+            b[1] = b[1].min(p[1] - margin);
+            b[2] = b[2].max(p[0] + margin);
+            b[3] = b[3].max(p[1] + margin);
         };
         for (i, v) in scene.viewpoints.iter().enumerate() {
             let f = &mut floors[v.floor as usize];
             f.nodes.push((i, xy(v.position)));
-            grow(&mut f.bounds, xy(v.position));
+            grow(&mut f.bounds, xy(v.position), 1.0);
         }
         for (r, region) in scene.regions.iter().enumerate() {
             if let Some(rect) = region.bounds
@@ -81,8 +82,8 @@ impl TopDown {
                     label: region.kind.clone(),
                     rect,
                 });
-                grow(&mut f.bounds, [rect[0] + 1.0, rect[1] + 1.0]);
-                grow(&mut f.bounds, [rect[2] - 1.0, rect[3] - 1.0]);
+                grow(&mut f.bounds, [rect[0], rect[1]], 0.0);
+                grow(&mut f.bounds, [rect[2], rect[3]], 0.0);
             }
         }
         for (a, b, _) in scene.graph.edges() {

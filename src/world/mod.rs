@@ -309,9 +309,37 @@ pub struct World {
     /// Episodes per split, indexed like [`Split::ALL`].
     pub episodes: [Vec<Episode>; 3],
     pub lexicon: Lexicon,
+    /// Episode id → (split, episode index), for instruction-id lookups.
+    episode_index: BTreeMap<String, (Split, usize)>,
 }
 
 impl World {
+    pub fn new(
+        name: String,
+        scenes: Vec<Scene>,
+        split_scenes: [Vec<usize>; 3],
+        episodes: [Vec<Episode>; 3],
+        lexicon: Lexicon,
+    ) -> Self {
+        let episode_index = Split::ALL
+            .iter()
+            .flat_map(|&split| {
+                episodes[split as usize]
+                    .iter()
+                    .enumerate()
+                    .map(move |(i, e)| (e.id.clone(), (split, i)))
+            })
+            .collect();
+        World {
+            name,
+            scenes,
+            split_scenes,
+            episodes,
+            lexicon,
+            episode_index,
+        }
+    }
+
     /// Builds a world from a spec such as `synth` or `synth:7`.
     pub fn from_spec(spec: &str) -> Result<World, WorldError> {
         let (kind, rest) = match spec.split_once(':') {
@@ -369,25 +397,22 @@ impl World {
             .collect()
     }
 
-    /// Finds an instruction by its id (`<path_id>_<k>`) in any split.
+    /// Finds an instruction by its id (`<episode id>_<k>`) in any split.
     pub fn find_task(&self, instr_id: &str) -> Result<(Split, TaskRef), WorldError> {
         let unknown = || WorldError::UnknownEpisode(instr_id.to_string());
         let (prefix, k) = instr_id.rsplit_once('_').ok_or_else(unknown)?;
         let k: usize = k.parse().map_err(|_| unknown())?;
-        for split in Split::ALL {
-            if let Some(e) = self.episodes(split).iter().position(|ep| ep.id == prefix)
-                && k < self.episodes(split)[e].instructions.len()
-            {
-                return Ok((
-                    split,
-                    TaskRef {
-                        episode: e,
-                        instruction: k,
-                    },
-                ));
-            }
+        let &(split, episode) = self.episode_index.get(prefix).ok_or_else(unknown)?;
+        if k >= self.episodes(split)[episode].instructions.len() {
+            return Err(unknown());
         }
-        Err(unknown())
+        Ok((
+            split,
+            TaskRef {
+                episode,
+                instruction: k,
+            },
+        ))
     }
 
     /// The word types used by a split's instructions.

@@ -1327,7 +1327,7 @@ fn step_instruction(scene: &Scene, path: &[Vp], start_heading: f64, ph: &mut Phr
         parts.push(format!("walk across the {first_kind}"));
     }
     for w in 0..runs.len().saturating_sub(1) {
-        let (s, e) = runs[w];
+        let (s, _) = runs[w];
         let (ns, ne) = runs[w + 1];
         let here = kind(path[s]);
         let next = kind(path[ns]);
@@ -1363,7 +1363,6 @@ fn step_instruction(scene: &Scene, path: &[Vp], start_heading: f64, ph: &mut Phr
                 parts.push(format!("walk past the {l}"));
             }
         }
-        let _ = e;
     }
     let goal = path[path.len() - 1];
     let goal_kind = kind(goal);
@@ -1412,10 +1411,6 @@ struct EpisodeSampler<'a> {
     lang: &'a LanguageShift,
 }
 
-fn hops(scene: &Scene, a: Vp, b: Vp) -> Option<Vec<Vp>> {
-    scene.graph.shortest_path(a, b)
-}
-
 impl EpisodeSampler<'_> {
     fn sample(
         &self,
@@ -1434,23 +1429,26 @@ impl EpisodeSampler<'_> {
                 )
             })
             .collect();
+        // Goal objects: anything in a room (hallway decorations are landmarks, not goals),
+        // with the viewpoints that see it.
+        let targets: Vec<(usize, Vec<Vp>)> = (0..scene.objects.len())
+            .filter(|&o| {
+                scene.objects[o]
+                    .region
+                    .is_some_and(|r| scene.regions[r].kind != "hallway")
+            })
+            .map(|o| (o, scene.viewpoints_seeing(o)))
+            .collect();
         let mut out = Vec::new();
         let mut attempts = 0;
         while out.len() < count && attempts < count * 200 {
             attempts += 1;
             let object_goal = rng.random_bool(self.object_goal_fraction);
             let (goal, target) = if object_goal {
-                let candidates: Vec<usize> = (0..scene.objects.len())
-                    .filter(|&o| {
-                        scene.objects[o]
-                            .region
-                            .is_some_and(|r| scene.regions[r].kind != "hallway")
-                    })
-                    .collect();
-                let Some(&o) = candidates.choose(rng) else {
+                let Some((o, seeing)) = targets.choose(rng) else {
                     continue;
                 };
-                let seeing = scene.viewpoints_seeing(o);
+                let o = *o;
                 let Some(&g) = seeing.choose(rng) else {
                     continue;
                 };
@@ -1462,7 +1460,7 @@ impl EpisodeSampler<'_> {
                 (g, None)
             };
             let start = rng.random_range(0..n);
-            let Some(path) = hops(scene, start, goal) else {
+            let Some(path) = scene.graph.shortest_path(start, goal) else {
                 continue;
             };
             let moves = path.len() - 1;
@@ -1590,13 +1588,13 @@ pub fn generate(name: &str, seed: u64, config: &SynthConfig) -> Result<World, Wo
             episodes[si].extend(eps);
         }
     }
-    Ok(World {
-        name: name.to_string(),
+    Ok(World::new(
+        name.to_string(),
         scenes,
         split_scenes,
         episodes,
-        lexicon: Lexicon::new(shift.language.synonym_distance),
-    })
+        Lexicon::new(shift.language.synonym_distance),
+    ))
 }
 
 #[cfg(test)]

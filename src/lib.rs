@@ -4,6 +4,7 @@
 //! nothing about terminals, HTTP or Rerun; front ends drive it.
 
 pub mod metrics;
+pub mod policy;
 pub mod render;
 pub mod sim;
 pub mod world;

@@ -1,0 +1,215 @@
+//! What the frozen encoders read: the raw observation of one step, built from the simulator's
+//! panorama, and the instruction's word vectors.
+//!
+//! # What the visual encoder may use
+//! Only what a camera at the current viewpoint records:
+//! - for each object seen from here (any of the 36 views): the visual embedding of what it is
+//!   (see below), its recorded colour (surface colour under the scene's light, sRGB / 255),
+//!   the fraction of the view its largest box covers, and whether it is seen looking down,
+//!   level or up;
+//! - for each navigable direction: the objects seen in the view it falls in, the appearance of
+//!   the place it leads to (the room seen through that opening) and its recorded wall colour,
+//!   and its heading, elevation and distance relative to the agent;
+//! - for "here" (the STOP option): the current room's appearance and every object seen here.
+//!
+//! Never the goal, never another viewpoint's objects, never a map.
+//!
+//! # Visual embeddings (a CLIP-like camera model)
+//! A pretrained visual encoder places the image of a kitchen near the text "kitchen". We model
+//! it so: the appearance of a room or object is the [`Lexicon`] vector of its name, moved by
+//! the light it is seen under, `normalize(v(name) + LIGHT_RESPONSE · R · (gain − 1))`, with `R`
+//! a fixed random D×3 matrix. Training houses' light barely moves it; the val-unseen light moves
+//! it a lot, but a kitchen still looks like a kitchen. Names unknown to a scene (real scans
+//! without room labels) give the zero vector.
+
+use std::collections::HashMap;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::sim::Panorama;
+use crate::world::lexicon::EMBED_DIM;
+use crate::world::{Lexicon, Lighting, Scene, VIEW_HEIGHT, VIEW_WIDTH, tokenize};
+
+/// Token input: word vector plus 4 position features.
+pub const LANG_IN: usize = EMBED_DIM + 4;
+/// Object input: visual embedding, recorded colour, box area fraction, view row.
+pub const OBJ_IN: usize = EMBED_DIM + 3 + 2;
+/// Candidate input before the pooled object encodings: place appearance, wall colour,
+/// sin/cos relative heading, sin elevation, distance / 3 m, is-stop flag, objects-seen count.
+pub const CAND_FIXED: usize = EMBED_DIM + 3 + 4 + 2;
+/// How far the light moves a visual embedding (see the module doc).
+pub const LIGHT_RESPONSE: f32 = 2.0;
+/// Instructions are cut at this many tokens.
+pub const MAX_TOKENS: usize = 60;
+
+/// One step's raw observation, in flat reusable buffers.
+#[derive(Debug, Clone, Default)]
+pub struct StepObs {
+    /// `objects.len() / OBJ_IN` objects seen from here.
+    pub objects: Vec<f32>,
+    /// Candidates then STOP last: `CAND_FIXED` values each.
+    pub cand_fixed: Vec<f32>,
+    /// `cand_objects[cand_ranges[j].0..cand_ranges[j].1]`: objects in candidate `j`'s view.
+    pub cand_ranges: Vec<(u32, u32)>,
+    pub cand_objects: Vec<u16>,
+    /// Scene object index of each object row (for grounding predictions).
+    pub object_ids: Vec<usize>,
+}
+
+impl StepObs {
+    pub fn num_objects(&self) -> usize {
+        self.objects.len() / OBJ_IN
+    }
+    /// Candidates including STOP.
+    pub fn num_options(&self) -> usize {
+        self.cand_ranges.len()
+    }
+    pub fn clear(&mut self) {
+        self.objects.clear();
+        self.cand_fixed.clear();
+        self.cand_ranges.clear();
+        self.cand_objects.clear();
+        self.object_ids.clear();
+    }
+}
+
+/// Word and name vectors, cached; the only way the policy reads the lexicon.
+#[derive(Debug, Clone)]
+pub struct Encoders {
+    lexicon: Lexicon,
+    cache: HashMap<String, [f32; EMBED_DIM]>,
+    response: [[f32; 3]; EMBED_DIM],
+}
+
+impl Encoders {
+    pub fn new(lexicon: Lexicon) -> Self {
+        // The camera's response to light: fixed, like a pretrained encoder's weights.
+        let mut rng = ChaCha8Rng::seed_from_u64(0x00c1_1e55_ca3e_7a01);
+        let mut response = [[0f32; 3]; EMBED_DIM];
+        for row in &mut response {
+            for x in row.iter_mut() {
+                *x = (rng.random::<f32>() - 0.5) * 2.0 / (EMBED_DIM as f32).sqrt() * 3.0;
+            }
+        }
+        Encoders {
+            lexicon,
+            cache: HashMap::new(),
+            response,
+        }
+    }
+
+    pub fn word(&mut self, w: &str) -> [f32; EMBED_DIM] {
+        if let Some(v) = self.cache.get(w) {
+            return *v;
+        }
+        let v = self.lexicon.embed(w);
+        self.cache.insert(w.to_string(), v);
+        v
+    }
+
+    /// Visual embedding of a named thing under `light`.
+    pub fn visual(&mut self, name: &str, light: &Lighting) -> [f32; EMBED_DIM] {
+        let words = tokenize(name);
+        if words.is_empty() {
+            return [0.0; EMBED_DIM];
+        }
+        let mut v = [0f32; EMBED_DIM];
+        for w in &words {
+            let e = self.word(w);
+            for i in 0..EMBED_DIM {
+                v[i] += e[i];
+            }
+        }
+        let d = [
+            light.gain[0] - 1.0,
+            light.gain[1] - 1.0,
+            light.gain[2] - 1.0,
+        ];
+        for (i, r) in self.response.iter().enumerate() {
+            v[i] = v[i] / words.len() as f32
+                + LIGHT_RESPONSE * (r[0] * d[0] + r[1] * d[1] + r[2] * d[2]);
+        }
+        let n = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-6);
+        v.map(|x| x / n)
+    }
+
+    /// Token inputs of an instruction, `LANG_IN` values per token, into `out`.
+    pub fn instruction(&mut self, text: &str, out: &mut Vec<f32>) {
+        out.clear();
+        let words = tokenize(text);
+        let n = words.len().clamp(1, MAX_TOKENS);
+        for (i, w) in words.iter().take(MAX_TOKENS).enumerate() {
+            out.extend_from_slice(&self.word(w));
+            let r = i as f32 / n as f32;
+            let angle = std::f32::consts::PI * r;
+            out.extend_from_slice(&[angle.sin(), angle.cos(), r, 1.0]);
+        }
+        if out.is_empty() {
+            out.extend(std::iter::repeat_n(0.0, LANG_IN));
+        }
+    }
+
+    /// The observation at `pano` (candidates in the panorama's order, then STOP).
+    pub fn observe(&mut self, scene: &Scene, pano: &Panorama, out: &mut StepObs) {
+        out.clear();
+        let light = scene.lighting;
+        let area = (VIEW_WIDTH * VIEW_HEIGHT) as f32;
+        // Objects seen from here, one row each, with the views they are seen in.
+        let sightings = &scene.sightings[pano.viewpoint];
+        for s in sightings {
+            let o = &scene.objects[s.object];
+            out.objects
+                .extend_from_slice(&self.visual(&o.category, &light));
+            let rgb = light.apply(o.attributes.rgb.unwrap_or([128, 128, 128]));
+            out.objects.extend(rgb.iter().map(|&c| c as f32 / 255.0));
+            let (best, row) = s
+                .views
+                .iter()
+                .map(|v| (v.bbox[2] * v.bbox[3] / area, v.view / 12))
+                .fold((0f32, 1u8), |a, b| if b.0 > a.0 { b } else { a });
+            out.objects
+                .extend_from_slice(&[best.sqrt(), row as f32 - 1.0]);
+            out.object_ids.push(s.object);
+        }
+        let place = |enc: &mut Self, vp: usize| -> ([f32; EMBED_DIM], [f32; 3]) {
+            match scene.region_of(vp) {
+                Some(r) => {
+                    let wall = light.apply(r.wall_rgb.unwrap_or([128, 128, 128]));
+                    (enc.visual(&r.kind, &light), wall.map(|c| c as f32 / 255.0))
+                }
+                None => ([0.0; EMBED_DIM], [0.5; 3]),
+            }
+        };
+        for c in &pano.candidates {
+            let (look, wall) = place(self, c.viewpoint);
+            let start = out.cand_objects.len() as u32;
+            for (row, s) in sightings.iter().enumerate() {
+                if s.views.iter().any(|v| v.view == c.view) {
+                    out.cand_objects.push(row as u16);
+                }
+            }
+            let count = out.cand_objects.len() as u32 - start;
+            out.cand_fixed.extend_from_slice(&look);
+            out.cand_fixed.extend_from_slice(&wall);
+            out.cand_fixed.extend_from_slice(&[
+                c.rel_heading.sin() as f32,
+                c.rel_heading.cos() as f32,
+                c.rel_elevation.sin() as f32,
+                (c.distance / 3.0) as f32,
+                0.0,
+                count as f32 / 4.0,
+            ]);
+            out.cand_ranges.push((start, start + count));
+        }
+        // STOP: here, with everything seen from here.
+        let (look, wall) = place(self, pano.viewpoint);
+        let start = out.cand_objects.len() as u32;
+        out.cand_objects.extend(0..sightings.len() as u16);
+        out.cand_fixed.extend_from_slice(&look);
+        out.cand_fixed.extend_from_slice(&wall);
+        out.cand_fixed
+            .extend_from_slice(&[0.0, 0.0, 0.0, 0.0, 1.0, sightings.len() as f32 / 4.0]);
+        out.cand_ranges.push((start, out.cand_objects.len() as u32));
+    }
+}

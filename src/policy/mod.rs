@@ -1,0 +1,9 @@
+//! The navigation policy: features from the simulator, the model (frozen encoders and the
+//! adaptable cross-modal part), rollouts, and checkpoints.
+
+pub mod features;
+pub mod model;
+pub mod ops;
+
+pub use features::{Encoders, StepObs};
+pub use model::{Model, ModelConfig, Tape};

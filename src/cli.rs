@@ -27,6 +27,26 @@ pub enum Command {
     World(WorldArgs),
     /// Render the start panorama of an episode to a PNG.
     Render(RenderArgs),
+    /// Pretrain the base policy by imitation on the train split, then score it.
+    Pretrain(PretrainArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PretrainArgs {
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    /// Output checkpoint (safetensors; metadata goes to `<out>.json`). Default: the world's
+    /// cached base policy, which `adapt` and the annotator use.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    #[arg(long)]
+    pub lr: Option<f32>,
+    #[arg(long, default_value_t = 32)]
+    pub hidden: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 #[derive(Debug, Args)]
@@ -270,10 +290,145 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Where a world's base policy is cached: `$FEEDTTA_CACHE`, else `$XDG_CACHE_HOME/feedtta`,
+/// else `~/.cache/feedtta`.
+pub fn cache_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("FEEDTTA_CACHE") {
+        return PathBuf::from(d);
+    }
+    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
+        return PathBuf::from(d).join("feedtta");
+    }
+    match std::env::var_os("HOME") {
+        Some(h) => PathBuf::from(h).join(".cache").join("feedtta"),
+        None => PathBuf::from(".feedtta-cache"),
+    }
+}
+
+pub fn base_policy_path(world: &str) -> PathBuf {
+    let name: String = world
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .collect();
+    cache_dir().join(format!("base-{name}.safetensors"))
+}
+
+fn print_metrics_row(name: &str, m: &feedtta::metrics::Metrics) {
+    println!(
+        "  {name:<11} {:>6} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>7} {:>7}",
+        m.episodes,
+        m.tl,
+        m.ne,
+        m.sr,
+        m.osr,
+        m.spl,
+        m.rgs
+            .map(|x| format!("{x:.2}"))
+            .unwrap_or_else(|| "-".into()),
+        m.rgspl
+            .map(|x| format!("{x:.2}"))
+            .unwrap_or_else(|| "-".into()),
+    );
+}
+
+pub fn print_metrics_header() {
+    println!(
+        "  {:<11} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>7}",
+        "", "N", "TL", "NE", "SR", "OSR", "SPL", "RGS", "RGSPL"
+    );
+}
+
+pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
+    use feedtta::learn::pretrain::{PretrainConfig, pretrain};
+    use feedtta::policy::agent::Agent;
+    use feedtta::policy::checkpoint::{CheckpointMeta, SCHEMA_VERSION, digest, save};
+    use feedtta::policy::{Model, ModelConfig};
+
+    let world = load_world(&args.world)?;
+    let mut config = PretrainConfig {
+        seed: args.seed,
+        ..PretrainConfig::default()
+    };
+    if let Some(e) = args.epochs {
+        config.epochs = e;
+    }
+    if let Some(lr) = args.lr {
+        anyhow::ensure!(
+            lr.is_finite() && lr > 0.0,
+            UsageError(format!("--lr must be positive, not {lr}"))
+        );
+        config.lr = lr;
+    }
+    let model = Model::new(ModelConfig {
+        hidden: args.hidden,
+        ..ModelConfig::default()
+    })
+    .map_err(|e| UsageError(e.to_string()))?;
+    println!(
+        "pretraining on {} train: {} instructions, {} epochs, {} parameters ({} adaptable)",
+        args.world,
+        world.tasks(Split::Train).len(),
+        config.epochs,
+        model.num_params(),
+        model.num_adaptable()
+    );
+    let mut agent = Agent::new(
+        model.clone(),
+        world.lexicon.clone(),
+        feedtta::sim::DEFAULT_STEP_CAP,
+    );
+    let total = (world.tasks(Split::Train).len() * config.epochs) as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "  {bar:40} {pos}/{len} episodes  {msg}  eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let (params, report) = pretrain(&world, &mut agent, &config, &mut |done, _, loss| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("loss {loss:.3}"));
+    });
+    bar.finish_and_clear();
+    for e in &report.epochs {
+        println!(
+            "  epoch {:>2}  teacher {:.2}  loss {:.3}  expert agreement {:.1} %",
+            e.epoch + 1,
+            e.teacher,
+            e.loss,
+            100.0 * e.accuracy
+        );
+    }
+    println!("base policy, greedy ({:.0} s):", report.seconds);
+    print_metrics_header();
+    print_metrics_row("val-seen", &report.val_seen);
+    print_metrics_row("val-unseen", &report.val_unseen);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| base_policy_path(&args.world));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let meta = CheckpointMeta {
+        schema_version: SCHEMA_VERSION,
+        model: model.config.clone(),
+        world: args.world.clone(),
+        vocabulary: world.vocabulary(Split::Train).into_iter().collect(),
+        pretrain: Some(config),
+        report: Some(report),
+        param_digest: digest(&params),
+    };
+    save(&out, &model, &params, &meta)?;
+    println!("saved {}", out.display());
+    Ok(())
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::World(a)) => world(&a),
         Some(Command::Render(a)) => render(&a),
+        Some(Command::Pretrain(a)) => pretrain(&a),
         // Until the annotator exists, a bare `feedtta` summarises the default world.
         None => world(&WorldArgs {
             world: "synth".into(),

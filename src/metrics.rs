@@ -15,14 +15,14 @@
 //!   script compares ids; the prediction is chosen among objects at the stop viewpoint);
 //!   RGSPL: `RGS · SP / max(TL, SP, 0.01)`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::world::{Episode, Goal, Scene, Vp};
 
 /// The R2R/REVERIE success radius.
 pub const SUCCESS_DISTANCE_M: f64 = 3.0;
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeScore {
     pub tl: f64,
     pub ne: f64,
@@ -90,7 +90,7 @@ pub fn score_episode(
 
 /// Mean metrics over a set of episodes. RGS and RGSPL average over the object-goal episodes
 /// only and are `None` when there are none.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub episodes: usize,
     pub tl: f64,
@@ -126,7 +126,7 @@ pub fn summarize(scores: &[EpisodeScore]) -> Metrics {
 /// PSR = P(success after adaptation | base succeeded), CSR = P(success after | base failed),
 /// ASR = (PSR + CSR) / 2. A conditional rate with no episode to condition on is `None`, and
 /// so is ASR then: the paper's mean is undefined with one side missing.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AdaptationRates {
     pub psr: Option<f64>,
     pub csr: Option<f64>,

@@ -36,8 +36,10 @@ pub const LANG_IN: usize = EMBED_DIM + 4;
 /// Object input: visual embedding, recorded colour, box area fraction, view row.
 pub const OBJ_IN: usize = EMBED_DIM + 3 + 2;
 /// Candidate input before the pooled object encodings: place appearance, wall colour,
-/// sin/cos relative heading, sin elevation, distance / 3 m, is-stop flag, objects-seen count.
-pub const CAND_FIXED: usize = EMBED_DIM + 3 + 4 + 2;
+/// sin/cos relative heading, sin elevation, distance / 3 m, is-stop flag, objects-seen count,
+/// whether the direction opens into another region (a doorway is visible), and whether the
+/// agent has already been there this episode (its own memory, not a map).
+pub const CAND_FIXED: usize = EMBED_DIM + 3 + 4 + 4;
 /// How far the light moves a visual embedding (see the module doc).
 pub const LIGHT_RESPONSE: f32 = 2.0;
 /// Instructions are cut at this many tokens.
@@ -150,8 +152,15 @@ impl Encoders {
         }
     }
 
-    /// The observation at `pano` (candidates in the panorama's order, then STOP).
-    pub fn observe(&mut self, scene: &Scene, pano: &Panorama, out: &mut StepObs) {
+    /// The observation at `pano` (candidates in the panorama's order, then STOP); `visited`
+    /// lists the viewpoints this episode has been at.
+    pub fn observe(
+        &mut self,
+        scene: &Scene,
+        pano: &Panorama,
+        visited: &[usize],
+        out: &mut StepObs,
+    ) {
         out.clear();
         let light = scene.lighting;
         let area = (VIEW_WIDTH * VIEW_HEIGHT) as f32;
@@ -181,8 +190,11 @@ impl Encoders {
                 None => ([0.0; EMBED_DIM], [0.5; 3]),
             }
         };
+        let here = scene.viewpoints[pano.viewpoint].region;
         for c in &pano.candidates {
             let (look, wall) = place(self, c.viewpoint);
+            let doorway = scene.viewpoints[c.viewpoint].region != here;
+            let been = visited.contains(&c.viewpoint);
             let start = out.cand_objects.len() as u32;
             for (row, s) in sightings.iter().enumerate() {
                 if s.views.iter().any(|v| v.view == c.view) {
@@ -199,6 +211,8 @@ impl Encoders {
                 (c.distance / 3.0) as f32,
                 0.0,
                 count as f32 / 4.0,
+                f32::from(u8::from(doorway)),
+                f32::from(u8::from(been)),
             ]);
             out.cand_ranges.push((start, start + count));
         }
@@ -208,8 +222,16 @@ impl Encoders {
         out.cand_objects.extend(0..sightings.len() as u16);
         out.cand_fixed.extend_from_slice(&look);
         out.cand_fixed.extend_from_slice(&wall);
-        out.cand_fixed
-            .extend_from_slice(&[0.0, 0.0, 0.0, 0.0, 1.0, sightings.len() as f32 / 4.0]);
+        out.cand_fixed.extend_from_slice(&[
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            sightings.len() as f32 / 4.0,
+            0.0,
+            0.0,
+        ]);
         out.cand_ranges.push((start, out.cand_objects.len() as u32));
     }
 }

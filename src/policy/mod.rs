@@ -1,6 +1,8 @@
 //! The navigation policy: features from the simulator, the model (frozen encoders and the
 //! adaptable cross-modal part), rollouts, and checkpoints.
 
+pub mod agent;
+pub mod checkpoint;
 pub mod features;
 pub mod model;
 pub mod ops;

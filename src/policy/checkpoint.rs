@@ -1,0 +1,290 @@
+//! Checkpoints: the parameters as safetensors (readable by Python's `safetensors`), each
+//! weight matrix as `[out, in]` in row-major order like a PyTorch `Linear`, plus a JSON
+//! metadata record beside it (`<file>.json`: config, vocabulary, training stats,
+//! schema_version). Both are written atomically (temporary file, fsync, rename).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::model::{Model, ModelConfig, ModelError};
+use crate::learn::pretrain::{PretrainConfig, PretrainReport};
+
+pub const SCHEMA_VERSION: u32 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a valid safetensors file: {reason}")]
+    Format { path: PathBuf, reason: String },
+    #[error("{path}: invalid metadata: {reason}")]
+    Meta { path: PathBuf, reason: String },
+    #[error("{path}: schema_version {found} is not supported (this build reads {SCHEMA_VERSION})")]
+    Schema { path: PathBuf, found: u32 },
+    #[error("{path}: tensor `{name}` {problem}")]
+    Tensor {
+        path: PathBuf,
+        name: String,
+        problem: String,
+    },
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+/// What is known about how a checkpoint came to be.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    pub schema_version: u32,
+    pub model: ModelConfig,
+    /// The world it was trained on (`synth:7`).
+    pub world: String,
+    /// Words of the training instructions (the text encoder covers any word).
+    pub vocabulary: Vec<String>,
+    pub pretrain: Option<PretrainConfig>,
+    pub report: Option<PretrainReport>,
+    /// [`digest`] of the parameters.
+    pub param_digest: String,
+}
+
+/// A stable digest of a parameter buffer: FNV-1a 64 over the little-endian f32 bytes.
+pub fn digest(params: &[f32]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for x in params {
+        for b in x.to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    format!("{h:016x}")
+}
+
+/// The metadata file that goes with a checkpoint.
+pub fn meta_path(path: &Path) -> PathBuf {
+    let mut p = path.as_os_str().to_owned();
+    p.push(".json");
+    PathBuf::from(p)
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
+    move |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let tmp = {
+        let mut p = path.as_os_str().to_owned();
+        p.push(".tmp");
+        PathBuf::from(p)
+    };
+    let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+    f.write_all(bytes).map_err(io(&tmp))?;
+    f.sync_all().map_err(io(&tmp))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(io(path))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
+        && let Ok(d) = std::fs::File::open(dir)
+    {
+        // Make the rename itself durable; not all filesystems allow syncing a directory.
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+#[derive(Serialize, Deserialize)]
+struct TensorInfo {
+    dtype: String,
+    shape: Vec<usize>,
+    data_offsets: [usize; 2],
+}
+
+/// Saves `params` of `model` to `path` (safetensors) and its metadata to `<path>.json`.
+pub fn save(
+    path: &Path,
+    model: &Model,
+    params: &[f32],
+    meta: &CheckpointMeta,
+) -> Result<(), CheckpointError> {
+    let mut header: BTreeMap<String, serde_json::Value> = BTreeMap::new();
+    let mut data: Vec<u8> = Vec::with_capacity(params.len() * 4);
+    for e in &model.layout.entries {
+        let [rows, cols] = e.shape;
+        let begin = data.len();
+        let w = &params[e.range()];
+        // Column-major rows×cols in memory; row-major [rows, cols] on disk.
+        for r in 0..rows {
+            for c in 0..cols {
+                data.extend_from_slice(&w[c * rows + r].to_le_bytes());
+            }
+        }
+        let shape = if cols == 1 {
+            vec![rows]
+        } else {
+            vec![rows, cols]
+        };
+        let info = TensorInfo {
+            dtype: "F32".into(),
+            shape,
+            data_offsets: [begin, data.len()],
+        };
+        header.insert(
+            e.name.clone(),
+            serde_json::to_value(info).map_err(|e| CheckpointError::Meta {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })?,
+        );
+    }
+    let mut md = serde_json::Map::new();
+    md.insert("format".into(), "feedtta".into());
+    md.insert("schema_version".into(), SCHEMA_VERSION.to_string().into());
+    md.insert("param_digest".into(), meta.param_digest.clone().into());
+    header.insert("__metadata__".into(), serde_json::Value::Object(md));
+    let mut h = serde_json::to_vec(&header).map_err(|e| CheckpointError::Meta {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    while h.len() % 8 != 0 {
+        h.push(b' ');
+    }
+    let mut out = Vec::with_capacity(8 + h.len() + data.len());
+    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&data);
+    write_atomic(path, &out)?;
+    let meta_file = meta_path(path);
+    let text = serde_json::to_vec_pretty(meta).map_err(|e| CheckpointError::Meta {
+        path: meta_file.clone(),
+        reason: e.to_string(),
+    })?;
+    write_atomic(&meta_file, &text)
+}
+
+/// Loads a checkpoint saved by [`save`], checking every tensor's name, shape and size against
+/// the model its metadata describes, and the parameter digest.
+pub fn load(path: &Path) -> Result<(Model, Vec<f32>, CheckpointMeta), CheckpointError> {
+    let meta_file = meta_path(path);
+    let text = std::fs::read(&meta_file).map_err(io(&meta_file))?;
+    let meta: CheckpointMeta =
+        serde_json::from_slice(&text).map_err(|e| CheckpointError::Meta {
+            path: meta_file.clone(),
+            reason: e.to_string(),
+        })?;
+    if meta.schema_version != SCHEMA_VERSION {
+        return Err(CheckpointError::Schema {
+            path: meta_file,
+            found: meta.schema_version,
+        });
+    }
+    let model = Model::new(meta.model.clone())?;
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    let bad = |reason: &str| CheckpointError::Format {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
+    };
+    if bytes.len() < 8 {
+        return Err(bad("shorter than its 8-byte header length"));
+    }
+    let n = u64::from_le_bytes(bytes[..8].try_into().map_err(|_| bad("header length"))?) as usize;
+    let data_start = 8usize
+        .checked_add(n)
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(|| bad("header runs past the end of the file"))?;
+    let header: BTreeMap<String, serde_json::Value> = serde_json::from_slice(&bytes[8..data_start])
+        .map_err(|e| bad(&format!("header JSON: {e}")))?;
+    let data = &bytes[data_start..];
+    let mut params = vec![0f32; model.num_params()];
+    for e in &model.layout.entries {
+        let tensor_err = |problem: String| CheckpointError::Tensor {
+            path: path.to_path_buf(),
+            name: e.name.clone(),
+            problem,
+        };
+        let info: TensorInfo = header
+            .get(&e.name)
+            .ok_or_else(|| tensor_err("is missing".into()))
+            .and_then(|v| {
+                serde_json::from_value(v.clone())
+                    .map_err(|x| tensor_err(format!("has a bad entry: {x}")))
+            })?;
+        let [rows, cols] = e.shape;
+        let want = if cols == 1 {
+            vec![rows]
+        } else {
+            vec![rows, cols]
+        };
+        if info.dtype != "F32" || info.shape != want {
+            return Err(tensor_err(format!(
+                "is {} {:?}, the model needs F32 {want:?}",
+                info.dtype, info.shape
+            )));
+        }
+        let [b, end] = info.data_offsets;
+        if end < b || end > data.len() || end - b != rows * cols * 4 {
+            return Err(tensor_err(
+                "has data offsets outside the file or of the wrong size".into(),
+            ));
+        }
+        let w = &mut params[e.range()];
+        for (i, chunk) in data[b..end].chunks_exact(4).enumerate() {
+            let (r, c) = (i / cols, i % cols);
+            w[c * rows + r] = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
+        }
+    }
+    if digest(&params) != meta.param_digest {
+        return Err(bad("parameters do not match the digest in the metadata"));
+    }
+    Ok((model, params, meta))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn save_load_round_trips_and_rejects_damage() {
+        let dir = std::env::temp_dir().join(format!("feedtta-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.safetensors");
+        let model = Model::new(ModelConfig {
+            hidden: 8,
+            ..Default::default()
+        })
+        .unwrap();
+        let params = model.init_params(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
+        let meta = CheckpointMeta {
+            schema_version: SCHEMA_VERSION,
+            model: model.config.clone(),
+            world: "synth:1".into(),
+            vocabulary: vec!["go".into()],
+            pretrain: None,
+            report: None,
+            param_digest: digest(&params),
+        };
+        save(&path, &model, &params, &meta).unwrap();
+        let (m2, p2, meta2) = load(&path).unwrap();
+        assert_eq!(p2, params);
+        assert_eq!(meta2, meta);
+        assert_eq!(m2.layout, model.layout);
+        // A truncated file is refused with a message naming it.
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+        let err = load(&path).unwrap_err().to_string();
+        assert!(err.contains("p.safetensors"), "{err}");
+        // A flipped bit in the data breaks the digest.
+        let mut flipped = bytes.clone();
+        let last = flipped.len() - 1;
+        flipped[last] ^= 1;
+        std::fs::write(&path, &flipped).unwrap();
+        assert!(load(&path).unwrap_err().to_string().contains("digest"));
+    }
+}

@@ -5,6 +5,7 @@
 
 pub mod learn;
 pub mod metrics;
+pub mod oracle;
 pub mod policy;
 pub mod render;
 pub mod sim;

@@ -2,6 +2,7 @@
 
 pub mod optim;
 pub mod pretrain;
+pub mod tta;
 
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::policy::agent::{Agent, Rollout, RolloutMode};

@@ -29,6 +29,58 @@ pub enum Command {
     Render(RenderArgs),
     /// Pretrain the base policy by imitation on the train split, then score it.
     Pretrain(PretrainArgs),
+    /// Adapt a policy online on a stream of unseen episodes with simulated feedback.
+    Adapt(AdaptArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct AdaptArgs {
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    #[arg(long, default_value = "val-unseen")]
+    pub split: String,
+    /// Policy checkpoint (default: the world's cached base policy, trained once if missing).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// none, feedtta, tent, fstta or dense.
+    #[arg(long, default_value = "feedtta")]
+    pub method: String,
+    /// Gradient regulariser for feedtta/dense: sgr, gd, gs or none.
+    #[arg(long, default_value = "sgr")]
+    pub reg: String,
+    /// Reversion rate p (SGR's Bernoulli mask probability).
+    #[arg(long, default_value_t = 0.05)]
+    pub p: f32,
+    /// Reversion magnitude alpha (< 0 for sgr, > 0 for gs; gd uses 0).
+    #[arg(long, default_value_t = -0.2, allow_negative_numbers = true)]
+    pub alpha: f32,
+    #[arg(long)]
+    pub lr: Option<f32>,
+    #[arg(long)]
+    pub gamma: Option<f32>,
+    /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
+    #[arg(long, default_value = "gt")]
+    pub oracle: String,
+    /// general, continual or per-scene.
+    #[arg(long, default_value = "general")]
+    pub order: String,
+    /// greedy or sample:TEMPERATURE.
+    #[arg(long)]
+    pub rollout: Option<String>,
+    /// Stream length (default: every stream episode once).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Beyond the paper, off by default: a reward baseline, ema:DECAY.
+    #[arg(long)]
+    pub baseline: Option<String>,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Also write wall-clock medians into the JSON (they make it differ run to run).
+    #[arg(long)]
+    pub timing: bool,
 }
 
 #[derive(Debug, Args)]
@@ -339,12 +391,18 @@ pub fn print_metrics_header() {
 }
 
 pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
+    let world = load_world(&args.world)?;
+    let out = args.out.clone().unwrap_or_else(|| base_policy_path(&args.world));
+    train_base(&world, args, &out)
+}
+
+/// Trains a base policy on `world` with the settings of `args` and saves it to `out`.
+fn train_base(world: &World, args: &PretrainArgs, out: &std::path::Path) -> anyhow::Result<()> {
     use feedtta::learn::pretrain::{PretrainConfig, pretrain};
     use feedtta::policy::agent::Agent;
     use feedtta::policy::checkpoint::{CheckpointMeta, SCHEMA_VERSION, digest, save};
     use feedtta::policy::{Model, ModelConfig};
 
-    let world = load_world(&args.world)?;
     let mut config = PretrainConfig {
         seed: args.seed,
         ..PretrainConfig::default()
@@ -385,7 +443,7 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let (params, report) = pretrain(&world, &mut agent, &config, &mut |done, _, loss| {
+    let (params, report) = pretrain(world, &mut agent, &config, &mut |done, _, loss| {
         bar.set_position(done as u64);
         bar.set_message(format!("loss {loss:.3}"));
     });
@@ -403,10 +461,6 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
     print_metrics_header();
     print_metrics_row("val-seen", &report.val_seen);
     print_metrics_row("val-unseen", &report.val_unseen);
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| base_policy_path(&args.world));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -419,8 +473,169 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
         report: Some(report),
         param_digest: digest(&params),
     };
-    save(&out, &model, &params, &meta)?;
+    save(out, &model, &params, &meta)?;
     println!("saved {}", out.display());
+    Ok(())
+}
+
+/// Loads `--policy`, or the world's cached base policy, training and caching it first if
+/// it is not there yet.
+fn load_policy(
+    world: &World,
+    spec: &str,
+    path: Option<&std::path::Path>,
+) -> anyhow::Result<(feedtta::policy::Model, Vec<f32>, feedtta::policy::checkpoint::CheckpointMeta, PathBuf)> {
+    let path = match path {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let p = base_policy_path(spec);
+            if !p.exists() {
+                println!("no cached base policy for {spec} at {}: training it once", p.display());
+                train_base(
+                    world,
+                    &PretrainArgs {
+                        world: spec.to_string(),
+                        out: Some(p.clone()),
+                        epochs: None,
+                        lr: None,
+                        hidden: 32,
+                        seed: 0,
+                    },
+                    &p,
+                )?;
+            }
+            p
+        }
+    };
+    let (model, params, meta) = feedtta::policy::checkpoint::load(&path)?;
+    Ok((model, params, meta, path))
+}
+
+fn print_row(name: &str, r: &feedtta::learn::adapt::TableRow) {
+    let opt = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "-".into());
+    println!(
+        "  {name:<22} {:>5} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6} {:>6} {:>6} {:>6} {:>6}",
+        r.episodes, r.tl, r.ne, r.sr, r.osr, r.spl, opt(r.rgs), opt(r.rgspl), opt(r.asr), opt(r.psr), opt(r.csr)
+    );
+}
+
+/// The defaults `adapt` uses when `--lr`, `--gamma` or `--rollout` are not given; see the
+/// README for the sweep that chose them.
+pub const DEFAULT_LR: f32 = 0.01;
+pub const DEFAULT_GAMMA: f32 = 0.9;
+pub const DEFAULT_ROLLOUT: &str = "sample:0.5";
+
+pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
+    use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
+    use feedtta::learn::tta::{FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, parse_baseline};
+    use feedtta::oracle::OracleSpec;
+    use feedtta::policy::agent::{Agent, RolloutMode};
+
+    let usage = |e: String| -> anyhow::Error { UsageError(e).into() };
+    let split = parse_split(&args.split)?;
+    let method: Method = args.method.parse().map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
+    let kind: RegKind = args.reg.parse().map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
+    // The regulariser belongs to the feedback learners; the others ignore it.
+    let kind = if matches!(method, Method::Feedtta | Method::Dense) { kind } else { RegKind::None };
+    let oracle: OracleSpec = args.oracle.parse().map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
+    let order: Order = args.order.parse().map_err(usage)?;
+    let rollout: RolloutMode = args
+        .rollout
+        .as_deref()
+        .unwrap_or(DEFAULT_ROLLOUT)
+        .parse()
+        .map_err(|e: feedtta::policy::agent::BadRolloutMode| usage(e.to_string()))?;
+    let baseline_decay = args
+        .baseline
+        .as_deref()
+        .map(parse_baseline)
+        .transpose()
+        .map_err(|e| usage(e.to_string()))?;
+    let learner = LearnerConfig {
+        method,
+        reg: RegConfig { kind, p: args.p, alpha: args.alpha },
+        lr: args.lr.unwrap_or(DEFAULT_LR),
+        gamma: args.gamma.unwrap_or(DEFAULT_GAMMA),
+        baseline_decay,
+        fstta: FsttaConfig::default(),
+    }
+    .check()
+    .map_err(|e| usage(e.to_string()))?;
+    if oracle == OracleSpec::Human {
+        return Err(usage(feedtta::oracle::OracleError::NeedsFrontEnd.to_string()));
+    }
+    let world = load_world(&args.world)?;
+    let (model, params, meta, policy_path) = load_policy(&world, &args.world, args.policy.as_deref())?;
+    let config = AdaptConfig {
+        split,
+        learner,
+        oracle,
+        order,
+        rollout,
+        episodes: args.episodes,
+        seed: args.seed,
+        heldout_fraction: 0.2,
+    };
+    let record = serde_json::json!({
+        "world": args.world,
+        "split": split,
+        "policy": policy_path.display().to_string(),
+        "policy_digest": meta.param_digest,
+        "method": args.method,
+        "reg": config.learner.reg.kind,
+        "p": config.learner.reg.p,
+        "alpha": config.learner.reg.alpha,
+        "lr": config.learner.lr,
+        "gamma": config.learner.gamma,
+        "oracle": config.oracle.to_string(),
+        "order": args.order,
+        "rollout": config.rollout.to_string(),
+        "episodes": config.episodes,
+        "seed": config.seed,
+        "baseline": args.baseline,
+        "heldout_fraction": config.heldout_fraction,
+        "adaptable_parameters": model.num_adaptable(),
+    });
+    let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} episodes  eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut report = run_adapt(&world, &mut agent, &params, &config, record, true, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    println!(
+        "{} on {} {} ({} order, {} rollouts, oracle {}), seed {}",
+        args.method, args.world, split, args.order, config.rollout, config.oracle, args.seed
+    );
+    println!(
+        "  {:<22} {:>5} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}",
+        "", "N", "TL", "NE", "SR", "OSR", "SPL", "RGS", "RGSPL", "ASR", "PSR", "CSR"
+    );
+    print_row("stream: base", &report.base_metrics);
+    if let Some(g) = &report.base_greedy_metrics {
+        print_row("stream: base (greedy)", g);
+    }
+    print_row("stream: adapted", &report.metrics);
+    print_row("held-out: base", &report.heldout_base_metrics);
+    print_row("held-out: adapted", &report.heldout_metrics);
+    let t = &report.timing;
+    println!(
+        "  timing: rollout {} us, update {} us (medians)",
+        t.rollout_us_median.map(|x| format!("{x:.0}")).unwrap_or_else(|| "-".into()),
+        t.update_us_median.map(|x| format!("{x:.0}")).unwrap_or_else(|| "-".into())
+    );
+    if let Some(path) = &args.json {
+        if !args.timing {
+            report.timing.rollout_us_median = None;
+            report.timing.update_us_median = None;
+        }
+        let text = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
     Ok(())
 }
 
@@ -429,6 +644,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::World(a)) => world(&a),
         Some(Command::Render(a)) => render(&a),
         Some(Command::Pretrain(a)) => pretrain(&a),
+        Some(Command::Adapt(a)) => adapt(&a),
         // Until the annotator exists, a bare `feedtta` summarises the default world.
         None => world(&WorldArgs {
             world: "synth".into(),

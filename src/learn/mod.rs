@@ -1,5 +1,6 @@
 //! Learning: imitation pretraining of the base policy, and (later) the test-time learners.
 
+pub mod adapt;
 pub mod optim;
 pub mod pretrain;
 pub mod tta;

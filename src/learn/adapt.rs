@@ -1,0 +1,351 @@
+//! Headless online adaptation: one stream of unseen episodes, each rolled out, judged by an
+//! oracle and learned from, beside the frozen base policy on the same stream; then the
+//! adapted policy, frozen, on held-out episodes the stream never contained.
+//!
+//! Independent RNG streams (all derived from the one recorded seed) drive the order, the base
+//! policy's draws, the adapted policy's draws, the learner (SGR masks) and the oracle, so the
+//! base policy's outcomes are the same whichever method runs, and a run is bit-identical to
+//! any other with the same configuration.
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::tta::{DenseReward, LearnerConfig, Method, Signal, UpdateStats, build};
+use super::{Scored, evaluate};
+use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, score_episode, summarize};
+use crate::oracle::{Feedback, OracleError, OracleSpec, Verdict};
+use crate::policy::agent::{Agent, RolloutMode};
+use crate::world::{Split, TaskRef, World};
+
+/// How the stream is ordered (appendix D).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Order {
+    /// All episodes shuffled regardless of scene (the paper's main setting).
+    General,
+    /// Scenes one after another in a shuffled order, each scene's episodes in file order.
+    Continual,
+    /// Each scene adapted on its own from the base policy, its episodes shuffled.
+    PerScene,
+}
+
+impl std::str::FromStr for Order {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "general" => Ok(Order::General),
+            "continual" => Ok(Order::Continual),
+            "per-scene" => Ok(Order::PerScene),
+            _ => Err(format!("unknown order `{s}` (expected general, continual or per-scene)")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdaptConfig {
+    pub split: Split,
+    pub learner: LearnerConfig,
+    pub oracle: OracleSpec,
+    pub order: Order,
+    pub rollout: RolloutMode,
+    /// Stream length cap (default: every stream episode once).
+    pub episodes: Option<usize>,
+    pub seed: u64,
+    /// Fraction of the split's paths (all their instructions) held out of the stream.
+    pub heldout_fraction: f64,
+}
+
+/// Metrics of one run in the paper's table form, in percent (rates) and metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableRow {
+    pub episodes: usize,
+    pub tl: f64,
+    pub ne: f64,
+    pub sr: f64,
+    pub osr: f64,
+    pub spl: f64,
+    pub rgs: Option<f64>,
+    pub rgspl: Option<f64>,
+    pub asr: Option<f64>,
+    pub psr: Option<f64>,
+    pub csr: Option<f64>,
+}
+
+impl TableRow {
+    fn new(m: Metrics, rates: Option<AdaptationRates>) -> Self {
+        TableRow {
+            episodes: m.episodes,
+            tl: m.tl,
+            ne: m.ne,
+            sr: m.sr,
+            osr: m.osr,
+            spl: m.spl,
+            rgs: m.rgs,
+            rgspl: m.rgspl,
+            asr: rates.and_then(|r| r.asr),
+            psr: rates.and_then(|r| r.psr),
+            csr: rates.and_then(|r| r.csr),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    pub instr_id: String,
+    pub scan: String,
+    /// Ground-truth success of the adapted policy's episode (what SR counts).
+    pub success: bool,
+    pub base_success: bool,
+    pub feedback: Option<Feedback>,
+    pub tl: f64,
+    pub ne: f64,
+    pub base_tl: f64,
+    pub gt_path_length: f64,
+    pub updated: bool,
+    pub grad_norm: f32,
+    pub reversed_fraction: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Curves {
+    /// Cumulative SR (ground truth) of the adapted stream after each episode.
+    pub cumulative_sr: Vec<f64>,
+    /// Cumulative SR by the feedback given (episodes without feedback do not count).
+    pub cumulative_feedback_sr: Vec<Option<f64>>,
+    pub cumulative_base_sr: Vec<f64>,
+    /// L1 norm of the adaptable parameters after each episode.
+    pub weight_l1: Vec<f64>,
+}
+
+/// Wall-clock medians. They differ run to run, so they are written only when asked for
+/// (`--timing`), keeping the report byte-identical for identical runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    pub rollout_us_median: Option<f64>,
+    pub update_us_median: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdaptReport {
+    pub config: serde_json::Value,
+    pub metrics: TableRow,
+    pub base_metrics: TableRow,
+    /// The base policy scored greedily on the stream (when the stream is sampled).
+    pub base_greedy_metrics: Option<TableRow>,
+    pub heldout_metrics: TableRow,
+    pub heldout_base_metrics: TableRow,
+    pub curves: Curves,
+    pub per_episode: Vec<EpisodeRecord>,
+    pub timing: Timing,
+}
+
+/// The stream and the held-out set, per segment (one segment unless per-scene).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamPlan {
+    pub segments: Vec<(Vec<TaskRef>, Vec<TaskRef>)>,
+}
+
+fn rng(seed: u64, purpose: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ purpose)
+}
+
+pub fn plan_stream(world: &World, split: Split, order: Order, seed: u64, heldout_fraction: f64, episodes: Option<usize>) -> StreamPlan {
+    let eps = world.episodes(split);
+    let mut paths: Vec<usize> = (0..eps.len()).collect();
+    paths.shuffle(&mut rng(seed, 1));
+    let n_held = ((eps.len() as f64) * heldout_fraction).round() as usize;
+    let mut held = vec![false; eps.len()];
+    for &p in &paths[..n_held.min(paths.len())] {
+        held[p] = true;
+    }
+    let tasks = world.tasks(split);
+    let (mut stream, heldout): (Vec<TaskRef>, Vec<TaskRef>) = tasks.into_iter().partition(|t| !held[t.episode]);
+    let scene_of = |t: &TaskRef| eps[t.episode].scene;
+    let mut order_rng = rng(seed, 2);
+    match order {
+        Order::General => {
+            stream.shuffle(&mut order_rng);
+            if let Some(n) = episodes {
+                stream.truncate(n);
+            }
+            StreamPlan {
+                segments: vec![(stream, heldout)],
+            }
+        }
+        Order::Continual | Order::PerScene => {
+            let mut scenes: Vec<usize> = world.split_scenes[split as usize].clone();
+            scenes.shuffle(&mut order_rng);
+            let mut segments = Vec::new();
+            for s in scenes {
+                let mut seg: Vec<TaskRef> = stream.iter().copied().filter(|t| scene_of(t) == s).collect();
+                if order == Order::PerScene {
+                    seg.shuffle(&mut order_rng);
+                }
+                let held: Vec<TaskRef> = heldout.iter().copied().filter(|t| scene_of(t) == s).collect();
+                segments.push((seg, held));
+            }
+            let mut left = episodes.unwrap_or(usize::MAX);
+            for (seg, _) in &mut segments {
+                seg.truncate(left);
+                left -= seg.len();
+            }
+            if order == Order::Continual {
+                let all: Vec<TaskRef> = segments.iter().flat_map(|(s, _)| s.iter().copied()).collect();
+                let held: Vec<TaskRef> = segments.iter().flat_map(|(_, h)| h.iter().copied()).collect();
+                segments = vec![(all, held)];
+            }
+            StreamPlan { segments }
+        }
+    }
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+/// Progress callback: (episodes done, total).
+pub type Progress<'a> = dyn FnMut(usize, usize) + 'a;
+
+#[derive(Debug, thiserror::Error)]
+pub enum AdaptError {
+    #[error(transparent)]
+    Oracle(#[from] OracleError),
+}
+
+/// Runs the stream. `config_record` is copied into the report verbatim.
+pub fn run_adapt(
+    world: &World,
+    agent: &mut Agent,
+    base_params: &[f32],
+    config: &AdaptConfig,
+    config_record: serde_json::Value,
+    measure_time: bool,
+    progress: &mut Progress<'_>,
+) -> Result<AdaptReport, AdaptError> {
+    let split = config.split;
+    let plan = plan_stream(world, split, config.order, config.seed, config.heldout_fraction, config.episodes);
+    let total: usize = plan.segments.iter().map(|(s, _)| s.len()).sum();
+    let mut oracle = config.oracle.build(config.seed ^ 0x04ac_1e00)?;
+    let mask = agent.model.adaptable_mask().to_vec();
+    let l1 = |p: &[f32]| p.iter().zip(&mask).filter(|(_, m)| **m).map(|(x, _)| x.abs() as f64).sum::<f64>();
+    let mut base_rng = rng(config.seed, 3);
+    let mut adapt_rng = rng(config.seed, 4);
+    let mut learn_rng = rng(config.seed, 5);
+    let mut eval_rng = rng(config.seed, 6);
+    let sampling = matches!(config.rollout, RolloutMode::Sample { .. });
+    let mut records = Vec::with_capacity(total);
+    let mut scores: Vec<EpisodeScore> = Vec::new();
+    let mut base_scores: Vec<EpisodeScore> = Vec::new();
+    let mut base_greedy_scores: Vec<EpisodeScore> = Vec::new();
+    let mut held_scores: Vec<EpisodeScore> = Vec::new();
+    let mut held_base_scores: Vec<EpisodeScore> = Vec::new();
+    let mut curves = Curves {
+        cumulative_sr: Vec::new(),
+        cumulative_feedback_sr: Vec::new(),
+        cumulative_base_sr: Vec::new(),
+        weight_l1: Vec::new(),
+    };
+    let (mut rollout_us, mut update_us) = (Vec::new(), Vec::new());
+    let (mut hits, mut base_hits, mut fb_given, mut fb_pos) = (0usize, 0usize, 0usize, 0usize);
+    let model = agent.model.clone();
+    let mut index = 0;
+    let verdict = |score: &EpisodeScore| Verdict {
+        success: score.success && score.rgs != Some(false),
+    };
+    for (segment, heldout) in &plan.segments {
+        let mut params = base_params.to_vec();
+        let mut learner = build(&config.learner, &model);
+        for &task in segment {
+            let ep = &world.episodes(split)[task.episode];
+            let scene = &world.scenes[ep.scene];
+            let base = agent.rollout(base_params, scene, ep, task.instruction, config.rollout, &mut base_rng, None);
+            let base_score = score_episode(scene, ep, &base.path, base.predicted_object);
+            if sampling {
+                let g = agent.rollout(base_params, scene, ep, task.instruction, RolloutMode::Greedy, &mut base_rng, None);
+                base_greedy_scores.push(score_episode(scene, ep, &g.path, g.predicted_object));
+            }
+            let t0 = std::time::Instant::now();
+            let rollout = agent.rollout(&params, scene, ep, task.instruction, config.rollout, &mut adapt_rng, None);
+            let t1 = std::time::Instant::now();
+            let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
+            let feedback = oracle.judge(index, total, verdict(&score));
+            // Goal information reaches only the dense-reward baseline.
+            let dense = (config.learner.method == Method::Dense).then(|| DenseReward {
+                distances: rollout.path.iter().map(|&v| scene.graph.distance(v, ep.goal_viewpoint())).collect(),
+                success: verdict(&score).success,
+            });
+            let signal = Signal {
+                feedback,
+                dense: dense.as_ref(),
+                temperature: config.rollout.temperature(),
+            };
+            let t2 = std::time::Instant::now();
+            let stats: UpdateStats = learner.update(&model, &mut params, &mut agent.tape, &rollout, signal, &mut learn_rng);
+            let t3 = std::time::Instant::now();
+            if measure_time {
+                rollout_us.push((t1 - t0).as_secs_f64() * 1e6);
+                if stats.updated {
+                    update_us.push((t3 - t2).as_secs_f64() * 1e6);
+                }
+            }
+            index += 1;
+            hits += usize::from(score.success);
+            base_hits += usize::from(base_score.success);
+            if let Some(f) = feedback {
+                fb_given += 1;
+                fb_pos += usize::from(f == Feedback::Success);
+            }
+            curves.cumulative_sr.push(100.0 * hits as f64 / index as f64);
+            curves.cumulative_base_sr.push(100.0 * base_hits as f64 / index as f64);
+            curves
+                .cumulative_feedback_sr
+                .push((fb_given > 0).then(|| 100.0 * fb_pos as f64 / fb_given as f64));
+            curves.weight_l1.push(l1(&params));
+            records.push(EpisodeRecord {
+                instr_id: ep.instr_id(task.instruction),
+                scan: ep.scan.clone(),
+                success: score.success,
+                base_success: base_score.success,
+                feedback,
+                tl: score.tl,
+                ne: score.ne,
+                base_tl: base_score.tl,
+                gt_path_length: scene.graph.distance(ep.start(), ep.goal_viewpoint()),
+                updated: stats.updated,
+                grad_norm: stats.grad_norm,
+                reversed_fraction: stats.reversed_fraction,
+            });
+            scores.push(score);
+            base_scores.push(base_score);
+            progress(index, total);
+        }
+        // Held-out: the adapted policy frozen, greedy, beside the greedy base policy.
+        let held: Vec<Scored> = evaluate(agent, &params, world, split, heldout, RolloutMode::Greedy, &mut eval_rng);
+        held_scores.extend(held.into_iter().map(|s| s.score));
+        let held_base = evaluate(agent, base_params, world, split, heldout, RolloutMode::Greedy, &mut eval_rng);
+        held_base_scores.extend(held_base.into_iter().map(|s| s.score));
+    }
+    let succ = |v: &[EpisodeScore]| v.iter().map(|s| s.success).collect::<Vec<bool>>();
+    let rates = adaptation_rates(&succ(&base_scores), &succ(&scores));
+    let held_rates = adaptation_rates(&succ(&held_base_scores), &succ(&held_scores));
+    Ok(AdaptReport {
+        config: config_record,
+        metrics: TableRow::new(summarize(&scores), Some(rates)),
+        base_metrics: TableRow::new(summarize(&base_scores), None),
+        base_greedy_metrics: sampling.then(|| TableRow::new(summarize(&base_greedy_scores), None)),
+        heldout_metrics: TableRow::new(summarize(&held_scores), Some(held_rates)),
+        heldout_base_metrics: TableRow::new(summarize(&held_base_scores), None),
+        curves,
+        per_episode: records,
+        timing: Timing {
+            rollout_us_median: median(rollout_us),
+            update_us_median: median(update_us),
+        },
+    })
+}

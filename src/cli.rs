@@ -392,7 +392,10 @@ pub fn print_metrics_header() {
 
 pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
     let world = load_world(&args.world)?;
-    let out = args.out.clone().unwrap_or_else(|| base_policy_path(&args.world));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| base_policy_path(&args.world));
     train_base(&world, args, &out)
 }
 
@@ -484,13 +487,21 @@ fn load_policy(
     world: &World,
     spec: &str,
     path: Option<&std::path::Path>,
-) -> anyhow::Result<(feedtta::policy::Model, Vec<f32>, feedtta::policy::checkpoint::CheckpointMeta, PathBuf)> {
+) -> anyhow::Result<(
+    feedtta::policy::Model,
+    Vec<f32>,
+    feedtta::policy::checkpoint::CheckpointMeta,
+    PathBuf,
+)> {
     let path = match path {
         Some(p) => p.to_path_buf(),
         None => {
             let p = base_policy_path(spec);
             if !p.exists() {
-                println!("no cached base policy for {spec} at {}: training it once", p.display());
+                println!(
+                    "no cached base policy for {spec} at {}: training it once",
+                    p.display()
+                );
                 train_base(
                     world,
                     &PretrainArgs {
@@ -515,29 +526,54 @@ fn print_row(name: &str, r: &feedtta::learn::adapt::TableRow) {
     let opt = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "-".into());
     println!(
         "  {name:<22} {:>5} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6} {:>6} {:>6} {:>6} {:>6}",
-        r.episodes, r.tl, r.ne, r.sr, r.osr, r.spl, opt(r.rgs), opt(r.rgspl), opt(r.asr), opt(r.psr), opt(r.csr)
+        r.episodes,
+        r.tl,
+        r.ne,
+        r.sr,
+        r.osr,
+        r.spl,
+        opt(r.rgs),
+        opt(r.rgspl),
+        opt(r.asr),
+        opt(r.psr),
+        opt(r.csr)
     );
 }
 
-/// The defaults `adapt` uses when `--lr`, `--gamma` or `--rollout` are not given; see the
-/// README for the sweep that chose them.
-pub const DEFAULT_LR: f32 = 0.01;
+/// The defaults `adapt` uses when `--lr`, `--gamma` or `--rollout` are not given: the best of
+/// a first sweep on synth:7 val-unseen, seed 1, full stream (README, "Adaptation so far").
+pub const DEFAULT_LR: f32 = 0.001;
 pub const DEFAULT_GAMMA: f32 = 0.9;
-pub const DEFAULT_ROLLOUT: &str = "sample:0.5";
+pub const DEFAULT_ROLLOUT: &str = "sample:1.0";
 
 pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
-    use feedtta::learn::tta::{FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, parse_baseline};
+    use feedtta::learn::tta::{
+        FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, parse_baseline,
+    };
     use feedtta::oracle::OracleSpec;
     use feedtta::policy::agent::{Agent, RolloutMode};
 
     let usage = |e: String| -> anyhow::Error { UsageError(e).into() };
     let split = parse_split(&args.split)?;
-    let method: Method = args.method.parse().map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
-    let kind: RegKind = args.reg.parse().map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
+    let method: Method = args
+        .method
+        .parse()
+        .map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
+    let kind: RegKind = args
+        .reg
+        .parse()
+        .map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
     // The regulariser belongs to the feedback learners; the others ignore it.
-    let kind = if matches!(method, Method::Feedtta | Method::Dense) { kind } else { RegKind::None };
-    let oracle: OracleSpec = args.oracle.parse().map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
+    let kind = if matches!(method, Method::Feedtta | Method::Dense) {
+        kind
+    } else {
+        RegKind::None
+    };
+    let oracle: OracleSpec = args
+        .oracle
+        .parse()
+        .map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
     let order: Order = args.order.parse().map_err(usage)?;
     let rollout: RolloutMode = args
         .rollout
@@ -553,7 +589,11 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         .map_err(|e| usage(e.to_string()))?;
     let learner = LearnerConfig {
         method,
-        reg: RegConfig { kind, p: args.p, alpha: args.alpha },
+        reg: RegConfig {
+            kind,
+            p: args.p,
+            alpha: args.alpha,
+        },
         lr: args.lr.unwrap_or(DEFAULT_LR),
         gamma: args.gamma.unwrap_or(DEFAULT_GAMMA),
         baseline_decay,
@@ -562,10 +602,13 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     .check()
     .map_err(|e| usage(e.to_string()))?;
     if oracle == OracleSpec::Human {
-        return Err(usage(feedtta::oracle::OracleError::NeedsFrontEnd.to_string()));
+        return Err(usage(
+            feedtta::oracle::OracleError::NeedsFrontEnd.to_string(),
+        ));
     }
     let world = load_world(&args.world)?;
-    let (model, params, meta, policy_path) = load_policy(&world, &args.world, args.policy.as_deref())?;
+    let (model, params, meta, policy_path) =
+        load_policy(&world, &args.world, args.policy.as_deref())?;
     let config = AdaptConfig {
         split,
         learner,
@@ -602,10 +645,18 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} episodes  eta {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut report = run_adapt(&world, &mut agent, &params, &config, record, true, &mut |done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    })?;
+    let mut report = run_adapt(
+        &world,
+        &mut agent,
+        &params,
+        &config,
+        record,
+        true,
+        &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    )?;
     bar.finish_and_clear();
     println!(
         "{} on {} {} ({} order, {} rollouts, oracle {}), seed {}",
@@ -625,8 +676,12 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     let t = &report.timing;
     println!(
         "  timing: rollout {} us, update {} us (medians)",
-        t.rollout_us_median.map(|x| format!("{x:.0}")).unwrap_or_else(|| "-".into()),
-        t.update_us_median.map(|x| format!("{x:.0}")).unwrap_or_else(|| "-".into())
+        t.rollout_us_median
+            .map(|x| format!("{x:.0}"))
+            .unwrap_or_else(|| "-".into()),
+        t.update_us_median
+            .map(|x| format!("{x:.0}"))
+            .unwrap_or_else(|| "-".into())
     );
     if let Some(path) = &args.json {
         if !args.timing {

@@ -131,3 +131,27 @@ fn render_writes_the_start_panorama() {
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("v010"));
 }
+
+#[test]
+fn adapt_refuses_bad_learner_settings_before_any_work() {
+    for (args, says) in [
+        (vec!["--method", "magic"], "magic"),
+        (vec!["--reg", "sgr", "--alpha", "0.2"], "alpha"),
+        (vec!["--reg", "gs", "--alpha", "-0.2"], "alpha"),
+        (
+            vec!["--reg", "sgr", "--p", "0.5", "--alpha", "-1"],
+            "undefined",
+        ),
+        (vec!["--oracle", "noisy:2"], "noisy:2"),
+        (vec!["--oracle", "human"], "front end"),
+        (vec!["--rollout", "sample:-1"], "sample:-1"),
+        (vec!["--lr=-1"], "learning rate"),
+        (vec!["--baseline", "ema:1.5"], "ema:1.5"),
+        (vec!["--order", "backwards"], "backwards"),
+    ] {
+        let out = feedtta().arg("adapt").args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}

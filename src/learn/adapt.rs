@@ -7,14 +7,16 @@
 //! base policy's outcomes are the same whichever method runs, and a run is bit-identical to
 //! any other with the same configuration.
 
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
+use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::tta::{DenseReward, LearnerConfig, Method, Signal, UpdateStats, build};
 use super::{Scored, evaluate};
-use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, score_episode, summarize};
+use crate::metrics::{
+    AdaptationRates, EpisodeScore, Metrics, adaptation_rates, score_episode, summarize,
+};
 use crate::oracle::{Feedback, OracleError, OracleSpec, Verdict};
 use crate::policy::agent::{Agent, RolloutMode};
 use crate::world::{Split, TaskRef, World};
@@ -38,7 +40,9 @@ impl std::str::FromStr for Order {
             "general" => Ok(Order::General),
             "continual" => Ok(Order::Continual),
             "per-scene" => Ok(Order::PerScene),
-            _ => Err(format!("unknown order `{s}` (expected general, continual or per-scene)")),
+            _ => Err(format!(
+                "unknown order `{s}` (expected general, continual or per-scene)"
+            )),
         }
     }
 }
@@ -151,7 +155,14 @@ fn rng(seed: u64, purpose: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ purpose)
 }
 
-pub fn plan_stream(world: &World, split: Split, order: Order, seed: u64, heldout_fraction: f64, episodes: Option<usize>) -> StreamPlan {
+pub fn plan_stream(
+    world: &World,
+    split: Split,
+    order: Order,
+    seed: u64,
+    heldout_fraction: f64,
+    episodes: Option<usize>,
+) -> StreamPlan {
     let eps = world.episodes(split);
     let mut paths: Vec<usize> = (0..eps.len()).collect();
     paths.shuffle(&mut rng(seed, 1));
@@ -161,7 +172,8 @@ pub fn plan_stream(world: &World, split: Split, order: Order, seed: u64, heldout
         held[p] = true;
     }
     let tasks = world.tasks(split);
-    let (mut stream, heldout): (Vec<TaskRef>, Vec<TaskRef>) = tasks.into_iter().partition(|t| !held[t.episode]);
+    let (mut stream, heldout): (Vec<TaskRef>, Vec<TaskRef>) =
+        tasks.into_iter().partition(|t| !held[t.episode]);
     let scene_of = |t: &TaskRef| eps[t.episode].scene;
     let mut order_rng = rng(seed, 2);
     match order {
@@ -179,11 +191,19 @@ pub fn plan_stream(world: &World, split: Split, order: Order, seed: u64, heldout
             scenes.shuffle(&mut order_rng);
             let mut segments = Vec::new();
             for s in scenes {
-                let mut seg: Vec<TaskRef> = stream.iter().copied().filter(|t| scene_of(t) == s).collect();
+                let mut seg: Vec<TaskRef> = stream
+                    .iter()
+                    .copied()
+                    .filter(|t| scene_of(t) == s)
+                    .collect();
                 if order == Order::PerScene {
                     seg.shuffle(&mut order_rng);
                 }
-                let held: Vec<TaskRef> = heldout.iter().copied().filter(|t| scene_of(t) == s).collect();
+                let held: Vec<TaskRef> = heldout
+                    .iter()
+                    .copied()
+                    .filter(|t| scene_of(t) == s)
+                    .collect();
                 segments.push((seg, held));
             }
             let mut left = episodes.unwrap_or(usize::MAX);
@@ -192,8 +212,14 @@ pub fn plan_stream(world: &World, split: Split, order: Order, seed: u64, heldout
                 left -= seg.len();
             }
             if order == Order::Continual {
-                let all: Vec<TaskRef> = segments.iter().flat_map(|(s, _)| s.iter().copied()).collect();
-                let held: Vec<TaskRef> = segments.iter().flat_map(|(_, h)| h.iter().copied()).collect();
+                let all: Vec<TaskRef> = segments
+                    .iter()
+                    .flat_map(|(s, _)| s.iter().copied())
+                    .collect();
+                let held: Vec<TaskRef> = segments
+                    .iter()
+                    .flat_map(|(_, h)| h.iter().copied())
+                    .collect();
                 segments = vec![(all, held)];
             }
             StreamPlan { segments }
@@ -229,11 +255,24 @@ pub fn run_adapt(
     progress: &mut Progress<'_>,
 ) -> Result<AdaptReport, AdaptError> {
     let split = config.split;
-    let plan = plan_stream(world, split, config.order, config.seed, config.heldout_fraction, config.episodes);
+    let plan = plan_stream(
+        world,
+        split,
+        config.order,
+        config.seed,
+        config.heldout_fraction,
+        config.episodes,
+    );
     let total: usize = plan.segments.iter().map(|(s, _)| s.len()).sum();
     let mut oracle = config.oracle.build(config.seed ^ 0x04ac_1e00)?;
     let mask = agent.model.adaptable_mask().to_vec();
-    let l1 = |p: &[f32]| p.iter().zip(&mask).filter(|(_, m)| **m).map(|(x, _)| x.abs() as f64).sum::<f64>();
+    let l1 = |p: &[f32]| {
+        p.iter()
+            .zip(&mask)
+            .filter(|(_, m)| **m)
+            .map(|(x, _)| x.abs() as f64)
+            .sum::<f64>()
+    };
     let mut base_rng = rng(config.seed, 3);
     let mut adapt_rng = rng(config.seed, 4);
     let mut learn_rng = rng(config.seed, 5);
@@ -264,20 +303,48 @@ pub fn run_adapt(
         for &task in segment {
             let ep = &world.episodes(split)[task.episode];
             let scene = &world.scenes[ep.scene];
-            let base = agent.rollout(base_params, scene, ep, task.instruction, config.rollout, &mut base_rng, None);
+            let base = agent.rollout(
+                base_params,
+                scene,
+                ep,
+                task.instruction,
+                config.rollout,
+                &mut base_rng,
+                None,
+            );
             let base_score = score_episode(scene, ep, &base.path, base.predicted_object);
             if sampling {
-                let g = agent.rollout(base_params, scene, ep, task.instruction, RolloutMode::Greedy, &mut base_rng, None);
+                let g = agent.rollout(
+                    base_params,
+                    scene,
+                    ep,
+                    task.instruction,
+                    RolloutMode::Greedy,
+                    &mut base_rng,
+                    None,
+                );
                 base_greedy_scores.push(score_episode(scene, ep, &g.path, g.predicted_object));
             }
             let t0 = std::time::Instant::now();
-            let rollout = agent.rollout(&params, scene, ep, task.instruction, config.rollout, &mut adapt_rng, None);
+            let rollout = agent.rollout(
+                &params,
+                scene,
+                ep,
+                task.instruction,
+                config.rollout,
+                &mut adapt_rng,
+                None,
+            );
             let t1 = std::time::Instant::now();
             let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
             let feedback = oracle.judge(index, total, verdict(&score));
             // Goal information reaches only the dense-reward baseline.
             let dense = (config.learner.method == Method::Dense).then(|| DenseReward {
-                distances: rollout.path.iter().map(|&v| scene.graph.distance(v, ep.goal_viewpoint())).collect(),
+                distances: rollout
+                    .path
+                    .iter()
+                    .map(|&v| scene.graph.distance(v, ep.goal_viewpoint()))
+                    .collect(),
                 success: verdict(&score).success,
             });
             let signal = Signal {
@@ -286,7 +353,14 @@ pub fn run_adapt(
                 temperature: config.rollout.temperature(),
             };
             let t2 = std::time::Instant::now();
-            let stats: UpdateStats = learner.update(&model, &mut params, &mut agent.tape, &rollout, signal, &mut learn_rng);
+            let stats: UpdateStats = learner.update(
+                &model,
+                &mut params,
+                &mut agent.tape,
+                &rollout,
+                signal,
+                &mut learn_rng,
+            );
             let t3 = std::time::Instant::now();
             if measure_time {
                 rollout_us.push((t1 - t0).as_secs_f64() * 1e6);
@@ -301,8 +375,12 @@ pub fn run_adapt(
                 fb_given += 1;
                 fb_pos += usize::from(f == Feedback::Success);
             }
-            curves.cumulative_sr.push(100.0 * hits as f64 / index as f64);
-            curves.cumulative_base_sr.push(100.0 * base_hits as f64 / index as f64);
+            curves
+                .cumulative_sr
+                .push(100.0 * hits as f64 / index as f64);
+            curves
+                .cumulative_base_sr
+                .push(100.0 * base_hits as f64 / index as f64);
             curves
                 .cumulative_feedback_sr
                 .push((fb_given > 0).then(|| 100.0 * fb_pos as f64 / fb_given as f64));
@@ -326,9 +404,25 @@ pub fn run_adapt(
             progress(index, total);
         }
         // Held-out: the adapted policy frozen, greedy, beside the greedy base policy.
-        let held: Vec<Scored> = evaluate(agent, &params, world, split, heldout, RolloutMode::Greedy, &mut eval_rng);
+        let held: Vec<Scored> = evaluate(
+            agent,
+            &params,
+            world,
+            split,
+            heldout,
+            RolloutMode::Greedy,
+            &mut eval_rng,
+        );
         held_scores.extend(held.into_iter().map(|s| s.score));
-        let held_base = evaluate(agent, base_params, world, split, heldout, RolloutMode::Greedy, &mut eval_rng);
+        let held_base = evaluate(
+            agent,
+            base_params,
+            world,
+            split,
+            heldout,
+            RolloutMode::Greedy,
+            &mut eval_rng,
+        );
         held_base_scores.extend(held_base.into_iter().map(|s| s.score));
     }
     let succ = |v: &[EpisodeScore]| v.iter().map(|s| s.success).collect::<Vec<bool>>();

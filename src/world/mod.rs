@@ -30,7 +30,7 @@ pub const NUM_VIEWS: usize = 36;
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
-    #[error("unknown world `{0}` (expected `synth` or `synth:SEED`)")]
+    #[error("unknown world `{0}` (expected `synth`, `synth:SEED` or `synth:SEED:SHIFTS`)")]
     UnknownWorld(String),
     #[error("invalid seed in world `{spec}`: {reason}")]
     BadSeed { spec: String, reason: String },
@@ -340,22 +340,32 @@ impl World {
         }
     }
 
-    /// Builds a world from a spec such as `synth` or `synth:7`.
+    /// Builds a world from a spec: `synth`, `synth:SEED`, or `synth:SEED:SHIFTS` where
+    /// SHIFTS is `all` (the default), `none`, or a `+`-joined subset of `appearance`,
+    /// `language` and `layout` (the named shifts of [`synth::DomainShift`]; the others off).
     pub fn from_spec(spec: &str) -> Result<World, WorldError> {
-        let (kind, rest) = match spec.split_once(':') {
-            Some((k, r)) => (k, Some(r)),
-            None => (spec, None),
-        };
+        let mut parts = spec.split(':');
+        let kind = parts.next().unwrap_or("");
         match kind {
             "synth" => {
-                let seed = match rest {
+                let seed = match parts.next() {
                     None => synth::DEFAULT_SEED,
                     Some(s) => s.parse::<u64>().map_err(|e| WorldError::BadSeed {
                         spec: spec.to_string(),
                         reason: e.to_string(),
                     })?,
                 };
-                let config = synth::SynthConfig::default();
+                let mut config = synth::SynthConfig::default();
+                if let Some(shifts) = parts.next() {
+                    config = config.with_shifts(shifts).ok_or_else(|| {
+                        WorldError::InvalidConfig(format!(
+                            "unknown shift list `{shifts}` in `{spec}` (expected all, none, or appearance+language+layout)"
+                        ))
+                    })?;
+                }
+                if parts.next().is_some() {
+                    return Err(WorldError::UnknownWorld(spec.to_string()));
+                }
                 synth::generate(spec, seed, &config)
             }
             _ => Err(WorldError::UnknownWorld(spec.to_string())),

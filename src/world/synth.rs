@@ -136,6 +136,54 @@ impl Default for SynthConfig {
 }
 
 impl SynthConfig {
+    /// The same generator with a few houses and paths, for tests that must run in seconds in
+    /// a debug build.
+    pub fn compact() -> Self {
+        SynthConfig {
+            train_houses: 6,
+            unseen_houses: 3,
+            train_paths_per_house: 12,
+            val_seen_paths_per_house: 3,
+            unseen_paths_per_house: 12,
+            ..SynthConfig::default()
+        }
+    }
+
+    /// Keeps only the named shifts (`all`, `none`, or a `+`-joined subset of `appearance`,
+    /// `language`, `layout`); `None` for an unknown name.
+    pub fn with_shifts(mut self, list: &str) -> Option<Self> {
+        let (mut appearance, mut language, mut layout) = (false, false, false);
+        match list {
+            "all" => return Some(self),
+            "none" => {}
+            _ => {
+                for name in list.split('+') {
+                    match name {
+                        "appearance" => appearance = true,
+                        "language" => language = true,
+                        "layout" => layout = true,
+                        _ => return None,
+                    }
+                }
+            }
+        }
+        if !appearance {
+            self.shift.appearance = AppearanceShift {
+                lighting: 0.0,
+                palette: 0.0,
+                object_mix: 0.0,
+            };
+        }
+        if !language {
+            self.shift.language.synonym_rate = 0.0;
+            self.shift.language.paraphrase_rate = 0.0;
+        }
+        if !layout {
+            self.shift.unseen_layout = self.train_layout.clone();
+        }
+        Some(self)
+    }
+
     /// Rejects configurations that cannot produce a valid world.
     pub fn check(&self) -> Result<(), WorldError> {
         let bad = |m: &str| Err(WorldError::InvalidConfig(m.to_string()));

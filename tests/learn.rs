@@ -1,0 +1,249 @@
+//! Pretraining, the learners and the online runner on a compact world: determinism, what the
+//! learner may touch, and that the goal never reaches it.
+
+use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
+use feedtta::learn::pretrain::{PretrainConfig, pretrain};
+use feedtta::learn::tta::{FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, Signal, build};
+use feedtta::oracle::{Feedback, OracleSpec};
+use feedtta::policy::agent::{Agent, RolloutMode};
+use feedtta::policy::{Model, ModelConfig};
+use feedtta::sim::DEFAULT_STEP_CAP;
+use feedtta::world::synth::{SynthConfig, generate};
+use feedtta::world::{Goal, Split, World};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::sync::OnceLock;
+
+fn world() -> &'static World {
+    static W: OnceLock<World> = OnceLock::new();
+    W.get_or_init(|| generate("compact", 11, &SynthConfig::compact()).unwrap())
+}
+
+fn agent() -> Agent {
+    let model = Model::new(ModelConfig {
+        hidden: 16,
+        ..ModelConfig::default()
+    })
+    .unwrap();
+    Agent::new(model, world().lexicon.clone(), DEFAULT_STEP_CAP)
+}
+
+fn base() -> &'static (Vec<f32>, feedtta::learn::pretrain::PretrainReport) {
+    static B: OnceLock<(Vec<f32>, feedtta::learn::pretrain::PretrainReport)> = OnceLock::new();
+    B.get_or_init(|| {
+        let config = PretrainConfig {
+            epochs: 6,
+            ..PretrainConfig::default()
+        };
+        pretrain(world(), &mut agent(), &config, &mut |_, _, _| {})
+    })
+}
+
+fn learner(method: Method, kind: RegKind) -> LearnerConfig {
+    LearnerConfig {
+        method,
+        reg: RegConfig {
+            kind,
+            p: 0.05,
+            alpha: -0.2,
+        },
+        lr: 0.001,
+        gamma: 0.9,
+        baseline_decay: None,
+        fstta: FsttaConfig::default(),
+    }
+    .check()
+    .unwrap()
+}
+
+fn adapt_config(method: Method, oracle: OracleSpec) -> AdaptConfig {
+    AdaptConfig {
+        split: Split::ValUnseen,
+        learner: learner(method, RegKind::Sgr),
+        oracle,
+        order: Order::General,
+        rollout: RolloutMode::Sample { temperature: 1.0 },
+        episodes: Some(40),
+        seed: 3,
+        heldout_fraction: 0.2,
+    }
+}
+
+#[test]
+fn pretraining_learns_to_imitate_the_expert() {
+    let (params, report) = base();
+    let first = &report.epochs[0];
+    let last = report.epochs.last().unwrap();
+    assert!(
+        last.accuracy > first.accuracy + 0.05,
+        "{first:?} -> {last:?}"
+    );
+    assert!(params.iter().all(|x| x.is_finite()));
+    assert_eq!(
+        report.val_seen.episodes,
+        world().tasks(Split::ValSeen).len()
+    );
+}
+
+#[test]
+fn adapt_is_deterministic_and_the_base_does_not_depend_on_the_method() {
+    let (params, _) = base();
+    let run = |method| {
+        let r = run_adapt(
+            world(),
+            &mut agent(),
+            params,
+            &adapt_config(method, OracleSpec::Gt),
+            serde_json::json!({}),
+            false,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        serde_json::to_string(&r).unwrap()
+    };
+    let a = run(Method::Feedtta);
+    assert_eq!(a, run(Method::Feedtta), "same seed, same bytes");
+    let j: serde_json::Value = serde_json::from_str(&a).unwrap();
+    let n: serde_json::Value = serde_json::from_str(&run(Method::None)).unwrap();
+    assert_eq!(j["base_metrics"], n["base_metrics"]);
+    assert_eq!(j["heldout_base_metrics"], n["heldout_base_metrics"]);
+    // The frozen policy's weights never move; FeedTTA's do.
+    let l1 = |v: &serde_json::Value| {
+        v["curves"]["weight_l1"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect::<Vec<_>>()
+    };
+    let frozen = l1(&n);
+    assert!(frozen.windows(2).all(|w| w[0] == w[1]));
+    let adapted = l1(&j);
+    assert!(adapted.first() != adapted.last());
+    assert_eq!(j["per_episode"].as_array().unwrap().len(), 40);
+}
+
+#[test]
+fn sparse_oracles_give_fewer_updates() {
+    let (params, _) = base();
+    let updates = |oracle| {
+        let r = run_adapt(
+            world(),
+            &mut agent(),
+            params,
+            &adapt_config(Method::Feedtta, oracle),
+            serde_json::json!({}),
+            false,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        r.per_episode.iter().filter(|e| e.updated).count()
+    };
+    assert_eq!(updates(OracleSpec::Gt), 40);
+    assert_eq!(updates(OracleSpec::Interval { every: 10 }), 4);
+    assert_eq!(updates(OracleSpec::FirstK { fraction: 0.25 }), 10);
+}
+
+/// The learner sees the trajectory and F only: an episode whose goal is moved elsewhere gives
+/// the same rollout and, with the same feedback, the same update.
+#[test]
+fn the_goal_never_reaches_the_policy_or_the_learner() {
+    let (params, _) = base();
+    let w = world();
+    let ep = w
+        .episodes(Split::ValUnseen)
+        .iter()
+        .find(|e| matches!(e.goal, Goal::Viewpoint))
+        .unwrap();
+    let scene = &w.scenes[ep.scene];
+    let mut moved = ep.clone();
+    let far = (0..scene.viewpoints.len())
+        .max_by(|&a, &b| {
+            scene
+                .graph
+                .distance(ep.start(), a)
+                .total_cmp(&scene.graph.distance(ep.start(), b))
+        })
+        .unwrap();
+    moved.path = scene.graph.shortest_path(ep.start(), far).unwrap();
+    let run = |episode: &feedtta::world::Episode| {
+        let mut a = agent();
+        let mut p = params.clone();
+        let mode = RolloutMode::Sample { temperature: 1.0 };
+        let rollout = a.rollout(
+            &p,
+            scene,
+            episode,
+            0,
+            mode,
+            &mut ChaCha8Rng::seed_from_u64(1),
+            None,
+        );
+        let mut l = build(&learner(Method::Feedtta, RegKind::Sgr), &a.model);
+        let signal = Signal {
+            feedback: Some(Feedback::Fail),
+            dense: None,
+            temperature: 1.0,
+        };
+        l.update(
+            &a.model,
+            &mut p,
+            &mut a.tape,
+            &rollout,
+            signal,
+            &mut ChaCha8Rng::seed_from_u64(2),
+        );
+        (rollout.trajectory, p)
+    };
+    assert_eq!(run(ep), run(&moved));
+}
+
+#[test]
+fn every_learner_changes_only_the_adaptable_dimensions() {
+    let (params, _) = base();
+    let w = world();
+    for method in [Method::Feedtta, Method::Tent, Method::Fstta, Method::Dense] {
+        let mut a = agent();
+        let mut p = params.clone();
+        let mut l = build(&learner(method, RegKind::Sgr), &a.model);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for ep in w.episodes(Split::ValUnseen).iter().take(12) {
+            let scene = &w.scenes[ep.scene];
+            let rollout = a.rollout(
+                &p,
+                scene,
+                ep,
+                0,
+                RolloutMode::Sample { temperature: 1.0 },
+                &mut rng,
+                None,
+            );
+            let dense = feedtta::learn::tta::DenseReward {
+                distances: rollout
+                    .path
+                    .iter()
+                    .map(|&v| scene.graph.distance(v, ep.goal_viewpoint()))
+                    .collect(),
+                success: false,
+            };
+            let signal = Signal {
+                feedback: Some(Feedback::Fail),
+                dense: Some(&dense),
+                temperature: 1.0,
+            };
+            l.update(&a.model, &mut p, &mut a.tape, &rollout, signal, &mut rng);
+        }
+        let mask = a.model.adaptable_mask();
+        let changed = p
+            .iter()
+            .zip(params)
+            .zip(mask)
+            .filter(|((x, y), _)| x != y)
+            .collect::<Vec<_>>();
+        assert!(!changed.is_empty(), "{method:?} changed nothing");
+        assert!(
+            changed.iter().all(|(_, m)| **m),
+            "{method:?} touched a frozen weight"
+        );
+    }
+}

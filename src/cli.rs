@@ -58,6 +58,9 @@ pub struct AdaptArgs {
     pub lr: Option<f32>,
     #[arg(long)]
     pub gamma: Option<f32>,
+    /// sgd (Eq. 6 as written) or adam.
+    #[arg(long)]
+    pub optimizer: Option<String>,
     /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
     #[arg(long, default_value = "gt")]
     pub oracle: String,
@@ -545,6 +548,7 @@ fn print_row(name: &str, r: &feedtta::learn::adapt::TableRow) {
 pub const DEFAULT_LR: f32 = 0.001;
 pub const DEFAULT_GAMMA: f32 = 0.9;
 pub const DEFAULT_ROLLOUT: &str = "sample:1.0";
+pub const DEFAULT_OPTIMIZER: &str = "sgd";
 
 pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
@@ -587,6 +591,12 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         .map(parse_baseline)
         .transpose()
         .map_err(|e| usage(e.to_string()))?;
+    let optimizer: feedtta::learn::tta::Optimizer = args
+        .optimizer
+        .as_deref()
+        .unwrap_or(DEFAULT_OPTIMIZER)
+        .parse()
+        .map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
     let learner = LearnerConfig {
         method,
         reg: RegConfig {
@@ -594,6 +604,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             p: args.p,
             alpha: args.alpha,
         },
+        optimizer,
         lr: args.lr.unwrap_or(DEFAULT_LR),
         gamma: args.gamma.unwrap_or(DEFAULT_GAMMA),
         baseline_decay,
@@ -629,6 +640,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "p": config.learner.reg.p,
         "alpha": config.learner.reg.alpha,
         "lr": config.learner.lr,
+        "optimizer": config.learner.optimizer,
         "gamma": config.learner.gamma,
         "oracle": config.oracle.to_string(),
         "order": args.order,

@@ -47,6 +47,7 @@ fn learner(method: Method, kind: RegKind) -> LearnerConfig {
             p: 0.05,
             alpha: -0.2,
         },
+        optimizer: feedtta::learn::tta::Optimizer::Sgd,
         lr: 0.001,
         gamma: 0.9,
         baseline_decay: None,

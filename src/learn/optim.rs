@@ -25,6 +25,23 @@ impl Adam {
         }
     }
 
+    /// Like [`Adam::step`] but only on the dimensions where `mask` is true (the others keep
+    /// their values and moments).
+    pub fn step_masked(&mut self, params: &mut [f32], grads: &[f32], mask: &[bool]) {
+        self.t += 1;
+        let c1 = 1.0 - self.beta1.powi(self.t);
+        let c2 = 1.0 - self.beta2.powi(self.t);
+        for i in 0..params.len() {
+            if !mask[i] {
+                continue;
+            }
+            let g = grads[i];
+            self.m[i] = self.beta1 * self.m[i] + (1.0 - self.beta1) * g;
+            self.v[i] = self.beta2 * self.v[i] + (1.0 - self.beta2) * g * g;
+            params[i] -= self.lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + self.eps);
+        }
+    }
+
     /// `params -= lr · m̂ / (√v̂ + ε)`.
     pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
         self.t += 1;

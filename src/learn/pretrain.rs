@@ -110,7 +110,7 @@ pub fn pretrain(
                     coin.random_bool(teacher as f64).then_some(label)
                 };
                 let sample = RolloutMode::Sample { temperature: 1.0 };
-                let rollout = agent.rollout(
+                agent.rollout(
                     &params,
                     scene,
                     ep,
@@ -145,7 +145,6 @@ pub fn pretrain(
                         tape.d_ground[o] = tape.g_probs[o] - if o == row { 1.0 } else { 0.0 };
                     }
                 }
-                let _ = rollout;
                 let scale = 1.0 / batch.len() as f32;
                 for x in agent
                     .tape

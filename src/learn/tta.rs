@@ -40,6 +40,8 @@ pub enum LearnError {
     UndefinedRescaling { p: f32, alpha: f32 },
     #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1))")]
     BadBaseline(String),
+    #[error("unknown optimiser `{0}` (expected sgd or adam)")]
+    UnknownOptimizer(String),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -118,14 +120,14 @@ impl RegConfig {
             return Err(LearnError::InvalidP(self.p));
         }
         match self.kind {
-            RegKind::Sgr if !(self.alpha < 0.0) => {
+            RegKind::Sgr if self.alpha >= 0.0 || self.alpha.is_nan() => {
                 return Err(LearnError::AlphaSign {
                     reg: "sgr",
                     need: "< 0",
                     alpha: self.alpha,
                 });
             }
-            RegKind::Gs if !(self.alpha > 0.0) => {
+            RegKind::Gs if self.alpha <= 0.0 || self.alpha.is_nan() => {
                 return Err(LearnError::AlphaSign {
                     reg: "gs",
                     need: "> 0",
@@ -190,10 +192,73 @@ impl Default for FsttaConfig {
     }
 }
 
+/// How an update is applied. The paper writes Eq. 6 as plain gradient ascent and otherwise
+/// keeps "the default configuration of the target policy", whose optimiser is AdamW for
+/// DUET; both are offered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Optimizer {
+    /// θ ← θ + η g (Eq. 6).
+    Sgd,
+    /// Adam on the ascent direction, its moments kept across the stream.
+    Adam,
+}
+
+impl std::str::FromStr for Optimizer {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "sgd" => Ok(Optimizer::Sgd),
+            "adam" => Ok(Optimizer::Adam),
+            _ => Err(LearnError::UnknownOptimizer(s.to_string())),
+        }
+    }
+}
+
+/// Applies ascent steps with the configured optimiser to the adaptable dimensions.
+struct Stepper {
+    optimizer: Optimizer,
+    lr: f32,
+    adam: Option<super::optim::Adam>,
+    scratch: Vec<f32>,
+}
+
+impl Stepper {
+    fn new(optimizer: Optimizer, lr: f32, n: usize) -> Self {
+        Stepper {
+            optimizer,
+            lr,
+            adam: (optimizer == Optimizer::Adam).then(|| super::optim::Adam::new(n, lr)),
+            scratch: vec![0.0; n],
+        }
+    }
+
+    /// `params += step(g)` on the dimensions where `mask` is true.
+    fn ascend(&mut self, params: &mut [f32], g: &[f32], mask: &[bool]) {
+        match (self.optimizer, self.adam.as_mut()) {
+            (Optimizer::Adam, Some(adam)) => {
+                // Adam minimises: hand it −g, masked so frozen dimensions see no gradient.
+                for ((s, &x), &m) in self.scratch.iter_mut().zip(g).zip(mask) {
+                    *s = if m { -x } else { 0.0 };
+                }
+                adam.step_masked(params, &self.scratch, mask);
+            }
+            _ => {
+                for ((p, &x), &m) in params.iter_mut().zip(g).zip(mask) {
+                    if m {
+                        *p += self.lr * x;
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LearnerConfig {
     pub method: Method,
     pub reg: RegConfig,
+    pub optimizer: Optimizer,
     pub lr: f32,
     pub gamma: f32,
     /// Beyond the paper: subtract an exponential moving average of F (decay) from F.
@@ -274,14 +339,16 @@ pub fn build(config: &LearnerConfig, model: &Model) -> Box<dyn Learner> {
             config: config.clone(),
             grads: vec![0.0; n],
             baseline: 0.0,
+            stepper: Stepper::new(config.optimizer, config.lr, n),
         }),
         Method::Dense => Box::new(DenseReinforce {
             config: config.clone(),
             grads: vec![0.0; n],
+            stepper: Stepper::new(config.optimizer, config.lr, n),
         }),
         Method::Tent => Box::new(Tent {
-            lr: config.lr,
             grads: vec![0.0; n],
+            stepper: Stepper::new(config.optimizer, config.lr, n),
         }),
         Method::Fstta => Box::new(Fstta::new(config, model)),
     }
@@ -306,6 +373,7 @@ impl Learner for Frozen {
 /// Sets `tape.dlogits` to `Σ_t w_t ∇_s log π_τ(a_t | s_t)` and the grounding gradient to
 /// `w_g ∇ log π_τ(g)`, then backpropagates into `grads` (zeroed first, adaptable part only).
 /// `∇_s log softmax(s/τ)_a = (onehot(a) − softmax(s/τ)) / τ`.
+#[allow(clippy::too_many_arguments)]
 fn score_function_gradient(
     model: &Model,
     params: &[f32],
@@ -324,9 +392,9 @@ fn score_function_gradient(
         scratch.clear();
         scratch.extend(tape.logits[off..off + n].iter().map(|s| s / temperature));
         softmax_inplace(&mut scratch);
-        for j in 0..n {
+        for (j, &q) in scratch.iter().enumerate() {
             let y = if j == a { 1.0 } else { 0.0 };
-            tape.dlogits[off + j] = w * (y - scratch[j]) / temperature;
+            tape.dlogits[off + j] = w * (y - q) / temperature;
         }
     }
     if let Some(g) = rollout.ground_action
@@ -355,15 +423,6 @@ fn norm(mask: &[bool], g: &[f32]) -> f32 {
         .sqrt()
 }
 
-/// `params += lr · g` over the adaptable dimensions (Eq. 6).
-fn ascend(params: &mut [f32], g: &[f32], mask: &[bool], lr: f32) {
-    for ((p, &x), &m) in params.iter_mut().zip(g).zip(mask) {
-        if m {
-            *p += lr * x;
-        }
-    }
-}
-
 /// FeedTTA: REINFORCE on binary episodic feedback (Eq. 2–3): the log-probability of the
 /// action at step t is weighted by γ^(T−t−1)·F; the object chosen by grounding, when the
 /// instruction asks for one, is the episode's last decision and weighted by F. One
@@ -373,6 +432,7 @@ pub struct FeedTta {
     config: LearnerConfig,
     grads: Vec<f32>,
     baseline: f32,
+    stepper: Stepper,
 }
 
 impl Learner for FeedTta {
@@ -412,7 +472,7 @@ impl Learner for FeedTta {
         let mask = model.adaptable_mask();
         let grad_norm = norm(mask, &self.grads);
         let reversed_fraction = self.config.reg.apply(&mut self.grads, mask, rng);
-        ascend(params, &self.grads, mask, self.config.lr);
+        self.stepper.ascend(params, &self.grads, mask);
         UpdateStats {
             updated: true,
             grad_norm,
@@ -427,6 +487,7 @@ impl Learner for FeedTta {
 pub struct DenseReinforce {
     config: LearnerConfig,
     grads: Vec<f32>,
+    stepper: Stepper,
 }
 
 impl Learner for DenseReinforce {
@@ -475,7 +536,7 @@ impl Learner for DenseReinforce {
         let mask = model.adaptable_mask();
         let grad_norm = norm(mask, &self.grads);
         let reversed_fraction = self.config.reg.apply(&mut self.grads, mask, rng);
-        ascend(params, &self.grads, mask, self.config.lr);
+        self.stepper.ascend(params, &self.grads, mask);
         UpdateStats {
             updated: true,
             grad_norm,
@@ -507,8 +568,8 @@ fn neg_entropy_grad(tape: &mut Tape<f32>, steps: std::ops::Range<usize>, scale: 
 /// Tent applied per episode, as the paper does: one step of entropy minimisation of the
 /// episode's action distributions (mean over its steps) after each episode.
 pub struct Tent {
-    lr: f32,
     grads: Vec<f32>,
+    stepper: Stepper,
 }
 
 impl Learner for Tent {
@@ -527,7 +588,7 @@ impl Learner for Tent {
         model.backward(params, tape, &mut self.grads, false);
         let mask = model.adaptable_mask();
         let grad_norm = norm(mask, &self.grads);
-        ascend(params, &self.grads, mask, self.lr);
+        self.stepper.ascend(params, &self.grads, mask);
         UpdateStats {
             updated: true,
             grad_norm,
@@ -601,7 +662,7 @@ fn principal_direction(rows: &[Vec<f32>]) -> Option<(Vec<f32>, f32)> {
     let s = evd.S().column_vector();
     let total: f64 = (0..m).map(|i| s[i].max(0.0)).sum();
     let top = s[m - 1];
-    if !(top > 0.0) || total <= 0.0 {
+    if top.is_nan() || top <= 0.0 || total <= 0.0 {
         return None;
     }
     let u = evd.U();

@@ -140,6 +140,7 @@ impl Agent {
 
     /// Runs instruction `k` of `episode` from its start. The tape keeps the forward pass for a
     /// learner's backward pass until the next rollout.
+    #[allow(clippy::too_many_arguments)]
     pub fn rollout(
         &mut self,
         params: &[f32],

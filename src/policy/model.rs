@@ -17,6 +17,10 @@
 //! All parameters live in one flat buffer ([`ParamLayout`]); forward and backward run on faer
 //! views of it and write into preallocated tape buffers that are reused across episodes.
 
+// Index loops mirror the equations in the doc comment above (several arrays indexed by the
+// same token/dimension), so clippy's iterator rewrite would obscure them.
+#![allow(clippy::needless_range_loop)]
+
 use std::ops::Range;
 
 use serde::{Deserialize, Serialize};

@@ -1,0 +1,87 @@
+//! The per-episode hot path of online adaptation: one rollout of the default model and one
+//! FeedTTA+SGR update from its tape. Run: `cargo bench --no-default-features --bench learn`.
+//!
+//! The weights are freshly initialised (seeded), not pretrained, so the bench needs no cached
+//! policy; so that the episode has a realistic length, the actions follow the expert path of
+//! the first val-unseen episode (through the same chooser hook pretraining uses), which makes
+//! every step's forward pass and the whole backward pass the size a real episode has.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use feedtta::learn::tta::{FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, Signal, build};
+use feedtta::oracle::Feedback;
+use feedtta::policy::agent::{Agent, RolloutMode};
+use feedtta::policy::{Model, ModelConfig};
+use feedtta::sim::DEFAULT_STEP_CAP;
+use feedtta::world::{Split, World};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn benches(c: &mut Criterion) {
+    let world = World::from_spec("synth:7").unwrap();
+    let model = Model::new(ModelConfig::default()).unwrap();
+    let params = model.init_params(&mut ChaCha8Rng::seed_from_u64(0));
+    let mut agent = Agent::new(model.clone(), world.lexicon.clone(), DEFAULT_STEP_CAP);
+    let ep = &world.episodes(Split::ValUnseen)[0];
+    let scene = &world.scenes[ep.scene];
+    let mode = RolloutMode::Sample { temperature: 1.0 };
+    let config = LearnerConfig {
+        method: Method::Feedtta,
+        reg: RegConfig {
+            kind: RegKind::Sgr,
+            p: 0.05,
+            alpha: -0.2,
+        },
+        optimizer: feedtta::learn::tta::Optimizer::Sgd,
+        lr: 0.001,
+        gamma: 0.9,
+        baseline_decay: None,
+        fstta: FsttaConfig::default(),
+    }
+    .check()
+    .unwrap();
+
+    let goal = ep.goal_viewpoint();
+    let mut expert = |_: usize, vp: usize, cands: &[usize], _: &[f32]| {
+        let next = scene
+            .graph
+            .shortest_path(vp, goal)
+            .and_then(|p| p.get(1).copied());
+        Some(
+            next.and_then(|n| cands.iter().position(|&c| c == n))
+                .unwrap_or(cands.len()),
+        )
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let steps = agent
+        .rollout(&params, scene, ep, 0, mode, &mut rng, Some(&mut expert))
+        .actions
+        .len();
+    c.bench_function(
+        &format!("learn/rollout ({steps} steps, default model)"),
+        |b| {
+            b.iter(|| {
+                black_box(agent.rollout(&params, scene, ep, 0, mode, &mut rng, Some(&mut expert)))
+            })
+        },
+    );
+
+    let mut learner = build(&config, &model);
+    let mut p = params.clone();
+    let mut lrng = ChaCha8Rng::seed_from_u64(2);
+    c.bench_function("learn/rollout + feedtta+sgr update", |b| {
+        b.iter(|| {
+            let rollout = agent.rollout(&p, scene, ep, 0, mode, &mut rng, Some(&mut expert));
+            let signal = Signal {
+                feedback: Some(Feedback::Fail),
+                dense: None,
+                temperature: 1.0,
+            };
+            black_box(learner.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut lrng))
+        })
+    });
+}
+
+criterion_group!(learn, benches);
+criterion_main!(learn);

@@ -36,6 +36,7 @@ fn benches(c: &mut Criterion) {
         optimizer: feedtta::learn::tta::Optimizer::Sgd,
         lr: 0.001,
         gamma: 0.9,
+        max_grad_norm: None,
         baseline_decay: None,
         fstta: FsttaConfig::default(),
     }

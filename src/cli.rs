@@ -61,6 +61,9 @@ pub struct AdaptArgs {
     /// sgd (Eq. 6 as written) or adam.
     #[arg(long)]
     pub optimizer: Option<String>,
+    /// Clip each episode's gradient to this L2 norm (0 = no clipping).
+    #[arg(long)]
+    pub clip: Option<f32>,
     /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
     #[arg(long, default_value = "gt")]
     pub oracle: String,
@@ -549,6 +552,7 @@ pub const DEFAULT_LR: f32 = 0.001;
 pub const DEFAULT_GAMMA: f32 = 0.9;
 pub const DEFAULT_ROLLOUT: &str = "sample:1.0";
 pub const DEFAULT_OPTIMIZER: &str = "sgd";
+pub const DEFAULT_CLIP: f32 = 0.0;
 
 pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
@@ -607,6 +611,10 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         optimizer,
         lr: args.lr.unwrap_or(DEFAULT_LR),
         gamma: args.gamma.unwrap_or(DEFAULT_GAMMA),
+        max_grad_norm: match args.clip.unwrap_or(DEFAULT_CLIP) {
+            c if c == 0.0 => None,
+            c => Some(c),
+        },
         baseline_decay,
         fstta: FsttaConfig::default(),
     }
@@ -641,6 +649,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "alpha": config.learner.reg.alpha,
         "lr": config.learner.lr,
         "optimizer": config.learner.optimizer,
+        "max_grad_norm": config.learner.max_grad_norm,
         "gamma": config.learner.gamma,
         "oracle": config.oracle.to_string(),
         "order": args.order,

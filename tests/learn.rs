@@ -50,6 +50,7 @@ fn learner(method: Method, kind: RegKind) -> LearnerConfig {
         optimizer: feedtta::learn::tta::Optimizer::Sgd,
         lr: 0.001,
         gamma: 0.9,
+        max_grad_norm: None,
         baseline_decay: None,
         fstta: FsttaConfig::default(),
     }

@@ -40,6 +40,8 @@ pub enum LearnError {
     UndefinedRescaling { p: f32, alpha: f32 },
     #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1))")]
     BadBaseline(String),
+    #[error("invalid gradient clip {0}: must be finite and positive")]
+    BadClip(f32),
     #[error("unknown optimiser `{0}` (expected sgd or adam)")]
     UnknownOptimizer(String),
 }
@@ -261,6 +263,9 @@ pub struct LearnerConfig {
     pub optimizer: Optimizer,
     pub lr: f32,
     pub gamma: f32,
+    /// Largest L2 norm of one episode's raw gradient; larger ones are scaled down to it
+    /// before the regulariser (the target policies' training clips too; HAMT at 40).
+    pub max_grad_norm: Option<f32>,
     /// Beyond the paper: subtract an exponential moving average of F (decay) from F.
     pub baseline_decay: Option<f32>,
     pub fstta: FsttaConfig,
@@ -273,6 +278,11 @@ impl LearnerConfig {
         }
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
             return Err(LearnError::InvalidGamma(self.gamma));
+        }
+        if let Some(c) = self.max_grad_norm
+            && !(c.is_finite() && c > 0.0)
+        {
+            return Err(LearnError::BadClip(c));
         }
         if let Some(d) = self.baseline_decay
             && !(0.0..1.0).contains(&d)
@@ -414,6 +424,18 @@ fn score_function_gradient(
     model.backward(params, tape, grads, false);
 }
 
+/// Scales `g` down to norm `max` when its norm `n` exceeds it.
+fn clip(g: &mut [f32], n: f32, max: Option<f32>) {
+    if let Some(max) = max
+        && n > max
+    {
+        let k = max / n;
+        for x in g {
+            *x *= k;
+        }
+    }
+}
+
 fn norm(mask: &[bool], g: &[f32]) -> f32 {
     g.iter()
         .zip(mask)
@@ -471,6 +493,7 @@ impl Learner for FeedTta {
         );
         let mask = model.adaptable_mask();
         let grad_norm = norm(mask, &self.grads);
+        clip(&mut self.grads, grad_norm, self.config.max_grad_norm);
         let reversed_fraction = self.config.reg.apply(&mut self.grads, mask, rng);
         self.stepper.ascend(params, &self.grads, mask);
         UpdateStats {
@@ -535,6 +558,7 @@ impl Learner for DenseReinforce {
         );
         let mask = model.adaptable_mask();
         let grad_norm = norm(mask, &self.grads);
+        clip(&mut self.grads, grad_norm, self.config.max_grad_norm);
         let reversed_fraction = self.config.reg.apply(&mut self.grads, mask, rng);
         self.stepper.ascend(params, &self.grads, mask);
         UpdateStats {

@@ -165,12 +165,12 @@ fn val_unseen_is_shifted_in_language_layout_and_appearance() {
         s.iter().sum::<f64>() / s.len() as f64
     };
     let vps = |s: &feedtta::world::Scene| s.viewpoints.len() as f64;
-    assert!(mean(Split::ValUnseen, &vps) > 1.5 * mean(Split::Train, &vps));
+    assert!(mean(Split::ValUnseen, &vps) > 1.2 * mean(Split::Train, &vps));
     let moves = |split: Split| {
         let e = w.episodes(split);
         e.iter().map(|e| e.path.len() as f64).sum::<f64>() / e.len() as f64
     };
-    assert!(moves(Split::ValUnseen) > moves(Split::Train) + 1.0);
+    assert!(moves(Split::ValUnseen) > moves(Split::Train) + 0.5);
     // Dimmer, bluer-starved light.
     let blue = |s: &feedtta::world::Scene| s.lighting.gain[2] as f64;
     assert!(mean(Split::ValUnseen, &blue) < 0.8 * mean(Split::Train, &blue));

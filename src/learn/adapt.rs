@@ -2,10 +2,13 @@
 //! oracle and learned from, beside the frozen base policy on the same stream; then the
 //! adapted policy, frozen, on held-out episodes the stream never contained.
 //!
-//! Independent RNG streams (all derived from the one recorded seed) drive the order, the base
-//! policy's draws, the adapted policy's draws, the learner (SGR masks) and the oracle, so the
-//! base policy's outcomes are the same whichever method runs, and a run is bit-identical to
-//! any other with the same configuration.
+//! Independent RNG streams (all derived from the one recorded seed) drive the order, the
+//! rollouts, the learner (SGR masks) and the oracle, so the base policy's outcomes are the same
+//! whichever method runs, and a run is bit-identical to any other with the same
+//! configuration. When actions are sampled, the base and the adapted policy draw episode `i`
+//! from the same generator state (common random numbers): with unchanged weights they take
+//! the same path, so a difference between them is the learner's doing, not the dice's, and
+//! ASR compares the same sample before and after adaptation as the paper intends.
 
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -273,8 +276,6 @@ pub fn run_adapt(
             .map(|(x, _)| x.abs() as f64)
             .sum::<f64>()
     };
-    let mut base_rng = rng(config.seed, 3);
-    let mut adapt_rng = rng(config.seed, 4);
     let mut learn_rng = rng(config.seed, 5);
     let mut eval_rng = rng(config.seed, 6);
     let sampling = matches!(config.rollout, RolloutMode::Sample { .. });
@@ -303,13 +304,14 @@ pub fn run_adapt(
         for &task in segment {
             let ep = &world.episodes(split)[task.episode];
             let scene = &world.scenes[ep.scene];
+            let episode_rng = rng(config.seed, 1_000_000 + index as u64);
             let base = agent.rollout(
                 base_params,
                 scene,
                 ep,
                 task.instruction,
                 config.rollout,
-                &mut base_rng,
+                &mut episode_rng.clone(),
                 None,
             );
             let base_score = score_episode(scene, ep, &base.path, base.predicted_object);
@@ -320,7 +322,7 @@ pub fn run_adapt(
                     ep,
                     task.instruction,
                     RolloutMode::Greedy,
-                    &mut base_rng,
+                    &mut episode_rng.clone(),
                     None,
                 );
                 base_greedy_scores.push(score_episode(scene, ep, &g.path, g.predicted_object));
@@ -332,7 +334,7 @@ pub fn run_adapt(
                 ep,
                 task.instruction,
                 config.rollout,
-                &mut adapt_rng,
+                &mut episode_rng.clone(),
                 None,
             );
             let t1 = std::time::Instant::now();

@@ -19,6 +19,11 @@
 //!   ([`LanguageShift`]); the [`Lexicon`] places each synonym at an adjustable distance from
 //!   the word it replaces;
 //! - **layout**: larger houses (more rooms, more floors) and longer paths ([`Layout`]).
+//!
+//! The default strengths were calibrated once: with 10–20 rooms and 5–12-move paths in the
+//! new houses, the layout shift alone cost the base policy 21 SR points and all shifts
+//! together left it at 29 % on val-unseen, too few successes for a single bit to teach much;
+//! at 8–16 rooms and 4–10 moves the base policy scores about 37 % there (65.6 % on val-seen).
 
 use std::collections::HashSet;
 
@@ -126,9 +131,9 @@ impl Default for SynthConfig {
                     synonym_distance: 0.5,
                 },
                 unseen_layout: Layout {
-                    rooms: (10, 20),
+                    rooms: (8, 16),
                     floors: (2, 3),
-                    path_hops: (5, 12),
+                    path_hops: (4, 10),
                 },
             },
         }

@@ -548,11 +548,11 @@ fn print_row(name: &str, r: &feedtta::learn::adapt::TableRow) {
 
 /// The defaults `adapt` uses when `--lr`, `--gamma` or `--rollout` are not given: the best of
 /// a first sweep on synth:7 val-unseen, seed 1, full stream (README, "Adaptation so far").
-pub const DEFAULT_LR: f32 = 0.001;
+pub const DEFAULT_LR: f32 = 0.003;
 pub const DEFAULT_GAMMA: f32 = 0.9;
-pub const DEFAULT_ROLLOUT: &str = "sample:1.0";
+pub const DEFAULT_ROLLOUT: &str = "sample:0.5";
 pub const DEFAULT_OPTIMIZER: &str = "sgd";
-pub const DEFAULT_CLIP: f32 = 0.0;
+pub const DEFAULT_CLIP: f32 = 5.0;
 
 pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};

@@ -87,6 +87,9 @@ pub struct AdaptArgs {
     /// Also write wall-clock medians into the JSON (they make it differ run to run).
     #[arg(long)]
     pub timing: bool,
+    /// After the stream, score the adapted policy on val-seen beside the base (forgetting).
+    #[arg(long)]
+    pub eval_seen: bool,
 }
 
 #[derive(Debug, Args)]
@@ -637,6 +640,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         episodes: args.episodes,
         seed: args.seed,
         heldout_fraction: 0.2,
+        eval_seen: args.eval_seen,
     };
     let record = serde_json::json!({
         "world": args.world,
@@ -694,6 +698,10 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     print_row("stream: adapted", &report.metrics);
     print_row("held-out: base", &report.heldout_base_metrics);
     print_row("held-out: adapted", &report.heldout_metrics);
+    if let (Some(b), Some(a)) = (&report.seen_base_metrics, &report.seen_metrics) {
+        print_row("val-seen: base", b);
+        print_row("val-seen: adapted", a);
+    }
     let t = &report.timing;
     println!(
         "  timing: rollout {} us, update {} us (medians)",

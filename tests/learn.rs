@@ -68,6 +68,7 @@ fn adapt_config(method: Method, oracle: OracleSpec) -> AdaptConfig {
         episodes: Some(40),
         seed: 3,
         heldout_fraction: 0.2,
+        eval_seen: false,
     }
 }
 

@@ -62,6 +62,9 @@ pub struct AdaptConfig {
     pub seed: u64,
     /// Fraction of the split's paths (all their instructions) held out of the stream.
     pub heldout_fraction: f64,
+    /// After the stream, also score the adapted policy (frozen, greedy) on val-seen beside the
+    /// base policy: forgetting (Table 6).
+    pub eval_seen: bool,
 }
 
 /// Metrics of one run in the paper's table form, in percent (rates) and metres.
@@ -143,6 +146,9 @@ pub struct AdaptReport {
     pub base_greedy_metrics: Option<TableRow>,
     pub heldout_metrics: TableRow,
     pub heldout_base_metrics: TableRow,
+    /// With `eval_seen`: the adapted and the base policy on val-seen, greedy.
+    pub seen_metrics: Option<TableRow>,
+    pub seen_base_metrics: Option<TableRow>,
     pub curves: Curves,
     pub per_episode: Vec<EpisodeRecord>,
     pub timing: Timing,
@@ -298,6 +304,7 @@ pub fn run_adapt(
     let verdict = |score: &EpisodeScore| Verdict {
         success: score.success && score.rgs != Some(false),
     };
+    let mut last_params = base_params.to_vec();
     for (segment, heldout) in &plan.segments {
         let mut params = base_params.to_vec();
         let mut learner = build(&config.learner, &model);
@@ -426,6 +433,33 @@ pub fn run_adapt(
             &mut eval_rng,
         );
         held_base_scores.extend(held_base.into_iter().map(|s| s.score));
+        last_params = params;
+    }
+    // Forgetting: the last segment's adapted weights on the training houses' new episodes.
+    let (mut seen_metrics, mut seen_base_metrics) = (None, None);
+    if config.eval_seen {
+        let tasks = world.tasks(Split::ValSeen);
+        let summary = |agent: &mut Agent, p: &[f32], rng: &mut ChaCha8Rng| {
+            let scored = evaluate(
+                agent,
+                p,
+                world,
+                Split::ValSeen,
+                &tasks,
+                RolloutMode::Greedy,
+                rng,
+            );
+            let scores: Vec<EpisodeScore> = scored.into_iter().map(|s| s.score).collect();
+            scores
+        };
+        let adapted = summary(agent, &last_params, &mut eval_rng);
+        let base = summary(agent, base_params, &mut eval_rng);
+        let rates = adaptation_rates(
+            &base.iter().map(|s| s.success).collect::<Vec<_>>(),
+            &adapted.iter().map(|s| s.success).collect::<Vec<_>>(),
+        );
+        seen_metrics = Some(TableRow::new(summarize(&adapted), Some(rates)));
+        seen_base_metrics = Some(TableRow::new(summarize(&base), None));
     }
     let succ = |v: &[EpisodeScore]| v.iter().map(|s| s.success).collect::<Vec<bool>>();
     let rates = adaptation_rates(&succ(&base_scores), &succ(&scores));
@@ -437,6 +471,8 @@ pub fn run_adapt(
         base_greedy_metrics: sampling.then(|| TableRow::new(summarize(&base_greedy_scores), None)),
         heldout_metrics: TableRow::new(summarize(&held_scores), Some(held_rates)),
         heldout_base_metrics: TableRow::new(summarize(&held_base_scores), None),
+        seen_metrics,
+        seen_base_metrics,
         curves,
         per_episode: records,
         timing: Timing {

@@ -614,10 +614,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         optimizer,
         lr: args.lr.unwrap_or(DEFAULT_LR),
         gamma: args.gamma.unwrap_or(DEFAULT_GAMMA),
-        max_grad_norm: match args.clip.unwrap_or(DEFAULT_CLIP) {
-            c if c == 0.0 => None,
-            c => Some(c),
-        },
+        max_grad_norm: Some(args.clip.unwrap_or(DEFAULT_CLIP)).filter(|&c| c != 0.0),
         baseline_decay,
         fstta: FsttaConfig::default(),
     }

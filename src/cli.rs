@@ -31,6 +31,8 @@ pub enum Command {
     Pretrain(PretrainArgs),
     /// Adapt a policy online on a stream of unseen episodes with simulated feedback.
     Adapt(AdaptArgs),
+    /// Reproduce one of the paper's analyses (or `all`) into docs/results.md.
+    Experiment(crate::experiments::ExperimentArgs),
 }
 
 #[derive(Debug, Args)]
@@ -153,7 +155,7 @@ pub struct RenderArgs {
 #[error("{0}")]
 pub struct UsageError(pub String);
 
-fn load_world(spec: &str) -> anyhow::Result<World> {
+pub(crate) fn load_world(spec: &str) -> anyhow::Result<World> {
     World::from_spec(spec).map_err(|e| UsageError(e.to_string()).into())
 }
 
@@ -492,7 +494,7 @@ fn train_base(world: &World, args: &PretrainArgs, out: &std::path::Path) -> anyh
 
 /// Loads `--policy`, or the world's cached base policy, training and caching it first if
 /// it is not there yet.
-fn load_policy(
+pub(crate) fn load_policy(
     world: &World,
     spec: &str,
     path: Option<&std::path::Path>,
@@ -726,6 +728,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(a)) => render(&a),
         Some(Command::Pretrain(a)) => pretrain(&a),
         Some(Command::Adapt(a)) => adapt(&a),
+        Some(Command::Experiment(a)) => crate::experiments::experiment(&a),
         // Until the annotator exists, a bare `feedtta` summarises the default world.
         None => world(&WorldArgs {
             world: "synth".into(),

@@ -1,4 +1,5 @@
 mod cli;
+mod experiments;
 
 use clap::Parser;
 

@@ -250,3 +250,49 @@ fn every_learner_changes_only_the_adaptable_dimensions() {
         );
     }
 }
+
+#[test]
+fn experiments_on_two_threads_match_sequential_runs() {
+    use feedtta::learn::experiment::{Variant, run_variants};
+    let (params, _) = base();
+    let a = agent();
+    let variants = vec![
+        Variant {
+            label: "gt".into(),
+            flags: String::new(),
+            config: adapt_config(Method::Feedtta, OracleSpec::Gt),
+        },
+        Variant {
+            label: "none".into(),
+            flags: String::new(),
+            config: adapt_config(Method::None, OracleSpec::Gt),
+        },
+    ];
+    let results =
+        run_variants(world(), &a.model, params, &variants, &[3, 4], 2, &|_, _| {}).unwrap();
+    assert_eq!(results.len(), 2);
+    for (v, r) in variants.iter().zip(&results) {
+        assert_eq!(
+            r.reports.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
+            vec![3, 4]
+        );
+        for (seed, report) in &r.reports {
+            let mut config = v.config.clone();
+            config.seed = *seed;
+            let alone = run_adapt(
+                world(),
+                &mut agent(),
+                params,
+                &config,
+                serde_json::json!({}),
+                false,
+                &mut |_, _| {},
+            )
+            .unwrap();
+            assert_eq!(
+                serde_json::to_string(report).unwrap(),
+                serde_json::to_string(&alone).unwrap()
+            );
+        }
+    }
+}

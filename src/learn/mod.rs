@@ -1,6 +1,7 @@
 //! Learning: imitation pretraining of the base policy, and (later) the test-time learners.
 
 pub mod adapt;
+pub mod experiment;
 pub mod optim;
 pub mod pretrain;
 pub mod tta;

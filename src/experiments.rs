@@ -287,12 +287,12 @@ fn delta_held(r: &AdaptReport) -> f64 {
 
 fn standard_table(results: &[VariantResult]) -> String {
     let mut t = String::from(
-        "| variant | stream SR | Δ stream SR | stream SPL | ASR | held-out SR | Δ held-out SR |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+        "| variant | stream SR | Δ stream SR | stream SPL | stream ASR | held-out SR | Δ held-out SR | held-out ASR |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     if let Some(first) = results.first() {
         let _ = writeln!(
             t,
-            "| base policy | {} | | {} | | {} | |",
+            "| base policy | {} | | {} | | {} | | |",
             first.stat(|r| r.base_metrics.sr),
             first.stat(|r| r.base_metrics.spl),
             first.stat(|r| r.heldout_base_metrics.sr)
@@ -301,7 +301,7 @@ fn standard_table(results: &[VariantResult]) -> String {
     for v in results {
         let _ = writeln!(
             t,
-            "| {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
             v.variant.label,
             v.stat(|r| r.metrics.sr),
             v.stat(delta_sr),
@@ -309,6 +309,7 @@ fn standard_table(results: &[VariantResult]) -> String {
             v.stat(|r| r.metrics.asr.unwrap_or(f64::NAN)),
             v.stat(|r| r.heldout_metrics.sr),
             v.stat(delta_held),
+            v.stat(|r| r.heldout_metrics.asr.unwrap_or(f64::NAN)),
         );
     }
     t

@@ -537,15 +537,14 @@ impl Model {
             );
             if encoders {
                 for o in 0..k {
-                    let z = &tape.g_z[o * h..(o + 1) * h];
-                    for d in 0..h {
-                        ws.dpre[d] = ws.dgz[o * h + d] * (one - z[d] * z[d]);
-                    }
-                    add_assign(&mut grads[s.obj_b.clone()], &ws.dpre);
-                    outer_add(
-                        &mut grads[s.obj_w.clone()],
-                        &ws.dpre,
+                    tanh_layer_backward(
+                        &mut ws.dpre,
+                        &ws.dgz[o * h..(o + 1) * h],
+                        &tape.g_z[o * h..(o + 1) * h],
                         &tape.g_obj_in[o * OBJ_IN..(o + 1) * OBJ_IN],
+                        grads,
+                        &s.obj_w,
+                        &s.obj_b,
                     );
                 }
             }
@@ -566,13 +565,15 @@ impl Model {
             let moved = rec.action != usize::MAX && rec.action != rec.n_opt - 1;
             if moved {
                 hist_row -= 1;
-                let hout = &tape.h_all[(step + 1) * h..(step + 2) * h];
-                for d in 0..h {
-                    ws.dpre[d] = ws.dh[d] * (one - hout[d] * hout[d]);
-                }
-                let u = &tape.hist_in[hist_row * 3 * h..(hist_row + 1) * 3 * h];
-                add_assign(&mut grads[s.hist_b.clone()], &ws.dpre);
-                outer_add(&mut grads[s.hist_w.clone()], &ws.dpre, u);
+                tanh_layer_backward(
+                    &mut ws.dpre,
+                    &ws.dh,
+                    &tape.h_all[(step + 1) * h..(step + 2) * h],
+                    &tape.hist_in[hist_row * 3 * h..(hist_row + 1) * 3 * h],
+                    grads,
+                    &s.hist_w,
+                    &s.hist_b,
+                );
                 ws.du.fill(zero);
                 matvec_t_add(&mut ws.du, &p[s.hist_w.clone()], &ws.dpre);
                 add_assign(&mut ws.dhin, &ws.du[..h]);
@@ -628,15 +629,14 @@ impl Model {
                 let obs = &tape.obs[step];
                 for j in 0..rec.n_opt {
                     let row = rec.opt_off + j;
-                    let v = &tape.v[row * h..(row + 1) * h];
-                    for d in 0..h {
-                        ws.dpre[d] = ws.dv[row * h + d] * (one - v[d] * v[d]);
-                    }
-                    add_assign(&mut grads[s.vis_b.clone()], &ws.dpre);
-                    outer_add(
-                        &mut grads[s.vis_w.clone()],
-                        &ws.dpre,
+                    tanh_layer_backward(
+                        &mut ws.dpre,
+                        &ws.dv[row * h..(row + 1) * h],
+                        &tape.v[row * h..(row + 1) * h],
                         &tape.vin[row * ci..(row + 1) * ci],
+                        grads,
+                        &s.vis_w,
+                        &s.vis_b,
                     );
                     ws.dvin.fill(zero);
                     matvec_t_add(&mut ws.dvin, &p[s.vis_w.clone()], &ws.dpre);
@@ -653,27 +653,29 @@ impl Model {
                 }
                 for o in 0..rec.n_obj {
                     let zrow = rec.obj_off + o;
-                    let z = &tape.z[zrow * h..(zrow + 1) * h];
-                    for d in 0..h {
-                        ws.dpre[d] = ws.dz[zrow * h + d] * (one - z[d] * z[d]);
-                    }
-                    add_assign(&mut grads[s.obj_b.clone()], &ws.dpre);
-                    outer_add(
-                        &mut grads[s.obj_w.clone()],
-                        &ws.dpre,
+                    tanh_layer_backward(
+                        &mut ws.dpre,
+                        &ws.dz[zrow * h..(zrow + 1) * h],
+                        &tape.z[zrow * h..(zrow + 1) * h],
                         &tape.obj_in[zrow * OBJ_IN..(zrow + 1) * OBJ_IN],
+                        grads,
+                        &s.obj_w,
+                        &s.obj_b,
                     );
                 }
             }
             ws.dh.copy_from_slice(&ws.dhin);
         }
         // h0 = tanh(W_init tbar + b).
-        let h0 = &tape.h_all[..h];
-        for d in 0..h {
-            ws.dpre[d] = ws.dh[d] * (one - h0[d] * h0[d]);
-        }
-        add_assign(&mut grads[s.init_b.clone()], &ws.dpre);
-        outer_add(&mut grads[s.init_w.clone()], &ws.dpre, &tape.tbar);
+        tanh_layer_backward(
+            &mut ws.dpre,
+            &ws.dh,
+            &tape.h_all[..h],
+            &tape.tbar,
+            grads,
+            &s.init_w,
+            &s.init_b,
+        );
         if encoders {
             ws.du.fill(zero);
             matvec_t_add(&mut ws.du[..h], &p[s.init_w.clone()], &ws.dpre);
@@ -684,19 +686,38 @@ impl Model {
                 }
             }
             for i in 0..n_tok {
-                let t = &tape.tokens[i * h..(i + 1) * h];
-                for d in 0..h {
-                    ws.dpre[d] = ws.dt[i * h + d] * (one - t[d] * t[d]);
-                }
-                add_assign(&mut grads[s.lang_b.clone()], &ws.dpre);
-                outer_add(
-                    &mut grads[s.lang_w.clone()],
-                    &ws.dpre,
+                tanh_layer_backward(
+                    &mut ws.dpre,
+                    &ws.dt[i * h..(i + 1) * h],
+                    &tape.tokens[i * h..(i + 1) * h],
                     &tape.tok_in[i * LANG_IN..(i + 1) * LANG_IN],
+                    grads,
+                    &s.lang_w,
+                    &s.lang_b,
                 );
             }
         }
     }
+}
+
+/// Backward of `y = tanh(W x + b)` given `dy`: sets `dpre = dy ⊙ (1 − y²)` and adds
+/// `dpre` to the bias gradient and `dpre xᵀ` to the weight gradient; the caller takes
+/// `dx = Wᵀ dpre` from `dpre` when it needs it.
+fn tanh_layer_backward<T: Scalar>(
+    dpre: &mut [T],
+    dy: &[T],
+    y: &[T],
+    x: &[T],
+    grads: &mut [T],
+    w: &Range<usize>,
+    b: &Range<usize>,
+) {
+    let one = T::from_f64(1.0);
+    for ((p, &g), &v) in dpre.iter_mut().zip(dy).zip(y) {
+        *p = g * (one - v * v);
+    }
+    add_assign(&mut grads[b.clone()], dpre);
+    outer_add(&mut grads[w.clone()], dpre, x);
 }
 
 /// Backward of `c = Σ α_i t_i`, `α = softmax(t · q · scale)`: adds into `dt` and `dq`.

@@ -16,6 +16,13 @@
 //!
 //! All parameters live in one flat buffer ([`ParamLayout`]); forward and backward run on faer
 //! views of it and write into preallocated tape buffers that are reused across episodes.
+//!
+//! Why one attention per step from the state rather than one per candidate view: we tried
+//! the latter (`q_j = W [h; v_j] + b`, each option scored with its own context) on synth:7.
+//! It generalised worse (val-unseen SR 31.7 against 37.4, val-seen equal at 65.9) and adapted
+//! worse (held-out gain +6.7 against +8.3 with the default FeedTTA settings, and greedy
+//! adaptation then lost), so the candidates meet the instruction through the state's context
+//! `c` inside the scorer instead.
 
 // Index loops mirror the equations in the doc comment above (several arrays indexed by the
 // same token/dimension), so clippy's iterator rewrite would obscure them.

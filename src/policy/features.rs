@@ -46,7 +46,7 @@ pub const LIGHT_RESPONSE: f32 = 2.0;
 pub const MAX_TOKENS: usize = 60;
 
 /// One step's raw observation, in flat reusable buffers.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 pub struct StepObs {
     /// `objects.len() / OBJ_IN` objects seen from here.
     pub objects: Vec<f32>,
@@ -57,6 +57,23 @@ pub struct StepObs {
     pub cand_objects: Vec<u16>,
     /// Scene object index of each object row (for grounding predictions).
     pub object_ids: Vec<usize>,
+}
+
+impl Clone for StepObs {
+    fn clone(&self) -> Self {
+        let mut out = StepObs::default();
+        out.clone_from(self);
+        out
+    }
+
+    /// Field by field, so a warm buffer is reused (the derived `clone_from` reallocates).
+    fn clone_from(&mut self, source: &Self) {
+        self.objects.clone_from(&source.objects);
+        self.cand_fixed.clone_from(&source.cand_fixed);
+        self.cand_ranges.clone_from(&source.cand_ranges);
+        self.cand_objects.clone_from(&source.cand_objects);
+        self.object_ids.clone_from(&source.object_ids);
+    }
 }
 
 impl StepObs {

@@ -64,7 +64,7 @@ fn a_warm_tape_runs_forward_and_backward_without_allocating() {
     steps.push((last.clone(), stop));
     let mut tape: Tape<f32> = Tape::default();
     let mut grads = vec![0f32; model.num_params()];
-    let mut run = |tape: &mut Tape<f32>, grads: &mut [f32]| {
+    let run = |tape: &mut Tape<f32>, grads: &mut [f32]| {
         model.begin(&params, &tokens, tape);
         for (obs, a) in &steps {
             model.step(&params, obs, tape);

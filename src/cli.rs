@@ -1,4 +1,5 @@
-//! Command-line definitions and the commands themselves; the only place that prints.
+//! Command-line definitions and the commands themselves; with `experiments.rs`, the only code
+//! that prints.
 
 use std::path::PathBuf;
 

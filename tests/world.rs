@@ -189,3 +189,32 @@ fn tasks_are_found_by_instruction_id() {
     assert!(w.find_task("nope_0").is_err());
     assert!(w.find_task(&ep.instr_id(9)).is_err());
 }
+
+#[test]
+fn shift_lists_switch_the_named_shifts_off() {
+    let none = World::from_spec("synth:7:none").unwrap();
+    // Without the language shift, val-unseen speaks the training language.
+    assert!(
+        none.vocabulary(Split::ValUnseen)
+            .is_subset(&none.vocabulary(Split::Train))
+    );
+    // Without the appearance shift, new houses are lit like training houses.
+    let blue = |w: &World, s: Split| {
+        let v: Vec<f64> = w.scenes_of(s).map(|x| x.lighting.gain[2] as f64).collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    assert!((blue(&none, Split::ValUnseen) - blue(&none, Split::Train)).abs() < 0.05);
+    let language = World::from_spec("synth:7:language").unwrap();
+    assert!(
+        !language
+            .vocabulary(Split::ValUnseen)
+            .is_subset(&language.vocabulary(Split::Train))
+    );
+    // The training houses are the same whatever the shift list.
+    assert_eq!(
+        format!("{:?}", none.scenes[0]),
+        format!("{:?}", world().scenes[0])
+    );
+    assert!(World::from_spec("synth:7:weather").is_err());
+    assert!(World::from_spec("synth:7:all:extra").is_err());
+}

@@ -415,7 +415,7 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
 fn train_base(world: &World, args: &PretrainArgs, out: &std::path::Path) -> anyhow::Result<()> {
     use feedtta::learn::pretrain::{PretrainConfig, pretrain};
     use feedtta::policy::agent::Agent;
-    use feedtta::policy::checkpoint::{CheckpointMeta, SCHEMA_VERSION, digest, save};
+    use feedtta::policy::checkpoint::{CheckpointMeta, save};
     use feedtta::policy::{Model, ModelConfig};
 
     let mut config = PretrainConfig {
@@ -480,13 +480,10 @@ fn train_base(world: &World, args: &PretrainArgs, out: &std::path::Path) -> anyh
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let meta = CheckpointMeta {
-        schema_version: SCHEMA_VERSION,
-        model: model.config.clone(),
-        world: args.world.clone(),
         vocabulary: world.vocabulary(Split::Train).into_iter().collect(),
         pretrain: Some(config),
         report: Some(report),
-        param_digest: digest(&params),
+        ..CheckpointMeta::new(&model, &params, &args.world)
     };
     save(out, &model, &params, &meta)?;
     println!("saved {}", out.display());

@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-use feedtta::policy::checkpoint::{CheckpointMeta, SCHEMA_VERSION, digest, save};
+use feedtta::policy::checkpoint::{CheckpointMeta, digest, save};
 use feedtta::policy::{Model, ModelConfig};
 use rand::SeedableRng;
 
@@ -35,15 +35,7 @@ fn python_safetensors_reads_our_checkpoints() {
     })
     .unwrap();
     let params = model.init_params(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
-    let meta = CheckpointMeta {
-        schema_version: SCHEMA_VERSION,
-        model: model.config.clone(),
-        world: "synth:7".into(),
-        vocabulary: vec![],
-        pretrain: None,
-        report: None,
-        param_digest: digest(&params),
-    };
+    let meta = CheckpointMeta::new(&model, &params, "synth:7");
     save(&path, &model, &params, &meta).unwrap();
     let script = "import sys\nfrom safetensors import safe_open\nf = safe_open(sys.argv[1], 'np')\nw = f.get_tensor('act.w')\nprint(len(list(f.keys())), w.shape[0], w.shape[1], repr(float(w[1, 2])), f.metadata()['param_digest'])";
     let out = Command::new("python3")

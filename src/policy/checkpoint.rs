@@ -52,6 +52,22 @@ pub struct CheckpointMeta {
     pub param_digest: String,
 }
 
+impl CheckpointMeta {
+    /// The record for `params` of `model` trained on `world`: current schema, the parameters'
+    /// digest, no vocabulary or training record (set those fields when there are any).
+    pub fn new(model: &Model, params: &[f32], world: &str) -> Self {
+        CheckpointMeta {
+            schema_version: SCHEMA_VERSION,
+            model: model.config.clone(),
+            world: world.to_string(),
+            vocabulary: Vec::new(),
+            pretrain: None,
+            report: None,
+            param_digest: digest(params),
+        }
+    }
+}
+
 /// A stable digest of a parameter buffer: FNV-1a 64 over the little-endian f32 bytes.
 pub fn digest(params: &[f32]) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -262,13 +278,8 @@ mod tests {
         .unwrap();
         let params = model.init_params(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
         let meta = CheckpointMeta {
-            schema_version: SCHEMA_VERSION,
-            model: model.config.clone(),
-            world: "synth:1".into(),
             vocabulary: vec!["go".into()],
-            pretrain: None,
-            report: None,
-            param_digest: digest(&params),
+            ..CheckpointMeta::new(&model, &params, "synth:1")
         };
         save(&path, &model, &params, &meta).unwrap();
         let (m2, p2, meta2) = load(&path).unwrap();

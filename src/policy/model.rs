@@ -274,6 +274,11 @@ impl Model {
 
     /// One decision: scores every option of `obs` (candidates, then STOP) and returns the
     /// action probabilities. Record the chosen action with [`Model::act`].
+    ///
+    /// # Panics
+    /// If the previous decision has no recorded action or was STOP (the episode is over), or
+    /// `obs` has no options.
+    #[track_caller]
     pub fn step<'t, T: Scalar>(&self, p: &[T], obs: &StepObs, tape: &'t mut Tape<T>) -> &'t [T] {
         let h = self.hidden();
         let s = &self.slots;
@@ -281,6 +286,18 @@ impl Model {
         let k = obs.num_objects();
         let m = obs.num_options();
         let step = tape.steps.len();
+        assert!(m > 0, "an observation has at least the STOP option");
+        if let Some(prev) = tape.steps.last() {
+            assert!(
+                prev.action != usize::MAX && prev.action != prev.n_opt - 1,
+                "step after {}: record a move with `act` first",
+                if prev.action == usize::MAX {
+                    "an unrecorded decision"
+                } else {
+                    "STOP"
+                }
+            );
+        }
         let rec = StepRec {
             obj_off: tape.z.len() / h,
             n_obj: k,
@@ -1054,6 +1071,63 @@ mod tests {
             grads.iter().any(|g| g.abs() > 1e-3),
             "gradient is not trivially zero"
         );
+    }
+
+    /// Property: every decision and grounding is a probability distribution, whatever the
+    /// number of options and objects (including none seen).
+    #[test]
+    fn policies_are_distributions_for_any_option_count() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let model = Model::new(ModelConfig::default()).unwrap();
+        let p = model.init_params(&mut rng);
+        let mut tape = Tape::default();
+        for trial in 0..50 {
+            let tokens: Vec<f32> = (0..(1 + trial % 9) * LANG_IN)
+                .map(|_| rng.random::<f32>() - 0.5)
+                .collect();
+            model.begin(&p, &tokens, &mut tape);
+            for step in 0..4 {
+                let obs = random_obs(&mut rng, (trial + step) % 5, (trial * 7 + step) % 9);
+                let probs = model.step(&p, &obs, &mut tape).to_vec();
+                assert_eq!(probs.len(), obs.num_options());
+                assert!(probs.iter().all(|&q| (0.0..=1.0).contains(&q)));
+                assert!((probs.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+                // Move while there is somewhere to go; STOP ends the episode.
+                let stop = probs.len() - 1;
+                let action = if stop == 0 || step == 3 {
+                    stop
+                } else {
+                    trial % stop
+                };
+                model.act(&p, action, &mut tape);
+                if action == stop {
+                    break;
+                }
+            }
+            let seen = random_obs(&mut rng, trial % 4, 0);
+            match model.ground(&p, &seen, &mut tape) {
+                Some(g) => assert!((g.iter().sum::<f32>() - 1.0).abs() < 1e-5),
+                None => assert_eq!(seen.num_objects(), 0),
+            }
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "step after STOP")]
+    fn a_step_after_stop_is_refused() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let model = Model::new(ModelConfig {
+            hidden: 6,
+            ..ModelConfig::default()
+        })
+        .unwrap();
+        let p = model.init_params(&mut rng);
+        let mut tape = Tape::default();
+        model.begin(&p, &[0.1; LANG_IN], &mut tape);
+        let obs = random_obs(&mut rng, 1, 2);
+        model.step(&p, &obs, &mut tape);
+        model.act(&p, 2, &mut tape);
+        model.step(&p, &obs, &mut tape);
     }
 
     #[test]

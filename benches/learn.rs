@@ -9,7 +9,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use feedtta::learn::tta::{FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, Signal, build};
+use feedtta::learn::tta::{LearnerConfig, Signal, build};
 use feedtta::oracle::Feedback;
 use feedtta::policy::agent::{Agent, RolloutMode};
 use feedtta::policy::{Model, ModelConfig};
@@ -26,22 +26,8 @@ fn benches(c: &mut Criterion) {
     let ep = &world.episodes(Split::ValUnseen)[0];
     let scene = &world.scenes[ep.scene];
     let mode = RolloutMode::Sample { temperature: 1.0 };
-    let config = LearnerConfig {
-        method: Method::Feedtta,
-        reg: RegConfig {
-            kind: RegKind::Sgr,
-            p: 0.05,
-            alpha: -0.2,
-        },
-        optimizer: feedtta::learn::tta::Optimizer::Sgd,
-        lr: 0.001,
-        gamma: 0.9,
-        max_grad_norm: None,
-        baseline_decay: None,
-        fstta: FsttaConfig::default(),
-    }
-    .check()
-    .unwrap();
+    // `feedtta adapt`'s defaults: FeedTTA with SGR p 0.05, alpha -0.2, clipped SGD.
+    let config = LearnerConfig::default().check().unwrap();
 
     let goal = ep.goal_viewpoint();
     let mut expert = |_: usize, vp: usize, cands: &[usize], _: &[f32]| {

@@ -48,23 +48,25 @@ pub struct AdaptArgs {
     /// none, feedtta, tent, fstta or dense.
     #[arg(long, default_value = "feedtta")]
     pub method: String,
-    /// Gradient regulariser for feedtta/dense: sgr, gd, gs or none.
-    #[arg(long, default_value = "sgr")]
-    pub reg: String,
-    /// Reversion rate p (SGR's Bernoulli mask probability).
-    #[arg(long, default_value_t = 0.05)]
-    pub p: f32,
-    /// Reversion magnitude alpha (< 0 for sgr, > 0 for gs; gd uses 0).
-    #[arg(long, default_value_t = -0.2, allow_negative_numbers = true)]
-    pub alpha: f32,
+    /// Gradient regulariser for feedtta/dense: sgr, gd, gs or none [default: sgr].
+    #[arg(long)]
+    pub reg: Option<String>,
+    /// Reversion rate p (SGR's Bernoulli mask probability) [default: 0.05].
+    #[arg(long)]
+    pub p: Option<f32>,
+    /// Reversion magnitude alpha (< 0 for sgr, > 0 for gs; gd uses 0) [default: -0.2].
+    #[arg(long, allow_negative_numbers = true)]
+    pub alpha: Option<f32>,
+    /// Learning rate [default: 0.003].
     #[arg(long)]
     pub lr: Option<f32>,
+    /// Discount of the per-step weights gamma^(T-t-1) [default: 0.9].
     #[arg(long)]
     pub gamma: Option<f32>,
-    /// sgd (Eq. 6 as written) or adam.
+    /// sgd (Eq. 6 as written) or adam [default: sgd].
     #[arg(long)]
     pub optimizer: Option<String>,
-    /// Clip each episode's gradient to this L2 norm (0 = no clipping).
+    /// Clip each episode's gradient to this L2 norm, 0 for none [default: 5].
     #[arg(long)]
     pub clip: Option<f32>,
     /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
@@ -73,7 +75,7 @@ pub struct AdaptArgs {
     /// general, continual or per-scene.
     #[arg(long, default_value = "general")]
     pub order: String,
-    /// greedy or sample:TEMPERATURE.
+    /// greedy or sample:TEMPERATURE [default: sample:0.5].
     #[arg(long)]
     pub rollout: Option<String>,
     /// Stream length (default: every stream episode once).
@@ -549,77 +551,55 @@ fn print_row(name: &str, r: &feedtta::learn::adapt::TableRow) {
     );
 }
 
-/// The defaults `adapt` uses when `--lr`, `--gamma` or `--rollout` are not given: the best of
-/// a first sweep on synth:7 val-unseen, seed 1, full stream (README, "Adaptation so far").
-pub const DEFAULT_LR: f32 = 0.003;
-pub const DEFAULT_GAMMA: f32 = 0.9;
-pub const DEFAULT_ROLLOUT: &str = "sample:0.5";
-pub const DEFAULT_OPTIMIZER: &str = "sgd";
-pub const DEFAULT_CLIP: f32 = 5.0;
-
 pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
-    use feedtta::learn::tta::{
-        FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, parse_baseline,
-    };
+    use feedtta::learn::tta::{LearnError, LearnerConfig, Method, RegKind, parse_baseline};
     use feedtta::oracle::OracleSpec;
-    use feedtta::policy::agent::{Agent, RolloutMode};
+    use feedtta::policy::agent::Agent;
 
     let usage = |e: String| -> anyhow::Error { UsageError(e).into() };
+    let defaults = AdaptConfig::default();
+    let mut learner = LearnerConfig::default();
     let split = parse_split(&args.split)?;
-    let method: Method = args
+    learner.method = args
         .method
         .parse()
-        .map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
-    let kind: RegKind = args
-        .reg
-        .parse()
-        .map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
+        .map_err(|e: LearnError| usage(e.to_string()))?;
+    if let Some(reg) = &args.reg {
+        learner.reg.kind = reg.parse().map_err(|e: LearnError| usage(e.to_string()))?;
+    }
     // The regulariser belongs to the feedback learners; the others ignore it.
-    let kind = if matches!(method, Method::Feedtta | Method::Dense) {
-        kind
-    } else {
-        RegKind::None
-    };
-    let oracle: OracleSpec = args
-        .oracle
-        .parse()
-        .map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
-    let order: Order = args.order.parse().map_err(usage)?;
-    let rollout: RolloutMode = args
-        .rollout
-        .as_deref()
-        .unwrap_or(DEFAULT_ROLLOUT)
-        .parse()
-        .map_err(|e: feedtta::policy::agent::BadRolloutMode| usage(e.to_string()))?;
-    let baseline_decay = args
+    if !matches!(learner.method, Method::Feedtta | Method::Dense) {
+        learner.reg.kind = RegKind::None;
+    }
+    learner.reg.p = args.p.unwrap_or(learner.reg.p);
+    learner.reg.alpha = args.alpha.unwrap_or(learner.reg.alpha);
+    learner.lr = args.lr.unwrap_or(learner.lr);
+    learner.gamma = args.gamma.unwrap_or(learner.gamma);
+    if let Some(o) = &args.optimizer {
+        learner.optimizer = o.parse().map_err(|e: LearnError| usage(e.to_string()))?;
+    }
+    if let Some(c) = args.clip {
+        learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
+    }
+    learner.baseline_decay = args
         .baseline
         .as_deref()
         .map(parse_baseline)
         .transpose()
         .map_err(|e| usage(e.to_string()))?;
-    let optimizer: feedtta::learn::tta::Optimizer = args
-        .optimizer
-        .as_deref()
-        .unwrap_or(DEFAULT_OPTIMIZER)
+    let learner = learner.check().map_err(|e| usage(e.to_string()))?;
+    let oracle: OracleSpec = args
+        .oracle
         .parse()
-        .map_err(|e: feedtta::learn::tta::LearnError| usage(e.to_string()))?;
-    let learner = LearnerConfig {
-        method,
-        reg: RegConfig {
-            kind,
-            p: args.p,
-            alpha: args.alpha,
-        },
-        optimizer,
-        lr: args.lr.unwrap_or(DEFAULT_LR),
-        gamma: args.gamma.unwrap_or(DEFAULT_GAMMA),
-        max_grad_norm: Some(args.clip.unwrap_or(DEFAULT_CLIP)).filter(|&c| c != 0.0),
-        baseline_decay,
-        fstta: FsttaConfig::default(),
-    }
-    .check()
-    .map_err(|e| usage(e.to_string()))?;
+        .map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
+    let order: Order = args.order.parse().map_err(usage)?;
+    let rollout = match &args.rollout {
+        Some(r) => r
+            .parse()
+            .map_err(|e: feedtta::policy::agent::BadRolloutMode| usage(e.to_string()))?,
+        None => defaults.rollout,
+    };
     if oracle == OracleSpec::Human {
         return Err(usage(
             feedtta::oracle::OracleError::NeedsFrontEnd.to_string(),
@@ -636,8 +616,8 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         rollout,
         episodes: args.episodes,
         seed: args.seed,
-        heldout_fraction: 0.2,
         eval_seen: args.eval_seen,
+        ..defaults
     };
     let record = serde_json::json!({
         "world": args.world,

@@ -10,14 +10,10 @@ use clap::Args;
 
 use feedtta::learn::adapt::{AdaptConfig, AdaptReport, Order};
 use feedtta::learn::experiment::{Variant, VariantResult, run_variants, svg_plot};
-use feedtta::learn::tta::{FsttaConfig, LearnerConfig, Method, Optimizer, RegConfig, RegKind};
+use feedtta::learn::tta::{Method, RegKind};
 use feedtta::oracle::OracleSpec;
-use feedtta::policy::agent::RolloutMode;
-use feedtta::world::Split;
 
-use crate::cli::{
-    DEFAULT_CLIP, DEFAULT_GAMMA, DEFAULT_LR, DEFAULT_ROLLOUT, UsageError, load_policy, load_world,
-};
+use crate::cli::{UsageError, load_policy, load_world};
 
 pub const NAMES: &[&str] = &[
     "methods",
@@ -54,35 +50,31 @@ pub struct ExperimentArgs {
     pub threads: Option<usize>,
 }
 
-/// The default FeedTTA+SGR run, which every variant modifies.
-fn base_config(episodes: Option<usize>) -> anyhow::Result<AdaptConfig> {
-    let rollout: RolloutMode = DEFAULT_ROLLOUT
-        .parse()
-        .map_err(|e: feedtta::policy::agent::BadRolloutMode| anyhow::anyhow!("{e}"))?;
-    Ok(AdaptConfig {
-        split: Split::ValUnseen,
-        learner: LearnerConfig {
-            method: Method::Feedtta,
-            reg: RegConfig {
-                kind: RegKind::Sgr,
-                p: 0.05,
-                alpha: -0.2,
-            },
-            optimizer: Optimizer::Sgd,
-            lr: DEFAULT_LR,
-            gamma: DEFAULT_GAMMA,
-            max_grad_norm: Some(DEFAULT_CLIP),
-            baseline_decay: None,
-            fstta: FsttaConfig::default(),
-        },
-        oracle: OracleSpec::Gt,
-        order: Order::General,
-        rollout,
+/// The default FeedTTA+SGR run (`feedtta adapt`'s defaults), which every variant modifies.
+fn base_config(episodes: Option<usize>) -> AdaptConfig {
+    AdaptConfig {
         episodes,
-        seed: 0,
-        heldout_fraction: 0.2,
-        eval_seen: false,
-    })
+        ..AdaptConfig::default()
+    }
+}
+
+/// The `adapt` flags that spell out `config`'s learner settings, for the tables' captions.
+fn default_flags(config: &AdaptConfig) -> String {
+    let l = &config.learner;
+    format!(
+        "--rollout {} --lr {} --gamma {} --clip {} --reg {} --p {} --alpha {} --oracle {}",
+        config.rollout,
+        l.lr,
+        l.gamma,
+        l.max_grad_norm.unwrap_or(0.0),
+        serde_json::to_value(l.reg.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default(),
+        l.reg.p,
+        l.reg.alpha,
+        config.oracle
+    )
 }
 
 fn variant(
@@ -560,7 +552,7 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     } else {
         vec![args.name.as_str()]
     };
-    let base = base_config(args.episodes)?;
+    let base = base_config(args.episodes);
     // Validate every name before any work.
     for n in &names {
         variants(n, &base)?;
@@ -612,8 +604,11 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
             format!(" --seeds {}", args.seeds)
         };
         let mut body = format!(
-            "## {name}\n\n```sh\nfeedtta experiment {name} --world {}{seeds_flag}{episodes}\n```\n\nSeeds {}; each run is `feedtta adapt --world {} --seed S` with the defaults `--rollout {DEFAULT_ROLLOUT} --lr {DEFAULT_LR} --gamma {DEFAULT_GAMMA} --clip {DEFAULT_CLIP} --reg sgr --p 0.05 --alpha -0.2 --oracle gt`",
-            args.world, args.seeds, args.world
+            "## {name}\n\n```sh\nfeedtta experiment {name} --world {}{seeds_flag}{episodes}\n```\n\nSeeds {}; each run is `feedtta adapt --world {} --seed S` with the defaults `{}`",
+            args.world,
+            args.seeds,
+            args.world,
+            default_flags(&base)
         );
         match name {
             "grid" => body += ", and `--p P --alpha A` for each cell.\n\n",

@@ -3,7 +3,7 @@
 
 use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
 use feedtta::learn::pretrain::{PretrainConfig, pretrain};
-use feedtta::learn::tta::{FsttaConfig, LearnerConfig, Method, RegConfig, RegKind, Signal, build};
+use feedtta::learn::tta::{LearnerConfig, Method, RegKind, Signal, build};
 use feedtta::oracle::{Feedback, OracleSpec};
 use feedtta::policy::agent::{Agent, RolloutMode};
 use feedtta::policy::{Model, ModelConfig};
@@ -40,22 +40,14 @@ fn base() -> &'static (Vec<f32>, feedtta::learn::pretrain::PretrainReport) {
 }
 
 fn learner(method: Method, kind: RegKind) -> LearnerConfig {
-    LearnerConfig {
+    let mut config = LearnerConfig {
         method,
-        reg: RegConfig {
-            kind,
-            p: 0.05,
-            alpha: -0.2,
-        },
-        optimizer: feedtta::learn::tta::Optimizer::Sgd,
         lr: 0.001,
-        gamma: 0.9,
         max_grad_norm: None,
-        baseline_decay: None,
-        fstta: FsttaConfig::default(),
-    }
-    .check()
-    .unwrap()
+        ..LearnerConfig::default()
+    };
+    config.reg.kind = kind;
+    config.check().unwrap()
 }
 
 fn adapt_config(method: Method, oracle: OracleSpec) -> AdaptConfig {

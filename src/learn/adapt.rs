@@ -67,6 +67,24 @@ pub struct AdaptConfig {
     pub eval_seen: bool,
 }
 
+/// The defaults of `feedtta adapt`: the default learner on val-unseen in general order with
+/// the ground-truth oracle, actions sampled at temperature 0.5, 20 % of the paths held out.
+impl Default for AdaptConfig {
+    fn default() -> Self {
+        AdaptConfig {
+            split: Split::ValUnseen,
+            learner: LearnerConfig::default(),
+            oracle: OracleSpec::Gt,
+            order: Order::General,
+            rollout: RolloutMode::Sample { temperature: 0.5 },
+            episodes: None,
+            seed: 0,
+            heldout_fraction: 0.2,
+            eval_seen: false,
+        }
+    }
+}
+
 /// Metrics of one run in the paper's table form, in percent (rates) and metres.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TableRow {

@@ -271,6 +271,28 @@ pub struct LearnerConfig {
     pub fstta: FsttaConfig,
 }
 
+/// The defaults of `feedtta adapt`: FeedTTA with SGR (p 0.05, alpha −0.2, the paper's REVERIE
+/// val-unseen setting), plain gradient ascent at lr 0.003, gamma 0.9, each episode's gradient
+/// clipped to norm 5 — the best of the sweep the README reports.
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        LearnerConfig {
+            method: Method::Feedtta,
+            reg: RegConfig {
+                kind: RegKind::Sgr,
+                p: 0.05,
+                alpha: -0.2,
+            },
+            optimizer: Optimizer::Sgd,
+            lr: 0.003,
+            gamma: 0.9,
+            max_grad_norm: Some(5.0),
+            baseline_decay: None,
+            fstta: FsttaConfig::default(),
+        }
+    }
+}
+
 impl LearnerConfig {
     pub fn check(mut self) -> Result<LearnerConfig, LearnError> {
         if !(self.lr.is_finite() && self.lr > 0.0) {

@@ -330,41 +330,28 @@ pub fn run_adapt(
             let ep = &world.episodes(split)[task.episode];
             let scene = &world.scenes[ep.scene];
             let episode_rng = rng(config.seed, 1_000_000 + index as u64);
-            let base = agent.rollout(
-                base_params,
-                scene,
-                ep,
-                task.instruction,
-                config.rollout,
-                &mut episode_rng.clone(),
-                None,
-            );
-            let base_score = score_episode(scene, ep, &base.path, base.predicted_object);
-            if sampling {
-                let g = agent.rollout(
-                    base_params,
+            let play = |agent: &mut Agent, params: &[f32], mode: RolloutMode| {
+                let r = agent.rollout(
+                    params,
                     scene,
                     ep,
                     task.instruction,
-                    RolloutMode::Greedy,
+                    mode,
                     &mut episode_rng.clone(),
                     None,
                 );
-                base_greedy_scores.push(score_episode(scene, ep, &g.path, g.predicted_object));
+                let score = score_episode(scene, ep, &r.path, r.predicted_object);
+                (r, score)
+            };
+            let (_, base_score) = play(agent, base_params, config.rollout);
+            if sampling {
+                base_greedy_scores.push(play(agent, base_params, RolloutMode::Greedy).1);
             }
             let t0 = std::time::Instant::now();
-            let rollout = agent.rollout(
-                &params,
-                scene,
-                ep,
-                task.instruction,
-                config.rollout,
-                &mut episode_rng.clone(),
-                None,
-            );
+            let (rollout, score) = play(agent, &params, config.rollout);
             let t1 = std::time::Instant::now();
-            let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
-            let feedback = oracle.judge(index, total, verdict(&score));
+            let truth = verdict(&score);
+            let feedback = oracle.judge(index, total, truth);
             // Goal information reaches only the dense-reward baseline.
             let dense = (config.learner.method == Method::Dense).then(|| DenseReward {
                 distances: rollout
@@ -372,7 +359,7 @@ pub fn run_adapt(
                     .iter()
                     .map(|&v| scene.graph.distance(v, ep.goal_viewpoint()))
                     .collect(),
-                success: verdict(&score).success,
+                success: truth.success,
             });
             let signal = Signal {
                 feedback,

@@ -9,7 +9,9 @@
 
 use super::image::{RgbImage, contrast, shade};
 use crate::sim::Panorama;
-use crate::world::{Scene, VIEW_HEIGHT, VIEW_VFOV_DEG, VIEW_WIDTH, view_direction, wrap_angle};
+use crate::world::{
+    BBox, Scene, VIEW_HEIGHT, VIEW_VFOV_DEG, VIEW_WIDTH, view_direction, wrap_angle,
+};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PanoramaOptions {
@@ -110,15 +112,22 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             }
             _ => img.fill_rect(x0, y0, tw, th, floor),
         }
-        let mut objects = pano.views[view as usize].objects.clone();
-        objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
-        for (o, bb) in &objects {
-            let obj = &scene.objects[*o];
-            let c = light.apply(
-                obj.attributes
+        // Each object once with the colour the camera records; largest first so small ones
+        // stay visible on top.
+        let mut objects: Vec<(&str, BBox, [u8; 3])> = pano.views[view as usize]
+            .objects
+            .iter()
+            .map(|&(o, bb)| {
+                let obj = &scene.objects[o];
+                let rgb = obj
+                    .attributes
                     .rgb
-                    .unwrap_or_else(|| name_colour(&obj.category)),
-            );
+                    .unwrap_or_else(|| name_colour(&obj.category));
+                (obj.category.as_str(), bb, light.apply(rgb))
+            })
+            .collect();
+        objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
+        for &(_, bb, c) in &objects {
             let bx = x0 + (bb[0] * sx) as i64;
             let by = y0 + (bb[1] * sy) as i64;
             let bw = ((bb[2] * sx) as i64).max(2);
@@ -127,14 +136,8 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             img.stroke_rect(bx, by, bw, bh, shade(c, 0.45));
         }
         // Labels after all boxes so none is painted over.
-        for (o, bb) in &objects {
-            let obj = &scene.objects[*o];
-            let label = truncate_to(&obj.category, opts.tile_width.saturating_sub(4));
-            let c = light.apply(
-                obj.attributes
-                    .rgb
-                    .unwrap_or_else(|| name_colour(&obj.category)),
-            );
+        for &(name, bb, c) in &objects {
+            let label = truncate_to(name, opts.tile_width.saturating_sub(4));
             let bx = (x0 + (bb[0] * sx) as i64).clamp(x0 + 2, x0 + tw - 2);
             let by = (y0 + (bb[1] * sy) as i64 + 2).clamp(y0 + 2, y0 + th - 10);
             let lw = super::font::text_width(&label, 1) as i64;

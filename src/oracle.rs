@@ -48,6 +48,16 @@ pub struct Verdict {
     pub success: bool,
 }
 
+impl Verdict {
+    /// What a perfect judge says of a scored episode: object episodes need the right object
+    /// grounded as well as the right place.
+    pub fn of(score: &crate::metrics::EpisodeScore) -> Self {
+        Verdict {
+            success: score.success && score.rgs != Some(false),
+        }
+    }
+}
+
 /// A source of feedback. `index` is the episode's position in the stream, `total` its length.
 pub trait Oracle: Send {
     fn judge(&mut self, index: usize, total: usize, truth: Verdict) -> Option<Feedback>;

@@ -10,16 +10,14 @@
 //! the same path, so a difference between them is the learner's doing, not the dice's, and
 //! ASR compares the same sample before and after adaptation as the paper intends.
 
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::tta::{DenseReward, LearnerConfig, Method, Signal, UpdateStats, build};
+use super::online::{Online, Played, rng};
+use super::tta::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
-use crate::metrics::{
-    AdaptationRates, EpisodeScore, Metrics, adaptation_rates, score_episode, summarize,
-};
+use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
 use crate::oracle::{Feedback, OracleError, OracleSpec, Verdict};
 use crate::policy::agent::{Agent, RolloutMode};
 use crate::world::{Split, TaskRef, World};
@@ -178,10 +176,6 @@ pub struct StreamPlan {
     pub segments: Vec<(Vec<TaskRef>, Vec<TaskRef>)>,
 }
 
-fn rng(seed: u64, purpose: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ purpose)
-}
-
 pub fn plan_stream(
     world: &World,
     split: Split,
@@ -292,15 +286,13 @@ pub fn run_adapt(
     );
     let total: usize = plan.segments.iter().map(|(s, _)| s.len()).sum();
     let mut oracle = config.oracle.build(config.seed ^ 0x04ac_1e00)?;
-    let mask = agent.model.adaptable_mask().to_vec();
-    let l1 = |p: &[f32]| {
-        p.iter()
-            .zip(&mask)
-            .filter(|(_, m)| **m)
-            .map(|(x, _)| x.abs() as f64)
-            .sum::<f64>()
-    };
-    let mut learn_rng = rng(config.seed, 5);
+    let mut online = Online::new(
+        agent.clone(),
+        base_params.to_vec(),
+        &config.learner,
+        config.rollout,
+        config.seed,
+    );
     let mut eval_rng = rng(config.seed, 6);
     let sampling = matches!(config.rollout, RolloutMode::Sample { .. });
     let mut records = Vec::with_capacity(total);
@@ -317,64 +309,25 @@ pub fn run_adapt(
     };
     let (mut rollout_us, mut update_us) = (Vec::new(), Vec::new());
     let (mut hits, mut base_hits, mut fb_given, mut fb_pos) = (0usize, 0usize, 0usize, 0usize);
-    let model = agent.model.clone();
     let mut index = 0;
-    let verdict = |score: &EpisodeScore| Verdict {
-        success: score.success && score.rgs != Some(false),
-    };
     let mut last_params = base_params.to_vec();
     for (segment, heldout) in &plan.segments {
-        let mut params = base_params.to_vec();
-        let mut learner = build(&config.learner, &model);
+        online.reset();
         for &task in segment {
             let ep = &world.episodes(split)[task.episode];
             let scene = &world.scenes[ep.scene];
-            let episode_rng = rng(config.seed, 1_000_000 + index as u64);
-            let play = |agent: &mut Agent, params: &[f32], mode: RolloutMode| {
-                let r = agent.rollout(
-                    params,
-                    scene,
-                    ep,
-                    task.instruction,
-                    mode,
-                    &mut episode_rng.clone(),
-                    None,
-                );
-                let score = score_episode(scene, ep, &r.path, r.predicted_object);
-                (r, score)
-            };
-            let (_, base_score) = play(agent, base_params, config.rollout);
+            let base = online.play_base(world, split, task, index, config.rollout);
             if sampling {
-                base_greedy_scores.push(play(agent, base_params, RolloutMode::Greedy).1);
+                let greedy = online.play_base(world, split, task, index, RolloutMode::Greedy);
+                base_greedy_scores.push(greedy.score);
             }
             let t0 = std::time::Instant::now();
-            let (rollout, score) = play(agent, &params, config.rollout);
+            let Played { rollout, score } = online.play(world, split, task, index);
             let t1 = std::time::Instant::now();
-            let truth = verdict(&score);
+            let truth = Verdict::of(&score);
             let feedback = oracle.judge(index, total, truth);
-            // Goal information reaches only the dense-reward baseline.
-            let dense = (config.learner.method == Method::Dense).then(|| DenseReward {
-                distances: rollout
-                    .path
-                    .iter()
-                    .map(|&v| scene.graph.distance(v, ep.goal_viewpoint()))
-                    .collect(),
-                success: truth.success,
-            });
-            let signal = Signal {
-                feedback,
-                dense: dense.as_ref(),
-                temperature: config.rollout.temperature(),
-            };
             let t2 = std::time::Instant::now();
-            let stats: UpdateStats = learner.update(
-                &model,
-                &mut params,
-                &mut agent.tape,
-                &rollout,
-                signal,
-                &mut learn_rng,
-            );
+            let stats: UpdateStats = online.learn(scene, ep, &rollout, feedback, truth);
             let t3 = std::time::Instant::now();
             if measure_time {
                 rollout_us.push((t1 - t0).as_secs_f64() * 1e6);
@@ -384,7 +337,7 @@ pub fn run_adapt(
             }
             index += 1;
             hits += usize::from(score.success);
-            base_hits += usize::from(base_score.success);
+            base_hits += usize::from(base.score.success);
             if let Some(f) = feedback {
                 fb_given += 1;
                 fb_pos += usize::from(f == Feedback::Success);
@@ -398,29 +351,30 @@ pub fn run_adapt(
             curves
                 .cumulative_feedback_sr
                 .push((fb_given > 0).then(|| 100.0 * fb_pos as f64 / fb_given as f64));
-            curves.weight_l1.push(l1(&params));
+            curves.weight_l1.push(online.weight_l1());
             records.push(EpisodeRecord {
                 instr_id: ep.instr_id(task.instruction),
                 scan: ep.scan.clone(),
                 success: score.success,
-                base_success: base_score.success,
+                base_success: base.score.success,
                 feedback,
                 tl: score.tl,
                 ne: score.ne,
-                base_tl: base_score.tl,
+                base_tl: base.score.tl,
                 gt_path_length: scene.graph.distance(ep.start(), ep.goal_viewpoint()),
                 updated: stats.updated,
                 grad_norm: stats.grad_norm,
                 reversed_fraction: stats.reversed_fraction,
             });
             scores.push(score);
-            base_scores.push(base_score);
+            base_scores.push(base.score);
             progress(index, total);
         }
         // Held-out: the adapted policy frozen, greedy, beside the greedy base policy.
+        let (agent, params, base) = online.parts();
         let held: Vec<Scored> = evaluate(
             agent,
-            &params,
+            params,
             world,
             split,
             heldout,
@@ -430,7 +384,7 @@ pub fn run_adapt(
         held_scores.extend(held.into_iter().map(|s| s.score));
         let held_base = evaluate(
             agent,
-            base_params,
+            base,
             world,
             split,
             heldout,
@@ -438,7 +392,7 @@ pub fn run_adapt(
             &mut eval_rng,
         );
         held_base_scores.extend(held_base.into_iter().map(|s| s.score));
-        last_params = params;
+        last_params = params.to_vec();
     }
     // Forgetting: the last segment's adapted weights on the training houses' new episodes.
     let (mut seen_metrics, mut seen_base_metrics) = (None, None);

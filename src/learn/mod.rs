@@ -2,6 +2,7 @@
 
 pub mod adapt;
 pub mod experiment;
+pub mod online;
 pub mod optim;
 pub mod pretrain;
 pub mod tta;

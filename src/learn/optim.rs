@@ -25,6 +25,24 @@ impl Adam {
         }
     }
 
+    /// The moments and step count, for checkpoints (`t` as f32 is exact below 2^24 steps).
+    pub fn state(&self, prefix: &str, out: &mut super::tta::LearnerState) {
+        out.insert(format!("{prefix}adam.m"), self.m.clone());
+        out.insert(format!("{prefix}adam.v"), self.v.clone());
+        out.insert(format!("{prefix}adam.t"), vec![self.t as f32]);
+    }
+
+    pub fn restore(
+        &mut self,
+        prefix: &str,
+        state: &super::tta::LearnerState,
+    ) -> Result<(), super::tta::LearnError> {
+        self.m = super::tta::take(state, &format!("{prefix}adam.m"), Some(self.m.len()))?;
+        self.v = super::tta::take(state, &format!("{prefix}adam.v"), Some(self.v.len()))?;
+        self.t = super::tta::take(state, &format!("{prefix}adam.t"), Some(1))?[0] as i32;
+        Ok(())
+    }
+
     /// Like [`Adam::step`] but only on the dimensions where `mask` is true (the others keep
     /// their values and moments).
     pub fn step_masked(&mut self, params: &mut [f32], grads: &[f32], mask: &[bool]) {

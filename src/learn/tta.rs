@@ -44,6 +44,31 @@ pub enum LearnError {
     BadClip(f32),
     #[error("unknown optimiser `{0}` (expected sgd or adam)")]
     UnknownOptimizer(String),
+    #[error("learner state: {0}")]
+    BadState(String),
+}
+
+/// What a learner carries from one episode to the next (optimiser moments, the reward
+/// baseline, FSTTA's buffers) as named f32 vectors, so a session can keep it for undo and
+/// checkpoint it to disk. Scratch buffers are not state.
+pub type LearnerState = std::collections::BTreeMap<String, Vec<f32>>;
+
+/// The vector `name` of `state`, checked against the expected length.
+pub(crate) fn take(
+    state: &LearnerState,
+    name: &str,
+    len: Option<usize>,
+) -> Result<Vec<f32>, LearnError> {
+    let v = state
+        .get(name)
+        .ok_or_else(|| LearnError::BadState(format!("`{name}` is missing")))?;
+    match len {
+        Some(n) if v.len() != n => Err(LearnError::BadState(format!(
+            "`{name}` has {} values, expected {n}",
+            v.len()
+        ))),
+        _ => Ok(v.clone()),
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -235,6 +260,19 @@ impl Stepper {
         }
     }
 
+    fn state(&self, out: &mut LearnerState) {
+        if let Some(adam) = &self.adam {
+            adam.state("", out);
+        }
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        match self.adam.as_mut() {
+            Some(adam) => adam.restore("", state),
+            None => Ok(()),
+        }
+    }
+
     /// `params += step(g)` on the dimensions where `mask` is true.
     fn ascend(&mut self, params: &mut [f32], g: &[f32], mask: &[bool]) {
         match (self.optimizer, self.adam.as_mut()) {
@@ -361,6 +399,12 @@ pub trait Learner: Send {
         signal: Signal<'_>,
         rng: &mut ChaCha8Rng,
     ) -> UpdateStats;
+
+    /// Everything [`Learner::update`] reads that an earlier update wrote.
+    fn state(&self) -> LearnerState;
+
+    /// Puts back a state taken by [`Learner::state`] from a learner of the same config.
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError>;
 }
 
 pub fn build(config: &LearnerConfig, model: &Model) -> Box<dyn Learner> {
@@ -399,6 +443,14 @@ impl Learner for Frozen {
         _: &mut ChaCha8Rng,
     ) -> UpdateStats {
         UpdateStats::default()
+    }
+
+    fn state(&self) -> LearnerState {
+        LearnerState::new()
+    }
+
+    fn restore(&mut self, _: &LearnerState) -> Result<(), LearnError> {
+        Ok(())
     }
 }
 
@@ -524,6 +576,19 @@ impl Learner for FeedTta {
             reversed_fraction,
         }
     }
+
+    fn state(&self) -> LearnerState {
+        let mut s = LearnerState::new();
+        self.stepper.state(&mut s);
+        s.insert("baseline".into(), vec![self.baseline]);
+        s
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        self.stepper.restore(state)?;
+        self.baseline = take(state, "baseline", Some(1))?[0];
+        Ok(())
+    }
 }
 
 /// HAMT-style dense reward (Table 7): each move is rewarded by how much it reduced the
@@ -589,6 +654,16 @@ impl Learner for DenseReinforce {
             reversed_fraction,
         }
     }
+
+    fn state(&self) -> LearnerState {
+        let mut s = LearnerState::new();
+        self.stepper.state(&mut s);
+        s
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        self.stepper.restore(state)
+    }
 }
 
 /// Sets `tape.dlogits` to the gradient of `−H(π(·|s_t))` w.r.t. the scores for the steps in
@@ -640,6 +715,16 @@ impl Learner for Tent {
             grad_norm,
             reversed_fraction: 0.0,
         }
+    }
+
+    fn state(&self) -> LearnerState {
+        let mut s = LearnerState::new();
+        self.stepper.state(&mut s);
+        s
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        self.stepper.restore(state)
     }
 }
 
@@ -790,6 +875,41 @@ impl Learner for Fstta {
             }
         }
         stats
+    }
+
+    /// The pending step gradients and the trajectory points are stored as one concatenated
+    /// vector each (every row has one value per adaptable dimension).
+    fn state(&self) -> LearnerState {
+        let mut s = LearnerState::new();
+        s.insert("fstta.anchor".into(), self.anchor.clone());
+        s.insert("fstta.pending".into(), self.pending.concat());
+        s.insert("fstta.trajectory".into(), self.trajectory.concat());
+        s
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        let d = self.dims.len();
+        let rows = |name: &str| -> Result<Vec<Vec<f32>>, LearnError> {
+            let flat = take(state, name, None)?;
+            if d == 0 || flat.len() % d != 0 {
+                return Err(LearnError::BadState(format!(
+                    "`{name}` has {} values, not a multiple of {d}",
+                    flat.len()
+                )));
+            }
+            Ok(flat.chunks(d).map(<[f32]>::to_vec).collect())
+        };
+        let anchor = take(state, "fstta.anchor", None)?;
+        if !anchor.is_empty() && anchor.len() != d {
+            return Err(LearnError::BadState(format!(
+                "`fstta.anchor` has {} values, expected {d}",
+                anchor.len()
+            )));
+        }
+        self.pending = rows("fstta.pending")?;
+        self.trajectory = rows("fstta.trajectory")?;
+        self.anchor = anchor;
+        Ok(())
     }
 }
 

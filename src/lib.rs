@@ -8,5 +8,6 @@ pub mod metrics;
 pub mod oracle;
 pub mod policy;
 pub mod render;
+pub mod session;
 pub mod sim;
 pub mod world;

@@ -70,12 +70,15 @@ impl CheckpointMeta {
 
 /// A stable digest of a parameter buffer: FNV-1a 64 over the little-endian f32 bytes.
 pub fn digest(params: &[f32]) -> String {
+    digest_bytes(params.iter().flat_map(|x| x.to_le_bytes()))
+}
+
+/// FNV-1a 64 of a byte stream, as 16 hex digits.
+pub fn digest_bytes(bytes: impl IntoIterator<Item = u8>) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for x in params {
-        for b in x.to_le_bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
+    for b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
     }
     format!("{h:016x}")
 }
@@ -122,52 +125,45 @@ struct TensorInfo {
     data_offsets: [usize; 2],
 }
 
-/// Saves `params` of `model` to `path` (safetensors) and its metadata to `<path>.json`.
-pub fn save(
+/// One F32 tensor of a safetensors file, its data in the file's (row-major) order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tensor {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+/// Tensors by name.
+pub type Tensors = BTreeMap<String, Tensor>;
+
+/// Writes F32 tensors and string metadata as one safetensors file, atomically.
+pub fn write_safetensors(
     path: &Path,
-    model: &Model,
-    params: &[f32],
-    meta: &CheckpointMeta,
+    tensors: &BTreeMap<String, Tensor>,
+    metadata: &BTreeMap<String, String>,
 ) -> Result<(), CheckpointError> {
-    let mut header: BTreeMap<String, serde_json::Value> = BTreeMap::new();
-    let mut data: Vec<u8> = Vec::with_capacity(params.len() * 4);
-    for e in &model.layout.entries {
-        let [rows, cols] = e.shape;
-        let begin = data.len();
-        let w = &params[e.range()];
-        // Column-major rows×cols in memory; row-major [rows, cols] on disk.
-        for r in 0..rows {
-            for c in 0..cols {
-                data.extend_from_slice(&w[c * rows + r].to_le_bytes());
-            }
-        }
-        let shape = if cols == 1 {
-            vec![rows]
-        } else {
-            vec![rows, cols]
-        };
-        let info = TensorInfo {
-            dtype: "F32".into(),
-            shape,
-            data_offsets: [begin, data.len()],
-        };
-        header.insert(
-            e.name.clone(),
-            serde_json::to_value(info).map_err(|e| CheckpointError::Meta {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })?,
-        );
-    }
-    let mut md = serde_json::Map::new();
-    md.insert("format".into(), "feedtta".into());
-    md.insert("schema_version".into(), SCHEMA_VERSION.to_string().into());
-    md.insert("param_digest".into(), meta.param_digest.clone().into());
-    header.insert("__metadata__".into(), serde_json::Value::Object(md));
-    let mut h = serde_json::to_vec(&header).map_err(|e| CheckpointError::Meta {
+    let meta_err = |e: serde_json::Error| CheckpointError::Meta {
         path: path.to_path_buf(),
         reason: e.to_string(),
-    })?;
+    };
+    let mut header: BTreeMap<String, serde_json::Value> = BTreeMap::new();
+    let mut data: Vec<u8> = Vec::new();
+    for (name, t) in tensors {
+        let begin = data.len();
+        for x in &t.data {
+            data.extend_from_slice(&x.to_le_bytes());
+        }
+        let info = TensorInfo {
+            dtype: "F32".into(),
+            shape: t.shape.clone(),
+            data_offsets: [begin, data.len()],
+        };
+        header.insert(name.clone(), serde_json::to_value(info).map_err(meta_err)?);
+    }
+    header.insert(
+        "__metadata__".into(),
+        serde_json::to_value(metadata).map_err(meta_err)?,
+    );
+    let mut h = serde_json::to_vec(&header).map_err(meta_err)?;
     while h.len() % 8 != 0 {
         h.push(b' ');
     }
@@ -175,7 +171,102 @@ pub fn save(
     out.extend_from_slice(&(h.len() as u64).to_le_bytes());
     out.extend_from_slice(&h);
     out.extend_from_slice(&data);
-    write_atomic(path, &out)?;
+    write_atomic(path, &out)
+}
+
+/// Reads every F32 tensor and the string metadata of a safetensors file, checking that each
+/// tensor's data lies inside the file and matches its shape.
+pub fn read_safetensors(
+    path: &Path,
+) -> Result<(Tensors, BTreeMap<String, String>), CheckpointError> {
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    let bad = |reason: String| CheckpointError::Format {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if bytes.len() < 8 {
+        return Err(bad("shorter than its 8-byte header length".into()));
+    }
+    let mut len = [0u8; 8];
+    len.copy_from_slice(&bytes[..8]);
+    let n = u64::from_le_bytes(len) as usize;
+    let data_start = 8usize
+        .checked_add(n)
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(|| bad("header runs past the end of the file".into()))?;
+    let mut header: BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(&bytes[8..data_start])
+            .map_err(|e| bad(format!("header JSON: {e}")))?;
+    let metadata: BTreeMap<String, String> = match header.remove("__metadata__") {
+        Some(v) => serde_json::from_value(v).map_err(|e| bad(format!("metadata: {e}")))?,
+        None => BTreeMap::new(),
+    };
+    let data = &bytes[data_start..];
+    let mut tensors = BTreeMap::new();
+    for (name, v) in header {
+        let tensor_err = |problem: String| CheckpointError::Tensor {
+            path: path.to_path_buf(),
+            name: name.clone(),
+            problem,
+        };
+        let info: TensorInfo =
+            serde_json::from_value(v).map_err(|x| tensor_err(format!("has a bad entry: {x}")))?;
+        if info.dtype != "F32" {
+            return Err(tensor_err(format!("is {}, not F32", info.dtype)));
+        }
+        let count: usize = info.shape.iter().product();
+        let [b, end] = info.data_offsets;
+        if end < b || end > data.len() || end - b != count * 4 {
+            return Err(tensor_err(
+                "has data offsets outside the file or of the wrong size".into(),
+            ));
+        }
+        let values = data[b..end]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        tensors.insert(
+            name.clone(),
+            Tensor {
+                shape: info.shape,
+                data: values,
+            },
+        );
+    }
+    Ok((tensors, metadata))
+}
+
+/// Saves `params` of `model` to `path` (safetensors) and its metadata to `<path>.json`.
+pub fn save(
+    path: &Path,
+    model: &Model,
+    params: &[f32],
+    meta: &CheckpointMeta,
+) -> Result<(), CheckpointError> {
+    let mut tensors = BTreeMap::new();
+    for e in &model.layout.entries {
+        let [rows, cols] = e.shape;
+        let w = &params[e.range()];
+        // Column-major rows×cols in memory; row-major [rows, cols] on disk.
+        let mut data = Vec::with_capacity(rows * cols);
+        for r in 0..rows {
+            for c in 0..cols {
+                data.push(w[c * rows + r]);
+            }
+        }
+        let shape = if cols == 1 {
+            vec![rows]
+        } else {
+            vec![rows, cols]
+        };
+        tensors.insert(e.name.clone(), Tensor { shape, data });
+    }
+    let metadata = BTreeMap::from([
+        ("format".to_string(), "feedtta".to_string()),
+        ("schema_version".to_string(), SCHEMA_VERSION.to_string()),
+        ("param_digest".to_string(), meta.param_digest.clone()),
+    ]);
+    write_safetensors(path, &tensors, &metadata)?;
     let meta_file = meta_path(path);
     let text = serde_json::to_vec_pretty(meta).map_err(|e| CheckpointError::Meta {
         path: meta_file.clone(),
@@ -201,22 +292,7 @@ pub fn load(path: &Path) -> Result<(Model, Vec<f32>, CheckpointMeta), Checkpoint
         });
     }
     let model = Model::new(meta.model.clone())?;
-    let bytes = std::fs::read(path).map_err(io(path))?;
-    let bad = |reason: &str| CheckpointError::Format {
-        path: path.to_path_buf(),
-        reason: reason.to_string(),
-    };
-    if bytes.len() < 8 {
-        return Err(bad("shorter than its 8-byte header length"));
-    }
-    let n = u64::from_le_bytes(bytes[..8].try_into().map_err(|_| bad("header length"))?) as usize;
-    let data_start = 8usize
-        .checked_add(n)
-        .filter(|&e| e <= bytes.len())
-        .ok_or_else(|| bad("header runs past the end of the file"))?;
-    let header: BTreeMap<String, serde_json::Value> = serde_json::from_slice(&bytes[8..data_start])
-        .map_err(|e| bad(&format!("header JSON: {e}")))?;
-    let data = &bytes[data_start..];
+    let (tensors, _) = read_safetensors(path)?;
     let mut params = vec![0f32; model.num_params()];
     for e in &model.layout.entries {
         let tensor_err = |problem: String| CheckpointError::Tensor {
@@ -224,39 +300,32 @@ pub fn load(path: &Path) -> Result<(Model, Vec<f32>, CheckpointMeta), Checkpoint
             name: e.name.clone(),
             problem,
         };
-        let info: TensorInfo = header
+        let t = tensors
             .get(&e.name)
-            .ok_or_else(|| tensor_err("is missing".into()))
-            .and_then(|v| {
-                serde_json::from_value(v.clone())
-                    .map_err(|x| tensor_err(format!("has a bad entry: {x}")))
-            })?;
+            .ok_or_else(|| tensor_err("is missing".into()))?;
         let [rows, cols] = e.shape;
         let want = if cols == 1 {
             vec![rows]
         } else {
             vec![rows, cols]
         };
-        if info.dtype != "F32" || info.shape != want {
+        if t.shape != want {
             return Err(tensor_err(format!(
-                "is {} {:?}, the model needs F32 {want:?}",
-                info.dtype, info.shape
+                "is {:?}, the model needs {want:?}",
+                t.shape
             )));
         }
-        let [b, end] = info.data_offsets;
-        if end < b || end > data.len() || end - b != rows * cols * 4 {
-            return Err(tensor_err(
-                "has data offsets outside the file or of the wrong size".into(),
-            ));
-        }
         let w = &mut params[e.range()];
-        for (i, chunk) in data[b..end].chunks_exact(4).enumerate() {
+        for (i, &x) in t.data.iter().enumerate() {
             let (r, c) = (i / cols, i % cols);
-            w[c * rows + r] = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
+            w[c * rows + r] = x;
         }
     }
     if digest(&params) != meta.param_digest {
-        return Err(bad("parameters do not match the digest in the metadata"));
+        return Err(CheckpointError::Format {
+            path: path.to_path_buf(),
+            reason: "parameters do not match the digest in the metadata".into(),
+        });
     }
     Ok((model, params, meta))
 }

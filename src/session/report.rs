@@ -1,0 +1,329 @@
+//! What a session amounts to so far, computed from its log alone: progress, metrics, the
+//! curves, the annotator's agreement with the ground truth; and the feedback dataset export.
+
+use std::io::Write;
+
+use serde::Serialize;
+
+use super::{Action, Event, SessionConfig, SessionFiles, iso8601};
+use crate::learn::tta::Method;
+use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
+use crate::oracle::Feedback;
+use crate::world::Split;
+
+/// The annotator's labels against the ground truth, success being the positive class (the
+/// form of the paper's Table 4), in percent.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Agreement {
+    pub labels: usize,
+    pub accuracy: Option<f64>,
+    /// Of the episodes labelled success, the share that succeeded.
+    pub precision: Option<f64>,
+    /// Of the episodes that succeeded, the share labelled success.
+    pub recall: Option<f64>,
+    pub true_positive: usize,
+    pub false_positive: usize,
+    pub true_negative: usize,
+    pub false_negative: usize,
+}
+
+impl Agreement {
+    pub fn of(pairs: impl IntoIterator<Item = (Feedback, bool)>) -> Agreement {
+        let mut a = Agreement::default();
+        for (label, truth) in pairs {
+            a.labels += 1;
+            match (label == Feedback::Success, truth) {
+                (true, true) => a.true_positive += 1,
+                (true, false) => a.false_positive += 1,
+                (false, false) => a.true_negative += 1,
+                (false, true) => a.false_negative += 1,
+            }
+        }
+        let pct = |num: usize, den: usize| (den > 0).then(|| 100.0 * num as f64 / den as f64);
+        a.accuracy = pct(a.true_positive + a.true_negative, a.labels);
+        a.precision = pct(a.true_positive, a.true_positive + a.false_positive);
+        a.recall = pct(a.true_positive, a.true_positive + a.false_negative);
+        a
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AnnotatorStats {
+    pub overall: Agreement,
+    pub last_50: Agreement,
+}
+
+/// One point per answer in effect, in stream order.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SessionCurves {
+    /// Share of the labels so far that said success (skips do not count).
+    pub cumulative_feedback_sr: Vec<Option<f64>>,
+    /// Ground-truth SR of the adapted policy's episodes so far.
+    pub cumulative_sr: Vec<f64>,
+    /// Ground-truth SR of the base policy on the same episodes.
+    pub cumulative_base_sr: Vec<f64>,
+    /// L1 magnitude of the adaptable weights after each answer.
+    pub weight_l1: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub name: String,
+    pub world: String,
+    pub split: Split,
+    pub method: Method,
+    /// Stream length.
+    pub episodes: usize,
+    /// Answers in effect (labels and skips).
+    pub answered: usize,
+    pub labelled: usize,
+    pub labelled_success: usize,
+    pub skipped: usize,
+    pub events: usize,
+    pub undos: usize,
+    /// Share of labels saying success, in percent.
+    pub feedback_sr: Option<f64>,
+    /// Ground truth of the answered episodes (adapted policy, as shown) and of the base
+    /// policy on them; ASR/PSR/CSR compare the two.
+    pub metrics: Option<Metrics>,
+    pub base_metrics: Option<Metrics>,
+    pub rates: Option<AdaptationRates>,
+    pub annotator: Option<AnnotatorStats>,
+    pub update_us_median: Option<f64>,
+    pub last_update_us: Option<f64>,
+    pub curves: SessionCurves,
+}
+
+impl Summary {
+    pub fn new(config: &SessionConfig, events: &[Event], stack: &[usize]) -> Summary {
+        let answers: Vec<&Event> = stack.iter().map(|&i| &events[i]).collect();
+        let records: Vec<&super::EpisodeRecord> =
+            answers.iter().filter_map(|e| e.record.as_deref()).collect();
+        let labelled: Vec<Feedback> = records.iter().filter_map(|r| r.feedback).collect();
+        let successes = labelled.iter().filter(|f| **f == Feedback::Success).count();
+        let truths: Vec<&super::TruthRecord> =
+            records.iter().filter_map(|r| r.truth.as_ref()).collect();
+        let known = !truths.is_empty() && truths.len() == records.len();
+        let scores: Vec<EpisodeScore> = truths.iter().map(|t| t.score.clone()).collect();
+        let base: Vec<EpisodeScore> = truths.iter().map(|t| t.base.clone()).collect();
+        let pairs: Vec<(Feedback, bool)> = records
+            .iter()
+            .filter_map(|r| Some((r.feedback?, r.truth.as_ref()?.success)))
+            .collect();
+        let mut curves = SessionCurves::default();
+        let (mut given, mut pos, mut hits, mut base_hits) = (0usize, 0usize, 0usize, 0usize);
+        for (n, r) in records.iter().enumerate() {
+            if let Some(f) = r.feedback {
+                given += 1;
+                pos += usize::from(f == Feedback::Success);
+            }
+            curves
+                .cumulative_feedback_sr
+                .push((given > 0).then(|| 100.0 * pos as f64 / given as f64));
+            if let Some(t) = &r.truth {
+                hits += usize::from(t.score.success);
+                base_hits += usize::from(t.base.success);
+                curves
+                    .cumulative_sr
+                    .push(100.0 * hits as f64 / (n + 1) as f64);
+                curves
+                    .cumulative_base_sr
+                    .push(100.0 * base_hits as f64 / (n + 1) as f64);
+            }
+            curves.weight_l1.push(r.weight_l1);
+        }
+        let mut micros: Vec<f64> = records
+            .iter()
+            .filter(|r| r.update.updated)
+            .map(|r| r.update.micros)
+            .collect();
+        let last_update_us = micros.last().copied();
+        micros.sort_by(f64::total_cmp);
+        let succ = |v: &[EpisodeScore]| v.iter().map(|s| s.success).collect::<Vec<bool>>();
+        Summary {
+            name: config.name.clone(),
+            world: config.world.clone(),
+            split: config.split,
+            method: config.learner.method,
+            episodes: config.episodes,
+            answered: records.len(),
+            labelled: labelled.len(),
+            labelled_success: successes,
+            skipped: records.len() - labelled.len(),
+            events: events.len(),
+            undos: events.iter().filter(|e| e.action == Action::Undo).count(),
+            feedback_sr: (!labelled.is_empty())
+                .then(|| 100.0 * successes as f64 / labelled.len() as f64),
+            metrics: known.then(|| summarize(&scores)),
+            base_metrics: known.then(|| summarize(&base)),
+            rates: known.then(|| adaptation_rates(&succ(&base), &succ(&scores))),
+            annotator: (!pairs.is_empty()).then(|| AnnotatorStats {
+                overall: Agreement::of(pairs.iter().copied()),
+                last_50: Agreement::of(pairs[pairs.len().saturating_sub(50)..].iter().copied()),
+            }),
+            update_us_median: (!micros.is_empty()).then(|| micros[micros.len() / 2]),
+            last_update_us,
+            curves,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExportFormat {
+    Jsonl,
+    Csv,
+}
+
+impl std::str::FromStr for ExportFormat {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "jsonl" => Ok(ExportFormat::Jsonl),
+            "csv" => Ok(ExportFormat::Csv),
+            _ => Err(format!(
+                "unknown export format `{s}` (expected jsonl or csv)"
+            )),
+        }
+    }
+}
+
+/// One exported label. `instr_id` and `trajectory` are exactly an entry of the R2R results
+/// format (REVERIE's `predObjId` beside them when an object was grounded), so the file is
+/// both a feedback dataset and a results file other tools read.
+#[derive(Debug, Serialize)]
+struct ExportRecord<'a> {
+    instr_id: &'a str,
+    trajectory: &'a [crate::sim::TrajectoryPoint],
+    #[serde(rename = "predObjId", skip_serializing_if = "Option::is_none")]
+    pred_obj_id: Option<&'a str>,
+    session: &'a str,
+    seq: u64,
+    index: usize,
+    scan: &'a str,
+    instruction: &'a str,
+    feedback: Feedback,
+    annotator: Option<&'a str>,
+    revealed_goal: bool,
+    shown_at: String,
+    answered_at: String,
+    ground_truth_success: Option<bool>,
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Writes one record per labelled episode in effect (skips and undone answers are not
+/// labels); returns how many.
+pub fn export(
+    files: &SessionFiles,
+    format: ExportFormat,
+    out: &mut dyn Write,
+) -> std::io::Result<usize> {
+    if format == ExportFormat::Csv {
+        writeln!(
+            out,
+            "session,seq,index,instr_id,scan,feedback,annotator,revealed_goal,shown_at,\
+             answered_at,ground_truth_success,predicted_object,path,instruction"
+        )?;
+    }
+    let mut n = 0;
+    for e in files.answers() {
+        let Some(r) = e.record.as_deref() else {
+            continue;
+        };
+        let Some(feedback) = r.feedback else {
+            continue;
+        };
+        let rec = ExportRecord {
+            instr_id: &r.trajectory.instr_id,
+            trajectory: &r.trajectory.trajectory,
+            pred_obj_id: r.predicted_object.as_deref(),
+            session: &files.config.name,
+            seq: e.seq,
+            index: r.index,
+            scan: &r.scan,
+            instruction: &r.instruction,
+            feedback,
+            annotator: e.annotator.as_deref(),
+            revealed_goal: r.revealed_goal,
+            shown_at: iso8601(r.shown_ms),
+            answered_at: iso8601(e.time_ms),
+            ground_truth_success: r.truth.as_ref().map(|t| t.success),
+        };
+        match format {
+            ExportFormat::Jsonl => {
+                serde_json::to_writer(&mut *out, &rec)?;
+                writeln!(out)?;
+            }
+            ExportFormat::Csv => {
+                let path: Vec<&str> = rec.trajectory.iter().map(|p| p.0.as_str()).collect();
+                let fields = [
+                    rec.session.to_string(),
+                    rec.seq.to_string(),
+                    rec.index.to_string(),
+                    rec.instr_id.to_string(),
+                    rec.scan.to_string(),
+                    match feedback {
+                        Feedback::Success => "success".into(),
+                        Feedback::Fail => "fail".into(),
+                    },
+                    rec.annotator.unwrap_or_default().to_string(),
+                    rec.revealed_goal.to_string(),
+                    rec.shown_at.clone(),
+                    rec.answered_at.clone(),
+                    rec.ground_truth_success
+                        .map(|b| b.to_string())
+                        .unwrap_or_default(),
+                    rec.pred_obj_id.unwrap_or_default().to_string(),
+                    path.join(" "),
+                    rec.instruction.to_string(),
+                ];
+                let line: Vec<String> = fields.iter().map(|f| csv_field(f)).collect();
+                writeln!(out, "{}", line.join(","))?;
+            }
+        }
+        n += 1;
+    }
+    Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn agreement_counts_the_four_cells() {
+        use Feedback::*;
+        let a = Agreement::of([
+            (Success, true),
+            (Success, false),
+            (Fail, false),
+            (Fail, true),
+        ]);
+        assert_eq!(
+            (
+                a.true_positive,
+                a.false_positive,
+                a.true_negative,
+                a.false_negative
+            ),
+            (1, 1, 1, 1)
+        );
+        assert_eq!(a.accuracy, Some(50.0));
+        let b = Agreement::of([(Success, true), (Success, true), (Fail, true)]);
+        assert_eq!(b.precision, Some(100.0));
+        assert!((b.recall.unwrap() - 66.666).abs() < 0.01);
+        assert_eq!(Agreement::of([(Fail, false)]).precision, None);
+    }
+
+    #[test]
+    fn csv_fields_are_quoted_when_needed() {
+        assert_eq!(csv_field("plain"), "plain");
+        assert_eq!(csv_field("a, \"b\""), "\"a, \"\"b\"\"\"");
+    }
+}

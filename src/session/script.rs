@@ -1,0 +1,129 @@
+//! Scripts: a session driven from a file of decisions, one per line — the form tests and
+//! batch labelling use.
+//!
+//! ```text
+//! # comments and blank lines are ignored
+//! success          # also: s, y, yes
+//! fail             # also: f, n, no
+//! skip             # also: k
+//! undo             # also: u
+//! gt               # answer with the ground truth (a simulated perfect annotator)
+//! success ana      # an optional second word names the annotator
+//! ```
+//!
+//! Line `i` of the decisions stands for event `i` of the log, so running a script on a
+//! session that already has events checks that they agree with its first lines and goes on
+//! from there: a script interrupted at any point (even by `kill -9`) is finished by running
+//! it again.
+
+use std::path::Path;
+
+use super::{Action, SessionError};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    Success,
+    Fail,
+    Skip,
+    Undo,
+    /// The pending episode's ground truth.
+    Truth,
+}
+
+impl Decision {
+    /// Whether a logged event could have come from this decision.
+    pub fn matches(self, action: Action) -> bool {
+        match self {
+            Decision::Truth => matches!(action, Action::Success | Action::Fail),
+            Decision::Success => action == Action::Success,
+            Decision::Fail => action == Action::Fail,
+            Decision::Skip => action == Action::Skip,
+            Decision::Undo => action == Action::Undo,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ScriptLine {
+    /// 1-based line number in the file.
+    pub line: usize,
+    pub decision: Decision,
+    pub annotator: Option<String>,
+}
+
+pub fn parse_script(text: &str, path: &Path) -> Result<Vec<ScriptLine>, SessionError> {
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let content = raw.split('#').next().unwrap_or_default().trim();
+        if content.is_empty() {
+            continue;
+        }
+        let mut words = content.split_whitespace();
+        let word = words.next().unwrap_or_default();
+        let decision = match word.to_ascii_lowercase().as_str() {
+            "success" | "s" | "y" | "yes" => Decision::Success,
+            "fail" | "f" | "n" | "no" => Decision::Fail,
+            "skip" | "k" => Decision::Skip,
+            "undo" | "u" => Decision::Undo,
+            "gt" | "truth" => Decision::Truth,
+            _ => {
+                return Err(SessionError::Script {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                    reason: format!(
+                        "unknown decision `{word}` (expected success, fail, skip, undo or gt)"
+                    ),
+                });
+            }
+        };
+        let annotator = words.next().map(str::to_string);
+        if let Some(extra) = words.next() {
+            return Err(SessionError::Script {
+                path: path.to_path_buf(),
+                line: i + 1,
+                reason: format!("unexpected `{extra}` (a decision and an annotator at most)"),
+            });
+        }
+        out.push(ScriptLine {
+            line: i + 1,
+            decision,
+            annotator,
+        });
+    }
+    Ok(out)
+}
+
+pub fn read_script(path: &Path) -> Result<Vec<ScriptLine>, SessionError> {
+    let text = std::fs::read_to_string(path).map_err(super::store::io(path))?;
+    parse_script(&text, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_decisions_annotators_and_comments_and_names_bad_lines() {
+        let p = Path::new("s.txt");
+        let lines = parse_script("# head\nsuccess\n\n f  ana # x\nK\nundo\ngt\n", p).unwrap();
+        let d: Vec<Decision> = lines.iter().map(|l| l.decision).collect();
+        assert_eq!(
+            d,
+            [
+                Decision::Success,
+                Decision::Fail,
+                Decision::Skip,
+                Decision::Undo,
+                Decision::Truth
+            ]
+        );
+        assert_eq!(lines[1].line, 4);
+        assert_eq!(lines[1].annotator.as_deref(), Some("ana"));
+        let err = parse_script("success\nmaybe\n", p).unwrap_err().to_string();
+        assert!(
+            err.starts_with("s.txt:2:") && err.contains("maybe"),
+            "{err}"
+        );
+        assert!(parse_script("s a b\n", p).is_err());
+    }
+}

@@ -34,6 +34,12 @@ pub enum Command {
     Adapt(AdaptArgs),
     /// Reproduce one of the paper's analyses (or `all`) into docs/results.md.
     Experiment(crate::experiments::ExperimentArgs),
+    /// Annotation sessions: new, run (from a script), list, show.
+    Session(crate::session_cmd::SessionArgs),
+    /// Re-execute a recorded session from its initial policy and check every digest.
+    Replay(crate::session_cmd::ReplayArgs),
+    /// Write a session's labels as a feedback dataset (jsonl or csv).
+    Export(crate::session_cmd::ExportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -45,6 +51,36 @@ pub struct AdaptArgs {
     /// Policy checkpoint (default: the world's cached base policy, trained once if missing).
     #[arg(long)]
     pub policy: Option<PathBuf>,
+    #[command(flatten)]
+    pub learner: LearnerArgs,
+    /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
+    #[arg(long, default_value = "gt")]
+    pub oracle: String,
+    /// general, continual or per-scene.
+    #[arg(long, default_value = "general")]
+    pub order: String,
+    /// greedy or sample:TEMPERATURE [default: sample:0.5].
+    #[arg(long)]
+    pub rollout: Option<String>,
+    /// Stream length (default: every stream episode once).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Also write wall-clock medians into the JSON (they make it differ run to run).
+    #[arg(long)]
+    pub timing: bool,
+    /// After the stream, score the adapted policy on val-seen beside the base (forgetting).
+    #[arg(long)]
+    pub eval_seen: bool,
+}
+
+/// The learner's settings, shared by `adapt` and the session commands.
+#[derive(Debug, Clone, Args)]
+pub struct LearnerArgs {
     /// none, feedtta, tent, fstta or dense.
     #[arg(long, default_value = "feedtta")]
     pub method: String,
@@ -69,32 +105,58 @@ pub struct AdaptArgs {
     /// Clip each episode's gradient to this L2 norm, 0 for none [default: 5].
     #[arg(long)]
     pub clip: Option<f32>,
-    /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
-    #[arg(long, default_value = "gt")]
-    pub oracle: String,
-    /// general, continual or per-scene.
-    #[arg(long, default_value = "general")]
-    pub order: String,
-    /// greedy or sample:TEMPERATURE [default: sample:0.5].
-    #[arg(long)]
-    pub rollout: Option<String>,
-    /// Stream length (default: every stream episode once).
-    #[arg(long)]
-    pub episodes: Option<usize>,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
     /// Beyond the paper, off by default: a reward baseline, ema:DECAY.
     #[arg(long)]
     pub baseline: Option<String>,
-    /// Write the report as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Also write wall-clock medians into the JSON (they make it differ run to run).
-    #[arg(long)]
-    pub timing: bool,
-    /// After the stream, score the adapted policy on val-seen beside the base (forgetting).
-    #[arg(long)]
-    pub eval_seen: bool,
+}
+
+impl LearnerArgs {
+    /// The checked learner config these flags describe (defaults: [`LearnerConfig::default`]).
+    pub fn config(&self) -> anyhow::Result<feedtta::learn::tta::LearnerConfig> {
+        use feedtta::learn::tta::{LearnError, LearnerConfig, Method, RegKind, parse_baseline};
+        let usage = |e: LearnError| -> anyhow::Error { UsageError(e.to_string()).into() };
+        let mut learner = LearnerConfig {
+            method: self.method.parse().map_err(usage)?,
+            ..LearnerConfig::default()
+        };
+        if let Some(reg) = &self.reg {
+            learner.reg.kind = reg.parse().map_err(usage)?;
+        }
+        // The regulariser belongs to the feedback learners; the others ignore it.
+        if !matches!(learner.method, Method::Feedtta | Method::Dense) {
+            learner.reg.kind = RegKind::None;
+        }
+        learner.reg.p = self.p.unwrap_or(learner.reg.p);
+        learner.reg.alpha = self.alpha.unwrap_or(learner.reg.alpha);
+        learner.lr = self.lr.unwrap_or(learner.lr);
+        learner.gamma = self.gamma.unwrap_or(learner.gamma);
+        if let Some(o) = &self.optimizer {
+            learner.optimizer = o.parse().map_err(usage)?;
+        }
+        if let Some(c) = self.clip {
+            learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
+        }
+        learner.baseline_decay = self
+            .baseline
+            .as_deref()
+            .map(parse_baseline)
+            .transpose()
+            .map_err(usage)?;
+        learner.check().map_err(usage)
+    }
+}
+
+/// `--rollout greedy|sample:T`, or the default.
+pub fn parse_rollout(
+    s: Option<&str>,
+    default: feedtta::policy::agent::RolloutMode,
+) -> anyhow::Result<feedtta::policy::agent::RolloutMode> {
+    match s {
+        Some(r) => r
+            .parse()
+            .map_err(|e: feedtta::policy::agent::BadRolloutMode| UsageError(e.to_string()).into()),
+        None => Ok(default),
+    }
 }
 
 #[derive(Debug, Args)]
@@ -553,53 +615,19 @@ fn print_row(name: &str, r: &feedtta::learn::adapt::TableRow) {
 
 pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
-    use feedtta::learn::tta::{LearnError, LearnerConfig, Method, RegKind, parse_baseline};
     use feedtta::oracle::OracleSpec;
     use feedtta::policy::agent::Agent;
 
     let usage = |e: String| -> anyhow::Error { UsageError(e).into() };
     let defaults = AdaptConfig::default();
-    let mut learner = LearnerConfig::default();
     let split = parse_split(&args.split)?;
-    learner.method = args
-        .method
-        .parse()
-        .map_err(|e: LearnError| usage(e.to_string()))?;
-    if let Some(reg) = &args.reg {
-        learner.reg.kind = reg.parse().map_err(|e: LearnError| usage(e.to_string()))?;
-    }
-    // The regulariser belongs to the feedback learners; the others ignore it.
-    if !matches!(learner.method, Method::Feedtta | Method::Dense) {
-        learner.reg.kind = RegKind::None;
-    }
-    learner.reg.p = args.p.unwrap_or(learner.reg.p);
-    learner.reg.alpha = args.alpha.unwrap_or(learner.reg.alpha);
-    learner.lr = args.lr.unwrap_or(learner.lr);
-    learner.gamma = args.gamma.unwrap_or(learner.gamma);
-    if let Some(o) = &args.optimizer {
-        learner.optimizer = o.parse().map_err(|e: LearnError| usage(e.to_string()))?;
-    }
-    if let Some(c) = args.clip {
-        learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
-    }
-    learner.baseline_decay = args
-        .baseline
-        .as_deref()
-        .map(parse_baseline)
-        .transpose()
-        .map_err(|e| usage(e.to_string()))?;
-    let learner = learner.check().map_err(|e| usage(e.to_string()))?;
+    let learner = args.learner.config()?;
     let oracle: OracleSpec = args
         .oracle
         .parse()
         .map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
     let order: Order = args.order.parse().map_err(usage)?;
-    let rollout = match &args.rollout {
-        Some(r) => r
-            .parse()
-            .map_err(|e: feedtta::policy::agent::BadRolloutMode| usage(e.to_string()))?,
-        None => defaults.rollout,
-    };
+    let rollout = parse_rollout(args.rollout.as_deref(), defaults.rollout)?;
     if oracle == OracleSpec::Human {
         return Err(usage(
             feedtta::oracle::OracleError::NeedsFrontEnd.to_string(),
@@ -624,7 +652,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "split": split,
         "policy": policy_path.display().to_string(),
         "policy_digest": meta.param_digest,
-        "method": args.method,
+        "method": args.learner.method,
         "reg": config.learner.reg.kind,
         "p": config.learner.reg.p,
         "alpha": config.learner.reg.alpha,
@@ -637,7 +665,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "rollout": config.rollout.to_string(),
         "episodes": config.episodes,
         "seed": config.seed,
-        "baseline": args.baseline,
+        "baseline": args.learner.baseline,
         "heldout_fraction": config.heldout_fraction,
         "adaptable_parameters": model.num_adaptable(),
     });
@@ -662,7 +690,13 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     println!(
         "{} on {} {} ({} order, {} rollouts, oracle {}), seed {}",
-        args.method, args.world, split, args.order, config.rollout, config.oracle, args.seed
+        args.learner.method,
+        args.world,
+        split,
+        args.order,
+        config.rollout,
+        config.oracle,
+        args.seed
     );
     println!(
         "  {:<22} {:>5} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}",
@@ -707,6 +741,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Pretrain(a)) => pretrain(&a),
         Some(Command::Adapt(a)) => adapt(&a),
         Some(Command::Experiment(a)) => crate::experiments::experiment(&a),
+        Some(Command::Session(a)) => crate::session_cmd::run(&a),
+        Some(Command::Replay(a)) => crate::session_cmd::replay(&a),
+        Some(Command::Export(a)) => crate::session_cmd::export(&a),
         // Until the annotator exists, a bare `feedtta` summarises the default world.
         None => world(&WorldArgs {
             world: "synth".into(),

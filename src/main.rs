@@ -1,5 +1,6 @@
 mod cli;
 mod experiments;
+mod session_cmd;
 
 use clap::Parser;
 

@@ -332,6 +332,32 @@ impl Default for LearnerConfig {
 }
 
 impl LearnerConfig {
+    /// One line for people: `feedtta+sgr (p 0.05, alpha -0.2), lr 0.003`.
+    pub fn describe(&self) -> String {
+        let name = |v: serde_json::Result<serde_json::Value>| {
+            v.ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default()
+        };
+        let mut out = name(serde_json::to_value(self.method));
+        if self.reg.kind != RegKind::None {
+            out += &format!(
+                "+{} (p {}, alpha {})",
+                name(serde_json::to_value(self.reg.kind)),
+                self.reg.p,
+                self.reg.alpha
+            );
+        }
+        out += &format!(", lr {}", self.lr);
+        if self.optimizer == Optimizer::Adam {
+            out += ", adam";
+        }
+        if let Some(d) = self.baseline_decay {
+            out += &format!(", baseline ema:{d}");
+        }
+        out
+    }
+
     pub fn check(mut self) -> Result<LearnerConfig, LearnError> {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(LearnError::InvalidLearningRate(self.lr));

@@ -72,6 +72,7 @@ pub struct Summary {
     pub world: String,
     pub split: Split,
     pub method: Method,
+    pub learner: String,
     /// Stream length.
     pub episodes: usize,
     /// Answers in effect (labels and skips).
@@ -145,6 +146,7 @@ impl Summary {
             world: config.world.clone(),
             split: config.split,
             method: config.learner.method,
+            learner: config.learner.describe(),
             episodes: config.episodes,
             answered: records.len(),
             labelled: labelled.len(),

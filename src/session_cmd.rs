@@ -1,0 +1,540 @@
+//! `feedtta session ...`, `feedtta replay` and `feedtta export`: the session engine from the
+//! command line.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+
+use crate::cli::{LearnerArgs, UsageError, load_policy, load_world, parse_rollout};
+use feedtta::session::{
+    self, ExportFormat, NewSession, ScriptLine, Session, SessionError, SessionFiles, Summary,
+};
+
+#[derive(Debug, Args)]
+pub struct SessionArgs {
+    #[command(subcommand)]
+    pub command: SessionCommand,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SessionCommand {
+    /// Create a session (and, with --script, drive it from a file of decisions).
+    New(NewArgs),
+    /// Drive an existing session from a script, continuing where its log stops.
+    Run(RunArgs),
+    /// List the sessions in the sessions directory.
+    List(ListArgs),
+    /// Progress, metrics so far, the annotator's agreement and the curves of a session.
+    Show(ShowArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct SessionsDir {
+    /// Directory holding the sessions [default: $FEEDTTA_SESSIONS, else ./sessions].
+    #[arg(long)]
+    pub sessions: Option<PathBuf>,
+}
+
+impl SessionsDir {
+    pub fn root(&self) -> PathBuf {
+        self.sessions
+            .clone()
+            .or_else(|| std::env::var_os("FEEDTTA_SESSIONS").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from("sessions"))
+    }
+
+    /// A session named by its name (under the root) or by a path (anything with a `/`).
+    pub fn resolve(&self, name: &str) -> PathBuf {
+        if name.contains(std::path::MAIN_SEPARATOR) || name.contains('/') {
+            PathBuf::from(name)
+        } else {
+            self.root().join(name)
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct NewArgs {
+    /// Session name (letters, digits, `-`, `_`, `.`): its directory under --sessions.
+    pub name: String,
+    #[command(flatten)]
+    pub dir: SessionsDir,
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    #[arg(long, default_value = "val-unseen")]
+    pub split: String,
+    /// Initial policy (copied into the session; default: the world's cached base policy,
+    /// trained once if missing).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    #[command(flatten)]
+    pub learner: LearnerArgs,
+    /// greedy or sample:TEMPERATURE [default: sample:0.5].
+    #[arg(long)]
+    pub rollout: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Stream length (default: every instruction of the split once).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Checkpoint the learner's state every K events.
+    #[arg(long, default_value_t = session::DEFAULT_CHECKPOINT_EVERY)]
+    pub checkpoint_every: usize,
+    #[command(flatten)]
+    pub script: ScriptArgs,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ScriptArgs {
+    /// File of decisions, one per line: success, fail, skip, undo or gt (see `session run`).
+    #[arg(long)]
+    pub script: Option<PathBuf>,
+    /// Annotator recorded for script lines that name none.
+    #[arg(long, default_value = "script")]
+    pub annotator: String,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Session name or directory.
+    pub name: String,
+    #[command(flatten)]
+    pub dir: SessionsDir,
+    #[command(flatten)]
+    pub script: ScriptArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct ListArgs {
+    #[command(flatten)]
+    pub dir: SessionsDir,
+    /// Also write the list as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    /// Session name or directory.
+    pub name: String,
+    #[command(flatten)]
+    pub dir: SessionsDir,
+    /// Also write the summary (with every curve point) as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The session directory (sessions/NAME).
+    pub dir: PathBuf,
+    /// Also write the replay report as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The session directory (sessions/NAME).
+    pub dir: PathBuf,
+    /// jsonl or csv.
+    #[arg(long, default_value = "jsonl")]
+    pub format: String,
+    /// Output file (default: standard output).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Session errors the user caused by naming or giving something wrong exit with 2.
+fn classify(e: SessionError) -> anyhow::Error {
+    match e {
+        SessionError::NotFound(_)
+        | SessionError::Exists(_)
+        | SessionError::BadName(_)
+        | SessionError::Script { .. }
+        | SessionError::Locked { .. } => UsageError(e.to_string()).into(),
+        e => e.into(),
+    }
+}
+
+pub fn run(args: &SessionArgs) -> anyhow::Result<()> {
+    match &args.command {
+        SessionCommand::New(a) => new(a),
+        SessionCommand::Run(a) => {
+            let dir = a.dir.resolve(&a.name);
+            let mut s = Session::open(&dir).map_err(classify)?;
+            report_open(&s);
+            drive(&mut s, &a.script)
+        }
+        SessionCommand::List(a) => list(a),
+        SessionCommand::Show(a) => show(a),
+    }
+}
+
+fn new(a: &NewArgs) -> anyhow::Result<()> {
+    session::validate_name(&a.name).map_err(classify)?;
+    let split = a
+        .split
+        .parse()
+        .map_err(|e: feedtta::world::WorldError| UsageError(e.to_string()))?;
+    let learner = a.learner.config()?;
+    let rollout = parse_rollout(
+        a.rollout.as_deref(),
+        feedtta::learn::adapt::AdaptConfig::default().rollout,
+    )?;
+    // Read the script first: a bad script should not leave a new empty session behind.
+    let script = a
+        .script
+        .script
+        .as_deref()
+        .map(session::read_script)
+        .transpose()
+        .map_err(classify)?;
+    let dir = a.dir.resolve(&a.name);
+    if dir.join(session::CONFIG_FILE).exists() {
+        return Err(classify(SessionError::Exists(dir)));
+    }
+    let world = load_world(&a.world)?;
+    let (_, _, _, policy) = load_policy(&world, &a.world, a.policy.as_deref())?;
+    drop(world);
+    let mut s = Session::create(
+        &dir,
+        &NewSession {
+            world: a.world.clone(),
+            split,
+            policy,
+            learner,
+            rollout,
+            seed: a.seed,
+            episodes: a.episodes,
+            checkpoint_every: a.checkpoint_every,
+        },
+    )
+    .map_err(classify)?;
+    let c = s.config();
+    println!(
+        "created session {} in {}: {} {} ({} episodes), {} from {} (digest {}), seed {}",
+        c.name,
+        dir.display(),
+        c.world,
+        c.split,
+        c.episodes,
+        c.learner.describe(),
+        c.policy.source,
+        c.policy.digest,
+        c.seed
+    );
+    match script {
+        Some(lines) => run_lines(&mut s, &lines, &a.script.annotator),
+        None => Ok(()),
+    }
+}
+
+fn report_open(s: &Session) {
+    let r = s.resume_info();
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+    let from = r.checkpoint.map_or("the initial policy".to_string(), |c| {
+        format!("the checkpoint after event {c}")
+    });
+    println!(
+        "opened session {}: {} events, state rebuilt from {from} plus {} re-executed answers in {:.1} ms; parameters {}",
+        s.config().name,
+        r.events,
+        r.reexecuted,
+        r.millis,
+        s.params_digest()
+    );
+}
+
+fn drive(s: &mut Session, script: &ScriptArgs) -> anyhow::Result<()> {
+    let Some(path) = &script.script else {
+        return Err(UsageError(
+            "give --script FILE (the terminal annotator is `feedtta annotate`)".into(),
+        )
+        .into());
+    };
+    let lines = session::read_script(path).map_err(classify)?;
+    run_lines(s, &lines, &script.annotator)
+}
+
+/// Applies the script's lines past the session's current events, after checking that the
+/// events there agree with the lines before. Prints the per-command latency.
+fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::Result<()> {
+    let done = s.events().len();
+    for (line, event) in lines.iter().zip(s.events()) {
+        if !line.decision.matches(event.action) {
+            return Err(UsageError(format!(
+                "script line {} says {:?}, but event {} of the session is {:?}: not the script \
+                 this session was driven by",
+                line.line, line.decision, event.seq, event.action
+            ))
+            .into());
+        }
+    }
+    if done > lines.len() {
+        return Err(UsageError(format!(
+            "the session has {done} events, the script only {} decisions",
+            lines.len()
+        ))
+        .into());
+    }
+    let todo = &lines[done..];
+    let bar = indicatif::ProgressBar::new(todo.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} decisions  eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut micros = Vec::with_capacity(todo.len());
+    for line in todo {
+        let who = line
+            .annotator
+            .clone()
+            .unwrap_or_else(|| annotator.to_string());
+        let command = s.command_for(line.decision, Some(who)).ok_or_else(|| {
+            UsageError(format!(
+                "script line {}: the session is finished ({} episodes answered)",
+                line.line,
+                s.progress().1
+            ))
+        })?;
+        let t0 = Instant::now();
+        s.apply(command)
+            .map_err(|e| anyhow::anyhow!("script line {}: {e}", line.line))?;
+        micros.push(t0.elapsed().as_secs_f64() * 1e6);
+        for w in s.take_warnings() {
+            bar.suspend(|| eprintln!("warning: {w}"));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if done > 0 {
+        println!("skipped the first {done} script lines: already in the log");
+    }
+    if !micros.is_empty() {
+        micros.sort_by(f64::total_cmp);
+        let q = |f: f64| micros[((micros.len() - 1) as f64 * f).round() as usize] / 1e3;
+        println!(
+            "applied {} commands: {:.2} ms median, {:.2} ms p99, {:.2} ms max per command \
+             (update + fsync'd append + next episode rolled out)",
+            micros.len(),
+            q(0.5),
+            q(0.99),
+            q(1.0)
+        );
+    }
+    print_summary(&s.summary(), s.dir());
+    println!("parameters {}", s.params_digest());
+    Ok(())
+}
+
+fn pct(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{v:.1}"))
+}
+
+fn print_summary(sm: &Summary, dir: &Path) {
+    println!(
+        "session {} ({} {}, {}) in {}",
+        sm.name,
+        sm.world,
+        sm.split,
+        sm.learner,
+        dir.display()
+    );
+    println!(
+        "  progress        {} / {} answered ({} labelled: {} success, {} fail; {} skipped), {} events, {} undos",
+        sm.answered,
+        sm.episodes,
+        sm.labelled,
+        sm.labelled_success,
+        sm.labelled - sm.labelled_success,
+        sm.skipped,
+        sm.events,
+        sm.undos
+    );
+    println!("  feedback SR     {} %", pct(sm.feedback_sr));
+    if let (Some(m), Some(b)) = (&sm.metrics, &sm.base_metrics) {
+        println!(
+            "  ground truth    SR {:.1} (base {:.1}), SPL {:.1} (base {:.1}), NE {:.2} m, TL {:.2} m",
+            m.sr, b.sr, m.spl, b.spl, m.ne, m.tl
+        );
+    }
+    if let Some(r) = &sm.rates {
+        println!(
+            "  adaptation      ASR {}  PSR {}  CSR {}",
+            pct(r.asr),
+            pct(r.psr),
+            pct(r.csr)
+        );
+    }
+    if let Some(a) = &sm.annotator {
+        let line = |x: &session::Agreement| {
+            format!(
+                "accuracy {} %, precision {} %, recall {} % over {} labels",
+                pct(x.accuracy),
+                pct(x.precision),
+                pct(x.recall),
+                x.labels
+            )
+        };
+        println!("  annotator       {}", line(&a.overall));
+        println!("    last 50       {}", line(&a.last_50));
+    }
+    if let Some(u) = sm.update_us_median {
+        println!(
+            "  updates         {u:.0} us median, last {} us",
+            sm.last_update_us.map_or("-".into(), |x| format!("{x:.0}"))
+        );
+    }
+    let c = &sm.curves;
+    let n = c.weight_l1.len();
+    if n > 0 {
+        println!("  curves          answer  feedback SR  SR (gt)  base SR  weight L1");
+        let step = n.div_ceil(10).max(1);
+        let mut shown: Vec<usize> = (step - 1..n).step_by(step).collect();
+        if shown.last() != Some(&(n - 1)) {
+            shown.push(n - 1);
+        }
+        for i in shown {
+            println!(
+                "                  {:>6}  {:>11}  {:>7}  {:>7}  {:>9.3}",
+                i + 1,
+                pct(c.cumulative_feedback_sr[i]),
+                pct(c.cumulative_sr.get(i).copied()),
+                pct(c.cumulative_base_sr.get(i).copied()),
+                c.weight_l1[i]
+            );
+        }
+    }
+}
+
+fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+fn show(a: &ShowArgs) -> anyhow::Result<()> {
+    let dir = a.dir.resolve(&a.name);
+    let files = SessionFiles::read(&dir).map_err(classify)?;
+    if let Some(n) = files.torn {
+        eprintln!(
+            "warning: the log ends in an unfinished line ({n} bytes): a crash mid-write, or \
+             the session is being written right now"
+        );
+    }
+    let sm = files.summary();
+    print_summary(&sm, &dir);
+    if let Some(p) = &a.json {
+        write_json(p, &sm)?;
+    }
+    Ok(())
+}
+
+fn list(a: &ListArgs) -> anyhow::Result<()> {
+    let root = a.dir.root();
+    let all = session::list(&root)?;
+    if all.is_empty() {
+        println!(
+            "no sessions in {} (create one with `feedtta session new NAME`)",
+            root.display()
+        );
+    } else {
+        println!(
+            "{:<24} {:<12} {:<11} {:>11} {:>7} {:>8}  last change",
+            "session", "world", "split", "answered", "events", "fb SR"
+        );
+    }
+    let mut rows = Vec::new();
+    for entry in all {
+        match entry {
+            Ok(f) => {
+                let sm = f.summary();
+                let last = f.events.last().map_or(f.config.created_ms, |e| e.time_ms);
+                println!(
+                    "{:<24} {:<12} {:<11} {:>11} {:>7} {:>8}  {}",
+                    sm.name,
+                    sm.world,
+                    sm.split.to_string(),
+                    format!("{}/{}", sm.answered, sm.episodes),
+                    sm.events,
+                    pct(sm.feedback_sr),
+                    session::iso8601(last)
+                );
+                rows.push(serde_json::json!({
+                    "name": sm.name,
+                    "dir": f.dir.display().to_string(),
+                    "world": sm.world,
+                    "split": sm.split,
+                    "answered": sm.answered,
+                    "episodes": sm.episodes,
+                    "events": sm.events,
+                    "feedback_sr": sm.feedback_sr,
+                    "last_change": session::iso8601(last),
+                }));
+            }
+            Err(e) => eprintln!("warning: {e}"),
+        }
+    }
+    if let Some(p) = &a.json {
+        write_json(p, &rows)?;
+    }
+    Ok(())
+}
+
+pub fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} events  eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let report = session::replay(&a.dir, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let report = report.map_err(classify)?;
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
+    println!(
+        "replayed {}: {} events ({} answers, {} undos); every trajectory and parameter digest \
+         matches; final parameters {} ({:.2} s)",
+        a.dir.display(),
+        report.events,
+        report.answers,
+        report.undos,
+        report.final_params_digest,
+        report.seconds
+    );
+    if let Some(p) = &a.json {
+        write_json(p, &report)?;
+    }
+    Ok(())
+}
+
+pub fn export(a: &ExportArgs) -> anyhow::Result<()> {
+    let format: ExportFormat = a.format.parse().map_err(UsageError)?;
+    let files = SessionFiles::read(&a.dir).map_err(classify)?;
+    let n = match &a.out {
+        Some(path) => {
+            let mut buf = Vec::new();
+            let n = session::export(&files, format, &mut buf)?;
+            feedtta::policy::checkpoint::write_atomic(path, &buf)?;
+            eprintln!("wrote {n} labelled episodes to {}", path.display());
+            n
+        }
+        None => {
+            let stdout = std::io::stdout();
+            let mut lock = stdout.lock();
+            let n = session::export(&files, format, &mut lock)?;
+            lock.flush()?;
+            n
+        }
+    };
+    let _ = n;
+    Ok(())
+}

@@ -1,0 +1,550 @@
+//! The session engine: commands and their refusals, exact undo, resume and replay, crash
+//! safety (a real `kill -9` of the binary), bad files, and the recorded sessions.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command as Proc;
+
+use feedtta::learn::adapt::{AdaptConfig, run_adapt};
+use feedtta::learn::tta::LearnerConfig;
+use feedtta::oracle::{Feedback, OracleSpec};
+use feedtta::policy::agent::Agent;
+use feedtta::session::{
+    Action, Command, Decision, EVENTS_FILE, Event, NewSession, Session, SessionError, SessionFiles,
+    TORN_FILE, parse_script, replay,
+};
+use feedtta::world::{Split, World};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The pretrained synth:7 base policy, as the recorded session carries it.
+fn policy() -> PathBuf {
+    repo().join("sessions/synth7-feedtta-sgr/policy.safetensors")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir()
+        .join(format!("feedtta-session-{}", std::process::id()))
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(d.parent().unwrap()).unwrap();
+    d
+}
+
+fn settings(episodes: usize, checkpoint_every: usize, seed: u64) -> NewSession {
+    NewSession {
+        world: "synth:7".into(),
+        split: Split::ValUnseen,
+        policy: policy(),
+        learner: LearnerConfig::default(),
+        rollout: AdaptConfig::default().rollout,
+        seed,
+        episodes: Some(episodes),
+        checkpoint_every,
+    }
+}
+
+fn decide(s: &mut Session, d: Decision) -> Result<Event, SessionError> {
+    let c = s.command_for(d, Some("test".into())).expect("pending");
+    s.apply(c).cloned()
+}
+
+fn run(s: &mut Session, script: &str) {
+    for l in parse_script(script, Path::new("inline")).unwrap() {
+        decide(s, l.decision).unwrap();
+    }
+}
+
+/// Every file of a session directory but the lock (which holds the opener's pid).
+fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.file_name().unwrap() != "lock" {
+                out.insert(p.clone(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap();
+        if name == "lock" {
+            continue;
+        }
+        if p.is_dir() {
+            copy_dir(&p, &to.join(name));
+        } else {
+            std::fs::copy(&p, to.join(name)).unwrap();
+        }
+    }
+}
+
+#[test]
+fn answers_must_name_the_pending_episode_and_are_never_applied_twice() {
+    let dir = tmp("stale");
+    let mut s = Session::create(&dir, &settings(3, 25, 1)).unwrap();
+    let first = s.pending().unwrap().episode.clone();
+    assert_eq!(first.seq, 1);
+    let answer = |episode| Command::Feedback {
+        episode,
+        feedback: Feedback::Success,
+        annotator: Some("tab-a".into()),
+        revealed_goal: true,
+    };
+    let e = s.apply(answer(first.clone())).unwrap().clone();
+    assert_eq!(
+        (e.seq, e.action, e.episode_id.as_str()),
+        (1, Action::Success, first.id.as_str())
+    );
+    assert!(e.record.as_ref().unwrap().revealed_goal);
+    // The same answer again (a second tab, a retried request) is refused, not re-applied.
+    let digest = s.params_digest();
+    match s.apply(answer(first.clone())) {
+        Err(SessionError::StaleEpisode { pending, got }) => {
+            assert_eq!(got, first);
+            assert_eq!(pending.unwrap().seq, 2);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(s.params_digest(), digest);
+    assert_eq!(s.events().len(), 1);
+    // An undo issued against an older state is refused too.
+    assert!(matches!(
+        s.apply(Command::Undo {
+            seq: 1,
+            annotator: None
+        }),
+        Err(SessionError::StaleUndo { next: 2, got: 1 })
+    ));
+    decide(&mut s, Decision::Skip).unwrap();
+    decide(&mut s, Decision::Fail).unwrap();
+    assert!(s.pending().is_none());
+    assert_eq!(s.progress(), (3, 3));
+    let seq = s.next_seq();
+    let err = s
+        .apply(Command::Skip {
+            episode: feedtta::session::EpisodeRef {
+                id: first.id.clone(),
+                seq,
+            },
+            annotator: None,
+        })
+        .unwrap_err();
+    assert!(
+        matches!(err, SessionError::SessionFinished { total: 3 }),
+        "{err}"
+    );
+    // Undo still works on a finished session: the last episode is pending again.
+    decide(&mut s, Decision::Undo).unwrap();
+    assert_eq!(s.pending().unwrap().index, 2);
+}
+
+#[test]
+fn undo_restores_the_parameters_exactly_several_times_in_a_row() {
+    let dir = tmp("undo");
+    let mut s = Session::create(&dir, &settings(20, 3, 2)).unwrap();
+    let mut digests = vec![s.params_digest()];
+    let mut pendings = vec![s.pending().unwrap().trajectory_digest.clone()];
+    for d in [
+        Decision::Success,
+        Decision::Fail,
+        Decision::Truth,
+        Decision::Fail,
+        Decision::Success,
+    ] {
+        decide(&mut s, d).unwrap();
+        digests.push(s.params_digest());
+        pendings.push(s.pending().unwrap().trajectory_digest.clone());
+    }
+    assert!(
+        digests.windows(2).all(|w| w[0] != w[1]),
+        "every label updates"
+    );
+    for k in (0..5).rev() {
+        let e = decide(&mut s, Decision::Undo).unwrap();
+        assert_eq!(e.params_digest, digests[k]);
+        assert_eq!(s.params_digest(), digests[k]);
+        // The episode is shown again exactly as it was.
+        assert_eq!(s.pending().unwrap().trajectory_digest, pendings[k]);
+    }
+    assert!(matches!(
+        decide(&mut s, Decision::Undo),
+        Err(SessionError::NothingToUndo)
+    ));
+    // Relabelling after undo takes the same path as a fresh session with the new labels.
+    run(&mut s, "success\nsuccess\n");
+    let twin_dir = tmp("undo-twin");
+    let mut twin = Session::create(&twin_dir, &settings(20, 3, 2)).unwrap();
+    run(&mut twin, "success\nsuccess\n");
+    assert_eq!(s.params_digest(), twin.params_digest());
+    drop(s);
+    // Reopened, an undo reaching behind the in-memory snapshots rebuilds from checkpoints.
+    let mut s = Session::open(&dir).unwrap();
+    let e = decide(&mut s, Decision::Undo).unwrap();
+    assert_eq!(e.params_digest, digests[1]);
+    let e = decide(&mut s, Decision::Undo).unwrap();
+    assert_eq!(e.params_digest, digests[0]);
+}
+
+#[test]
+fn a_session_labelled_by_ground_truth_learns_exactly_as_adapt_does() {
+    let dir = tmp("as-adapt");
+    let mut s = Session::create(&dir, &settings(12, 25, 3)).unwrap();
+    run(&mut s, &"gt\n".repeat(12));
+    let world = World::from_spec("synth:7").unwrap();
+    let (model, params, _) = feedtta::policy::checkpoint::load(&policy()).unwrap();
+    let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);
+    let config = AdaptConfig {
+        oracle: OracleSpec::Gt,
+        episodes: Some(12),
+        seed: 3,
+        heldout_fraction: 0.0,
+        ..AdaptConfig::default()
+    };
+    let report = run_adapt(
+        &world,
+        &mut agent,
+        &params,
+        &config,
+        serde_json::Value::Null,
+        false,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let summary = s.summary();
+    assert_eq!(summary.curves.weight_l1, report.curves.weight_l1);
+    assert_eq!(summary.curves.cumulative_sr, report.curves.cumulative_sr);
+    let ids: Vec<&str> = s.answers().map(|e| e.episode_id.as_str()).collect();
+    let adapt_ids: Vec<&str> = report
+        .per_episode
+        .iter()
+        .map(|r| r.instr_id.as_str())
+        .collect();
+    assert_eq!(ids, adapt_ids);
+}
+
+#[test]
+fn reopening_restores_the_state_after_the_last_event_and_replay_agrees() {
+    let script = "gt\nskip\nfail\nundo\nsuccess\ngt\ngt\nundo\nundo\nfail\ngt\nskip\ngt\n";
+    let whole = tmp("whole");
+    let mut a = Session::create(&whole, &settings(30, 4, 4)).unwrap();
+    run(&mut a, script);
+    let lines: Vec<&str> = script.lines().collect();
+    let parts = tmp("parts");
+    let mut b = Session::create(&parts, &settings(30, 4, 4)).unwrap();
+    for (i, l) in lines.iter().enumerate() {
+        run(&mut b, l);
+        if i % 3 == 2 {
+            drop(b);
+            b = Session::open(&parts).unwrap();
+            assert_eq!(b.events().len(), i + 1);
+            assert_eq!(b.params_digest(), b.events()[i].params_digest);
+        }
+    }
+    assert_eq!(a.params_digest(), b.params_digest());
+    let strip = |s: &Session| -> Vec<(u64, Action, String, String)> {
+        s.events()
+            .iter()
+            .map(|e| {
+                (
+                    e.seq,
+                    e.action,
+                    e.episode_id.clone(),
+                    e.params_digest.clone(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(strip(&a), strip(&b));
+    drop(b);
+    let info = Session::open(&parts).unwrap().resume_info().clone();
+    assert!(info.checkpoint.is_some(), "{info:?}");
+    assert!(info.reexecuted < 4, "{info:?}");
+    let r = replay(&parts, &mut |_, _| {}).unwrap();
+    assert_eq!(r.final_params_digest, a.params_digest());
+    assert_eq!((r.events, r.undos), (13, 3));
+}
+
+#[test]
+fn a_torn_final_line_is_reported_and_set_aside_not_lost() {
+    let dir = tmp("torn");
+    let mut s = Session::create(&dir, &settings(10, 25, 5)).unwrap();
+    run(&mut s, "gt\ngt\n");
+    let digest = s.params_digest();
+    drop(s);
+    let log = dir.join(EVENTS_FILE);
+    let good = std::fs::read(&log).unwrap();
+    let torn = b"{\"seq\":3,\"time_ms\":17970";
+    let mut bytes = good.clone();
+    bytes.extend_from_slice(torn);
+    std::fs::write(&log, &bytes).unwrap();
+    // Reading (show, export, replay) reports it and moves nothing.
+    let f = SessionFiles::read(&dir).unwrap();
+    assert_eq!((f.events.len(), f.torn), (2, Some(torn.len())));
+    let r = replay(&dir, &mut |_, _| {}).unwrap();
+    assert!(r.warnings[0].contains("torn"), "{:?}", r.warnings);
+    assert_eq!(std::fs::read(&log).unwrap(), bytes);
+    // Opening for writing sets it aside and says so.
+    let mut s = Session::open(&dir).unwrap();
+    let w = &s.resume_info().warnings;
+    assert!(
+        w.len() == 1 && w[0].contains("line 3 was torn") && w[0].contains(TORN_FILE),
+        "{w:?}"
+    );
+    assert_eq!(std::fs::read(&log).unwrap(), good);
+    let side = std::fs::read(dir.join(TORN_FILE)).unwrap();
+    assert!(side.starts_with(torn));
+    assert_eq!(s.params_digest(), digest);
+    decide(&mut s, Decision::Fail).unwrap();
+    drop(s);
+    assert_eq!(SessionFiles::read(&dir).unwrap().events.len(), 3);
+}
+
+#[test]
+fn bad_files_are_errors_naming_file_and_line_and_touch_nothing() {
+    let base = tmp("bad-base");
+    let mut s = Session::create(&base, &settings(20, 2, 6)).unwrap();
+    run(&mut s, "gt\nfail\nsuccess\ngt\ngt\n");
+    drop(s);
+    let case = |name: &str, damage: &dyn Fn(&Path), expect: &[&str]| {
+        let dir = tmp(name);
+        copy_dir(&base, &dir);
+        damage(&dir);
+        let before = files(&dir);
+        let err = Session::open(&dir).unwrap_err().to_string();
+        for e in expect {
+            assert!(err.contains(e), "{name}: `{err}` lacks `{e}`");
+        }
+        assert_eq!(files(&dir), before, "{name} changed files");
+    };
+    let edit = |file: &'static str, f: fn(String) -> String| {
+        move |dir: &Path| {
+            let p = dir.join(file);
+            let text = std::fs::read_to_string(&p).unwrap();
+            std::fs::write(&p, f(text)).unwrap();
+        }
+    };
+    case(
+        "bad-json",
+        &edit("session.json", |t| {
+            t.replacen("\"world\"", "\"world\" 7", 1)
+        }),
+        &["session.json:", "expected"],
+    );
+    case(
+        "bad-schema",
+        &edit("session.json", |t| {
+            t.replace("\"schema_version\": 1", "\"schema_version\": 99")
+        }),
+        &["session.json", "schema_version 99"],
+    );
+    case(
+        "bad-line",
+        &edit("events.jsonl", |t| {
+            let mut lines: Vec<&str> = t.lines().collect();
+            lines[1] = "this is not json";
+            lines.join("\n") + "\n"
+        }),
+        &["events.jsonl:2:", "not an event"],
+    );
+    case(
+        "bad-episode",
+        &edit("events.jsonl", |t| {
+            let first = t.lines().next().unwrap().to_string();
+            let id = first
+                .split("\"episode_id\":\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap()
+                .to_string();
+            t.replacen(
+                &format!("\"episode_id\":\"{id}\""),
+                "\"episode_id\":\"999999_0\"",
+                1,
+            )
+        }),
+        &["events.jsonl:1:", "999999_0", "does not exist"],
+    );
+    case(
+        "bad-checkpoint",
+        &|dir: &Path| {
+            let p = dir.join("checkpoints/00000004.safetensors");
+            let mut b = std::fs::read(&p).unwrap();
+            let n = b.len();
+            b[n - 1] ^= 0x40;
+            std::fs::write(&p, b).unwrap();
+        },
+        &["00000004.safetensors", "digest"],
+    );
+    // Held open by another process (here: another handle in this one).
+    let held = Session::open(&base).unwrap();
+    let err = Session::open(&base).unwrap_err();
+    assert!(matches!(err, SessionError::Locked { .. }), "{err}");
+    assert!(
+        err.to_string().contains("lock") && err.to_string().contains("pid"),
+        "{err}"
+    );
+    drop(held);
+    Session::open(&base).unwrap();
+}
+
+#[test]
+fn replay_names_the_first_divergence() {
+    let src = repo().join("sessions/synth7-feedtta-sgr");
+    let dir = tmp("diverge");
+    copy_dir(&src, &dir);
+    let log = dir.join(EVENTS_FILE);
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let third: serde_json::Value = serde_json::from_str(&lines[2]).unwrap();
+    let d = third["params_digest"].as_str().unwrap().to_string();
+    lines[2] = lines[2].replace(&d, "0000000000000000");
+    std::fs::write(&log, lines.join("\n") + "\n").unwrap();
+    let err = replay(&dir, &mut |_, _| {}).unwrap_err().to_string();
+    assert!(
+        err.contains("events.jsonl:3:") && err.contains("event 3"),
+        "{err}"
+    );
+}
+
+#[test]
+fn recorded_sessions_replay_bit_exactly() {
+    let mut n = 0;
+    for e in std::fs::read_dir(repo().join("sessions")).unwrap() {
+        let dir = e.unwrap().path();
+        if !dir.join(EVENTS_FILE).exists() {
+            continue;
+        }
+        let f = SessionFiles::read(&dir).unwrap();
+        let r = replay(&dir, &mut |_, _| {}).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(r.events, f.events.len());
+        assert_eq!(
+            &r.final_params_digest,
+            &f.events.last().unwrap().params_digest
+        );
+        n += 1;
+    }
+    assert!(n >= 2, "at least two recorded sessions");
+    let f = SessionFiles::read(&repo().join("sessions/synth7-feedtta-sgr")).unwrap();
+    let actions: Vec<Action> = f.events.iter().map(|e| e.action).collect();
+    assert!(actions.contains(&Action::Undo) && actions.contains(&Action::Skip));
+}
+
+#[test]
+fn export_writes_one_record_per_label_in_effect() {
+    let dir = repo().join("sessions/synth7-feedtta-sgr");
+    let f = SessionFiles::read(&dir).unwrap();
+    let labelled = f.summary().labelled;
+    let mut out = Vec::new();
+    let n = feedtta::session::export(&f, feedtta::session::ExportFormat::Jsonl, &mut out).unwrap();
+    assert_eq!(n, labelled);
+    let text = String::from_utf8(out).unwrap();
+    for line in text.lines() {
+        let j: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert!(j["instr_id"].is_string() && j["trajectory"][0][0].is_string());
+        assert!(j["feedback"] == "success" || j["feedback"] == "fail");
+        assert!(j["answered_at"].as_str().unwrap().ends_with('Z'));
+    }
+    let mut csv = Vec::new();
+    feedtta::session::export(&f, feedtta::session::ExportFormat::Csv, &mut csv).unwrap();
+    let csv = String::from_utf8(csv).unwrap();
+    assert!(csv.starts_with("session,seq,index,instr_id"));
+    assert_eq!(csv.lines().count(), labelled + 1);
+}
+
+/// Kills the real binary with SIGKILL at arbitrary instants while it works through a script,
+/// restarts it each time, and checks that every restart sees exactly the acknowledged events
+/// and that the end state equals an uninterrupted run's.
+#[cfg(unix)]
+#[test]
+fn kill_9_at_any_instant_loses_nothing_acknowledged() {
+    let bin = env!("CARGO_BIN_EXE_feedtta");
+    let root = tmp("kill");
+    std::fs::create_dir_all(&root).unwrap();
+    let script = root.join("script.txt");
+    let text: String = (0..48)
+        .map(|i| match i % 9 {
+            4 => "skip\n",
+            7 => "undo\n",
+            _ => "gt\n",
+        })
+        .collect();
+    std::fs::write(&script, &text).unwrap();
+    let dir = root.join("sessions").join("k");
+    let args = |new: bool| {
+        let mut c = Proc::new(bin);
+        c.current_dir(&root);
+        if new {
+            c.args(["session", "new", "k", "--world", "synth:7", "--seed", "7"])
+                .args(["--episodes", "60", "--checkpoint-every", "5", "--policy"])
+                .arg(policy());
+        } else {
+            c.args(["session", "run", "k"]);
+        }
+        c.arg("--script").arg(&script);
+        c.stdout(std::process::Stdio::null());
+        c.stderr(std::process::Stdio::piped());
+        c
+    };
+    // A fixed sequence of delays (ms) from a small LCG: reproducible, spread over startup,
+    // world building, rollouts, appends and checkpoints.
+    let mut x: u64 = 12345;
+    let mut acknowledged = 0;
+    let mut kills = 0;
+    loop {
+        let new = !dir.join("session.json").exists();
+        let mut child = args(new).spawn().unwrap();
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let delay = 150 + (x >> 33) % 900;
+        std::thread::sleep(std::time::Duration::from_millis(delay));
+        if child.try_wait().unwrap().is_some() {
+            let out = child.wait_with_output().unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            break;
+        }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        kills += 1;
+        if dir.join("session.json").exists() {
+            let s = Session::open(&dir).unwrap_or_else(|e| panic!("after kill {kills}: {e}"));
+            let n = s.events().len();
+            assert!(n >= acknowledged, "events went from {acknowledged} to {n}");
+            if let Some(last) = s.events().last() {
+                assert_eq!(s.params_digest(), last.params_digest);
+            }
+            acknowledged = n;
+        }
+        assert!(kills < 60, "the script never finished");
+    }
+    assert!(
+        kills >= 2,
+        "the test should interrupt the run (only {kills} kills)"
+    );
+    let killed = Session::open(&dir).unwrap();
+    assert_eq!(killed.events().len(), 48);
+    let twin_dir = tmp("kill-twin");
+    let mut twin = Session::create(&twin_dir, &settings(60, 5, 7)).unwrap();
+    for l in parse_script(&text, &script).unwrap() {
+        decide(&mut twin, l.decision).unwrap();
+    }
+    assert_eq!(killed.params_digest(), twin.params_digest());
+}

@@ -22,7 +22,7 @@ pub struct SessionArgs {
 #[derive(Debug, Subcommand)]
 pub enum SessionCommand {
     /// Create a session (and, with --script, drive it from a file of decisions).
-    New(NewArgs),
+    New(Box<NewArgs>),
     /// Drive an existing session from a script, continuing where its log stops.
     Run(RunArgs),
     /// List the sessions in the sessions directory.

@@ -539,6 +539,7 @@ fn kill_9_at_any_instant_loses_nothing_acknowledged() {
         kills >= 2,
         "the test should interrupt the run (only {kills} kills)"
     );
+    eprintln!("finished after {kills} kills, {acknowledged} events seen between them");
     let killed = Session::open(&dir).unwrap();
     assert_eq!(killed.events().len(), 48);
     let twin_dir = tmp("kill-twin");

@@ -284,6 +284,9 @@ fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::
         .into());
     }
     let todo = &lines[done..];
+    if done > 0 {
+        println!("skipping the first {done} script lines: already in the log");
+    }
     let bar = indicatif::ProgressBar::new(todo.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} decisions  eta {eta}")
@@ -312,9 +315,6 @@ fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::
         bar.inc(1);
     }
     bar.finish_and_clear();
-    if done > 0 {
-        println!("skipped the first {done} script lines: already in the log");
-    }
     if !micros.is_empty() {
         micros.sort_by(f64::total_cmp);
         let q = |f: f64| micros[((micros.len() - 1) as f64 * f).round() as usize] / 1e3;

@@ -155,3 +155,61 @@ fn adapt_refuses_bad_learner_settings_before_any_work() {
         assert!(err.contains(says), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn session_commands_replay_show_export_and_name_what_is_wrong() {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let recorded = repo.join("sessions/synth7-feedtta-sgr");
+    let out = feedtta().arg("replay").arg(&recorded).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stdout)
+            .contains("every trajectory and parameter digest matches")
+    );
+    let out = feedtta()
+        .args(["export", "--format", "csv"])
+        .arg(&recorded)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("session,seq,"));
+    let json = tmp("show.json");
+    let out = feedtta()
+        .args(["session", "show"])
+        .arg(&recorded)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(j["events"], 63);
+    assert!(j["annotator"]["last_50"]["accuracy"].is_number());
+    assert!(
+        j["curves"]["weight_l1"].as_array().unwrap().len()
+            == j["answered"].as_u64().unwrap() as usize
+    );
+    let root = tmp("sessions-root");
+    for (args, needle) in [
+        (
+            vec!["session", "show", "no-such-session"],
+            "no-such-session",
+        ),
+        (vec!["session", "new", "../escape"], "invalid session name"),
+        (vec!["export", "--format", "xml", "sessions/none"], "xml"),
+    ] {
+        let mut cmd = feedtta();
+        cmd.args(&args);
+        if args[0] == "session" {
+            cmd.arg("--sessions").arg(&root);
+        }
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

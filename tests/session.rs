@@ -549,3 +549,10 @@ fn kill_9_at_any_instant_loses_nothing_acknowledged() {
     }
     assert_eq!(killed.params_digest(), twin.params_digest());
 }
+
+#[test]
+fn a_session_can_move_to_a_worker_thread() {
+    fn send<T: Send>() {}
+    send::<Session>();
+    send::<Event>();
+}

@@ -1,5 +1,5 @@
-//! Command-line definitions and the commands themselves; with `experiments.rs`, the only code
-//! that prints.
+//! Command-line definitions and the commands themselves; with `experiments.rs` and
+//! `session_cmd.rs`, the only code that prints.
 
 use std::path::PathBuf;
 
@@ -44,13 +44,8 @@ pub enum Command {
 
 #[derive(Debug, Args)]
 pub struct AdaptArgs {
-    #[arg(long, default_value = "synth")]
-    pub world: String,
-    #[arg(long, default_value = "val-unseen")]
-    pub split: String,
-    /// Policy checkpoint (default: the world's cached base policy, trained once if missing).
-    #[arg(long)]
-    pub policy: Option<PathBuf>,
+    #[command(flatten)]
+    pub source: SourceArgs,
     #[command(flatten)]
     pub learner: LearnerArgs,
     /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
@@ -76,6 +71,19 @@ pub struct AdaptArgs {
     /// After the stream, score the adapted policy on val-seen beside the base (forgetting).
     #[arg(long)]
     pub eval_seen: bool,
+}
+
+/// Where the episodes and the initial policy come from, shared by `adapt` and the session
+/// commands.
+#[derive(Debug, Clone, Args)]
+pub struct SourceArgs {
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    #[arg(long, default_value = "val-unseen")]
+    pub split: String,
+    /// Policy checkpoint (default: the world's cached base policy, trained once if missing).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
 }
 
 /// The learner's settings, shared by `adapt` and the session commands.
@@ -620,7 +628,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
 
     let usage = |e: String| -> anyhow::Error { UsageError(e).into() };
     let defaults = AdaptConfig::default();
-    let split = parse_split(&args.split)?;
+    let split = parse_split(&args.source.split)?;
     let learner = args.learner.config()?;
     let oracle: OracleSpec = args
         .oracle
@@ -633,9 +641,9 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             feedtta::oracle::OracleError::NeedsFrontEnd.to_string(),
         ));
     }
-    let world = load_world(&args.world)?;
+    let world = load_world(&args.source.world)?;
     let (model, params, meta, policy_path) =
-        load_policy(&world, &args.world, args.policy.as_deref())?;
+        load_policy(&world, &args.source.world, args.source.policy.as_deref())?;
     let config = AdaptConfig {
         split,
         learner,
@@ -648,7 +656,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         ..defaults
     };
     let record = serde_json::json!({
-        "world": args.world,
+        "world": args.source.world,
         "split": split,
         "policy": policy_path.display().to_string(),
         "policy_digest": meta.param_digest,
@@ -691,7 +699,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     println!(
         "{} on {} {} ({} order, {} rollouts, oracle {}), seed {}",
         args.learner.method,
-        args.world,
+        args.source.world,
         split,
         args.order,
         config.rollout,

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use crate::cli::{LearnerArgs, UsageError, load_policy, load_world, parse_rollout};
+use crate::cli::{LearnerArgs, SourceArgs, UsageError, load_policy, load_world, parse_rollout};
 use feedtta::session::{
     self, ExportFormat, NewSession, ScriptLine, Session, SessionError, SessionFiles, Summary,
 };
@@ -62,14 +62,9 @@ pub struct NewArgs {
     pub name: String,
     #[command(flatten)]
     pub dir: SessionsDir,
-    #[arg(long, default_value = "synth")]
-    pub world: String,
-    #[arg(long, default_value = "val-unseen")]
-    pub split: String,
-    /// Initial policy (copied into the session; default: the world's cached base policy,
-    /// trained once if missing).
-    #[arg(long)]
-    pub policy: Option<PathBuf>,
+    /// The policy is copied into the session.
+    #[command(flatten)]
+    pub source: SourceArgs,
     #[command(flatten)]
     pub learner: LearnerArgs,
     /// greedy or sample:TEMPERATURE [default: sample:0.5].
@@ -177,6 +172,7 @@ pub fn run(args: &SessionArgs) -> anyhow::Result<()> {
 fn new(a: &NewArgs) -> anyhow::Result<()> {
     session::validate_name(&a.name).map_err(classify)?;
     let split = a
+        .source
         .split
         .parse()
         .map_err(|e: feedtta::world::WorldError| UsageError(e.to_string()))?;
@@ -197,13 +193,13 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
     if dir.join(session::CONFIG_FILE).exists() {
         return Err(classify(SessionError::Exists(dir)));
     }
-    let world = load_world(&a.world)?;
-    let (_, _, _, policy) = load_policy(&world, &a.world, a.policy.as_deref())?;
+    let world = load_world(&a.source.world)?;
+    let (_, _, _, policy) = load_policy(&world, &a.source.world, a.source.policy.as_deref())?;
     drop(world);
     let mut s = Session::create(
         &dir,
         &NewSession {
-            world: a.world.clone(),
+            world: a.source.world.clone(),
             split,
             policy,
             learner,

@@ -556,3 +556,32 @@ fn a_session_can_move_to_a_worker_thread() {
     send::<Session>();
     send::<Event>();
 }
+
+#[test]
+fn a_failed_undo_changes_nothing() {
+    let dir = tmp("failed-undo");
+    let mut s = Session::create(&dir, &settings(20, 2, 8)).unwrap();
+    run(&mut s, "gt\ngt\ngt\ngt\n");
+    drop(s);
+    let mut s = Session::open(&dir).unwrap();
+    let (digest, pending) = (
+        s.params_digest(),
+        s.pending().unwrap().trajectory_digest.clone(),
+    );
+    // Damaged after opening: the undo, which must rebuild from disk, finds out.
+    let p = dir.join("checkpoints/00000004.safetensors");
+    let mut b = std::fs::read(&p).unwrap();
+    let n = b.len();
+    b[n - 2] ^= 1;
+    std::fs::write(&p, b).unwrap();
+    let err = decide(&mut s, Decision::Undo).unwrap_err().to_string();
+    assert!(err.contains("00000004.safetensors"), "{err}");
+    assert_eq!(s.params_digest(), digest);
+    assert_eq!(s.pending().unwrap().trajectory_digest, pending);
+    assert_eq!(s.events().len(), 4);
+    run(&mut s, "gt\n");
+    let twin_dir = tmp("failed-undo-twin");
+    let mut twin = Session::create(&twin_dir, &settings(20, 2, 8)).unwrap();
+    run(&mut twin, "gt\ngt\ngt\ngt\ngt\n");
+    assert_eq!(s.params_digest(), twin.params_digest());
+}

@@ -929,8 +929,11 @@ impl Session {
         };
         let current = self.online.snapshot();
         let depth = self.stack.len() - 1;
+        // Rebuilding re-rolls episodes on the agent's tape: on any failure, put the state
+        // back and roll the pending episode out again so the tape is its forward pass.
         if let Err(e) = self.rebuild(depth) {
             self.online.restore(&current)?;
+            self.advance();
             return Err(e);
         }
         let undone = &self.events[top];
@@ -949,6 +952,7 @@ impl Session {
             && let Err(e) = store.append(&event)
         {
             self.online.restore(&current)?;
+            self.advance();
             return Err(e);
         }
         self.stack.pop();

@@ -24,6 +24,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Label episodes in the terminal while the policy learns (what a bare `feedtta` runs).
+    Annotate(Box<crate::annotate::AnnotateArgs>),
     /// Summarise a world split: scenes, viewpoints, episodes, path lengths, vocabulary.
     World(WorldArgs),
     /// Render the start panorama of an episode to a PNG.
@@ -412,6 +414,7 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         tile_width: args.tile_width,
         tile_height: args.tile_width * 3 / 4,
         centre_on_heading: true,
+        highlight: None,
     };
     let img = render_panorama(scene, &pano, &opts);
     let png = img.encode_png()?;
@@ -752,11 +755,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Session(a)) => crate::session_cmd::run(&a),
         Some(Command::Replay(a)) => crate::session_cmd::replay(&a),
         Some(Command::Export(a)) => crate::session_cmd::export(&a),
-        // Until the annotator exists, a bare `feedtta` summarises the default world.
-        None => world(&WorldArgs {
-            world: "synth".into(),
-            split: "val-unseen".into(),
-            json: None,
-        }),
+        Some(Command::Annotate(a)) => crate::annotate::annotate(&a),
+        None => crate::annotate::annotate(&crate::annotate::AnnotateArgs::defaults()),
     }
 }

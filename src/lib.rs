@@ -10,4 +10,5 @@ pub mod policy;
 pub mod render;
 pub mod session;
 pub mod sim;
+pub mod tui;
 pub mod world;

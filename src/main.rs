@@ -1,3 +1,4 @@
+mod annotate;
 mod cli;
 mod experiments;
 mod session_cmd;

@@ -20,6 +20,8 @@ pub struct PanoramaOptions {
     pub tile_height: u32,
     /// Put the agent's heading in the middle column (otherwise column 0 is heading 0°).
     pub centre_on_heading: bool,
+    /// A candidate (index into the panorama's candidates) to mark as the one taken.
+    pub highlight: Option<usize>,
 }
 
 impl Default for PanoramaOptions {
@@ -28,6 +30,7 @@ impl Default for PanoramaOptions {
             tile_width: 128,
             tile_height: 96,
             centre_on_heading: true,
+            highlight: None,
         }
     }
 }
@@ -162,6 +165,10 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
         let row = (c.view / 12) as i64;
         let x = column_of_bin(bin) * tw + (px as f32 * sx) as i64;
         let y = HEADER as i64 + (2 - row) * th + (py as f32 * sy) as i64;
+        if opts.highlight == Some(i) {
+            // The direction taken: a larger red ring around the marker.
+            img.fill_disc(x, y, 11, AGENT);
+        }
         img.fill_disc(x, y, 7, [0, 0, 0]);
         img.fill_disc(x, y, 6, MARKER);
         let n = (i + 1).to_string();

@@ -1,0 +1,190 @@
+//! `feedtta annotate` (and a bare `feedtta`): the terminal annotator. Opens or creates the
+//! session, moves it to the learner thread, and runs the event loop: keys, resizes and
+//! learner replies come in on one channel; the screen is redrawn after each of them only.
+
+use std::io::IsTerminal;
+use std::sync::mpsc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Args;
+use ratatui::crossterm::event::{self, Event};
+
+use crate::cli::{LearnerArgs, SourceArgs, UsageError, load_policy, load_world, parse_rollout};
+use crate::session_cmd::SessionsDir;
+use feedtta::session::{self, NewSession, Session, SessionError};
+use feedtta::tui::{App, KeyMap, Outgoing, Reply, Request, Worker, ui};
+
+#[derive(Debug, Clone, Args)]
+pub struct AnnotateArgs {
+    /// Session to open, created with the settings below if it does not exist.
+    #[arg(long, default_value = "default")]
+    pub session: String,
+    #[command(flatten)]
+    pub dir: SessionsDir,
+    #[command(flatten)]
+    pub source: SourceArgs,
+    #[command(flatten)]
+    pub learner: LearnerArgs,
+    /// greedy or sample:TEMPERATURE [default: sample:0.5].
+    #[arg(long)]
+    pub rollout: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Stream length (default: every instruction of the split once).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Name recorded with each label [default: $USER].
+    #[arg(long)]
+    pub annotator: Option<String>,
+}
+
+impl AnnotateArgs {
+    /// What a bare `feedtta` runs: the default session on the default world.
+    pub fn defaults() -> AnnotateArgs {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Wrapper {
+            #[command(flatten)]
+            args: AnnotateArgs,
+        }
+        Wrapper::parse_from(["feedtta"]).args
+    }
+}
+
+enum AppEvent {
+    Input(Event),
+    Worker(Reply),
+}
+
+/// How long a step shows while a trajectory plays.
+const PLAY_STEP: Duration = Duration::from_millis(450);
+
+pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
+    if !std::io::stdout().is_terminal() {
+        return Err(UsageError(
+            "feedtta annotate draws on a terminal, and standard output is not one; \
+             to label without a screen use `feedtta session new NAME --script FILE`"
+                .into(),
+        )
+        .into());
+    }
+    let keys = KeyMap::load().map_err(|e| UsageError(e.to_string()))?;
+    session::validate_name(&a.session).map_err(|e| UsageError(e.to_string()))?;
+    let dir = a.dir.resolve(&a.session);
+    let session = if dir.join(session::CONFIG_FILE).exists() {
+        println!("opening session {} ({})", a.session, dir.display());
+        Session::open(&dir).map_err(|e| match e {
+            SessionError::Locked { .. } => UsageError(e.to_string()).into(),
+            e => anyhow::Error::from(e),
+        })?
+    } else {
+        let split = a
+            .source
+            .split
+            .parse()
+            .map_err(|e: feedtta::world::WorldError| UsageError(e.to_string()))?;
+        let learner = a.learner.config()?;
+        let rollout = parse_rollout(
+            a.rollout.as_deref(),
+            feedtta::learn::adapt::AdaptConfig::default().rollout,
+        )?;
+        let world = load_world(&a.source.world)?;
+        let (_, _, _, policy) = load_policy(&world, &a.source.world, a.source.policy.as_deref())?;
+        drop(world);
+        println!("creating session {} ({})", a.session, dir.display());
+        Session::create(
+            &dir,
+            &NewSession {
+                world: a.source.world.clone(),
+                split,
+                policy,
+                learner,
+                rollout,
+                seed: a.seed,
+                episodes: a.episodes,
+                checkpoint_every: session::DEFAULT_CHECKPOINT_EVERY,
+            },
+        )?
+    };
+    for w in &session.resume_info().warnings {
+        eprintln!("warning: {w}");
+    }
+    let annotator = a
+        .annotator
+        .clone()
+        .or_else(|| std::env::var("USER").ok())
+        .filter(|s| !s.is_empty());
+    let truecolor =
+        std::env::var("COLORTERM").is_ok_and(|c| c.contains("truecolor") || c.contains("24bit"));
+    let mut app = App::new(session.world().clone(), keys, annotator, truecolor);
+    let name = session.config().name.clone();
+    let (tx, rx) = mpsc::channel::<AppEvent>();
+    let worker_tx = tx.clone();
+    let worker = Worker::spawn(session, move |reply| {
+        let _ = worker_tx.send(AppEvent::Worker(reply));
+    })
+    .context("starting the learner thread")?;
+    // Blocking reads on their own thread, so the loop waits on one channel for everything.
+    std::thread::Builder::new()
+        .name("feedtta-input".into())
+        .spawn(move || {
+            while let Ok(ev) = event::read() {
+                if tx.send(AppEvent::Input(ev)).is_err() {
+                    break;
+                }
+            }
+        })
+        .context("starting the input thread")?;
+    let mut terminal = ratatui::try_init().context("setting up the terminal")?;
+    let result = run_loop(&mut terminal, &mut app, &worker, &rx);
+    ratatui::restore();
+    // Finishes what was sent: every label the screen acknowledged is in the log.
+    let session = worker.shutdown();
+    result?;
+    if let Some(s) = session {
+        let (done, total) = s.progress();
+        println!(
+            "session {name}: {done} / {total} answered, {} events in {}; `feedtta annotate --session {name}` continues",
+            s.events().len(),
+            s.dir().join(session::EVENTS_FILE).display()
+        );
+    }
+    Ok(())
+}
+
+fn run_loop(
+    terminal: &mut ratatui::DefaultTerminal,
+    app: &mut App,
+    worker: &Worker,
+    rx: &mpsc::Receiver<AppEvent>,
+) -> anyhow::Result<()> {
+    loop {
+        terminal.draw(|f| ui::draw(f, app))?;
+        let ev = if app.playing {
+            match rx.recv_timeout(PLAY_STEP) {
+                Ok(ev) => Some(ev),
+                Err(mpsc::RecvTimeoutError::Timeout) => None,
+                Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(()),
+            }
+        } else {
+            match rx.recv() {
+                Ok(ev) => Some(ev),
+                Err(_) => return Ok(()),
+            }
+        };
+        match ev {
+            None => app.on_tick(),
+            Some(AppEvent::Worker(reply)) => app.on_reply(reply),
+            Some(AppEvent::Input(Event::Key(key))) => match app.on_key(key) {
+                Some(Outgoing::Quit) => return Ok(()),
+                Some(Outgoing::Command(c)) => {
+                    anyhow::ensure!(worker.send(Request::Apply(c)), "the learner thread stopped")
+                }
+                None => {}
+            },
+            // Resizes (and anything else) just redraw.
+            Some(AppEvent::Input(_)) => {}
+        }
+    }
+}

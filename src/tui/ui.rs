@@ -1,0 +1,552 @@
+//! Drawing the annotator from `&App`: instruction and progress, the top-down map, the
+//! panorama, the step scrubber with the policy's distribution, the learning curves, the keys.
+
+use ratatui::Frame;
+use ratatui::layout::{Alignment, Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style, Stylize};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::canvas::{Canvas, Line as CLine, Rectangle};
+use ratatui::widgets::{
+    Axis, Block, Borders, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Wrap,
+};
+
+use super::app::App;
+use super::keys::Intent;
+use super::pano::HalfBlocks;
+use super::view::{PendingView, View};
+
+/// Below this the screen says so instead of drawing a cramped one.
+pub const MIN_WIDTH: u16 = 80;
+pub const MIN_HEIGHT: u16 = 24;
+
+pub fn draw(frame: &mut Frame, app: &App) {
+    let area = frame.area();
+    if area.width < MIN_WIDTH || area.height < MIN_HEIGHT {
+        let text = vec![
+            Line::from("terminal too small".bold()),
+            Line::from(format!(
+                "{}x{}: the annotator needs at least {MIN_WIDTH}x{MIN_HEIGHT}",
+                area.width, area.height
+            )),
+            Line::from(format!("{} quits", app.keys.label(Intent::Quit))),
+        ];
+        let y = area.height.saturating_sub(3) / 2;
+        let r = Rect::new(area.x, area.y + y, area.width, 3.min(area.height));
+        frame.render_widget(Paragraph::new(text).alignment(Alignment::Center), r);
+        return;
+    }
+    let Some(view) = &app.view else {
+        frame.render_widget(
+            Paragraph::new("opening the session…").alignment(Alignment::Center),
+            area,
+        );
+        return;
+    };
+    let curves_h = if area.height >= 40 { 11 } else { 6 };
+    let [header, gauge, instr, main, steps, curves, status] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Length(1),
+        Constraint::Length(3),
+        Constraint::Min(8),
+        Constraint::Length(3),
+        Constraint::Length(curves_h),
+        Constraint::Length(1),
+    ])
+    .areas(area);
+    draw_header(frame, app, view, header, gauge);
+    match &view.pending {
+        Some(p) => {
+            let text = Line::from(vec![
+                "Instruction: ".bold(),
+                Span::raw(p.instruction.as_str()),
+            ]);
+            frame.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), instr);
+            let [map, pano] =
+                Layout::horizontal([Constraint::Percentage(38), Constraint::Percentage(62)])
+                    .areas(main);
+            draw_map(frame, app, p, map);
+            draw_panorama(frame, app, p, pano);
+            draw_steps(frame, app, p, steps);
+        }
+        None => draw_finished(frame, app, view, instr.union(main).union(steps)),
+    }
+    draw_curves(frame, view, curves);
+    draw_status(frame, app, status);
+    if app.help {
+        draw_help(frame, app, view, area);
+    }
+}
+
+fn pct(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{v:.1} %"))
+}
+
+fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: Rect) {
+    let (done, total) = view.progress;
+    let mut spans = vec![
+        " feedtta ".black().on_cyan().bold(),
+        Span::raw(format!(
+            " session {} · {} {} · {}",
+            view.session, view.world_name, view.split, view.learner
+        )),
+    ];
+    if let Some(p) = &view.pending {
+        spans.push(Span::raw(format!(
+            " · episode {}/{total} · {} · {}",
+            p.index + 1,
+            p.scan,
+            p.episode.id
+        )));
+    }
+    if app.busy {
+        spans.push(Span::raw("  "));
+        spans.push(" updating… ".black().on_yellow());
+    }
+    frame.render_widget(Paragraph::new(Line::from(spans)), header);
+    let ratio = if total == 0 {
+        1.0
+    } else {
+        done as f64 / total as f64
+    };
+    frame.render_widget(
+        Gauge::default()
+            .gauge_style(Style::new().fg(Color::Cyan).bg(Color::Black))
+            .ratio(ratio.clamp(0.0, 1.0))
+            .label(format!("{done} / {total} answered")),
+        gauge,
+    );
+}
+
+/// Widens the shorter side of `b` so that one metre covers as many braille dots across as
+/// down in a `cols`×`rows` area (a dot is about as wide as it is tall).
+fn fit_bounds(b: [f64; 4], cols: u16, rows: u16) -> [f64; 4] {
+    let (w, h) = ((b[2] - b[0]).max(1.0), (b[3] - b[1]).max(1.0));
+    let (dw, dh) = (2.0 * cols.max(1) as f64, 4.0 * rows.max(1) as f64);
+    let (cx, cy) = ((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0);
+    let scale = (w / dw).max(h / dh);
+    let (hw, hh) = (scale * dw / 2.0, scale * dh / 2.0);
+    [cx - hw, cy - hh, cx + hw, cy + hh]
+}
+
+fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
+    let scene = &app.world.scenes[p.scene];
+    let step = app.step.min(p.path.len().saturating_sub(1));
+    let here = p.path[step];
+    let floor = scene.viewpoints[here].floor;
+    let title = format!(" map · floor {} ", floor + 1);
+    let block = Block::default().borders(Borders::ALL).title(title);
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let Some((_, topdown)) = &app.topdown else {
+        return;
+    };
+    let Some(fm) = topdown.floors.iter().find(|f| f.floor == floor) else {
+        return;
+    };
+    let b = fit_bounds(fm.bounds, inner.width, inner.height);
+    let pos = |v: usize| {
+        let q = scene.viewpoints[v].position;
+        (q[0], q[1])
+    };
+    let on_floor = |v: usize| scene.viewpoints[v].floor == floor;
+    let uncertain = p.uncertain_step().map(|t| p.path[t.min(p.path.len() - 1)]);
+    let canvas = Canvas::default()
+        .marker(Marker::Braille)
+        .x_bounds([b[0], b[2]])
+        .y_bounds([b[1], b[3]])
+        .paint(|ctx| {
+            for room in &fm.rooms {
+                let r = room.rect;
+                ctx.draw(&Rectangle {
+                    x: r[0],
+                    y: r[1],
+                    width: r[2] - r[0],
+                    height: r[3] - r[1],
+                    color: Color::DarkGray,
+                });
+            }
+            for e in &fm.edges {
+                ctx.draw(&CLine::new(e[0][0], e[0][1], e[1][0], e[1][1], Color::Gray));
+            }
+            ctx.layer();
+            let segment = |ctx: &mut ratatui::widgets::canvas::Context, path: &[usize], c| {
+                for w in path.windows(2) {
+                    if on_floor(w[0]) && on_floor(w[1]) {
+                        let (a, b) = (pos(w[0]), pos(w[1]));
+                        ctx.draw(&CLine::new(a.0, a.1, b.0, b.1, c));
+                    }
+                }
+            };
+            if app.reveal_shown {
+                segment(ctx, &p.expert, Color::Cyan);
+            }
+            segment(ctx, &p.path[..=step], Color::Yellow);
+            for room in &fm.rooms {
+                let r = room.rect;
+                let label: String = room.label.chars().take(10).collect();
+                ctx.print(
+                    r[0] + 0.2,
+                    r[3] - 0.4,
+                    Span::styled(label, Style::new().fg(Color::DarkGray)),
+                );
+            }
+            let mark =
+                |ctx: &mut ratatui::widgets::canvas::Context, v: usize, s: &'static str, c| {
+                    if on_floor(v) {
+                        let (x, y) = pos(v);
+                        ctx.print(x, y, Span::styled(s, Style::new().fg(c).bold()));
+                    }
+                };
+            if let Some(v) = uncertain {
+                mark(ctx, v, "!", Color::LightRed);
+            }
+            mark(ctx, p.path[0], "S", Color::Green);
+            if let Some(&end) = p.path.last() {
+                mark(ctx, end, "E", Color::LightBlue);
+            }
+            if app.reveal_shown {
+                mark(ctx, p.goal, "G", Color::Magenta);
+            }
+            mark(ctx, here, "@", Color::Red);
+        });
+    frame.render_widget(canvas, inner);
+}
+
+fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
+    let scene = &app.world.scenes[p.scene];
+    let step = app.step.min(p.path.len().saturating_sub(1));
+    let vp = p.path[step];
+    let place = scene.region_of(vp).map_or("", |r| r.kind.as_str());
+    let title = format!(
+        " panorama · step {}/{} · {} · {place} ",
+        step + 1,
+        p.path.len(),
+        scene.viewpoints[vp].id
+    );
+    let block = Block::default().borders(Borders::ALL).title(title);
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let [img, caption] = Layout::vertical([Constraint::Min(1), Constraint::Length(1)]).areas(inner);
+    // The picture keeps roughly its aspect: 12 views across, 3 down, plus the labels.
+    let (iw, ih) = app
+        .pano
+        .as_ref()
+        .map_or((1, 1), |(_, _, i)| (i.width, i.height));
+    let rows = ((img.width as u32 * ih) / (iw * 2).max(1)).max(1) as u16;
+    let img = Rect {
+        height: rows.min(img.height),
+        ..img
+    };
+    if let Some((_, _, image)) = &app.pano {
+        frame.render_widget(
+            HalfBlocks {
+                image,
+                truecolor: app.truecolor,
+            },
+            img,
+        );
+    }
+    let text = match (p.steps.get(step), step + 1 == p.path.len()) {
+        (Some(s), _) if s.action + 1 == s.probs.len() => {
+            "the agent stopped here (red frame: where it faces)".to_string()
+        }
+        (Some(s), _) => format!(
+            "ringed marker {}: the direction it took (p {:.2})",
+            s.action + 1,
+            s.probs.get(s.action).copied().unwrap_or(0.0)
+        ),
+        (None, true) => "end of the trajectory (step limit)".to_string(),
+        (None, false) => String::new(),
+    };
+    let mut spans = vec![Span::raw(text)];
+    if step + 1 == p.path.len()
+        && let Some(o) = &p.predicted_object
+    {
+        let name = scene
+            .objects
+            .iter()
+            .find(|x| &x.id == o)
+            .map_or(o.as_str(), |x| x.category.as_str());
+        spans.push(Span::raw(format!(" · grounded: {name}")));
+    }
+    if app.reveal_shown
+        && let Some(g) = &p.goal_object
+    {
+        spans.push(Span::styled(
+            format!(" · goal object: {g}"),
+            Style::new().fg(Color::Magenta),
+        ));
+    }
+    frame.render_widget(Paragraph::new(Line::from(spans)), caption);
+}
+
+fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
+    let n = p.path.len();
+    let step = app.step.min(n.saturating_sub(1));
+    let uncertain = p.uncertain_step();
+    let mut scrub = vec![Span::raw(format!("step {:>2}/{n:<2} ", step + 1))];
+    for t in 0..n {
+        let (sym, style) = if t == step {
+            ("◉", Style::new().fg(Color::Red).bold())
+        } else if Some(t) == uncertain {
+            ("!", Style::new().fg(Color::LightRed))
+        } else if t < step {
+            ("●", Style::new().fg(Color::Yellow))
+        } else {
+            ("·", Style::new().fg(Color::Gray))
+        };
+        scrub.push(Span::styled(sym, style));
+    }
+    if let Some(u) = uncertain {
+        scrub.push(Span::raw(format!(
+            "   uncertainty zone (highest entropy): step {} H {:.2}",
+            u + 1,
+            p.steps[u].entropy
+        )));
+    }
+    if app.playing {
+        scrub.push(Span::styled("   ▶ playing", Style::new().fg(Color::Green)));
+    }
+    let dist = match p.steps.get(step) {
+        Some(s) => {
+            let scene = &app.world.scenes[p.scene];
+            let here = p.path[step];
+            let pano = crate::sim::candidates_at(scene, here, p.headings[step]);
+            let mut spans = vec![Span::raw(format!("policy (H {:.2} nats): ", s.entropy))];
+            for (i, &q) in s.probs.iter().enumerate() {
+                let name = if i + 1 == s.probs.len() {
+                    "STOP".to_string()
+                } else {
+                    let place = pano
+                        .get(i)
+                        .and_then(|c| scene.region_of(c.viewpoint))
+                        .map_or("?", |r| r.kind.as_str());
+                    format!("{} {place}", i + 1)
+                };
+                let bar = "█".repeat((q * 8.0).round() as usize);
+                let style = if i == s.action {
+                    Style::new().fg(Color::Yellow).add_modifier(Modifier::BOLD)
+                } else {
+                    Style::new()
+                };
+                spans.push(Span::styled(format!("{name} {q:.2}"), style));
+                spans.push(Span::styled(format!("{bar:<1} "), style.fg(Color::Cyan)));
+            }
+            Line::from(spans)
+        }
+        None => Line::from("no decision at this position (step limit reached)"),
+    };
+    let keys = Line::from(vec![Span::styled(
+        format!(
+            "{}/{} step  {} play  {} reveal goal  —  judge: did the agent follow the instruction?",
+            app.keys.label(Intent::Prev),
+            app.keys.label(Intent::Next),
+            app.keys.label(Intent::Play),
+            app.keys.label(Intent::Reveal),
+        ),
+        Style::new().fg(Color::DarkGray),
+    )]);
+    frame.render_widget(
+        Paragraph::new(vec![Line::from(scrub), dist, keys]).wrap(Wrap { trim: false }),
+        area,
+    );
+}
+
+fn draw_finished(frame: &mut Frame, app: &App, view: &View, area: Rect) {
+    let (done, total) = view.progress;
+    let text = vec![
+        Line::from(""),
+        Line::from(format!("All {total} episodes of the session are answered ({done}).").bold()),
+        Line::from(format!(
+            "Labels given: {}; success by your labels {}; by ground truth {} (base policy {}).",
+            view.labelled,
+            pct(view.feedback_sr),
+            pct(view.ground_truth_sr),
+            pct(view.base_sr)
+        )),
+        Line::from(format!(
+            "{} undoes the last answer; {} quits. `feedtta session show {}` prints the full summary.",
+            app.keys.label(Intent::Undo),
+            app.keys.label(Intent::Quit),
+            view.session
+        )),
+    ];
+    frame.render_widget(
+        Paragraph::new(text)
+            .alignment(Alignment::Center)
+            .block(Block::default().borders(Borders::ALL).title(" finished ")),
+        area,
+    );
+}
+
+fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
+    let [sr, l1, stats] = Layout::horizontal([
+        Constraint::Percentage(45),
+        Constraint::Percentage(30),
+        Constraint::Percentage(25),
+    ])
+    .areas(area);
+    let c = &view.curves;
+    let n = c.weight_l1.len();
+    let xs = |v: &[f64]| -> Vec<(f64, f64)> {
+        v.iter()
+            .enumerate()
+            .map(|(i, &y)| ((i + 1) as f64, y))
+            .collect()
+    };
+    let fb: Vec<(f64, f64)> = c
+        .cumulative_feedback_sr
+        .iter()
+        .enumerate()
+        .filter_map(|(i, y)| y.map(|y| ((i + 1) as f64, y)))
+        .collect();
+    let truth = xs(&c.cumulative_sr);
+    let x_max = (n.max(2)) as f64;
+    let x_axis = Axis::default()
+        .bounds([1.0, x_max])
+        .labels(["1".to_string(), format!("{}", n.max(2))]);
+    let chart = Chart::new(vec![
+        Dataset::default()
+            .name("SR by feedback")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(Style::new().fg(Color::Yellow))
+            .data(&fb),
+        Dataset::default()
+            .name("SR by ground truth")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(Style::new().fg(Color::Green))
+            .data(&truth),
+    ])
+    .block(
+        Block::default()
+            .borders(Borders::ALL)
+            .title(" cumulative success rate (%) "),
+    )
+    .x_axis(x_axis.clone())
+    .y_axis(
+        Axis::default()
+            .bounds([0.0, 100.0])
+            .labels(["0", "50", "100"]),
+    );
+    frame.render_widget(chart, sr);
+    let first = c.weight_l1.first().copied().unwrap_or(0.0);
+    let delta: Vec<(f64, f64)> = c
+        .weight_l1
+        .iter()
+        .enumerate()
+        .map(|(i, &y)| ((i + 1) as f64, y - first))
+        .collect();
+    let (lo, hi) = delta
+        .iter()
+        .fold((0f64, 0f64), |(lo, hi), &(_, y)| (lo.min(y), hi.max(y)));
+    let pad = ((hi - lo) * 0.1).max(1e-3);
+    let l1_chart = Chart::new(vec![
+        Dataset::default()
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(Style::new().fg(Color::Magenta))
+            .data(&delta),
+    ])
+    .block(
+        Block::default()
+            .borders(Borders::ALL)
+            .title(" weight L1 − first "),
+    )
+    .x_axis(x_axis)
+    .y_axis(
+        Axis::default()
+            .bounds([lo - pad, hi + pad])
+            .labels([format!("{:.2}", lo - pad), format!("{:.2}", hi + pad)]),
+    );
+    frame.render_widget(l1_chart, l1);
+    let text = vec![
+        Line::from(format!("labels    {}", view.labelled)),
+        Line::from(format!("SR (fb)   {}", pct(view.feedback_sr))),
+        Line::from(format!("SR (gt)   {}", pct(view.ground_truth_sr))),
+        Line::from(format!("base SR   {}", pct(view.base_sr))),
+        Line::from(format!(
+            "update    {}",
+            view.last_update_us
+                .map_or("-".into(), |u| format!("{u:.0} µs"))
+        )),
+        Line::from(format!(
+            "L1        {:.3}",
+            c.weight_l1.last().copied().unwrap_or(0.0)
+        )),
+    ];
+    frame.render_widget(
+        Paragraph::new(text).block(Block::default().borders(Borders::ALL).title(" so far ")),
+        stats,
+    );
+}
+
+fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
+    let k = |i: Intent| app.keys.label(i);
+    let mut spans = vec![
+        format!(" {} ", k(Intent::Success)).black().on_green(),
+        Span::raw(" success "),
+        format!(" {} ", k(Intent::Fail)).black().on_red(),
+        Span::raw(" fail "),
+        format!(" {} ", k(Intent::Skip)).black().on_gray(),
+        Span::raw(" skip "),
+        format!(" {} ", k(Intent::Undo)).black().on_gray(),
+        Span::raw(" undo "),
+        format!(" {} ", k(Intent::Help)).black().on_gray(),
+        Span::raw(" help "),
+        format!(" {} ", k(Intent::Quit)).black().on_gray(),
+        Span::raw(" quit "),
+    ];
+    if let Some(m) = &app.message {
+        spans.push(Span::styled(
+            format!("  {m}"),
+            Style::new().fg(Color::LightRed),
+        ));
+    } else if let Some(e) = app.view.as_ref().and_then(|v| v.last_event.as_ref()) {
+        spans.push(Span::styled(
+            format!("  {e}"),
+            Style::new().fg(Color::DarkGray),
+        ));
+    }
+    frame.render_widget(Paragraph::new(Line::from(spans)), area);
+}
+
+fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
+    let w = 76.min(area.width);
+    let h = 22.min(area.height);
+    let r = Rect::new(
+        area.x + (area.width - w) / 2,
+        area.y + (area.height - h) / 2,
+        w,
+        h,
+    );
+    let mut lines = vec![Line::from(
+        "Watch the episode, then say whether the agent did what the instruction asked.",
+    )];
+    lines.push(Line::from(""));
+    for i in Intent::ALL {
+        lines.push(Line::from(vec![
+            Span::styled(format!("{:>12}  ", app.keys.label(i)), Style::new().bold()),
+            Span::raw(i.describe()),
+        ]));
+    }
+    lines.push(Line::from(""));
+    lines.push(Line::from(format!(
+        "Keys are remapped in {}",
+        app.keys.path.display()
+    )));
+    lines.push(Line::from(format!(
+        "Every label is saved before the next episode shows. Resume: feedtta annotate --session {}",
+        view.session
+    )));
+    lines.push(Line::from("Any key closes this help."));
+    frame.render_widget(Clear, r);
+    frame.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(Block::default().borders(Borders::ALL).title(" help ")),
+        r,
+    );
+}

@@ -1,0 +1,128 @@
+//! What the screen shows of a session, copied out of it by the worker after every event, so
+//! the UI thread draws without touching the session (which the learner thread owns).
+
+use std::sync::Arc;
+
+use crate::session::{EpisodeRef, Session, SessionCurves, StepRecord};
+use crate::world::{Goal, Split, Vp, World};
+
+/// The pending episode as drawn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PendingView {
+    pub episode: EpisodeRef,
+    /// Stream position (0-based).
+    pub index: usize,
+    /// Scene index in the world.
+    pub scene: usize,
+    pub scan: String,
+    pub instruction: String,
+    /// Viewpoints visited, start first; `headings[t]` is the heading at `path[t]`.
+    pub path: Vec<Vp>,
+    pub headings: Vec<f64>,
+    pub steps: Vec<StepRecord>,
+    /// Object id grounded at the end, if the instruction asks for one.
+    pub predicted_object: Option<String>,
+    /// The expert path and goal: drawn only once the annotator reveals them.
+    pub expert: Vec<Vp>,
+    pub goal: Vp,
+    pub goal_object: Option<String>,
+}
+
+impl PendingView {
+    /// The step of highest entropy: the paper's "uncertainty zone" (appendix E).
+    pub fn uncertain_step(&self) -> Option<usize> {
+        self.steps
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.entropy.total_cmp(&b.1.entropy))
+            .map(|(t, _)| t)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct View {
+    pub session: String,
+    pub world_name: String,
+    pub split: Split,
+    pub learner: String,
+    /// (answered, stream length).
+    pub progress: (usize, usize),
+    /// The sequence number the next event gets (an undo names it).
+    pub next_seq: u64,
+    pub can_undo: bool,
+    pub pending: Option<PendingView>,
+    pub curves: SessionCurves,
+    pub feedback_sr: Option<f64>,
+    pub ground_truth_sr: Option<f64>,
+    pub base_sr: Option<f64>,
+    pub labelled: usize,
+    pub last_update_us: Option<f64>,
+    /// What the last event was, for the status line.
+    pub last_event: Option<String>,
+}
+
+impl View {
+    pub fn of(session: &Session) -> View {
+        let world: &Arc<World> = session.world();
+        let config = session.config();
+        let summary = session.summary();
+        let pending = session.pending().map(|p| {
+            let ep = &world.episodes(config.split)[p.task.episode];
+            let scene = &world.scenes[ep.scene];
+            PendingView {
+                episode: p.episode.clone(),
+                index: p.index,
+                scene: ep.scene,
+                scan: ep.scan.clone(),
+                instruction: ep.instructions[p.task.instruction].clone(),
+                path: p.rollout.path.clone(),
+                headings: p
+                    .rollout
+                    .trajectory
+                    .trajectory
+                    .iter()
+                    .map(|t| t.1)
+                    .collect(),
+                steps: p.steps.clone(),
+                predicted_object: p
+                    .rollout
+                    .predicted_object
+                    .map(|o| scene.objects[o].id.clone()),
+                expert: ep.path.clone(),
+                goal: ep.goal_viewpoint(),
+                goal_object: match &ep.goal {
+                    Goal::Object { object, .. } => Some(scene.objects[*object].category.clone()),
+                    Goal::Viewpoint => None,
+                },
+            }
+        });
+        let last_event = session.events().last().map(|e| {
+            format!(
+                "event {}: {} {}",
+                e.seq,
+                serde_json::to_value(e.action)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_string))
+                    .unwrap_or_default(),
+                e.episode_id
+            )
+        });
+        View {
+            session: config.name.clone(),
+            world_name: config.world.clone(),
+            split: config.split,
+            learner: config.learner.describe(),
+            progress: session.progress(),
+            next_seq: session.next_seq(),
+            can_undo: session.progress().0 > 0,
+            pending,
+            feedback_sr: summary.feedback_sr,
+            ground_truth_sr: summary.metrics.as_ref().map(|m| m.sr),
+            base_sr: summary.base_metrics.as_ref().map(|m| m.sr),
+            labelled: summary.labelled,
+            last_update_us: summary.last_update_us,
+            curves: summary.curves,
+            last_event,
+        }
+    }
+}

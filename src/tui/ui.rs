@@ -84,21 +84,19 @@ fn pct(x: Option<f64>) -> String {
 
 fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: Rect) {
     let (done, total) = view.progress;
-    let mut spans = vec![
-        " feedtta ".black().on_cyan().bold(),
-        Span::raw(format!(
-            " session {} · {} {} · {}",
-            view.session, view.world_name, view.split, view.learner
-        )),
-    ];
+    // Most important first: narrow terminals cut the end.
+    let mut spans = vec![" feedtta ".black().on_cyan().bold()];
     if let Some(p) = &view.pending {
-        spans.push(Span::raw(format!(
-            " · episode {}/{total} · {} · {}",
-            p.index + 1,
-            p.scan,
-            p.episode.id
-        )));
+        spans.push(Span::styled(
+            format!(" episode {}/{total}", p.index + 1),
+            Style::new().bold(),
+        ));
+        spans.push(Span::raw(format!(" · {} · {}", p.scan, p.episode.id)));
     }
+    spans.push(Span::raw(format!(
+        " · session {} · {} {} · {}",
+        view.session, view.world_name, view.split, view.learner
+    )));
     if app.busy {
         spans.push(Span::raw("  "));
         spans.push(" updating… ".black().on_yellow());
@@ -182,7 +180,8 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 segment(ctx, &p.expert, Color::Cyan);
             }
             segment(ctx, &p.path[..=step], Color::Yellow);
-            for room in &fm.rooms {
+            // Room names only where there is room for them.
+            for room in fm.rooms.iter().filter(|_| inner.width >= 40) {
                 let r = room.rect;
                 let label: String = room.label.chars().take(10).collect();
                 ctx.print(
@@ -234,8 +233,11 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         .as_ref()
         .map_or((1, 1), |(_, _, i)| (i.width, i.height));
     let rows = ((img.width as u32 * ih) / (iw * 2).max(1)).max(1) as u16;
-    let img = Rect {
-        height: rows.min(img.height),
+    let img_rect = Rect {
+        height: rows
+            .min(img.height.saturating_sub(1))
+            .max(1)
+            .min(img.height),
         ..img
     };
     if let Some((_, _, image)) = &app.pano {
@@ -244,9 +246,33 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 image,
                 truecolor: app.truecolor,
             },
-            img,
+            img_rect,
         );
     }
+    // Below the picture, what it shows in words.
+    let below = Rect {
+        y: img_rect.y + img_rect.height,
+        height: img.height - img_rect.height,
+        ..img
+    };
+    let mut seen = vec![Span::styled("seen here: ", Style::new().bold())];
+    for (i, (dir, names)) in app.seen.iter().enumerate() {
+        if i > 0 {
+            seen.push(Span::raw(" · "));
+        }
+        seen.push(Span::styled(
+            format!("{dir} "),
+            Style::new().fg(Color::Yellow),
+        ));
+        seen.push(Span::raw(names.join(", ")));
+    }
+    if app.seen.is_empty() {
+        seen.push(Span::raw("no objects"));
+    }
+    frame.render_widget(
+        Paragraph::new(Line::from(seen)).wrap(Wrap { trim: true }),
+        below,
+    );
     let text = match (p.steps.get(step), step + 1 == p.path.len()) {
         (Some(s), _) if s.action + 1 == s.probs.len() => {
             "the agent stopped here (red frame: where it faces)".to_string()

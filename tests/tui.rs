@@ -1,0 +1,323 @@
+//! The terminal annotator without a terminal: every screen as a snapshot (ratatui's
+//! TestBackend, insta), keys turned into session commands, the learner thread, and the real
+//! binary driven through tmux.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use feedtta::learn::adapt::AdaptConfig;
+use feedtta::learn::tta::LearnerConfig;
+use feedtta::session::{Action, Command, NewSession, Session, SessionFiles};
+use feedtta::tui::{App, KeyMap, Outgoing, Reply, View, Worker, ui};
+use feedtta::world::Split;
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn policy() -> PathBuf {
+    repo().join("sessions/synth7-feedtta-sgr/policy.safetensors")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir()
+        .join(format!("feedtta-tui-{}", std::process::id()))
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(d.parent().unwrap()).unwrap();
+    d
+}
+
+fn session(name: &str, episodes: usize) -> Session {
+    Session::create(
+        &tmp(name),
+        &NewSession {
+            world: "synth:7".into(),
+            split: Split::ValUnseen,
+            policy: policy(),
+            learner: LearnerConfig::default(),
+            rollout: AdaptConfig::default().rollout,
+            seed: 1,
+            episodes: Some(episodes),
+            checkpoint_every: 25,
+        },
+    )
+    .unwrap()
+}
+
+/// The view with its one wall-clock figure fixed, so snapshots are stable.
+fn view_of(s: &Session) -> View {
+    let mut v = View::of(s);
+    v.last_update_us = v.last_update_us.map(|_| 123.0);
+    v
+}
+
+fn app_for(s: &Session) -> App {
+    let mut app = App::new(
+        s.world().clone(),
+        KeyMap::defaults(PathBuf::from("~/.config/feedtta/keys.conf")),
+        Some("tester".into()),
+        true,
+    );
+    app.on_reply(Reply::View(Box::new(view_of(s))));
+    app
+}
+
+fn key(c: char) -> KeyEvent {
+    KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE)
+}
+
+fn screen(app: &App, w: u16, h: u16) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| ui::draw(f, app)).unwrap();
+    t.backend().to_string()
+}
+
+/// Applies a key's command to the session directly (what the worker does), then hands the
+/// new view back to the app.
+fn press(app: &mut App, s: &mut Session, c: char) -> Option<Outgoing> {
+    let out = app.on_key(key(c));
+    if let Some(Outgoing::Command(cmd)) = &out {
+        let reply = match s.apply(cmd.clone()) {
+            Ok(_) => Reply::View(Box::new(view_of(s))),
+            Err(e) => Reply::Error {
+                message: e.to_string(),
+                view: Box::new(view_of(s)),
+            },
+        };
+        app.on_reply(reply);
+    }
+    out
+}
+
+#[test]
+fn screens_snapshot() {
+    let mut s = session("snap", 3);
+    let mut app = app_for(&s);
+    // Two labels in, so the curves have points; then scrub to the fourth step.
+    press(&mut app, &mut s, 'f');
+    press(&mut app, &mut s, 's');
+    for _ in 0..3 {
+        app.on_key(KeyEvent::new(KeyCode::Right, KeyModifiers::NONE));
+    }
+    insta::assert_snapshot!("annotating_120x40", screen(&app, 120, 40));
+    insta::assert_snapshot!("annotating_80x24", screen(&app, 80, 24));
+    app.on_key(key('g'));
+    insta::assert_snapshot!("revealed_goal_120x40", screen(&app, 120, 40));
+    app.on_key(key('?'));
+    insta::assert_snapshot!("help_120x40", screen(&app, 120, 40));
+    app.on_key(key('x'));
+    assert!(!app.help, "any key closes the help");
+    insta::assert_snapshot!("too_small_70x20", screen(&app, 70, 20));
+    press(&mut app, &mut s, 'k');
+    assert!(s.pending().is_none());
+    insta::assert_snapshot!("finished_120x40", screen(&app, 120, 40));
+}
+
+#[test]
+fn keys_become_commands_naming_the_shown_episode() {
+    let mut s = session("keys", 5);
+    let mut app = app_for(&s);
+    let shown = s.pending().unwrap().episode.clone();
+    app.on_key(key('g')); // reveal: recorded with the answer
+    match press(&mut app, &mut s, 'y') {
+        Some(Outgoing::Command(Command::Feedback {
+            episode,
+            feedback,
+            annotator,
+            revealed_goal,
+        })) => {
+            assert_eq!(episode, shown);
+            assert_eq!(feedback, feedtta::oracle::Feedback::Success);
+            assert_eq!(annotator.as_deref(), Some("tester"));
+            assert!(revealed_goal);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(!app.revealed, "a new episode starts hidden");
+    assert!(matches!(
+        press(&mut app, &mut s, 'n'),
+        Some(Outgoing::Command(Command::Feedback { .. }))
+    ));
+    assert!(matches!(
+        press(&mut app, &mut s, 'k'),
+        Some(Outgoing::Command(Command::Skip { .. }))
+    ));
+    assert!(matches!(
+        press(&mut app, &mut s, 'u'),
+        Some(Outgoing::Command(Command::Undo { seq: 4, .. }))
+    ));
+    let actions: Vec<Action> = s.events().iter().map(|e| e.action).collect();
+    assert_eq!(
+        actions,
+        [Action::Success, Action::Fail, Action::Skip, Action::Undo]
+    );
+    // While a command is with the learner, a second label is held back, not sent.
+    assert!(app.on_key(key('s')).is_some());
+    assert!(app.busy);
+    assert_eq!(app.on_key(key('f')), None);
+    assert!(app.message.as_deref().unwrap().contains("updating"));
+    assert_eq!(app.on_key(key('q')), Some(Outgoing::Quit));
+    // Scrubbing stays within the trajectory.
+    let mut app = app_for(&s);
+    let n = s.pending().unwrap().rollout.path.len();
+    for _ in 0..n + 3 {
+        app.on_key(KeyEvent::new(KeyCode::Right, KeyModifiers::NONE));
+    }
+    assert_eq!(app.step, n - 1);
+    app.on_key(KeyEvent::new(KeyCode::Home, KeyModifiers::NONE));
+    assert_eq!(app.step, 0);
+}
+
+#[test]
+fn the_learner_thread_applies_commands_and_answers_with_views() {
+    let s = session("worker", 5);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let worker = Worker::spawn(s, move |r| {
+        let _ = tx.send(r);
+    })
+    .unwrap();
+    let first = match rx.recv_timeout(Duration::from_secs(60)).unwrap() {
+        Reply::View(v) => v,
+        Reply::Error { message, .. } => panic!("{message}"),
+    };
+    let p = first.pending.clone().unwrap();
+    let fail = Command::Feedback {
+        episode: p.episode.clone(),
+        feedback: feedtta::oracle::Feedback::Fail,
+        annotator: None,
+        revealed_goal: false,
+    };
+    assert!(worker.send(feedtta::tui::Request::Apply(fail.clone())));
+    assert!(worker.send(feedtta::tui::Request::Apply(fail)));
+    match rx.recv_timeout(Duration::from_secs(60)).unwrap() {
+        Reply::View(v) => assert_eq!(v.progress.0, 1),
+        Reply::Error { message, .. } => panic!("{message}"),
+    }
+    // The same answer twice (a key pressed twice before the reply): refused, not re-applied.
+    match rx.recv_timeout(Duration::from_secs(60)).unwrap() {
+        Reply::Error { message, view } => {
+            assert!(message.contains("not the pending episode"), "{message}");
+            assert_eq!(view.progress.0, 1);
+        }
+        Reply::View(_) => panic!("applied twice"),
+    }
+    let s = worker.shutdown().unwrap();
+    assert_eq!(s.events().len(), 1);
+    let _ = Arc::strong_count(s.world());
+}
+
+fn tmux(socket: &str, args: &[&str]) -> std::process::Output {
+    std::process::Command::new("tmux")
+        .arg("-L")
+        .arg(socket)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn pane(socket: &str) -> String {
+    String::from_utf8_lossy(&tmux(socket, &["capture-pane", "-p", "-t", "t"]).stdout).into_owned()
+}
+
+fn wait_for(socket: &str, what: &str) -> String {
+    let t0 = Instant::now();
+    loop {
+        let p = pane(socket);
+        if p.contains(what) {
+            return p;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(90),
+            "waited for `{what}`; the pane shows:\n{p}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn start(socket: &str, dir: &Path) {
+    let cmd = format!(
+        "{} annotate --session e2e --sessions {} --world synth:7 --episodes 20 --seed 1 --annotator e2e --policy {}; sleep 60",
+        env!("CARGO_BIN_EXE_feedtta"),
+        dir.display(),
+        policy().display()
+    );
+    let out = tmux(
+        socket,
+        &[
+            "new-session",
+            "-d",
+            "-s",
+            "t",
+            "-x",
+            "120",
+            "-y",
+            "40",
+            &cmd,
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The real binary in a real terminal (tmux): fail, success, undo, quit; the log has exactly
+/// those events, and a reopened session shows the undone episode again.
+#[test]
+fn the_binary_in_tmux_labels_undoes_quits_and_resumes() {
+    if std::process::Command::new("tmux")
+        .arg("-V")
+        .output()
+        .is_err()
+    {
+        assert!(
+            std::env::var_os("FEEDTTA_REQUIRE_TMUX").is_none(),
+            "tmux is required here"
+        );
+        eprintln!("skipped: no tmux");
+        return;
+    }
+    let socket = format!("feedtta-test-{}", std::process::id());
+    let dir = tmp("e2e");
+    start(&socket, &dir);
+    wait_for(&socket, "episode 1/20");
+    tmux(&socket, &["send-keys", "-t", "t", "f"]);
+    wait_for(&socket, "episode 2/20");
+    tmux(&socket, &["send-keys", "-t", "t", "s"]);
+    wait_for(&socket, "episode 3/20");
+    tmux(&socket, &["send-keys", "-t", "t", "u"]);
+    wait_for(&socket, "event 3: undo");
+    tmux(&socket, &["send-keys", "-t", "t", "q"]);
+    let after = wait_for(&socket, "continues");
+    assert!(after.contains("1 / 20 answered, 3 events"), "{after}");
+    tmux(&socket, &["kill-server"]);
+    let f = SessionFiles::read(&dir.join("e2e")).unwrap();
+    let actions: Vec<Action> = f.events.iter().map(|e| e.action).collect();
+    assert_eq!(actions, [Action::Fail, Action::Success, Action::Undo]);
+    assert_eq!(f.events[0].annotator.as_deref(), Some("e2e"));
+    let undone = f.events[1].episode_id.clone();
+    // Reopened: the undone episode is pending again.
+    start(&socket, &dir);
+    let p = wait_for(&socket, "episode 2/20");
+    assert!(p.contains(&undone), "{p}");
+    tmux(&socket, &["send-keys", "-t", "t", "q"]);
+    wait_for(&socket, "continues");
+    tmux(&socket, &["kill-server"]);
+}
+
+#[test]
+fn without_a_terminal_annotate_says_so_and_exits_2() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_feedtta"))
+        .args(["annotate", "--sessions"])
+        .arg(tmp("no-tty"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not one"));
+}

@@ -37,14 +37,18 @@ pub fn to_256(c: [u8; 3]) -> u8 {
 pub struct HalfBlocks<'a> {
     pub image: &'a RgbImage,
     pub truecolor: bool,
+    /// Source columns `[x0, x1)` to draw (default: the whole width).
+    pub crop: Option<(u32, u32)>,
 }
 
 impl HalfBlocks<'_> {
     /// Mean colour of the source pixels under output pixel (x, y) of a w×h picture.
     fn sample(&self, x: u32, y: u32, w: u32, h: u32) -> [u8; 3] {
         let img = self.image;
-        let x0 = x * img.width / w;
-        let x1 = ((x + 1) * img.width / w).max(x0 + 1).min(img.width);
+        let (cx0, cx1) = self.crop.unwrap_or((0, img.width));
+        let span = cx1.saturating_sub(cx0).max(1);
+        let x0 = cx0 + x * span / w;
+        let x1 = (cx0 + (x + 1) * span / w).max(x0 + 1).min(img.width);
         let y0 = y * img.height / h;
         let y1 = ((y + 1) * img.height / h).max(y0 + 1).min(img.height);
         let mut sum = [0u32; 3];

@@ -180,10 +180,15 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 segment(ctx, &p.expert, Color::Cyan);
             }
             segment(ctx, &p.path[..=step], Color::Yellow);
-            // Room names only where there is room for them.
-            for room in fm.rooms.iter().filter(|_| inner.width >= 40) {
+            // Room names only where they fit inside the room.
+            let cells_per_m = inner.width as f64 / (b[2] - b[0]).max(1e-6);
+            for room in &fm.rooms {
                 let r = room.rect;
-                let label: String = room.label.chars().take(10).collect();
+                let fits = ((r[2] - r[0]) * cells_per_m).floor() as usize;
+                if fits < 4 {
+                    continue;
+                }
+                let label: String = room.label.chars().take(fits - 1).collect();
                 ctx.print(
                     r[0] + 0.2,
                     r[3] - 0.4,
@@ -227,24 +232,28 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let inner = block.inner(area);
     frame.render_widget(block, area);
     let [img, caption] = Layout::vertical([Constraint::Min(1), Constraint::Length(1)]).areas(inner);
-    // The picture keeps roughly its aspect: 12 views across, 3 down, plus the labels.
+    // The picture keeps its aspect. When the panel is tall enough for twice the height,
+    // only the half facing forward (90° either side) is drawn, twice as large.
     let (iw, ih) = app
         .pano
         .as_ref()
         .map_or((1, 1), |(_, _, i)| (i.width, i.height));
-    let rows = ((img.width as u32 * ih) / (iw * 2).max(1)).max(1) as u16;
+    let full_rows = (img.width as u32 * ih) / (iw * 2).max(1);
+    // One line stays for the objects in words; the half view may be squashed by a fifth.
+    let room = img.height.saturating_sub(1) as u32;
+    let half = full_rows > 0 && 8 * full_rows <= 5 * room;
+    let rows = if half { 2 * full_rows } else { full_rows }.clamp(1, room.max(1)) as u16;
     let img_rect = Rect {
-        height: rows
-            .min(img.height.saturating_sub(1))
-            .max(1)
-            .min(img.height),
+        height: rows.min(img.height),
         ..img
     };
+    let crop = half.then_some((iw / 4, 3 * iw / 4));
     if let Some((_, _, image)) = &app.pano {
         frame.render_widget(
             HalfBlocks {
                 image,
                 truecolor: app.truecolor,
+                crop,
             },
             img_rect,
         );

@@ -221,7 +221,13 @@ fn tmux(socket: &str, args: &[&str]) -> std::process::Output {
 }
 
 fn pane(socket: &str) -> String {
-    String::from_utf8_lossy(&tmux(socket, &["capture-pane", "-p", "-t", "t"]).stdout).into_owned()
+    // -J joins wrapped lines: a long message still matches.
+    let out = tmux(socket, &["capture-pane", "-p", "-J", "-t", "t"]);
+    let mut text = String::from_utf8_lossy(&out.stdout).into_owned();
+    if !out.status.success() {
+        text += &String::from_utf8_lossy(&out.stderr);
+    }
+    text
 }
 
 fn wait_for(socket: &str, what: &str) -> String {

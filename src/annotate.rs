@@ -37,6 +37,8 @@ pub struct AnnotateArgs {
     /// Name recorded with each label [default: $USER].
     #[arg(long)]
     pub annotator: Option<String>,
+    #[command(flatten)]
+    pub rerun: crate::rerun_cmd::RerunArgs,
 }
 
 impl AnnotateArgs {
@@ -121,7 +123,10 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     let name = session.config().name.clone();
     let (tx, rx) = mpsc::channel::<AppEvent>();
     let worker_tx = tx.clone();
-    let worker = Worker::spawn(session, move |reply| {
+    // The recording is fed from the learner thread, after each event is safe in the log.
+    let mut rec = crate::rerun_cmd::Rec::start(&a.rerun, session.world().clone())?;
+    let observer: feedtta::tui::worker::Observer = Box::new(move |s, e| rec.event(s.world(), e));
+    let worker = Worker::spawn(session, Some(observer), move |reply| {
         let _ = worker_tx.send(AppEvent::Worker(reply));
     })
     .context("starting the learner thread")?;
@@ -149,6 +154,9 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
             s.events().len(),
             s.dir().join(session::EVENTS_FILE).display()
         );
+    }
+    if let Some(p) = &a.rerun.rerun {
+        println!("rerun recording: {}", p.display());
     }
     Ok(())
 }

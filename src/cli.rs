@@ -33,7 +33,7 @@ pub enum Command {
     /// Pretrain the base policy by imitation on the train split, then score it.
     Pretrain(PretrainArgs),
     /// Adapt a policy online on a stream of unseen episodes with simulated feedback.
-    Adapt(AdaptArgs),
+    Adapt(Box<AdaptArgs>),
     /// Reproduce one of the paper's analyses (or `all`) into docs/results.md.
     Experiment(crate::experiments::ExperimentArgs),
     /// Annotation sessions: new, run (from a script), list, show.
@@ -73,6 +73,8 @@ pub struct AdaptArgs {
     /// After the stream, score the adapted policy on val-seen beside the base (forgetting).
     #[arg(long)]
     pub eval_seen: bool,
+    #[command(flatten)]
+    pub rerun: crate::rerun_cmd::RerunArgs,
 }
 
 /// Where the episodes and the initial policy come from, shared by `adapt` and the session
@@ -625,7 +627,7 @@ fn print_row(name: &str, r: &feedtta::learn::adapt::TableRow) {
 }
 
 pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
-    use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
+    use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt_observed};
     use feedtta::oracle::OracleSpec;
     use feedtta::policy::agent::Agent;
 
@@ -686,7 +688,10 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} episodes  eta {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut report = run_adapt(
+    let world = std::sync::Arc::new(world);
+    let mut rec = crate::rerun_cmd::Rec::start(&args.rerun, world.clone())?;
+    rec.close_on_ctrl_c();
+    let mut report = run_adapt_observed(
         &world,
         &mut agent,
         &params,
@@ -697,8 +702,14 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
         },
+        &mut |step| {
+            if let Some(w) = rec.adapt_step(step) {
+                bar.suspend(|| eprintln!("warning: {w}"));
+            }
+        },
     )?;
     bar.finish_and_clear();
+    rec.finish()?;
     println!(
         "{} on {} {} ({} order, {} rollouts, oracle {}), seed {}",
         args.learner.method,

@@ -7,6 +7,8 @@ pub mod learn;
 pub mod metrics;
 pub mod oracle;
 pub mod policy;
+#[cfg(feature = "rerun")]
+pub mod recording;
 pub mod render;
 pub mod session;
 pub mod sim;

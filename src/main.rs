@@ -1,6 +1,7 @@
 mod annotate;
 mod cli;
 mod experiments;
+mod rerun_cmd;
 mod session_cmd;
 
 use clap::Parser;

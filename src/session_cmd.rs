@@ -126,6 +126,8 @@ pub struct ShowArgs {
 pub struct ReplayArgs {
     /// The session directory (sessions/NAME).
     pub dir: PathBuf,
+    #[command(flatten)]
+    pub rerun: crate::rerun_cmd::RerunArgs,
     /// Also write the replay report as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -482,16 +484,51 @@ fn list(a: &ListArgs) -> anyhow::Result<()> {
 }
 
 pub fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
+    a.rerun.check()?;
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} events  eta {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let report = session::replay(&a.dir, &mut |done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    });
+    // The world is only known once the session is read; the recording starts on the first
+    // event.
+    let mut rec: Option<crate::rerun_cmd::Rec> = None;
+    let mut rec_error = None;
+    let mut on_event = |world: &feedtta::world::World, e: &feedtta::session::Event| {
+        if !a.rerun.wanted() || rec_error.is_some() {
+            return;
+        }
+        if rec.is_none() {
+            match crate::rerun_cmd::Rec::start(&a.rerun, std::sync::Arc::new(world.clone())) {
+                Ok(r) => {
+                    r.close_on_ctrl_c();
+                    rec = Some(r);
+                }
+                Err(e) => {
+                    rec_error = Some(e);
+                    return;
+                }
+            }
+        }
+        if let Some(w) = rec.as_mut().and_then(|r| r.event_waiting(world, e)) {
+            eprintln!("warning: {w}");
+        }
+    };
+    let report = session::replay(
+        &a.dir,
+        &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+        Some(&mut on_event),
+    );
     bar.finish_and_clear();
+    if let Some(e) = rec_error {
+        return Err(e);
+    }
+    if let Some(r) = rec {
+        r.finish()?;
+    }
     let report = report.map_err(classify)?;
     for w in &report.warnings {
         eprintln!("warning: {w}");

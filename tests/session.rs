@@ -271,7 +271,7 @@ fn reopening_restores_the_state_after_the_last_event_and_replay_agrees() {
     let info = Session::open(&parts).unwrap().resume_info().clone();
     assert!(info.checkpoint.is_some(), "{info:?}");
     assert!(info.reexecuted < 4, "{info:?}");
-    let r = replay(&parts, &mut |_, _| {}).unwrap();
+    let r = replay(&parts, &mut |_, _| {}, None).unwrap();
     assert_eq!(r.final_params_digest, a.params_digest());
     assert_eq!((r.events, r.undos), (13, 3));
 }
@@ -292,7 +292,7 @@ fn a_torn_final_line_is_reported_and_set_aside_not_lost() {
     // Reading (show, export, replay) reports it and moves nothing.
     let f = SessionFiles::read(&dir).unwrap();
     assert_eq!((f.events.len(), f.torn), (2, Some(torn.len())));
-    let r = replay(&dir, &mut |_, _| {}).unwrap();
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
     assert!(r.warnings[0].contains("torn"), "{:?}", r.warnings);
     assert_eq!(std::fs::read(&log).unwrap(), bytes);
     // Opening for writing sets it aside and says so.
@@ -413,7 +413,7 @@ fn replay_names_the_first_divergence() {
     let d = third["params_digest"].as_str().unwrap().to_string();
     lines[2] = lines[2].replace(&d, "0000000000000000");
     std::fs::write(&log, lines.join("\n") + "\n").unwrap();
-    let err = replay(&dir, &mut |_, _| {}).unwrap_err().to_string();
+    let err = replay(&dir, &mut |_, _| {}, None).unwrap_err().to_string();
     assert!(
         err.contains("events.jsonl:3:") && err.contains("event 3"),
         "{err}"
@@ -429,7 +429,7 @@ fn recorded_sessions_replay_bit_exactly() {
             continue;
         }
         let f = SessionFiles::read(&dir).unwrap();
-        let r = replay(&dir, &mut |_, _| {}).unwrap_or_else(|e| panic!("{e}"));
+        let r = replay(&dir, &mut |_, _| {}, None).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(r.events, f.events.len());
         assert_eq!(
             &r.final_params_digest,

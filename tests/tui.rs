@@ -177,7 +177,7 @@ fn keys_become_commands_naming_the_shown_episode() {
 fn the_learner_thread_applies_commands_and_answers_with_views() {
     let s = session("worker", 5);
     let (tx, rx) = std::sync::mpsc::channel();
-    let worker = Worker::spawn(s, move |r| {
+    let worker = Worker::spawn(s, None, move |r| {
         let _ = tx.send(r);
     })
     .unwrap();

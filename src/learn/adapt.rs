@@ -19,7 +19,7 @@ use super::tta::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
 use crate::oracle::{Feedback, OracleError, OracleSpec, Verdict};
-use crate::policy::agent::{Agent, RolloutMode};
+use crate::policy::agent::{Agent, Rollout, RolloutMode};
 use crate::world::{Split, TaskRef, World};
 
 /// How the stream is ordered (appendix D).
@@ -265,6 +265,20 @@ pub enum AdaptError {
     Oracle(#[from] OracleError),
 }
 
+/// One stream episode as it was learned from, for observers (a recording).
+#[derive(Debug)]
+pub struct AdaptStep<'a> {
+    pub index: usize,
+    pub split: Split,
+    pub task: TaskRef,
+    pub rollout: &'a Rollout,
+    pub feedback: Option<Feedback>,
+    /// Ground truth of the episode (the oracle's input; the learner never sees it).
+    pub success: bool,
+    pub stats: UpdateStats,
+    pub weight_l1: f64,
+}
+
 /// Runs the stream. `config_record` is copied into the report verbatim.
 pub fn run_adapt(
     world: &World,
@@ -274,6 +288,30 @@ pub fn run_adapt(
     config_record: serde_json::Value,
     measure_time: bool,
     progress: &mut Progress<'_>,
+) -> Result<AdaptReport, AdaptError> {
+    run_adapt_observed(
+        world,
+        agent,
+        base_params,
+        config,
+        config_record,
+        measure_time,
+        progress,
+        &mut |_| {},
+    )
+}
+
+/// [`run_adapt`], calling `observe` after every stream episode's update.
+#[allow(clippy::too_many_arguments)]
+pub fn run_adapt_observed(
+    world: &World,
+    agent: &mut Agent,
+    base_params: &[f32],
+    config: &AdaptConfig,
+    config_record: serde_json::Value,
+    measure_time: bool,
+    progress: &mut Progress<'_>,
+    observe: &mut dyn FnMut(&AdaptStep<'_>),
 ) -> Result<AdaptReport, AdaptError> {
     let split = config.split;
     let plan = plan_stream(
@@ -352,6 +390,16 @@ pub fn run_adapt(
                 .cumulative_feedback_sr
                 .push((fb_given > 0).then(|| 100.0 * fb_pos as f64 / fb_given as f64));
             curves.weight_l1.push(online.weight_l1());
+            observe(&AdaptStep {
+                index: index - 1,
+                split,
+                task,
+                rollout: &rollout,
+                feedback,
+                success: truth.success,
+                stats,
+                weight_l1: online.weight_l1(),
+            });
             records.push(EpisodeRecord {
                 instr_id: ep.instr_id(task.instruction),
                 scan: ep.scan.clone(),

@@ -1075,6 +1075,9 @@ impl Session {
     }
 }
 
+/// Called by [`replay`] with each logged event once it has re-executed (for a recording).
+pub type EventObserver<'a> = &'a mut dyn FnMut(&World, &Event);
+
 /// What [`replay`] checked.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReplayReport {
@@ -1094,6 +1097,7 @@ pub struct ReplayReport {
 pub fn replay(
     dir: &Path,
     progress: &mut dyn FnMut(usize, usize),
+    mut on_event: Option<EventObserver<'_>>,
 ) -> Result<ReplayReport, SessionError> {
     let t0 = Instant::now();
     let config = store::read_config(dir)?;
@@ -1159,6 +1163,10 @@ pub fn replay(
                 "parameter digest {} after the event, the log has {}",
                 event.params_digest, logged.params_digest
             )));
+        }
+        if let Some(f) = on_event.as_mut() {
+            // The logged event: it carries the original times and annotator.
+            f(&s.world, logged);
         }
         progress(i + 1, total);
     }

@@ -5,7 +5,11 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 
 use super::view::View;
-use crate::session::{Command, Session};
+use crate::session::{Command, Event, Session};
+
+/// Called on the learner thread after every applied event (a recording, say); a returned
+/// message is shown to the annotator.
+pub type Observer = Box<dyn FnMut(&Session, &Event) -> Option<String> + Send>;
 
 pub enum Request {
     Apply(Command),
@@ -29,6 +33,7 @@ impl Worker {
     /// initial view and after every request.
     pub fn spawn(
         mut session: Session,
+        mut observer: Option<Observer>,
         notify: impl Fn(Reply) + Send + 'static,
     ) -> std::io::Result<Worker> {
         let (tx, rx) = mpsc::channel::<Request>();
@@ -40,8 +45,14 @@ impl Worker {
                     match request {
                         Request::Apply(command) => {
                             let reply = match session.apply(command) {
-                                Ok(_) => {
-                                    let warnings = session.take_warnings();
+                                Ok(event) => {
+                                    let event = event.clone();
+                                    let mut warnings = session.take_warnings();
+                                    if let Some(w) =
+                                        observer.as_mut().and_then(|o| o(&session, &event))
+                                    {
+                                        warnings.push(w);
+                                    }
                                     let view = Box::new(View::of(&session));
                                     match warnings.is_empty() {
                                         true => Reply::View(view),

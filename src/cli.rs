@@ -50,9 +50,11 @@ pub struct AdaptArgs {
     pub source: SourceArgs,
     #[command(flatten)]
     pub learner: LearnerArgs,
-    /// gt, noisy:ACCURACY, inverted, first-k:FRACTION or interval:K.
+    /// gt, noisy:ACCURACY, inverted, first-k:FRACTION, interval:K or llm (see --llm-*).
     #[arg(long, default_value = "gt")]
     pub oracle: String,
+    #[command(flatten)]
+    pub llm: LlmArgs,
     /// general, continual or per-scene.
     #[arg(long, default_value = "general")]
     pub order: String,
@@ -75,6 +77,55 @@ pub struct AdaptArgs {
     pub eval_seen: bool,
     #[command(flatten)]
     pub rerun: crate::rerun_cmd::RerunArgs,
+}
+
+/// The language-model oracle (`--oracle llm`): an OpenAI-compatible chat-completions server.
+#[derive(Debug, Clone, Args)]
+pub struct LlmArgs {
+    /// Server base URL (`.../v1`; `/chat/completions` is appended unless present).
+    #[arg(long)]
+    pub llm_url: Option<String>,
+    /// Model name the server knows.
+    #[arg(long)]
+    pub llm_model: Option<String>,
+    /// Environment variable holding the API key (the key itself never goes on the command line).
+    #[arg(long, value_name = "VAR")]
+    pub llm_key_env: Option<String>,
+    /// Send the final panorama as an image (true) or a text description of it (false).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub llm_vision: bool,
+    /// Directory of prompt files replacing the built-in ones (see prompts/README.md).
+    #[arg(long)]
+    pub llm_prompts: Option<PathBuf>,
+    /// Answer cache [default: the feedtta cache directory, `llm/`].
+    #[arg(long)]
+    pub llm_cache: Option<PathBuf>,
+    /// Seconds to wait for one answer.
+    #[arg(long, default_value_t = 60.0)]
+    pub llm_timeout: f64,
+    /// Retries after a failed request (with exponential backoff from 0.5 s).
+    #[arg(long, default_value_t = 3)]
+    pub llm_retries: u32,
+}
+
+impl LlmArgs {
+    pub fn config(&self) -> feedtta::oracle::llm::LlmConfig {
+        feedtta::oracle::llm::LlmConfig {
+            url: self.llm_url.clone().unwrap_or_default(),
+            model: self.llm_model.clone().unwrap_or_default(),
+            key_env: self.llm_key_env.clone(),
+            vision: self.llm_vision,
+            prompts: self.llm_prompts.clone(),
+            cache: Some(
+                self.llm_cache
+                    .clone()
+                    .unwrap_or_else(|| cache_dir().join("llm")),
+            ),
+            timeout_secs: self.llm_timeout,
+            retries: self.llm_retries,
+            ..Default::default()
+        }
+    }
 }
 
 /// Where the episodes and the initial policy come from, shared by `adapt` and the session
@@ -635,10 +686,15 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     let defaults = AdaptConfig::default();
     let split = parse_split(&args.source.split)?;
     let learner = args.learner.config()?;
-    let oracle: OracleSpec = args
+    let mut oracle: OracleSpec = args
         .oracle
         .parse()
         .map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
+    if let OracleSpec::Llm(c) = &mut oracle {
+        *c = args.llm.config();
+        // Fail now on a missing URL, model or key, not after the policy is loaded.
+        feedtta::oracle::llm::LlmOracle::new(c.clone()).map_err(|e| usage(e.to_string()))?;
+    }
     let order: Order = args.order.parse().map_err(usage)?;
     let rollout = parse_rollout(args.rollout.as_deref(), defaults.rollout)?;
     if oracle == OracleSpec::Human {
@@ -734,6 +790,23 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     if let (Some(b), Some(a)) = (&report.seen_base_metrics, &report.seen_metrics) {
         print_row("val-seen: base", b);
         print_row("val-seen: adapted", a);
+    }
+    let q = &report.oracle_quality;
+    let pc = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.1} %"));
+    println!(
+        "  oracle {}: accuracy {}, recall {}, precision {} over {} judged episodes; {} without feedback",
+        q.oracle,
+        pc(q.agreement.accuracy),
+        pc(q.agreement.recall),
+        pc(q.agreement.precision),
+        q.agreement.labels,
+        q.no_feedback
+    );
+    if q.stats.calls + q.stats.cached > 0 {
+        println!(
+            "  model calls {}, cached answers {}, answers neither Yes nor No {}",
+            q.stats.calls, q.stats.cached, q.stats.invalid_answers
+        );
     }
     let t = &report.timing;
     println!(

@@ -4,6 +4,8 @@
 //! Only [`GroundTruth`] and the wrappers around it read goals (through the metrics' verdict
 //! passed in as [`Verdict`]); the learner sees F and the trajectory, never the goal.
 
+pub mod llm;
+
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -58,18 +60,60 @@ impl Verdict {
     }
 }
 
+/// What a person watching the episode would see: for oracles that judge the episode itself
+/// (a language model), never the goal.
+#[derive(Debug, Clone, Copy)]
+pub struct Seen<'a> {
+    pub scene: &'a crate::world::Scene,
+    pub instruction: &'a str,
+    /// Where the agent stopped, facing where.
+    pub viewpoint: crate::world::Vp,
+    pub heading: f64,
+}
+
+/// Counts an oracle keeps about itself.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OracleStats {
+    /// Requests sent to a model server (cache hits excluded).
+    pub calls: usize,
+    /// Answers read from the on-disk cache.
+    pub cached: usize,
+    /// Answers that were neither Yes nor No (no feedback).
+    pub invalid_answers: usize,
+}
+
 /// A source of feedback. `index` is the episode's position in the stream, `total` its length.
 pub trait Oracle: Send {
     fn judge(&mut self, index: usize, total: usize, truth: Verdict) -> Option<Feedback>;
+
+    /// With the episode in view. Oracles that read only the truth keep this default.
+    fn judge_seen(
+        &mut self,
+        index: usize,
+        total: usize,
+        truth: Verdict,
+        _seen: &Seen<'_>,
+    ) -> Result<Option<Feedback>, OracleError> {
+        Ok(self.judge(index, total, truth))
+    }
+
     fn name(&self) -> String;
+
+    fn stats(&self) -> OracleStats {
+        OracleStats::default()
+    }
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum OracleError {
     #[error(
-        "unknown oracle `{0}` (expected gt, noisy:ACCURACY, inverted, first-k:FRACTION, interval:K or human)"
+        "unknown oracle `{0}` (expected gt, noisy:ACCURACY, inverted, first-k:FRACTION, interval:K, llm or human)"
     )]
     Unknown(String),
+    #[error("--oracle llm: {0}")]
+    LlmConfig(String),
+    #[error("language model at {url}: {reason}")]
+    Llm { url: String, reason: String },
     #[error("oracle `{spec}`: {reason}")]
     BadValue { spec: String, reason: String },
     #[error("the human oracle needs a front end (feedtta annotate or feedtta serve)")]
@@ -81,11 +125,19 @@ pub enum OracleError {
 #[serde(rename_all = "snake_case", tag = "kind")]
 pub enum OracleSpec {
     Gt,
-    Noisy { accuracy: f64 },
+    Noisy {
+        accuracy: f64,
+    },
     Inverted,
-    FirstK { fraction: f64 },
-    Interval { every: usize },
+    FirstK {
+        fraction: f64,
+    },
+    Interval {
+        every: usize,
+    },
     Human,
+    /// A language model judging from the instruction and the final view (section 5.3).
+    Llm(llm::LlmConfig),
 }
 
 impl std::str::FromStr for OracleSpec {
@@ -114,6 +166,7 @@ impl std::str::FromStr for OracleSpec {
             ("gt", None) => Ok(OracleSpec::Gt),
             ("inverted", None) => Ok(OracleSpec::Inverted),
             ("human", None) => Ok(OracleSpec::Human),
+            ("llm", None) => Ok(OracleSpec::Llm(llm::LlmConfig::default())),
             ("noisy", a) => Ok(OracleSpec::Noisy { accuracy: unit(a)? }),
             ("first-k", a) => Ok(OracleSpec::FirstK { fraction: unit(a)? }),
             ("interval", a) => {
@@ -140,6 +193,7 @@ impl std::fmt::Display for OracleSpec {
             OracleSpec::FirstK { fraction } => write!(f, "first-k:{fraction}"),
             OracleSpec::Interval { every } => write!(f, "interval:{every}"),
             OracleSpec::Human => f.write_str("human"),
+            OracleSpec::Llm(c) => write!(f, "llm:{}", c.model),
         }
     }
 }
@@ -147,16 +201,19 @@ impl std::fmt::Display for OracleSpec {
 impl OracleSpec {
     /// Builds the oracle; `seed` drives the noisy oracle's coin.
     pub fn build(&self, seed: u64) -> Result<Box<dyn Oracle>, OracleError> {
-        Ok(match *self {
+        Ok(match self {
             OracleSpec::Gt => Box::new(GroundTruth),
             OracleSpec::Noisy { accuracy } => Box::new(Noisy {
-                accuracy,
+                accuracy: *accuracy,
                 rng: ChaCha8Rng::seed_from_u64(seed),
             }),
             OracleSpec::Inverted => Box::new(Inverted),
-            OracleSpec::FirstK { fraction } => Box::new(FirstK { fraction }),
-            OracleSpec::Interval { every } => Box::new(Interval { every }),
+            OracleSpec::FirstK { fraction } => Box::new(FirstK {
+                fraction: *fraction,
+            }),
+            OracleSpec::Interval { every } => Box::new(Interval { every: *every }),
             OracleSpec::Human => return Err(OracleError::NeedsFrontEnd),
+            OracleSpec::Llm(c) => Box::new(llm::LlmOracle::new(c.clone())?),
         })
     }
 }

@@ -18,7 +18,7 @@ use super::online::{Online, Played, rng};
 use super::tta::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
-use crate::oracle::{Feedback, OracleError, OracleSpec, Verdict};
+use crate::oracle::{Feedback, OracleError, OracleSpec, OracleStats, Seen, Verdict};
 use crate::policy::agent::{Agent, Rollout, RolloutMode};
 use crate::world::{Split, TaskRef, World};
 
@@ -132,6 +132,8 @@ pub struct EpisodeRecord {
     pub updated: bool,
     pub grad_norm: f32,
     pub reversed_fraction: f32,
+    /// What a perfect judge would say (success with the right object, for object goals).
+    pub success_verdict: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -153,7 +155,7 @@ pub struct Timing {
     pub update_us_median: Option<f64>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AdaptReport {
     pub config: serde_json::Value,
     pub metrics: TableRow,
@@ -168,6 +170,20 @@ pub struct AdaptReport {
     pub curves: Curves,
     pub per_episode: Vec<EpisodeRecord>,
     pub timing: Timing,
+    /// The oracle's feedback against the ground truth (the form of Table 4).
+    pub oracle_quality: OracleQuality,
+}
+
+/// How good the feedback was: accuracy, precision and recall of its success judgments over
+/// the episodes it judged, and how many it left without feedback.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OracleQuality {
+    pub oracle: String,
+    pub agreement: crate::metrics::Agreement,
+    pub episodes: usize,
+    pub no_feedback: usize,
+    #[serde(flatten)]
+    pub stats: OracleStats,
 }
 
 /// The stream and the held-out set, per segment (one segment unless per-scene).
@@ -363,7 +379,14 @@ pub fn run_adapt_observed(
             let Played { rollout, score } = online.play(world, split, task, index);
             let t1 = std::time::Instant::now();
             let truth = Verdict::of(&score);
-            let feedback = oracle.judge(index, total, truth);
+            let end = rollout.trajectory.trajectory.last();
+            let seen = Seen {
+                scene,
+                instruction: &ep.instructions[task.instruction],
+                viewpoint: rollout.path[rollout.path.len() - 1],
+                heading: end.map_or(ep.heading, |p| p.1),
+            };
+            let feedback = oracle.judge_seen(index, total, truth, &seen)?;
             let t2 = std::time::Instant::now();
             let stats: UpdateStats = online.learn(scene, ep, &rollout, feedback, truth);
             let t3 = std::time::Instant::now();
@@ -413,6 +436,7 @@ pub fn run_adapt_observed(
                 updated: stats.updated,
                 grad_norm: stats.grad_norm,
                 reversed_fraction: stats.reversed_fraction,
+                success_verdict: truth.success,
             });
             scores.push(score);
             base_scores.push(base.score);
@@ -481,6 +505,17 @@ pub fn run_adapt_observed(
         seen_metrics,
         seen_base_metrics,
         curves,
+        oracle_quality: OracleQuality {
+            oracle: oracle.name(),
+            agreement: crate::metrics::Agreement::of(
+                records
+                    .iter()
+                    .filter_map(|r| Some((r.feedback?, r.success_verdict))),
+            ),
+            episodes: records.len(),
+            no_feedback: records.iter().filter(|r| r.feedback.is_none()).count(),
+            stats: oracle.stats(),
+        },
         per_episode: records,
         timing: Timing {
             rollout_us_median: median(rollout_us),

@@ -7,45 +7,10 @@ use serde::Serialize;
 
 use super::{Action, Event, SessionConfig, SessionFiles, iso8601};
 use crate::learn::tta::Method;
+pub use crate::metrics::Agreement;
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
 use crate::oracle::Feedback;
 use crate::world::Split;
-
-/// The annotator's labels against the ground truth, success being the positive class (the
-/// form of the paper's Table 4), in percent.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct Agreement {
-    pub labels: usize,
-    pub accuracy: Option<f64>,
-    /// Of the episodes labelled success, the share that succeeded.
-    pub precision: Option<f64>,
-    /// Of the episodes that succeeded, the share labelled success.
-    pub recall: Option<f64>,
-    pub true_positive: usize,
-    pub false_positive: usize,
-    pub true_negative: usize,
-    pub false_negative: usize,
-}
-
-impl Agreement {
-    pub fn of(pairs: impl IntoIterator<Item = (Feedback, bool)>) -> Agreement {
-        let mut a = Agreement::default();
-        for (label, truth) in pairs {
-            a.labels += 1;
-            match (label == Feedback::Success, truth) {
-                (true, true) => a.true_positive += 1,
-                (true, false) => a.false_positive += 1,
-                (false, false) => a.true_negative += 1,
-                (false, true) => a.false_negative += 1,
-            }
-        }
-        let pct = |num: usize, den: usize| (den > 0).then(|| 100.0 * num as f64 / den as f64);
-        a.accuracy = pct(a.true_positive + a.true_negative, a.labels);
-        a.precision = pct(a.true_positive, a.true_positive + a.false_positive);
-        a.recall = pct(a.true_positive, a.true_positive + a.false_negative);
-        a
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AnnotatorStats {
@@ -297,31 +262,6 @@ pub fn export(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn agreement_counts_the_four_cells() {
-        use Feedback::*;
-        let a = Agreement::of([
-            (Success, true),
-            (Success, false),
-            (Fail, false),
-            (Fail, true),
-        ]);
-        assert_eq!(
-            (
-                a.true_positive,
-                a.false_positive,
-                a.true_negative,
-                a.false_negative
-            ),
-            (1, 1, 1, 1)
-        );
-        assert_eq!(a.accuracy, Some(50.0));
-        let b = Agreement::of([(Success, true), (Success, true), (Fail, true)]);
-        assert_eq!(b.precision, Some(100.0));
-        assert!((b.recall.unwrap() - 66.666).abs() < 0.01);
-        assert_eq!(Agreement::of([(Fail, false)]).precision, None);
-    }
 
     #[test]
     fn csv_fields_are_quoted_when_needed() {

@@ -13,7 +13,7 @@ use crate::oracle::Feedback;
 use crate::render::{PanoramaOptions, RgbImage, TopDown, render_panorama};
 use crate::session::Command;
 use crate::sim::observe;
-use crate::world::{Scene, Vp, World, view_direction, wrap_angle};
+use crate::world::World;
 
 /// What a key asks of the outside.
 #[derive(Debug, Clone, PartialEq)]
@@ -241,42 +241,6 @@ impl App {
             highlight: chosen.filter(|&a| a < pano.candidates.len()),
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));
-        self.seen = seen_from(scene, vp, heading);
+        self.seen = crate::render::describe::seen_from(scene, vp, heading);
     }
-}
-
-/// Objects seen from `vp`, grouped by their direction relative to `heading` (30° bins,
-/// AHEAD first, then clockwise), each as "colour category".
-pub fn seen_from(scene: &Scene, vp: Vp, heading: f64) -> Vec<(String, Vec<String>)> {
-    let mut by_dir: std::collections::BTreeMap<i64, Vec<String>> = Default::default();
-    for s in &scene.sightings[vp] {
-        let Some(v) = s
-            .views
-            .iter()
-            .max_by(|a, b| (a.bbox[2] * a.bbox[3]).total_cmp(&(b.bbox[2] * b.bbox[3])))
-        else {
-            continue;
-        };
-        let (vh, _) = view_direction(v.view);
-        let rel = (wrap_angle(vh - heading).to_degrees() / 30.0).round() as i64 * 30;
-        let rel = if rel <= -180 { rel + 360 } else { rel };
-        let o = &scene.objects[s.object];
-        let name = match &o.attributes.colour {
-            Some(c) => format!("{c} {}", o.category),
-            None => o.category.clone(),
-        };
-        by_dir.entry(rel.rem_euclid(360)).or_default().push(name);
-    }
-    by_dir
-        .into_iter()
-        .map(|(d, names)| {
-            let label = match d {
-                0 => "AHEAD".to_string(),
-                180 => "BEHIND".to_string(),
-                d if d < 180 => format!("R{d}"),
-                d => format!("L{}", 360 - d),
-            };
-            (label, names)
-        })
-        .collect()
 }

@@ -252,20 +252,31 @@ fn start(socket: &str, dir: &Path) {
         dir.display(),
         policy().display()
     );
-    let out = tmux(
-        socket,
-        &[
-            "new-session",
-            "-d",
-            "-s",
-            "t",
-            "-x",
-            "120",
-            "-y",
-            "40",
-            &cmd,
-        ],
-    );
+    // A tmux server that is still shutting down can refuse the client once; try again.
+    let mut out = None;
+    for _ in 0..5 {
+        let o = tmux(
+            socket,
+            &[
+                "new-session",
+                "-d",
+                "-s",
+                "t",
+                "-x",
+                "120",
+                "-y",
+                "40",
+                &cmd,
+            ],
+        );
+        let ok = o.status.success();
+        out = Some(o);
+        if ok {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let out = out.unwrap();
     assert!(
         out.status.success(),
         "{}",
@@ -308,7 +319,10 @@ fn the_binary_in_tmux_labels_undoes_quits_and_resumes() {
     assert_eq!(actions, [Action::Fail, Action::Success, Action::Undo]);
     assert_eq!(f.events[0].annotator.as_deref(), Some("e2e"));
     let undone = f.events[1].episode_id.clone();
-    // Reopened: the undone episode is pending again.
+    // Reopened (on a fresh tmux server: the old one may still be shutting down, and a
+    // client that reaches it gets "server exited unexpectedly"): the undone episode is
+    // pending again.
+    let socket = format!("{socket}-reopened");
     start(&socket, &dir);
     let p = wait_for(&socket, "episode 2/20");
     assert!(p.contains(&undone), "{p}");

@@ -34,6 +34,8 @@ pub enum Command {
     Pretrain(PretrainArgs),
     /// Adapt a policy online on a stream of unseen episodes with simulated feedback.
     Adapt(Box<AdaptArgs>),
+    /// Score an agent's R2R/REVERIE results file as the official evaluation scripts do.
+    Eval(crate::eval_cmd::EvalArgs),
     /// Reproduce one of the paper's analyses (or `all`) into docs/results.md.
     Experiment(crate::experiments::ExperimentArgs),
     /// Annotation sessions: new, run (from a script), list, show.
@@ -132,8 +134,11 @@ impl LlmArgs {
 /// commands.
 #[derive(Debug, Clone, Args)]
 pub struct SourceArgs {
+    /// `synth[:SEED[:SHIFTS]]`, `r2r:DIR` or `reverie:DIR` (see `feedtta world --help`).
     #[arg(long, default_value = "synth")]
     pub world: String,
+    #[command(flatten)]
+    pub data: DataArgs,
     #[arg(long, default_value = "val-unseen")]
     pub split: String,
     /// Policy checkpoint (default: the world's cached base policy, trained once if missing).
@@ -224,8 +229,11 @@ pub fn parse_rollout(
 
 #[derive(Debug, Args)]
 pub struct PretrainArgs {
+    /// `synth[:SEED[:SHIFTS]]`, `r2r:DIR` or `reverie:DIR`; trains on its train split.
     #[arg(long, default_value = "synth")]
     pub world: String,
+    #[command(flatten)]
+    pub data: DataArgs,
     /// Output checkpoint (safetensors; metadata goes to `<out>.json`). Default: the world's
     /// cached base policy, which `adapt` and the annotator use.
     #[arg(long)]
@@ -242,9 +250,14 @@ pub struct PretrainArgs {
 
 #[derive(Debug, Args)]
 pub struct WorldArgs {
-    /// World to load: `synth` or `synth:SEED`.
+    /// World to load: `synth`, `synth:SEED`, `synth:SEED:SHIFTS`, or real scans: `r2r:DIR`
+    /// (DIR holds `R2R_<split>.json`) or `reverie:DIR` (`REVERIE_<split>.json`), with the
+    /// Matterport `connectivity/` folder (and REVERIE's `BBox/`) in DIR, beside it, or named
+    /// by --connectivity / --bbox.
     #[arg(long, default_value = "synth")]
     pub world: String,
+    #[command(flatten)]
+    pub data: DataArgs,
     /// Split: train, val-seen or val-unseen.
     #[arg(long, default_value = "val-unseen")]
     pub split: String,
@@ -258,6 +271,8 @@ pub struct WorldArgs {
 pub struct RenderArgs {
     #[arg(long, default_value = "synth")]
     pub world: String,
+    #[command(flatten)]
+    pub data: DataArgs,
     /// Instruction id, `<path_id>_<k>` (see `feedtta world`): renders its start panorama.
     #[arg(long)]
     pub episode: Option<String>,
@@ -278,6 +293,57 @@ pub struct RenderArgs {
     pub tile_width: u32,
 }
 
+/// Separate locations of the Matterport and REVERIE folders for `--world r2r:DIR` /
+/// `reverie:DIR`, when they are not in DIR or beside it.
+#[derive(Debug, Clone, Default, Args)]
+pub struct DataArgs {
+    /// Folder of `<scan>_connectivity.json` files [default: DIR/connectivity,
+    /// DIR/../connectivity or DIR/../matterport/connectivity].
+    #[arg(long, value_name = "DIR")]
+    pub connectivity: Option<PathBuf>,
+    /// REVERIE's `BBox/` folder of `<scan>_<viewpoint>.json` object boxes [default: DIR/BBox,
+    /// DIR/../BBox or DIR/../reverie/BBox]; R2R worlds use it too when found, for what the
+    /// agent sees.
+    #[arg(long, value_name = "DIR")]
+    pub bbox: Option<PathBuf>,
+}
+
+impl DataArgs {
+    /// Folds the flags into the world spec (`r2r:DIR|connectivity=..|bbox=..`), with every
+    /// path made absolute, so a session file or a cache key names the same files from any
+    /// working directory.
+    pub fn fold(&self, world: &mut String) -> Result<(), UsageError> {
+        use feedtta::world::matterport::{DataPaths, parse_location};
+        let Some((kind, rest)) = world
+            .split_once(':')
+            .filter(|(k, _)| *k == "r2r" || *k == "reverie")
+        else {
+            if self.connectivity.is_some() || self.bbox.is_some() {
+                return Err(UsageError(format!(
+                    "--connectivity and --bbox apply to `r2r:DIR` and `reverie:DIR` worlds, not `{world}`"
+                )));
+            }
+            return Ok(());
+        };
+        let (dir, mut paths) =
+            parse_location(world, rest).map_err(|e| UsageError(e.to_string()))?;
+        if let Some(c) = &self.connectivity {
+            paths.connectivity = Some(c.clone());
+        }
+        if let Some(b) = &self.bbox {
+            paths.bbox = Some(b.clone());
+        }
+        let abs =
+            |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        let paths = DataPaths {
+            connectivity: paths.connectivity.as_deref().map(abs),
+            bbox: paths.bbox.as_deref().map(abs),
+        };
+        *world = paths.spec(kind, &abs(&dir));
+        Ok(())
+    }
+}
+
 /// An error the user caused by naming something that does not exist: exit code 2.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -287,7 +353,7 @@ pub(crate) fn load_world(spec: &str) -> anyhow::Result<World> {
     World::from_spec(spec).map_err(|e| UsageError(e.to_string()).into())
 }
 
-fn parse_split(s: &str) -> anyhow::Result<Split> {
+pub(crate) fn parse_split(s: &str) -> anyhow::Result<Split> {
     s.parse::<Split>()
         .map_err(|e| UsageError(e.to_string()).into())
 }
@@ -505,7 +571,7 @@ pub fn base_policy_path(world: &str) -> PathBuf {
     cache_dir().join(format!("base-{name}.safetensors"))
 }
 
-fn print_metrics_row(name: &str, m: &feedtta::metrics::Metrics) {
+pub(crate) fn print_metrics_row(name: &str, m: &feedtta::metrics::Metrics) {
     println!(
         "  {name:<11} {:>6} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>7} {:>7}",
         m.episodes,
@@ -643,6 +709,7 @@ pub(crate) fn load_policy(
                     world,
                     &PretrainArgs {
                         world: spec.to_string(),
+                        data: DataArgs::default(),
                         out: Some(p.clone()),
                         epochs: None,
                         lr: None,
@@ -829,12 +896,33 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+/// Folds `--connectivity`/`--bbox` into the `--world` spec of whichever command has one.
+fn fold_data_args(command: &mut Option<Command>) -> Result<(), UsageError> {
+    use crate::session_cmd::SessionCommand;
+    match command {
+        Some(Command::World(a)) => a.data.fold(&mut a.world),
+        Some(Command::Render(a)) => a.data.fold(&mut a.world),
+        Some(Command::Pretrain(a)) => a.data.fold(&mut a.world),
+        Some(Command::Adapt(a)) => a.source.data.fold(&mut a.source.world),
+        Some(Command::Eval(a)) => a.data.fold(&mut a.world),
+        Some(Command::Experiment(a)) => a.data.fold(&mut a.world),
+        Some(Command::Annotate(a)) => a.source.data.fold(&mut a.source.world),
+        Some(Command::Session(a)) => match &mut a.command {
+            SessionCommand::New(n) => n.source.data.fold(&mut n.source.world),
+            _ => Ok(()),
+        },
+        _ => Ok(()),
+    }
+}
+
+pub fn run(mut cli: Cli) -> anyhow::Result<()> {
+    fold_data_args(&mut cli.command)?;
     match cli.command {
         Some(Command::World(a)) => world(&a),
         Some(Command::Render(a)) => render(&a),
         Some(Command::Pretrain(a)) => pretrain(&a),
         Some(Command::Adapt(a)) => adapt(&a),
+        Some(Command::Eval(a)) => crate::eval_cmd::eval(&a),
         Some(Command::Experiment(a)) => crate::experiments::experiment(&a),
         Some(Command::Session(a)) => crate::session_cmd::run(&a),
         Some(Command::Replay(a)) => crate::session_cmd::replay(&a),

@@ -36,6 +36,8 @@ pub struct ExperimentArgs {
     pub name: String,
     #[arg(long, default_value = "synth:7")]
     pub world: String,
+    #[command(flatten)]
+    pub data: crate::cli::DataArgs,
     /// Comma-separated seeds.
     #[arg(long, default_value = "1,2,3")]
     pub seeds: String,

@@ -3,6 +3,7 @@
 //! The engine (world, sim, metrics, render, and later policy, learner and session) knows
 //! nothing about terminals, HTTP or Rerun; front ends drive it.
 
+pub mod eval;
 pub mod learn;
 pub mod metrics;
 pub mod oracle;

@@ -1,5 +1,6 @@
 mod annotate;
 mod cli;
+mod eval_cmd;
 mod experiments;
 mod rerun_cmd;
 mod session_cmd;

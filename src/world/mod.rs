@@ -9,6 +9,7 @@
 
 pub mod graph;
 pub mod lexicon;
+pub mod matterport;
 pub mod synth;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -30,8 +31,15 @@ pub const NUM_VIEWS: usize = 36;
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
-    #[error("unknown world `{0}` (expected `synth`, `synth:SEED` or `synth:SEED:SHIFTS`)")]
+    #[error(
+        "unknown world `{0}` (expected `synth`, `synth:SEED`, `synth:SEED:SHIFTS`, `r2r:DIR` or `reverie:DIR`)"
+    )]
     UnknownWorld(String),
+    #[error("{}: {reason}", path.display())]
+    Data {
+        path: std::path::PathBuf,
+        reason: String,
+    },
     #[error("invalid seed in world `{spec}`: {reason}")]
     BadSeed { spec: String, reason: String },
     #[error("unknown split `{0}` (expected train, val-seen or val-unseen)")]
@@ -65,6 +73,15 @@ impl Split {
             Split::Train => "train",
             Split::ValSeen => "val-seen",
             Split::ValUnseen => "val-unseen",
+        }
+    }
+
+    /// The split as R2R and REVERIE name their files (`R2R_val_unseen.json`).
+    pub fn file_name(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::ValSeen => "val_seen",
+            Split::ValUnseen => "val_unseen",
         }
     }
 }
@@ -292,7 +309,7 @@ impl Episode {
 }
 
 /// One instruction of one episode: the unit the online stream is made of.
-#[derive(Debug, Copy, Clone, PartialEq, Eq, Hash)]
+#[derive(Debug, Copy, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct TaskRef {
     pub episode: usize,
     pub instruction: usize,
@@ -342,7 +359,9 @@ impl World {
 
     /// Builds a world from a spec: `synth`, `synth:SEED`, or `synth:SEED:SHIFTS` where
     /// SHIFTS is `all` (the default), `none`, or a `+`-joined subset of `appearance`,
-    /// `language` and `layout` (the named shifts of [`synth::DomainShift`]; the others off).
+    /// `language` and `layout` (the named shifts of [`synth::DomainShift`]; the others off);
+    /// or real scans, `r2r:DIR` / `reverie:DIR` with optional `|connectivity=PATH` and
+    /// `|bbox=PATH` (see [`matterport::parse_location`]).
     pub fn from_spec(spec: &str) -> Result<World, WorldError> {
         let mut parts = spec.split(':');
         let kind = parts.next().unwrap_or("");
@@ -367,6 +386,16 @@ impl World {
                     return Err(WorldError::UnknownWorld(spec.to_string()));
                 }
                 synth::generate(spec, seed, &config)
+            }
+            "r2r" | "reverie" => {
+                let dataset = if kind == "r2r" {
+                    matterport::Dataset::R2r
+                } else {
+                    matterport::Dataset::Reverie
+                };
+                let rest = spec.split_once(':').map_or("", |(_, r)| r);
+                let (dir, paths) = matterport::parse_location(spec, rest)?;
+                matterport::load(dataset, &dir, &paths, spec)
             }
             _ => Err(WorldError::UnknownWorld(spec.to_string())),
         }

@@ -31,6 +31,7 @@ fn session(c: &mut Criterion) {
             episodes: None,
             // No checkpoint inside the measured loop: those are every K events, timed apart.
             checkpoint_every: usize::MAX,
+            trajectories: None,
         },
     )
     .unwrap();

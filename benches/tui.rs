@@ -30,6 +30,7 @@ fn frame(c: &mut Criterion) {
             seed: 1,
             episodes: Some(400),
             checkpoint_every: 1000,
+            trajectories: None,
         },
     )
     .unwrap();

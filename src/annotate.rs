@@ -106,6 +106,7 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
                 seed: a.seed,
                 episodes: a.episodes,
                 checkpoint_every: session::DEFAULT_CHECKPOINT_EVERY,
+                trajectories: None,
             },
         )?
     };

@@ -684,6 +684,27 @@ fn train_base(world: &World, args: &PretrainArgs, out: &std::path::Path) -> anyh
     Ok(())
 }
 
+/// An untrained policy (default architecture, initialised from seed 0), cached: the stand-in
+/// for sessions that label another agent's trajectories and never run a policy of ours.
+pub(crate) fn untrained_policy() -> anyhow::Result<PathBuf> {
+    use feedtta::policy::checkpoint::{CheckpointMeta, save};
+    use feedtta::policy::{Model, ModelConfig};
+    use rand::SeedableRng;
+    let path = cache_dir().join("untrained-policy.safetensors");
+    if !path.exists() {
+        let model = Model::new(ModelConfig {
+            hidden: 32,
+            ..ModelConfig::default()
+        })?;
+        let params = model.init_params(&mut rand_chacha::ChaCha8Rng::seed_from_u64(0));
+        std::fs::create_dir_all(cache_dir())
+            .with_context(|| format!("creating {}", cache_dir().display()))?;
+        let meta = CheckpointMeta::new(&model, &params, "untrained");
+        save(&path, &model, &params, &meta)?;
+    }
+    Ok(path)
+}
+
 /// Loads `--policy`, or the world's cached base policy, training and caching it first if
 /// it is not there yet.
 pub(crate) fn load_policy(

@@ -78,6 +78,11 @@ pub struct NewArgs {
     /// Checkpoint the learner's state every K events.
     #[arg(long, default_value_t = session::DEFAULT_CHECKPOINT_EVERY)]
     pub checkpoint_every: usize,
+    /// Label another agent's episodes: a results file in the R2R submission format
+    /// (`[{"instr_id", "trajectory": [[viewpoint, heading, elevation], ...]}]`, REVERIE adds
+    /// `predObjId`), shown in file order with the learner off.
+    #[arg(long)]
+    pub trajectories: Option<PathBuf>,
     #[command(flatten)]
     pub script: ScriptArgs,
 }
@@ -195,9 +200,15 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
     if dir.join(session::CONFIG_FILE).exists() {
         return Err(classify(SessionError::Exists(dir)));
     }
-    let world = load_world(&a.source.world)?;
-    let (_, _, _, policy) = load_policy(&world, &a.source.world, a.source.policy.as_deref())?;
-    drop(world);
+    let policy = match (&a.trajectories, &a.source.policy) {
+        // Another agent's episodes need no policy of ours: nothing is rolled out or learned,
+        // so an untrained one stands in rather than training a base policy for nothing.
+        (Some(_), None) => crate::cli::untrained_policy()?,
+        _ => {
+            let world = load_world(&a.source.world)?;
+            load_policy(&world, &a.source.world, a.source.policy.as_deref())?.3
+        }
+    };
     let mut s = Session::create(
         &dir,
         &NewSession {
@@ -209,6 +220,7 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
             seed: a.seed,
             episodes: a.episodes,
             checkpoint_every: a.checkpoint_every,
+            trajectories: a.trajectories.clone(),
         },
     )
     .map_err(classify)?;

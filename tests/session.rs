@@ -43,6 +43,7 @@ fn settings(episodes: usize, checkpoint_every: usize, seed: u64) -> NewSession {
         seed,
         episodes: Some(episodes),
         checkpoint_every,
+        trajectories: None,
     }
 }
 

@@ -44,6 +44,7 @@ fn session(name: &str, episodes: usize) -> Session {
             seed: 1,
             episodes: Some(episodes),
             checkpoint_every: 25,
+            trajectories: None,
         },
     )
     .unwrap()

@@ -340,6 +340,10 @@ impl LearnerConfig {
                 .unwrap_or_default()
         };
         let mut out = name(serde_json::to_value(self.method));
+        if self.method == Method::None {
+            // Nothing is updated, so the update's settings would only mislead.
+            return out + " (no updates)";
+        }
         if self.reg.kind != RegKind::None {
             out += &format!(
                 "+{} (p {}, alpha {})",

@@ -20,6 +20,12 @@
 //! recent in-memory snapshot, else the newest valid checkpoint plus re-execution), and so do
 //! resuming after a crash and [`replay`]. Every answer records the digest of its trajectory
 //! and of the parameters after its update; every re-execution checks both.
+//!
+//! A session made from another agent's results file ([`NewSession::trajectories`]) shows
+//! that agent's episodes, in file order, for labelling only: the file is copied into the
+//! session (`trajectories.json`, its digest in session.json), the learner is off (method
+//! `none`, nothing is rolled out and the parameters never change), and the labels export as
+//! any session's do.
 
 mod report;
 mod script;
@@ -36,10 +42,11 @@ pub use report::{Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
 
+use crate::eval::{EvalError, ResultEntry, read_results};
 use crate::learn::adapt::{Order, plan_stream};
 use crate::learn::online::{Online, OnlineState};
-use crate::learn::tta::{LearnError, LearnerConfig};
-use crate::metrics::EpisodeScore;
+use crate::learn::tta::{LearnError, LearnerConfig, Method, UpdateStats};
+use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::agent::{Agent, Rollout, RolloutMode};
 use crate::policy::checkpoint::{self, CheckpointError, digest, digest_bytes};
@@ -113,6 +120,8 @@ pub enum SessionError {
     World(#[from] WorldError),
     #[error(transparent)]
     Learn(#[from] LearnError),
+    #[error(transparent)]
+    Trajectories(#[from] EvalError),
 }
 
 /// What session.json records: everything needed to rebuild the session from its log.
@@ -134,7 +143,23 @@ pub struct SessionConfig {
     pub checkpoint_every: usize,
     pub created_ms: u64,
     pub created: String,
+    /// Another agent's trajectories, labelled instead of the policy's own rollouts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external: Option<ExternalRecord>,
 }
+
+/// The results file an external session shows: where it came from, the copy in the session
+/// directory, its digest and how many entries it has.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExternalRecord {
+    pub source: String,
+    pub file: String,
+    pub digest: String,
+    pub entries: usize,
+}
+
+/// The session's copy of an external results file.
+pub const TRAJECTORIES_FILE: &str = "trajectories.json";
 
 /// The initial policy: where it came from, the copy in the session directory, its digest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -156,6 +181,9 @@ pub struct NewSession {
     /// Stream length cap (default: every episode of the split once).
     pub episodes: Option<usize>,
     pub checkpoint_every: usize,
+    /// Label another agent's episodes from this results file (R2R submission format) instead
+    /// of the policy's own; the learner is then off.
+    pub trajectories: Option<PathBuf>,
 }
 
 /// Names an episode as shown: its instruction id and the sequence number the event
@@ -451,12 +479,30 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionErr
     Ok(stack)
 }
 
-/// Loads the world and the session's copy of the policy, checking the copy's digest.
-fn load_parts(
-    dir: &Path,
-    config: &SessionConfig,
-) -> Result<(World, Model, Vec<f32>), SessionError> {
+type Parts = (World, Model, Vec<f32>, Option<Vec<ResultEntry>>);
+
+/// Loads the world, the session's copy of the policy and, for an external session, its copy
+/// of the results file, checking both copies' digests.
+fn load_parts(dir: &Path, config: &SessionConfig) -> Result<Parts, SessionError> {
     let world = World::from_spec(&config.world)?;
+    let external = match &config.external {
+        None => None,
+        Some(x) => {
+            let path = dir.join(&x.file);
+            let bytes = std::fs::read(&path).map_err(store::io(&path))?;
+            let d = digest_bytes(bytes.iter().copied());
+            if d != x.digest {
+                return Err(SessionError::BadFile {
+                    path,
+                    reason: format!(
+                        "digest {d} does not match {} recorded in session.json",
+                        x.digest
+                    ),
+                });
+            }
+            Some(read_results(&path, &world, config.split, false)?.entries)
+        }
+    };
     let path = dir.join(&config.policy.file);
     let (model, params, meta) = checkpoint::load(&path)?;
     if meta.param_digest != config.policy.digest {
@@ -468,7 +514,7 @@ fn load_parts(
             ),
         });
     }
-    Ok((world, model, params))
+    Ok((world, model, params, external))
 }
 
 pub struct Session {
@@ -494,6 +540,8 @@ pub struct Session {
     /// Problems that lost nothing (a checkpoint that could not be written) for the front
     /// end to show.
     warnings: Vec<String>,
+    /// The results file's entries, for an external session.
+    external: Option<Arc<Vec<ResultEntry>>>,
 }
 
 impl std::fmt::Debug for Session {
@@ -520,14 +568,47 @@ impl Session {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
         let world = World::from_spec(&new.world)?;
-        let learner = new.learner.clone().check()?;
+        let (learner, external) = match &new.trajectories {
+            None => (new.learner.clone().check()?, None),
+            Some(path) => {
+                let bytes = std::fs::read(path).map_err(store::io(path))?;
+                let text = String::from_utf8_lossy(&bytes);
+                let entries =
+                    crate::eval::parse_results(&text, path, &world, new.split, false)?.entries;
+                let learner = LearnerConfig {
+                    method: Method::None,
+                    ..new.learner.clone()
+                };
+                (learner.check()?, Some((bytes, entries)))
+            }
+        };
         let (model, params, meta) = checkpoint::load(&new.policy)?;
-        let available = world.tasks(new.split).len();
+        let available = match &external {
+            Some((_, entries)) => entries.len(),
+            None => world.tasks(new.split).len(),
+        };
         let episodes = new.episodes.unwrap_or(available).min(available);
         std::fs::create_dir_all(dir).map_err(store::io(dir))?;
         let lock = store::lock(dir)?;
         let copy = dir.join(store::POLICY_FILE);
         checkpoint::save(&copy, &model, &params, &meta)?;
+        let external_record = match &external {
+            Some((bytes, entries)) => {
+                let file = dir.join(TRAJECTORIES_FILE);
+                checkpoint::write_atomic(&file, bytes)?;
+                Some(ExternalRecord {
+                    source: new
+                        .trajectories
+                        .as_deref()
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_default(),
+                    file: TRAJECTORIES_FILE.to_string(),
+                    digest: digest_bytes(bytes.iter().copied()),
+                    entries: entries.len(),
+                })
+            }
+            None => None,
+        };
         let created_ms = now_ms();
         let config = SessionConfig {
             schema_version: SCHEMA_VERSION,
@@ -546,6 +627,7 @@ impl Session {
             checkpoint_every: new.checkpoint_every.max(1),
             created_ms,
             created: iso8601(created_ms),
+            external: external_record,
         };
         // The log exists before session.json names the directory a session.
         let log = store::Log {
@@ -555,7 +637,9 @@ impl Session {
         };
         let store = store::Store::open(dir, lock, &log)?;
         store::write_config(dir, &config)?;
-        let mut session = Session::assemble(dir, config, world, model, params, Some(store));
+        let entries = external.map(|(_, e)| e);
+        let mut session =
+            Session::assemble(dir, config, world, model, params, entries, Some(store));
         session.advance();
         Ok(session)
     }
@@ -568,8 +652,8 @@ impl Session {
         let config = store::read_config(dir)?;
         let lock = store::lock(dir)?;
         let log = store::read_log(dir)?;
-        let (world, model, params) = load_parts(dir, &config)?;
-        let mut session = Session::assemble(dir, config, world, model, params, None);
+        let (world, model, params, external) = load_parts(dir, &config)?;
+        let mut session = Session::assemble(dir, config, world, model, params, external, None);
         let path = dir.join(EVENTS_FILE);
         session.stack = effective(&log.events, &path)?;
         session.check_episodes(&log.events)?;
@@ -604,9 +688,17 @@ impl Session {
         world: World,
         model: Model,
         params: Vec<f32>,
+        external: Option<Vec<ResultEntry>>,
         store: Option<store::Store>,
     ) -> Session {
-        let stream = stream_of(&world, config.split, config.seed, Some(config.episodes));
+        let stream = match &external {
+            Some(entries) => entries
+                .iter()
+                .take(config.episodes)
+                .map(|e| e.task)
+                .collect(),
+            None => stream_of(&world, config.split, config.seed, Some(config.episodes)),
+        };
         let agent = Agent::new(model, world.lexicon.clone(), DEFAULT_STEP_CAP);
         let online = Online::new(agent, params, &config.learner, config.rollout, config.seed);
         let initial = online.snapshot();
@@ -625,7 +717,35 @@ impl Session {
             use_checkpoints: true,
             resume: ResumeInfo::default(),
             warnings: Vec::new(),
+            external: external.map(Arc::new),
         }
+    }
+
+    /// Stream position `index` of an external session as a rollout, and its score.
+    fn external_episode(&self, index: usize) -> Option<(Rollout, EpisodeScore)> {
+        let entry = self.external.as_ref()?.get(index)?;
+        let ep = &self.world.episodes(self.config.split)[entry.task.episode];
+        let scene = &self.world.scenes[ep.scene];
+        let predicted = entry
+            .pred_obj_id
+            .as_ref()
+            .and_then(|id| scene.objects.iter().position(|o| &o.id == id));
+        let rollout = Rollout {
+            trajectory: entry.trajectory.clone(),
+            path: entry.path.clone(),
+            actions: Vec::new(),
+            entropies: Vec::new(),
+            chosen_probs: Vec::new(),
+            predicted_object: predicted,
+            ground_action: None,
+        };
+        let score = score_episode(scene, ep, &rollout.path, predicted);
+        Some((rollout, score))
+    }
+
+    /// Whether the episodes come from another agent's results file.
+    pub fn is_external(&self) -> bool {
+        self.external.is_some()
     }
 
     /// Every logged episode must be the stream's episode at its position.
@@ -677,12 +797,23 @@ impl Session {
             return;
         };
         let (world, split) = (Arc::clone(&self.world), self.config.split);
-        let base = self
-            .online
-            .play_base(&world, split, task, index, self.config.rollout);
-        // Last, so the agent's tape holds the adapted episode for the update.
-        let played = self.online.play(&world, split, task, index);
-        let steps = step_records(&played.rollout, &self.online.agent.tape);
+        let (played, base, steps) = match self.external_episode(index) {
+            Some((rollout, score)) => {
+                // The other agent's episode is both "base" and "adapted": nothing adapts.
+                let played = crate::learn::online::Played { rollout, score };
+                let base = played.clone();
+                (played, base, Vec::new())
+            }
+            None => {
+                let base = self
+                    .online
+                    .play_base(&world, split, task, index, self.config.rollout);
+                // Last, so the agent's tape holds the adapted episode for the update.
+                let played = self.online.play(&world, split, task, index);
+                let steps = step_records(&played.rollout, &self.online.agent.tape);
+                (played, base, steps)
+            }
+        };
         self.pending = Some(Pending {
             episode: EpisodeRef {
                 id: self.instr_id(task),
@@ -773,8 +904,15 @@ impl Session {
         };
         let task = self.stream[r.index];
         let (world, split) = (Arc::clone(&self.world), self.config.split);
-        let played = self.online.play(&world, split, task, r.index);
-        let steps = step_records(&played.rollout, &self.online.agent.tape);
+        let external = self.external_episode(r.index);
+        let (played, steps) = match external.clone() {
+            Some((rollout, score)) => (crate::learn::online::Played { rollout, score }, Vec::new()),
+            None => {
+                let played = self.online.play(&world, split, task, r.index);
+                let steps = step_records(&played.rollout, &self.online.agent.tape);
+                (played, steps)
+            }
+        };
         let traj = trajectory_digest(&played.rollout, &steps);
         if traj != r.trajectory_digest {
             return Err(divergence(format!(
@@ -784,13 +922,15 @@ impl Session {
         }
         let ep = &world.episodes(split)[task.episode];
         let scene = &world.scenes[ep.scene];
-        self.online.learn(
-            scene,
-            ep,
-            &played.rollout,
-            r.feedback,
-            Verdict::of(&played.score),
-        );
+        if external.is_none() {
+            self.online.learn(
+                scene,
+                ep,
+                &played.rollout,
+                r.feedback,
+                Verdict::of(&played.score),
+            );
+        }
         let d = digest(self.online.params());
         if d != e.params_digest {
             return Err(divergence(format!(
@@ -849,7 +989,11 @@ impl Session {
         let scene = &world.scenes[ep.scene];
         let truth = Verdict::of(&p.score);
         let t0 = Instant::now();
-        let stats = self.online.learn(scene, ep, &p.rollout, feedback, truth);
+        let stats = if self.external.is_some() {
+            UpdateStats::default()
+        } else {
+            self.online.learn(scene, ep, &p.rollout, feedback, truth)
+        };
         let micros = t0.elapsed().as_secs_f64() * 1e6;
         let action = match feedback {
             Some(Feedback::Success) => Action::Success,
@@ -1104,8 +1248,8 @@ pub fn replay(
     let log = store::read_log(dir)?;
     let path = dir.join(EVENTS_FILE);
     effective(&log.events, &path)?;
-    let (world, model, params) = load_parts(dir, &config)?;
-    let mut s = Session::assemble(dir, config, world, model, params, None);
+    let (world, model, params, external) = load_parts(dir, &config)?;
+    let mut s = Session::assemble(dir, config, world, model, params, external, None);
     s.use_checkpoints = false;
     s.check_episodes(&log.events)?;
     s.advance();

@@ -926,7 +926,18 @@ fn fold_data_args(command: &mut Option<Command>) -> Result<(), UsageError> {
         Some(Command::Pretrain(a)) => a.data.fold(&mut a.world),
         Some(Command::Adapt(a)) => a.source.data.fold(&mut a.source.world),
         Some(Command::Eval(a)) => a.data.fold(&mut a.world),
-        Some(Command::Experiment(a)) => a.data.fold(&mut a.world),
+        Some(Command::Experiment(a)) => {
+            a.as_typed = format!("--world {}", a.world);
+            for (flag, p) in [
+                ("connectivity", &a.data.connectivity),
+                ("bbox", &a.data.bbox),
+            ] {
+                if let Some(p) = p {
+                    a.as_typed += &format!(" --{flag} {}", p.display());
+                }
+            }
+            a.data.fold(&mut a.world)
+        }
         Some(Command::Annotate(a)) => a.source.data.fold(&mut a.source.world),
         Some(Command::Session(a)) => match &mut a.command {
             SessionCommand::New(n) => n.source.data.fold(&mut n.source.world),

@@ -50,6 +50,17 @@ pub struct ExperimentArgs {
     /// Worker threads (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Policy to adapt (default: the world's cached base policy, trained once if missing);
+    /// a policy trained on another world gives the cross-task runs of the paper's Table 11.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Section name in --out [default: NAME]: several worlds' tables side by side.
+    #[arg(long)]
+    pub label: Option<String>,
+    /// The command line's world and data flags as typed, for the tables' captions (set
+    /// before the flags are folded into an absolute spec).
+    #[arg(skip)]
+    pub as_typed: String,
 }
 
 /// The default FeedTTA+SGR run (`feedtta adapt`'s defaults), which every variant modifies.
@@ -560,7 +571,7 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         variants(n, &base)?;
     }
     let world = load_world(&args.world)?;
-    let (model, params, _, _) = load_policy(&world, &args.world, None)?;
+    let (model, params, _, _) = load_policy(&world, &args.world, args.policy.as_deref())?;
     let threads = args.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -605,11 +616,25 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         } else {
             format!(" --seeds {}", args.seeds)
         };
+        let label = args.label.as_deref().unwrap_or(name);
+        let world_flags = if args.as_typed.is_empty() {
+            format!("--world {}", args.world)
+        } else {
+            args.as_typed.clone()
+        };
+        let policy_flag = args
+            .policy
+            .as_ref()
+            .map(|p| format!(" --policy {}", p.display()))
+            .unwrap_or_default();
+        let label_flag = args
+            .label
+            .as_ref()
+            .map(|l| format!(" --label {l}"))
+            .unwrap_or_default();
         let mut body = format!(
-            "## {name}\n\n```sh\nfeedtta experiment {name} --world {}{seeds_flag}{episodes}\n```\n\nSeeds {}; each run is `feedtta adapt --world {} --seed S` with the defaults `{}`",
-            args.world,
+            "## {label}\n\n```sh\nfeedtta experiment {name} {world_flags}{policy_flag}{seeds_flag}{episodes}{label_flag}\n```\n\nSeeds {}; each run is `feedtta adapt {world_flags}{policy_flag} --seed S` with the defaults `{}`",
             args.seeds,
-            args.world,
             default_flags(&base)
         );
         match name {
@@ -627,11 +652,11 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         if name != "grid" {
             let _ = writeln!(
                 body,
-                "\nCurves: `results/{name}.csv` (every {CURVE_STRIDE}th episode), `results/{name}_sr.svg`, `results/{name}_weight_l1.svg`.\n"
+                "\nCurves: `results/{label}.csv` (every {CURVE_STRIDE}th episode), `results/{label}_sr.svg`, `results/{label}_weight_l1.svg`.\n"
             );
-            curves(&dir, name, &results)?;
+            curves(&dir, label, &results)?;
         }
-        write_section(&args.out, name, &body)?;
+        write_section(&args.out, label, &body)?;
         println!(
             "{name}: {} runs in {:.0} s",
             vs.len() * seeds.len(),

@@ -99,11 +99,16 @@ fn write_fixture(dir: &Path) {
     }
 }
 
-fn fixture(kind: &str) -> (PathBuf, World) {
-    let dir = scratch(kind);
+/// The fixture in a directory of its own (`name`), loaded as a `kind` world.
+fn fixture_in(kind: &str, name: &str) -> (PathBuf, World) {
+    let dir = scratch(name);
     write_fixture(&dir);
     let world = World::from_spec(&format!("{kind}:{}", dir.display())).unwrap();
     (dir, world)
+}
+
+fn fixture(kind: &str) -> (PathBuf, World) {
+    fixture_in(kind, kind)
 }
 
 #[test]
@@ -166,8 +171,8 @@ fn r2r_metrics_and_results_file_errors() {
     assert_eq!(m.sr, 100.0);
     assert!((rows[0].score.ne - 2.0).abs() < 1e-12);
     assert!(
-        (rows[0].score.spl - 0.5).abs() < 1e-12,
-        "SP 4 m over max(TL 2 m, 4 m)"
+        (rows[0].score.spl - 1.0).abs() < 1e-12,
+        "SP 4 m over max(TL 2 m, SP 4 m)"
     );
     let tl = 2.0 + 2.0 * 8f64.sqrt() + 2.0;
     assert!((rows[1].score.tl - tl).abs() < 1e-12);
@@ -280,7 +285,7 @@ fn malformed_and_missing_files_are_named() {
 
 #[test]
 fn eval_command_writes_metrics_and_rows_and_exits_2_on_bad_entries() {
-    let (dir, _) = fixture("cli");
+    let (dir, _) = fixture_in("r2r", "cli");
     let good = dir.join("good.json");
     std::fs::write(
         &good,
@@ -464,4 +469,74 @@ fn real_scans_shortest_agent_scores_sr_100_and_a_50_episode_stream_runs() {
         world.find_task(first["instr_id"].as_str().unwrap()).is_ok(),
         "{first}"
     );
+}
+
+#[test]
+fn external_trajectories_are_labelled_with_the_learner_off_and_replay_exactly() {
+    use feedtta::learn::tta::{LearnerConfig, Method};
+    use feedtta::session::{Decision, NewSession, Session, SessionFiles, export, replay};
+    let (dir, _) = fixture_in("r2r", "ext");
+    let results = dir.join("agent.json");
+    std::fs::write(
+        &results,
+        json!([
+            {"instr_id": "7_1", "trajectory": [["a", 0, 0], ["a", 1.57, 0], ["b", 1.57, 0]]},
+            {"instr_id": "7_0", "trajectory": [["a", 0, 0], ["b", 0, 0], ["c", 0, 0]]}
+        ])
+        .to_string(),
+    )
+    .unwrap();
+    let policy = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("sessions/synth7-feedtta-sgr/policy.safetensors");
+    let new = NewSession {
+        world: format!("r2r:{}", dir.display()),
+        split: Split::ValUnseen,
+        policy,
+        learner: LearnerConfig::default(),
+        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
+        seed: 3,
+        episodes: None,
+        checkpoint_every: 1,
+        trajectories: Some(results.clone()),
+    };
+    let sdir = dir.join("sessions/agent");
+    let mut s = Session::create(&sdir, &new).unwrap();
+    assert!(s.is_external());
+    assert_eq!(s.config().learner.method, Method::None);
+    assert_eq!(s.progress(), (0, 2));
+    let p = s.pending().unwrap();
+    assert_eq!(p.episode.id, "7_1", "file order");
+    assert_eq!(p.rollout.path.len(), 3, "turns in place are kept");
+    let digest = s.params_digest();
+    for d in [
+        Decision::Fail,
+        Decision::Undo,
+        Decision::Success,
+        Decision::Fail,
+    ] {
+        let c = s.command_for(d, Some("tester".into())).unwrap();
+        s.apply(c).unwrap();
+    }
+    assert_eq!(s.params_digest(), digest, "nothing learns");
+    assert!(s.pending().is_none());
+    drop(s);
+    // The copy in the session is what counts: the original may go.
+    std::fs::remove_file(&results).unwrap();
+    let s = Session::open(&sdir).unwrap();
+    assert_eq!(s.progress(), (2, 2));
+    drop(s);
+    let report = replay(&sdir, &mut |_, _| {}, None).unwrap();
+    assert_eq!((report.answers, report.undos), (3, 1));
+    let files = SessionFiles::read(&sdir).unwrap();
+    let mut out = Vec::new();
+    assert_eq!(
+        export(&files, feedtta::session::ExportFormat::Jsonl, &mut out).unwrap(),
+        2
+    );
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.contains("\"7_1\"") && text.contains("\"success\"") && text.contains("\"fail\""));
+    // A tampered copy is refused by name.
+    std::fs::write(sdir.join("trajectories.json"), "[]").unwrap();
+    let e = Session::open(&sdir).unwrap_err();
+    assert!(e.to_string().contains("trajectories.json"), "{e}");
 }

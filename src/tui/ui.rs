@@ -291,6 +291,9 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             s.action + 1,
             s.probs.get(s.action).copied().unwrap_or(0.0)
         ),
+        (None, true) if p.steps.is_empty() => {
+            "end of the trajectory: where the agent stopped".to_string()
+        }
         (None, true) => "end of the trajectory (step limit)".to_string(),
         (None, false) => String::new(),
     };
@@ -369,6 +372,10 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 spans.push(Span::styled(format!("{bar:<1} "), style.fg(Color::Cyan)));
             }
             Line::from(spans)
+        }
+        // Another agent's trajectory (an external session) carries no distributions.
+        None if p.steps.is_empty() => {
+            Line::from("another agent's trajectory: its action probabilities are not known")
         }
         None => Line::from("no decision at this position (step limit reached)"),
     };

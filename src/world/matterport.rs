@@ -10,7 +10,8 @@
 //!   for the top-down map and the panorama footer only; nothing is scored by floor).
 //! - What a camera sees (`BBox/<scan>_<viewpoint>.json`): each object listed with a non-empty
 //!   `visible_pos` becomes a sighting with one box per view, `bbox2d[i]` in view
-//!   `visible_pos[i]`. Objects are the scan's distinct `objId`s, named by `name`. Rooms,
+//!   `visible_pos[i]`. Objects are the scan's distinct `objId`s, named by `name` (with its
+//!   `#`s, REVERIE's spaces, turned back into spaces). Rooms,
 //!   colours and sizes are not in these files, so real scenes have no regions and objects
 //!   no colour: the visual encoder gets object names and boxes per view plus geometry,
 //!   nothing else; no goal and no global map.
@@ -450,7 +451,8 @@ fn load_boxes(
                     None => {
                         scene.objects.push(SceneObject {
                             id: obj_id.clone(),
-                            category: entry.name.clone(),
+                            // REVERIE writes the spaces of multi-word names as `#`.
+                            category: entry.name.replace('#', " "),
                             attributes: ObjectAttributes {
                                 colour: None,
                                 rgb: None,

@@ -34,6 +34,8 @@ pub enum Command {
     Pretrain(PretrainArgs),
     /// Adapt a policy online on a stream of unseen episodes with simulated feedback.
     Adapt(Box<AdaptArgs>),
+    /// Serve the browser annotator: sessions over HTTP for several people at once.
+    Serve(crate::serve_cmd::ServeArgs),
     /// Score an agent's R2R/REVERIE results file as the official evaluation scripts do.
     Eval(crate::eval_cmd::EvalArgs),
     /// Reproduce one of the paper's analyses (or `all`) into docs/results.md.
@@ -955,6 +957,7 @@ pub fn run(mut cli: Cli) -> anyhow::Result<()> {
         Some(Command::Pretrain(a)) => pretrain(&a),
         Some(Command::Adapt(a)) => adapt(&a),
         Some(Command::Eval(a)) => crate::eval_cmd::eval(&a),
+        Some(Command::Serve(a)) => crate::serve_cmd::serve(&a),
         Some(Command::Experiment(a)) => crate::experiments::experiment(&a),
         Some(Command::Session(a)) => crate::session_cmd::run(&a),
         Some(Command::Replay(a)) => crate::session_cmd::replay(&a),

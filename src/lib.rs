@@ -14,4 +14,5 @@ pub mod render;
 pub mod session;
 pub mod sim;
 pub mod tui;
+pub mod web;
 pub mod world;

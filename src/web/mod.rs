@@ -1,0 +1,313 @@
+//! The browser annotator: sessions served over HTTP (axum), pages rendered from askama
+//! templates in `templates/`, CSS and JS from `static/` (embedded, so the server works from
+//! any directory and offline), and a JSON API beside the pages.
+//!
+//! Every request needs the server's token: `Authorization: Bearer TOKEN` (API clients), the
+//! `feedtta_token` cookie (browsers; HttpOnly, SameSite=Strict, set when a page is opened
+//! with `?token=`), or `?token=` itself. Comparison is constant-time. Responses carry a strict
+//! Content-Security-Policy (no inline script, nothing from another origin).
+//!
+//! Handlers never block the runtime: a session lives on its learner thread ([`hub`]) and a
+//! handler only sends it a command and awaits the answer; opening, creating and rendering
+//! run on blocking tasks.
+
+pub mod hub;
+mod pages;
+mod svg;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, Uri, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Redirect, Response};
+use axum::routing::{get, post};
+use serde_json::json;
+
+pub use hub::{Hub, HubError, Refusal};
+
+/// Largest request body accepted (a feedback is ~200 bytes; a creation form under 1 KB).
+pub const MAX_BODY: usize = 16 * 1024;
+
+const COOKIE: &str = "feedtta_token";
+
+/// Resolves the policy a new session starts from: the world's base policy when the request
+/// names none. Given by the binary (which may train it once); blocking.
+pub type PolicyResolver = dyn Fn(&str, Option<&str>) -> Result<PathBuf, String> + Send + Sync;
+
+pub struct AppState {
+    pub hub: Hub,
+    token: String,
+    pub resolver: Box<PolicyResolver>,
+    /// World offered by default in the creation form.
+    pub default_world: String,
+    /// Set when the server shuts down, so event streams end and connections drain.
+    stopping: tokio::sync::watch::Sender<bool>,
+}
+
+impl AppState {
+    pub fn new(
+        root: PathBuf,
+        token: String,
+        default_world: String,
+        resolver: Box<PolicyResolver>,
+    ) -> Arc<AppState> {
+        Arc::new(AppState {
+            hub: Hub::new(root),
+            token,
+            resolver,
+            default_world,
+            stopping: tokio::sync::watch::channel(false).0,
+        })
+    }
+
+    /// Ends every event stream (call on shutdown, before waiting for connections to close).
+    pub fn stop(&self) {
+        self.stopping.send_replace(true);
+    }
+
+    pub fn stopping(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.stopping.subscribe()
+    }
+}
+
+pub type Shared = Arc<AppState>;
+
+/// Equal-length byte strings compared without an early exit, so the time taken does not say
+/// how much of a guessed token was right.
+pub fn token_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let diff = a
+        .iter()
+        .zip(b)
+        .fold(0u8, |acc, (x, y)| acc | std::hint::black_box(x ^ y));
+    diff == 0
+}
+
+fn query_token(uri: &Uri) -> Option<String> {
+    uri.query()?
+        .split('&')
+        .find_map(|kv| kv.strip_prefix("token="))
+        .map(|t| t.to_string())
+}
+
+fn presented_tokens(headers: &HeaderMap) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Some(v) = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+    {
+        out.push(v.trim().to_string());
+    }
+    for c in headers.get_all(header::COOKIE) {
+        if let Ok(c) = c.to_str() {
+            for part in c.split(';') {
+                if let Some(v) = part.trim().strip_prefix("feedtta_token=") {
+                    out.push(v.to_string());
+                }
+            }
+        }
+    }
+    out
+}
+
+async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Response {
+    if presented_tokens(request.headers())
+        .iter()
+        .any(|t| token_eq(t, &state.token))
+    {
+        return next.run(request).await;
+    }
+    if let Some(t) = query_token(request.uri())
+        && token_eq(&t, &state.token)
+    {
+        // Keep the token out of the address bar and history: a cookie from now on.
+        let path = request.uri().path().to_string();
+        let cookie = format!("{COOKIE}={t}; HttpOnly; SameSite=Strict; Path=/");
+        let mut response = Redirect::to(&path).into_response();
+        if let Ok(v) = HeaderValue::from_str(&cookie) {
+            response.headers_mut().insert(header::SET_COOKIE, v);
+        }
+        return response;
+    }
+    (
+        StatusCode::UNAUTHORIZED,
+        [(header::WWW_AUTHENTICATE, "Bearer")],
+        "401: missing or wrong token (open the URL the server printed, or send Authorization: Bearer TOKEN)\n",
+    )
+        .into_response()
+}
+
+async fn security_headers(request: Request, next: Next) -> Response {
+    let mut response = next.run(request).await;
+    let h = response.headers_mut();
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(
+            "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; \
+             connect-src 'self'; form-action 'self'; base-uri 'none'; frame-ancestors 'none'",
+        ),
+    );
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    h.insert(
+        header::REFERRER_POLICY,
+        HeaderValue::from_static("no-referrer"),
+    );
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    h.entry(header::CACHE_CONTROL)
+        .or_insert(HeaderValue::from_static("no-store"));
+    response
+}
+
+/// An error as the API reports it: a status and `{"error": ...}` (plus the pending episode
+/// for a 409).
+#[derive(Debug)]
+pub struct ApiError {
+    pub status: StatusCode,
+    pub body: serde_json::Value,
+}
+
+impl ApiError {
+    pub fn new(status: StatusCode, message: impl std::fmt::Display) -> ApiError {
+        ApiError {
+            status,
+            body: json!({ "error": message.to_string() }),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.status, axum::Json(self.body)).into_response()
+    }
+}
+
+impl From<HubError> for ApiError {
+    fn from(e: HubError) -> ApiError {
+        let status = match &e {
+            HubError::BadName(_) => StatusCode::BAD_REQUEST,
+            HubError::NotFound(_) => StatusCode::NOT_FOUND,
+            HubError::Session(crate::session::SessionError::Exists(_)) => StatusCode::CONFLICT,
+            HubError::Session(crate::session::SessionError::Locked { .. }) => StatusCode::CONFLICT,
+            _ => StatusCode::INTERNAL_SERVER_ERROR,
+        };
+        ApiError::new(status, e)
+    }
+}
+
+impl From<Refusal> for ApiError {
+    fn from(r: Refusal) -> ApiError {
+        match &r {
+            Refusal::Stale {
+                pending, next_seq, ..
+            } => ApiError {
+                status: StatusCode::CONFLICT,
+                body: json!({
+                    "error": r.to_string(),
+                    "pending": pending,
+                    "next_seq": next_seq,
+                }),
+            },
+            Refusal::Finished(_) | Refusal::NothingToUndo => {
+                ApiError::new(StatusCode::CONFLICT, &r)
+            }
+            Refusal::Failed(_) | Refusal::Gone => {
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, &r)
+            }
+        }
+    }
+}
+
+/// Runs blocking work (opening a session, rendering a picture) off the runtime.
+pub async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?
+}
+
+/// The session `name`, opened if needed.
+pub async fn live(state: &Shared, name: &str) -> Result<Arc<hub::Live>, ApiError> {
+    let (state, name) = (Arc::clone(state), name.to_string());
+    blocking(move || state.hub.get(&name).map_err(ApiError::from)).await
+}
+
+async fn static_file(uri: Uri) -> Response {
+    // Only these files, compiled in: nothing else on disk is reachable.
+    let (body, kind) = match uri.path() {
+        "/static/app.js" => (include_str!("../../static/app.js"), "text/javascript"),
+        "/static/app.css" => (include_str!("../../static/app.css"), "text/css"),
+        _ => return (StatusCode::NOT_FOUND, "not found\n").into_response(),
+    };
+    (
+        [
+            (header::CONTENT_TYPE, kind),
+            (header::CACHE_CONTROL, "max-age=300"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+/// The whole application.
+pub fn router(state: Shared) -> Router {
+    Router::new()
+        .route("/", get(pages::index))
+        .route("/sessions", post(pages::create_form))
+        .route("/s/{name}", get(pages::annotate))
+        .route("/s/{name}/summary", get(pages::summary))
+        .route("/s/{name}/pano/{seq}/{step}", get(pages::panorama))
+        .route("/s/{name}/events", get(pages::events))
+        .route("/static/{file}", get(static_file))
+        .route(
+            "/api/sessions",
+            get(pages::api_list).post(pages::api_create),
+        )
+        .route("/api/sessions/{name}", get(pages::api_state))
+        .route("/api/sessions/{name}/feedback", post(pages::api_feedback))
+        .route("/api/sessions/{name}/skip", post(pages::api_skip))
+        .route("/api/sessions/{name}/undo", post(pages::api_undo))
+        .route("/api/sessions/{name}/metrics", get(pages::api_metrics))
+        .route("/api/sessions/{name}/curves", get(pages::api_curves))
+        .route("/api/sessions/{name}/export", get(pages::api_export))
+        .layer(middleware::from_fn_with_state(Arc::clone(&state), auth))
+        .layer(DefaultBodyLimit::max(MAX_BODY))
+        .layer(middleware::from_fn(security_headers))
+        .with_state(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn token_comparison() {
+        assert!(token_eq("abc", "abc"));
+        assert!(!token_eq("abc", "abd"));
+        assert!(!token_eq("abc", "abcd"));
+        assert!(!token_eq("", "a"));
+    }
+
+    #[test]
+    fn tokens_are_read_from_bearer_and_cookie() {
+        let mut h = HeaderMap::new();
+        h.insert(header::AUTHORIZATION, HeaderValue::from_static("Bearer t1"));
+        h.insert(
+            header::COOKIE,
+            HeaderValue::from_static("a=b; feedtta_token=t2"),
+        );
+        assert_eq!(presented_tokens(&h), ["t1", "t2"]);
+        let uri: Uri = "/s/x?step=2&token=t3".parse().unwrap();
+        assert_eq!(query_token(&uri).as_deref(), Some("t3"));
+    }
+}

@@ -1,0 +1,162 @@
+// feedtta annotation page: keyboard shortcuts, the step scrubber, answers over the JSON API,
+// and live refresh over Server-Sent Events. No inline script (the server's CSP forbids it).
+"use strict";
+
+(function () {
+  const root = document.getElementById("annotate");
+  if (!root) return;
+  const name = root.dataset.session;
+  const episode = root.dataset.episode;
+  const seq = Number(root.dataset.seq);
+  const lastStep = Number(root.dataset.lastStep);
+  const revealed = root.dataset.revealed === "1";
+  const finished = root.dataset.finished === "1";
+  // One id per tab: a retried request (lost response) is recognised, another tab is not.
+  let client = sessionStorage.getItem("feedtta-client");
+  if (!client) {
+    client = Math.random().toString(36).slice(2) + Date.now().toString(36);
+    sessionStorage.setItem("feedtta-client", client);
+  }
+  const msg = document.getElementById("msg");
+  let busy = false;
+
+  function say(text, bad) {
+    if (!msg) return;
+    msg.textContent = text;
+    msg.className = bad ? "error" : "";
+  }
+
+  function reload() {
+    window.location.assign("/s/" + encodeURIComponent(name));
+  }
+
+  async function post(path, body) {
+    if (busy) return;
+    busy = true;
+    say("saving…");
+    for (let attempt = 0; attempt < 3; attempt++) {
+      let response;
+      try {
+        response = await fetch("/api/sessions/" + encodeURIComponent(name) + "/" + path, {
+          method: "POST",
+          headers: { "Content-Type": "application/json" },
+          credentials: "same-origin",
+          body: JSON.stringify(body),
+        });
+      } catch (e) {
+        // The answer may have been applied with the reply lost: the same request again is safe.
+        say("connection lost, retrying…", true);
+        await new Promise((r) => setTimeout(r, 500 * (attempt + 1)));
+        continue;
+      }
+      if (response.ok) {
+        reload();
+        return;
+      }
+      let detail = "";
+      try {
+        detail = (await response.json()).error || "";
+      } catch (e) {
+        detail = response.statusText;
+      }
+      if (response.status === 409) {
+        say("someone else answered first: " + detail + " — refreshing", true);
+        setTimeout(reload, 900);
+      } else {
+        say(detail || "error " + response.status, true);
+        busy = false;
+      }
+      return;
+    }
+    say("the server is unreachable; nothing was lost, try again", true);
+    busy = false;
+  }
+
+  function answer(feedback) {
+    if (finished) return;
+    post("feedback", { episode_id: episode, seq: seq, feedback: feedback, client: client, revealed_goal: revealed });
+  }
+  function skip() {
+    if (finished) return;
+    post("skip", { episode_id: episode, seq: seq, client: client });
+  }
+  function undo() {
+    post("undo", { seq: seq, client: client });
+  }
+
+  // The step scrubber: the panorama, the map marker and the step's policy line follow.
+  const pano = document.getElementById("pano");
+  const scrub = document.getElementById("scrub");
+  const label = document.getElementById("step-label");
+  let step = 0;
+  let timer = null;
+  function show(t) {
+    step = Math.max(0, Math.min(lastStep, t));
+    if (scrub) scrub.value = String(step);
+    if (label) label.textContent = "step " + (step + 1) + " / " + (lastStep + 1);
+    if (pano) pano.src = "/s/" + encodeURIComponent(name) + "/pano/" + seq + "/" + step;
+    document.querySelectorAll("[data-step]").forEach((el) => {
+      el.classList.toggle("current", Number(el.dataset.step) === step);
+    });
+  }
+  function play() {
+    if (timer) {
+      clearInterval(timer);
+      timer = null;
+      return;
+    }
+    if (step >= lastStep) show(0);
+    timer = setInterval(() => {
+      if (step >= lastStep) {
+        clearInterval(timer);
+        timer = null;
+      } else show(step + 1);
+    }, 700);
+  }
+  if (scrub) scrub.addEventListener("input", () => show(Number(scrub.value)));
+  const on = (id, f) => {
+    const el = document.getElementById(id);
+    if (el) el.addEventListener("click", f);
+  };
+  on("prev", () => show(step - 1));
+  on("next", () => show(step + 1));
+  on("play", play);
+  on("success", () => answer("success"));
+  on("fail", () => answer("fail"));
+  on("skip", skip);
+  on("undo", undo);
+  if (!finished) show(0);
+
+  document.addEventListener("keydown", (e) => {
+    if (e.ctrlKey || e.metaKey || e.altKey) return;
+    if (e.target instanceof HTMLInputElement && e.target.type !== "range") return;
+    switch (e.key) {
+      case "s": case "y": answer("success"); break;
+      case "f": case "n": answer("fail"); break;
+      case "k": skip(); break;
+      case "u": undo(); break;
+      case "g":
+        if (!revealed && !finished) window.location.assign("/s/" + encodeURIComponent(name) + "?reveal=1");
+        break;
+      case "ArrowLeft": case "h": show(step - 1); break;
+      case "ArrowRight": case "l": show(step + 1); break;
+      case " ": play(); break;
+      default: return;
+    }
+    e.preventDefault();
+  });
+
+  // Another tab (or person) answered, or undid: this page is stale.
+  const source = new EventSource("/s/" + encodeURIComponent(name) + "/events");
+  source.addEventListener("update", (e) => {
+    try {
+      const data = JSON.parse(e.data);
+      if (data.next_seq !== seq && !busy) {
+        say("updated elsewhere — refreshing");
+        reload();
+      }
+    } catch (err) {
+      /* a malformed event is ignored */
+    }
+  });
+})();

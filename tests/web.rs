@@ -1,0 +1,385 @@
+//! The browser annotator's router, request by request (`tower::ServiceExt::oneshot`): the
+//! token, every endpoint, and every refusal (stale answers, retries, bad input).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use http_body_util::BodyExt;
+use serde_json::{Value, json};
+use tower::ServiceExt;
+
+const TOKEN: &str = "test-token-0123456789";
+
+fn policy() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("sessions/synth7-feedtta-sgr/policy.safetensors")
+}
+
+fn app(name: &str) -> (Router, Arc<feedtta::web::AppState>, PathBuf) {
+    let root = std::env::temp_dir().join(format!("feedtta-web-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let state = feedtta::web::AppState::new(
+        root.clone(),
+        TOKEN.into(),
+        "synth:7".into(),
+        Box::new(|_, p| Ok(p.map_or_else(policy, PathBuf::from))),
+    );
+    (feedtta::web::router(Arc::clone(&state)), state, root)
+}
+
+fn get(uri: &str) -> Request<Body> {
+    Request::get(uri)
+        .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+        .body(Body::empty())
+        .unwrap()
+}
+
+fn post(uri: &str, body: Value) -> Request<Body> {
+    Request::post(uri)
+        .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/json")
+        .body(Body::from(body.to_string()))
+        .unwrap()
+}
+
+async fn send(app: &Router, req: Request<Body>) -> (StatusCode, String, axum::http::HeaderMap) {
+    let r = app.clone().oneshot(req).await.unwrap();
+    let status = r.status();
+    let headers = r.headers().clone();
+    let bytes = r.into_body().collect().await.unwrap().to_bytes();
+    (
+        status,
+        String::from_utf8_lossy(&bytes).into_owned(),
+        headers,
+    )
+}
+
+async fn json_of(app: &Router, req: Request<Body>) -> (StatusCode, Value) {
+    let (s, body, _) = send(app, req).await;
+    (
+        s,
+        serde_json::from_str(&body).unwrap_or(Value::String(body)),
+    )
+}
+
+async fn create(app: &Router, name: &str, episodes: u64) -> Value {
+    let (s, v) = json_of(
+        app,
+        post(
+            "/api/sessions",
+            json!({"name": name, "world": "synth:7", "episodes": episodes, "seed": 3}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    v
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_request_needs_the_token() {
+    let (app, _, _) = app("token");
+    let bare = Request::get("/api/sessions").body(Body::empty()).unwrap();
+    assert_eq!(send(&app, bare).await.0, StatusCode::UNAUTHORIZED);
+    let wrong = Request::get("/")
+        .header(header::AUTHORIZATION, "Bearer test-token-0123456788")
+        .body(Body::empty())
+        .unwrap();
+    let (s, _, h) = send(&app, wrong).await;
+    assert_eq!(s, StatusCode::UNAUTHORIZED);
+    assert!(
+        h.contains_key(header::CONTENT_SECURITY_POLICY),
+        "headers on refusals too"
+    );
+    for uri in ["/static/app.js", "/s/x/events", "/api/sessions/x/export"] {
+        let r = Request::get(uri).body(Body::empty()).unwrap();
+        assert_eq!(send(&app, r).await.0, StatusCode::UNAUTHORIZED, "{uri}");
+    }
+    // The browser brings it once in the URL and keeps it in a cookie.
+    let r = Request::get(format!("/?token={TOKEN}"))
+        .body(Body::empty())
+        .unwrap();
+    let (s, _, h) = send(&app, r).await;
+    assert_eq!(s, StatusCode::SEE_OTHER);
+    let cookie = h[header::SET_COOKIE].to_str().unwrap().to_string();
+    assert!(
+        cookie.contains("HttpOnly") && cookie.contains("SameSite=Strict"),
+        "{cookie}"
+    );
+    assert_eq!(h[header::LOCATION], "/");
+    let r = Request::get("/")
+        .header(header::COOKIE, cookie.split(';').next().unwrap())
+        .body(Body::empty())
+        .unwrap();
+    let (s, body, h) = send(&app, r).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(body.contains("New session"));
+    let csp = h[header::CONTENT_SECURITY_POLICY].to_str().unwrap();
+    assert!(csp.contains("script-src 'self'") && !csp.contains("unsafe-inline"));
+    assert!(!body.contains("<script>"), "no inline script");
+    let r = Request::get("/?token=nope").body(Body::empty()).unwrap();
+    assert_eq!(send(&app, r).await.0, StatusCode::UNAUTHORIZED);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn answers_apply_exactly_once_and_retries_are_idempotent() {
+    let (app, state, root) = app("answers");
+    let v = create(&app, "s1", 6).await;
+    let ep = v["pending"]["episode_id"].as_str().unwrap().to_string();
+    assert_eq!(v["pending"]["seq"], 1);
+    let answer = |client: &str, feedback: &str| {
+        post(
+            "/api/sessions/s1/feedback",
+            json!({"episode_id": ep, "seq": 1, "feedback": feedback, "client": client}),
+        )
+    };
+    let (s, a) = json_of(&app, answer("tab-a", "fail")).await;
+    assert_eq!(s, StatusCode::OK, "{a}");
+    assert_eq!(a["repeated"], false);
+    // The response was lost; tab A sends the same request again.
+    let (s, again) = json_of(&app, answer("tab-a", "fail")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(again["repeated"], true);
+    assert_eq!(again["event"]["params_digest"], a["event"]["params_digest"]);
+    // Tab B answered the same episode: refused, told what is pending now.
+    let (s, b) = json_of(&app, answer("tab-b", "success")).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{b}");
+    assert_eq!(b["pending"]["seq"], 2);
+    assert_eq!(b["next_seq"], 2);
+    let (s, b) = json_of(&app, answer("tab-a", "success")).await;
+    assert_eq!(
+        s,
+        StatusCode::CONFLICT,
+        "a different answer is not a retry: {b}"
+    );
+    // Skip and undo with their own staleness.
+    let (_, st) = json_of(&app, get("/api/sessions/s1")).await;
+    let ep2 = st["pending"]["episode_id"].as_str().unwrap().to_string();
+    let (s, _) = json_of(
+        &app,
+        post(
+            "/api/sessions/s1/skip",
+            json!({"episode_id": ep2, "seq": 2, "client": "tab-a"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let (s, u) = json_of(&app, post("/api/sessions/s1/undo", json!({"seq": 2}))).await;
+    assert_eq!(
+        s,
+        StatusCode::CONFLICT,
+        "undo names the event it expects: {u}"
+    );
+    for seq in [3, 4] {
+        let (s, u) = json_of(&app, post("/api/sessions/s1/undo", json!({"seq": seq}))).await;
+        assert_eq!(s, StatusCode::OK, "{u}");
+    }
+    let (s, u) = json_of(&app, post("/api/sessions/s1/undo", json!({"seq": 5}))).await;
+    assert_eq!(s, StatusCode::CONFLICT, "nothing to undo: {u}");
+    // What is on disk: exactly one answer per accepted request, in order.
+    state.hub.close_all();
+    let log = std::fs::read_to_string(root.join("s1/events.jsonl")).unwrap();
+    let actions: Vec<String> = log
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<Value>(l).unwrap()["action"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    assert_eq!(actions, ["fail", "skip", "undo", "undo"]);
+    let report = feedtta::session::replay(&root.join("s1"), &mut |_, _| {}, None).unwrap();
+    assert_eq!(report.events, 4);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_input_is_refused_with_a_clear_status() {
+    let (app, _, _) = app("bad");
+    create(&app, "s1", 4).await;
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions/s1/feedback",
+            json!({"episode_id": "x", "seq": 1, "feedback": "maybe"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(v["error"].as_str().unwrap().contains("maybe"));
+    let malformed = Request::post("/api/sessions/s1/feedback")
+        .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/json")
+        .body(Body::from("{\"episode_id\": "))
+        .unwrap();
+    let (s, v) = json_of(&app, malformed).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(v["error"].is_string());
+    let (s, _) = json_of(
+        &app,
+        post(
+            "/api/sessions/s1/feedback",
+            json!({"episode_id": "x", "seq": 1, "feedback": "fail", "extra": 1}),
+        ),
+    )
+    .await;
+    assert_eq!(
+        s,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "unknown fields are refused"
+    );
+    let huge = "a".repeat(feedtta::web::MAX_BODY + 1);
+    let (s, _) = json_of(
+        &app,
+        post(
+            "/api/sessions/s1/feedback",
+            json!({"episode_id": huge, "seq": 1, "feedback": "fail"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
+    for uri in [
+        "/api/sessions/..",
+        "/api/sessions/..%2F..%2Fetc",
+        "/s/.hidden",
+        "/api/sessions/a%2Fb/metrics",
+    ] {
+        let (s, _) = json_of(&app, get(uri)).await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{uri}");
+    }
+    let (s, _) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "../escape", "world": "synth:7"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    for uri in [
+        "/api/sessions/nope",
+        "/api/sessions/nope/metrics",
+        "/s/nope",
+    ] {
+        let (s, _) = json_of(&app, get(uri)).await;
+        assert_eq!(s, StatusCode::NOT_FOUND, "{uri}");
+    }
+    let (s, _) = json_of(&app, post("/api/sessions", json!({"name": "s1"}))).await;
+    assert_eq!(s, StatusCode::CONFLICT, "exists");
+    let (s, v) = json_of(
+        &app,
+        post("/api/sessions", json!({"name": "s2", "world": "mars"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
+    let (s, _) = json_of(
+        &app,
+        post("/api/sessions", json!({"name": "s3", "lr": "fast"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    for uri in [
+        "/static/../Cargo.toml",
+        "/static/app.js.map",
+        "/static/%2e%2e%2fCargo.toml",
+    ] {
+        let (s, _, _) = send(&app, get(uri)).await;
+        assert_eq!(s, StatusCode::NOT_FOUND, "{uri}");
+    }
+    let (s, body, h) = send(&app, get("/static/app.js")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(body.contains("EventSource"));
+    assert_eq!(h[header::CONTENT_TYPE], "text/javascript");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pages_metrics_export_and_live_events() {
+    let (app, _, _) = app("pages");
+    // The form creates and redirects to the annotation page.
+    let form = Request::post("/sessions")
+        .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded")
+        .body(Body::from("name=f1&world=synth%3A7&split=val-unseen&method=feedtta&reg=sgr&p=0.05&alpha=-0.2&lr=0.003&episodes=5&seed=2&policy="))
+        .unwrap();
+    let (s, body, h) = send(&app, form).await;
+    assert_eq!(s, StatusCode::SEE_OTHER, "{body}");
+    assert_eq!(h[header::LOCATION], "/s/f1");
+    let (s, page, _) = send(&app, get("/s/f1")).await;
+    assert_eq!(s, StatusCode::OK);
+    for needle in [
+        "data-seq=\"1\"",
+        "0 / 5 answered",
+        "<svg class=\"map\"",
+        "id=\"pano\"",
+        "Success",
+    ] {
+        assert!(page.contains(needle), "{needle}");
+    }
+    assert!(
+        !page.contains("class=\"expert\""),
+        "the expert path stays hidden until revealed"
+    );
+    let (_, revealed, _) = send(&app, get("/s/f1?reveal=1")).await;
+    assert!(revealed.contains("class=\"expert\""));
+    let (s, png, h) = send(&app, get("/s/f1/pano/1/0")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(h[header::CONTENT_TYPE], "image/png");
+    assert!(png.len() > 1000);
+    let (s, _, _) = send(&app, get("/s/f1/pano/9/0")).await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "a stale episode's picture");
+
+    // Live events: a subscriber hears about an answer given elsewhere.
+    let events = app.clone().oneshot(get("/s/f1/events")).await.unwrap();
+    assert_eq!(events.headers()[header::CONTENT_TYPE], "text/event-stream");
+    let mut body = events.into_body();
+    let (_, st) = json_of(&app, get("/api/sessions/f1")).await;
+    let ep = st["pending"]["episode_id"].as_str().unwrap().to_string();
+    let (s, _) = json_of(
+        &app,
+        post(
+            "/api/sessions/f1/feedback",
+            json!({"episode_id": ep, "seq": 1, "feedback": "success"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let frame = tokio::time::timeout(Duration::from_secs(20), body.frame())
+        .await
+        .expect("an event within 20 s")
+        .unwrap()
+        .unwrap();
+    let text = String::from_utf8_lossy(frame.data_ref().unwrap()).into_owned();
+    assert!(
+        text.contains("event: update") && text.contains("\"next_seq\":2"),
+        "{text}"
+    );
+
+    let (s, m) = json_of(&app, get("/api/sessions/f1/metrics")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(m["answered"], 1);
+    assert_eq!(m["labelled_success"], 1);
+    let (_, c) = json_of(&app, get("/api/sessions/f1/curves")).await;
+    assert_eq!(c["weight_l1"].as_array().unwrap().len(), 1);
+    let (s, csv, h) = send(&app, get("/api/sessions/f1/export?format=csv")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(
+        h[header::CONTENT_TYPE]
+            .to_str()
+            .unwrap()
+            .starts_with("text/csv")
+    );
+    assert_eq!(csv.lines().count(), 2);
+    let (s, _, _) = send(&app, get("/api/sessions/f1/export?format=xml")).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    let (s, list) = json_of(&app, get("/api/sessions")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(list["sessions"][0]["name"], "f1");
+    let (s, summary, _) = send(&app, get("/s/f1/summary")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(summary.contains("1 / 5 answered"));
+    let (_, index, _) = send(&app, get("/")).await;
+    assert!(index.contains("href=\"/s/f1\""));
+}

@@ -1,0 +1,152 @@
+//! The browser annotator in a real browser: the real `feedtta serve` binary, Debian's
+//! chromium driven by Playwright (`tests/browser/annotate.mjs`), keyboard shortcuts, the Undo
+//! button, a second tab refreshing over SSE, then Ctrl-C and the session's events.jsonl.
+//! Needs `/usr/bin/chromium` (or `$CHROMIUM`) and `npm install --prefix tests/browser`;
+//! without them the test says so and passes, unless `FEEDTTA_REQUIRE_BROWSER=1` (CI).
+//! The screenshot goes to `target/browser-annotate.png`.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TOKEN: &str = "browser-test-token-42";
+
+fn manifest() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn ready() -> Option<PathBuf> {
+    let chromium = std::env::var_os("CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    let playwright = manifest().join("tests/browser/node_modules/playwright-core");
+    let ok = chromium.exists() && playwright.exists();
+    if !ok && std::env::var_os("FEEDTTA_REQUIRE_BROWSER").is_some() {
+        panic!(
+            "the browser test needs {} and {} (apt install chromium; npm install --prefix tests/browser)",
+            chromium.display(),
+            playwright.display()
+        );
+    }
+    ok.then_some(chromium)
+}
+
+#[test]
+fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let bin = env!("CARGO_BIN_EXE_feedtta");
+    let root = std::env::temp_dir().join(format!("feedtta-browser-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let policy = manifest().join("sessions/synth7-feedtta-sgr/policy.safetensors");
+    let out = Command::new(bin)
+        .args([
+            "session",
+            "new",
+            "web1",
+            "--world",
+            "synth:7",
+            "--episodes",
+            "10",
+            "--seed",
+            "1",
+        ])
+        .arg("--policy")
+        .arg(&policy)
+        .arg("--sessions")
+        .arg(&root)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let mut server = Command::new(bin)
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--token",
+            TOKEN,
+            "--sessions",
+        ])
+        .arg(&root)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(server.stdout.take().unwrap()).lines();
+    let base = loop {
+        let line = lines.next().expect("the server printed its URL").unwrap();
+        if let Some(url) = line.strip_prefix("open: ") {
+            break url.split("/?token=").next().unwrap().to_string();
+        }
+    };
+    let shot = manifest().join("target/browser-annotate.png");
+    let started = Instant::now();
+    let node = Command::new("node")
+        .arg(manifest().join("tests/browser/annotate.mjs"))
+        .args([&base, TOKEN, "web1"])
+        .arg(&shot)
+        .env("CHROMIUM", &chromium)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
+    // Ctrl-C: the server finishes what is in flight and says every label is on disk.
+    // SAFETY: kill(2) on a child we spawned and still own.
+    unsafe {
+        libc::kill(server.id() as i32, libc::SIGINT);
+    }
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = server.wait().unwrap();
+    assert!(
+        node.status.success(),
+        "browser script failed after {:?}:\n{stdout}\n{}",
+        started.elapsed(),
+        String::from_utf8_lossy(&node.stderr)
+    );
+    assert!(status.success(), "server exit {status}: {rest:?}");
+    assert!(
+        rest.iter()
+            .any(|l| l.contains("every acknowledged label is on disk")),
+        "{rest:?}"
+    );
+
+    let seen: serde_json::Value =
+        serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    assert_eq!(
+        seen["errors"],
+        serde_json::json!([]),
+        "no script errors (CSP included)"
+    );
+    assert_eq!(
+        seen["url_after_token"], "",
+        "the token leaves the address bar"
+    );
+    assert!(
+        seen["step_label"]
+            .as_str()
+            .unwrap()
+            .starts_with("step 2 / "),
+        "→ moved the scrubber: {}",
+        seen["step_label"]
+    );
+    assert_eq!(seen["other_tab"], "2 / 10 answered");
+    let log = std::fs::read_to_string(root.join("web1/events.jsonl")).unwrap();
+    let actions: Vec<String> = log
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["action"].as_str().unwrap().to_string()
+        })
+        .collect();
+    assert_eq!(actions, ["fail", "success", "undo", "skip"]);
+    assert!(shot.exists());
+    assert!(started.elapsed() < Duration::from_secs(300));
+}

@@ -479,12 +479,12 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionErr
     Ok(stack)
 }
 
-type Parts = (World, Model, Vec<f32>, Option<Vec<ResultEntry>>);
+type Parts = (Arc<World>, Model, Vec<f32>, Option<Vec<ResultEntry>>);
 
 /// Loads the world, the session's copy of the policy and, for an external session, its copy
 /// of the results file, checking both copies' digests.
 fn load_parts(dir: &Path, config: &SessionConfig) -> Result<Parts, SessionError> {
-    let world = World::from_spec(&config.world)?;
+    let world = World::shared(&config.world)?;
     let external = match &config.external {
         None => None,
         Some(x) => {
@@ -567,7 +567,7 @@ impl Session {
         if dir.join(CONFIG_FILE).exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
-        let world = World::from_spec(&new.world)?;
+        let world = World::shared(&new.world)?;
         let (learner, external) = match &new.trajectories {
             None => (new.learner.clone().check()?, None),
             Some(path) => {
@@ -685,7 +685,7 @@ impl Session {
     fn assemble(
         dir: &Path,
         config: SessionConfig,
-        world: World,
+        world: Arc<World>,
         model: Model,
         params: Vec<f32>,
         external: Option<Vec<ResultEntry>>,
@@ -706,7 +706,7 @@ impl Session {
             config,
             store,
             dir: dir.to_path_buf(),
-            world: Arc::new(world),
+            world,
             stream,
             online,
             initial,

@@ -401,6 +401,24 @@ impl World {
         }
     }
 
+    /// [`World::from_spec`], shared: every caller naming the same spec while one still holds
+    /// it gets the same world (a server with fifty sessions on one world builds and holds it
+    /// once). Worlds are pure functions of their spec (and, for real scans, of files read
+    /// once), so sharing cannot change what anyone sees.
+    pub fn shared(spec: &str) -> Result<std::sync::Arc<World>, WorldError> {
+        use std::sync::{Arc, Mutex, Weak};
+        static CACHE: Mutex<BTreeMap<String, Weak<World>>> = Mutex::new(BTreeMap::new());
+        // Held while building, so concurrent callers of one spec build it once.
+        let mut cache = CACHE.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(w) = cache.get(spec).and_then(Weak::upgrade) {
+            return Ok(w);
+        }
+        cache.retain(|_, w| w.strong_count() > 0);
+        let world = Arc::new(World::from_spec(spec)?);
+        cache.insert(spec.to_string(), Arc::downgrade(&world));
+        Ok(world)
+    }
+
     fn split_index(split: Split) -> usize {
         split as usize
     }

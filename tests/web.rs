@@ -309,6 +309,7 @@ async fn pages_metrics_export_and_live_events() {
     assert_eq!(h[header::LOCATION], "/s/f1");
     let (s, page, _) = send(&app, get("/s/f1")).await;
     assert_eq!(s, StatusCode::OK);
+    insta::assert_snapshot!("session_page", page);
     for needle in [
         "data-seq=\"1\"",
         "0 / 5 answered",
@@ -382,4 +383,19 @@ async fn pages_metrics_export_and_live_events() {
     assert!(summary.contains("1 / 5 answered"));
     let (_, index, _) = send(&app, get("/")).await;
     assert!(index.contains("href=\"/s/f1\""));
+    insta::assert_snapshot!("index_page", index);
+    let (_, summary_page, _) = send(&app, get("/s/f1/summary")).await;
+    // The update time differs run to run.
+    let summary_page: String = summary_page
+        .lines()
+        .map(|l| {
+            if l.contains("update") {
+                "(update time line)"
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    insta::assert_snapshot!("summary_page", summary_page);
 }

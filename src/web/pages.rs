@@ -449,10 +449,17 @@ pub async fn summary(
         ));
     }
     if let Some(a) = &s.annotator {
-        lines.push((
-            "annotator vs ground truth".to_string(),
-            serde_json::to_string(a).unwrap_or_default(),
-        ));
+        let line = |x: &crate::session::Agreement| {
+            format!(
+                "accuracy {}, precision {}, recall {} over {} labels",
+                pct(x.accuracy),
+                pct(x.precision),
+                pct(x.recall),
+                x.labels
+            )
+        };
+        lines.push(("annotator vs ground truth".to_string(), line(&a.overall)));
+        lines.push(("  over the last 50".to_string(), line(&a.last_50)));
     }
     let view_like = View {
         curves: s.curves.clone(),
@@ -821,4 +828,32 @@ pub async fn api_export(
         _ => "application/x-ndjson",
     };
     Ok(([(header::CONTENT_TYPE, kind)], out).into_response())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn text_from_data_is_escaped_in_pages() {
+        let evil = "<script>alert(1)</script>\"'&";
+        let page = IndexPage {
+            rows: vec![Row {
+                name: "s1".into(),
+                world: evil.into(),
+                split: "val-unseen".into(),
+                learner: evil.into(),
+                answered: 1,
+                episodes: 2,
+                feedback_sr: "–".into(),
+                sr: "–".into(),
+                error: Some(evil.into()),
+            }],
+            default_world: evil.into(),
+            message: Some(evil.into()),
+        };
+        let html = page.render().unwrap();
+        assert!(!html.contains("<script>alert"), "{html}");
+        assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"));
+    }
 }

@@ -14,6 +14,12 @@
 //!
 //! Never the goal, never another viewpoint's objects, never a map.
 //!
+//! On a real scan (Matterport graph + REVERIE `BBox` files, see `world::matterport`) that
+//! comes down to: each object's name (through the visual embedding below), its box size and
+//! view row, the objects in each direction's view, and the geometry of each direction. The
+//! files carry no colours or rooms, so every object's recorded colour is the same neutral grey
+//! and every place embedding is the zero vector there.
+//!
 //! # Visual embeddings (a CLIP-like camera model)
 //! A pretrained visual encoder places the image of a kitchen near the text "kitchen". We model
 //! it so: the appearance of a room or object is the [`Lexicon`] vector of its name, moved by

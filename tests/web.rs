@@ -120,6 +120,15 @@ async fn every_request_needs_the_token() {
     let csp = h[header::CONTENT_SECURITY_POLICY].to_str().unwrap();
     assert!(csp.contains("script-src 'self'") && !csp.contains("unsafe-inline"));
     assert!(!body.contains("<script>"), "no inline script");
+    let r = Request::get(format!("/s/x?reveal=1&token={TOKEN}"))
+        .body(Body::empty())
+        .unwrap();
+    let (_, _, h) = send(&app, r).await;
+    assert_eq!(
+        h[header::LOCATION],
+        "/s/x?reveal=1",
+        "other parameters survive"
+    );
     let r = Request::get("/?token=nope").body(Body::empty()).unwrap();
     assert_eq!(send(&app, r).await.0, StatusCode::UNAUTHORIZED);
 }

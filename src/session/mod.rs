@@ -42,7 +42,7 @@ pub use report::{Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
 
-use crate::eval::{EvalError, ResultEntry, read_results};
+use crate::eval::{EvalError, ResultEntry, parse_results};
 use crate::learn::adapt::{Order, plan_stream};
 use crate::learn::online::{Online, OnlineState};
 use crate::learn::tta::{LearnError, LearnerConfig, Method, UpdateStats};
@@ -500,7 +500,8 @@ fn load_parts(dir: &Path, config: &SessionConfig) -> Result<Parts, SessionError>
                     ),
                 });
             }
-            Some(read_results(&path, &world, config.split, false)?.entries)
+            let text = String::from_utf8_lossy(&bytes);
+            Some(parse_results(&text, &path, &world, config.split, false)?.entries)
         }
     };
     let path = dir.join(&config.policy.file);
@@ -573,8 +574,7 @@ impl Session {
             Some(path) => {
                 let bytes = std::fs::read(path).map_err(store::io(path))?;
                 let text = String::from_utf8_lossy(&bytes);
-                let entries =
-                    crate::eval::parse_results(&text, path, &world, new.split, false)?.entries;
+                let entries = parse_results(&text, path, &world, new.split, false)?.entries;
                 let learner = LearnerConfig {
                     method: Method::None,
                     ..new.learner.clone()

@@ -128,7 +128,17 @@ async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Resp
         && token_eq(&t, &state.token)
     {
         // Keep the token out of the address bar and history: a cookie from now on.
-        let path = request.uri().path().to_string();
+        let rest: Vec<&str> = request
+            .uri()
+            .query()
+            .unwrap_or("")
+            .split('&')
+            .filter(|kv| !kv.is_empty() && !kv.starts_with("token="))
+            .collect();
+        let path = match rest.is_empty() {
+            true => request.uri().path().to_string(),
+            false => format!("{}?{}", request.uri().path(), rest.join("&")),
+        };
         let cookie = format!("{COOKIE}={t}; HttpOnly; SameSite=Strict; Path=/");
         let mut response = Redirect::to(&path).into_response();
         if let Ok(v) = HeaderValue::from_str(&cookie) {

@@ -700,14 +700,28 @@ async fn submit(
     })))
 }
 
+/// The episode an answer names, once its free-text fields are checked.
+fn checked(b: &AnswerBody) -> Result<EpisodeRef, ApiError> {
+    check_text("client", &b.client)?;
+    check_text("annotator", &b.annotator)?;
+    Ok(EpisodeRef {
+        id: b.episode_id.clone(),
+        seq: b.seq,
+    })
+}
+
+/// Who answered: the annotator the request names, else "web".
+fn annotator(a: Option<String>) -> Option<String> {
+    a.or(Some("web".into()))
+}
+
 pub async fn api_feedback(
     State(state): State<Shared>,
     Path(name): Path<String>,
     body: Result<Json<AnswerBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let b = json_body(body)?;
-    check_text("client", &b.client)?;
-    check_text("annotator", &b.annotator)?;
+    let episode = checked(&b)?;
     let feedback = match b.feedback.as_deref() {
         Some("success") => Feedback::Success,
         Some("fail") => Feedback::Fail,
@@ -722,12 +736,9 @@ pub async fn api_feedback(
         }
     };
     let command = Command::Feedback {
-        episode: EpisodeRef {
-            id: b.episode_id,
-            seq: b.seq,
-        },
+        episode,
         feedback,
-        annotator: b.annotator.or(Some("web".into())),
+        annotator: annotator(b.annotator),
         revealed_goal: b.revealed_goal,
     };
     submit(&state, &name, command, b.client).await
@@ -739,14 +750,10 @@ pub async fn api_skip(
     body: Result<Json<AnswerBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let b = json_body(body)?;
-    check_text("client", &b.client)?;
-    check_text("annotator", &b.annotator)?;
+    let episode = checked(&b)?;
     let command = Command::Skip {
-        episode: EpisodeRef {
-            id: b.episode_id,
-            seq: b.seq,
-        },
-        annotator: b.annotator.or(Some("web".into())),
+        episode,
+        annotator: annotator(b.annotator),
     };
     submit(&state, &name, command, b.client).await
 }
@@ -761,7 +768,7 @@ pub async fn api_undo(
     check_text("annotator", &b.annotator)?;
     let command = Command::Undo {
         seq: b.seq,
-        annotator: b.annotator.or(Some("web".into())),
+        annotator: annotator(b.annotator),
     };
     submit(&state, &name, command, b.client).await
 }
@@ -854,6 +861,11 @@ mod tests {
         };
         let html = page.render().unwrap();
         assert!(!html.contains("<script>alert"), "{html}");
-        assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"));
+        // askama writes `<` as `&#60;`; whichever entity, the text is there and inert.
+        assert!(
+            html.contains("script&#62;alert(1)&#60;/script")
+                || html.contains("script&gt;alert(1)&lt;/script"),
+            "{html}"
+        );
     }
 }

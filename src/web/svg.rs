@@ -77,8 +77,8 @@ pub fn episode_maps(scene: &Scene, path: &[Vp], expert: &[Vp], goal: Vp, reveal:
             let p = scene.viewpoints[v].position;
             px([p[0], p[1]])
         };
-        if reveal {
-            let pts: Vec<String> = expert
+        let polyline = |class: &str, vs: &[Vp]| {
+            let pts: Vec<String> = vs
                 .iter()
                 .filter(|&&v| on_floor(v))
                 .map(|&v| {
@@ -86,11 +86,10 @@ pub fn episode_maps(scene: &Scene, path: &[Vp], expert: &[Vp], goal: Vp, reveal:
                     format!("{x:.1},{y:.1}")
                 })
                 .collect();
-            let _ = write!(
-                out,
-                r#"<polyline class="expert" points="{}"/>"#,
-                pts.join(" ")
-            );
+            format!(r#"<polyline class="{class}" points="{}"/>"#, pts.join(" "))
+        };
+        if reveal {
+            out.push_str(&polyline("expert", expert));
             if on_floor(goal) {
                 let (x, y) = pos(goal);
                 let _ = write!(
@@ -101,19 +100,7 @@ pub fn episode_maps(scene: &Scene, path: &[Vp], expert: &[Vp], goal: Vp, reveal:
                 );
             }
         }
-        let pts: Vec<String> = path
-            .iter()
-            .filter(|&&v| on_floor(v))
-            .map(|&v| {
-                let (x, y) = pos(v);
-                format!("{x:.1},{y:.1}")
-            })
-            .collect();
-        let _ = write!(
-            out,
-            r#"<polyline class="path" points="{}"/>"#,
-            pts.join(" ")
-        );
+        out.push_str(&polyline("path", path));
         for (t, &v) in path.iter().enumerate() {
             if on_floor(v) {
                 let (x, y) = pos(v);

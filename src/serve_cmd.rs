@@ -24,6 +24,19 @@ pub struct ServeArgs {
     /// World the creation form offers first.
     #[arg(long, default_value = "synth")]
     pub world: String,
+    /// Record every session the server opens: `--rerun FILE.rrd` writes one recording per
+    /// session, `FILE-<session>.rrd`; `--rerun-connect` streams each to a running viewer.
+    #[command(flatten)]
+    pub rerun: crate::rerun_cmd::RerunArgs,
+}
+
+/// The recording file of one session under `--rerun FILE.rrd`: `FILE-<session>.rrd`.
+fn recording_path(template: &std::path::Path, session: &str) -> PathBuf {
+    let stem = template
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "feedtta".into());
+    template.with_file_name(format!("{stem}-{session}.rrd"))
 }
 
 /// 128 random bits from the operating system, as hex: the token when none is given.
@@ -57,7 +70,39 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
                 .map_err(|e| format!("{e:#}"))
         }
     });
-    let state = feedtta::web::AppState::new(root.clone(), token.clone(), a.world.clone(), resolver);
+    a.rerun.check()?;
+    let observer: Option<Box<feedtta::web::ObserverFactory>> = a.rerun.wanted().then(|| {
+        let rerun = a.rerun.clone();
+        let factory: Box<feedtta::web::ObserverFactory> = Box::new(move |session| {
+            let name = &session.config().name;
+            let args = crate::rerun_cmd::RerunArgs {
+                rerun: rerun.rerun.as_deref().map(|t| recording_path(t, name)),
+                rerun_connect: rerun.rerun_connect.clone(),
+            };
+            match crate::rerun_cmd::Rec::start(&args, std::sync::Arc::clone(session.world())) {
+                Ok(mut rec) => {
+                    if let Some(p) = &args.rerun {
+                        println!("session {name}: recording to {}", p.display());
+                    }
+                    let observer: feedtta::tui::worker::Observer =
+                        Box::new(move |s, e| rec.event(s.world(), e));
+                    Some(observer)
+                }
+                Err(e) => {
+                    eprintln!("session {name}: no recording: {e:#}");
+                    None
+                }
+            }
+        });
+        factory
+    });
+    let state = feedtta::web::AppState::new(
+        root.clone(),
+        token.clone(),
+        a.world.clone(),
+        resolver,
+        observer,
+    );
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

@@ -177,3 +177,96 @@ fn ctrl_c_during_adapt_leaves_a_complete_recording() {
     let j = read(&rrd);
     assert!(j["rows"]["/log/instruction"].as_u64().unwrap() > 0);
 }
+
+/// `serve --rerun FILE.rrd`: each session the server opens is recorded to `FILE-<name>.rrd`,
+/// complete once the server stops.
+#[cfg(unix)]
+#[test]
+fn a_served_session_is_recorded_and_complete_after_ctrl_c() {
+    use std::io::{BufRead, BufReader};
+    if !have_python_rerun() {
+        return;
+    }
+    let root = tmp("served");
+    let _ = std::fs::remove_dir_all(&root);
+    let bin = env!("CARGO_BIN_EXE_feedtta");
+    let policy = repo().join("sessions/synth7-feedtta-sgr/policy.safetensors");
+    let out = Command::new(bin)
+        .args([
+            "session",
+            "new",
+            "r1",
+            "--world",
+            "synth:7",
+            "--episodes",
+            "5",
+            "--policy",
+        ])
+        .arg(&policy)
+        .arg("--sessions")
+        .arg(&root)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let template = tmp("serve.rrd");
+    let token = "rerun-serve-token-0123";
+    let mut server = Command::new(bin)
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--token",
+            token,
+            "--sessions",
+        ])
+        .arg(&root)
+        .arg("--rerun")
+        .arg(&template)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(server.stdout.take().unwrap()).lines();
+    let base = loop {
+        let line = lines.next().expect("the server printed its URL").unwrap();
+        if let Some(url) = line.strip_prefix("open: ") {
+            break url.split("/?token=").next().unwrap().to_string();
+        }
+    };
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into();
+    let auth = format!("Bearer {token}");
+    let url = format!("{base}/api/sessions/r1");
+    for feedback in ["fail", "success"] {
+        let mut r = agent
+            .get(&url)
+            .header("Authorization", &auth)
+            .call()
+            .unwrap();
+        let st: serde_json::Value =
+            serde_json::from_str(&r.body_mut().read_to_string().unwrap()).unwrap();
+        let body = serde_json::json!({"episode_id": st["pending"]["episode_id"],
+                                      "seq": st["pending"]["seq"], "feedback": feedback});
+        let r = agent
+            .post(format!("{url}/feedback"))
+            .header("Authorization", &auth)
+            .send_json(&body)
+            .unwrap();
+        assert_eq!(r.status().as_u16(), 200);
+    }
+    // SAFETY: kill(2) on a child we spawned and still own.
+    unsafe {
+        libc::kill(server.id() as i32, libc::SIGINT);
+    }
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    assert!(server.wait().unwrap().success(), "{rest:?}");
+    let rrd = tmp("serve-r1.rrd");
+    verify(&rrd);
+    let j = read(&rrd);
+    assert_eq!(j["rows"]["/log/instruction"], 2, "{j}");
+}

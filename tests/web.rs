@@ -27,6 +27,7 @@ fn app(name: &str) -> (Router, Arc<feedtta::web::AppState>, PathBuf) {
         TOKEN.into(),
         "synth:7".into(),
         Box::new(|_, p| Ok(p.map_or_else(policy, PathBuf::from))),
+        None,
     );
     (feedtta::web::router(Arc::clone(&state)), state, root)
 }

@@ -50,6 +50,7 @@ fn fifty_sessions_driven_concurrently() {
         TOKEN.into(),
         "synth:7".into(),
         Box::new(move |_, _| Ok(policy.clone())),
+        None,
     );
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

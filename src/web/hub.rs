@@ -17,6 +17,11 @@ use tokio::sync::{oneshot, watch};
 
 use crate::session::{Action, Command, EpisodeRef, Event, Session, SessionError, validate_name};
 use crate::tui::view::View;
+use crate::tui::worker::Observer;
+
+/// Makes the observer of a session as the server opens it (a Rerun recording, say): called
+/// once per session on its learner thread's behalf; `None` observes nothing.
+pub type ObserverFactory = dyn Fn(&Session) -> Option<Observer> + Send + Sync;
 
 /// What a client asks a session to do.
 #[derive(Debug, Clone)]
@@ -72,7 +77,7 @@ pub struct Live {
 }
 
 impl Live {
-    fn spawn(mut session: Session) -> std::io::Result<Live> {
+    fn spawn(mut session: Session, mut observer: Option<Observer>) -> std::io::Result<Live> {
         let (tx, rx) = mpsc::channel::<Job>();
         let world = Arc::clone(session.world());
         let (publish, snapshot) = watch::channel(Snapshot {
@@ -88,6 +93,13 @@ impl Live {
                 let mut version = 0;
                 for (request, reply) in rx {
                     let result = apply(&mut session, &mut clients, request);
+                    if let (Ok(a), Some(o)) = (&result, observer.as_mut())
+                        && !a.repeated
+                        && let Some(warning) = o(&session, &a.event)
+                    {
+                        // The server's console is where its operator looks.
+                        eprintln!("session {}: {warning}", session.config().name);
+                    }
                     if matches!(&result, Ok(a) if !a.repeated) {
                         version += 1;
                         publish.send_replace(Snapshot {
@@ -227,14 +239,21 @@ pub enum HubError {
 pub struct Hub {
     root: PathBuf,
     open: Mutex<HashMap<String, Arc<Live>>>,
+    observer: Option<Box<ObserverFactory>>,
 }
 
 impl Hub {
-    pub fn new(root: PathBuf) -> Hub {
+    pub fn new(root: PathBuf, observer: Option<Box<ObserverFactory>>) -> Hub {
         Hub {
             root,
             open: Mutex::new(HashMap::new()),
+            observer,
         }
+    }
+
+    fn spawn(&self, session: Session) -> Result<Live, HubError> {
+        let observer = self.observer.as_ref().and_then(|f| f(&session));
+        Ok(Live::spawn(session, observer)?)
     }
 
     pub fn root(&self) -> &Path {
@@ -258,7 +277,7 @@ impl Hub {
         if !dir.join(crate::session::CONFIG_FILE).exists() {
             return Err(HubError::NotFound(name.to_string()));
         }
-        let live = Arc::new(Live::spawn(Session::open(&dir)?)?);
+        let live = Arc::new(self.spawn(Session::open(&dir)?)?);
         open.insert(name.to_string(), Arc::clone(&live));
         Ok(live)
     }
@@ -271,7 +290,7 @@ impl Hub {
     ) -> Result<Arc<Live>, HubError> {
         let dir = self.dir_of(name)?;
         let mut open = self.open.lock().unwrap_or_else(|p| p.into_inner());
-        let live = Arc::new(Live::spawn(Session::create(&dir, new)?)?);
+        let live = Arc::new(self.spawn(Session::create(&dir, new)?)?);
         open.insert(name.to_string(), Arc::clone(&live));
         Ok(live)
     }

@@ -26,7 +26,7 @@ use axum::response::{IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
 use serde_json::json;
 
-pub use hub::{Hub, HubError, Refusal};
+pub use hub::{Hub, HubError, ObserverFactory, Refusal};
 
 /// Largest request body accepted (a feedback is ~200 bytes; a creation form under 1 KB).
 pub const MAX_BODY: usize = 16 * 1024;
@@ -48,14 +48,17 @@ pub struct AppState {
 }
 
 impl AppState {
+    /// `observer` is asked for an observer of each session the server opens (see
+    /// [`ObserverFactory`]).
     pub fn new(
         root: PathBuf,
         token: String,
         default_world: String,
         resolver: Box<PolicyResolver>,
+        observer: Option<Box<ObserverFactory>>,
     ) -> Arc<AppState> {
         Arc::new(AppState {
-            hub: Hub::new(root),
+            hub: Hub::new(root, observer),
             token,
             resolver,
             default_world,

@@ -382,6 +382,9 @@ fn real_scans_shortest_agent_scores_sr_100_and_a_50_episode_stream_runs() {
         eprintln!("FEEDTTA_DATA unset: the real-data test runs on the fixtures above only");
         return;
     };
+    // CI gives it relative to the checkout; the symlinks below need it absolute.
+    let data = std::fs::canonicalize(&data)
+        .unwrap_or_else(|e| panic!("FEEDTTA_DATA={}: {e}", data.display()));
     let dir = real_subset(&data);
     let world_spec = format!("r2r:{}", dir.display());
     let world = World::from_spec(&world_spec).unwrap();

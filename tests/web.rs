@@ -130,6 +130,16 @@ async fn every_request_needs_the_token() {
         "/s/x?reveal=1",
         "other parameters survive"
     );
+    let r = Request::post(format!("/api/sessions?token={TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/json")
+        .body(Body::from("{}"))
+        .unwrap();
+    let (s, _, _) = send(&app, r).await;
+    assert_eq!(
+        s,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "a POST with ?token= is served, not redirected"
+    );
     let r = Request::get("/?token=nope").body(Body::empty()).unwrap();
     assert_eq!(send(&app, r).await.0, StatusCode::UNAUTHORIZED);
 }

@@ -130,6 +130,10 @@ async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Resp
     if let Some(t) = query_token(request.uri())
         && token_eq(&t, &state.token)
     {
+        if request.method() != axum::http::Method::GET {
+            // A redirect would turn the request into a GET and lose its body.
+            return next.run(request).await;
+        }
         // Keep the token out of the address bar and history: a cookie from now on.
         let rest: Vec<&str> = request
             .uri()

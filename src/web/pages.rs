@@ -57,7 +57,11 @@ struct IndexPage {
 }
 
 fn rows(state: &Shared) -> Vec<Row> {
-    let list = crate::session::list(state.hub.root()).unwrap_or_default();
+    let list = match crate::session::list(state.hub.root()) {
+        Ok(l) => l,
+        // An unreadable sessions directory is shown, not hidden as "no sessions".
+        Err(e) => vec![Err(e)],
+    };
     list.into_iter()
         .map(|r| match r {
             Ok(files) => {
@@ -302,7 +306,11 @@ pub async fn annotate(
 ) -> Result<Response, ApiError> {
     let live = match live(&state, &name).await {
         Ok(l) => l,
-        Err(e) => return Ok((e.status, e.body["error"].to_string()).into_response()),
+        // A person opened this page: a line of text, not the API's JSON.
+        Err(e) => {
+            let text = e.body["error"].as_str().unwrap_or("error").to_string();
+            return Ok((e.status, text + "\n").into_response());
+        }
     };
     let view = live.snapshot().view;
     let reveal = q.reveal == Some(1);

@@ -93,6 +93,10 @@ impl Live {
                 let mut version = 0;
                 for (request, reply) in rx {
                     let result = apply(&mut session, &mut clients, request);
+                    // Problems that lost nothing (a checkpoint not written, say).
+                    for w in session.take_warnings() {
+                        eprintln!("session {}: {w}", session.config().name);
+                    }
                     if let (Ok(a), Some(o)) = (&result, observer.as_mut())
                         && !a.repeated
                         && let Some(warning) = o(&session, &a.event)

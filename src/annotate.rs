@@ -10,7 +10,9 @@ use anyhow::Context;
 use clap::Args;
 use ratatui::crossterm::event::{self, Event};
 
-use crate::cli::{LearnerArgs, SourceArgs, UsageError, load_policy, load_world, parse_rollout};
+use crate::cli::{
+    LearnerArgs, SourceArgs, UsageError, load_policy, load_shared_world, parse_rollout,
+};
 use crate::session_cmd::SessionsDir;
 use feedtta::session::{self, NewSession, Session, SessionError};
 use feedtta::tui::{App, KeyMap, Outgoing, Reply, Request, Worker, ui};
@@ -91,11 +93,10 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
             a.rollout.as_deref(),
             feedtta::learn::adapt::AdaptConfig::default().rollout,
         )?;
-        let world = load_world(&a.source.world)?;
+        let world = load_shared_world(&a.source.world)?;
         let (_, _, _, policy) = load_policy(&world, &a.source.world, a.source.policy.as_deref())?;
-        drop(world);
         println!("creating session {} ({})", a.session, dir.display());
-        Session::create(
+        let session = Session::create(
             &dir,
             &NewSession {
                 world: a.source.world.clone(),
@@ -108,7 +109,9 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
                 checkpoint_every: session::DEFAULT_CHECKPOINT_EVERY,
                 trajectories: None,
             },
-        )?
+        )?;
+        drop(world);
+        session
     };
     for w in &session.resume_info().warnings {
         eprintln!("warning: {w}");

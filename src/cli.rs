@@ -355,6 +355,12 @@ pub(crate) fn load_world(spec: &str) -> anyhow::Result<World> {
     World::from_spec(spec).map_err(|e| UsageError(e.to_string()).into())
 }
 
+/// The world, shared: while the caller holds it, a session created on the same spec uses
+/// it instead of building it again (a real-scan world is a quarter-second load).
+pub(crate) fn load_shared_world(spec: &str) -> anyhow::Result<std::sync::Arc<World>> {
+    World::shared(spec).map_err(|e| UsageError(e.to_string()).into())
+}
+
 pub(crate) fn parse_split(s: &str) -> anyhow::Result<Split> {
     s.parse::<Split>()
         .map_err(|e| UsageError(e.to_string()).into())

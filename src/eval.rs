@@ -56,6 +56,8 @@ pub struct ResultEntry {
     pub path: Vec<Vp>,
     /// `predObjId` as written (REVERIE), compared with the target's id as a string.
     pub pred_obj_id: Option<String>,
+    /// The scene object it names, if any (an id no BBox file lists names none).
+    pub pred_object: Option<usize>,
 }
 
 /// An entry set aside by lenient parsing.
@@ -220,6 +222,9 @@ fn check_entry(
         Value::String(s) => Some(s.clone()),
         other => Some(other.to_string()),
     });
+    let pred_object = pred_obj_id
+        .as_ref()
+        .and_then(|id| scene.objects.iter().position(|o| &o.id == id));
     Ok(ResultEntry {
         task,
         trajectory: Trajectory {
@@ -228,6 +233,7 @@ fn check_entry(
         },
         path,
         pred_obj_id,
+        pred_object,
     })
 }
 
@@ -251,9 +257,9 @@ pub fn score_results(world: &World, split: Split, results: &Results) -> (Metrics
         .map(|e| {
             let episode = &world.episodes(split)[e.task.episode];
             let scene = &world.scenes[episode.scene];
-            let predicted = match (&episode.goal, &e.pred_obj_id) {
-                (Goal::Object { .. }, Some(id)) => scene.objects.iter().position(|o| &o.id == id),
-                _ => None,
+            let predicted = match episode.goal {
+                Goal::Object { .. } => e.pred_object,
+                Goal::Viewpoint => None,
             };
             EpisodeRow {
                 instr_id: e.trajectory.instr_id.clone(),

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use crate::cli::{LearnerArgs, SourceArgs, UsageError, load_policy, load_world, parse_rollout};
+use crate::cli::{LearnerArgs, SourceArgs, UsageError, load_policy, parse_rollout};
 use feedtta::session::{
     self, ExportFormat, NewSession, ScriptLine, Session, SessionError, SessionFiles, Summary,
 };
@@ -200,14 +200,13 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
     if dir.join(session::CONFIG_FILE).exists() {
         return Err(classify(SessionError::Exists(dir)));
     }
+    // Held until the session exists, which then shares it instead of building it again.
+    let world = crate::cli::load_shared_world(&a.source.world)?;
     let policy = match (&a.trajectories, &a.source.policy) {
         // Another agent's episodes need no policy of ours: nothing is rolled out or learned,
         // so an untrained one stands in rather than training a base policy for nothing.
         (Some(_), None) => crate::cli::untrained_policy()?,
-        _ => {
-            let world = load_world(&a.source.world)?;
-            load_policy(&world, &a.source.world, a.source.policy.as_deref())?.3
-        }
+        _ => load_policy(&world, &a.source.world, a.source.policy.as_deref())?.3,
     };
     let mut s = Session::create(
         &dir,

@@ -44,8 +44,8 @@ pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
 
 use crate::eval::{EvalError, ResultEntry, parse_results};
 use crate::learn::adapt::{Order, plan_stream};
-use crate::learn::online::{Online, OnlineState};
-use crate::learn::tta::{LearnError, LearnerConfig, Method, UpdateStats};
+use crate::learn::online::{Online, OnlineState, Played};
+use crate::learn::tta::{LearnError, LearnerConfig, Method};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::agent::{Agent, Rollout, RolloutMode};
@@ -721,15 +721,13 @@ impl Session {
         }
     }
 
-    /// Stream position `index` of an external session as a rollout, and its score.
-    fn external_episode(&self, index: usize) -> Option<(Rollout, EpisodeScore)> {
+    /// Stream position `index` of an external session, played back: a rollout with no
+    /// actions (so no step records), and its score.
+    fn external_episode(&self, index: usize) -> Option<Played> {
         let entry = self.external.as_ref()?.get(index)?;
         let ep = &self.world.episodes(self.config.split)[entry.task.episode];
         let scene = &self.world.scenes[ep.scene];
-        let predicted = entry
-            .pred_obj_id
-            .as_ref()
-            .and_then(|id| scene.objects.iter().position(|o| &o.id == id));
+        let predicted = entry.pred_object;
         let rollout = Rollout {
             trajectory: entry.trajectory.clone(),
             path: entry.path.clone(),
@@ -740,7 +738,7 @@ impl Session {
             ground_action: None,
         };
         let score = score_episode(scene, ep, &rollout.path, predicted);
-        Some((rollout, score))
+        Some(Played { rollout, score })
     }
 
     /// Whether the episodes come from another agent's results file.
@@ -797,23 +795,18 @@ impl Session {
             return;
         };
         let (world, split) = (Arc::clone(&self.world), self.config.split);
-        let (played, base, steps) = match self.external_episode(index) {
-            Some((rollout, score)) => {
-                // The other agent's episode is both "base" and "adapted": nothing adapts.
-                let played = crate::learn::online::Played { rollout, score };
-                let base = played.clone();
-                (played, base, Vec::new())
-            }
+        let (played, base) = match self.external_episode(index) {
+            // The other agent's episode is both "base" and "adapted": nothing adapts.
+            Some(played) => (played.clone(), played),
             None => {
                 let base = self
                     .online
                     .play_base(&world, split, task, index, self.config.rollout);
                 // Last, so the agent's tape holds the adapted episode for the update.
-                let played = self.online.play(&world, split, task, index);
-                let steps = step_records(&played.rollout, &self.online.agent.tape);
-                (played, base, steps)
+                (self.online.play(&world, split, task, index), base)
             }
         };
+        let steps = step_records(&played.rollout, &self.online.agent.tape);
         self.pending = Some(Pending {
             episode: EpisodeRef {
                 id: self.instr_id(task),
@@ -904,15 +897,11 @@ impl Session {
         };
         let task = self.stream[r.index];
         let (world, split) = (Arc::clone(&self.world), self.config.split);
-        let external = self.external_episode(r.index);
-        let (played, steps) = match external.clone() {
-            Some((rollout, score)) => (crate::learn::online::Played { rollout, score }, Vec::new()),
-            None => {
-                let played = self.online.play(&world, split, task, r.index);
-                let steps = step_records(&played.rollout, &self.online.agent.tape);
-                (played, steps)
-            }
+        let played = match self.external_episode(r.index) {
+            Some(played) => played,
+            None => self.online.play(&world, split, task, r.index),
         };
+        let steps = step_records(&played.rollout, &self.online.agent.tape);
         let traj = trajectory_digest(&played.rollout, &steps);
         if traj != r.trajectory_digest {
             return Err(divergence(format!(
@@ -922,15 +911,13 @@ impl Session {
         }
         let ep = &world.episodes(split)[task.episode];
         let scene = &world.scenes[ep.scene];
-        if external.is_none() {
-            self.online.learn(
-                scene,
-                ep,
-                &played.rollout,
-                r.feedback,
-                Verdict::of(&played.score),
-            );
-        }
+        self.online.learn(
+            scene,
+            ep,
+            &played.rollout,
+            r.feedback,
+            Verdict::of(&played.score),
+        );
         let d = digest(self.online.params());
         if d != e.params_digest {
             return Err(divergence(format!(
@@ -989,11 +976,8 @@ impl Session {
         let scene = &world.scenes[ep.scene];
         let truth = Verdict::of(&p.score);
         let t0 = Instant::now();
-        let stats = if self.external.is_some() {
-            UpdateStats::default()
-        } else {
-            self.online.learn(scene, ep, &p.rollout, feedback, truth)
-        };
+        // An external session's learner is `none` (see `create`): it changes nothing.
+        let stats = self.online.learn(scene, ep, &p.rollout, feedback, truth);
         let micros = t0.elapsed().as_secs_f64() * 1e6;
         let action = match feedback {
             Some(Feedback::Success) => Action::Success,

@@ -20,7 +20,9 @@ use super::{ApiError, Shared, blocking, live, svg};
 use crate::learn::tta::{LearnerConfig, Method, RegKind};
 use crate::oracle::Feedback;
 use crate::render::{PanoramaOptions, render_panorama};
-use crate::session::{Command, EpisodeRef, ExportFormat, NewSession, SessionFiles, export};
+use crate::session::{
+    Command, EpisodeRef, ExportFormat, NewSession, SessionCurves, SessionFiles, export,
+};
 use crate::sim::observe;
 use crate::tui::view::View;
 use crate::world::Split;
@@ -35,62 +37,65 @@ fn pct(x: Option<f64>) -> String {
     x.map_or("–".to_string(), |v| format!("{v:.1} %"))
 }
 
-/// One row of the index.
+/// One session as the index page and `GET /api/sessions` list it.
+#[derive(serde::Serialize)]
 struct Row {
     name: String,
     world: String,
-    split: String,
+    split: Split,
     learner: String,
     answered: usize,
     episodes: usize,
-    feedback_sr: String,
-    sr: String,
-    error: Option<String>,
+    feedback_sr: Option<f64>,
+    sr: Option<f64>,
+}
+
+impl Row {
+    fn feedback_sr_text(&self) -> String {
+        pct(self.feedback_sr)
+    }
+    fn sr_text(&self) -> String {
+        pct(self.sr)
+    }
 }
 
 #[derive(Template)]
 #[template(path = "index.html")]
 struct IndexPage {
-    rows: Vec<Row>,
+    /// A session, or why its directory could not be read.
+    rows: Vec<Result<Row, String>>,
     default_world: String,
     message: Option<String>,
 }
 
-fn rows(state: &Shared) -> Vec<Row> {
-    let list = match crate::session::list(state.hub.root()) {
-        Ok(l) => l,
-        // An unreadable sessions directory is shown, not hidden as "no sessions".
-        Err(e) => vec![Err(e)],
-    };
-    list.into_iter()
-        .map(|r| match r {
-            Ok(files) => {
+/// Every session under the sessions directory (blocking: it reads each one's files).
+fn listing(
+    root: &std::path::Path,
+) -> Result<Vec<Result<Row, String>>, crate::session::SessionError> {
+    Ok(crate::session::list(root)?
+        .into_iter()
+        .map(|r| {
+            r.map(|files| {
                 let s = files.summary();
                 Row {
-                    name: s.name.clone(),
-                    world: s.world.clone(),
-                    split: s.split.to_string(),
-                    learner: s.learner.clone(),
+                    sr: s.metrics.as_ref().map(|m| m.sr),
+                    name: s.name,
+                    world: s.world,
+                    split: s.split,
+                    learner: s.learner,
                     answered: s.answered,
                     episodes: s.episodes,
-                    feedback_sr: pct(s.feedback_sr),
-                    sr: pct(s.metrics.as_ref().map(|m| m.sr)),
-                    error: None,
+                    feedback_sr: s.feedback_sr,
                 }
-            }
-            Err(e) => Row {
-                name: String::new(),
-                world: String::new(),
-                split: String::new(),
-                learner: String::new(),
-                answered: 0,
-                episodes: 0,
-                feedback_sr: String::new(),
-                sr: String::new(),
-                error: Some(e.to_string()),
-            },
+            })
+            .map_err(|e| e.to_string())
         })
-        .collect()
+        .collect())
+}
+
+/// The index's rows; an unreadable sessions directory is shown, not hidden as "no sessions".
+fn rows(state: &Shared) -> Vec<Result<Row, String>> {
+    listing(state.hub.root()).unwrap_or_else(|e| vec![Err(e.to_string())])
 }
 
 pub async fn index(State(state): State<Shared>) -> Result<Html<String>, ApiError> {
@@ -262,8 +267,7 @@ struct SessionPage {
     last_event: String,
 }
 
-fn charts(view: &View) -> (String, String) {
-    let c = &view.curves;
+fn charts(c: &SessionCurves) -> (String, String) {
     let sr = svg::chart(
         "cumulative success rate (%)",
         &[
@@ -315,7 +319,7 @@ pub async fn annotate(
     let view = live.snapshot().view;
     let reveal = q.reveal == Some(1);
     let world = Arc::clone(live.world());
-    let (sr_chart, l1_chart) = charts(&view);
+    let (sr_chart, l1_chart) = charts(&view.curves);
     let (answered, episodes) = view.progress;
     let mut page = SessionPage {
         name: view.session.clone(),
@@ -409,12 +413,7 @@ pub async fn summary(
     State(state): State<Shared>,
     Path(name): Path<String>,
 ) -> Result<Response, ApiError> {
-    let dir = state.hub.dir_of(&name)?;
-    let files = blocking(move || {
-        SessionFiles::read(&dir).map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e))
-    })
-    .await?;
-    let s = files.summary();
+    let s = files(&state, &name).await?.summary();
     let metric = |m: &Option<crate::metrics::Metrics>| {
         m.as_ref().map_or("–".to_string(), |m| {
             format!(
@@ -469,11 +468,7 @@ pub async fn summary(
         lines.push(("annotator vs ground truth".to_string(), line(&a.overall)));
         lines.push(("  over the last 50".to_string(), line(&a.last_50)));
     }
-    let view_like = View {
-        curves: s.curves.clone(),
-        ..empty_view()
-    };
-    let (sr_chart, l1_chart) = charts(&view_like);
+    let (sr_chart, l1_chart) = charts(&s.curves);
     Ok(render(&SummaryPage {
         name: s.name.clone(),
         lines,
@@ -481,26 +476,6 @@ pub async fn summary(
         l1_chart,
     })?
     .into_response())
-}
-
-fn empty_view() -> View {
-    View {
-        session: String::new(),
-        world_name: String::new(),
-        split: Split::ValUnseen,
-        learner: String::new(),
-        progress: (0, 0),
-        next_seq: 0,
-        can_undo: false,
-        pending: None,
-        curves: Default::default(),
-        feedback_sr: None,
-        ground_truth_sr: None,
-        base_sr: None,
-        labelled: 0,
-        last_update_us: None,
-        last_event: None,
-    }
 }
 
 /// The panorama at `step` of the episode shown at event `seq`, as PNG.
@@ -585,22 +560,15 @@ pub async fn events(
 
 pub async fn api_list(State(state): State<Shared>) -> Result<Json<serde_json::Value>, ApiError> {
     let root = state.hub.root().to_path_buf();
-    let list = blocking(move || {
-        crate::session::list(&root).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
+    let rows = blocking(move || {
+        listing(&root).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
     })
     .await?;
-    let sessions: Vec<serde_json::Value> = list
+    let sessions: Vec<serde_json::Value> = rows
         .into_iter()
         .map(|r| match r {
-            Ok(f) => {
-                let s = f.summary();
-                json!({
-                    "name": s.name, "world": s.world, "split": s.split, "learner": s.learner,
-                    "answered": s.answered, "episodes": s.episodes,
-                    "feedback_sr": s.feedback_sr, "sr": s.metrics.as_ref().map(|m| m.sr),
-                })
-            }
-            Err(e) => json!({ "error": e.to_string() }),
+            Ok(row) => json!(row),
+            Err(e) => json!({ "error": e }),
         })
         .collect();
     Ok(Json(json!({ "sessions": sessions })))
@@ -853,17 +821,19 @@ mod tests {
     fn text_from_data_is_escaped_in_pages() {
         let evil = "<script>alert(1)</script>\"'&";
         let page = IndexPage {
-            rows: vec![Row {
-                name: "s1".into(),
-                world: evil.into(),
-                split: "val-unseen".into(),
-                learner: evil.into(),
-                answered: 1,
-                episodes: 2,
-                feedback_sr: "–".into(),
-                sr: "–".into(),
-                error: Some(evil.into()),
-            }],
+            rows: vec![
+                Ok(Row {
+                    name: "s1".into(),
+                    world: evil.into(),
+                    split: Split::ValUnseen,
+                    learner: evil.into(),
+                    answered: 1,
+                    episodes: 2,
+                    feedback_sr: None,
+                    sr: None,
+                }),
+                Err(evil.into()),
+            ],
             default_world: evil.into(),
             message: Some(evil.into()),
         };

@@ -187,8 +187,7 @@ fn floors_by_height(positions: &[[f64; 3]]) -> Vec<u8> {
 fn load_scan(dir: &Path, scan: &str) -> Result<(Vec<Viewpoint>, NavGraph), WorldError> {
     let path = dir.join(format!("{scan}_connectivity.json"));
     let text = std::fs::read_to_string(&path).map_err(|e| data_err(&path, e))?;
-    let entries: Vec<ConnEntry> = serde_json::from_str(&text)
-        .map_err(|e| data_err(&path, format!("line {}: {e}", e.line())))?;
+    let entries: Vec<ConnEntry> = serde_json::from_str(&text).map_err(|e| data_err(&path, e))?;
     let mut index = vec![None; entries.len()];
     let mut positions = Vec::new();
     let mut ids = Vec::new();
@@ -287,8 +286,7 @@ pub fn load(
         }
         files += 1;
         let text = std::fs::read_to_string(&path).map_err(|e| data_err(&path, e))?;
-        records[split as usize] = serde_json::from_str(&text)
-            .map_err(|e| data_err(&path, format!("line {}: {e}", e.line())))?;
+        records[split as usize] = serde_json::from_str(&text).map_err(|e| data_err(&path, e))?;
     }
     if files == 0 {
         return Err(data_err(
@@ -316,9 +314,10 @@ pub fn load(
             Lighting::default(),
         ));
     }
-    if let Some(bbox) = &bbox {
-        load_boxes(bbox, &mut scenes, &scene_of)?;
-    }
+    let object_ids = match &bbox {
+        Some(bbox) => load_boxes(bbox, &mut scenes, &scene_of)?,
+        None => vec![BTreeMap::new(); scenes.len()],
+    };
     let mut episodes: [Vec<Episode>; 3] = Default::default();
     let mut split_scenes: [BTreeSet<usize>; 3] = Default::default();
     for split in Split::ALL {
@@ -359,20 +358,12 @@ pub fn load(
                         .as_ref()
                         .map(id_string)
                         .ok_or_else(|| data_err(&file, format!("{id}: no objId")))?;
-                    let object =
-                        scene
-                            .objects
-                            .iter()
-                            .position(|o| o.id == obj)
-                            .ok_or_else(|| {
-                                data_err(
-                                    &file,
-                                    format!(
-                                        "{id}: object {obj} appears in no BBox file of {}",
-                                        r.scan
-                                    ),
-                                )
-                            })?;
+                    let object = object_ids[s].get(&obj).copied().ok_or_else(|| {
+                        data_err(
+                            &file,
+                            format!("{id}: object {obj} appears in no BBox file of {}", r.scan),
+                        )
+                    })?;
                     (
                         InstructionStyle::GoalOriented,
                         Goal::Object {
@@ -405,12 +396,14 @@ pub fn load(
     ))
 }
 
-/// Reads the BBox files of the loaded scans into objects and sightings.
+/// Reads the BBox files of the loaded scans into objects and sightings; returns each
+/// scene's object index by `objId`.
 fn load_boxes(
     dir: &Path,
     scenes: &mut [Scene],
     scene_of: &BTreeMap<String, usize>,
-) -> Result<(), WorldError> {
+) -> Result<Vec<BTreeMap<String, usize>>, WorldError> {
+    let mut ids = vec![BTreeMap::new(); scenes.len()];
     let rd = std::fs::read_dir(dir).map_err(|e| data_err(dir, e))?;
     let mut files: Vec<PathBuf> = rd.filter_map(Result::ok).map(|e| e.path()).collect();
     files.sort();
@@ -425,8 +418,8 @@ fn load_boxes(
             continue;
         };
         let text = std::fs::read_to_string(&path).map_err(|e| data_err(&path, e))?;
-        let parsed: BTreeMap<String, BTreeMap<String, BoxEntry>> = serde_json::from_str(&text)
-            .map_err(|e| data_err(&path, format!("line {}: {e}", e.line())))?;
+        let parsed: BTreeMap<String, BTreeMap<String, BoxEntry>> =
+            serde_json::from_str(&text).map_err(|e| data_err(&path, e))?;
         for (vp_id, objects) in parsed {
             let scene = &mut scenes[s];
             let Some(vp) = scene.viewpoint_index(&vp_id) else {
@@ -446,23 +439,19 @@ fn load_boxes(
                         ),
                     ));
                 }
-                let object = match scene.objects.iter().position(|o| o.id == obj_id) {
-                    Some(i) => i,
+                let object = match ids[s].get(&obj_id) {
+                    Some(&i) => i,
                     None => {
                         scene.objects.push(SceneObject {
                             id: obj_id.clone(),
                             // REVERIE writes the spaces of multi-word names as `#`.
                             category: entry.name.replace('#', " "),
-                            attributes: ObjectAttributes {
-                                colour: None,
-                                rgb: None,
-                                size: None,
-                                shape: None,
-                            },
+                            attributes: ObjectAttributes::default(),
                             position: None,
                             half_extent: None,
                             region: None,
                         });
+                        ids[s].insert(obj_id.clone(), scene.objects.len() - 1);
                         scene.objects.len() - 1
                     }
                 };
@@ -478,5 +467,5 @@ fn load_boxes(
             }
         }
     }
-    Ok(())
+    Ok(ids)
 }

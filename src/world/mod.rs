@@ -106,7 +106,7 @@ impl FromStr for Split {
 }
 
 /// How an object looks: optional because real annotations carry only a name.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ObjectAttributes {
     /// Colour word as a person would say it ("blue").
     pub colour: Option<String>,

@@ -15,7 +15,8 @@ use crate::cli::{
 };
 use crate::session_cmd::SessionsDir;
 use feedtta::session::{self, NewSession, Session, SessionError};
-use feedtta::tui::{App, KeyMap, Outgoing, Reply, Request, Worker, ui};
+use feedtta::session::{Outcome, Worker};
+use feedtta::tui::{App, KeyMap, Outgoing, Reply, ui};
 
 #[derive(Debug, Clone, Args)]
 pub struct AnnotateArgs {
@@ -58,7 +59,7 @@ impl AnnotateArgs {
 
 enum AppEvent {
     Input(Event),
-    Worker(Reply),
+    Worker(Outcome),
 }
 
 /// How long a step shows while a trajectory plays.
@@ -126,27 +127,25 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     let mut app = App::new(session.world().clone(), keys, annotator, truecolor);
     let name = session.config().name.clone();
     let (tx, rx) = mpsc::channel::<AppEvent>();
-    let worker_tx = tx.clone();
     // The recording is fed from the learner thread, after each event is safe in the log.
     let mut rec = crate::rerun_cmd::Rec::start(&a.rerun, session.world().clone())?;
-    let observer: feedtta::tui::worker::Observer = Box::new(move |s, e| rec.event(s.world(), e));
-    let worker = Worker::spawn(session, Some(observer), move |reply| {
-        let _ = worker_tx.send(AppEvent::Worker(reply));
-    })
-    .context("starting the learner thread")?;
+    let observer: feedtta::session::Observer = Box::new(move |s, e| rec.event(s.world(), e));
+    let worker = Worker::spawn(session, Some(observer)).context("starting the learner thread")?;
+    app.on_reply(Reply::View(Box::new((*worker.snapshot().view).clone())));
     // Blocking reads on their own thread, so the loop waits on one channel for everything.
+    let input = tx.clone();
     std::thread::Builder::new()
         .name("feedtta-input".into())
         .spawn(move || {
             while let Ok(ev) = event::read() {
-                if tx.send(AppEvent::Input(ev)).is_err() {
+                if input.send(AppEvent::Input(ev)).is_err() {
                     break;
                 }
             }
         })
         .context("starting the input thread")?;
     let mut terminal = ratatui::try_init().context("setting up the terminal")?;
-    let result = run_loop(&mut terminal, &mut app, &worker, &rx);
+    let result = run_loop(&mut terminal, &mut app, &worker, &tx, &rx);
     ratatui::restore();
     // Finishes what was sent: every label the screen acknowledged is in the log.
     let session = worker.shutdown();
@@ -169,11 +168,12 @@ fn run_loop(
     terminal: &mut ratatui::DefaultTerminal,
     app: &mut App,
     worker: &Worker,
+    tx: &mpsc::Sender<AppEvent>,
     rx: &mpsc::Receiver<AppEvent>,
 ) -> anyhow::Result<()> {
     loop {
         terminal.draw(|f| ui::draw(f, app))?;
-        let ev = if app.playing {
+        let ev = if app.playing() {
             match rx.recv_timeout(PLAY_STEP) {
                 Ok(ev) => Some(ev),
                 Err(mpsc::RecvTimeoutError::Timeout) => None,
@@ -187,11 +187,17 @@ fn run_loop(
         };
         match ev {
             None => app.on_tick(),
-            Some(AppEvent::Worker(reply)) => app.on_reply(reply),
+            // The snapshot is published before the outcome is sent, so it is at least as new.
+            Some(AppEvent::Worker(outcome)) => {
+                app.on_reply(Reply::new(&outcome, (*worker.snapshot().view).clone()))
+            }
             Some(AppEvent::Input(Event::Key(key))) => match app.on_key(key) {
                 Some(Outgoing::Quit) => return Ok(()),
                 Some(Outgoing::Command(c)) => {
-                    anyhow::ensure!(worker.send(Request::Apply(c)), "the learner thread stopped")
+                    let tx = tx.clone();
+                    worker.send(c.into(), move |outcome| {
+                        let _ = tx.send(AppEvent::Worker(outcome));
+                    });
                 }
                 None => {}
             },

@@ -84,7 +84,7 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
                     if let Some(p) = &args.rerun {
                         println!("session {name}: recording to {}", p.display());
                     }
-                    let observer: feedtta::tui::worker::Observer =
+                    let observer: feedtta::session::Observer =
                         Box::new(move |s, e| rec.event(s.world(), e));
                     Some(observer)
                 }

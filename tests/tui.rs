@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use feedtta::learn::adapt::AdaptConfig;
 use feedtta::learn::tta::LearnerConfig;
-use feedtta::session::{Action, Command, NewSession, Session, SessionFiles};
-use feedtta::tui::{App, KeyMap, Outgoing, Reply, View, Worker, ui};
+use feedtta::session::{Action, Command, NewSession, Session, SessionFiles, View, Worker};
+use feedtta::tui::{App, KeyMap, Mode, Outgoing, Reply, ui};
 use feedtta::world::Split;
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
@@ -112,7 +112,10 @@ fn screens_snapshot() {
     app.on_key(key('?'));
     insta::assert_snapshot!("help_120x40", screen(&app, 120, 40));
     app.on_key(key('x'));
-    assert!(!app.help, "any key closes the help");
+    assert!(
+        !matches!(app.mode, Mode::Help { .. }),
+        "any key closes the help"
+    );
     insta::assert_snapshot!("too_small_70x20", screen(&app, 70, 20));
     press(&mut app, &mut s, 'k');
     assert!(s.pending().is_none());
@@ -139,7 +142,7 @@ fn keys_become_commands_naming_the_shown_episode() {
         }
         other => panic!("{other:?}"),
     }
-    assert!(!app.revealed, "a new episode starts hidden");
+    assert!(!app.revealed(), "a new episode starts hidden");
     assert!(matches!(
         press(&mut app, &mut s, 'n'),
         Some(Outgoing::Command(Command::Feedback { .. }))
@@ -159,7 +162,7 @@ fn keys_become_commands_naming_the_shown_episode() {
     );
     // While a command is with the learner, a second label is held back, not sent.
     assert!(app.on_key(key('s')).is_some());
-    assert!(app.busy);
+    assert!(app.busy());
     assert_eq!(app.on_key(key('f')), None);
     assert!(app.message.as_deref().unwrap().contains("updating"));
     assert_eq!(app.on_key(key('q')), Some(Outgoing::Quit));
@@ -177,15 +180,8 @@ fn keys_become_commands_naming_the_shown_episode() {
 #[test]
 fn the_learner_thread_applies_commands_and_answers_with_views() {
     let s = session("worker", 5);
-    let (tx, rx) = std::sync::mpsc::channel();
-    let worker = Worker::spawn(s, None, move |r| {
-        let _ = tx.send(r);
-    })
-    .unwrap();
-    let first = match rx.recv_timeout(Duration::from_secs(60)).unwrap() {
-        Reply::View(v) => v,
-        Reply::Error { message, .. } => panic!("{message}"),
-    };
+    let worker = Worker::spawn(s, None).unwrap();
+    let first = worker.snapshot().view;
     let p = first.pending.clone().unwrap();
     let fail = Command::Feedback {
         episode: p.episode.clone(),
@@ -193,14 +189,23 @@ fn the_learner_thread_applies_commands_and_answers_with_views() {
         annotator: None,
         revealed_goal: false,
     };
-    assert!(worker.send(feedtta::tui::Request::Apply(fail.clone())));
-    assert!(worker.send(feedtta::tui::Request::Apply(fail)));
-    match rx.recv_timeout(Duration::from_secs(60)).unwrap() {
+    let (tx, rx) = std::sync::mpsc::channel();
+    for _ in 0..2 {
+        let tx = tx.clone();
+        worker.send(fail.clone().into(), move |outcome| {
+            let _ = tx.send(outcome);
+        });
+    }
+    let reply = |rx: &std::sync::mpsc::Receiver<_>, worker: &Worker| {
+        let outcome = rx.recv_timeout(Duration::from_secs(60)).unwrap();
+        Reply::new(&outcome, (*worker.snapshot().view).clone())
+    };
+    match reply(&rx, &worker) {
         Reply::View(v) => assert_eq!(v.progress.0, 1),
         Reply::Error { message, .. } => panic!("{message}"),
     }
     // The same answer twice (a key pressed twice before the reply): refused, not re-applied.
-    match rx.recv_timeout(Duration::from_secs(60)).unwrap() {
+    match reply(&rx, &worker) {
         Reply::Error { message, view } => {
             assert!(message.contains("not the pending episode"), "{message}");
             assert_eq!(view.progress.0, 1);

@@ -27,32 +27,51 @@
 //! `none`, nothing is rolled out and the parameters never change), and the labels export as
 //! any session's do.
 
+mod config;
+mod error;
+mod event;
+mod files;
+mod replay;
 mod report;
 mod script;
 mod store;
+mod view;
+pub mod worker;
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
-
+pub use config::{
+    ExternalRecord, NewSession, PolicyRecord, SessionConfig, TRAJECTORIES_FILE, validate_name,
+};
+pub use error::SessionError;
+pub use event::{
+    Action, Command, EpisodeRecord, EpisodeRef, Event, StepRecord, TruthRecord, UpdateRecord,
+    effective, iso8601, now_ms,
+};
+pub use files::{SessionFiles, list};
+pub use replay::{EventObserver, ReplayReport, replay};
 pub use report::{Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary, export};
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
+pub use view::{PendingView, View};
+pub use worker::{Applied, Observer, Outcome, Refusal, Request, Snapshot, Worker};
 
-use crate::eval::{EvalError, ResultEntry, parse_results};
+use crate::eval::{ResultEntry, parse_results};
 use crate::learn::adapt::{Order, plan_stream};
 use crate::learn::online::{Online, OnlineState, Played};
-use crate::learn::tta::{LearnError, LearnerConfig, Method};
+use crate::learn::tta::{LearnerConfig, Method};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
-use crate::policy::agent::{Agent, Rollout, RolloutMode};
-use crate::policy::checkpoint::{self, CheckpointError, digest, digest_bytes};
-use crate::policy::{Model, Tape};
-use crate::sim::{DEFAULT_STEP_CAP, Trajectory};
-use crate::world::{Split, TaskRef, World, WorldError};
+use crate::policy::Model;
+use crate::policy::agent::{Agent, Rollout};
+use crate::policy::checkpoint::{self, digest, digest_bytes};
+use crate::sim::DEFAULT_STEP_CAP;
+use crate::world::{Split, TaskRef, World};
+use event::{step_records, trajectory_digest};
+use files::load_parts;
 
 /// Version of session.json, events.jsonl and checkpoint files this build reads and writes.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -62,265 +81,6 @@ pub const DEFAULT_CHECKPOINT_EVERY: usize = 25;
 
 /// In-memory snapshots kept for instant undo; deeper undos rebuild from a checkpoint.
 const RECENT_SNAPSHOTS: usize = 64;
-
-#[derive(Debug, thiserror::Error)]
-pub enum SessionError {
-    #[error("{got} is not the pending episode ({})", pending.as_ref().map_or("none: the session is finished".to_string(), |p| p.to_string()))]
-    StaleEpisode {
-        pending: Option<EpisodeRef>,
-        got: EpisodeRef,
-    },
-    #[error("undo issued at event {got}, but the session is at event {next}: refresh and retry")]
-    StaleUndo { next: u64, got: u64 },
-    #[error("nothing to undo")]
-    NothingToUndo,
-    #[error("the session is finished: all {total} episodes are answered")]
-    SessionFinished { total: usize },
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{}:{line}: {reason}", path.display())]
-    Corrupt {
-        path: PathBuf,
-        line: usize,
-        reason: String,
-    },
-    #[error("{}: {reason}", path.display())]
-    BadFile { path: PathBuf, reason: String },
-    #[error("{}: schema_version {found} is not supported (this build reads {SCHEMA_VERSION})", path.display())]
-    Schema { path: PathBuf, found: u64 },
-    #[error("{}: the session is open in another process ({holder}); close it there first", path.display())]
-    Locked { path: PathBuf, holder: String },
-    #[error("{}: a session already exists there", .0.display())]
-    Exists(PathBuf),
-    #[error("{}: no session there (no session.json)", .0.display())]
-    NotFound(PathBuf),
-    #[error(
-        "invalid session name `{0}`: use 1-64 letters, digits, `-`, `_` or `.`, not starting with `.`"
-    )]
-    BadName(String),
-    #[error("{}:{line}: event {seq} does not replay: {what}", path.display())]
-    Divergence {
-        path: PathBuf,
-        line: usize,
-        seq: u64,
-        what: String,
-    },
-    #[error("{}:{line}: {reason}", path.display())]
-    Script {
-        path: PathBuf,
-        line: usize,
-        reason: String,
-    },
-    #[error(transparent)]
-    Checkpoint(#[from] CheckpointError),
-    #[error(transparent)]
-    World(#[from] WorldError),
-    #[error(transparent)]
-    Learn(#[from] LearnError),
-    #[error(transparent)]
-    Trajectories(#[from] EvalError),
-}
-
-/// What session.json records: everything needed to rebuild the session from its log.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SessionConfig {
-    pub schema_version: u32,
-    pub name: String,
-    /// World spec (`synth:7`).
-    pub world: String,
-    pub split: Split,
-    pub policy: PolicyRecord,
-    pub learner: LearnerConfig,
-    pub rollout: RolloutMode,
-    /// The one seed every generator derives from: the stream order (as `adapt --order
-    /// general` with nothing held out), each episode's rollout, and the learner.
-    pub seed: u64,
-    /// Stream length.
-    pub episodes: usize,
-    pub checkpoint_every: usize,
-    pub created_ms: u64,
-    pub created: String,
-    /// Another agent's trajectories, labelled instead of the policy's own rollouts.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub external: Option<ExternalRecord>,
-}
-
-/// The results file an external session shows: where it came from, the copy in the session
-/// directory, its digest and how many entries it has.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExternalRecord {
-    pub source: String,
-    pub file: String,
-    pub digest: String,
-    pub entries: usize,
-}
-
-/// The session's copy of an external results file.
-pub const TRAJECTORIES_FILE: &str = "trajectories.json";
-
-/// The initial policy: where it came from, the copy in the session directory, its digest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PolicyRecord {
-    pub source: String,
-    pub file: String,
-    pub digest: String,
-}
-
-/// Settings of a new session.
-#[derive(Debug, Clone)]
-pub struct NewSession {
-    pub world: String,
-    pub split: Split,
-    pub policy: PathBuf,
-    pub learner: LearnerConfig,
-    pub rollout: RolloutMode,
-    pub seed: u64,
-    /// Stream length cap (default: every episode of the split once).
-    pub episodes: Option<usize>,
-    pub checkpoint_every: usize,
-    /// Label another agent's episodes from this results file (R2R submission format) instead
-    /// of the policy's own; the learner is then off.
-    pub trajectories: Option<PathBuf>,
-}
-
-/// Names an episode as shown: its instruction id and the sequence number the event
-/// answering it will get (so each showing, even of the same episode after an undo, differs).
-#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub struct EpisodeRef {
-    pub id: String,
-    pub seq: u64,
-}
-
-impl std::fmt::Display for EpisodeRef {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "episode {} at event {}", self.id, self.seq)
-    }
-}
-
-/// The only way a session changes.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Command {
-    /// The annotator's verdict on the pending episode; the learner updates from it.
-    Feedback {
-        episode: EpisodeRef,
-        feedback: Feedback,
-        annotator: Option<String>,
-        /// Whether the annotator had the expert path and goal revealed when answering.
-        revealed_goal: bool,
-    },
-    /// Pass the pending episode without a label (learners that need none still update).
-    Skip {
-        episode: EpisodeRef,
-        annotator: Option<String>,
-    },
-    /// Revert the last answer and its update; its episode is pending again. `seq` is the
-    /// sequence number the issuer saw as next ([`Session::next_seq`]).
-    Undo { seq: u64, annotator: Option<String> },
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Action {
-    Success,
-    Fail,
-    Skip,
-    Undo,
-}
-
-impl Action {
-    pub fn feedback(self) -> Option<Feedback> {
-        match self {
-            Action::Success => Some(Feedback::Success),
-            Action::Fail => Some(Feedback::Fail),
-            Action::Skip | Action::Undo => None,
-        }
-    }
-}
-
-/// One line of events.jsonl.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Event {
-    /// 1, 2, 3, ...: the line number.
-    pub seq: u64,
-    /// Unix time in milliseconds when the event was applied.
-    pub time_ms: u64,
-    pub action: Action,
-    pub annotator: Option<String>,
-    /// Stream position and instruction id of the episode answered (for an undo: the episode
-    /// whose answer it reverts, now pending again).
-    pub index: usize,
-    pub episode_id: String,
-    /// Digest of the parameters after the event.
-    pub params_digest: String,
-    /// For an undo: the event it reverted.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub undone: Option<u64>,
-    /// For an answer: the episode as it was shown and answered.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub record: Option<Box<EpisodeRecord>>,
-}
-
-/// One step of a rollout as the policy saw it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StepRecord {
-    /// Option taken (the last option is STOP).
-    pub action: usize,
-    /// The policy's distribution over the options, at temperature 1.
-    pub probs: Vec<f32>,
-    /// Its entropy in nats.
-    pub entropy: f32,
-}
-
-/// Ground truth of an episode, when the world knows it: for metrics and the annotator's
-/// agreement, never for the learner.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TruthRecord {
-    /// The adapted policy's episode, as shown.
-    pub score: EpisodeScore,
-    /// The base policy on the same episode with the same generator.
-    pub base: EpisodeScore,
-    /// What a perfect annotator would have said.
-    pub success: bool,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct UpdateRecord {
-    pub updated: bool,
-    pub grad_norm: f32,
-    pub reversed_fraction: f32,
-    /// Wall-clock time of the update in microseconds (not part of any digest).
-    pub micros: f64,
-}
-
-/// An answered episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeRecord {
-    pub index: usize,
-    pub episode_id: String,
-    pub scan: String,
-    pub instruction: String,
-    /// `None` for a skip.
-    pub feedback: Option<Feedback>,
-    pub revealed_goal: bool,
-    /// Unix time in milliseconds when the episode became pending.
-    pub shown_ms: u64,
-    /// The trajectory in the R2R results format.
-    pub trajectory: Trajectory,
-    /// Object id grounded at the end (object-seeking instructions).
-    pub predicted_object: Option<String>,
-    pub steps: Vec<StepRecord>,
-    /// The policy's own estimate of success: `None`, the policy has no success head (the
-    /// paper's target policies have none either; F comes from outside).
-    pub success_estimate: Option<f32>,
-    pub truth: Option<TruthRecord>,
-    pub update: UpdateRecord,
-    /// L1 magnitude of the adaptable parameters after the update.
-    pub weight_l1: f64,
-    pub trajectory_digest: String,
-}
 
 /// The episode waiting for an answer, rolled out before it is shown.
 #[derive(Debug, Clone)]
@@ -349,173 +109,11 @@ pub struct ResumeInfo {
     pub warnings: Vec<String>,
 }
 
-/// Checks a session name: it becomes a directory name and a URL segment.
-pub fn validate_name(name: &str) -> Result<(), SessionError> {
-    let ok = !name.is_empty()
-        && name.len() <= 64
-        && !name.starts_with('.')
-        && name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
-    if ok {
-        Ok(())
-    } else {
-        Err(SessionError::BadName(name.to_string()))
-    }
-}
-
-pub fn now_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
-
-/// `2026-12-12T09:52:08.123Z` for a Unix time in milliseconds.
-pub fn iso8601(ms: u64) -> String {
-    let secs = ms / 1000;
-    let (days, rem) = (secs / 86_400, secs % 86_400);
-    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
-    let z = days as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{:03}Z",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60,
-        ms % 1000
-    )
-}
-
 /// The stream of a session: the split's instructions in the seeded order `adapt` uses
 /// (general order, nothing held out), cut to `episodes`.
 pub fn stream_of(world: &World, split: Split, seed: u64, episodes: Option<usize>) -> Vec<TaskRef> {
     let plan = plan_stream(world, split, Order::General, seed, 0.0, episodes);
     plan.segments.into_iter().next().map_or(Vec::new(), |s| s.0)
-}
-
-/// Digest of what a rollout did and how the policy saw it: the trajectory, the options taken
-/// with their full distributions, the grounded object.
-fn trajectory_digest(rollout: &Rollout, steps: &[StepRecord]) -> String {
-    let mut bytes = Vec::new();
-    for p in &rollout.trajectory.trajectory {
-        bytes.extend_from_slice(p.0.as_bytes());
-        bytes.extend_from_slice(&p.1.to_le_bytes());
-        bytes.extend_from_slice(&p.2.to_le_bytes());
-    }
-    for s in steps {
-        bytes.extend_from_slice(&(s.action as u64).to_le_bytes());
-        for p in &s.probs {
-            bytes.extend_from_slice(&p.to_le_bytes());
-        }
-    }
-    let object = rollout.predicted_object.map_or(u64::MAX, |o| o as u64);
-    bytes.extend_from_slice(&object.to_le_bytes());
-    digest_bytes(bytes)
-}
-
-fn step_records(rollout: &Rollout, tape: &Tape<f32>) -> Vec<StepRecord> {
-    rollout
-        .actions
-        .iter()
-        .enumerate()
-        .map(|(t, &action)| StepRecord {
-            action,
-            probs: tape.step_probs(t).to_vec(),
-            entropy: rollout.entropies[t],
-        })
-        .collect()
-}
-
-/// The events in effect: indices (into `events`) of the answers not undone, in order. Checks
-/// the log's structure: each answer is for the next stream position, each undo reverts the
-/// last answer in effect.
-pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionError> {
-    let mut stack: Vec<usize> = Vec::new();
-    for (i, e) in events.iter().enumerate() {
-        let corrupt = |reason: String| SessionError::Corrupt {
-            path: path.to_path_buf(),
-            line: i + 1,
-            reason,
-        };
-        match e.action {
-            Action::Undo => {
-                let top = stack
-                    .last()
-                    .map(|&j| events[j].seq)
-                    .ok_or_else(|| corrupt("undo with no answer in effect".into()))?;
-                if e.undone != Some(top) {
-                    return Err(corrupt(format!(
-                        "undo reverts event {:?}, but the last answer in effect is event {top}",
-                        e.undone
-                    )));
-                }
-                stack.pop();
-            }
-            action => {
-                let Some(r) = &e.record else {
-                    return Err(corrupt("answer without its episode record".into()));
-                };
-                if r.index != stack.len() || e.index != r.index {
-                    return Err(corrupt(format!(
-                        "answer for stream position {}, but position {} was pending",
-                        r.index,
-                        stack.len()
-                    )));
-                }
-                if r.feedback != action.feedback() {
-                    return Err(corrupt("action and recorded feedback disagree".into()));
-                }
-                stack.push(i);
-            }
-        }
-    }
-    Ok(stack)
-}
-
-type Parts = (Arc<World>, Model, Vec<f32>, Option<Vec<ResultEntry>>);
-
-/// Loads the world, the session's copy of the policy and, for an external session, its copy
-/// of the results file, checking both copies' digests.
-fn load_parts(dir: &Path, config: &SessionConfig) -> Result<Parts, SessionError> {
-    let world = World::shared(&config.world)?;
-    let external = match &config.external {
-        None => None,
-        Some(x) => {
-            let path = dir.join(&x.file);
-            let bytes = std::fs::read(&path).map_err(store::io(&path))?;
-            let d = digest_bytes(bytes.iter().copied());
-            if d != x.digest {
-                return Err(SessionError::BadFile {
-                    path,
-                    reason: format!(
-                        "digest {d} does not match {} recorded in session.json",
-                        x.digest
-                    ),
-                });
-            }
-            let text = String::from_utf8_lossy(&bytes);
-            Some(parse_results(&text, &path, &world, config.split, false)?.entries)
-        }
-    };
-    let path = dir.join(&config.policy.file);
-    let (model, params, meta) = checkpoint::load(&path)?;
-    if meta.param_digest != config.policy.digest {
-        return Err(SessionError::BadFile {
-            path,
-            reason: format!(
-                "policy digest {} does not match {} recorded in session.json",
-                meta.param_digest, config.policy.digest
-            ),
-        });
-    }
-    Ok((world, model, params, external))
 }
 
 pub struct Session {
@@ -1170,201 +768,4 @@ impl Session {
     pub fn summary(&self) -> Summary {
         Summary::new(&self.config, &self.events, &self.stack)
     }
-
-    /// The command a script decision stands for against the current state. `Truth` answers
-    /// with the ground truth of the pending episode (a simulated perfect annotator).
-    pub fn command_for(&self, decision: Decision, annotator: Option<String>) -> Option<Command> {
-        let pending = self.pending.as_ref();
-        let episode = || pending.map(|p| p.episode.clone());
-        Some(match decision {
-            Decision::Success | Decision::Fail | Decision::Truth => {
-                let p = pending?;
-                let feedback = match decision {
-                    Decision::Success => Feedback::Success,
-                    Decision::Fail => Feedback::Fail,
-                    _ => Feedback::from_success(Verdict::of(&p.score).success),
-                };
-                Command::Feedback {
-                    episode: episode()?,
-                    feedback,
-                    annotator,
-                    revealed_goal: false,
-                }
-            }
-            Decision::Skip => Command::Skip {
-                episode: episode()?,
-                annotator,
-            },
-            Decision::Undo => Command::Undo {
-                seq: self.next_seq(),
-                annotator,
-            },
-        })
-    }
-}
-
-/// Called by [`replay`] with each logged event once it has re-executed (for a recording).
-pub type EventObserver<'a> = &'a mut dyn FnMut(&World, &Event);
-
-/// What [`replay`] checked.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ReplayReport {
-    pub session: String,
-    pub events: usize,
-    pub answers: usize,
-    pub undos: usize,
-    pub final_params_digest: String,
-    pub seconds: f64,
-    pub warnings: Vec<String>,
-}
-
-/// Re-executes every event of the session in `dir` from its initial policy, in memory,
-/// checking each recorded trajectory and parameter digest; the first disagreement is a
-/// [`SessionError::Divergence`] naming the line. Reads only: a session open elsewhere can be
-/// replayed, and a torn final line is reported, not moved.
-pub fn replay(
-    dir: &Path,
-    progress: &mut dyn FnMut(usize, usize),
-    mut on_event: Option<EventObserver<'_>>,
-) -> Result<ReplayReport, SessionError> {
-    let t0 = Instant::now();
-    let config = store::read_config(dir)?;
-    let log = store::read_log(dir)?;
-    let path = dir.join(EVENTS_FILE);
-    effective(&log.events, &path)?;
-    let (world, model, params, external) = load_parts(dir, &config)?;
-    let mut s = Session::assemble(dir, config, world, model, params, external, None);
-    s.use_checkpoints = false;
-    s.check_episodes(&log.events)?;
-    s.advance();
-    let total = log.events.len();
-    let (mut answers, mut undos) = (0, 0);
-    for (i, logged) in log.events.iter().enumerate() {
-        let divergence = |what: String| SessionError::Divergence {
-            path: path.clone(),
-            line: i + 1,
-            seq: logged.seq,
-            what,
-        };
-        let command = match logged.action {
-            Action::Undo => {
-                undos += 1;
-                Command::Undo {
-                    seq: logged.seq,
-                    annotator: logged.annotator.clone(),
-                }
-            }
-            action => {
-                answers += 1;
-                let p = s
-                    .pending
-                    .as_ref()
-                    .ok_or_else(|| divergence("an answer after the stream's end".into()))?;
-                let r = logged
-                    .record
-                    .as_deref()
-                    .ok_or_else(|| divergence("answer without its episode record".into()))?;
-                if p.trajectory_digest != r.trajectory_digest {
-                    return Err(divergence(format!(
-                        "episode {} rolled out with trajectory digest {}, the log has {}",
-                        p.episode.id, p.trajectory_digest, r.trajectory_digest
-                    )));
-                }
-                let episode = p.episode.clone();
-                match action.feedback() {
-                    Some(feedback) => Command::Feedback {
-                        episode,
-                        feedback,
-                        annotator: logged.annotator.clone(),
-                        revealed_goal: r.revealed_goal,
-                    },
-                    None => Command::Skip {
-                        episode,
-                        annotator: logged.annotator.clone(),
-                    },
-                }
-            }
-        };
-        let event = s.apply(command).map_err(|e| divergence(e.to_string()))?;
-        if event.params_digest != logged.params_digest {
-            return Err(divergence(format!(
-                "parameter digest {} after the event, the log has {}",
-                event.params_digest, logged.params_digest
-            )));
-        }
-        if let Some(f) = on_event.as_mut() {
-            // The logged event: it carries the original times and annotator.
-            f(&s.world, logged);
-        }
-        progress(i + 1, total);
-    }
-    let mut warnings = Vec::new();
-    if let Some(torn) = &log.torn {
-        warnings.push(format!(
-            "{}: final line {} is torn ({} bytes without a newline) and was not replayed",
-            path.display(),
-            total + 1,
-            torn.len()
-        ));
-    }
-    Ok(ReplayReport {
-        session: s.config.name.clone(),
-        events: total,
-        answers,
-        undos,
-        final_params_digest: s.params_digest(),
-        seconds: t0.elapsed().as_secs_f64(),
-        warnings,
-    })
-}
-
-/// A session's files read without opening it (no lock, no re-execution): for listing,
-/// showing and exporting, also while it is open elsewhere.
-#[derive(Debug, Clone)]
-pub struct SessionFiles {
-    pub dir: PathBuf,
-    pub config: SessionConfig,
-    pub events: Vec<Event>,
-    pub stack: Vec<usize>,
-    /// Bytes of a torn (or still being written) final line.
-    pub torn: Option<usize>,
-}
-
-impl SessionFiles {
-    pub fn read(dir: &Path) -> Result<SessionFiles, SessionError> {
-        let config = store::read_config(dir)?;
-        let log = store::read_log(dir)?;
-        let stack = effective(&log.events, &dir.join(EVENTS_FILE))?;
-        Ok(SessionFiles {
-            dir: dir.to_path_buf(),
-            config,
-            events: log.events,
-            stack,
-            torn: log.torn.map(|t| t.len()),
-        })
-    }
-
-    pub fn summary(&self) -> Summary {
-        Summary::new(&self.config, &self.events, &self.stack)
-    }
-
-    pub fn answers(&self) -> impl Iterator<Item = &Event> + '_ {
-        self.stack.iter().map(|&i| &self.events[i])
-    }
-}
-
-/// The sessions under `root` (directories with a session.json), by name.
-pub fn list(root: &Path) -> Result<Vec<Result<SessionFiles, SessionError>>, SessionError> {
-    let rd = match std::fs::read_dir(root) {
-        Ok(rd) => rd,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(store::io(root)(e)),
-    };
-    let mut dirs: Vec<PathBuf> = rd
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| p.join(CONFIG_FILE).exists())
-        .collect();
-    dirs.sort();
-    Ok(dirs.iter().map(|d| SessionFiles::read(d)).collect())
 }

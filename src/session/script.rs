@@ -18,7 +18,8 @@
 
 use std::path::Path;
 
-use super::{Action, SessionError};
+use super::{Action, Command, Session, SessionError};
+use crate::oracle::{Feedback, Verdict};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Decision {
@@ -125,5 +126,38 @@ mod tests {
             "{err}"
         );
         assert!(parse_script("s a b\n", p).is_err());
+    }
+}
+
+impl Session {
+    /// The command a script decision stands for against the current state. `Truth` answers
+    /// with the ground truth of the pending episode (a simulated perfect annotator).
+    pub fn command_for(&self, decision: Decision, annotator: Option<String>) -> Option<Command> {
+        let pending = self.pending.as_ref();
+        let episode = || pending.map(|p| p.episode.clone());
+        Some(match decision {
+            Decision::Success | Decision::Fail | Decision::Truth => {
+                let p = pending?;
+                let feedback = match decision {
+                    Decision::Success => Feedback::Success,
+                    Decision::Fail => Feedback::Fail,
+                    _ => Feedback::from_success(Verdict::of(&p.score).success),
+                };
+                Command::Feedback {
+                    episode: episode()?,
+                    feedback,
+                    annotator,
+                    revealed_goal: false,
+                }
+            }
+            Decision::Skip => Command::Skip {
+                episode: episode()?,
+                annotator,
+            },
+            Decision::Undo => Command::Undo {
+                seq: self.next_seq(),
+                annotator,
+            },
+        })
     }
 }

@@ -7,11 +7,9 @@ use std::sync::Arc;
 use ratatui::crossterm::event::{KeyEvent, KeyEventKind};
 
 use super::keys::{Intent, KeyMap};
-use super::view::View;
-use super::worker::Reply;
 use crate::oracle::Feedback;
 use crate::render::{PanoramaOptions, RgbImage, TopDown, render_panorama};
-use crate::session::Command;
+use crate::session::{Command, Outcome, View};
 use crate::sim::observe;
 use crate::world::World;
 
@@ -20,6 +18,53 @@ use crate::world::World;
 pub enum Outgoing {
     Command(Command),
     Quit,
+}
+
+/// What the learner thread said, with the state as it published it.
+#[derive(Debug)]
+pub enum Reply {
+    /// The state after the session opened or a command was applied.
+    View(Box<View>),
+    /// A command was refused or failed (nothing changed), or it was applied with a warning.
+    /// The view is current.
+    Error { message: String, view: Box<View> },
+}
+
+impl Reply {
+    pub fn new(outcome: &Outcome, view: View) -> Reply {
+        let view = Box::new(view);
+        match outcome {
+            Ok(a) if a.warnings.is_empty() => Reply::View(view),
+            Ok(a) => Reply::Error {
+                message: a.warnings.join("; "),
+                view,
+            },
+            Err(e) => Reply::Error {
+                message: e.to_string(),
+                view,
+            },
+        }
+    }
+}
+
+/// What the screen is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Showing one step of the trajectory.
+    Watching,
+    /// Stepping through the trajectory on a timer.
+    Playing,
+    /// The help screen over either; `playing` says which resumes.
+    Help { playing: bool },
+}
+
+/// Whether the expert path and goal are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reveal {
+    Hidden,
+    Shown,
+    /// Shown earlier for this episode and hidden again (still recorded with the answer).
+    HiddenAgain,
 }
 
 /// Tile width of the panorama rendered for the terminal: a few source pixels per cell.
@@ -33,16 +78,13 @@ pub struct App {
     pub truecolor: bool,
     /// None until the learner thread has opened the session.
     pub view: Option<View>,
-    /// A command is with the learner thread; labels wait for its reply.
-    pub busy: bool,
-    pub help: bool,
+    /// The command with the learner thread; labels wait for its reply.
+    pub awaiting: Option<Command>,
+    pub mode: Mode,
     /// Position on the trajectory (index into the path).
     pub step: usize,
-    pub playing: bool,
-    /// Expert path and goal drawn.
-    pub reveal_shown: bool,
-    /// Whether they were shown at all for this episode (recorded with the answer).
-    pub revealed: bool,
+    /// The expert path and goal of this episode.
+    pub reveal: Reveal,
     pub message: Option<String>,
     /// The panorama at (episode seq, step), rendered once per position.
     pub pano: Option<(u64, usize, RgbImage)>,
@@ -61,17 +103,32 @@ impl App {
             annotator,
             truecolor,
             view: None,
-            busy: false,
-            help: false,
+            awaiting: None,
+            mode: Mode::Watching,
             step: 0,
-            playing: false,
-            reveal_shown: false,
-            revealed: false,
+            reveal: Reveal::Hidden,
             message: None,
             pano: None,
             seen: Vec::new(),
             topdown: None,
         }
+    }
+
+    pub fn busy(&self) -> bool {
+        self.awaiting.is_some()
+    }
+
+    pub fn playing(&self) -> bool {
+        matches!(self.mode, Mode::Playing | Mode::Help { playing: true })
+    }
+
+    /// Whether the goal was shown at all for this episode (recorded with the answer).
+    pub fn revealed(&self) -> bool {
+        self.reveal != Reveal::Hidden
+    }
+
+    fn pause(&mut self) {
+        self.mode = Mode::Watching;
     }
 
     fn path_len(&self) -> usize {
@@ -87,9 +144,13 @@ impl App {
             return None;
         }
         let intent = self.keys.intent(&key);
-        if self.help {
+        if let Mode::Help { playing } = self.mode {
             // Any key closes the help; quit still quits.
-            self.help = false;
+            self.mode = if playing {
+                Mode::Playing
+            } else {
+                Mode::Watching
+            };
             return (intent == Some(Intent::Quit)).then_some(Outgoing::Quit);
         }
         let intent = intent?;
@@ -97,37 +158,47 @@ impl App {
         let last = self.path_len().saturating_sub(1);
         match intent {
             Intent::Quit => return Some(Outgoing::Quit),
-            Intent::Help => self.help = true,
+            Intent::Help => {
+                self.mode = Mode::Help {
+                    playing: self.playing(),
+                }
+            }
             Intent::Prev => {
-                self.playing = false;
+                self.pause();
                 self.step = self.step.saturating_sub(1);
             }
             Intent::Next => {
-                self.playing = false;
+                self.pause();
                 self.step = (self.step + 1).min(last);
             }
             Intent::First => {
-                self.playing = false;
+                self.pause();
                 self.step = 0;
             }
             Intent::Last => {
-                self.playing = false;
+                self.pause();
                 self.step = last;
             }
             Intent::Play => {
                 if self.step >= last {
                     self.step = 0;
                 }
-                self.playing = !self.playing && last > 0;
+                self.mode = if !self.playing() && last > 0 {
+                    Mode::Playing
+                } else {
+                    Mode::Watching
+                };
             }
             Intent::Reveal => {
-                self.reveal_shown = !self.reveal_shown;
-                self.revealed |= self.reveal_shown;
+                self.reveal = match self.reveal {
+                    Reveal::Shown => Reveal::HiddenAgain,
+                    Reveal::Hidden | Reveal::HiddenAgain => Reveal::Shown,
+                };
             }
             Intent::Success | Intent::Fail | Intent::Skip => return self.answer(intent),
             Intent::Undo => {
                 let view = self.view.as_ref()?;
-                if self.busy {
+                if self.busy() {
                     self.message = Some("updating… wait for the last answer".into());
                     return None;
                 }
@@ -135,11 +206,10 @@ impl App {
                     self.message = Some("nothing to undo".into());
                     return None;
                 }
-                self.busy = true;
-                return Some(Outgoing::Command(Command::Undo {
+                return self.send(Command::Undo {
                     seq: view.next_seq,
                     annotator: self.annotator.clone(),
-                }));
+                });
             }
         }
         self.refresh();
@@ -148,7 +218,7 @@ impl App {
 
     fn answer(&mut self, intent: Intent) -> Option<Outgoing> {
         let view = self.view.as_ref()?;
-        if self.busy {
+        if self.busy() {
             self.message = Some("updating… wait for the last answer".into());
             return None;
         }
@@ -168,10 +238,14 @@ impl App {
                     Feedback::Fail
                 },
                 annotator,
-                revealed_goal: self.revealed,
+                revealed_goal: self.revealed(),
             },
         };
-        self.busy = true;
+        self.send(command)
+    }
+
+    fn send(&mut self, command: Command) -> Option<Outgoing> {
+        self.awaiting = Some(command.clone());
         Some(Outgoing::Command(command))
     }
 
@@ -187,14 +261,18 @@ impl App {
             .and_then(|v| v.pending.as_ref())
             .map(|p| p.episode.seq);
         let new = view.pending.as_ref().map(|p| p.episode.seq);
-        self.busy = false;
+        self.awaiting = None;
         self.message = message;
         if old != new {
             // A new showing: watch it from the start.
             self.step = 0;
-            self.playing = view.pending.as_ref().is_some_and(|p| p.path.len() > 1);
-            self.reveal_shown = false;
-            self.revealed = false;
+            let play = view.pending.as_ref().is_some_and(|p| p.path.len() > 1);
+            self.mode = match (self.mode, play) {
+                (Mode::Help { .. }, playing) => Mode::Help { playing },
+                (_, true) => Mode::Playing,
+                (_, false) => Mode::Watching,
+            };
+            self.reveal = Reveal::Hidden;
         }
         self.view = Some(*view);
         self.refresh();
@@ -202,7 +280,7 @@ impl App {
 
     /// One animation step while playing.
     pub fn on_tick(&mut self) {
-        if !self.playing {
+        if !self.playing() {
             return;
         }
         let last = self.path_len().saturating_sub(1);
@@ -210,7 +288,10 @@ impl App {
             self.step += 1;
         }
         if self.step >= last {
-            self.playing = false;
+            self.mode = match self.mode {
+                Mode::Help { .. } => Mode::Help { playing: false },
+                _ => Mode::Watching,
+            };
         }
         self.refresh();
     }

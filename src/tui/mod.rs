@@ -1,17 +1,13 @@
 //! The terminal annotator (ratatui): a front end on the session engine, laid out like
 //! ratatui's component template. [`app::App`] holds the state and turns keys into
-//! [`crate::session::Command`]s; [`worker::Worker`] runs the session (and so the learner)
-//! on its own thread and answers with a [`view::View`]; [`ui::draw`] renders from `&App`.
-//! The terminal itself (raw mode, the event loop) belongs to the binary.
+//! [`crate::session::Command`]s for the session's [`crate::session::Worker`], whose
+//! published [`crate::session::View`] it draws; [`ui::draw`] renders from `&App`. The
+//! terminal itself (raw mode, the event loop) belongs to the binary.
 
 pub mod app;
 pub mod keys;
 pub mod pano;
 pub mod ui;
-pub mod view;
-pub mod worker;
 
-pub use app::{App, Outgoing};
+pub use app::{App, Mode, Outgoing, Reply, Reveal};
 pub use keys::{Intent, KeyMap};
-pub use view::View;
-pub use worker::{Reply, Request, Worker};

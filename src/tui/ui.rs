@@ -11,10 +11,10 @@ use ratatui::widgets::{
     Axis, Block, Borders, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Wrap,
 };
 
-use super::app::App;
+use super::app::{App, Mode, Reveal};
 use super::keys::Intent;
 use super::pano::HalfBlocks;
-use super::view::{PendingView, View};
+use crate::session::{PendingView, View};
 
 /// Below this the screen says so instead of drawing a cramped one.
 pub const MIN_WIDTH: u16 = 80;
@@ -73,7 +73,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
     }
     draw_curves(frame, view, curves);
     draw_status(frame, app, status);
-    if app.help {
+    if matches!(app.mode, Mode::Help { .. }) {
         draw_help(frame, app, view, area);
     }
 }
@@ -97,7 +97,7 @@ fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: R
         " · session {} · {} {} · {}",
         view.session, view.world_name, view.split, view.learner
     )));
-    if app.busy {
+    if app.busy() {
         spans.push(Span::raw("  "));
         spans.push(" updating… ".black().on_yellow());
     }
@@ -176,7 +176,7 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                     }
                 }
             };
-            if app.reveal_shown {
+            if app.reveal == Reveal::Shown {
                 segment(ctx, &p.expert, Color::Cyan);
             }
             segment(ctx, &p.path[..=step], Color::Yellow);
@@ -209,7 +209,7 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             if let Some(&end) = p.path.last() {
                 mark(ctx, end, "E", Color::LightBlue);
             }
-            if app.reveal_shown {
+            if app.reveal == Reveal::Shown {
                 mark(ctx, p.goal, "G", Color::Magenta);
             }
             mark(ctx, here, "@", Color::Red);
@@ -308,7 +308,7 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             .map_or(o.as_str(), |x| x.category.as_str());
         spans.push(Span::raw(format!(" · grounded: {name}")));
     }
-    if app.reveal_shown
+    if app.reveal == Reveal::Shown
         && let Some(g) = &p.goal_object
     {
         spans.push(Span::styled(
@@ -343,7 +343,7 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             p.steps[u].entropy
         )));
     }
-    if app.playing {
+    if app.playing() {
         scrub.push(Span::styled("   ▶ playing", Style::new().fg(Color::Green)));
     }
     let dist = match p.steps.get(step) {

@@ -26,7 +26,8 @@ use axum::response::{IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
 use serde_json::json;
 
-pub use hub::{Hub, HubError, ObserverFactory, Refusal};
+use crate::session::{Refusal, Worker};
+pub use hub::{Hub, HubError, ObserverFactory};
 
 /// Largest request body accepted (a feedback is ~200 bytes; a creation form under 1 KB).
 pub const MAX_BODY: usize = 16 * 1024;
@@ -254,7 +255,7 @@ pub async fn blocking<T: Send + 'static>(
 }
 
 /// The session `name`, opened if needed.
-pub async fn live(state: &Shared, name: &str) -> Result<Arc<hub::Live>, ApiError> {
+pub async fn live(state: &Shared, name: &str) -> Result<Arc<Worker>, ApiError> {
     let (state, name) = (Arc::clone(state), name.to_string());
     blocking(move || state.hub.get(&name).map_err(ApiError::from)).await
 }

@@ -1,5 +1,5 @@
 //! Page and API handlers. Pages render from a session's published [`View`] snapshot; every
-//! change goes through [`hub::Live::submit`], i.e. through the session's `Command`s.
+//! change goes through [`crate::session::Worker::submit`], i.e. through the session's `Command`s.
 
 use std::convert::Infallible;
 use std::sync::Arc;
@@ -15,16 +15,15 @@ use futures_util::Stream;
 use serde::Deserialize;
 use serde_json::json;
 
-use super::hub::{Applied, Request};
 use super::{ApiError, Shared, blocking, live, svg};
 use crate::learn::tta::{LearnerConfig, Method, RegKind};
 use crate::oracle::Feedback;
 use crate::render::{PanoramaOptions, render_panorama};
+use crate::session::{Applied, Request, View};
 use crate::session::{
     Command, EpisodeRef, ExportFormat, NewSession, SessionCurves, SessionFiles, export,
 };
 use crate::sim::observe;
-use crate::tui::view::View;
 use crate::world::Split;
 
 fn render(t: &impl Template) -> Result<Html<String>, ApiError> {
@@ -666,7 +665,16 @@ async fn submit(
     client: Option<String>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let live = live(state, name).await?;
-    let Applied { event, repeated } = live.submit(Request { command, client }).await?;
+    let Applied {
+        event,
+        repeated,
+        warnings,
+    } = live.submit(Request { command, client }).await?;
+    // Problems that lost nothing (a checkpoint not written): the server's console is where
+    // its operator looks.
+    for w in warnings {
+        eprintln!("session {name}: {w}");
+    }
     let view = live.snapshot().view;
     Ok(Json(json!({
         "event": { "seq": event.seq, "action": event.action, "episode_id": event.episode_id,

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use crate::session::{EpisodeRef, Session, SessionCurves, StepRecord};
+use super::{EpisodeRef, Session, SessionCurves, StepRecord};
 use crate::world::{Goal, Split, Vp, World};
 
 /// The pending episode as drawn.

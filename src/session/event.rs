@@ -1,0 +1,317 @@
+//! The log schema: the commands that change a session and the events (lines of
+//! events.jsonl) they leave behind.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::SessionError;
+use crate::metrics::EpisodeScore;
+use crate::oracle::Feedback;
+use crate::policy::Tape;
+use crate::policy::agent::Rollout;
+use crate::policy::checkpoint::digest_bytes;
+use crate::sim::Trajectory;
+
+/// Names an episode as shown: its instruction id and the sequence number the event
+/// answering it will get (so each showing, even of the same episode after an undo, differs).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct EpisodeRef {
+    pub id: String,
+    pub seq: u64,
+}
+
+impl std::fmt::Display for EpisodeRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "episode {} at event {}", self.id, self.seq)
+    }
+}
+
+/// The only way a session changes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// The annotator's verdict on the pending episode; the learner updates from it.
+    Feedback {
+        episode: EpisodeRef,
+        feedback: Feedback,
+        annotator: Option<String>,
+        /// Whether the annotator had the expert path and goal revealed when answering.
+        revealed_goal: bool,
+    },
+    /// Pass the pending episode without a label (learners that need none still update).
+    Skip {
+        episode: EpisodeRef,
+        annotator: Option<String>,
+    },
+    /// Revert the last answer and its update; its episode is pending again. `seq` is the
+    /// sequence number the issuer saw as next ([`Session::next_seq`]).
+    Undo { seq: u64, annotator: Option<String> },
+}
+
+impl Command {
+    /// The sequence number the event this command logs will get.
+    pub fn seq(&self) -> u64 {
+        match self {
+            Command::Feedback { episode, .. } | Command::Skip { episode, .. } => episode.seq,
+            Command::Undo { seq, .. } => *seq,
+        }
+    }
+
+    /// The action the command's event records.
+    pub fn action(&self) -> Action {
+        match self {
+            Command::Feedback { feedback, .. } => Action::of(*feedback),
+            Command::Skip { .. } => Action::Skip,
+            Command::Undo { .. } => Action::Undo,
+        }
+    }
+
+    /// Whether `event` is what applying this command logged (a retry recognised).
+    pub fn matches(&self, event: &Event) -> bool {
+        let same_episode = match self {
+            Command::Feedback { episode, .. } | Command::Skip { episode, .. } => {
+                event.episode_id == episode.id
+            }
+            Command::Undo { .. } => true,
+        };
+        event.seq == self.seq() && event.action == self.action() && same_episode
+    }
+
+    /// The command that applies logged event `event` again, with `pending` the episode then
+    /// pending (what replay re-executes); `None` for an answer with nothing pending.
+    pub fn again(event: &Event, pending: Option<&EpisodeRef>) -> Option<Command> {
+        let annotator = event.annotator.clone();
+        if event.action == Action::Undo {
+            return Some(Command::Undo {
+                seq: event.seq,
+                annotator,
+            });
+        }
+        let episode = pending?.clone();
+        Some(match event.action.feedback() {
+            Some(feedback) => Command::Feedback {
+                episode,
+                feedback,
+                annotator,
+                revealed_goal: event.record.as_ref().is_some_and(|r| r.revealed_goal),
+            },
+            None => Command::Skip { episode, annotator },
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Action {
+    Success,
+    Fail,
+    Skip,
+    Undo,
+}
+
+impl Action {
+    pub fn of(feedback: Feedback) -> Action {
+        match feedback {
+            Feedback::Success => Action::Success,
+            Feedback::Fail => Action::Fail,
+        }
+    }
+
+    pub fn feedback(self) -> Option<Feedback> {
+        match self {
+            Action::Success => Some(Feedback::Success),
+            Action::Fail => Some(Feedback::Fail),
+            Action::Skip | Action::Undo => None,
+        }
+    }
+}
+
+/// One line of events.jsonl.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// 1, 2, 3, ...: the line number.
+    pub seq: u64,
+    /// Unix time in milliseconds when the event was applied.
+    pub time_ms: u64,
+    pub action: Action,
+    pub annotator: Option<String>,
+    /// Stream position and instruction id of the episode answered (for an undo: the episode
+    /// whose answer it reverts, now pending again).
+    pub index: usize,
+    pub episode_id: String,
+    /// Digest of the parameters after the event.
+    pub params_digest: String,
+    /// For an undo: the event it reverted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub undone: Option<u64>,
+    /// For an answer: the episode as it was shown and answered.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record: Option<Box<EpisodeRecord>>,
+}
+
+/// One step of a rollout as the policy saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Option taken (the last option is STOP).
+    pub action: usize,
+    /// The policy's distribution over the options, at temperature 1.
+    pub probs: Vec<f32>,
+    /// Its entropy in nats.
+    pub entropy: f32,
+}
+
+/// Ground truth of an episode, when the world knows it: for metrics and the annotator's
+/// agreement, never for the learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthRecord {
+    /// The adapted policy's episode, as shown.
+    pub score: EpisodeScore,
+    /// The base policy on the same episode with the same generator.
+    pub base: EpisodeScore,
+    /// What a perfect annotator would have said.
+    pub success: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UpdateRecord {
+    pub updated: bool,
+    pub grad_norm: f32,
+    pub reversed_fraction: f32,
+    /// Wall-clock time of the update in microseconds (not part of any digest).
+    pub micros: f64,
+}
+
+/// An answered episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    pub index: usize,
+    pub episode_id: String,
+    pub scan: String,
+    pub instruction: String,
+    /// `None` for a skip.
+    pub feedback: Option<Feedback>,
+    pub revealed_goal: bool,
+    /// Unix time in milliseconds when the episode became pending.
+    pub shown_ms: u64,
+    /// The trajectory in the R2R results format.
+    pub trajectory: Trajectory,
+    /// Object id grounded at the end (object-seeking instructions).
+    pub predicted_object: Option<String>,
+    pub steps: Vec<StepRecord>,
+    /// The policy's own estimate of success: `None`, the policy has no success head (the
+    /// paper's target policies have none either; F comes from outside).
+    pub success_estimate: Option<f32>,
+    pub truth: Option<TruthRecord>,
+    pub update: UpdateRecord,
+    /// L1 magnitude of the adaptable parameters after the update.
+    pub weight_l1: f64,
+    pub trajectory_digest: String,
+}
+
+pub fn now_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// `2026-12-12T09:52:08.123Z` for a Unix time in milliseconds.
+pub fn iso8601(ms: u64) -> String {
+    let secs = ms / 1000;
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{:03}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60,
+        ms % 1000
+    )
+}
+
+/// The events in effect: indices (into `events`) of the answers not undone, in order. Checks
+/// the log's structure: each answer is for the next stream position, each undo reverts the
+/// last answer in effect.
+pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionError> {
+    let mut stack: Vec<usize> = Vec::new();
+    for (i, e) in events.iter().enumerate() {
+        let corrupt = |reason: String| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason,
+        };
+        match e.action {
+            Action::Undo => {
+                let top = stack
+                    .last()
+                    .map(|&j| events[j].seq)
+                    .ok_or_else(|| corrupt("undo with no answer in effect".into()))?;
+                if e.undone != Some(top) {
+                    return Err(corrupt(format!(
+                        "undo reverts event {:?}, but the last answer in effect is event {top}",
+                        e.undone
+                    )));
+                }
+                stack.pop();
+            }
+            action => {
+                let Some(r) = &e.record else {
+                    return Err(corrupt("answer without its episode record".into()));
+                };
+                if r.index != stack.len() || e.index != r.index {
+                    return Err(corrupt(format!(
+                        "answer for stream position {}, but position {} was pending",
+                        r.index,
+                        stack.len()
+                    )));
+                }
+                if r.feedback != action.feedback() {
+                    return Err(corrupt("action and recorded feedback disagree".into()));
+                }
+                stack.push(i);
+            }
+        }
+    }
+    Ok(stack)
+}
+
+/// Digest of what a rollout did and how the policy saw it: the trajectory, the options taken
+/// with their full distributions, the grounded object.
+pub(super) fn trajectory_digest(rollout: &Rollout, steps: &[StepRecord]) -> String {
+    let mut bytes = Vec::new();
+    for p in &rollout.trajectory.trajectory {
+        bytes.extend_from_slice(p.0.as_bytes());
+        bytes.extend_from_slice(&p.1.to_le_bytes());
+        bytes.extend_from_slice(&p.2.to_le_bytes());
+    }
+    for s in steps {
+        bytes.extend_from_slice(&(s.action as u64).to_le_bytes());
+        for p in &s.probs {
+            bytes.extend_from_slice(&p.to_le_bytes());
+        }
+    }
+    let object = rollout.predicted_object.map_or(u64::MAX, |o| o as u64);
+    bytes.extend_from_slice(&object.to_le_bytes());
+    digest_bytes(bytes)
+}
+
+pub(super) fn step_records(rollout: &Rollout, tape: &Tape<f32>) -> Vec<StepRecord> {
+    rollout
+        .actions
+        .iter()
+        .enumerate()
+        .map(|(t, &action)| StepRecord {
+            action,
+            probs: tape.step_probs(t).to_vec(),
+            entropy: rollout.entropies[t],
+        })
+        .collect()
+}

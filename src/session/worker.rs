@@ -1,0 +1,231 @@
+//! The runtime every front end shares: a session on its own learner thread. Commands go in
+//! one at a time (update, fsync'd append, next rollout); each is answered with
+//! [`Applied`] or a [`Refusal`], and a fresh [`Snapshot`] of the [`View`] is published to
+//! subscribers after every change, so no UI thread or request handler waits on an update
+//! or touches the session.
+//!
+//! Exactly-once answers: the session refuses an answer for anything but its pending
+//! episode (id and sequence number), so of two tabs answering the same episode one wins and
+//! the other is told [`Refusal::Stale`] with the episode now pending. A retried request
+//! whose reply was lost carries the same client id: the worker recognises the answer it
+//! already applied for that client and returns the original event again, marked
+//! `repeated`, instead of refusing it.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, mpsc};
+use std::thread::JoinHandle;
+
+use tokio::sync::{oneshot, watch};
+
+use super::{Command, EpisodeRef, Event, Session, SessionError, View};
+use crate::world::World;
+
+/// Called on the learner thread after every applied event (a recording, say); a returned
+/// message is passed on as a warning.
+pub type Observer = Box<dyn FnMut(&Session, &Event) -> Option<String> + Send>;
+
+/// What a front end asks a session to do.
+#[derive(Debug, Clone)]
+pub struct Request {
+    pub command: Command,
+    /// Chosen by the client (one per browser tab); identifies retries of the same request.
+    pub client: Option<String>,
+}
+
+impl From<Command> for Request {
+    fn from(command: Command) -> Request {
+        Request {
+            command,
+            client: None,
+        }
+    }
+}
+
+/// A command that was applied (now, or earlier for a retry).
+#[derive(Debug, Clone)]
+pub struct Applied {
+    pub event: Event,
+    /// The request repeated one already applied for the same client; nothing changed.
+    pub repeated: bool,
+    /// Problems that lost nothing (a checkpoint not written, a recording that failed).
+    pub warnings: Vec<String>,
+}
+
+/// Why a command was not applied. Nothing changed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum Refusal {
+    /// Another answer (another tab, another person, a key pressed twice) got there first.
+    #[error("{message}")]
+    Stale {
+        message: String,
+        pending: Option<EpisodeRef>,
+        next_seq: u64,
+    },
+    #[error("{0}")]
+    Finished(String),
+    #[error("nothing to undo")]
+    NothingToUndo,
+    #[error("{0}")]
+    Failed(String),
+    #[error("the session's learner thread has stopped")]
+    Gone,
+}
+
+/// What a command came to.
+pub type Outcome = Result<Applied, Refusal>;
+
+/// The published state of a session: its view and a version that grows with every change.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    pub version: u64,
+    pub view: Arc<View>,
+}
+
+type Reply = Box<dyn FnOnce(Outcome) + Send>;
+
+/// An open session on its learner thread.
+pub struct Worker {
+    tx: Mutex<Option<mpsc::Sender<(Request, Reply)>>>,
+    snapshot: watch::Receiver<Snapshot>,
+    thread: Mutex<Option<JoinHandle<Session>>>,
+    world: Arc<World>,
+}
+
+impl Worker {
+    /// Moves `session` to its own thread; its first snapshot is ready when this returns.
+    pub fn spawn(mut session: Session, mut observer: Option<Observer>) -> std::io::Result<Worker> {
+        let (tx, rx) = mpsc::channel::<(Request, Reply)>();
+        let world = Arc::clone(session.world());
+        let (publish, snapshot) = watch::channel(Snapshot {
+            version: 0,
+            view: Arc::new(View::of(&session)),
+        });
+        let thread = std::thread::Builder::new()
+            .name(format!("feedtta-learner-{}", session.config().name))
+            .spawn(move || {
+                // Answers applied since the session was opened here, by event seq: the
+                // client that sent each, for recognising retries.
+                let mut clients: HashMap<u64, String> = HashMap::new();
+                let mut version = 0;
+                for (request, reply) in rx {
+                    let mut outcome = apply(&mut session, &mut clients, request);
+                    if let Ok(applied) = &mut outcome
+                        && !applied.repeated
+                    {
+                        applied.warnings.extend(session.take_warnings());
+                        if let Some(w) = observer.as_mut().and_then(|o| o(&session, &applied.event))
+                        {
+                            applied.warnings.push(w);
+                        }
+                        version += 1;
+                        publish.send_replace(Snapshot {
+                            version,
+                            view: Arc::new(View::of(&session)),
+                        });
+                    }
+                    // A client that went away does not undo what was applied.
+                    reply(outcome);
+                }
+                session
+            })?;
+        Ok(Worker {
+            tx: Mutex::new(Some(tx)),
+            snapshot,
+            thread: Mutex::new(Some(thread)),
+            world,
+        })
+    }
+
+    /// Queues a request; `reply` is called on the learner thread with its outcome, after
+    /// the new snapshot is published. A worker shut down answers [`Refusal::Gone`] at once.
+    pub fn send(&self, request: Request, reply: impl FnOnce(Outcome) + Send + 'static) {
+        let reply: Reply = Box::new(reply);
+        let queued = match self.tx.lock() {
+            Ok(tx) => match tx.as_ref() {
+                Some(tx) => tx.send((request, reply)).map_err(|e| e.0.1),
+                None => Err(reply),
+            },
+            Err(_) => Err(reply),
+        };
+        if let Err(reply) = queued {
+            reply(Err(Refusal::Gone));
+        }
+    }
+
+    /// Sends a request and waits (asynchronously) for its outcome.
+    pub async fn submit(&self, request: Request) -> Outcome {
+        let (tx, rx) = oneshot::channel();
+        self.send(request, move |outcome| {
+            let _ = tx.send(outcome);
+        });
+        rx.await.unwrap_or(Err(Refusal::Gone))
+    }
+
+    /// The state as last published.
+    pub fn snapshot(&self) -> Snapshot {
+        self.snapshot.borrow().clone()
+    }
+
+    /// A receiver that wakes on every change (Server-Sent Events, a second view).
+    pub fn subscribe(&self) -> watch::Receiver<Snapshot> {
+        self.snapshot.clone()
+    }
+
+    pub fn world(&self) -> &Arc<World> {
+        &self.world
+    }
+
+    /// Lets the thread finish the requests already queued (each acknowledged label is in
+    /// the log before its reply), joins it and gives the session back; the session's lock
+    /// goes with it when dropped. Later requests are answered [`Refusal::Gone`].
+    pub fn shutdown(&self) -> Option<Session> {
+        if let Ok(mut tx) = self.tx.lock() {
+            tx.take();
+        }
+        let handle = self.thread.lock().ok().and_then(|mut t| t.take());
+        handle.and_then(|h| h.join().ok())
+    }
+}
+
+fn apply(session: &mut Session, clients: &mut HashMap<u64, String>, request: Request) -> Outcome {
+    match session.apply(request.command.clone()) {
+        Ok(event) => {
+            let event = event.clone();
+            if let Some(c) = &request.client {
+                clients.insert(event.seq, c.clone());
+            }
+            Ok(Applied {
+                event,
+                repeated: false,
+                warnings: Vec::new(),
+            })
+        }
+        Err(e) => {
+            let seq = request.command.seq();
+            // A retry: the same client already had exactly this applied.
+            if let Some(client) = &request.client
+                && clients.get(&seq) == Some(client)
+                && let Some(event) = session.events().iter().find(|e| e.seq == seq)
+                && request.command.matches(event)
+            {
+                return Ok(Applied {
+                    event: event.clone(),
+                    repeated: true,
+                    warnings: Vec::new(),
+                });
+            }
+            Err(match e {
+                SessionError::StaleEpisode { .. } | SessionError::StaleUndo { .. } => {
+                    Refusal::Stale {
+                        message: e.to_string(),
+                        pending: session.pending().map(|p| p.episode.clone()),
+                        next_seq: session.next_seq(),
+                    }
+                }
+                SessionError::SessionFinished { .. } => Refusal::Finished(e.to_string()),
+                SessionError::NothingToUndo => Refusal::NothingToUndo,
+                other => Refusal::Failed(other.to_string()),
+            })
+        }
+    }
+}

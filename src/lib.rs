@@ -4,6 +4,7 @@
 //! nothing about terminals, HTTP or Rerun; front ends drive it.
 
 pub mod eval;
+pub mod io;
 pub mod learn;
 pub mod metrics;
 pub mod oracle;

@@ -1,10 +1,4 @@
-mod annotate;
 mod cli;
-mod eval_cmd;
-mod experiments;
-mod rerun_cmd;
-mod serve_cmd;
-mod session_cmd;
 
 use clap::Parser;
 

@@ -1,6 +1,7 @@
 //! Learning: imitation pretraining of the base policy, and (later) the test-time learners.
 
 pub mod adapt;
+pub mod base;
 pub mod experiment;
 pub mod online;
 pub mod optim;

@@ -29,7 +29,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use super::{Feedback, Oracle, OracleError, OracleStats, Seen, Verdict};
-use crate::policy::checkpoint::digest_bytes;
+use crate::io::digest_bytes;
 use crate::render::describe::describe_viewpoint;
 use crate::render::{PanoramaOptions, render_panorama};
 use crate::sim::observe;
@@ -265,8 +265,7 @@ impl LlmOracle {
                 answer: answer.clone(),
             };
             let text = serde_json::to_vec(&entry).map_err(|e| self.error(e.to_string()))?;
-            crate::policy::checkpoint::write_atomic(path, &text)
-                .map_err(|e| self.error(format!("cache: {e}")))?;
+            crate::io::write_atomic(path, &text).map_err(|e| self.error(format!("cache: {e}")))?;
         }
         Ok(answer)
     }

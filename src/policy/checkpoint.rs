@@ -4,13 +4,11 @@
 //! schema_version). Both are written atomically (temporary file, fsync, rename).
 
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use super::model::{Model, ModelConfig, ModelError};
-use crate::learn::pretrain::{PretrainConfig, PretrainReport};
 
 pub const SCHEMA_VERSION: u32 = 1;
 
@@ -46,8 +44,11 @@ pub struct CheckpointMeta {
     pub world: String,
     /// Words of the training instructions (the text encoder covers any word).
     pub vocabulary: Vec<String>,
-    pub pretrain: Option<PretrainConfig>,
-    pub report: Option<PretrainReport>,
+    /// How it was pretrained (the learner's `PretrainConfig`), as plain data: a checkpoint
+    /// is read without knowing the trainer that wrote it.
+    pub pretrain: Option<serde_json::Value>,
+    /// What pretraining reported (`PretrainReport`: epochs, val-seen/unseen metrics).
+    pub report: Option<serde_json::Value>,
     /// [`digest`] of the parameters.
     pub param_digest: String,
 }
@@ -68,19 +69,11 @@ impl CheckpointMeta {
     }
 }
 
+pub use crate::io::digest_bytes;
+
 /// A stable digest of a parameter buffer: FNV-1a 64 over the little-endian f32 bytes.
 pub fn digest(params: &[f32]) -> String {
     digest_bytes(params.iter().flat_map(|x| x.to_le_bytes()))
-}
-
-/// FNV-1a 64 of a byte stream, as 16 hex digits.
-pub fn digest_bytes(bytes: impl IntoIterator<Item = u8>) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
 }
 
 /// The metadata file that goes with a checkpoint.
@@ -97,25 +90,12 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
     }
 }
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically ([`crate::io::write_atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
-    let tmp = {
-        let mut p = path.as_os_str().to_owned();
-        p.push(".tmp");
-        PathBuf::from(p)
-    };
-    let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    f.write_all(bytes).map_err(io(&tmp))?;
-    f.sync_all().map_err(io(&tmp))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(io(path))?;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
-        && let Ok(d) = std::fs::File::open(dir)
-    {
-        // Make the rename itself durable; not all filesystems allow syncing a directory.
-        let _ = d.sync_all();
-    }
-    Ok(())
+    crate::io::write_atomic(path, bytes).map_err(|e| CheckpointError::Io {
+        path: e.path,
+        source: e.source,
+    })
 }
 
 #[derive(Serialize, Deserialize)]

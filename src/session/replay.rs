@@ -1,12 +1,16 @@
 //! Re-executing a session's log from its initial policy, in memory, checking every digest.
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use serde::Serialize;
 
+use super::event::{step_records, trajectory_digest};
 use super::files::load_parts;
 use super::{Action, Command, EVENTS_FILE, Event, Session, SessionError, effective, store};
+use crate::oracle::Verdict;
+use crate::policy::checkpoint::digest;
 use crate::world::World;
 
 /// Called by [`replay`] with each logged event once it has re-executed (for a recording).
@@ -104,4 +108,113 @@ pub fn replay(
         seconds: t0.elapsed().as_secs_f64(),
         warnings,
     })
+}
+
+/// Restoring the state a log describes: from a checkpoint or a recent snapshot, then the
+/// answers after it re-executed and checked (opening, undo).
+impl Session {
+    /// Sets the learner's state to the one after the first `depth` answers in effect, from
+    /// the best source: a recent snapshot, the newest valid checkpoint, or the initial state,
+    /// re-executing (and checking) the answers after it. Returns the checkpoint used and the
+    /// number re-executed.
+    pub(super) fn rebuild(&mut self, depth: usize) -> Result<(Option<u64>, usize), SessionError> {
+        let top = self.top_at(depth);
+        if let Some((_, _, state)) = self
+            .recent
+            .iter()
+            .rev()
+            .find(|(d, t, _)| *d == depth && *t == top)
+        {
+            let state = state.clone();
+            self.online.restore(&state)?;
+            return Ok((None, 0));
+        }
+        let mut from = 0;
+        let mut used = None;
+        let mut restored = false;
+        let on_disk = if self.use_checkpoints {
+            store::list_checkpoints(&self.dir)?
+        } else {
+            Vec::new()
+        };
+        for (seq, path) in on_disk.into_iter().rev() {
+            if seq as usize > self.events.len() {
+                return Err(SessionError::BadFile {
+                    path,
+                    reason: format!(
+                        "checkpoint after event {seq}, but events.jsonl has only {} events",
+                        self.events.len()
+                    ),
+                });
+            }
+            let expected = &self.events[seq as usize - 1].params_digest;
+            let (key, state) = store::read_checkpoint(&path, expected)?;
+            if key.seq != seq {
+                return Err(SessionError::BadFile {
+                    path,
+                    reason: format!("records event {}, its name says {seq}", key.seq),
+                });
+            }
+            if key.depth <= depth && key.top == self.top_at(key.depth) {
+                self.online.restore(&state)?;
+                from = key.depth;
+                used = Some(seq);
+                restored = true;
+                break;
+            }
+        }
+        if !restored {
+            let initial = self.initial.clone();
+            self.online.restore(&initial)?;
+        }
+        for d in from..depth {
+            self.reexecute(self.stack[d])?;
+        }
+        Ok((used, depth - from))
+    }
+
+    /// Applies logged answer `events[i]` again, checking its trajectory and parameters.
+    fn reexecute(&mut self, i: usize) -> Result<(), SessionError> {
+        let e = &self.events[i];
+        let divergence = |what: String| SessionError::Divergence {
+            path: self.dir.join(EVENTS_FILE),
+            line: i + 1,
+            seq: e.seq,
+            what,
+        };
+        let Some(r) = e.record.as_deref() else {
+            return Err(divergence("not an answer".into()));
+        };
+        let task = self.stream[r.index];
+        let (world, split) = (Arc::clone(&self.world), self.config.split);
+        let played = match self.external_episode(r.index) {
+            Some(played) => played,
+            None => self.online.play(&world, split, task, r.index),
+        };
+        let steps = step_records(&played.rollout, &self.online.agent.tape);
+        let traj = trajectory_digest(&played.rollout, &steps);
+        if traj != r.trajectory_digest {
+            return Err(divergence(format!(
+                "trajectory digest {traj}, the log has {}",
+                r.trajectory_digest
+            )));
+        }
+        let ep = &world.episodes(split)[task.episode];
+        let scene = &world.scenes[ep.scene];
+        self.online.learn(
+            scene,
+            ep,
+            &played.rollout,
+            r.feedback,
+            Verdict::of(&played.score),
+        );
+        let d = digest(self.online.params());
+        if d != e.params_digest {
+            return Err(divergence(format!(
+                "parameter digest {d} after the update, the log has {}",
+                e.params_digest
+            )));
+        }
+        Ok(())
+    }
 }

@@ -10,6 +10,7 @@
 pub mod graph;
 pub mod lexicon;
 pub mod matterport;
+pub mod summary;
 pub mod synth;
 
 use std::collections::{BTreeMap, BTreeSet};

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use crate::cli::{DataArgs, UsageError, load_world, parse_split, print_metrics_header};
+use super::args::{DataArgs, UsageError, load_world, parse_split, print_metrics_header};
 use feedtta::eval::{EvalError, read_results, score_results};
 
 #[derive(Debug, Args)]
@@ -67,7 +67,7 @@ pub fn eval(a: &EvalArgs) -> anyhow::Result<()> {
         );
     }
     print_metrics_header();
-    crate::cli::print_metrics_row(split.name(), &metrics);
+    super::args::print_metrics_row(split.name(), &metrics);
     if let Some(path) = &a.json {
         let report = serde_json::json!({
             "world": world.name,

@@ -10,10 +10,10 @@ use anyhow::Context;
 use clap::Args;
 use ratatui::crossterm::event::{self, Event};
 
-use crate::cli::{
+use super::args::SessionsDir;
+use super::args::{
     LearnerArgs, SourceArgs, UsageError, load_policy, load_shared_world, parse_rollout,
 };
-use crate::session_cmd::SessionsDir;
 use feedtta::session::{self, NewSession, Session, SessionError};
 use feedtta::session::{Outcome, Worker};
 use feedtta::tui::{App, KeyMap, Outgoing, Reply, ui};
@@ -41,7 +41,7 @@ pub struct AnnotateArgs {
     #[arg(long)]
     pub annotator: Option<String>,
     #[command(flatten)]
-    pub rerun: crate::rerun_cmd::RerunArgs,
+    pub rerun: super::rerun::RerunArgs,
 }
 
 impl AnnotateArgs {
@@ -128,7 +128,7 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     let name = session.config().name.clone();
     let (tx, rx) = mpsc::channel::<AppEvent>();
     // The recording is fed from the learner thread, after each event is safe in the log.
-    let mut rec = crate::rerun_cmd::Rec::start(&a.rerun, session.world().clone())?;
+    let mut rec = super::rerun::Rec::start(&a.rerun, session.world().clone())?;
     let observer: feedtta::session::Observer = Box::new(move |s, e| rec.event(s.world(), e));
     let worker = Worker::spawn(session, Some(observer)).context("starting the learner thread")?;
     app.on_reply(Reply::View(Box::new((*worker.snapshot().view).clone())));

@@ -13,7 +13,7 @@ use feedtta::learn::experiment::{Variant, VariantResult, run_variants, svg_plot}
 use feedtta::learn::tta::{Method, RegKind};
 use feedtta::oracle::OracleSpec;
 
-use crate::cli::{UsageError, load_policy, load_world};
+use super::args::{UsageError, load_policy, load_world};
 
 pub const NAMES: &[&str] = &[
     "methods",
@@ -37,7 +37,7 @@ pub struct ExperimentArgs {
     #[arg(long, default_value = "synth:7")]
     pub world: String,
     #[command(flatten)]
-    pub data: crate::cli::DataArgs,
+    pub data: super::args::DataArgs,
     /// Comma-separated seeds.
     #[arg(long, default_value = "1,2,3")]
     pub seeds: String,

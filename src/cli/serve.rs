@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::cli::{UsageError, load_policy, load_world};
-use crate::session_cmd::SessionsDir;
+use super::args::SessionsDir;
+use super::args::{UsageError, load_policy, load_world};
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -27,7 +27,7 @@ pub struct ServeArgs {
     /// Record every session the server opens: `--rerun FILE.rrd` writes one recording per
     /// session, `FILE-<session>.rrd`; `--rerun-connect` streams each to a running viewer.
     #[command(flatten)]
-    pub rerun: crate::rerun_cmd::RerunArgs,
+    pub rerun: super::rerun::RerunArgs,
 }
 
 /// The recording file of one session under `--rerun FILE.rrd`: `FILE-<session>.rrd`.
@@ -75,11 +75,11 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         let rerun = a.rerun.clone();
         let factory: Box<feedtta::web::ObserverFactory> = Box::new(move |session| {
             let name = &session.config().name;
-            let args = crate::rerun_cmd::RerunArgs {
+            let args = super::rerun::RerunArgs {
                 rerun: rerun.rerun.as_deref().map(|t| recording_path(t, name)),
                 rerun_connect: rerun.rerun_connect.clone(),
             };
-            match crate::rerun_cmd::Rec::start(&args, std::sync::Arc::clone(session.world())) {
+            match super::rerun::Rec::start(&args, std::sync::Arc::clone(session.world())) {
                 Ok(mut rec) => {
                     if let Some(p) = &args.rerun {
                         println!("session {name}: recording to {}", p.display());

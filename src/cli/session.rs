@@ -1,16 +1,17 @@
 //! `feedtta session ...`, `feedtta replay` and `feedtta export`: the session engine from the
 //! command line.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use crate::cli::{LearnerArgs, SourceArgs, UsageError, load_policy, parse_rollout};
+use super::args::{
+    LearnerArgs, SessionsDir, SourceArgs, UsageError, classify, load_policy, parse_rollout,
+    write_json,
+};
 use feedtta::session::{
-    self, ExportFormat, NewSession, ScriptLine, Session, SessionError, SessionFiles, Summary,
+    self, NewSession, ScriptLine, Session, SessionError, SessionFiles, Summary,
 };
 
 #[derive(Debug, Args)]
@@ -29,31 +30,6 @@ pub enum SessionCommand {
     List(ListArgs),
     /// Progress, metrics so far, the annotator's agreement and the curves of a session.
     Show(ShowArgs),
-}
-
-#[derive(Debug, Clone, Args)]
-pub struct SessionsDir {
-    /// Directory holding the sessions [default: $FEEDTTA_SESSIONS, else ./sessions].
-    #[arg(long)]
-    pub sessions: Option<PathBuf>,
-}
-
-impl SessionsDir {
-    pub fn root(&self) -> PathBuf {
-        self.sessions
-            .clone()
-            .or_else(|| std::env::var_os("FEEDTTA_SESSIONS").map(PathBuf::from))
-            .unwrap_or_else(|| PathBuf::from("sessions"))
-    }
-
-    /// A session named by its name (under the root) or by a path (anything with a `/`).
-    pub fn resolve(&self, name: &str) -> PathBuf {
-        if name.contains(std::path::MAIN_SEPARATOR) || name.contains('/') {
-            PathBuf::from(name)
-        } else {
-            self.root().join(name)
-        }
-    }
 }
 
 #[derive(Debug, Args)]
@@ -127,41 +103,6 @@ pub struct ShowArgs {
     pub json: Option<PathBuf>,
 }
 
-#[derive(Debug, Args)]
-pub struct ReplayArgs {
-    /// The session directory (sessions/NAME).
-    pub dir: PathBuf,
-    #[command(flatten)]
-    pub rerun: crate::rerun_cmd::RerunArgs,
-    /// Also write the replay report as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-}
-
-#[derive(Debug, Args)]
-pub struct ExportArgs {
-    /// The session directory (sessions/NAME).
-    pub dir: PathBuf,
-    /// jsonl or csv.
-    #[arg(long, default_value = "jsonl")]
-    pub format: String,
-    /// Output file (default: standard output).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-}
-
-/// Session errors the user caused by naming or giving something wrong exit with 2.
-fn classify(e: SessionError) -> anyhow::Error {
-    match e {
-        SessionError::NotFound(_)
-        | SessionError::Exists(_)
-        | SessionError::BadName(_)
-        | SessionError::Script { .. }
-        | SessionError::Locked { .. } => UsageError(e.to_string()).into(),
-        e => e.into(),
-    }
-}
-
 pub fn run(args: &SessionArgs) -> anyhow::Result<()> {
     match &args.command {
         SessionCommand::New(a) => new(a),
@@ -201,11 +142,11 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
         return Err(classify(SessionError::Exists(dir)));
     }
     // Held until the session exists, which then shares it instead of building it again.
-    let world = crate::cli::load_shared_world(&a.source.world)?;
+    let world = super::args::load_shared_world(&a.source.world)?;
     let policy = match (&a.trajectories, &a.source.policy) {
         // Another agent's episodes need no policy of ours: nothing is rolled out or learned,
         // so an untrained one stands in rather than training a base policy for nothing.
-        (Some(_), None) => crate::cli::untrained_policy()?,
+        (Some(_), None) => feedtta::learn::base::untrained_policy()?,
         _ => load_policy(&world, &a.source.world, a.source.policy.as_deref())?.3,
     };
     let mut s = Session::create(
@@ -421,11 +362,6 @@ fn print_summary(sm: &Summary, dir: &Path) {
     }
 }
 
-fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
-}
-
 fn show(a: &ShowArgs) -> anyhow::Result<()> {
     let dir = a.dir.resolve(&a.name);
     let files = SessionFiles::read(&dir).map_err(classify)?;
@@ -491,94 +427,5 @@ fn list(a: &ListArgs) -> anyhow::Result<()> {
     if let Some(p) = &a.json {
         write_json(p, &rows)?;
     }
-    Ok(())
-}
-
-pub fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
-    a.rerun.check()?;
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("  {bar:40} {pos}/{len} events  eta {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    // The world is only known once the session is read; the recording starts on the first
-    // event.
-    let mut rec: Option<crate::rerun_cmd::Rec> = None;
-    let mut rec_error = None;
-    let mut on_event = |world: &feedtta::world::World, e: &feedtta::session::Event| {
-        if !a.rerun.wanted() || rec_error.is_some() {
-            return;
-        }
-        if rec.is_none() {
-            match crate::rerun_cmd::Rec::start(&a.rerun, std::sync::Arc::new(world.clone())) {
-                Ok(r) => {
-                    r.close_on_ctrl_c();
-                    rec = Some(r);
-                }
-                Err(e) => {
-                    rec_error = Some(e);
-                    return;
-                }
-            }
-        }
-        if let Some(w) = rec.as_mut().and_then(|r| r.event_waiting(world, e)) {
-            eprintln!("warning: {w}");
-        }
-    };
-    let report = session::replay(
-        &a.dir,
-        &mut |done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-        },
-        Some(&mut on_event),
-    );
-    bar.finish_and_clear();
-    if let Some(e) = rec_error {
-        return Err(e);
-    }
-    if let Some(r) = rec {
-        r.finish()?;
-    }
-    let report = report.map_err(classify)?;
-    for w in &report.warnings {
-        eprintln!("warning: {w}");
-    }
-    println!(
-        "replayed {}: {} events ({} answers, {} undos); every trajectory and parameter digest \
-         matches; final parameters {} ({:.2} s)",
-        a.dir.display(),
-        report.events,
-        report.answers,
-        report.undos,
-        report.final_params_digest,
-        report.seconds
-    );
-    if let Some(p) = &a.json {
-        write_json(p, &report)?;
-    }
-    Ok(())
-}
-
-pub fn export(a: &ExportArgs) -> anyhow::Result<()> {
-    let format: ExportFormat = a.format.parse().map_err(UsageError)?;
-    let files = SessionFiles::read(&a.dir).map_err(classify)?;
-    let n = match &a.out {
-        Some(path) => {
-            let mut buf = Vec::new();
-            let n = session::export(&files, format, &mut buf)?;
-            feedtta::policy::checkpoint::write_atomic(path, &buf)?;
-            eprintln!("wrote {n} labelled episodes to {}", path.display());
-            n
-        }
-        None => {
-            let stdout = std::io::stdout();
-            let mut lock = stdout.lock();
-            let n = session::export(&files, format, &mut lock)?;
-            lock.flush()?;
-            n
-        }
-    };
-    let _ = n;
     Ok(())
 }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use clap::Args;
 
 #[cfg(not(feature = "rerun"))]
-use crate::cli::UsageError;
+use super::args::UsageError;
 use feedtta::learn::adapt::AdaptStep;
 use feedtta::world::World;
 

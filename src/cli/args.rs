@@ -1,0 +1,338 @@
+//! The flags several commands share, and the small helpers that turn them into the engine's
+//! types: where episodes and the policy come from, the learner's settings, the real-scan
+//! folders, the sessions directory, and one set of session-creation flags.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+
+use feedtta::learn::base::{self, Training};
+use feedtta::session::SessionError;
+use feedtta::world::{Split, World};
+
+/// Where the episodes and the initial policy come from, shared by `adapt` and the session
+/// commands.
+#[derive(Debug, Clone, Args)]
+pub struct SourceArgs {
+    /// `synth[:SEED[:SHIFTS]]`, `r2r:DIR` or `reverie:DIR` (see `feedtta world --help`).
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    #[command(flatten)]
+    pub data: DataArgs,
+    #[arg(long, default_value = "val-unseen")]
+    pub split: String,
+    /// Policy checkpoint (default: the world's cached base policy, trained once if missing).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+}
+
+/// The learner's settings, shared by `adapt` and the session commands.
+#[derive(Debug, Clone, Args)]
+pub struct LearnerArgs {
+    /// none, feedtta, tent, fstta or dense.
+    #[arg(long, default_value = "feedtta")]
+    pub method: String,
+    /// Gradient regulariser for feedtta/dense: sgr, gd, gs or none [default: sgr].
+    #[arg(long)]
+    pub reg: Option<String>,
+    /// Reversion rate p (SGR's Bernoulli mask probability) [default: 0.05].
+    #[arg(long)]
+    pub p: Option<f32>,
+    /// Reversion magnitude alpha (< 0 for sgr, > 0 for gs; gd uses 0) [default: -0.2].
+    #[arg(long, allow_negative_numbers = true)]
+    pub alpha: Option<f32>,
+    /// Learning rate [default: 0.003].
+    #[arg(long)]
+    pub lr: Option<f32>,
+    /// Discount of the per-step weights gamma^(T-t-1) [default: 0.9].
+    #[arg(long)]
+    pub gamma: Option<f32>,
+    /// sgd (Eq. 6 as written) or adam [default: sgd].
+    #[arg(long)]
+    pub optimizer: Option<String>,
+    /// Clip each episode's gradient to this L2 norm, 0 for none [default: 5].
+    #[arg(long)]
+    pub clip: Option<f32>,
+    /// Beyond the paper, off by default: a reward baseline, ema:DECAY.
+    #[arg(long)]
+    pub baseline: Option<String>,
+}
+
+impl LearnerArgs {
+    /// The checked learner config these flags describe (defaults: [`LearnerConfig::default`]).
+    pub fn config(&self) -> anyhow::Result<feedtta::learn::tta::LearnerConfig> {
+        use feedtta::learn::tta::{LearnError, LearnerConfig, Method, RegKind, parse_baseline};
+        let usage = |e: LearnError| -> anyhow::Error { UsageError(e.to_string()).into() };
+        let mut learner = LearnerConfig {
+            method: self.method.parse().map_err(usage)?,
+            ..LearnerConfig::default()
+        };
+        if let Some(reg) = &self.reg {
+            learner.reg.kind = reg.parse().map_err(usage)?;
+        }
+        // The regulariser belongs to the feedback learners; the others ignore it.
+        if !matches!(learner.method, Method::Feedtta | Method::Dense) {
+            learner.reg.kind = RegKind::None;
+        }
+        learner.reg.p = self.p.unwrap_or(learner.reg.p);
+        learner.reg.alpha = self.alpha.unwrap_or(learner.reg.alpha);
+        learner.lr = self.lr.unwrap_or(learner.lr);
+        learner.gamma = self.gamma.unwrap_or(learner.gamma);
+        if let Some(o) = &self.optimizer {
+            learner.optimizer = o.parse().map_err(usage)?;
+        }
+        if let Some(c) = self.clip {
+            learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
+        }
+        learner.baseline_decay = self
+            .baseline
+            .as_deref()
+            .map(parse_baseline)
+            .transpose()
+            .map_err(usage)?;
+        learner.check().map_err(usage)
+    }
+}
+
+/// `--rollout greedy|sample:T`, or the default.
+pub fn parse_rollout(
+    s: Option<&str>,
+    default: feedtta::policy::agent::RolloutMode,
+) -> anyhow::Result<feedtta::policy::agent::RolloutMode> {
+    match s {
+        Some(r) => r
+            .parse()
+            .map_err(|e: feedtta::policy::agent::BadRolloutMode| UsageError(e.to_string()).into()),
+        None => Ok(default),
+    }
+}
+
+/// Separate locations of the Matterport and REVERIE folders for `--world r2r:DIR` /
+/// `reverie:DIR`, when they are not in DIR or beside it.
+#[derive(Debug, Clone, Default, Args)]
+pub struct DataArgs {
+    /// Folder of `<scan>_connectivity.json` files [default: DIR/connectivity,
+    /// DIR/../connectivity or DIR/../matterport/connectivity].
+    #[arg(long, value_name = "DIR")]
+    pub connectivity: Option<PathBuf>,
+    /// REVERIE's `BBox/` folder of `<scan>_<viewpoint>.json` object boxes [default: DIR/BBox,
+    /// DIR/../BBox or DIR/../reverie/BBox]; R2R worlds use it too when found, for what the
+    /// agent sees.
+    #[arg(long, value_name = "DIR")]
+    pub bbox: Option<PathBuf>,
+}
+
+impl DataArgs {
+    /// Folds the flags into the world spec (`r2r:DIR|connectivity=..|bbox=..`), with every
+    /// path made absolute, so a session file or a cache key names the same files from any
+    /// working directory.
+    pub fn fold(&self, world: &mut String) -> Result<(), UsageError> {
+        use feedtta::world::matterport::{DataPaths, parse_location};
+        let Some((kind, rest)) = world
+            .split_once(':')
+            .filter(|(k, _)| *k == "r2r" || *k == "reverie")
+        else {
+            if self.connectivity.is_some() || self.bbox.is_some() {
+                return Err(UsageError(format!(
+                    "--connectivity and --bbox apply to `r2r:DIR` and `reverie:DIR` worlds, not `{world}`"
+                )));
+            }
+            return Ok(());
+        };
+        let (dir, mut paths) =
+            parse_location(world, rest).map_err(|e| UsageError(e.to_string()))?;
+        if let Some(c) = &self.connectivity {
+            paths.connectivity = Some(c.clone());
+        }
+        if let Some(b) = &self.bbox {
+            paths.bbox = Some(b.clone());
+        }
+        let abs =
+            |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        let paths = DataPaths {
+            connectivity: paths.connectivity.as_deref().map(abs),
+            bbox: paths.bbox.as_deref().map(abs),
+        };
+        *world = paths.spec(kind, &abs(&dir));
+        Ok(())
+    }
+}
+
+/// An error the user caused by naming something that does not exist: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+pub(crate) fn load_world(spec: &str) -> anyhow::Result<World> {
+    World::from_spec(spec).map_err(|e| UsageError(e.to_string()).into())
+}
+
+/// The world, shared: while the caller holds it, a session created on the same spec uses
+/// it instead of building it again (a real-scan world is a quarter-second load).
+pub(crate) fn load_shared_world(spec: &str) -> anyhow::Result<std::sync::Arc<World>> {
+    World::shared(spec).map_err(|e| UsageError(e.to_string()).into())
+}
+
+pub(crate) fn parse_split(s: &str) -> anyhow::Result<Split> {
+    s.parse::<Split>()
+        .map_err(|e| UsageError(e.to_string()).into())
+}
+
+pub(crate) fn print_metrics_row(name: &str, m: &feedtta::metrics::Metrics) {
+    println!(
+        "  {name:<11} {:>6} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>7} {:>7}",
+        m.episodes,
+        m.tl,
+        m.ne,
+        m.sr,
+        m.osr,
+        m.spl,
+        m.rgs
+            .map(|x| format!("{x:.2}"))
+            .unwrap_or_else(|| "-".into()),
+        m.rgspl
+            .map(|x| format!("{x:.2}"))
+            .unwrap_or_else(|| "-".into()),
+    );
+}
+
+pub fn print_metrics_header() {
+    println!(
+        "  {:<11} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>7}",
+        "", "N", "TL", "NE", "SR", "OSR", "SPL", "RGS", "RGSPL"
+    );
+}
+
+/// Loads `--policy`, or the world's cached base policy, training and caching it first (with
+/// a progress bar) if it is not there yet.
+pub(crate) fn load_policy(
+    world: &World,
+    spec: &str,
+    path: Option<&std::path::Path>,
+) -> anyhow::Result<(
+    feedtta::policy::Model,
+    Vec<f32>,
+    feedtta::policy::checkpoint::CheckpointMeta,
+    PathBuf,
+)> {
+    if path.is_none() {
+        let p = base::base_policy_path(spec);
+        if !p.exists() {
+            println!(
+                "no cached base policy for {spec} at {}: training it once",
+                p.display()
+            );
+        }
+    }
+    let mut printer = TrainingPrinter::new(spec);
+    Ok(base::load_or_train(world, spec, path, &mut |t| {
+        printer.show(t)
+    })?)
+}
+
+/// Shows a base policy's training: a header, a progress bar, the epochs, the scores.
+pub(crate) struct TrainingPrinter {
+    spec: String,
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl TrainingPrinter {
+    pub(crate) fn new(spec: &str) -> TrainingPrinter {
+        TrainingPrinter {
+            spec: spec.to_string(),
+            bar: None,
+        }
+    }
+
+    pub(crate) fn show(&mut self, t: Training<'_>) {
+        match t {
+            Training::Start {
+                instructions,
+                epochs,
+                params,
+                adaptable,
+            } => {
+                println!(
+                    "pretraining on {} train: {instructions} instructions, {epochs} epochs, {params} parameters ({adaptable} adaptable)",
+                    self.spec
+                );
+                let bar = indicatif::ProgressBar::new((instructions * epochs) as u64);
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "  {bar:40} {pos}/{len} episodes  {msg}  eta {eta}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                );
+                self.bar = Some(bar);
+            }
+            Training::Episodes { done, loss, .. } => {
+                if let Some(bar) = &self.bar {
+                    bar.set_position(done as u64);
+                    bar.set_message(format!("loss {loss:.3}"));
+                }
+            }
+            Training::Done(report) => {
+                if let Some(bar) = self.bar.take() {
+                    bar.finish_and_clear();
+                }
+                for e in &report.epochs {
+                    println!(
+                        "  epoch {:>2}  teacher {:.2}  loss {:.3}  expert agreement {:.1} %",
+                        e.epoch + 1,
+                        e.teacher,
+                        e.loss,
+                        100.0 * e.accuracy
+                    );
+                }
+                println!("base policy, greedy ({:.0} s):", report.seconds);
+                print_metrics_header();
+                print_metrics_row("val-seen", &report.val_seen);
+                print_metrics_row("val-unseen", &report.val_unseen);
+            }
+            Training::Saved(path) => println!("saved {}", path.display()),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct SessionsDir {
+    /// Directory holding the sessions [default: $FEEDTTA_SESSIONS, else ./sessions].
+    #[arg(long)]
+    pub sessions: Option<PathBuf>,
+}
+
+impl SessionsDir {
+    pub fn root(&self) -> PathBuf {
+        self.sessions
+            .clone()
+            .or_else(|| std::env::var_os("FEEDTTA_SESSIONS").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from("sessions"))
+    }
+
+    /// A session named by its name (under the root) or by a path (anything with a `/`).
+    pub fn resolve(&self, name: &str) -> PathBuf {
+        if name.contains(std::path::MAIN_SEPARATOR) || name.contains('/') {
+            PathBuf::from(name)
+        } else {
+            self.root().join(name)
+        }
+    }
+}
+
+/// Session errors the user caused by naming or giving something wrong exit with 2.
+pub(crate) fn classify(e: SessionError) -> anyhow::Error {
+    match e {
+        SessionError::NotFound(_)
+        | SessionError::Exists(_)
+        | SessionError::BadName(_)
+        | SessionError::Script { .. }
+        | SessionError::Locked { .. } => UsageError(e.to_string()).into(),
+        e => e.into(),
+    }
+}
+
+pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,54 @@
+//! `feedtta pretrain`: imitation pretraining of a world's base policy.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::args::{DataArgs, TrainingPrinter, load_world};
+use feedtta::learn::base::{BaseSettings, base_policy_path, train_base};
+
+#[derive(Debug, Args)]
+pub struct PretrainArgs {
+    /// `synth[:SEED[:SHIFTS]]`, `r2r:DIR` or `reverie:DIR`; trains on its train split.
+    #[arg(long, default_value = "synth")]
+    pub world: String,
+    #[command(flatten)]
+    pub data: DataArgs,
+    /// Output checkpoint (safetensors; metadata goes to `<out>.json`). Default: the world's
+    /// cached base policy, which `adapt` and the annotator use.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    #[arg(long)]
+    pub lr: Option<f32>,
+    #[arg(long, default_value_t = 32)]
+    pub hidden: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
+    let world = load_world(&args.world)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| base_policy_path(&args.world));
+    let settings = BaseSettings {
+        epochs: args.epochs,
+        lr: args.lr,
+        hidden: args.hidden,
+        seed: args.seed,
+    };
+    let mut printer = TrainingPrinter::new(&args.world);
+    train_base(&world, &args.world, &settings, &out, &mut |t| {
+        printer.show(t)
+    })
+    .map_err(|e| match e {
+        e @ (feedtta::learn::base::BaseError::BadLearningRate(_)
+        | feedtta::learn::base::BaseError::Model(_)) => {
+            super::args::UsageError(e.to_string()).into()
+        }
+        e => anyhow::Error::from(e),
+    })
+}

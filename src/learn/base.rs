@@ -1,0 +1,192 @@
+//! The base policy of a world: pretrained once by imitation and cached, so every command and
+//! front end that needs "the world's policy" gets the same checkpoint (`~/.cache/feedtta/
+//! base-<world>.safetensors`), and a stand-in untrained policy for sessions that label
+//! another agent's trajectories and never run one of ours.
+
+use std::path::{Path, PathBuf};
+
+use rand::SeedableRng;
+
+use super::pretrain::{PretrainConfig, PretrainReport, pretrain};
+use crate::policy::agent::Agent;
+use crate::policy::checkpoint::{self, CheckpointError, CheckpointMeta, save};
+use crate::policy::model::ModelError;
+use crate::policy::{Model, ModelConfig};
+use crate::world::{Split, World};
+
+#[derive(Debug, thiserror::Error)]
+pub enum BaseError {
+    #[error("--lr must be positive, not {0}")]
+    BadLearningRate(f32),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("creating {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// How a base policy is trained (the `pretrain` flags); the default is what the cache holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaseSettings {
+    pub epochs: Option<usize>,
+    pub lr: Option<f32>,
+    pub hidden: usize,
+    pub seed: u64,
+}
+
+impl Default for BaseSettings {
+    fn default() -> Self {
+        BaseSettings {
+            epochs: None,
+            lr: None,
+            hidden: 32,
+            seed: 0,
+        }
+    }
+}
+
+/// What training reports as it goes, for a front end to show.
+pub enum Training<'a> {
+    Start {
+        instructions: usize,
+        epochs: usize,
+        params: usize,
+        adaptable: usize,
+    },
+    Episodes {
+        done: usize,
+        total: usize,
+        loss: f64,
+    },
+    Done(&'a PretrainReport),
+    /// The checkpoint is written.
+    Saved(&'a Path),
+}
+
+/// Where a world's base policy is cached: `$FEEDTTA_CACHE`, else `$XDG_CACHE_HOME/feedtta`,
+/// else `~/.cache/feedtta`.
+pub fn cache_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("FEEDTTA_CACHE") {
+        return PathBuf::from(d);
+    }
+    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
+        return PathBuf::from(d).join("feedtta");
+    }
+    match std::env::var_os("HOME") {
+        Some(h) => PathBuf::from(h).join(".cache").join("feedtta"),
+        None => PathBuf::from(".feedtta-cache"),
+    }
+}
+
+pub fn base_policy_path(world: &str) -> PathBuf {
+    let name: String = world
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .collect();
+    cache_dir().join(format!("base-{name}.safetensors"))
+}
+
+fn create_dir(dir: &Path) -> Result<(), BaseError> {
+    std::fs::create_dir_all(dir).map_err(|source| BaseError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// Trains a base policy on `world` (named `spec`) and saves it to `out`.
+pub fn train_base(
+    world: &World,
+    spec: &str,
+    settings: &BaseSettings,
+    out: &Path,
+    report: &mut dyn FnMut(Training<'_>),
+) -> Result<(), BaseError> {
+    let mut config = PretrainConfig {
+        seed: settings.seed,
+        ..PretrainConfig::default()
+    };
+    if let Some(e) = settings.epochs {
+        config.epochs = e;
+    }
+    if let Some(lr) = settings.lr {
+        if !(lr.is_finite() && lr > 0.0) {
+            return Err(BaseError::BadLearningRate(lr));
+        }
+        config.lr = lr;
+    }
+    let model = Model::new(ModelConfig {
+        hidden: settings.hidden,
+        ..ModelConfig::default()
+    })?;
+    report(Training::Start {
+        instructions: world.tasks(Split::Train).len(),
+        epochs: config.epochs,
+        params: model.num_params(),
+        adaptable: model.num_adaptable(),
+    });
+    let mut agent = Agent::new(
+        model.clone(),
+        world.lexicon.clone(),
+        crate::sim::DEFAULT_STEP_CAP,
+    );
+    let total = world.tasks(Split::Train).len() * config.epochs;
+    let (params, trained) = pretrain(world, &mut agent, &config, &mut |done, _, loss| {
+        report(Training::Episodes { done, total, loss })
+    });
+    report(Training::Done(&trained));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        create_dir(dir)?;
+    }
+    let meta = CheckpointMeta {
+        vocabulary: world.vocabulary(Split::Train).into_iter().collect(),
+        pretrain: serde_json::to_value(&config).ok(),
+        report: serde_json::to_value(&trained).ok(),
+        ..CheckpointMeta::new(&model, &params, spec)
+    };
+    save(out, &model, &params, &meta)?;
+    report(Training::Saved(out));
+    Ok(())
+}
+
+/// An untrained policy (default architecture, initialised from seed 0), cached: the stand-in
+/// for sessions that label another agent's trajectories and never run a policy of ours.
+pub fn untrained_policy() -> Result<PathBuf, BaseError> {
+    let path = cache_dir().join("untrained-policy.safetensors");
+    if !path.exists() {
+        let model = Model::new(ModelConfig {
+            hidden: 32,
+            ..ModelConfig::default()
+        })?;
+        let params = model.init_params(&mut rand_chacha::ChaCha8Rng::seed_from_u64(0));
+        create_dir(&cache_dir())?;
+        let meta = CheckpointMeta::new(&model, &params, "untrained");
+        save(&path, &model, &params, &meta)?;
+    }
+    Ok(path)
+}
+
+/// The policy at `path`, or the world's cached base policy, trained with the default
+/// settings and cached first if it is not there yet (`report` hears of the training).
+pub fn load_or_train(
+    world: &World,
+    spec: &str,
+    path: Option<&Path>,
+    report: &mut dyn FnMut(Training<'_>),
+) -> Result<(Model, Vec<f32>, CheckpointMeta, PathBuf), BaseError> {
+    let path = match path {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let p = base_policy_path(spec);
+            if !p.exists() {
+                train_base(world, spec, &BaseSettings::default(), &p, report)?;
+            }
+            p
+        }
+    };
+    let (model, params, meta) = checkpoint::load(&path)?;
+    Ok((model, params, meta, path))
+}

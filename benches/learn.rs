@@ -9,7 +9,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use feedtta::learn::tta::{LearnerConfig, Signal, build};
+use feedtta::learn::{LearnerConfig, Signal, build};
 use feedtta::oracle::Feedback;
 use feedtta::policy::agent::{Agent, RolloutMode};
 use feedtta::policy::{Model, ModelConfig};

@@ -8,8 +8,8 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use feedtta::learn::LearnerConfig;
 use feedtta::learn::adapt::AdaptConfig;
-use feedtta::learn::tta::LearnerConfig;
 use feedtta::session::{Decision, NewSession, Session};
 use feedtta::world::Split;
 

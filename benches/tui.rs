@@ -6,8 +6,8 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use feedtta::learn::LearnerConfig;
 use feedtta::learn::adapt::AdaptConfig;
-use feedtta::learn::tta::LearnerConfig;
 use feedtta::session::View;
 use feedtta::session::{Decision, NewSession, Session};
 use feedtta::tui::{App, KeyMap, Reply, ui};

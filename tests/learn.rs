@@ -3,7 +3,7 @@
 
 use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
 use feedtta::learn::pretrain::{PretrainConfig, pretrain};
-use feedtta::learn::tta::{LearnerConfig, Method, RegKind, Signal, build};
+use feedtta::learn::{LearnerConfig, Method, RegKind, Signal, build};
 use feedtta::oracle::{Feedback, OracleSpec};
 use feedtta::policy::agent::{Agent, RolloutMode};
 use feedtta::policy::{Model, ModelConfig};
@@ -213,7 +213,7 @@ fn every_learner_changes_only_the_adaptable_dimensions() {
                 &mut rng,
                 None,
             );
-            let dense = feedtta::learn::tta::DenseReward {
+            let dense = feedtta::learn::DenseReward {
                 distances: rollout
                     .path
                     .iter()

@@ -476,7 +476,7 @@ fn real_scans_shortest_agent_scores_sr_100_and_a_50_episode_stream_runs() {
 
 #[test]
 fn external_trajectories_are_labelled_with_the_learner_off_and_replay_exactly() {
-    use feedtta::learn::tta::{LearnerConfig, Method};
+    use feedtta::learn::{LearnerConfig, Method};
     use feedtta::session::{Decision, NewSession, Session, SessionFiles, export, replay};
     let (dir, _) = fixture_in("r2r", "ext");
     let results = dir.join("agent.json");

@@ -5,8 +5,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command as Proc;
 
+use feedtta::learn::LearnerConfig;
 use feedtta::learn::adapt::{AdaptConfig, run_adapt};
-use feedtta::learn::tta::LearnerConfig;
 use feedtta::oracle::{Feedback, OracleSpec};
 use feedtta::policy::agent::Agent;
 use feedtta::session::{

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use feedtta::learn::LearnerConfig;
 use feedtta::learn::adapt::AdaptConfig;
-use feedtta::learn::tta::LearnerConfig;
 use feedtta::session::{Action, Command, NewSession, Session, SessionFiles, View, Worker};
 use feedtta::tui::{App, KeyMap, Mode, Outgoing, Reply, ui};
 use feedtta::world::Split;

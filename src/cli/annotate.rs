@@ -11,10 +11,8 @@ use clap::Args;
 use ratatui::crossterm::event::{self, Event};
 
 use super::args::SessionsDir;
-use super::args::{
-    LearnerArgs, SourceArgs, UsageError, load_policy, load_shared_world, parse_rollout,
-};
-use feedtta::session::{self, NewSession, Session, SessionError};
+use super::args::{NewSessionArgs, UsageError, load_policy, load_shared_world};
+use feedtta::session::{self, Session, SessionError};
 use feedtta::session::{Outcome, Worker};
 use feedtta::tui::{App, KeyMap, Outgoing, Reply, ui};
 
@@ -26,17 +24,7 @@ pub struct AnnotateArgs {
     #[command(flatten)]
     pub dir: SessionsDir,
     #[command(flatten)]
-    pub source: SourceArgs,
-    #[command(flatten)]
-    pub learner: LearnerArgs,
-    /// greedy or sample:TEMPERATURE [default: sample:0.5].
-    #[arg(long)]
-    pub rollout: Option<String>,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Stream length (default: every instruction of the split once).
-    #[arg(long)]
-    pub episodes: Option<usize>,
+    pub new: NewSessionArgs,
     /// Name recorded with each label [default: $USER].
     #[arg(long)]
     pub annotator: Option<String>,
@@ -84,33 +72,13 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
             e => anyhow::Error::from(e),
         })?
     } else {
-        let split = a
-            .source
-            .split
-            .parse()
-            .map_err(|e: feedtta::world::WorldError| UsageError(e.to_string()))?;
-        let learner = a.learner.config()?;
-        let rollout = parse_rollout(
-            a.rollout.as_deref(),
-            feedtta::learn::adapt::AdaptConfig::default().rollout,
-        )?;
-        let world = load_shared_world(&a.source.world)?;
-        let (_, _, _, policy) = load_policy(&world, &a.source.world, a.source.policy.as_deref())?;
+        let settings = a.new.settings();
+        settings.check().map_err(|e| UsageError(e.to_string()))?;
+        let world = load_shared_world(&settings.world)?;
+        let (_, _, _, policy) =
+            load_policy(&world, &settings.world, a.new.source.policy.as_deref())?;
         println!("creating session {} ({})", a.session, dir.display());
-        let session = Session::create(
-            &dir,
-            &NewSession {
-                world: a.source.world.clone(),
-                split,
-                policy,
-                learner,
-                rollout,
-                seed: a.seed,
-                episodes: a.episodes,
-                checkpoint_every: session::DEFAULT_CHECKPOINT_EVERY,
-                trajectories: None,
-            },
-        )?;
+        let session = Session::create(&dir, &settings.build(policy)?)?;
         drop(world);
         session
     };

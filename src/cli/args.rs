@@ -60,38 +60,59 @@ pub struct LearnerArgs {
 }
 
 impl LearnerArgs {
+    pub fn settings(&self) -> feedtta::learn::LearnerSettings {
+        feedtta::learn::LearnerSettings {
+            method: Some(self.method.clone()),
+            reg: self.reg.clone(),
+            p: self.p,
+            alpha: self.alpha,
+            lr: self.lr,
+            gamma: self.gamma,
+            optimizer: self.optimizer.clone(),
+            clip: self.clip,
+            baseline: self.baseline.clone(),
+        }
+    }
+
     /// The checked learner config these flags describe (defaults: [`LearnerConfig::default`]).
-    pub fn config(&self) -> anyhow::Result<feedtta::learn::tta::LearnerConfig> {
-        use feedtta::learn::tta::{LearnError, LearnerConfig, Method, RegKind, parse_baseline};
-        let usage = |e: LearnError| -> anyhow::Error { UsageError(e.to_string()).into() };
-        let mut learner = LearnerConfig {
-            method: self.method.parse().map_err(usage)?,
-            ..LearnerConfig::default()
-        };
-        if let Some(reg) = &self.reg {
-            learner.reg.kind = reg.parse().map_err(usage)?;
+    pub fn config(&self) -> anyhow::Result<feedtta::learn::LearnerConfig> {
+        self.settings()
+            .config()
+            .map_err(|e| UsageError(e.to_string()).into())
+    }
+}
+
+/// The settings a new session is created with: `annotate` (when its session does not exist
+/// yet) and `session new` take the same flags, and the browser's form the same fields.
+#[derive(Debug, Clone, Args)]
+pub struct NewSessionArgs {
+    /// The policy is copied into the session.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    #[command(flatten)]
+    pub learner: LearnerArgs,
+    /// greedy or sample:TEMPERATURE [default: sample:0.5].
+    #[arg(long)]
+    pub rollout: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Stream length (default: every instruction of the split once).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+}
+
+impl NewSessionArgs {
+    pub fn settings(&self) -> feedtta::session::NewSessionSettings {
+        feedtta::session::NewSessionSettings {
+            world: self.source.world.clone(),
+            split: Some(self.source.split.clone()),
+            learner: self.learner.settings(),
+            rollout: self.rollout.clone(),
+            seed: self.seed,
+            episodes: self.episodes,
+            checkpoint_every: None,
+            trajectories: None,
         }
-        // The regulariser belongs to the feedback learners; the others ignore it.
-        if !matches!(learner.method, Method::Feedtta | Method::Dense) {
-            learner.reg.kind = RegKind::None;
-        }
-        learner.reg.p = self.p.unwrap_or(learner.reg.p);
-        learner.reg.alpha = self.alpha.unwrap_or(learner.reg.alpha);
-        learner.lr = self.lr.unwrap_or(learner.lr);
-        learner.gamma = self.gamma.unwrap_or(learner.gamma);
-        if let Some(o) = &self.optimizer {
-            learner.optimizer = o.parse().map_err(usage)?;
-        }
-        if let Some(c) = self.clip {
-            learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
-        }
-        learner.baseline_decay = self
-            .baseline
-            .as_deref()
-            .map(parse_baseline)
-            .transpose()
-            .map_err(usage)?;
-        learner.check().map_err(usage)
     }
 }
 

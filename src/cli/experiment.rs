@@ -10,7 +10,7 @@ use clap::Args;
 
 use feedtta::learn::adapt::{AdaptConfig, AdaptReport, Order};
 use feedtta::learn::experiment::{Variant, VariantResult, run_variants, svg_plot};
-use feedtta::learn::tta::{Method, RegKind};
+use feedtta::learn::{Method, RegKind};
 use feedtta::oracle::OracleSpec;
 
 use super::args::{UsageError, load_policy, load_world};

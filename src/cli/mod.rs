@@ -77,9 +77,9 @@ fn fold_data_args(command: &mut Option<Verb>) -> Result<(), UsageError> {
             }
             a.data.fold(&mut a.world)
         }
-        Some(Verb::Annotate(a)) => a.source.data.fold(&mut a.source.world),
+        Some(Verb::Annotate(a)) => a.new.source.data.fold(&mut a.new.source.world),
         Some(Verb::Session(a)) => match &mut a.command {
-            SessionCommand::New(n) => n.source.data.fold(&mut n.source.world),
+            SessionCommand::New(n) => n.new.source.data.fold(&mut n.new.source.world),
             _ => Ok(()),
         },
         _ => Ok(()),

@@ -6,13 +6,8 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand};
 
-use super::args::{
-    LearnerArgs, SessionsDir, SourceArgs, UsageError, classify, load_policy, parse_rollout,
-    write_json,
-};
-use feedtta::session::{
-    self, NewSession, ScriptLine, Session, SessionError, SessionFiles, Summary,
-};
+use super::args::{NewSessionArgs, SessionsDir, UsageError, classify, load_policy, write_json};
+use feedtta::session::{self, ScriptLine, Session, SessionError, SessionFiles, Summary};
 
 #[derive(Debug, Args)]
 pub struct SessionArgs {
@@ -38,19 +33,8 @@ pub struct NewArgs {
     pub name: String,
     #[command(flatten)]
     pub dir: SessionsDir,
-    /// The policy is copied into the session.
     #[command(flatten)]
-    pub source: SourceArgs,
-    #[command(flatten)]
-    pub learner: LearnerArgs,
-    /// greedy or sample:TEMPERATURE [default: sample:0.5].
-    #[arg(long)]
-    pub rollout: Option<String>,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Stream length (default: every instruction of the split once).
-    #[arg(long)]
-    pub episodes: Option<usize>,
+    pub new: NewSessionArgs,
     /// Checkpoint the learner's state every K events.
     #[arg(long, default_value_t = session::DEFAULT_CHECKPOINT_EVERY)]
     pub checkpoint_every: usize,
@@ -119,16 +103,12 @@ pub fn run(args: &SessionArgs) -> anyhow::Result<()> {
 
 fn new(a: &NewArgs) -> anyhow::Result<()> {
     session::validate_name(&a.name).map_err(classify)?;
-    let split = a
-        .source
-        .split
-        .parse()
-        .map_err(|e: feedtta::world::WorldError| UsageError(e.to_string()))?;
-    let learner = a.learner.config()?;
-    let rollout = parse_rollout(
-        a.rollout.as_deref(),
-        feedtta::learn::adapt::AdaptConfig::default().rollout,
-    )?;
+    let settings = feedtta::session::NewSessionSettings {
+        checkpoint_every: Some(a.checkpoint_every),
+        trajectories: a.trajectories.clone(),
+        ..a.new.settings()
+    };
+    settings.check().map_err(|e| UsageError(e.to_string()))?;
     // Read the script first: a bad script should not leave a new empty session behind.
     let script = a
         .script
@@ -142,28 +122,14 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
         return Err(classify(SessionError::Exists(dir)));
     }
     // Held until the session exists, which then shares it instead of building it again.
-    let world = super::args::load_shared_world(&a.source.world)?;
-    let policy = match (&a.trajectories, &a.source.policy) {
+    let world = super::args::load_shared_world(&settings.world)?;
+    let policy = match (&a.trajectories, &a.new.source.policy) {
         // Another agent's episodes need no policy of ours: nothing is rolled out or learned,
         // so an untrained one stands in rather than training a base policy for nothing.
         (Some(_), None) => feedtta::learn::base::untrained_policy()?,
-        _ => load_policy(&world, &a.source.world, a.source.policy.as_deref())?.3,
+        _ => load_policy(&world, &settings.world, a.new.source.policy.as_deref())?.3,
     };
-    let mut s = Session::create(
-        &dir,
-        &NewSession {
-            world: a.source.world.clone(),
-            split,
-            policy,
-            learner,
-            rollout,
-            seed: a.seed,
-            episodes: a.episodes,
-            checkpoint_every: a.checkpoint_every,
-            trajectories: a.trajectories.clone(),
-        },
-    )
-    .map_err(classify)?;
+    let mut s = Session::create(&dir, &settings.build(policy)?).map_err(classify)?;
     let c = s.config();
     println!(
         "created session {} in {}: {} {} ({} episodes), {} from {} (digest {}), seed {}",

@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::online::{Online, Played, rng};
-use super::tta::{LearnerConfig, UpdateStats};
+use super::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
 use crate::oracle::{Feedback, OracleError, OracleSpec, OracleStats, Seen, Verdict};

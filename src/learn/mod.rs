@@ -2,11 +2,80 @@
 
 pub mod adapt;
 pub mod base;
+pub mod config;
+mod dense;
 pub mod experiment;
+mod feedtta;
+mod fstta;
+pub mod learner;
 pub mod online;
 pub mod optim;
 pub mod pretrain;
-pub mod tta;
+pub mod sgr;
+mod tent;
+
+pub use config::{LearnerConfig, LearnerSettings, Method, Optimizer, RegKind, parse_baseline};
+pub use dense::DenseReinforce;
+pub use feedtta::FeedTta;
+pub use fstta::{Fstta, FsttaConfig};
+pub use learner::{DenseReward, Frozen, Learner, Signal, UpdateStats, build};
+pub use sgr::RegConfig;
+pub use tent::Tent;
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum LearnError {
+    #[error("unknown method `{0}` (expected none, feedtta, tent, fstta or dense)")]
+    UnknownMethod(String),
+    #[error("unknown regulariser `{0}` (expected sgr, gd, gs or none)")]
+    UnknownReg(String),
+    #[error("invalid learning rate {0}: must be finite and positive")]
+    InvalidLearningRate(f32),
+    #[error("invalid discount gamma {0}: must lie in (0, 1]")]
+    InvalidGamma(f32),
+    #[error("invalid reversion rate p = {0}: must lie in (0, 1)")]
+    InvalidP(f32),
+    #[error("{reg} needs alpha {need}, not {alpha}")]
+    AlphaSign {
+        reg: &'static str,
+        need: &'static str,
+        alpha: f32,
+    },
+    #[error(
+        "alpha = {alpha} with p = {p} makes the rescaling 1/(alpha*p + 1 - p) undefined or negative"
+    )]
+    UndefinedRescaling { p: f32, alpha: f32 },
+    #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1))")]
+    BadBaseline(String),
+    #[error("invalid gradient clip {0}: must be finite and positive")]
+    BadClip(f32),
+    #[error("unknown optimiser `{0}` (expected sgd or adam)")]
+    UnknownOptimizer(String),
+    #[error("learner state: {0}")]
+    BadState(String),
+}
+
+/// What a learner carries from one episode to the next (optimiser moments, the reward
+/// baseline, FSTTA's buffers) as named f32 vectors, so a session can keep it for undo and
+/// checkpoint it to disk. Scratch buffers are not state.
+pub type LearnerState = std::collections::BTreeMap<String, Vec<f32>>;
+
+/// The vector `name` of `state`, checked against the expected length.
+pub(crate) fn take(
+    state: &LearnerState,
+    name: &str,
+    len: Option<usize>,
+) -> Result<Vec<f32>, LearnError> {
+    let v = state
+        .get(name)
+        .ok_or_else(|| LearnError::BadState(format!("`{name}` is missing")))?;
+    match len {
+        Some(n) if v.len() != n => Err(LearnError::BadState(format!(
+            "`{name}` has {} values, expected {n}",
+            v.len()
+        ))),
+        _ => Ok(v.clone()),
+    }
+}
 
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::policy::agent::{Agent, Rollout, RolloutMode};

@@ -12,8 +12,8 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::tta::{DenseReward, LearnError, Learner, LearnerConfig, LearnerState, Method, Signal};
-use super::tta::{UpdateStats, build};
+use super::{DenseReward, LearnError, Learner, LearnerConfig, LearnerState, Method, Signal};
+use super::{UpdateStats, build};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;

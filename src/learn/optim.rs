@@ -26,7 +26,7 @@ impl Adam {
     }
 
     /// The moments and step count, for checkpoints (`t` as f32 is exact below 2^24 steps).
-    pub fn state(&self, prefix: &str, out: &mut super::tta::LearnerState) {
+    pub fn state(&self, prefix: &str, out: &mut super::LearnerState) {
         out.insert(format!("{prefix}adam.m"), self.m.clone());
         out.insert(format!("{prefix}adam.v"), self.v.clone());
         out.insert(format!("{prefix}adam.t"), vec![self.t as f32]);
@@ -35,11 +35,11 @@ impl Adam {
     pub fn restore(
         &mut self,
         prefix: &str,
-        state: &super::tta::LearnerState,
-    ) -> Result<(), super::tta::LearnError> {
-        self.m = super::tta::take(state, &format!("{prefix}adam.m"), Some(self.m.len()))?;
-        self.v = super::tta::take(state, &format!("{prefix}adam.v"), Some(self.v.len()))?;
-        self.t = super::tta::take(state, &format!("{prefix}adam.t"), Some(1))?[0] as i32;
+        state: &super::LearnerState,
+    ) -> Result<(), super::LearnError> {
+        self.m = super::take(state, &format!("{prefix}adam.m"), Some(self.m.len()))?;
+        self.v = super::take(state, &format!("{prefix}adam.v"), Some(self.v.len()))?;
+        self.t = super::take(state, &format!("{prefix}adam.t"), Some(1))?[0] as i32;
         Ok(())
     }
 

@@ -6,8 +6,9 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::SessionError;
-use crate::learn::tta::LearnerConfig;
-use crate::policy::agent::RolloutMode;
+use crate::learn::LearnerConfig;
+use crate::learn::config::LearnerSettings;
+use crate::policy::agent::{BadRolloutMode, RolloutMode};
 use crate::world::Split;
 
 /// What session.json records: everything needed to rebuild the session from its log.
@@ -84,5 +85,64 @@ pub fn validate_name(name: &str) -> Result<(), SessionError> {
         Ok(())
     } else {
         Err(SessionError::BadName(name.to_string()))
+    }
+}
+
+/// A new session's settings as a person gives them (flags, the browser's form, the JSON
+/// API): the one builder `annotate`, `session new` and the web share, so each applies the
+/// same defaults and checks. Everything but the policy, which the caller resolves.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NewSessionSettings {
+    /// World spec (`synth:7`, `r2r:DIR`).
+    pub world: String,
+    /// train, val-seen or val-unseen [default: val-unseen].
+    pub split: Option<String>,
+    pub learner: LearnerSettings,
+    /// greedy or sample:TEMPERATURE [default: adapt's, sample:0.5].
+    pub rollout: Option<String>,
+    pub seed: u64,
+    /// Stream length [default: every instruction of the split once].
+    pub episodes: Option<usize>,
+    /// [default: [`super::DEFAULT_CHECKPOINT_EVERY`]].
+    pub checkpoint_every: Option<usize>,
+    /// Another agent's results file, labelled with the learner off.
+    pub trajectories: Option<PathBuf>,
+}
+
+impl NewSessionSettings {
+    /// The split, checked.
+    pub fn split(&self) -> Result<Split, SessionError> {
+        Ok(match &self.split {
+            Some(s) => s.parse()?,
+            None => Split::ValUnseen,
+        })
+    }
+
+    /// Checks every setting, so a mistake is told before a policy is trained or loaded.
+    pub fn check(&self) -> Result<(), SessionError> {
+        self.build(PathBuf::new()).map(drop)
+    }
+
+    /// The checked settings of a session starting from `policy`.
+    pub fn build(&self, policy: PathBuf) -> Result<NewSession, SessionError> {
+        let rollout: RolloutMode = match &self.rollout {
+            Some(r) => r
+                .parse()
+                .map_err(|e: BadRolloutMode| SessionError::BadSetting(e.to_string()))?,
+            None => crate::learn::adapt::AdaptConfig::default().rollout,
+        };
+        Ok(NewSession {
+            world: self.world.clone(),
+            split: self.split()?,
+            policy,
+            learner: self.learner.config()?,
+            rollout,
+            seed: self.seed,
+            episodes: self.episodes,
+            checkpoint_every: self
+                .checkpoint_every
+                .unwrap_or(super::DEFAULT_CHECKPOINT_EVERY),
+            trajectories: self.trajectories.clone(),
+        })
     }
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use super::{EpisodeRef, SCHEMA_VERSION};
 use crate::eval::EvalError;
-use crate::learn::tta::LearnError;
+use crate::learn::LearnError;
 use crate::policy::checkpoint::CheckpointError;
 use crate::world::WorldError;
 
@@ -59,6 +59,8 @@ pub enum SessionError {
         line: usize,
         reason: String,
     },
+    #[error("{0}")]
+    BadSetting(String),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error(transparent)]

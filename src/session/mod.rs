@@ -44,7 +44,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 pub use config::{
-    ExternalRecord, NewSession, PolicyRecord, SessionConfig, TRAJECTORIES_FILE, validate_name,
+    ExternalRecord, NewSession, NewSessionSettings, PolicyRecord, SessionConfig, TRAJECTORIES_FILE,
+    validate_name,
 };
 pub use error::SessionError;
 pub use event::{
@@ -62,7 +63,7 @@ pub use worker::{Applied, Observer, Outcome, Refusal, Request, Snapshot, Worker}
 use crate::eval::{ResultEntry, parse_results};
 use crate::learn::adapt::{Order, plan_stream};
 use crate::learn::online::{Online, OnlineState, Played};
-use crate::learn::tta::{LearnerConfig, Method};
+use crate::learn::{LearnerConfig, Method};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;

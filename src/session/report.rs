@@ -6,7 +6,7 @@ use std::io::Write;
 use serde::Serialize;
 
 use super::{Action, Event, SessionConfig, SessionFiles, iso8601};
-use crate::learn::tta::Method;
+use crate::learn::Method;
 pub use crate::metrics::Agreement;
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
 use crate::oracle::Feedback;

@@ -11,6 +11,8 @@
 //! handler only sends it a command and awaits the answer; opening, creating and rendering
 //! run on blocking tasks.
 
+mod api;
+mod form;
 pub mod hub;
 mod pages;
 mod svg;
@@ -260,7 +262,7 @@ pub async fn live(state: &Shared, name: &str) -> Result<Arc<Worker>, ApiError> {
     blocking(move || state.hub.get(&name).map_err(ApiError::from)).await
 }
 
-async fn static_file(uri: Uri) -> Response {
+async fn static_show(uri: Uri) -> Response {
     // Only these files, compiled in: nothing else on disk is reachable.
     let (body, kind) = match uri.path() {
         "/static/app.js" => (include_str!("../../static/app.js"), "text/javascript"),
@@ -280,24 +282,27 @@ async fn static_file(uri: Uri) -> Response {
 /// The whole application.
 pub fn router(state: Shared) -> Router {
     Router::new()
-        .route("/", get(pages::index))
-        .route("/sessions", post(pages::create_form))
-        .route("/s/{name}", get(pages::annotate))
-        .route("/s/{name}/summary", get(pages::summary))
-        .route("/s/{name}/pano/{seq}/{step}", get(pages::panorama))
-        .route("/s/{name}/events", get(pages::events))
-        .route("/static/{file}", get(static_file))
+        .route("/", get(pages::sessions_index))
+        .route("/sessions", post(form::sessions_create_form))
+        .route("/s/{name}", get(pages::session_show))
+        .route("/s/{name}/summary", get(pages::summary_show))
+        .route("/s/{name}/pano/{seq}/{step}", get(pages::panorama_show))
+        .route("/s/{name}/events", get(pages::events_stream))
+        .route("/static/{file}", get(static_show))
         .route(
             "/api/sessions",
-            get(pages::api_list).post(pages::api_create),
+            get(api::api_sessions_list).post(api::api_sessions_create),
         )
-        .route("/api/sessions/{name}", get(pages::api_state))
-        .route("/api/sessions/{name}/feedback", post(pages::api_feedback))
-        .route("/api/sessions/{name}/skip", post(pages::api_skip))
-        .route("/api/sessions/{name}/undo", post(pages::api_undo))
-        .route("/api/sessions/{name}/metrics", get(pages::api_metrics))
-        .route("/api/sessions/{name}/curves", get(pages::api_curves))
-        .route("/api/sessions/{name}/export", get(pages::api_export))
+        .route("/api/sessions/{name}", get(api::api_session_show))
+        .route(
+            "/api/sessions/{name}/feedback",
+            post(api::api_feedback_create),
+        )
+        .route("/api/sessions/{name}/skip", post(api::api_skip_create))
+        .route("/api/sessions/{name}/undo", post(api::api_undo_create))
+        .route("/api/sessions/{name}/metrics", get(api::api_metrics_show))
+        .route("/api/sessions/{name}/curves", get(api::api_curves_show))
+        .route("/api/sessions/{name}/export", get(api::api_export_show))
         .layer(middleware::from_fn_with_state(Arc::clone(&state), auth))
         .layer(DefaultBodyLimit::max(MAX_BODY))
         .layer(middleware::from_fn(security_headers))

@@ -1,32 +1,27 @@
-//! Page and API handlers. Pages render from a session's published [`View`] snapshot; every
-//! change goes through [`crate::session::Worker::submit`], i.e. through the session's `Command`s.
+//! The HTML pages: the index of sessions, the annotation page, the summary, and what they
+//! load (panorama PNGs, the live-refresh event stream). Pages render from a session's
+//! published [`View`] snapshot; every change goes through [`crate::session::Worker::submit`].
 
 use std::convert::Infallible;
 use std::sync::Arc;
 
 use askama::Template;
-use axum::Json;
-use axum::extract::rejection::JsonRejection;
-use axum::extract::{Form, Path, Query, State};
+use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
-use axum::response::{Html, IntoResponse, Redirect, Response};
+use axum::response::{Html, IntoResponse, Response};
 use futures_util::Stream;
 use serde::Deserialize;
 use serde_json::json;
 
+use super::api::files;
 use super::{ApiError, Shared, blocking, live, svg};
-use crate::learn::tta::{LearnerConfig, Method, RegKind};
-use crate::oracle::Feedback;
 use crate::render::{PanoramaOptions, render_panorama};
-use crate::session::{Applied, Request, View};
-use crate::session::{
-    Command, EpisodeRef, ExportFormat, NewSession, SessionCurves, SessionFiles, export,
-};
+use crate::session::SessionCurves;
 use crate::sim::observe;
 use crate::world::Split;
 
-fn render(t: &impl Template) -> Result<Html<String>, ApiError> {
+pub(super) fn render(t: &impl Template) -> Result<Html<String>, ApiError> {
     t.render()
         .map(Html)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
@@ -38,7 +33,7 @@ fn pct(x: Option<f64>) -> String {
 
 /// One session as the index page and `GET /api/sessions` list it.
 #[derive(serde::Serialize)]
-struct Row {
+pub(super) struct Row {
     name: String,
     world: String,
     split: Split,
@@ -60,15 +55,15 @@ impl Row {
 
 #[derive(Template)]
 #[template(path = "index.html")]
-struct IndexPage {
+pub(super) struct IndexPage {
     /// A session, or why its directory could not be read.
-    rows: Vec<Result<Row, String>>,
-    default_world: String,
-    message: Option<String>,
+    pub(super) rows: Vec<Result<Row, String>>,
+    pub(super) default_world: String,
+    pub(super) message: Option<String>,
 }
 
 /// Every session under the sessions directory (blocking: it reads each one's files).
-fn listing(
+pub(super) fn listing(
     root: &std::path::Path,
 ) -> Result<Vec<Result<Row, String>>, crate::session::SessionError> {
     Ok(crate::session::list(root)?
@@ -93,11 +88,11 @@ fn listing(
 }
 
 /// The index's rows; an unreadable sessions directory is shown, not hidden as "no sessions".
-fn rows(state: &Shared) -> Vec<Result<Row, String>> {
+pub(super) fn rows(state: &Shared) -> Vec<Result<Row, String>> {
     listing(state.hub.root()).unwrap_or_else(|e| vec![Err(e.to_string())])
 }
 
-pub async fn index(State(state): State<Shared>) -> Result<Html<String>, ApiError> {
+pub async fn sessions_index(State(state): State<Shared>) -> Result<Html<String>, ApiError> {
     let s = Arc::clone(&state);
     let rows = blocking(move || Ok(rows(&s))).await?;
     render(&IndexPage {
@@ -105,131 +100,6 @@ pub async fn index(State(state): State<Shared>) -> Result<Html<String>, ApiError
         default_world: state.default_world.clone(),
         message: None,
     })
-}
-
-/// A form field or a JSON value: the API may send `"lr": 0.001` where the form sends text.
-fn text_or_number<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
-    let v = Option::<serde_json::Value>::deserialize(d)?;
-    Ok(match v {
-        None | Some(serde_json::Value::Null) => None,
-        Some(serde_json::Value::String(s)) => Some(s),
-        Some(other) => Some(other.to_string()),
-    })
-}
-
-/// What creates a session, from the form or the API.
-#[derive(Debug, Deserialize)]
-pub struct CreateRequest {
-    pub name: String,
-    #[serde(default)]
-    pub world: Option<String>,
-    #[serde(default)]
-    pub split: Option<String>,
-    /// Policy checkpoint path on the server (default: the world's base policy).
-    #[serde(default)]
-    pub policy: Option<String>,
-    #[serde(default)]
-    pub method: Option<String>,
-    #[serde(default)]
-    pub reg: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub p: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub alpha: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub lr: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub episodes: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub seed: Option<String>,
-}
-
-fn field<T: std::str::FromStr>(v: &Option<String>, name: &str) -> Result<Option<T>, ApiError>
-where
-    T::Err: std::fmt::Display,
-{
-    match v.as_deref().map(str::trim).filter(|s| !s.is_empty()) {
-        None => Ok(None),
-        Some(s) => s
-            .parse()
-            .map(Some)
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("{name} `{s}`: {e}"))),
-    }
-}
-
-async fn create(state: &Shared, req: CreateRequest) -> Result<String, ApiError> {
-    let world = req
-        .world
-        .clone()
-        .filter(|w| !w.trim().is_empty())
-        .unwrap_or_else(|| state.default_world.clone());
-    let split: Split = field(&req.split, "split")?.unwrap_or(Split::ValUnseen);
-    let mut learner = LearnerConfig::default();
-    if let Some(m) = field::<Method>(&req.method, "method")? {
-        learner.method = m;
-    }
-    if let Some(r) = field::<RegKind>(&req.reg, "reg")? {
-        learner.reg.kind = r;
-    }
-    if let Some(p) = field(&req.p, "p")? {
-        learner.reg.p = p;
-    }
-    if let Some(a) = field(&req.alpha, "alpha")? {
-        learner.reg.alpha = a;
-    }
-    if let Some(lr) = field(&req.lr, "lr")? {
-        learner.lr = lr;
-    }
-    let episodes = field(&req.episodes, "episodes")?;
-    let seed = field(&req.seed, "seed")?.unwrap_or(0);
-    let name = req.name.trim().to_string();
-    state.hub.dir_of(&name)?;
-    let s = Arc::clone(state);
-    blocking(move || {
-        let policy = (s.resolver)(&world, req.policy.as_deref().filter(|p| !p.is_empty()))
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
-        let new = NewSession {
-            world,
-            split,
-            policy,
-            learner,
-            rollout: crate::learn::adapt::AdaptConfig::default().rollout,
-            seed,
-            episodes,
-            checkpoint_every: crate::session::DEFAULT_CHECKPOINT_EVERY,
-            trajectories: None,
-        };
-        s.hub.create(&name, &new).map_err(|e| match e {
-            super::HubError::Session(
-                ref inner @ (crate::session::SessionError::World(_)
-                | crate::session::SessionError::Learn(_)
-                | crate::session::SessionError::Checkpoint(_)),
-            ) => ApiError::new(StatusCode::BAD_REQUEST, inner),
-            e => e.into(),
-        })?;
-        Ok(name)
-    })
-    .await
-}
-
-pub async fn create_form(
-    State(state): State<Shared>,
-    Form(req): Form<CreateRequest>,
-) -> Result<Response, ApiError> {
-    match create(&state, req).await {
-        Ok(name) => Ok(Redirect::to(&format!("/s/{name}")).into_response()),
-        Err(e) => {
-            let s = Arc::clone(&state);
-            let rows = blocking(move || Ok(rows(&s))).await?;
-            let message = e.body["error"].as_str().map(str::to_string);
-            let page = render(&IndexPage {
-                rows,
-                default_world: state.default_world.clone(),
-                message,
-            })?;
-            Ok((e.status, page).into_response())
-        }
-    }
 }
 
 /// One step of the pending episode as the page lists it.
@@ -302,7 +172,7 @@ pub struct PageQuery {
     reveal: Option<u8>,
 }
 
-pub async fn annotate(
+pub async fn session_show(
     State(state): State<Shared>,
     Path(name): Path<String>,
     Query(q): Query<PageQuery>,
@@ -408,7 +278,7 @@ struct SummaryPage {
     l1_chart: String,
 }
 
-pub async fn summary(
+pub async fn summary_show(
     State(state): State<Shared>,
     Path(name): Path<String>,
 ) -> Result<Response, ApiError> {
@@ -478,7 +348,7 @@ pub async fn summary(
 }
 
 /// The panorama at `step` of the episode shown at event `seq`, as PNG.
-pub async fn panorama(
+pub async fn panorama_show(
     State(state): State<Shared>,
     Path((name, seq, step)): Path<(String, u64, usize)>,
 ) -> Result<Response, ApiError> {
@@ -525,7 +395,7 @@ pub async fn panorama(
 
 /// Server-Sent Events: one `update` event with the session's progress whenever it changes
 /// (an answer from any tab, an undo), so every open page refreshes itself.
-pub async fn events(
+pub async fn events_stream(
     State(state): State<Shared>,
     Path(name): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>, ApiError> {
@@ -556,270 +426,6 @@ pub async fn events(
 }
 
 // ---- JSON API ----
-
-pub async fn api_list(State(state): State<Shared>) -> Result<Json<serde_json::Value>, ApiError> {
-    let root = state.hub.root().to_path_buf();
-    let rows = blocking(move || {
-        listing(&root).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
-    })
-    .await?;
-    let sessions: Vec<serde_json::Value> = rows
-        .into_iter()
-        .map(|r| match r {
-            Ok(row) => json!(row),
-            Err(e) => json!({ "error": e }),
-        })
-        .collect();
-    Ok(Json(json!({ "sessions": sessions })))
-}
-
-fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
-    body.map(|Json(b)| b)
-        .map_err(|e| ApiError::new(e.status(), e.body_text()))
-}
-
-pub async fn api_create(
-    State(state): State<Shared>,
-    body: Result<Json<CreateRequest>, JsonRejection>,
-) -> Result<Response, ApiError> {
-    let req = json_body(body)?;
-    let name = create(&state, req).await?;
-    let live = live(&state, &name).await?;
-    Ok((StatusCode::CREATED, Json(state_json(&live.snapshot().view))).into_response())
-}
-
-fn state_json(view: &View) -> serde_json::Value {
-    let pending = view.pending.as_ref().map(|p| {
-        json!({
-            "episode_id": p.episode.id,
-            "seq": p.episode.seq,
-            "index": p.index,
-            "scan": p.scan,
-            "instruction": p.instruction,
-            "steps": p.path.len(),
-        })
-    });
-    json!({
-        "session": view.session,
-        "world": view.world_name,
-        "split": view.split,
-        "learner": view.learner,
-        "answered": view.progress.0,
-        "episodes": view.progress.1,
-        "next_seq": view.next_seq,
-        "pending": pending,
-        "feedback_sr": view.feedback_sr,
-        "sr": view.ground_truth_sr,
-        "base_sr": view.base_sr,
-    })
-}
-
-pub async fn api_state(
-    State(state): State<Shared>,
-    Path(name): Path<String>,
-) -> Result<Json<serde_json::Value>, ApiError> {
-    let live = live(&state, &name).await?;
-    Ok(Json(state_json(&live.snapshot().view)))
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AnswerBody {
-    pub episode_id: String,
-    pub seq: u64,
-    /// `success` or `fail` (feedback only).
-    #[serde(default)]
-    pub feedback: Option<String>,
-    #[serde(default)]
-    pub client: Option<String>,
-    #[serde(default)]
-    pub annotator: Option<String>,
-    #[serde(default)]
-    pub revealed_goal: bool,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct UndoBody {
-    pub seq: u64,
-    #[serde(default)]
-    pub client: Option<String>,
-    #[serde(default)]
-    pub annotator: Option<String>,
-}
-
-fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError> {
-    match v {
-        Some(s) if s.len() > 64 || s.chars().any(char::is_control) => Err(ApiError::new(
-            StatusCode::BAD_REQUEST,
-            format!("{what}: at most 64 printable characters"),
-        )),
-        _ => Ok(()),
-    }
-}
-
-async fn submit(
-    state: &Shared,
-    name: &str,
-    command: Command,
-    client: Option<String>,
-) -> Result<Json<serde_json::Value>, ApiError> {
-    let live = live(state, name).await?;
-    let Applied {
-        event,
-        repeated,
-        warnings,
-    } = live.submit(Request { command, client }).await?;
-    // Problems that lost nothing (a checkpoint not written): the server's console is where
-    // its operator looks.
-    for w in warnings {
-        eprintln!("session {name}: {w}");
-    }
-    let view = live.snapshot().view;
-    Ok(Json(json!({
-        "event": { "seq": event.seq, "action": event.action, "episode_id": event.episode_id,
-                   "params_digest": event.params_digest },
-        "repeated": repeated,
-        "state": state_json(&view),
-    })))
-}
-
-/// The episode an answer names, once its free-text fields are checked.
-fn checked(b: &AnswerBody) -> Result<EpisodeRef, ApiError> {
-    check_text("client", &b.client)?;
-    check_text("annotator", &b.annotator)?;
-    Ok(EpisodeRef {
-        id: b.episode_id.clone(),
-        seq: b.seq,
-    })
-}
-
-/// Who answered: the annotator the request names, else "web".
-fn annotator(a: Option<String>) -> Option<String> {
-    a.or(Some("web".into()))
-}
-
-pub async fn api_feedback(
-    State(state): State<Shared>,
-    Path(name): Path<String>,
-    body: Result<Json<AnswerBody>, JsonRejection>,
-) -> Result<Json<serde_json::Value>, ApiError> {
-    let b = json_body(body)?;
-    let episode = checked(&b)?;
-    let feedback = match b.feedback.as_deref() {
-        Some("success") => Feedback::Success,
-        Some("fail") => Feedback::Fail,
-        other => {
-            return Err(ApiError::new(
-                StatusCode::BAD_REQUEST,
-                format!(
-                    "feedback must be \"success\" or \"fail\", not {}",
-                    other.map_or("missing".to_string(), |o| format!("\"{o}\""))
-                ),
-            ));
-        }
-    };
-    let command = Command::Feedback {
-        episode,
-        feedback,
-        annotator: annotator(b.annotator),
-        revealed_goal: b.revealed_goal,
-    };
-    submit(&state, &name, command, b.client).await
-}
-
-pub async fn api_skip(
-    State(state): State<Shared>,
-    Path(name): Path<String>,
-    body: Result<Json<AnswerBody>, JsonRejection>,
-) -> Result<Json<serde_json::Value>, ApiError> {
-    let b = json_body(body)?;
-    let episode = checked(&b)?;
-    let command = Command::Skip {
-        episode,
-        annotator: annotator(b.annotator),
-    };
-    submit(&state, &name, command, b.client).await
-}
-
-pub async fn api_undo(
-    State(state): State<Shared>,
-    Path(name): Path<String>,
-    body: Result<Json<UndoBody>, JsonRejection>,
-) -> Result<Json<serde_json::Value>, ApiError> {
-    let b = json_body(body)?;
-    check_text("client", &b.client)?;
-    check_text("annotator", &b.annotator)?;
-    let command = Command::Undo {
-        seq: b.seq,
-        annotator: annotator(b.annotator),
-    };
-    submit(&state, &name, command, b.client).await
-}
-
-async fn files(state: &Shared, name: &str) -> Result<SessionFiles, ApiError> {
-    let dir = state.hub.dir_of(name)?;
-    let name = name.to_string();
-    blocking(move || {
-        if !dir.join(crate::session::CONFIG_FILE).exists() {
-            return Err(ApiError::new(
-                StatusCode::NOT_FOUND,
-                format!("no session `{name}`"),
-            ));
-        }
-        SessionFiles::read(&dir).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
-    })
-    .await
-}
-
-pub async fn api_metrics(
-    State(state): State<Shared>,
-    Path(name): Path<String>,
-) -> Result<Json<serde_json::Value>, ApiError> {
-    let f = files(&state, &name).await?;
-    let mut s = serde_json::to_value(f.summary())
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
-    if let Some(o) = s.as_object_mut() {
-        o.remove("curves");
-    }
-    Ok(Json(s))
-}
-
-pub async fn api_curves(
-    State(state): State<Shared>,
-    Path(name): Path<String>,
-) -> Result<Json<serde_json::Value>, ApiError> {
-    let f = files(&state, &name).await?;
-    Ok(Json(json!(f.summary().curves)))
-}
-
-#[derive(Deserialize)]
-pub struct ExportQuery {
-    #[serde(default)]
-    format: Option<String>,
-}
-
-pub async fn api_export(
-    State(state): State<Shared>,
-    Path(name): Path<String>,
-    Query(q): Query<ExportQuery>,
-) -> Result<Response, ApiError> {
-    let format: ExportFormat = q
-        .format
-        .as_deref()
-        .unwrap_or("jsonl")
-        .parse()
-        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
-    let f = files(&state, &name).await?;
-    let mut out = Vec::new();
-    export(&f, format, &mut out)
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
-    let kind = match format {
-        ExportFormat::Csv => "text/csv; charset=utf-8",
-        _ => "application/x-ndjson",
-    };
-    Ok(([(header::CONTENT_TYPE, kind)], out).into_response())
-}
 
 #[cfg(test)]
 mod tests {

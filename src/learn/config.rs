@@ -1,0 +1,226 @@
+//! The learners' settings: which method, its regulariser, the optimiser and the update's
+//! knobs, validated once ([`LearnerConfig::check`]); and [`LearnerSettings`], the same as a
+//! person gives them (flags, a form, JSON), turned into a checked config in one place.
+
+use serde::{Deserialize, Serialize};
+
+use super::LearnError;
+use super::fstta::FsttaConfig;
+use super::sgr::RegConfig;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    None,
+    Feedtta,
+    Tent,
+    Fstta,
+    Dense,
+}
+
+impl std::str::FromStr for Method {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(match s {
+            "none" => Method::None,
+            "feedtta" => Method::Feedtta,
+            "tent" => Method::Tent,
+            "fstta" => Method::Fstta,
+            "dense" => Method::Dense,
+            _ => return Err(LearnError::UnknownMethod(s.to_string())),
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RegKind {
+    None,
+    /// Stochastic Gradient Reversion: alpha < 0.
+    Sgr,
+    /// Gradient dropout: alpha = 0.
+    Gd,
+    /// Gradient scaling: alpha > 0.
+    Gs,
+}
+
+impl std::str::FromStr for RegKind {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(match s {
+            "none" => RegKind::None,
+            "sgr" => RegKind::Sgr,
+            "gd" => RegKind::Gd,
+            "gs" => RegKind::Gs,
+            _ => return Err(LearnError::UnknownReg(s.to_string())),
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Optimizer {
+    /// θ ← θ + η g (Eq. 6).
+    Sgd,
+    /// Adam on the ascent direction, its moments kept across the stream.
+    Adam,
+}
+
+impl std::str::FromStr for Optimizer {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "sgd" => Ok(Optimizer::Sgd),
+            "adam" => Ok(Optimizer::Adam),
+            _ => Err(LearnError::UnknownOptimizer(s.to_string())),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerConfig {
+    pub method: Method,
+    pub reg: RegConfig,
+    pub optimizer: Optimizer,
+    pub lr: f32,
+    pub gamma: f32,
+    /// Largest L2 norm of one episode's raw gradient; larger ones are scaled down to it
+    /// before the regulariser (the target policies' training clips too; HAMT at 40).
+    pub max_grad_norm: Option<f32>,
+    /// Beyond the paper: subtract an exponential moving average of F (decay) from F.
+    pub baseline_decay: Option<f32>,
+    pub fstta: FsttaConfig,
+}
+
+/// The defaults of `feedtta adapt`: FeedTTA with SGR (p 0.05, alpha −0.2, the paper's REVERIE
+/// val-unseen setting), plain gradient ascent at lr 0.003, gamma 0.9, each episode's gradient
+/// clipped to norm 5 — the best of the sweep the README reports.
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        LearnerConfig {
+            method: Method::Feedtta,
+            reg: RegConfig {
+                kind: RegKind::Sgr,
+                p: 0.05,
+                alpha: -0.2,
+            },
+            optimizer: Optimizer::Sgd,
+            lr: 0.003,
+            gamma: 0.9,
+            max_grad_norm: Some(5.0),
+            baseline_decay: None,
+            fstta: FsttaConfig::default(),
+        }
+    }
+}
+
+impl LearnerConfig {
+    /// One line for people: `feedtta+sgr (p 0.05, alpha -0.2), lr 0.003`.
+    pub fn describe(&self) -> String {
+        let name = |v: serde_json::Result<serde_json::Value>| {
+            v.ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default()
+        };
+        let mut out = name(serde_json::to_value(self.method));
+        if self.method == Method::None {
+            // Nothing is updated, so the update's settings would only mislead.
+            return out + " (no updates)";
+        }
+        if self.reg.kind != RegKind::None {
+            out += &format!(
+                "+{} (p {}, alpha {})",
+                name(serde_json::to_value(self.reg.kind)),
+                self.reg.p,
+                self.reg.alpha
+            );
+        }
+        out += &format!(", lr {}", self.lr);
+        if self.optimizer == Optimizer::Adam {
+            out += ", adam";
+        }
+        if let Some(d) = self.baseline_decay {
+            out += &format!(", baseline ema:{d}");
+        }
+        out
+    }
+
+    pub fn check(mut self) -> Result<LearnerConfig, LearnError> {
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(LearnError::InvalidLearningRate(self.lr));
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(LearnError::InvalidGamma(self.gamma));
+        }
+        if let Some(c) = self.max_grad_norm
+            && !(c.is_finite() && c > 0.0)
+        {
+            return Err(LearnError::BadClip(c));
+        }
+        if let Some(d) = self.baseline_decay
+            && !(0.0..1.0).contains(&d)
+        {
+            return Err(LearnError::BadBaseline(format!("ema:{d}")));
+        }
+        self.reg = self.reg.check()?;
+        Ok(self)
+    }
+}
+
+/// Parses `--baseline ema:DECAY`.
+pub fn parse_baseline(s: &str) -> Result<f32, LearnError> {
+    s.strip_prefix("ema:")
+        .and_then(|d| d.parse::<f32>().ok())
+        .filter(|d| (0.0..1.0).contains(d))
+        .ok_or_else(|| LearnError::BadBaseline(s.to_string()))
+}
+
+/// A learner's settings as a person gives them (command-line flags, the browser's form, the
+/// JSON API): every field left out keeps [`LearnerConfig::default`]'s value. [`Self::config`]
+/// is the one place they become a checked config, so every front end applies the same rules.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LearnerSettings {
+    /// none, feedtta, tent, fstta or dense.
+    pub method: Option<String>,
+    /// sgr, gd, gs or none.
+    pub reg: Option<String>,
+    pub p: Option<f32>,
+    pub alpha: Option<f32>,
+    pub lr: Option<f32>,
+    pub gamma: Option<f32>,
+    /// sgd or adam.
+    pub optimizer: Option<String>,
+    /// Gradient clip norm; 0 for none.
+    pub clip: Option<f32>,
+    /// `ema:DECAY`.
+    pub baseline: Option<String>,
+}
+
+impl LearnerSettings {
+    /// The checked config. The regulariser belongs to the feedback learners (FeedTTA and the
+    /// dense baseline); for the others it is set to none whatever was asked.
+    pub fn config(&self) -> Result<LearnerConfig, LearnError> {
+        let mut learner = LearnerConfig::default();
+        if let Some(m) = &self.method {
+            learner.method = m.parse()?;
+        }
+        if let Some(reg) = &self.reg {
+            learner.reg.kind = reg.parse()?;
+        }
+        if !matches!(learner.method, Method::Feedtta | Method::Dense) {
+            learner.reg.kind = RegKind::None;
+        }
+        learner.reg.p = self.p.unwrap_or(learner.reg.p);
+        learner.reg.alpha = self.alpha.unwrap_or(learner.reg.alpha);
+        learner.lr = self.lr.unwrap_or(learner.lr);
+        learner.gamma = self.gamma.unwrap_or(learner.gamma);
+        if let Some(o) = &self.optimizer {
+            learner.optimizer = o.parse()?;
+        }
+        if let Some(c) = self.clip {
+            learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
+        }
+        learner.baseline_decay = self.baseline.as_deref().map(parse_baseline).transpose()?;
+        learner.check()
+    }
+}

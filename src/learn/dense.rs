@@ -1,0 +1,96 @@
+//! The dense-reward baseline (Table 7): REINFORCE with per-move rewards from the goal
+//! distance, the one learner that gets goal information.
+
+use rand_chacha::ChaCha8Rng;
+
+use super::LearnError;
+use super::LearnerState;
+use super::config::LearnerConfig;
+use super::learner::{Learner, Signal, Stepper, UpdateStats};
+use super::learner::{regularised_ascent, score_function_gradient};
+use crate::policy::agent::Rollout;
+use crate::policy::model::{Model, Tape};
+
+/// HAMT-style dense reward (Table 7): each move is rewarded by how much it reduced the
+/// shortest-path distance to the goal, and the episode's last action by +2 on success and −2
+/// otherwise; REINFORCE with discounted returns G_t = Σ_k γ^k r_(t+k).
+pub struct DenseReinforce {
+    config: LearnerConfig,
+    grads: Vec<f32>,
+    stepper: Stepper,
+}
+
+impl DenseReinforce {
+    /// A fresh learner over `n` parameters.
+    pub(super) fn new(config: &LearnerConfig, n: usize) -> DenseReinforce {
+        DenseReinforce {
+            config: config.clone(),
+            grads: vec![0.0; n],
+            stepper: Stepper::new(config.optimizer, config.lr, n),
+        }
+    }
+}
+
+impl Learner for DenseReinforce {
+    fn update(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        signal: Signal<'_>,
+        rng: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        let Some(d) = signal.dense else {
+            return UpdateStats::default();
+        };
+        let t_len = rollout.actions.len();
+        let mut rewards = vec![0f32; t_len];
+        let mut vp_index = 0;
+        for (t, &a) in rollout.actions.iter().enumerate() {
+            let stop = a == tape.steps[t].n_opt - 1;
+            if !stop && vp_index + 1 < d.distances.len() {
+                rewards[t] = (d.distances[vp_index] - d.distances[vp_index + 1]) as f32;
+                vp_index += 1;
+            }
+        }
+        let terminal = if d.success { 2.0 } else { -2.0 };
+        if let Some(last) = rewards.last_mut() {
+            *last += terminal;
+        }
+        let mut returns = vec![0f32; t_len];
+        let mut acc = 0.0;
+        for t in (0..t_len).rev() {
+            acc = rewards[t] + self.config.gamma * acc;
+            returns[t] = acc;
+        }
+        score_function_gradient(
+            model,
+            params,
+            tape,
+            rollout,
+            &returns,
+            terminal,
+            signal.temperature,
+            &mut self.grads,
+        );
+        regularised_ascent(
+            model,
+            &self.config,
+            &mut self.stepper,
+            params,
+            &mut self.grads,
+            rng,
+        )
+    }
+
+    fn state(&self) -> LearnerState {
+        let mut s = LearnerState::new();
+        self.stepper.state(&mut s);
+        s
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        self.stepper.restore(state)
+    }
+}

@@ -1,0 +1,261 @@
+//! Test-time learners behind one trait: the frozen base policy, FeedTTA with its
+//! regularisers ([`super::feedtta`]), Tent, FSTTA and the dense-reward baseline, and what
+//! they share: the optimiser stepper, the score-function gradient and the update tail.
+//!
+//! Every learner changes only the adaptable dimensions of the flat buffer (the cross-modal
+//! part, [`Model::adaptable_mask`]), with one update per episode (batch size 1), after the
+//! episode, as Algorithm 1 does. Only [`Method::Dense`] receives goal information (distances
+//! to the goal along the path, Table 7's comparison); FeedTTA sees the trajectory and F.
+
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::{LearnerConfig, Method, Optimizer};
+use super::dense::DenseReinforce;
+use super::feedtta::FeedTta;
+use super::fstta::Fstta;
+use super::tent::Tent;
+use super::{LearnError, LearnerState};
+use crate::oracle::Feedback;
+use crate::policy::agent::Rollout;
+use crate::policy::model::{Model, Tape};
+use crate::policy::ops::softmax_inplace;
+
+/// Applies ascent steps with the configured optimiser to the adaptable dimensions.
+pub(super) struct Stepper {
+    optimizer: Optimizer,
+    lr: f32,
+    adam: Option<super::optim::Adam>,
+    scratch: Vec<f32>,
+}
+
+impl Stepper {
+    pub(super) fn new(optimizer: Optimizer, lr: f32, n: usize) -> Self {
+        Stepper {
+            optimizer,
+            lr,
+            adam: (optimizer == Optimizer::Adam).then(|| super::optim::Adam::new(n, lr)),
+            scratch: vec![0.0; n],
+        }
+    }
+
+    pub(super) fn state(&self, out: &mut LearnerState) {
+        if let Some(adam) = &self.adam {
+            adam.state("", out);
+        }
+    }
+
+    pub(super) fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        match self.adam.as_mut() {
+            Some(adam) => adam.restore("", state),
+            None => Ok(()),
+        }
+    }
+
+    /// `params += step(g)` on the dimensions where `mask` is true.
+    pub(super) fn ascend(&mut self, params: &mut [f32], g: &[f32], mask: &[bool]) {
+        match (self.optimizer, self.adam.as_mut()) {
+            (Optimizer::Adam, Some(adam)) => {
+                // Adam minimises: hand it −g, masked so frozen dimensions see no gradient.
+                for ((s, &x), &m) in self.scratch.iter_mut().zip(g).zip(mask) {
+                    *s = if m { -x } else { 0.0 };
+                }
+                adam.step_masked(params, &self.scratch, mask);
+            }
+            _ => {
+                for ((p, &x), &m) in params.iter_mut().zip(g).zip(mask) {
+                    if m {
+                        *p += self.lr * x;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Goal information for the dense-reward baseline only.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseReward {
+    /// Shortest-path distance to the goal at each viewpoint of the path.
+    pub distances: Vec<f64>,
+    pub success: bool,
+}
+
+/// What a learner gets after an episode.
+#[derive(Debug, Clone, Copy)]
+pub struct Signal<'a> {
+    pub feedback: Option<Feedback>,
+    pub dense: Option<&'a DenseReward>,
+    /// Temperature the actions were drawn at (1 for greedy).
+    pub temperature: f32,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateStats {
+    pub updated: bool,
+    /// L2 norm of the raw gradient (before regularisation).
+    pub grad_norm: f32,
+    /// Fraction of adaptable dimensions SGR reversed (or dropped / scaled).
+    pub reversed_fraction: f32,
+}
+
+pub trait Learner: Send {
+    /// One update from the episode just rolled out (its forward pass is still on `tape`).
+    fn update(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        signal: Signal<'_>,
+        rng: &mut ChaCha8Rng,
+    ) -> UpdateStats;
+
+    /// Everything [`Learner::update`] reads that an earlier update wrote.
+    fn state(&self) -> LearnerState;
+
+    /// Puts back a state taken by [`Learner::state`] from a learner of the same config.
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError>;
+}
+
+pub fn build(config: &LearnerConfig, model: &Model) -> Box<dyn Learner> {
+    let n = model.num_params();
+    match config.method {
+        Method::None => Box::new(Frozen),
+        Method::Feedtta => Box::new(FeedTta::new(config, n)),
+        Method::Dense => Box::new(DenseReinforce::new(config, n)),
+        Method::Tent => Box::new(Tent::new(config, n)),
+        Method::Fstta => Box::new(Fstta::new(config, model)),
+    }
+}
+
+/// The base policy, unchanged.
+pub struct Frozen;
+impl Learner for Frozen {
+    fn update(
+        &mut self,
+        _: &Model,
+        _: &mut [f32],
+        _: &mut Tape<f32>,
+        _: &Rollout,
+        _: Signal<'_>,
+        _: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        UpdateStats::default()
+    }
+
+    fn state(&self) -> LearnerState {
+        LearnerState::new()
+    }
+
+    fn restore(&mut self, _: &LearnerState) -> Result<(), LearnError> {
+        Ok(())
+    }
+}
+
+/// Sets `tape.dlogits` to `Σ_t w_t ∇_s log π_τ(a_t | s_t)` and the grounding gradient to
+/// `w_g ∇ log π_τ(g)`, then backpropagates into `grads` (zeroed first, adaptable part only).
+/// `∇_s log softmax(s/τ)_a = (onehot(a) − softmax(s/τ)) / τ`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn score_function_gradient(
+    model: &Model,
+    params: &[f32],
+    tape: &mut Tape<f32>,
+    rollout: &Rollout,
+    weights: &[f32],
+    ground_weight: f32,
+    temperature: f32,
+    grads: &mut [f32],
+) {
+    tape.zero_loss_grads();
+    let mut scratch = Vec::new();
+    for (t, (&a, &w)) in rollout.actions.iter().zip(weights).enumerate() {
+        let off = tape.logit_offset(t);
+        let n = tape.steps[t].n_opt;
+        scratch.clear();
+        scratch.extend(tape.logits[off..off + n].iter().map(|s| s / temperature));
+        softmax_inplace(&mut scratch);
+        for (j, &q) in scratch.iter().enumerate() {
+            let y = if j == a { 1.0 } else { 0.0 };
+            tape.dlogits[off + j] = w * (y - q) / temperature;
+        }
+    }
+    if let Some(g) = rollout.ground_action
+        && tape.grounded()
+        && ground_weight != 0.0
+    {
+        scratch.clear();
+        scratch.extend(tape.g_probs.iter().map(|p| p.max(1e-30).ln() / temperature));
+        softmax_inplace(&mut scratch);
+        tape.d_ground
+            .extend(scratch.iter().enumerate().map(|(o, &q)| {
+                let y = if o == g { 1.0 } else { 0.0 };
+                ground_weight * (y - q) / temperature
+            }));
+    }
+    grads.fill(0.0);
+    model.backward(params, tape, grads, false);
+}
+
+/// Scales `g` down to norm `max` when its norm `n` exceeds it.
+pub(super) fn clip(g: &mut [f32], n: f32, max: Option<f32>) {
+    if let Some(max) = max
+        && n > max
+    {
+        let k = max / n;
+        for x in g {
+            *x *= k;
+        }
+    }
+}
+
+pub(super) fn norm(mask: &[bool], g: &[f32]) -> f32 {
+    g.iter()
+        .zip(mask)
+        .filter(|(_, m)| **m)
+        .map(|(x, _)| x * x)
+        .sum::<f32>()
+        .sqrt()
+}
+
+/// The update tail of the feedback learners: the raw gradient's norm, clipping, the
+/// regulariser (SGR, GD or GS), one ascent step.
+pub(super) fn regularised_ascent(
+    model: &Model,
+    config: &LearnerConfig,
+    stepper: &mut Stepper,
+    params: &mut [f32],
+    grads: &mut [f32],
+    rng: &mut ChaCha8Rng,
+) -> UpdateStats {
+    let mask = model.adaptable_mask();
+    let grad_norm = norm(mask, grads);
+    clip(grads, grad_norm, config.max_grad_norm);
+    let reversed_fraction = config.reg.apply(grads, mask, rng);
+    stepper.ascend(params, grads, mask);
+    UpdateStats {
+        updated: true,
+        grad_norm,
+        reversed_fraction,
+    }
+}
+
+/// Sets `tape.dlogits` to the gradient of `−H(π(·|s_t))` w.r.t. the scores for the steps in
+/// `steps` (each scaled by `scale`): `∂(−H)/∂s_k = p_k (ln p_k + H)`.
+pub(super) fn neg_entropy_grad(tape: &mut Tape<f32>, steps: std::ops::Range<usize>, scale: f32) {
+    tape.zero_loss_grads();
+    for t in steps {
+        let off = tape.logit_offset(t);
+        let n = tape.steps[t].n_opt;
+        let h: f32 = -(0..n)
+            .map(|j| {
+                let p = tape.probs[off + j];
+                if p > 0.0 { p * p.ln() } else { 0.0 }
+            })
+            .sum::<f32>();
+        for j in 0..n {
+            let p = tape.probs[off + j];
+            tape.dlogits[off + j] = scale * p * (p.max(1e-30).ln() + h);
+        }
+    }
+}

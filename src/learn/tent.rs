@@ -1,0 +1,63 @@
+//! Tent, per episode: entropy minimisation of the episode's action distributions.
+
+use rand_chacha::ChaCha8Rng;
+
+use super::LearnError;
+use super::LearnerState;
+use super::config::LearnerConfig;
+use super::learner::{Learner, Signal, Stepper, UpdateStats};
+use super::learner::{neg_entropy_grad, norm};
+use crate::policy::agent::Rollout;
+use crate::policy::model::{Model, Tape};
+
+/// Tent applied per episode, as the paper does: one step of entropy minimisation of the
+/// episode's action distributions (mean over its steps) after each episode.
+pub struct Tent {
+    grads: Vec<f32>,
+    stepper: Stepper,
+}
+
+impl Tent {
+    /// A fresh learner over `n` parameters.
+    pub(super) fn new(config: &LearnerConfig, n: usize) -> Tent {
+        Tent {
+            grads: vec![0.0; n],
+            stepper: Stepper::new(config.optimizer, config.lr, n),
+        }
+    }
+}
+
+impl Learner for Tent {
+    fn update(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        _: Signal<'_>,
+        _: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        let t_len = rollout.actions.len();
+        neg_entropy_grad(tape, 0..t_len, 1.0 / t_len.max(1) as f32);
+        self.grads.fill(0.0);
+        model.backward(params, tape, &mut self.grads, false);
+        let mask = model.adaptable_mask();
+        let grad_norm = norm(mask, &self.grads);
+        self.stepper.ascend(params, &self.grads, mask);
+        UpdateStats {
+            updated: true,
+            grad_norm,
+            reversed_fraction: 0.0,
+        }
+    }
+
+    fn state(&self) -> LearnerState {
+        let mut s = LearnerState::new();
+        self.stepper.state(&mut s);
+        s
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        self.stepper.restore(state)
+    }
+}

@@ -1,0 +1,283 @@
+//! The JSON API: sessions listed and created, a session's state, answers (feedback, skip,
+//! undo), metrics, curves and exports.
+
+use axum::Json;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use serde_json::json;
+
+use super::form::{CreateRequest, create};
+use super::pages::listing;
+use super::{ApiError, Shared, blocking, live};
+use crate::oracle::Feedback;
+use crate::session::{Applied, Request, View};
+use crate::session::{Command, EpisodeRef, ExportFormat, SessionFiles, export};
+
+pub async fn api_sessions_list(
+    State(state): State<Shared>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let root = state.hub.root().to_path_buf();
+    let rows = blocking(move || {
+        listing(&root).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
+    })
+    .await?;
+    let sessions: Vec<serde_json::Value> = rows
+        .into_iter()
+        .map(|r| match r {
+            Ok(row) => json!(row),
+            Err(e) => json!({ "error": e }),
+        })
+        .collect();
+    Ok(Json(json!({ "sessions": sessions })))
+}
+
+fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
+    body.map(|Json(b)| b)
+        .map_err(|e| ApiError::new(e.status(), e.body_text()))
+}
+
+pub async fn api_sessions_create(
+    State(state): State<Shared>,
+    body: Result<Json<CreateRequest>, JsonRejection>,
+) -> Result<Response, ApiError> {
+    let req = json_body(body)?;
+    let name = create(&state, req).await?;
+    let live = live(&state, &name).await?;
+    Ok((StatusCode::CREATED, Json(state_json(&live.snapshot().view))).into_response())
+}
+
+fn state_json(view: &View) -> serde_json::Value {
+    let pending = view.pending.as_ref().map(|p| {
+        json!({
+            "episode_id": p.episode.id,
+            "seq": p.episode.seq,
+            "index": p.index,
+            "scan": p.scan,
+            "instruction": p.instruction,
+            "steps": p.path.len(),
+        })
+    });
+    json!({
+        "session": view.session,
+        "world": view.world_name,
+        "split": view.split,
+        "learner": view.learner,
+        "answered": view.progress.0,
+        "episodes": view.progress.1,
+        "next_seq": view.next_seq,
+        "pending": pending,
+        "feedback_sr": view.feedback_sr,
+        "sr": view.ground_truth_sr,
+        "base_sr": view.base_sr,
+    })
+}
+
+pub async fn api_session_show(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let live = live(&state, &name).await?;
+    Ok(Json(state_json(&live.snapshot().view)))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnswerBody {
+    pub episode_id: String,
+    pub seq: u64,
+    /// `success` or `fail` (feedback only).
+    #[serde(default)]
+    pub feedback: Option<String>,
+    #[serde(default)]
+    pub client: Option<String>,
+    #[serde(default)]
+    pub annotator: Option<String>,
+    #[serde(default)]
+    pub revealed_goal: bool,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UndoBody {
+    pub seq: u64,
+    #[serde(default)]
+    pub client: Option<String>,
+    #[serde(default)]
+    pub annotator: Option<String>,
+}
+
+fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError> {
+    match v {
+        Some(s) if s.len() > 64 || s.chars().any(char::is_control) => Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            format!("{what}: at most 64 printable characters"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+async fn submit(
+    state: &Shared,
+    name: &str,
+    command: Command,
+    client: Option<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let live = live(state, name).await?;
+    let Applied {
+        event,
+        repeated,
+        warnings,
+    } = live.submit(Request { command, client }).await?;
+    // Problems that lost nothing (a checkpoint not written): the server's console is where
+    // its operator looks.
+    for w in warnings {
+        eprintln!("session {name}: {w}");
+    }
+    let view = live.snapshot().view;
+    Ok(Json(json!({
+        "event": { "seq": event.seq, "action": event.action, "episode_id": event.episode_id,
+                   "params_digest": event.params_digest },
+        "repeated": repeated,
+        "state": state_json(&view),
+    })))
+}
+
+/// The episode an answer names, once its free-text fields are checked.
+fn checked(b: &AnswerBody) -> Result<EpisodeRef, ApiError> {
+    check_text("client", &b.client)?;
+    check_text("annotator", &b.annotator)?;
+    Ok(EpisodeRef {
+        id: b.episode_id.clone(),
+        seq: b.seq,
+    })
+}
+
+/// Who answered: the annotator the request names, else "web".
+fn annotator(a: Option<String>) -> Option<String> {
+    a.or(Some("web".into()))
+}
+
+pub async fn api_feedback_create(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+    body: Result<Json<AnswerBody>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let b = json_body(body)?;
+    let episode = checked(&b)?;
+    let feedback = match b.feedback.as_deref() {
+        Some("success") => Feedback::Success,
+        Some("fail") => Feedback::Fail,
+        other => {
+            return Err(ApiError::new(
+                StatusCode::BAD_REQUEST,
+                format!(
+                    "feedback must be \"success\" or \"fail\", not {}",
+                    other.map_or("missing".to_string(), |o| format!("\"{o}\""))
+                ),
+            ));
+        }
+    };
+    let command = Command::Feedback {
+        episode,
+        feedback,
+        annotator: annotator(b.annotator),
+        revealed_goal: b.revealed_goal,
+    };
+    submit(&state, &name, command, b.client).await
+}
+
+pub async fn api_skip_create(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+    body: Result<Json<AnswerBody>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let b = json_body(body)?;
+    let episode = checked(&b)?;
+    let command = Command::Skip {
+        episode,
+        annotator: annotator(b.annotator),
+    };
+    submit(&state, &name, command, b.client).await
+}
+
+pub async fn api_undo_create(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+    body: Result<Json<UndoBody>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let b = json_body(body)?;
+    check_text("client", &b.client)?;
+    check_text("annotator", &b.annotator)?;
+    let command = Command::Undo {
+        seq: b.seq,
+        annotator: annotator(b.annotator),
+    };
+    submit(&state, &name, command, b.client).await
+}
+
+pub(super) async fn files(state: &Shared, name: &str) -> Result<SessionFiles, ApiError> {
+    let dir = state.hub.dir_of(name)?;
+    let name = name.to_string();
+    blocking(move || {
+        if !dir.join(crate::session::CONFIG_FILE).exists() {
+            return Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("no session `{name}`"),
+            ));
+        }
+        SessionFiles::read(&dir).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
+    })
+    .await
+}
+
+pub async fn api_metrics_show(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let f = files(&state, &name).await?;
+    let mut s = serde_json::to_value(f.summary())
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+    if let Some(o) = s.as_object_mut() {
+        o.remove("curves");
+    }
+    Ok(Json(s))
+}
+
+pub async fn api_curves_show(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let f = files(&state, &name).await?;
+    Ok(Json(json!(f.summary().curves)))
+}
+
+#[derive(Deserialize)]
+pub struct ExportQuery {
+    #[serde(default)]
+    format: Option<String>,
+}
+
+pub async fn api_export_show(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+    Query(q): Query<ExportQuery>,
+) -> Result<Response, ApiError> {
+    let format: ExportFormat = q
+        .format
+        .as_deref()
+        .unwrap_or("jsonl")
+        .parse()
+        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+    let f = files(&state, &name).await?;
+    let mut out = Vec::new();
+    export(&f, format, &mut out)
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+    let kind = match format {
+        ExportFormat::Csv => "text/csv; charset=utf-8",
+        _ => "application/x-ndjson",
+    };
+    Ok(([(header::CONTENT_TYPE, kind)], out).into_response())
+}

@@ -1,0 +1,139 @@
+//! Creating a session from the index page's form or the JSON API: the fields, checked into
+//! the [`NewSessionSettings`] every front end creates sessions from.
+
+use std::sync::Arc;
+
+use axum::extract::{Form, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Redirect, Response};
+use serde::Deserialize;
+
+use super::pages::{IndexPage, render, rows};
+use super::{ApiError, Shared, blocking};
+use crate::learn::LearnerSettings;
+use crate::session::NewSessionSettings;
+
+/// A form field or a JSON value: the API may send `"lr": 0.001` where the form sends text.
+fn text_or_number<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+    let v = Option::<serde_json::Value>::deserialize(d)?;
+    Ok(match v {
+        None | Some(serde_json::Value::Null) => None,
+        Some(serde_json::Value::String(s)) => Some(s),
+        Some(other) => Some(other.to_string()),
+    })
+}
+
+/// What creates a session, from the form or the API.
+#[derive(Debug, Deserialize)]
+pub struct CreateRequest {
+    pub name: String,
+    #[serde(default)]
+    pub world: Option<String>,
+    #[serde(default)]
+    pub split: Option<String>,
+    /// Policy checkpoint path on the server (default: the world's base policy).
+    #[serde(default)]
+    pub policy: Option<String>,
+    #[serde(default)]
+    pub method: Option<String>,
+    #[serde(default)]
+    pub reg: Option<String>,
+    #[serde(default, deserialize_with = "text_or_number")]
+    pub p: Option<String>,
+    #[serde(default, deserialize_with = "text_or_number")]
+    pub alpha: Option<String>,
+    #[serde(default, deserialize_with = "text_or_number")]
+    pub lr: Option<String>,
+    #[serde(default, deserialize_with = "text_or_number")]
+    pub episodes: Option<String>,
+    #[serde(default, deserialize_with = "text_or_number")]
+    pub seed: Option<String>,
+}
+
+fn field<T: std::str::FromStr>(v: &Option<String>, name: &str) -> Result<Option<T>, ApiError>
+where
+    T::Err: std::fmt::Display,
+{
+    match v.as_deref().map(str::trim).filter(|s| !s.is_empty()) {
+        None => Ok(None),
+        Some(s) => s
+            .parse()
+            .map(Some)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("{name} `{s}`: {e}"))),
+    }
+}
+
+/// The form's (or the JSON's) fields as the settings every front end creates sessions from.
+fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, ApiError> {
+    let text = |v: &Option<String>| {
+        v.as_deref()
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(str::to_string)
+    };
+    Ok(NewSessionSettings {
+        world: text(&req.world).unwrap_or_else(|| state.default_world.clone()),
+        split: text(&req.split),
+        learner: LearnerSettings {
+            method: text(&req.method),
+            reg: text(&req.reg),
+            p: field(&req.p, "p")?,
+            alpha: field(&req.alpha, "alpha")?,
+            lr: field(&req.lr, "lr")?,
+            ..LearnerSettings::default()
+        },
+        rollout: None,
+        seed: field(&req.seed, "seed")?.unwrap_or(0),
+        episodes: field(&req.episodes, "episodes")?,
+        checkpoint_every: None,
+        trajectories: None,
+    })
+}
+
+pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String, ApiError> {
+    let settings = settings(state, &req)?;
+    settings
+        .check()
+        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+    let world = settings.world.clone();
+    let name = req.name.trim().to_string();
+    state.hub.dir_of(&name)?;
+    let s = Arc::clone(state);
+    blocking(move || {
+        let policy = (s.resolver)(&world, req.policy.as_deref().filter(|p| !p.is_empty()))
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+        let new = settings
+            .build(policy)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+        s.hub.create(&name, &new).map_err(|e| match e {
+            super::HubError::Session(
+                ref inner @ (crate::session::SessionError::World(_)
+                | crate::session::SessionError::Learn(_)
+                | crate::session::SessionError::Checkpoint(_)),
+            ) => ApiError::new(StatusCode::BAD_REQUEST, inner),
+            e => e.into(),
+        })?;
+        Ok(name)
+    })
+    .await
+}
+
+pub async fn sessions_create_form(
+    State(state): State<Shared>,
+    Form(req): Form<CreateRequest>,
+) -> Result<Response, ApiError> {
+    match create(&state, req).await {
+        Ok(name) => Ok(Redirect::to(&format!("/s/{name}")).into_response()),
+        Err(e) => {
+            let s = Arc::clone(&state);
+            let rows = blocking(move || Ok(rows(&s))).await?;
+            let message = e.body["error"].as_str().map(str::to_string);
+            let page = render(&IndexPage {
+                rows,
+                default_world: state.default_world.clone(),
+                message,
+            })?;
+            Ok((e.status, page).into_response())
+        }
+    }
+}

@@ -8,6 +8,7 @@ pub mod io;
 pub mod learn;
 pub mod metrics;
 pub mod oracle;
+pub mod plot;
 pub mod policy;
 #[cfg(feature = "rerun")]
 pub mod recording;

@@ -5,9 +5,11 @@
 //! without them the test says so and passes, unless `FEEDTTA_REQUIRE_BROWSER=1` (CI).
 //! The screenshot goes to `target/browser-annotate.png`.
 
-use std::io::{BufRead, BufReader};
+mod common;
+use common::{Server, succeeded};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 const TOKEN: &str = "browser-test-token-42";
@@ -61,33 +63,19 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
         .arg(&root)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
 
-    let mut server = Command::new(bin)
-        .args([
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--token",
-            TOKEN,
-            "--sessions",
-        ])
-        .arg(&root)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(server.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("the server printed its URL").unwrap();
-        if let Some(url) = line.strip_prefix("open: ") {
-            break url.split("/?token=").next().unwrap().to_string();
-        }
-    };
+    let Server {
+        child: mut server,
+        base,
+        lines,
+    } = Server::start(&[
+        "--token".as_ref(),
+        TOKEN.as_ref(),
+        "--sessions".as_ref(),
+        root.as_os_str(),
+    ]);
+
     let shot = manifest().join("target/browser-annotate.png");
     let started = Instant::now();
     let node = Command::new("node")

@@ -2,6 +2,9 @@
 //! Needs python3 with safetensors and numpy; `.ci/run` installs them and sets
 //! FEEDTTA_REQUIRE_PYTHON=1 so that CI fails rather than skips.
 
+mod common;
+use common::succeeded;
+
 use std::process::Command;
 
 use feedtta::policy::checkpoint::{CheckpointMeta, digest, save};
@@ -43,11 +46,7 @@ fn python_safetensors_reads_our_checkpoints() {
         .arg(&path)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let text = String::from_utf8(out.stdout).unwrap();
     let fields: Vec<&str> = text.split_whitespace().collect();
     let e = model.layout.get("act.w").unwrap();

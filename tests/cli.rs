@@ -1,16 +1,7 @@
 //! The command line: `world` and `render`, their JSON and exit codes.
 
-use std::process::Command;
-
-fn feedtta() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_feedtta"))
-}
-
-fn tmp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("feedtta-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+mod common;
+use common::{feedtta, scratch, succeeded};
 
 #[test]
 fn world_prints_a_summary_and_writes_json() {
@@ -27,11 +18,7 @@ fn world_prints_a_summary_and_writes_json() {
         .arg(&json)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("val-unseen") && text.contains("mean path length"));
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
@@ -103,11 +90,7 @@ fn render_writes_the_start_panorama() {
         .arg(&png)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
     let out = feedtta()
@@ -124,11 +107,7 @@ fn render_writes_the_start_panorama() {
         .arg(&png)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("v010"));
 }
 
@@ -161,11 +140,7 @@ fn session_commands_replay_show_export_and_name_what_is_wrong() {
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let recorded = repo.join("sessions/synth7-feedtta-sgr");
     let out = feedtta().arg("replay").arg(&recorded).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     assert!(
         String::from_utf8_lossy(&out.stdout)
             .contains("every trajectory and parameter digest matches")
@@ -212,4 +187,8 @@ fn session_commands_replay_show_export_and_name_what_is_wrong() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    scratch("cli", name)
 }

@@ -4,16 +4,14 @@
 //! `FEEDTTA_DATA` set (CI sets it) the same code runs on two real val_unseen scans: the
 //! shortest-path agent must score SR 100 and a 50-episode adaptation stream must run.
 
+mod common;
+use common::{feedtta, succeeded};
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use feedtta::eval::{EvalError, parse_results, score_results};
 use feedtta::world::{Goal, Split, World, WorldError};
 use serde_json::{Value, json};
-
-fn feedtta() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_feedtta"))
-}
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("feedtta-real-{}-{name}", std::process::id()));
@@ -303,11 +301,7 @@ fn eval_command_writes_metrics_and_rows_and_exits_2_on_bad_entries() {
         .arg(&out_json)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let j: Value = serde_json::from_slice(&std::fs::read(&out_json).unwrap()).unwrap();
     assert_eq!(j["metrics"]["sr"], 100.0);
     assert_eq!(j["missing"], 1);
@@ -416,11 +410,7 @@ fn real_scans_shortest_agent_scores_sr_100_and_a_50_episode_stream_runs() {
         .arg(&out_json)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let j: Value = serde_json::from_slice(&std::fs::read(&out_json).unwrap()).unwrap();
     assert!(
         j["metrics"]["sr"].as_f64().unwrap() > 99.99,
@@ -436,11 +426,7 @@ fn real_scans_shortest_agent_scores_sr_100_and_a_50_episode_stream_runs() {
         .arg(&policy)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let report = dir.join("adapt.json");
     let out = feedtta()
         .args([
@@ -458,11 +444,7 @@ fn real_scans_shortest_agent_scores_sr_100_and_a_50_episode_stream_runs() {
         .arg(&report)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let j: Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert_eq!(j["per_episode"].as_array().unwrap().len(), 50);
     let sr = j["metrics"]["sr"].as_f64().unwrap();

@@ -3,18 +3,11 @@
 //! instruction per answer; Ctrl-C during `adapt` still leaves a complete file.
 #![cfg(feature = "rerun")]
 
+mod common;
+use common::{Server, repo, scratch, succeeded};
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("feedtta-rerun-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
 
 /// Whether Python's rerun is importable; CI requires it (FEEDTTA_REQUIRE_RERUN=1).
 fn have_python_rerun() -> bool {
@@ -63,11 +56,7 @@ fn read(rrd: &Path) -> serde_json::Value {
         .arg(rrd)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -88,11 +77,7 @@ fn a_replayed_session_becomes_a_recording_the_official_tools_read() {
         .arg(&rrd)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     verify(&rrd);
     let j = read(&rrd);
     let paths: Vec<&str> = j["paths"]
@@ -207,35 +192,22 @@ fn a_served_session_is_recorded_and_complete_after_ctrl_c() {
         .arg(&root)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let template = tmp("serve.rrd");
     let token = "rerun-serve-token-0123";
-    let mut server = Command::new(bin)
-        .args([
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--token",
-            token,
-            "--sessions",
-        ])
-        .arg(&root)
-        .arg("--rerun")
-        .arg(&template)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(server.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("the server printed its URL").unwrap();
-        if let Some(url) = line.strip_prefix("open: ") {
-            break url.split("/?token=").next().unwrap().to_string();
-        }
-    };
+    let Server {
+        child: mut server,
+        base,
+        lines,
+    } = Server::start(&[
+        "--token".as_ref(),
+        token.as_ref(),
+        "--sessions".as_ref(),
+        root.as_os_str(),
+        "--rerun".as_ref(),
+        template.as_os_str(),
+    ]);
+
     let agent: ureq::Agent = ureq::Agent::config_builder()
         .http_status_as_error(false)
         .build()
@@ -269,4 +241,8 @@ fn a_served_session_is_recorded_and_complete_after_ctrl_c() {
     verify(&rrd);
     let j = read(&rrd);
     assert_eq!(j["rows"]["/log/instruction"], 2, "{j}");
+}
+
+fn tmp(name: &str) -> PathBuf {
+    scratch("rerun", name)
 }

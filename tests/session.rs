@@ -1,6 +1,9 @@
 //! The session engine: commands and their refusals, exact undo, resume and replay, crash
 //! safety (a real `kill -9` of the binary), bad files, and the recorded sessions.
 
+mod common;
+use common::{repo, scratch, shipped_policy as policy, succeeded};
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command as Proc;
@@ -14,24 +17,6 @@ use feedtta::session::{
     TORN_FILE, parse_script, replay,
 };
 use feedtta::world::{Split, World};
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// The pretrained synth:7 base policy, as the recorded session carries it.
-fn policy() -> PathBuf {
-    repo().join("sessions/synth7-feedtta-sgr/policy.safetensors")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir()
-        .join(format!("feedtta-session-{}", std::process::id()))
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(d.parent().unwrap()).unwrap();
-    d
-}
 
 fn settings(episodes: usize, checkpoint_every: usize, seed: u64) -> NewSession {
     NewSession {
@@ -515,11 +500,7 @@ fn kill_9_at_any_instant_loses_nothing_acknowledged() {
         std::thread::sleep(std::time::Duration::from_millis(delay));
         if child.try_wait().unwrap().is_some() {
             let out = child.wait_with_output().unwrap();
-            assert!(
-                out.status.success(),
-                "{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
+            succeeded(&out);
             break;
         }
         child.kill().unwrap(); // SIGKILL
@@ -585,4 +566,8 @@ fn a_failed_undo_changes_nothing() {
     let mut twin = Session::create(&twin_dir, &settings(20, 2, 8)).unwrap();
     run(&mut twin, "gt\ngt\ngt\ngt\ngt\n");
     assert_eq!(s.params_digest(), twin.params_digest());
+}
+
+fn tmp(name: &str) -> PathBuf {
+    scratch("session", name)
 }

@@ -2,6 +2,9 @@
 //! TestBackend, insta), keys turned into session commands, the learner thread, and the real
 //! binary driven through tmux.
 
+mod common;
+use common::{scratch, shipped_policy as policy, succeeded};
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -14,23 +17,6 @@ use feedtta::world::Split;
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn policy() -> PathBuf {
-    repo().join("sessions/synth7-feedtta-sgr/policy.safetensors")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir()
-        .join(format!("feedtta-tui-{}", std::process::id()))
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(d.parent().unwrap()).unwrap();
-    d
-}
 
 fn session(name: &str, episodes: usize) -> Session {
     Session::create(
@@ -283,11 +269,7 @@ fn start(socket: &str, dir: &Path) {
         std::thread::sleep(Duration::from_millis(300));
     }
     let out = out.unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
 }
 
 /// The real binary in a real terminal (tmux): fail, success, undo, quit; the log has exactly
@@ -346,4 +328,8 @@ fn without_a_terminal_annotate_says_so_and_exits_2() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not one"));
+}
+
+fn tmp(name: &str) -> PathBuf {
+    scratch("tui", name)
 }

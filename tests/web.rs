@@ -1,7 +1,10 @@
 //! The browser annotator's router, request by request (`tower::ServiceExt::oneshot`): the
 //! token, every endpoint, and every refusal (stale answers, retries, bad input).
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::shipped_policy as policy;
+
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -13,10 +16,6 @@ use serde_json::{Value, json};
 use tower::ServiceExt;
 
 const TOKEN: &str = "test-token-0123456789";
-
-fn policy() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("sessions/synth7-feedtta-sgr/policy.safetensors")
-}
 
 fn app(name: &str) -> (Router, Arc<feedtta::web::AppState>, PathBuf) {
     let root = std::env::temp_dir().join(format!("feedtta-web-{}-{name}", std::process::id()));
@@ -418,4 +417,19 @@ async fn pages_metrics_export_and_live_events() {
         .collect::<Vec<_>>()
         .join("\n");
     insta::assert_snapshot!("summary_page", summary_page);
+}
+
+/// Issue 13: a server fault is logged, and the client is told only that it happened, never
+/// the detail (here the path of a policy file that went missing under a session).
+#[tokio::test(flavor = "multi_thread")]
+async fn a_server_fault_answers_a_generic_message() {
+    let (app, state, root) = app("fault");
+    create(&app, "broken", 3).await;
+    state.hub.close_all();
+    std::fs::remove_file(root.join("broken/policy.safetensors")).unwrap();
+    let (s, body, _) = send(&app, get("/api/sessions/broken")).await;
+    assert_eq!(s, StatusCode::INTERNAL_SERVER_ERROR, "{body}");
+    let v: Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(v["error"], feedtta::web::SERVER_FAULT);
+    assert!(!body.contains("safetensors") && !body.contains(root.to_str().unwrap()));
 }

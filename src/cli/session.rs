@@ -1,6 +1,7 @@
 //! `feedtta session ...`, `feedtta replay` and `feedtta export`: the session engine from the
 //! command line.
 
+use feedtta::session::percent;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -249,7 +250,7 @@ fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::
 }
 
 fn pct(x: Option<f64>) -> String {
-    x.map_or("-".into(), |v| format!("{v:.1}"))
+    percent(x, "-", "")
 }
 
 fn print_summary(sm: &Summary, dir: &Path) {

@@ -57,6 +57,9 @@ impl std::str::FromStr for RegKind {
     }
 }
 
+/// How an update is applied. The paper writes Eq. 6 as plain gradient ascent and otherwise
+/// keeps "the default configuration of the target policy", whose optimiser is AdamW for
+/// DUET; both are offered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Optimizer {

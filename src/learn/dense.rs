@@ -6,8 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use super::LearnError;
 use super::LearnerState;
 use super::config::LearnerConfig;
-use super::learner::{Learner, Signal, Stepper, UpdateStats};
-use super::learner::{regularised_ascent, score_function_gradient};
+use super::learner::{Learner, Reinforce, Signal, UpdateStats};
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
 
@@ -15,18 +14,14 @@ use crate::policy::model::{Model, Tape};
 /// shortest-path distance to the goal, and the episode's last action by +2 on success and −2
 /// otherwise; REINFORCE with discounted returns G_t = Σ_k γ^k r_(t+k).
 pub struct DenseReinforce {
-    config: LearnerConfig,
-    grads: Vec<f32>,
-    stepper: Stepper,
+    core: Reinforce,
 }
 
 impl DenseReinforce {
     /// A fresh learner over `n` parameters.
     pub(super) fn new(config: &LearnerConfig, n: usize) -> DenseReinforce {
         DenseReinforce {
-            config: config.clone(),
-            grads: vec![0.0; n],
-            stepper: Stepper::new(config.optimizer, config.lr, n),
+            core: Reinforce::new(config, n),
         }
     }
 }
@@ -61,10 +56,10 @@ impl Learner for DenseReinforce {
         let mut returns = vec![0f32; t_len];
         let mut acc = 0.0;
         for t in (0..t_len).rev() {
-            acc = rewards[t] + self.config.gamma * acc;
+            acc = rewards[t] + self.core.config.gamma * acc;
             returns[t] = acc;
         }
-        score_function_gradient(
+        self.core.step(
             model,
             params,
             tape,
@@ -72,25 +67,17 @@ impl Learner for DenseReinforce {
             &returns,
             terminal,
             signal.temperature,
-            &mut self.grads,
-        );
-        regularised_ascent(
-            model,
-            &self.config,
-            &mut self.stepper,
-            params,
-            &mut self.grads,
             rng,
         )
     }
 
     fn state(&self) -> LearnerState {
         let mut s = LearnerState::new();
-        self.stepper.state(&mut s);
+        self.core.state(&mut s);
         s
     }
 
     fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
-        self.stepper.restore(state)
+        self.core.restore(state)
     }
 }

@@ -5,8 +5,7 @@ use rand_chacha::ChaCha8Rng;
 use super::LearnError;
 use super::LearnerState;
 use super::config::LearnerConfig;
-use super::learner::{Learner, Signal, Stepper, UpdateStats};
-use super::learner::{regularised_ascent, score_function_gradient};
+use super::learner::{Learner, Reinforce, Signal, UpdateStats};
 use super::take;
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
@@ -17,20 +16,16 @@ use crate::policy::model::{Model, Tape};
 /// gradient-ascent step per episode (Eq. 6), after the regulariser (Eq. 4–5).
 /// No feedback, no update.
 pub struct FeedTta {
-    config: LearnerConfig,
-    grads: Vec<f32>,
+    core: Reinforce,
     baseline: f32,
-    stepper: Stepper,
 }
 
 impl FeedTta {
     /// A fresh learner over `n` parameters.
     pub(super) fn new(config: &LearnerConfig, n: usize) -> FeedTta {
         FeedTta {
-            config: config.clone(),
-            grads: vec![0.0; n],
+            core: Reinforce::new(config, n),
             baseline: 0.0,
-            stepper: Stepper::new(config.optimizer, config.lr, n),
         }
     }
 }
@@ -49,17 +44,17 @@ impl Learner for FeedTta {
             return UpdateStats::default();
         };
         let mut f = fb.sign();
-        if let Some(decay) = self.config.baseline_decay {
+        if let Some(decay) = self.core.config.baseline_decay {
             let centred = f - self.baseline;
             self.baseline = decay * self.baseline + (1.0 - decay) * f;
             f = centred;
         }
         let t_len = rollout.actions.len();
-        let gamma = self.config.gamma;
+        let gamma = self.core.config.gamma;
         let weights: Vec<f32> = (0..t_len)
             .map(|t| gamma.powi((t_len - t - 1) as i32) * f)
             .collect();
-        score_function_gradient(
+        self.core.step(
             model,
             params,
             tape,
@@ -67,27 +62,19 @@ impl Learner for FeedTta {
             &weights,
             f,
             signal.temperature,
-            &mut self.grads,
-        );
-        regularised_ascent(
-            model,
-            &self.config,
-            &mut self.stepper,
-            params,
-            &mut self.grads,
             rng,
         )
     }
 
     fn state(&self) -> LearnerState {
         let mut s = LearnerState::new();
-        self.stepper.state(&mut s);
+        self.core.state(&mut s);
         s.insert("baseline".into(), vec![self.baseline]);
         s
     }
 
     fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
-        self.stepper.restore(state)?;
+        self.core.restore(state)?;
         self.baseline = take(state, "baseline", Some(1))?[0];
         Ok(())
     }

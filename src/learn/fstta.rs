@@ -34,10 +34,6 @@ impl Default for FsttaConfig {
     }
 }
 
-/// How an update is applied. The paper writes Eq. 6 as plain gradient ascent and otherwise
-/// keeps "the default configuration of the target policy", whose optimiser is AdamW for
-/// DUET; both are offered.
-
 /// Fast–slow test-time adaptation (FSTTA, Gao et al. 2024), from the paper's description.
 ///
 /// Fast: the entropy-minimisation gradient of every step is kept (in the adaptable

@@ -157,7 +157,7 @@ impl Learner for Frozen {
 /// `w_g ∇ log π_τ(g)`, then backpropagates into `grads` (zeroed first, adaptable part only).
 /// `∇_s log softmax(s/τ)_a = (onehot(a) − softmax(s/τ)) / τ`.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn score_function_gradient(
+fn score_function_gradient(
     model: &Model,
     params: &[f32],
     tape: &mut Tape<f32>,
@@ -218,25 +218,66 @@ pub(super) fn norm(mask: &[bool], g: &[f32]) -> f32 {
         .sqrt()
 }
 
-/// The update tail of the feedback learners: the raw gradient's norm, clipping, the
-/// regulariser (SGR, GD or GS), one ascent step.
-pub(super) fn regularised_ascent(
-    model: &Model,
-    config: &LearnerConfig,
-    stepper: &mut Stepper,
-    params: &mut [f32],
-    grads: &mut [f32],
-    rng: &mut ChaCha8Rng,
-) -> UpdateStats {
-    let mask = model.adaptable_mask();
-    let grad_norm = norm(mask, grads);
-    clip(grads, grad_norm, config.max_grad_norm);
-    let reversed_fraction = config.reg.apply(grads, mask, rng);
-    stepper.ascend(params, grads, mask);
-    UpdateStats {
-        updated: true,
-        grad_norm,
-        reversed_fraction,
+/// The update both REINFORCE learners (FeedTTA and the dense baseline) share: the
+/// score-function gradient of the weighted steps, its norm, clipping, the regulariser (SGR,
+/// GD or GS) and one ascent step. They differ only in the weights.
+pub(super) struct Reinforce {
+    pub(super) config: LearnerConfig,
+    grads: Vec<f32>,
+    stepper: Stepper,
+}
+
+impl Reinforce {
+    pub(super) fn new(config: &LearnerConfig, n: usize) -> Reinforce {
+        Reinforce {
+            config: config.clone(),
+            grads: vec![0.0; n],
+            stepper: Stepper::new(config.optimizer, config.lr, n),
+        }
+    }
+
+    /// One update: step `t`'s log-probability weighted by `weights[t]`, the grounding
+    /// decision by `ground_weight`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn step(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        weights: &[f32],
+        ground_weight: f32,
+        temperature: f32,
+        rng: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        score_function_gradient(
+            model,
+            params,
+            tape,
+            rollout,
+            weights,
+            ground_weight,
+            temperature,
+            &mut self.grads,
+        );
+        let mask = model.adaptable_mask();
+        let grad_norm = norm(mask, &self.grads);
+        clip(&mut self.grads, grad_norm, self.config.max_grad_norm);
+        let reversed_fraction = self.config.reg.apply(&mut self.grads, mask, rng);
+        self.stepper.ascend(params, &self.grads, mask);
+        UpdateStats {
+            updated: true,
+            grad_norm,
+            reversed_fraction,
+        }
+    }
+
+    pub(super) fn state(&self, out: &mut LearnerState) {
+        self.stepper.state(out);
+    }
+
+    pub(super) fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        self.stepper.restore(state)
     }
 }
 

@@ -54,7 +54,9 @@ pub use event::{
 };
 pub use files::{SessionFiles, list};
 pub use replay::{EventObserver, ReplayReport, replay};
-pub use report::{Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary, export};
+pub use report::{
+    Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary, export, percent,
+};
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
 pub use view::{PendingView, View};

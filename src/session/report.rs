@@ -259,6 +259,13 @@ pub fn export(
     Ok(n)
 }
 
+/// A rate in percent to one decimal with `unit` after it (`62.5 %`), or `missing` when there
+/// is none yet (nothing labelled, no ground truth): how every front end prints SR and the
+/// annotator's agreement.
+pub fn percent(x: Option<f64>, missing: &str, unit: &str) -> String {
+    x.map_or(missing.to_string(), |v| format!("{v:.1}{unit}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

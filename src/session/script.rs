@@ -99,36 +99,6 @@ pub fn read_script(path: &Path) -> Result<Vec<ScriptLine>, SessionError> {
     parse_script(&text, path)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn parses_decisions_annotators_and_comments_and_names_bad_lines() {
-        let p = Path::new("s.txt");
-        let lines = parse_script("# head\nsuccess\n\n f  ana # x\nK\nundo\ngt\n", p).unwrap();
-        let d: Vec<Decision> = lines.iter().map(|l| l.decision).collect();
-        assert_eq!(
-            d,
-            [
-                Decision::Success,
-                Decision::Fail,
-                Decision::Skip,
-                Decision::Undo,
-                Decision::Truth
-            ]
-        );
-        assert_eq!(lines[1].line, 4);
-        assert_eq!(lines[1].annotator.as_deref(), Some("ana"));
-        let err = parse_script("success\nmaybe\n", p).unwrap_err().to_string();
-        assert!(
-            err.starts_with("s.txt:2:") && err.contains("maybe"),
-            "{err}"
-        );
-        assert!(parse_script("s a b\n", p).is_err());
-    }
-}
-
 impl Session {
     /// The command a script decision stands for against the current state. `Truth` answers
     /// with the ground truth of the pending episode (a simulated perfect annotator).
@@ -159,5 +129,35 @@ impl Session {
                 annotator,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_decisions_annotators_and_comments_and_names_bad_lines() {
+        let p = Path::new("s.txt");
+        let lines = parse_script("# head\nsuccess\n\n f  ana # x\nK\nundo\ngt\n", p).unwrap();
+        let d: Vec<Decision> = lines.iter().map(|l| l.decision).collect();
+        assert_eq!(
+            d,
+            [
+                Decision::Success,
+                Decision::Fail,
+                Decision::Skip,
+                Decision::Undo,
+                Decision::Truth
+            ]
+        );
+        assert_eq!(lines[1].line, 4);
+        assert_eq!(lines[1].annotator.as_deref(), Some("ana"));
+        let err = parse_script("success\nmaybe\n", p).unwrap_err().to_string();
+        assert!(
+            err.starts_with("s.txt:2:") && err.contains("maybe"),
+            "{err}"
+        );
+        assert!(parse_script("s a b\n", p).is_err());
     }
 }

@@ -1,6 +1,7 @@
 //! Drawing the annotator from `&App`: instruction and progress, the top-down map, the
 //! panorama, the step scrubber with the policy's distribution, the learning curves, the keys.
 
+use crate::session::percent;
 use ratatui::Frame;
 use ratatui::layout::{Alignment, Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style, Stylize};
@@ -79,7 +80,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
 }
 
 fn pct(x: Option<f64>) -> String {
-    x.map_or("-".into(), |v| format!("{v:.1} %"))
+    percent(x, "-", " %")
 }
 
 fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: Rect) {

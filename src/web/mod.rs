@@ -196,8 +196,21 @@ pub struct ApiError {
     pub body: serde_json::Value,
 }
 
+/// What a client is told of a server fault: the detail (paths, OS errors) is for the
+/// operator's console, not for whoever sent the request.
+pub const SERVER_FAULT: &str = "something went wrong on the server; its console has the detail";
+
 impl ApiError {
+    /// A client error carries its message; a server fault (5xx) is logged with its detail
+    /// and answered with [`SERVER_FAULT`].
     pub fn new(status: StatusCode, message: impl std::fmt::Display) -> ApiError {
+        if status.is_server_error() {
+            eprintln!("server error {}: {message}", status.as_u16());
+            return ApiError {
+                status,
+                body: json!({ "error": SERVER_FAULT }),
+            };
+        }
         ApiError {
             status,
             body: json!({ "error": message.to_string() }),

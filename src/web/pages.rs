@@ -2,6 +2,7 @@
 //! load (panorama PNGs, the live-refresh event stream). Pages render from a session's
 //! published [`View`] snapshot; every change goes through [`crate::session::Worker::submit`].
 
+use crate::session::percent;
 use std::convert::Infallible;
 use std::sync::Arc;
 
@@ -28,7 +29,7 @@ pub(super) fn render(t: &impl Template) -> Result<Html<String>, ApiError> {
 }
 
 fn pct(x: Option<f64>) -> String {
-    x.map_or("–".to_string(), |v| format!("{v:.1} %"))
+    percent(x, "–", " %")
 }
 
 /// One session as the index page and `GET /api/sessions` list it.
@@ -137,7 +138,7 @@ struct SessionPage {
 }
 
 fn charts(c: &SessionCurves) -> (String, String) {
-    let sr = svg::chart(
+    let sr = crate::plot::inline(
         "cumulative success rate (%)",
         &[
             ("s-fb", "feedback", c.cumulative_feedback_sr.clone()),
@@ -154,7 +155,7 @@ fn charts(c: &SessionCurves) -> (String, String) {
         ],
         Some((0.0, 100.0)),
     );
-    let l1 = svg::chart(
+    let l1 = crate::plot::inline(
         "L1 magnitude of the adapted weights",
         &[(
             "s-l1",

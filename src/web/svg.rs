@@ -1,26 +1,12 @@
 //! Inline SVG for the pages: the top-down map of an episode (the same geometry as the
-//! terminal map, [`crate::render::topdown`]) and line charts of the session's curves. Every
-//! text that comes from data is escaped.
+//! terminal map, [`crate::render::topdown`]). Every text that comes from data is escaped;
+//! the session's charts are [`crate::plot`]'s.
 
 use std::fmt::Write;
 
+use crate::plot::escape;
 use crate::render::topdown::TopDown;
 use crate::world::{Scene, Vp};
-
-pub fn escape(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&#39;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
 
 const WIDTH: f64 = 460.0;
 
@@ -126,93 +112,4 @@ pub fn episode_maps(scene: &Scene, path: &[Vp], expert: &[Vp], goal: Vp, reveal:
         out.push_str("</svg>");
     }
     out
-}
-
-/// A line chart: each series `(css class, label, values)` over episodes 1..=n; `range` fixes
-/// the y axis (None: fit the data).
-pub fn chart(
-    title: &str,
-    series: &[(&str, &str, Vec<Option<f64>>)],
-    range: Option<(f64, f64)>,
-) -> String {
-    let (w, h, pad) = (300.0, 140.0, 28.0);
-    let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
-    let values = series.iter().flat_map(|s| s.2.iter().flatten().copied());
-    let (lo, hi) = range.unwrap_or_else(|| {
-        let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
-        if lo.is_finite() {
-            (lo, if hi > lo { hi } else { lo + 1.0 })
-        } else {
-            (0.0, 1.0)
-        }
-    });
-    let x = |i: usize| pad + (w - pad - 6.0) * (i as f64) / ((n.max(2) - 1) as f64);
-    let y = |v: f64| h - pad + (pad - h + 8.0) * (v - lo) / (hi - lo);
-    let mut out = format!(
-        r#"<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-label="{t}"><title>{t}</title><line class="axis" x1="{pad}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><line class="axis" x1="{pad}" y1="8" x2="{pad}" y2="{:.1}"/><text class="tick" x="2" y="{:.1}">{}</text><text class="tick" x="2" y="14">{}</text><text class="tick" x="{:.1}" y="{:.1}">{n}</text>"#,
-        h - pad,
-        w - 6.0,
-        h - pad,
-        h - pad,
-        h - pad,
-        fmt_tick(lo),
-        fmt_tick(hi),
-        w - 24.0,
-        h - 10.0,
-        t = escape(title),
-    );
-    for (k, (class, label, vals)) in series.iter().enumerate() {
-        let pts: Vec<String> = vals
-            .iter()
-            .enumerate()
-            .filter_map(|(i, v)| v.map(|v| format!("{:.1},{:.1}", x(i), y(v))))
-            .collect();
-        let _ = write!(
-            out,
-            r#"<polyline class="{class}" points="{}"/><text class="legend {class}" x="{:.1}" y="{:.1}">{}</text>"#,
-            pts.join(" "),
-            pad + 6.0 + 95.0 * k as f64,
-            h - 2.0,
-            escape(label)
-        );
-    }
-    out.push_str("</svg>");
-    out
-}
-
-fn fmt_tick(v: f64) -> String {
-    if v.abs() >= 100.0 {
-        format!("{v:.0}")
-    } else {
-        format!("{v:.1}")
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn escapes_markup() {
-        assert_eq!(
-            escape("<b a=\"1\">&'"),
-            "&lt;b a=&quot;1&quot;&gt;&amp;&#39;"
-        );
-    }
-
-    #[test]
-    fn chart_has_one_polyline_per_series() {
-        let s = chart(
-            "sr <x>",
-            &[
-                ("a", "fb", vec![Some(0.0), None, Some(50.0)]),
-                ("b", "gt", vec![Some(100.0)]),
-            ],
-            Some((0.0, 100.0)),
-        );
-        assert_eq!(s.matches("<polyline").count(), 2);
-        assert!(s.contains("sr &lt;x&gt;") && !s.contains("<x>"));
-    }
 }

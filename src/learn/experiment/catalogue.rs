@@ -1,0 +1,250 @@
+//! The paper's analyses as named lists of variants of the default run: which runs each
+//! experiment is made of (`feedtta experiment NAME`).
+
+use super::Variant;
+use crate::learn::adapt::{AdaptConfig, Order};
+use crate::learn::{LearnError, Method, RegKind};
+use crate::oracle::OracleSpec;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error("unknown experiment `{name}` (expected one of {} or all)", NAMES.join(", "))]
+    Unknown { name: String },
+    #[error("{label}: {source}")]
+    BadVariant { label: String, source: LearnError },
+}
+
+pub const NAMES: &[&str] = &[
+    "methods",
+    "regularizers",
+    "feedback-accuracy",
+    "first-k",
+    "interval",
+    "forgetting",
+    "dense",
+    "order",
+    "grid",
+    "path-length",
+    "exploration",
+];
+
+/// The default FeedTTA+SGR run (`feedtta adapt`'s defaults), which every variant modifies.
+pub fn base_config(episodes: Option<usize>) -> AdaptConfig {
+    AdaptConfig {
+        episodes,
+        ..AdaptConfig::default()
+    }
+}
+
+/// The `adapt` flags that spell out `config`'s learner settings, for the tables' captions.
+pub fn default_flags(config: &AdaptConfig) -> String {
+    let l = &config.learner;
+    format!(
+        "--rollout {} --lr {} --gamma {} --clip {} --reg {} --p {} --alpha {} --oracle {}",
+        config.rollout,
+        l.lr,
+        l.gamma,
+        l.max_grad_norm.unwrap_or(0.0),
+        serde_json::to_value(l.reg.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default(),
+        l.reg.p,
+        l.reg.alpha,
+        config.oracle
+    )
+}
+
+fn variant(
+    label: &str,
+    flags: &str,
+    base: &AdaptConfig,
+    edit: impl FnOnce(&mut AdaptConfig),
+) -> Result<Variant, ExperimentError> {
+    let mut config = base.clone();
+    edit(&mut config);
+    config.learner = config
+        .learner
+        .check()
+        .map_err(|source| ExperimentError::BadVariant {
+            label: label.to_string(),
+            source,
+        })?;
+    Ok(Variant {
+        label: label.to_string(),
+        flags: flags.to_string(),
+        config,
+    })
+}
+
+pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, ExperimentError> {
+    let method = |m: Method| {
+        move |c: &mut AdaptConfig| {
+            c.learner.method = m;
+            if m != Method::Feedtta && m != Method::Dense {
+                c.learner.reg.kind = RegKind::None;
+            }
+        }
+    };
+    let reg = |k: RegKind, alpha: f32| {
+        move |c: &mut AdaptConfig| {
+            c.learner.reg.kind = k;
+            c.learner.reg.alpha = alpha;
+        }
+    };
+    let oracle = |o: OracleSpec| move |c: &mut AdaptConfig| c.oracle = o;
+    let mut v = Vec::new();
+    match name {
+        "methods" => {
+            v.push(variant(
+                "none",
+                "--method none",
+                base,
+                method(Method::None),
+            )?);
+            // Entropy minimisation needs a smaller step: 1e-4 was the best of 1e-5, 1e-4 and
+            // 1e-3 for both on synth:7 (at FeedTTA's 3e-3 they collapse).
+            let entropy_lr = |m: Method| {
+                move |c: &mut AdaptConfig| {
+                    method(m)(c);
+                    c.learner.lr = 1e-4;
+                }
+            };
+            v.push(variant(
+                "tent",
+                "--method tent --lr 0.0001",
+                base,
+                entropy_lr(Method::Tent),
+            )?);
+            v.push(variant(
+                "fstta",
+                "--method fstta --lr 0.0001",
+                base,
+                entropy_lr(Method::Fstta),
+            )?);
+            v.push(variant(
+                "feedtta + sgr",
+                "--method feedtta --reg sgr",
+                base,
+                |_| {},
+            )?);
+        }
+        "regularizers" => {
+            v.push(variant(
+                "none",
+                "--reg none",
+                base,
+                reg(RegKind::None, 0.0),
+            )?);
+            v.push(variant(
+                "gd (alpha 0)",
+                "--reg gd",
+                base,
+                reg(RegKind::Gd, 0.0),
+            )?);
+            v.push(variant(
+                "gs (alpha +0.2)",
+                "--reg gs --alpha 0.2",
+                base,
+                reg(RegKind::Gs, 0.2),
+            )?);
+            v.push(variant(
+                "sgr (alpha -0.2)",
+                "--reg sgr --alpha -0.2",
+                base,
+                |_| {},
+            )?);
+        }
+        "feedback-accuracy" => {
+            for a in [0.5, 0.6, 0.7, 0.8, 0.9, 1.0] {
+                let spec = if a == 1.0 {
+                    OracleSpec::Gt
+                } else {
+                    OracleSpec::Noisy { accuracy: a }
+                };
+                v.push(variant(
+                    &format!("{:.0} %", a * 100.0),
+                    &format!("--oracle {spec}"),
+                    base,
+                    oracle(spec.clone()),
+                )?);
+            }
+        }
+        "first-k" => {
+            for f in [0.1, 0.2, 0.4, 0.6, 0.8, 1.0] {
+                let spec = OracleSpec::FirstK { fraction: f };
+                v.push(variant(
+                    &format!("first {:.0} %", f * 100.0),
+                    &format!("--oracle {spec}"),
+                    base,
+                    oracle(spec.clone()),
+                )?);
+            }
+        }
+        "interval" => {
+            for k in [1, 2, 4, 10, 20, 100] {
+                let spec = OracleSpec::Interval { every: k };
+                v.push(variant(
+                    &format!("every {k}"),
+                    &format!("--oracle {spec}"),
+                    base,
+                    oracle(spec.clone()),
+                )?);
+            }
+        }
+        "forgetting" => {
+            v.push(variant("feedtta + sgr", "--eval-seen", base, |c| {
+                c.eval_seen = true
+            })?);
+        }
+        "dense" => {
+            v.push(variant(
+                "binary feedback (feedtta + sgr)",
+                "--method feedtta",
+                base,
+                |_| {},
+            )?);
+            v.push(variant(
+                "dense distance reward",
+                "--method dense",
+                base,
+                method(Method::Dense),
+            )?);
+        }
+        "order" => {
+            v.push(variant("general", "--order general", base, |c| {
+                c.order = Order::General
+            })?);
+            v.push(variant("continual", "--order continual", base, |c| {
+                c.order = Order::Continual
+            })?);
+            v.push(variant("per-scene", "--order per-scene", base, |c| {
+                c.order = Order::PerScene
+            })?);
+        }
+        "grid" => {
+            for p in [0.01, 0.05, 0.1, 0.2, 0.3] {
+                for alpha in [-0.01, -0.025, -0.05, -0.075, -0.1, -0.2, -0.3] {
+                    v.push(variant(
+                        &format!("p {p} alpha {alpha}"),
+                        &format!("--p {p} --alpha {alpha}"),
+                        base,
+                        |c| {
+                            c.learner.reg.p = p;
+                            c.learner.reg.alpha = alpha;
+                        },
+                    )?);
+                }
+            }
+        }
+        "path-length" | "exploration" => {
+            v.push(variant("feedtta + sgr", "", base, |_| {})?);
+        }
+        _ => {
+            return Err(ExperimentError::Unknown {
+                name: name.to_string(),
+            });
+        }
+    }
+    Ok(v)
+}

@@ -1,0 +1,181 @@
+//! The markdown tables docs/results.md shows of an experiment's results: stream and held-out
+//! SR with their changes, forgetting, the p × alpha grid, path lengths, exploration.
+
+use std::fmt::Write as _;
+
+use super::VariantResult;
+use crate::learn::adapt::AdaptReport;
+
+fn delta_sr(r: &AdaptReport) -> f64 {
+    r.metrics.sr - r.base_metrics.sr
+}
+fn delta_held(r: &AdaptReport) -> f64 {
+    r.heldout_metrics.sr - r.heldout_base_metrics.sr
+}
+
+pub fn standard_table(results: &[VariantResult]) -> String {
+    let mut t = String::from(
+        "| variant | stream SR | Δ stream SR | stream SPL | stream ASR | held-out SR | Δ held-out SR | held-out ASR |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    if let Some(first) = results.first() {
+        let _ = writeln!(
+            t,
+            "| base policy | {} | | {} | | {} | | |",
+            first.stat(|r| r.base_metrics.sr),
+            first.stat(|r| r.base_metrics.spl),
+            first.stat(|r| r.heldout_base_metrics.sr)
+        );
+    }
+    for v in results {
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            v.variant.label,
+            v.stat(|r| r.metrics.sr),
+            v.stat(delta_sr),
+            v.stat(|r| r.metrics.spl),
+            v.stat(|r| r.metrics.asr.unwrap_or(f64::NAN)),
+            v.stat(|r| r.heldout_metrics.sr),
+            v.stat(delta_held),
+            v.stat(|r| r.heldout_metrics.asr.unwrap_or(f64::NAN)),
+        );
+    }
+    t
+}
+
+pub fn forgetting_table(results: &[VariantResult]) -> String {
+    let mut t = String::from(
+        "| variant | val-seen SR, base | val-seen SR, after adapting on val-unseen | change | val-seen SPL, base | after |\n| --- | --- | --- | --- | --- | --- |\n",
+    );
+    for v in results {
+        let seen = |r: &AdaptReport| r.seen_metrics.as_ref().map(|m| m.sr).unwrap_or(f64::NAN);
+        let base = |r: &AdaptReport| {
+            r.seen_base_metrics
+                .as_ref()
+                .map(|m| m.sr)
+                .unwrap_or(f64::NAN)
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} | {} |",
+            v.variant.label,
+            v.stat(base),
+            v.stat(seen),
+            v.stat(|r| seen(r) - base(r)),
+            v.stat(|r| r
+                .seen_base_metrics
+                .as_ref()
+                .map(|m| m.spl)
+                .unwrap_or(f64::NAN)),
+            v.stat(|r| r.seen_metrics.as_ref().map(|m| m.spl).unwrap_or(f64::NAN)),
+        );
+    }
+    t
+}
+
+pub fn grid_table(results: &[VariantResult]) -> String {
+    let ps = [0.01, 0.05, 0.1, 0.2, 0.3];
+    let alphas = [-0.01, -0.025, -0.05, -0.075, -0.1, -0.2, -0.3];
+    let mut t = String::from(
+        "Held-out SR gain over the base (mean over seeds); rows p, columns alpha.\n\n| p / alpha |",
+    );
+    for a in alphas {
+        let _ = write!(t, " {a} |");
+    }
+    t += "\n| --- |";
+    t += &" --- |".repeat(alphas.len());
+    t += "\n";
+    for (i, p) in ps.iter().enumerate() {
+        let _ = write!(t, "| {p} |");
+        for j in 0..alphas.len() {
+            let v = &results[i * alphas.len() + j];
+            let _ = write!(t, " {:+.2} |", v.stat(delta_held).mean);
+        }
+        t += "\n";
+    }
+    t
+}
+
+pub fn path_length_table(results: &[VariantResult]) -> String {
+    let edges = [0.0, 8.0, 12.0, 16.0, 20.0, f64::INFINITY];
+    let mut t = String::from(
+        "| ground-truth path length | episodes per run | SR base | SR adapted |\n| --- | --- | --- | --- |\n",
+    );
+    for w in edges.windows(2) {
+        let (lo, hi) = (w[0], w[1]);
+        let label = if hi.is_infinite() {
+            format!("≥ {lo} m")
+        } else {
+            format!("{lo}–{hi} m")
+        };
+        let v = &results[0];
+        let rate = |r: &AdaptReport, base: bool| {
+            let eps: Vec<_> = r
+                .per_episode
+                .iter()
+                .filter(|e| e.gt_path_length >= lo && e.gt_path_length < hi)
+                .collect();
+            let hits = eps
+                .iter()
+                .filter(|e| if base { e.base_success } else { e.success })
+                .count();
+            100.0 * hits as f64 / eps.len().max(1) as f64
+        };
+        let count = v.stat(|r| {
+            r.per_episode
+                .iter()
+                .filter(|e| e.gt_path_length >= lo && e.gt_path_length < hi)
+                .count() as f64
+        });
+        let _ = writeln!(
+            t,
+            "| {label} | {:.0} | {} | {} |",
+            count.mean,
+            v.stat(|r| rate(r, true)),
+            v.stat(|r| rate(r, false))
+        );
+    }
+    t
+}
+
+pub fn exploration_table(results: &[VariantResult]) -> String {
+    let mut t = String::from(
+        "| transition (base → adapted) | episodes per run | TL base | TL adapted | TL increase |\n| --- | --- | --- | --- | --- |\n",
+    );
+    let v = &results[0];
+    for (label, from, to) in [
+        ("fail → success", false, true),
+        ("success → success", true, true),
+        ("success → fail", true, false),
+        ("fail → fail", false, false),
+    ] {
+        let pick = |r: &AdaptReport| {
+            r.per_episode
+                .iter()
+                .filter(|e| e.base_success == from && e.success == to)
+                .cloned()
+                .collect::<Vec<_>>()
+        };
+        let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+        let _ = writeln!(
+            t,
+            "| {label} | {:.0} | {} | {} | {} |",
+            v.stat(|r| pick(r).len() as f64).mean,
+            v.stat(|r| mean(&pick(r).iter().map(|e| e.base_tl).collect::<Vec<_>>())),
+            v.stat(|r| mean(&pick(r).iter().map(|e| e.tl).collect::<Vec<_>>())),
+            v.stat(|r| mean(&pick(r).iter().map(|e| e.tl - e.base_tl).collect::<Vec<_>>())),
+        );
+    }
+    t
+}
+
+/// The table experiment `name` is shown with.
+pub fn table_for(name: &str, results: &[VariantResult]) -> String {
+    match name {
+        "forgetting" => forgetting_table(results),
+        "grid" => grid_table(results),
+        "path-length" => path_length_table(results),
+        "exploration" => exploration_table(results),
+        _ => standard_table(results),
+    }
+}

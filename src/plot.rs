@@ -1,0 +1,213 @@
+//! Line charts as SVG, the one place the project draws them: [`document`] for the plots
+//! beside docs/results.md (standalone files with axes and a legend), [`inline`] for the
+//! browser's live curves (styled by the page's CSS classes). Hand-written rather than a
+//! plotting crate so the committed plots regenerate byte for byte; every text from data is
+//! escaped.
+
+use std::fmt::Write;
+
+pub fn escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A line plot of curves as a standalone SVG: one polyline per series, with axes and a legend.
+pub fn document(title: &str, y_label: &str, series: &[(String, Vec<f64>)]) -> String {
+    let (w, h, left, right, top, bottom) = (720.0, 420.0, 60.0, 180.0, 30.0, 40.0);
+    let n = series
+        .iter()
+        .map(|(_, v)| v.len())
+        .max()
+        .unwrap_or(1)
+        .max(2);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (_, v) in series {
+        for &y in v {
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+    }
+    if !lo.is_finite() || hi <= lo {
+        lo = 0.0;
+        hi = lo + 1.0;
+    }
+    let pad = (hi - lo) * 0.05;
+    let (lo, hi) = (lo - pad, hi + pad);
+    let x = |i: usize| left + (w - left - right) * i as f64 / (n - 1) as f64;
+    let y = |v: f64| top + (h - top - bottom) * (1.0 - (v - lo) / (hi - lo));
+    const COLOURS: [&str; 8] = [
+        "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    ];
+    // Text nodes only: quotes need no escaping there (and the committed plots have none).
+    let esc = |s: &str| {
+        s.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+    };
+    let mut out = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"18\" font-size=\"14\">{}</text>\n",
+        esc(title)
+    );
+    out += &format!(
+        "<line x1=\"{left}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n<line x1=\"{left}\" y1=\"{top}\" x2=\"{left}\" y2=\"{}\" stroke=\"black\"/>\n",
+        h - bottom,
+        w - right,
+        h - bottom,
+        h - bottom
+    );
+    for k in 0..=4 {
+        let v = lo + (hi - lo) * k as f64 / 4.0;
+        out += &format!(
+            "<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{v:.1}</text>\n",
+            left - 6.0,
+            y(v) + 4.0
+        );
+    }
+    out += &format!(
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">episode</text>\n",
+        (left + w - right) / 2.0,
+        h - 10.0
+    );
+    out += &format!(
+        "<text x=\"14\" y=\"{}\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">{}</text>\n",
+        (top + h - bottom) / 2.0,
+        (top + h - bottom) / 2.0,
+        esc(y_label)
+    );
+    for (i, (name, v)) in series.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let pts: Vec<String> = v
+            .iter()
+            .enumerate()
+            .map(|(j, &p)| format!("{:.1},{:.1}", x(j), y(p)))
+            .collect();
+        out += &format!(
+            "<polyline fill=\"none\" stroke=\"{c}\" stroke-width=\"1.5\" points=\"{}\"/>\n",
+            pts.join(" ")
+        );
+        let ly = top + 16.0 * i as f64 + 8.0;
+        out += &format!(
+            "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{c}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{}</text>\n",
+            w - right + 10.0,
+            w - right + 30.0,
+            w - right + 36.0,
+            ly + 4.0,
+            esc(name)
+        );
+    }
+    out + "</svg>\n"
+}
+
+/// A line chart: each series `(css class, label, values)` over episodes 1..=n; `range` fixes
+/// the y axis (None: fit the data).
+pub fn inline(
+    title: &str,
+    series: &[(&str, &str, Vec<Option<f64>>)],
+    range: Option<(f64, f64)>,
+) -> String {
+    let (w, h, pad) = (300.0, 140.0, 28.0);
+    let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
+    let values = series.iter().flat_map(|s| s.2.iter().flatten().copied());
+    let (lo, hi) = range.unwrap_or_else(|| {
+        let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+        if lo.is_finite() {
+            (lo, if hi > lo { hi } else { lo + 1.0 })
+        } else {
+            (0.0, 1.0)
+        }
+    });
+    let x = |i: usize| pad + (w - pad - 6.0) * (i as f64) / ((n.max(2) - 1) as f64);
+    let y = |v: f64| h - pad + (pad - h + 8.0) * (v - lo) / (hi - lo);
+    let mut out = format!(
+        r#"<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-label="{t}"><title>{t}</title><line class="axis" x1="{pad}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><line class="axis" x1="{pad}" y1="8" x2="{pad}" y2="{:.1}"/><text class="tick" x="2" y="{:.1}">{}</text><text class="tick" x="2" y="14">{}</text><text class="tick" x="{:.1}" y="{:.1}">{n}</text>"#,
+        h - pad,
+        w - 6.0,
+        h - pad,
+        h - pad,
+        h - pad,
+        fmt_tick(lo),
+        fmt_tick(hi),
+        w - 24.0,
+        h - 10.0,
+        t = escape(title),
+    );
+    for (k, (class, label, vals)) in series.iter().enumerate() {
+        let pts: Vec<String> = vals
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| v.map(|v| format!("{:.1},{:.1}", x(i), y(v))))
+            .collect();
+        let _ = write!(
+            out,
+            r#"<polyline class="{class}" points="{}"/><text class="legend {class}" x="{:.1}" y="{:.1}">{}</text>"#,
+            pts.join(" "),
+            pad + 6.0 + 95.0 * k as f64,
+            h - 2.0,
+            escape(label)
+        );
+    }
+    out.push_str("</svg>");
+    out
+}
+
+fn fmt_tick(v: f64) -> String {
+    if v.abs() >= 100.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.1}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn escapes_markup() {
+        assert_eq!(
+            escape("<b a=\"1\">&'"),
+            "&lt;b a=&quot;1&quot;&gt;&amp;&#39;"
+        );
+    }
+
+    #[test]
+    fn chart_has_one_polyline_per_series() {
+        let s = inline(
+            "sr <x>",
+            &[
+                ("a", "fb", vec![Some(0.0), None, Some(50.0)]),
+                ("b", "gt", vec![Some(100.0)]),
+            ],
+            Some((0.0, 100.0)),
+        );
+        assert_eq!(s.matches("<polyline").count(), 2);
+        assert!(s.contains("sr &lt;x&gt;") && !s.contains("<x>"));
+    }
+
+    #[test]
+    fn svg_has_one_polyline_per_series_and_escapes_names() {
+        let s = document(
+            "t",
+            "SR",
+            &[
+                ("a<b".into(), vec![1.0, 2.0]),
+                ("c".into(), vec![3.0, 1.0, 2.0]),
+            ],
+        );
+        assert_eq!(s.matches("<polyline").count(), 2);
+        assert!(s.contains("a&lt;b"));
+        assert!(s.starts_with("<svg"));
+    }
+}

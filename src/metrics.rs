@@ -139,11 +139,13 @@ pub struct Agreement {
 }
 
 impl Agreement {
-    pub fn of(pairs: impl IntoIterator<Item = (crate::oracle::Feedback, bool)>) -> Agreement {
+    /// From (label, ground truth) pairs; a label is anything that says success or not
+    /// (the oracle's `Feedback`).
+    pub fn of<L: Into<bool>>(pairs: impl IntoIterator<Item = (L, bool)>) -> Agreement {
         let mut a = Agreement::default();
         for (label, truth) in pairs {
             a.labels += 1;
-            match (label == crate::oracle::Feedback::Success, truth) {
+            match (label.into(), truth) {
                 (true, true) => a.true_positive += 1,
                 (true, false) => a.false_positive += 1,
                 (false, false) => a.true_negative += 1,

@@ -18,6 +18,13 @@ pub enum Feedback {
     Fail,
 }
 
+/// Whether the label says success (what agreement with the ground truth counts).
+impl From<Feedback> for bool {
+    fn from(f: Feedback) -> bool {
+        f == Feedback::Success
+    }
+}
+
 impl Feedback {
     /// F of Eq. 1.
     pub fn sign(self) -> f32 {

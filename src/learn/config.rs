@@ -5,8 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::LearnError;
-use super::fstta::FsttaConfig;
-use super::sgr::RegConfig;
+use super::sgr::{RegConfig, RegKind};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -32,28 +31,24 @@ impl std::str::FromStr for Method {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RegKind {
-    None,
-    /// Stochastic Gradient Reversion: alpha < 0.
-    Sgr,
-    /// Gradient dropout: alpha = 0.
-    Gd,
-    /// Gradient scaling: alpha > 0.
-    Gs,
+/// FSTTA's knobs (Gao et al., ICML 2024).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FsttaConfig {
+    /// Steps whose entropy gradients form one fast update.
+    pub fast_steps: usize,
+    /// Fast updates between slow updates.
+    pub slow_every: usize,
+    /// Step along the trajectory's principal direction in a slow update.
+    pub slow_scale: f32,
 }
 
-impl std::str::FromStr for RegKind {
-    type Err = LearnError;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Ok(match s {
-            "none" => RegKind::None,
-            "sgr" => RegKind::Sgr,
-            "gd" => RegKind::Gd,
-            "gs" => RegKind::Gs,
-            _ => return Err(LearnError::UnknownReg(s.to_string())),
-        })
+impl Default for FsttaConfig {
+    fn default() -> Self {
+        FsttaConfig {
+            fast_steps: 4,
+            slow_every: 16,
+            slow_scale: 1.0,
+        }
     }
 }
 

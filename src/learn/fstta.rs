@@ -5,34 +5,12 @@ use rand_chacha::ChaCha8Rng;
 
 use super::LearnError;
 use super::LearnerState;
-use super::config::LearnerConfig;
+use super::config::{FsttaConfig, LearnerConfig};
 use super::learner::neg_entropy_grad;
 use super::learner::{Learner, Signal, UpdateStats};
 use super::take;
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
-use serde::{Deserialize, Serialize};
-
-/// FSTTA's knobs (Gao et al., ICML 2024).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct FsttaConfig {
-    /// Steps whose entropy gradients form one fast update.
-    pub fast_steps: usize,
-    /// Fast updates between slow updates.
-    pub slow_every: usize,
-    /// Step along the trajectory's principal direction in a slow update.
-    pub slow_scale: f32,
-}
-
-impl Default for FsttaConfig {
-    fn default() -> Self {
-        FsttaConfig {
-            fast_steps: 4,
-            slow_every: 16,
-            slow_scale: 1.0,
-        }
-    }
-}
 
 /// Fast–slow test-time adaptation (FSTTA, Gao et al. 2024), from the paper's description.
 ///

@@ -1,6 +1,7 @@
-//! Test-time learners behind one trait: the frozen base policy, FeedTTA with its
-//! regularisers ([`super::feedtta`]), Tent, FSTTA and the dense-reward baseline, and what
-//! they share: the optimiser stepper, the score-function gradient and the update tail.
+//! The trait every test-time learner implements (the frozen base policy here; FeedTTA,
+//! Tent, FSTTA and the dense-reward baseline each in its file, built by
+//! [`super::build`]), and what they share: the optimiser stepper, the score-function
+//! gradient and the REINFORCE update.
 //!
 //! Every learner changes only the adaptable dimensions of the flat buffer (the cross-modal
 //! part, [`Model::adaptable_mask`]), with one update per episode (batch size 1), after the
@@ -10,11 +11,7 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{LearnerConfig, Method, Optimizer};
-use super::dense::DenseReinforce;
-use super::feedtta::FeedTta;
-use super::fstta::Fstta;
-use super::tent::Tent;
+use super::config::{LearnerConfig, Optimizer};
 use super::{LearnError, LearnerState};
 use crate::oracle::Feedback;
 use crate::policy::agent::Rollout;
@@ -116,17 +113,6 @@ pub trait Learner: Send {
 
     /// Puts back a state taken by [`Learner::state`] from a learner of the same config.
     fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError>;
-}
-
-pub fn build(config: &LearnerConfig, model: &Model) -> Box<dyn Learner> {
-    let n = model.num_params();
-    match config.method {
-        Method::None => Box::new(Frozen),
-        Method::Feedtta => Box::new(FeedTta::new(config, n)),
-        Method::Dense => Box::new(DenseReinforce::new(config, n)),
-        Method::Tent => Box::new(Tent::new(config, n)),
-        Method::Fstta => Box::new(Fstta::new(config, model)),
-    }
 }
 
 /// The base policy, unchanged.

@@ -1,4 +1,6 @@
-//! Learning: imitation pretraining of the base policy, and (later) the test-time learners.
+//! Learning: the test-time learners (FeedTTA with SGR/GD/GS, Tent, FSTTA, the dense-reward
+//! baseline) behind one trait, the online runner they share with sessions, imitation
+//! pretraining of the base policy, and the paper's experiments.
 
 pub mod adapt;
 pub mod base;
@@ -14,12 +16,12 @@ pub mod pretrain;
 pub mod sgr;
 mod tent;
 
-pub use config::{LearnerConfig, LearnerSettings, Method, Optimizer, RegKind, parse_baseline};
+pub use config::{FsttaConfig, LearnerConfig, LearnerSettings, Method, Optimizer, parse_baseline};
 pub use dense::DenseReinforce;
 pub use feedtta::FeedTta;
-pub use fstta::{Fstta, FsttaConfig};
-pub use learner::{DenseReward, Frozen, Learner, Signal, UpdateStats, build};
-pub use sgr::RegConfig;
+pub use fstta::Fstta;
+pub use learner::{DenseReward, Frozen, Learner, Signal, UpdateStats};
+pub use sgr::{RegConfig, RegKind};
 pub use tent::Tent;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -78,6 +80,7 @@ pub(crate) fn take(
 }
 
 use crate::metrics::{EpisodeScore, score_episode};
+use crate::policy::Model;
 use crate::policy::agent::{Agent, Rollout, RolloutMode};
 use crate::world::{Goal, Split, TaskRef, World};
 
@@ -121,5 +124,17 @@ pub fn target_object(world: &World, split: Split, task: TaskRef) -> Option<usize
     match world.episodes(split)[task.episode].goal {
         Goal::Object { object, .. } => Some(object),
         Goal::Viewpoint => None,
+    }
+}
+
+/// The learner `config` describes, over `model`'s parameters.
+pub fn build(config: &LearnerConfig, model: &Model) -> Box<dyn Learner> {
+    let n = model.num_params();
+    match config.method {
+        Method::None => Box::new(Frozen),
+        Method::Feedtta => Box::new(FeedTta::new(config, n)),
+        Method::Dense => Box::new(DenseReinforce::new(config, n)),
+        Method::Tent => Box::new(Tent::new(config, n)),
+        Method::Fstta => Box::new(Fstta::new(config, model)),
     }
 }

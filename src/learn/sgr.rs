@@ -6,7 +6,31 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::LearnError;
-use super::config::RegKind;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RegKind {
+    None,
+    /// Stochastic Gradient Reversion: alpha < 0.
+    Sgr,
+    /// Gradient dropout: alpha = 0.
+    Gd,
+    /// Gradient scaling: alpha > 0.
+    Gs,
+}
+
+impl std::str::FromStr for RegKind {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(match s {
+            "none" => RegKind::None,
+            "sgr" => RegKind::Sgr,
+            "gd" => RegKind::Gd,
+            "gs" => RegKind::Gs,
+            _ => return Err(LearnError::UnknownReg(s.to_string())),
+        })
+    }
+}
 
 /// Eq. 4–5: each episode, a fresh Bernoulli(p) mask over the adaptable dimensions; masked
 /// gradients are reversed (multiplied by alpha), and the result is rescaled by

@@ -10,11 +10,11 @@ use serde::Deserialize;
 use serde_json::json;
 
 use super::form::{CreateRequest, create};
-use super::pages::listing;
+use super::listing::{files, listing};
 use super::{ApiError, Shared, blocking, live};
 use crate::oracle::Feedback;
 use crate::session::{Applied, Request, View};
-use crate::session::{Command, EpisodeRef, ExportFormat, SessionFiles, export};
+use crate::session::{Command, EpisodeRef, ExportFormat, export};
 
 pub async fn api_sessions_list(
     State(state): State<Shared>,
@@ -216,21 +216,6 @@ pub async fn api_undo_create(
         annotator: annotator(b.annotator),
     };
     submit(&state, &name, command, b.client).await
-}
-
-pub(super) async fn files(state: &Shared, name: &str) -> Result<SessionFiles, ApiError> {
-    let dir = state.hub.dir_of(name)?;
-    let name = name.to_string();
-    blocking(move || {
-        if !dir.join(crate::session::CONFIG_FILE).exists() {
-            return Err(ApiError::new(
-                StatusCode::NOT_FOUND,
-                format!("no session `{name}`"),
-            ));
-        }
-        SessionFiles::read(&dir).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
-    })
-    .await
 }
 
 pub async fn api_metrics_show(

@@ -8,7 +8,8 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Redirect, Response};
 use serde::Deserialize;
 
-use super::pages::{IndexPage, render, rows};
+use super::listing::rows;
+use super::pages::{IndexPage, render};
 use super::{ApiError, Shared, blocking};
 use crate::learn::LearnerSettings;
 use crate::session::NewSessionSettings;

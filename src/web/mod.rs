@@ -14,6 +14,7 @@
 mod api;
 mod form;
 pub mod hub;
+mod listing;
 mod pages;
 mod svg;
 
@@ -290,6 +291,11 @@ async fn static_show(uri: Uri) -> Response {
         body,
     )
         .into_response()
+}
+
+/// A rate as the pages print it (`62.5 %`, `–` when there is none yet).
+pub(super) fn pct(x: Option<f64>) -> String {
+    crate::session::percent(x, "–", " %")
 }
 
 /// The whole application.

@@ -2,7 +2,6 @@
 //! load (panorama PNGs, the live-refresh event stream). Pages render from a session's
 //! published [`View`] snapshot; every change goes through [`crate::session::Worker::submit`].
 
-use crate::session::percent;
 use std::convert::Infallible;
 use std::sync::Arc;
 
@@ -15,43 +14,17 @@ use futures_util::Stream;
 use serde::Deserialize;
 use serde_json::json;
 
-use super::api::files;
+use super::listing::{Row, files, rows};
+use super::pct;
 use super::{ApiError, Shared, blocking, live, svg};
 use crate::render::{PanoramaOptions, render_panorama};
 use crate::session::SessionCurves;
 use crate::sim::observe;
-use crate::world::Split;
 
 pub(super) fn render(t: &impl Template) -> Result<Html<String>, ApiError> {
     t.render()
         .map(Html)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
-}
-
-fn pct(x: Option<f64>) -> String {
-    percent(x, "–", " %")
-}
-
-/// One session as the index page and `GET /api/sessions` list it.
-#[derive(serde::Serialize)]
-pub(super) struct Row {
-    name: String,
-    world: String,
-    split: Split,
-    learner: String,
-    answered: usize,
-    episodes: usize,
-    feedback_sr: Option<f64>,
-    sr: Option<f64>,
-}
-
-impl Row {
-    fn feedback_sr_text(&self) -> String {
-        pct(self.feedback_sr)
-    }
-    fn sr_text(&self) -> String {
-        pct(self.sr)
-    }
 }
 
 #[derive(Template)]
@@ -61,36 +34,6 @@ pub(super) struct IndexPage {
     pub(super) rows: Vec<Result<Row, String>>,
     pub(super) default_world: String,
     pub(super) message: Option<String>,
-}
-
-/// Every session under the sessions directory (blocking: it reads each one's files).
-pub(super) fn listing(
-    root: &std::path::Path,
-) -> Result<Vec<Result<Row, String>>, crate::session::SessionError> {
-    Ok(crate::session::list(root)?
-        .into_iter()
-        .map(|r| {
-            r.map(|files| {
-                let s = files.summary();
-                Row {
-                    sr: s.metrics.as_ref().map(|m| m.sr),
-                    name: s.name,
-                    world: s.world,
-                    split: s.split,
-                    learner: s.learner,
-                    answered: s.answered,
-                    episodes: s.episodes,
-                    feedback_sr: s.feedback_sr,
-                }
-            })
-            .map_err(|e| e.to_string())
-        })
-        .collect())
-}
-
-/// The index's rows; an unreadable sessions directory is shown, not hidden as "no sessions".
-pub(super) fn rows(state: &Shared) -> Vec<Result<Row, String>> {
-    listing(state.hub.root()).unwrap_or_else(|e| vec![Err(e.to_string())])
 }
 
 pub async fn sessions_index(State(state): State<Shared>) -> Result<Html<String>, ApiError> {
@@ -431,6 +374,7 @@ pub async fn events_stream(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::Split;
 
     #[test]
     fn text_from_data_is_escaped_in_pages() {

@@ -1,0 +1,76 @@
+//! The sessions as the pages and the API read them, without opening them: the index's rows
+//! and one session's files.
+
+use axum::http::StatusCode;
+
+use super::{ApiError, Shared, blocking, pct};
+use crate::session::SessionFiles;
+use crate::world::Split;
+
+/// One session as the index page and `GET /api/sessions` list it.
+#[derive(serde::Serialize)]
+pub(super) struct Row {
+    pub(super) name: String,
+    pub(super) world: String,
+    pub(super) split: Split,
+    pub(super) learner: String,
+    pub(super) answered: usize,
+    pub(super) episodes: usize,
+    pub(super) feedback_sr: Option<f64>,
+    pub(super) sr: Option<f64>,
+}
+
+impl Row {
+    pub(super) fn feedback_sr_text(&self) -> String {
+        pct(self.feedback_sr)
+    }
+    pub(super) fn sr_text(&self) -> String {
+        pct(self.sr)
+    }
+}
+
+/// Every session under the sessions directory (blocking: it reads each one's files).
+pub(super) fn listing(
+    root: &std::path::Path,
+) -> Result<Vec<Result<Row, String>>, crate::session::SessionError> {
+    Ok(crate::session::list(root)?
+        .into_iter()
+        .map(|r| {
+            r.map(|files| {
+                let s = files.summary();
+                Row {
+                    sr: s.metrics.as_ref().map(|m| m.sr),
+                    name: s.name,
+                    world: s.world,
+                    split: s.split,
+                    learner: s.learner,
+                    answered: s.answered,
+                    episodes: s.episodes,
+                    feedback_sr: s.feedback_sr,
+                }
+            })
+            .map_err(|e| e.to_string())
+        })
+        .collect())
+}
+
+/// The index's rows; an unreadable sessions directory is shown, not hidden as "no sessions".
+pub(super) fn rows(state: &Shared) -> Vec<Result<Row, String>> {
+    listing(state.hub.root()).unwrap_or_else(|e| vec![Err(e.to_string())])
+}
+
+/// One session's files (blocking reads on a blocking task); 404 if there is none.
+pub(super) async fn files(state: &Shared, name: &str) -> Result<SessionFiles, ApiError> {
+    let dir = state.hub.dir_of(name)?;
+    let name = name.to_string();
+    blocking(move || {
+        if !dir.join(crate::session::CONFIG_FILE).exists() {
+            return Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("no session `{name}`"),
+            ));
+        }
+        SessionFiles::read(&dir).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
+    })
+    .await
+}

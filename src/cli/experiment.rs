@@ -70,7 +70,11 @@ fn write_section(path: &Path, name: &str, body: &str) -> anyhow::Result<()> {
             "{}{}{}",
             &old[..a],
             section,
-            &old[b + end.len()..].trim_start_matches('\n')
+            // Exactly the newline the section ends with: text written by hand after the
+            // last section (the real-scan prose) keeps its blank line.
+            old[b + end.len()..]
+                .strip_prefix('\n')
+                .unwrap_or(&old[b + end.len()..])
         ),
         _ => format!(
             "{}\n{}",

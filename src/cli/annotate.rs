@@ -13,7 +13,7 @@ use ratatui::crossterm::event::{self, Event};
 use super::args::SessionsDir;
 use super::args::{NewSessionArgs, UsageError, load_policy, load_shared_world};
 use feedtta::session::{self, Session, SessionError};
-use feedtta::session::{Outcome, Worker};
+use feedtta::session::{Outcome, Refusal, Worker};
 use feedtta::tui::{App, KeyMap, Outgoing, Reply, ui};
 
 #[derive(Debug, Clone, Args)]
@@ -157,6 +157,10 @@ fn run_loop(
             None => app.on_tick(),
             // The snapshot is published before the outcome is sent, so it is at least as new.
             Some(AppEvent::Worker(outcome)) => {
+                anyhow::ensure!(
+                    !matches!(outcome, Err(Refusal::Gone)),
+                    "the learner thread stopped"
+                );
                 app.on_reply(Reply::new(&outcome, (*worker.snapshot().view).clone()))
             }
             Some(AppEvent::Input(Event::Key(key))) => match app.on_key(key) {

@@ -168,7 +168,6 @@ fn ctrl_c_during_adapt_leaves_a_complete_recording() {
 #[cfg(unix)]
 #[test]
 fn a_served_session_is_recorded_and_complete_after_ctrl_c() {
-    use std::io::{BufRead, BufReader};
     if !have_python_rerun() {
         return;
     }

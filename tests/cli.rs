@@ -1,7 +1,7 @@
 //! The command line: `world` and `render`, their JSON and exit codes.
 
 mod common;
-use common::{feedtta, scratch, succeeded};
+use common::{feedtta, scratch_file, succeeded};
 
 #[test]
 fn world_prints_a_summary_and_writes_json() {
@@ -190,5 +190,5 @@ fn session_commands_replay_show_export_and_name_what_is_wrong() {
 }
 
 fn tmp(name: &str) -> std::path::PathBuf {
-    scratch("cli", name)
+    scratch_file("cli", name)
 }

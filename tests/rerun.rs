@@ -4,7 +4,7 @@
 #![cfg(feature = "rerun")]
 
 mod common;
-use common::{Server, repo, scratch, succeeded};
+use common::{Server, repo, scratch_file, succeeded};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -243,5 +243,5 @@ fn a_served_session_is_recorded_and_complete_after_ctrl_c() {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    scratch("rerun", name)
+    scratch_file("rerun", name)
 }

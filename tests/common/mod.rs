@@ -33,6 +33,14 @@ pub fn scratch(suite: &str, name: &str) -> PathBuf {
     d
 }
 
+/// `<tmp>/feedtta-<suite>-<pid>/<name>`, its folder created; whatever is there is kept (a
+/// file a run wrote and a later line reads back by the same name).
+pub fn scratch_file(suite: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("feedtta-{suite}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
 /// Panics with the command's standard error unless it succeeded; gives its standard output.
 pub fn succeeded(out: &Output) -> String {
     assert!(

@@ -571,3 +571,35 @@ fn a_failed_undo_changes_nothing() {
 fn tmp(name: &str) -> PathBuf {
     scratch("session", name)
 }
+
+/// Issue 14, item 1: whatever the settings, an update that would make the parameters (or
+/// anything logged) non-finite is refused with a clear error and changes nothing, so the
+/// log stays readable. Settings this large are refused at creation; here session.json is
+/// edited, as a session written before the bounds existed might hold them.
+#[test]
+fn an_update_that_would_overflow_is_refused_and_changes_nothing() {
+    let dir = tmp("overflow");
+    drop(Session::create(&dir, &settings(6, 25, 4)).unwrap());
+    let path = dir.join("session.json");
+    let mut config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    config["learner"]["lr"] = serde_json::json!(3.4e38);
+    std::fs::write(&path, serde_json::to_string_pretty(&config).unwrap()).unwrap();
+    let before = files(&dir);
+    let mut s = Session::open(&dir).unwrap();
+    let pending = s.pending().unwrap().episode.clone();
+    let digest = s.params_digest();
+    for _ in 0..3 {
+        let e = decide(&mut s, Decision::Fail).unwrap_err();
+        assert!(matches!(e, SessionError::NonFinite { .. }), "{e}");
+        assert!(e.to_string().contains("non-finite"), "{e}");
+        assert_eq!(s.pending().unwrap().episode, pending);
+        assert_eq!(s.params_digest(), digest);
+    }
+    assert_eq!(files(&dir), before, "nothing written");
+    // A skip updates nothing and still goes through; the log reads back whole.
+    decide(&mut s, Decision::Skip).unwrap();
+    drop(s);
+    assert!(SessionFiles::read(&dir).is_ok());
+    replay(&dir, &mut |_, _| {}, None).unwrap();
+}

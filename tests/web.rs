@@ -134,10 +134,11 @@ async fn every_request_needs_the_token() {
         .body(Body::from("{}"))
         .unwrap();
     let (s, _, _) = send(&app, r).await;
+    // Issue 14, item 9: the token in a URL only opens pages; a link cannot change state.
     assert_eq!(
         s,
-        StatusCode::UNPROCESSABLE_ENTITY,
-        "a POST with ?token= is served, not redirected"
+        StatusCode::UNAUTHORIZED,
+        "a POST with ?token= is refused"
     );
     let r = Request::get("/?token=nope").body(Body::empty()).unwrap();
     assert_eq!(send(&app, r).await.0, StatusCode::UNAUTHORIZED);
@@ -432,4 +433,215 @@ async fn a_server_fault_answers_a_generic_message() {
     let v: Value = serde_json::from_str(&body).unwrap();
     assert_eq!(v["error"], feedtta::web::SERVER_FAULT);
     assert!(!body.contains("safetensors") && !body.contains(root.to_str().unwrap()));
+}
+
+fn post_cookie(uri: &str, body: &str, headers: &[(&str, &str)]) -> Request<Body> {
+    let mut r = Request::post(uri)
+        .header(header::COOKIE, format!("feedtta_token={TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded");
+    for (k, v) in headers {
+        r = r.header(*k, *v);
+    }
+    r.body(Body::from(body.to_string())).unwrap()
+}
+
+/// Issue 14, items 1 and 2: every numeric setting is bounded and every field is checked,
+/// whatever the method, from the API and the form alike; nothing is created.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn out_of_range_settings_are_refused_at_creation() {
+    let (app, _, root) = app("ranges");
+    for body in [
+        json!({"name": "r1", "lr": 3.4e38}),
+        json!({"name": "r1", "lr": 1e30}),
+        json!({"name": "r1", "lr": -1}),
+        json!({"name": "r1", "p": "NaN", "reg": "none"}),
+        json!({"name": "r1", "p": 2, "method": "tent"}),
+        json!({"name": "r1", "alpha": 1e9}),
+        json!({"name": "r1", "alpha": "inf", "method": "fstta"}),
+        json!({"name": "r1", "episodes": 0}),
+    ] {
+        let (s, v) = json_of(&app, post("/api/sessions", body.clone())).await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{body} -> {v}");
+    }
+    let form = Request::post("/sessions")
+        .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded")
+        .body(Body::from("name=r1&lr=3.4e38"))
+        .unwrap();
+    assert_eq!(send(&app, form).await.0, StatusCode::BAD_REQUEST);
+    assert!(!root.join("r1").exists(), "nothing left behind");
+}
+
+/// Issue 14, item 3 (in-process half; tests/serve.rs restarts a real server): the client id
+/// is logged with the event, so a retry is recognised by a server that never saw it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_retry_is_recognised_by_a_fresh_server() {
+    let (app, state, root) = app("retry-restart");
+    let v = create(&app, "s1", 4).await;
+    let pending = &v["pending"];
+    let answer = json!({"episode_id": pending["episode_id"], "seq": pending["seq"],
+                        "feedback": "fail", "client": "tab-7"});
+    let (s, first) = json_of(&app, post("/api/sessions/s1/feedback", answer.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{first}");
+    state.hub.close_all();
+    drop(app);
+    let state = feedtta::web::AppState::new(
+        root.clone(),
+        TOKEN.into(),
+        "synth:7".into(),
+        Box::new(|_, p| Ok(p.map_or_else(policy, PathBuf::from))),
+        None,
+    );
+    let app = feedtta::web::router(Arc::clone(&state));
+    let (s, again) = json_of(&app, post("/api/sessions/s1/feedback", answer)).await;
+    assert_eq!(s, StatusCode::OK, "{again}");
+    assert_eq!(again["repeated"], true);
+    assert_eq!(again["event"], first["event"]);
+}
+
+/// Issue 14, item 6: a state change carried by the cookie alone must come from a page of
+/// this server.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cross_site_form_posts_are_refused() {
+    let (app, _, root) = app("csrf");
+    for headers in [
+        vec![],
+        vec![
+            ("origin", "http://127.0.0.1:9999"),
+            ("host", "127.0.0.1:8080"),
+        ],
+        vec![("sec-fetch-site", "same-site")],
+        vec![
+            ("sec-fetch-site", "cross-site"),
+            ("origin", "http://evil.example"),
+        ],
+    ] {
+        let r = post_cookie("/sessions", "name=x1&world=synth%3A7&episodes=3", &headers);
+        assert_eq!(send(&app, r).await.0, StatusCode::FORBIDDEN, "{headers:?}");
+    }
+    assert!(!root.join("x1").exists());
+    let r = post_cookie(
+        "/sessions",
+        "name=x1&world=synth%3A7&episodes=3",
+        &[("sec-fetch-site", "same-origin")],
+    );
+    assert_eq!(send(&app, r).await.0, StatusCode::SEE_OTHER);
+}
+
+/// Issue 14, item 7: the token redirect stays on this server.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_token_redirect_never_leaves_the_server() {
+    let (app, _, _) = app("redirect");
+    for (uri, to) in [
+        (format!("//evil.example/?token={TOKEN}"), "/evil.example/"),
+        (
+            format!("///evil.example/x?token={TOKEN}"),
+            "/evil.example/x",
+        ),
+    ] {
+        let r = Request::get(uri.as_str()).body(Body::empty()).unwrap();
+        let (s, _, h) = send(&app, r).await;
+        assert_eq!(s, StatusCode::SEE_OTHER, "{uri}");
+        assert_eq!(h[header::LOCATION], to, "{uri}");
+    }
+}
+
+/// Issue 14, item 8: policies and data only from the configured places, and no error says
+/// whether a file exists or what it holds.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn requests_cannot_read_the_servers_disk() {
+    let (app, _, root) = app("places");
+    let secret = std::env::temp_dir().join(format!("feedtta-secret-{}", std::process::id()));
+    std::fs::write(&secret, "TOP-SECRET-CONTENT").unwrap();
+    let mut answers = Vec::new();
+    for p in [secret.to_str().unwrap(), "/etc/passwd", "/no/such/file"] {
+        let (s, v) = json_of(
+            &app,
+            post("/api/sessions", json!({"name": "p1", "policy": p})),
+        )
+        .await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{p}");
+        assert!(!v.to_string().contains("TOP-SECRET") && !v.to_string().contains("root:"));
+        answers.push(v);
+    }
+    assert!(answers.windows(2).all(|w| w[0] == w[1]), "{answers:?}");
+    let mut worlds = Vec::new();
+    for w in ["r2r:/etc", "r2r:/no/such/dir"] {
+        let (s, v) = json_of(
+            &app,
+            post("/api/sessions", json!({"name": "p1", "world": w})),
+        )
+        .await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{w}");
+        worlds.push(v);
+    }
+    assert_eq!(worlds[0], worlds[1]);
+    // A file under the sessions directory that is no checkpoint: refused, not quoted.
+    std::fs::write(root.join("junk.safetensors"), "NOT-A-CHECKPOINT-CONTENT").unwrap();
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "p1", "policy": "junk.safetensors"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(!v.to_string().contains("NOT-A-CHECKPOINT"), "{v}");
+    let _ = std::fs::remove_file(&secret);
+}
+
+/// Issue 14, item 10: names that would reorder or hide text are refused; formulas in the
+/// CSV export stay text.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn names_cannot_hide_text_or_run_formulas() {
+    let (app, _, _) = app("names");
+    let v = create(&app, "n1", 4).await;
+    let pending = &v["pending"];
+    for bad in ["ana\u{202e}gnp.exe", "zero\u{200b}width"] {
+        let answer = json!({"episode_id": pending["episode_id"], "seq": pending["seq"],
+                            "feedback": "fail", "annotator": bad});
+        let (s, _) = json_of(&app, post("/api/sessions/n1/feedback", answer)).await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{bad:?}");
+    }
+    let answer = json!({"episode_id": pending["episode_id"], "seq": pending["seq"],
+                        "feedback": "fail", "annotator": "=HYPERLINK(\"http://x\")"});
+    assert_eq!(
+        json_of(&app, post("/api/sessions/n1/feedback", answer))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    let (s, csv, _) = send(&app, get("/api/sessions/n1/export?format=csv")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(csv.contains("'=HYPERLINK"), "{csv}");
+    assert!(
+        !csv.contains(",=HYPERLINK") && !csv.contains(",\"=HYPERLINK"),
+        "{csv}"
+    );
+}
+
+/// Issue 14, items 12 and 13: an idle session is closed (its lock released, so a terminal
+/// can open it) and reopened on the next request; viewing a page does not keep it open.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idle_sessions_are_closed_and_reopened_on_demand() {
+    let (app, state, root) = app("idle");
+    create(&app, "i1", 4).await;
+    assert_eq!(send(&app, get("/s/i1")).await.0, StatusCode::OK);
+    assert_eq!(state.hub.open_count(), 1);
+    assert!(
+        feedtta::session::Session::open(&root.join("i1")).is_err(),
+        "open here: locked"
+    );
+    let s = Arc::clone(&state);
+    let closed = tokio::task::spawn_blocking(move || s.hub.close_idle(Duration::ZERO))
+        .await
+        .unwrap();
+    assert_eq!(closed, 1);
+    assert_eq!(state.hub.open_count(), 0);
+    let s = feedtta::session::Session::open(&root.join("i1")).expect("the lock is free");
+    drop(s);
+    let (st, v) = json_of(&app, get("/api/sessions/i1")).await;
+    assert_eq!(st, StatusCode::OK, "{v}");
+    assert_eq!(state.hub.open_count(), 1, "reopened on demand");
 }

@@ -90,6 +90,9 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
         .clone()
         .or_else(|| std::env::var("USER").ok())
         .filter(|s| !s.is_empty());
+    if let Some(name) = &annotator {
+        session::validate_label("--annotator", name).map_err(|e| UsageError(e.to_string()))?;
+    }
     let truecolor =
         std::env::var("COLORTERM").is_ok_and(|c| c.contains("truecolor") || c.contains("24bit"));
     let mut app = App::new(session.world().clone(), keys, annotator, truecolor);

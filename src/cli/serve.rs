@@ -7,6 +7,12 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use std::time::Duration;
+
+use feedtta::learn::base::{Trainings, base_policy_path};
+use feedtta::web::ServeOptions;
+use feedtta::web::listen::{CappedListener, connection_budget};
+
 use super::args::SessionsDir;
 use super::args::{UsageError, load_policy, load_world};
 
@@ -24,6 +30,28 @@ pub struct ServeArgs {
     /// World the creation form offers first.
     #[arg(long, default_value = "synth")]
     pub world: String,
+    /// Folder real-scan worlds (`r2r:DIR`, `reverie:DIR`) and further policies may be read
+    /// from on a request's behalf; without it the server offers synthetic worlds and the
+    /// policies of its sessions directory and cache only.
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Never train a base policy on a request (a world without a cached one is refused;
+    /// `feedtta pretrain --world W` caches it).
+    #[arg(long)]
+    pub no_train: bool,
+    /// Close a session after this many seconds without a request, releasing its lock (0:
+    /// keep every session open until the server stops).
+    #[arg(long, default_value_t = 600, value_name = "SECONDS")]
+    pub idle_close: u64,
+    /// Connections served at once (also bounded by the open-file limit).
+    #[arg(long, default_value_t = 512)]
+    pub max_connections: usize,
+    /// Live-refresh streams open at once; more are refused (pages work without them).
+    #[arg(long, default_value_t = 128)]
+    pub max_streams: usize,
+    /// Seconds a client may take to send a request's headers.
+    #[arg(long, default_value_t = 10, value_name = "SECONDS")]
+    pub header_timeout: u64,
     /// Record every session the server opens: `--rerun FILE.rrd` writes one recording per
     /// session, `FILE-<session>.rrd`; `--rerun-connect` streams each to a running viewer.
     #[command(flatten)]
@@ -48,6 +76,30 @@ fn generate_token() -> anyhow::Result<String> {
     Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
+/// Ctrl-C or SIGTERM (what systemd and container runtimes send): both stop the server the
+/// same graceful way.
+async fn stop_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
 pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
     let token = match &a.token {
         Some(t) => {
@@ -61,14 +113,28 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
     };
     let root = a.dir.root();
     std::fs::create_dir_all(&root).with_context(|| format!("creating {}", root.display()))?;
-    let resolver: Box<feedtta::web::PolicyResolver> = Box::new(|world, policy| match policy {
-        Some(p) => Ok(PathBuf::from(p)),
-        None => {
-            let w = load_world(world).map_err(|e| e.to_string())?;
-            load_policy(&w, world, None)
-                .map(|r| r.3)
-                .map_err(|e| format!("{e:#}"))
+    // One training per world at a time, shared by every request waiting for it, one world
+    // at a time (a training takes both cores).
+    let trainings = std::sync::Arc::new(Trainings::new(1));
+    let allow_training = !a.no_train;
+    let resolver: Box<feedtta::web::PolicyResolver> = Box::new(move |world, policy| {
+        if let Some(p) = policy {
+            return Ok(PathBuf::from(p));
         }
+        let path = base_policy_path(world);
+        if !path.exists() && !allow_training {
+            return Err(format!(
+                "no cached base policy for {world}, and this server does not train one                  (`feedtta pretrain --world {world}` caches it)"
+            ));
+        }
+        trainings
+            .once(&path, || {
+                let w = load_world(world)?;
+                println!("training the base policy of {world} for a request");
+                load_policy(&w, world, None).map(drop)
+            })
+            .map_err(|e| format!("{e:#}"))?;
+        Ok(path)
     });
     a.rerun.check()?;
     let observer: Option<Box<feedtta::web::ObserverFactory>> = a.rerun.wanted().then(|| {
@@ -96,12 +162,28 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         });
         factory
     });
-    let state = feedtta::web::AppState::new(
+    let options = ServeOptions {
+        data_dir: a.data_dir.clone(),
+        allow_training,
+        idle_close: (a.idle_close > 0).then(|| Duration::from_secs(a.idle_close)),
+        max_connections: connection_budget(a.max_connections),
+        max_streams: a.max_streams,
+        header_timeout: Duration::from_secs(a.header_timeout.max(1)),
+    };
+    anyhow::ensure!(
+        options.max_streams < options.max_connections,
+        UsageError(format!(
+            "--max-streams ({}) must leave connections for requests (at most {} here)",
+            options.max_streams, options.max_connections
+        ))
+    );
+    let state = feedtta::web::AppState::with_options(
         root.clone(),
         token.clone(),
         a.world.clone(),
         resolver,
         observer,
+        options.clone(),
     );
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -117,12 +199,26 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         if !addr.ip().is_loopback() {
             println!("listening beyond this machine: every request needs the token above");
         }
-        println!("Ctrl-C stops the server (answers in flight are finished first)");
+        println!("Ctrl-C (or SIGTERM) stops the server (answers in flight are finished first)");
         let app = feedtta::web::router(std::sync::Arc::clone(&state));
         let stopper = std::sync::Arc::clone(&state);
+        if let Some(idle) = options.idle_close {
+            let reaper = std::sync::Arc::clone(&state);
+            tokio::spawn(async move {
+                let every = (idle / 4).clamp(Duration::from_millis(100), Duration::from_secs(30));
+                loop {
+                    tokio::time::sleep(every).await;
+                    let hub = std::sync::Arc::clone(&reaper);
+                    // Closing drains a session's queue and joins its thread: off the runtime.
+                    let _ = tokio::task::spawn_blocking(move || hub.hub.close_idle(idle)).await;
+                }
+            });
+        }
+        let listener =
+            CappedListener::new(listener, options.max_connections, options.header_timeout);
         axum::serve(listener, app)
             .with_graceful_shutdown(async move {
-                let _ = tokio::signal::ctrl_c().await;
+                stop_signal().await;
                 println!("stopping: finishing requests in flight");
                 stopper.stop();
             })

@@ -182,6 +182,7 @@ fn drive(s: &mut Session, script: &ScriptArgs) -> anyhow::Result<()> {
 /// Applies the script's lines past the session's current events, after checking that the
 /// events there agree with the lines before. Prints the per-command latency.
 fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::Result<()> {
+    session::validate_label("--annotator", annotator).map_err(|e| UsageError(e.to_string()))?;
     let done = s.events().len();
     for (line, event) in lines.iter().zip(s.events()) {
         if !line.decision.matches(event.action) {

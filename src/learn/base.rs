@@ -190,3 +190,94 @@ pub fn load_or_train(
     let (model, params, meta) = checkpoint::load(&path)?;
     Ok((model, params, meta, path))
 }
+
+/// Trainings of base policies shared by everyone who asks (a server's requests): one per
+/// world at a time, however many wait for it, and at most `max` worlds at once; whoever
+/// comes after a training finds the cached checkpoint and loads it.
+pub struct Trainings {
+    /// One lock per cache file: held while that world trains.
+    per_world:
+        std::sync::Mutex<std::collections::HashMap<PathBuf, std::sync::Arc<std::sync::Mutex<()>>>>,
+    running: std::sync::Mutex<usize>,
+    freed: std::sync::Condvar,
+    max: usize,
+}
+
+impl Trainings {
+    pub fn new(max: usize) -> Trainings {
+        Trainings {
+            per_world: std::sync::Mutex::new(std::collections::HashMap::new()),
+            running: std::sync::Mutex::new(0),
+            freed: std::sync::Condvar::new(),
+            max: max.max(1),
+        }
+    }
+
+    /// Runs `train` unless `path` exists (checked again once this world's turn comes), one
+    /// caller per `path` at a time and at most `max` trainings at once. Blocking.
+    pub fn once<E>(&self, path: &Path, train: impl FnOnce() -> Result<(), E>) -> Result<(), E> {
+        let world = {
+            let mut map = self.per_world.lock().unwrap_or_else(|p| p.into_inner());
+            std::sync::Arc::clone(map.entry(path.to_path_buf()).or_default())
+        };
+        let _mine = world.lock().unwrap_or_else(|p| p.into_inner());
+        if path.exists() {
+            return Ok(());
+        }
+        {
+            let mut running = self.running.lock().unwrap_or_else(|p| p.into_inner());
+            while *running >= self.max {
+                running = self.freed.wait(running).unwrap_or_else(|p| p.into_inner());
+            }
+            *running += 1;
+        }
+        let result = train();
+        *self.running.lock().unwrap_or_else(|p| p.into_inner()) -= 1;
+        self.freed.notify_one();
+        result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// Issue 14, item 11: many requests for one world train it once; trainings of
+    /// different worlds never run more than `max` at a time.
+    #[test]
+    fn one_training_per_world_and_a_bounded_number_at_once() {
+        let dir = std::env::temp_dir().join(format!("feedtta-trainings-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let trainings = Trainings::new(1);
+        let (runs, now, peak) = (
+            AtomicUsize::new(0),
+            AtomicUsize::new(0),
+            AtomicUsize::new(0),
+        );
+        std::thread::scope(|s| {
+            for i in 0..12 {
+                let (trainings, runs, now, peak, dir) = (&trainings, &runs, &now, &peak, &dir);
+                s.spawn(move || {
+                    let path = dir.join(format!("w{}.safetensors", i % 3));
+                    trainings
+                        .once(&path, || {
+                            runs.fetch_add(1, Ordering::SeqCst);
+                            let n = now.fetch_add(1, Ordering::SeqCst) + 1;
+                            peak.fetch_max(n, Ordering::SeqCst);
+                            std::thread::sleep(std::time::Duration::from_millis(30));
+                            std::fs::write(&path, b"trained").unwrap();
+                            now.fetch_sub(1, Ordering::SeqCst);
+                            Ok::<(), ()>(())
+                        })
+                        .unwrap();
+                    assert!(path.exists());
+                });
+            }
+        });
+        assert_eq!(runs.load(Ordering::SeqCst), 3, "once per world");
+        assert_eq!(peak.load(Ordering::SeqCst), 1, "at most one at a time");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

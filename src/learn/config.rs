@@ -90,6 +90,17 @@ pub struct LearnerConfig {
     pub fstta: FsttaConfig,
 }
 
+/// The largest learning rate accepted. The paper's are 1e-5 to 1e-4 (Adam) and this
+/// project's default 0.003 (plain ascent); a rate of 1 already moves a clipped update by up
+/// to its whole clip norm, and larger ones only make the parameters overflow.
+pub const MAX_LR: f32 = 1.0;
+
+/// The largest gradient clip norm accepted (the paper's targets clip at 40).
+pub const MAX_CLIP: f32 = 1e4;
+
+/// The largest |alpha| accepted: the paper's SGR values lie in [-0.5, -0.1], GS's above 0.
+pub const MAX_ABS_ALPHA: f32 = 10.0;
+
 /// The defaults of `feedtta adapt`: FeedTTA with SGR (p 0.05, alpha −0.2, the paper's REVERIE
 /// val-unseen setting), plain gradient ascent at lr 0.003, gamma 0.9, each episode's gradient
 /// clipped to norm 5 — the best of the sweep the README reports.
@@ -143,15 +154,18 @@ impl LearnerConfig {
         out
     }
 
+    /// Validates once, every field whatever the method (a field a method ignores is still
+    /// written to session.json, and must read back): each number finite and in a range
+    /// where an update stays finite ([`MAX_LR`], [`MAX_CLIP`], [`MAX_ABS_ALPHA`]).
     pub fn check(mut self) -> Result<LearnerConfig, LearnError> {
-        if !(self.lr.is_finite() && self.lr > 0.0) {
+        if !(self.lr > 0.0 && self.lr <= MAX_LR) {
             return Err(LearnError::InvalidLearningRate(self.lr));
         }
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
             return Err(LearnError::InvalidGamma(self.gamma));
         }
         if let Some(c) = self.max_grad_norm
-            && !(c.is_finite() && c > 0.0)
+            && !(c > 0.0 && c <= MAX_CLIP)
         {
             return Err(LearnError::BadClip(c));
         }

@@ -16,7 +16,10 @@ pub mod pretrain;
 pub mod sgr;
 mod tent;
 
-pub use config::{FsttaConfig, LearnerConfig, LearnerSettings, Method, Optimizer, parse_baseline};
+pub use config::{
+    FsttaConfig, LearnerConfig, LearnerSettings, MAX_ABS_ALPHA, MAX_CLIP, MAX_LR, Method,
+    Optimizer, parse_baseline,
+};
 pub use dense::DenseReinforce;
 pub use feedtta::FeedTta;
 pub use fstta::Fstta;
@@ -30,7 +33,7 @@ pub enum LearnError {
     UnknownMethod(String),
     #[error("unknown regulariser `{0}` (expected sgr, gd, gs or none)")]
     UnknownReg(String),
-    #[error("invalid learning rate {0}: must be finite and positive")]
+    #[error("invalid learning rate {0}: must lie in (0, {MAX_LR}]")]
     InvalidLearningRate(f32),
     #[error("invalid discount gamma {0}: must lie in (0, 1]")]
     InvalidGamma(f32),
@@ -48,8 +51,12 @@ pub enum LearnError {
     UndefinedRescaling { p: f32, alpha: f32 },
     #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1))")]
     BadBaseline(String),
-    #[error("invalid gradient clip {0}: must be finite and positive")]
+    #[error("invalid gradient clip {0}: must lie in (0, {MAX_CLIP}] (0 turns clipping off)")]
     BadClip(f32),
+    #[error(
+        "invalid reversion magnitude alpha = {0}: must lie in [-{MAX_ABS_ALPHA}, {MAX_ABS_ALPHA}]"
+    )]
+    InvalidAlpha(f32),
     #[error("unknown optimiser `{0}` (expected sgd or adam)")]
     UnknownOptimizer(String),
     #[error("learner state: {0}")]

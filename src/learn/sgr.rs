@@ -52,11 +52,15 @@ pub struct RegConfig {
 impl RegConfig {
     /// Validates once; the variants fix alpha's sign (GD forces alpha = 0).
     pub fn check(mut self) -> Result<RegConfig, LearnError> {
-        if self.kind == RegKind::None {
-            return Ok(self);
-        }
+        // p and alpha are recorded whatever the kind, so they are checked whatever the kind.
         if !(self.p > 0.0 && self.p < 1.0) {
             return Err(LearnError::InvalidP(self.p));
+        }
+        if !(self.alpha.abs() <= crate::learn::MAX_ABS_ALPHA) {
+            return Err(LearnError::InvalidAlpha(self.alpha));
+        }
+        if self.kind == RegKind::None {
+            return Ok(self);
         }
         match self.kind {
             RegKind::Sgr if self.alpha >= 0.0 || self.alpha.is_nan() => {

@@ -73,6 +73,27 @@ pub struct NewSession {
     pub trajectories: Option<PathBuf>,
 }
 
+/// Whether `c` reorders or hides text: the bidirectional controls (a name that reads one
+/// way and is another) and the invisible ones (zero-width characters, soft hyphen, tags).
+fn reorders_or_hides(c: char) -> bool {
+    matches!(c,
+        '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}' | '\u{200E}' | '\u{200F}' | '\u{061C}'
+        | '\u{200B}'..='\u{200D}' | '\u{2060}'..='\u{2064}' | '\u{FEFF}' | '\u{00AD}'
+        | '\u{180E}' | '\u{E0000}'..='\u{E007F}')
+}
+
+/// Checks a name recorded with events (an annotator, a client id): at most 64 characters,
+/// none of them a control, bidirectional or invisible one, so it reads as what it is in
+/// every export.
+pub fn validate_label(what: &str, name: &str) -> Result<(), SessionError> {
+    if name.chars().count() > 64 || name.chars().any(|c| c.is_control() || reorders_or_hides(c)) {
+        return Err(SessionError::BadSetting(format!(
+            "{what}: at most 64 characters, no control, bidirectional or invisible ones"
+        )));
+    }
+    Ok(())
+}
+
 /// Checks a session name: it becomes a directory name and a URL segment.
 pub fn validate_name(name: &str) -> Result<(), SessionError> {
     let ok = !name.is_empty()

@@ -61,12 +61,36 @@ pub enum SessionError {
     },
     #[error("{0}")]
     BadSetting(String),
+    #[error(
+        "the update from the answer to {episode} would make the parameters non-finite (learning rate {lr}); it was refused and nothing changed"
+    )]
+    NonFinite { episode: String, lr: f32 },
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    /// The policy a new session was asked to start from could not be read.
+    #[error(transparent)]
+    BadPolicy(CheckpointError),
     #[error(transparent)]
     World(#[from] WorldError),
     #[error(transparent)]
     Learn(#[from] LearnError),
     #[error(transparent)]
     Trajectories(#[from] EvalError),
+}
+
+impl SessionError {
+    /// Whether the error is the disk (or the user's quota) being full: a server answers it
+    /// with 507 rather than a bare 500.
+    pub fn is_disk_full(&self) -> bool {
+        let io = match self {
+            SessionError::Io { source, .. } => Some(source),
+            SessionError::Checkpoint(CheckpointError::Io { source, .. }) => Some(source),
+            _ => None,
+        };
+        // ENOSPC and EDQUOT on Linux.
+        io.is_some_and(|e| {
+            e.kind() == std::io::ErrorKind::StorageFull
+                || matches!(e.raw_os_error(), Some(28 | 122))
+        })
+    }
 }

@@ -48,6 +48,24 @@ pub enum Command {
     Undo { seq: u64, annotator: Option<String> },
 }
 
+impl Event {
+    /// Whether every number the event carries is finite (JSON can hold no other).
+    pub fn is_finite(&self) -> bool {
+        let Some(r) = &self.record else {
+            return true;
+        };
+        let u = &r.update;
+        r.weight_l1.is_finite()
+            && u.grad_norm.is_finite()
+            && u.reversed_fraction.is_finite()
+            && u.micros.is_finite()
+            && r.success_estimate.is_none_or(f32::is_finite)
+            && r.steps
+                .iter()
+                .all(|s| s.entropy.is_finite() && s.probs.iter().all(|p| p.is_finite()))
+    }
+}
+
 impl Command {
     /// The sequence number the event this command logs will get.
     pub fn seq(&self) -> u64 {
@@ -147,6 +165,10 @@ pub struct Event {
     /// For an answer: the episode as it was shown and answered.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub record: Option<Box<EpisodeRecord>>,
+    /// The client (a browser tab) that sent the command, so a retry whose reply was lost
+    /// gets this event back, also after a restart. Not part of any digest.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub client: Option<String>,
 }
 
 /// One step of a rollout as the policy saw it.

@@ -45,7 +45,7 @@ use std::time::Instant;
 
 pub use config::{
     ExternalRecord, NewSession, NewSessionSettings, PolicyRecord, SessionConfig, TRAJECTORIES_FILE,
-    validate_name,
+    validate_label, validate_name,
 };
 pub use error::SessionError;
 pub use event::{
@@ -60,7 +60,7 @@ pub use report::{
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
 pub use view::{PendingView, View};
-pub use worker::{Applied, Observer, Outcome, Refusal, Request, Snapshot, Worker};
+pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapshot, Worker};
 
 use crate::eval::{ResultEntry, parse_results};
 use crate::learn::adapt::{Order, plan_stream};
@@ -81,6 +81,9 @@ pub const SCHEMA_VERSION: u32 = 1;
 
 /// Checkpoint the learner's state every this many events by default.
 pub const DEFAULT_CHECKPOINT_EVERY: usize = 25;
+
+/// The largest checkpoint interval accepted.
+pub const MAX_CHECKPOINT_EVERY: usize = 100_000;
 
 /// In-memory snapshots kept for instant undo; deeper undos rebuild from a checkpoint.
 const RECENT_SNAPSHOTS: usize = 64;
@@ -166,6 +169,18 @@ impl Session {
             .unwrap_or_default()
             .to_string();
         validate_name(&name)?;
+        if new.episodes == Some(0) {
+            return Err(SessionError::BadSetting(
+                "episodes must be at least 1".into(),
+            ));
+        }
+        if !(1..=MAX_CHECKPOINT_EVERY).contains(&new.checkpoint_every) {
+            return Err(SessionError::BadSetting(format!(
+                "checkpoint_every must lie in 1..={MAX_CHECKPOINT_EVERY}, not {}",
+                new.checkpoint_every
+            )));
+        }
+        // A quick refusal before any work; the authoritative check is under the lock.
         if dir.join(CONFIG_FILE).exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
@@ -183,14 +198,71 @@ impl Session {
                 (learner.check()?, Some((bytes, entries)))
             }
         };
-        let (model, params, meta) = checkpoint::load(&new.policy)?;
+        let (model, params, meta) =
+            checkpoint::load(&new.policy).map_err(SessionError::BadPolicy)?;
         let available = match &external {
             Some((_, entries)) => entries.len(),
             None => world.tasks(new.split).len(),
         };
         let episodes = new.episodes.unwrap_or(available).min(available);
+        let fresh = !dir.exists();
         std::fs::create_dir_all(dir).map_err(store::io(dir))?;
-        let lock = store::lock(dir)?;
+        // The lock first, then the check: of two creators of one name, exactly one gets on.
+        let lock = match store::lock(dir) {
+            Ok(lock) => lock,
+            Err(e) => {
+                if fresh {
+                    let _ = std::fs::remove_dir_all(dir);
+                }
+                return Err(e);
+            }
+        };
+        if dir.join(CONFIG_FILE).exists() {
+            return Err(SessionError::Exists(dir.to_path_buf()));
+        }
+        let written = Session::write_new(
+            dir, new, name, lock, world, learner, model, params, meta, external, episodes,
+        );
+        if written.is_err() {
+            // A failed create leaves nothing behind (a full disk, say): the directory if
+            // this call made it, else the files it wrote.
+            if fresh {
+                let _ = std::fs::remove_dir_all(dir);
+            } else {
+                for f in [
+                    store::POLICY_FILE.to_string(),
+                    checkpoint::meta_path(Path::new(store::POLICY_FILE))
+                        .display()
+                        .to_string(),
+                    TRAJECTORIES_FILE.to_string(),
+                    EVENTS_FILE.to_string(),
+                    CONFIG_FILE.to_string(),
+                    store::LOCK_FILE.to_string(),
+                ] {
+                    let _ = std::fs::remove_file(dir.join(f));
+                }
+            }
+        }
+        written
+    }
+
+    /// The files of a new session, written under its lock: the policy copy, the results
+    /// file's copy, an empty log, and session.json last (it is what makes the directory a
+    /// session).
+    #[allow(clippy::too_many_arguments)]
+    fn write_new(
+        dir: &Path,
+        new: &NewSession,
+        name: String,
+        lock: std::fs::File,
+        world: Arc<World>,
+        learner: LearnerConfig,
+        model: Model,
+        params: Vec<f32>,
+        meta: checkpoint::CheckpointMeta,
+        external: Option<(Vec<u8>, Vec<ResultEntry>)>,
+        episodes: usize,
+    ) -> Result<Session, SessionError> {
         let copy = dir.join(store::POLICY_FILE);
         checkpoint::save(&copy, &model, &params, &meta)?;
         let external_record = match &external {
@@ -225,7 +297,7 @@ impl Session {
             rollout: new.rollout,
             seed: new.seed,
             episodes,
-            checkpoint_every: new.checkpoint_every.max(1),
+            checkpoint_every: new.checkpoint_every,
             created_ms,
             created: iso8601(created_ms),
             external: external_record,
@@ -427,16 +499,29 @@ impl Session {
     /// Applies a command: on success its event is in the log (fsync'd) and the next episode
     /// is pending; on error nothing has changed.
     pub fn apply(&mut self, command: Command) -> Result<&Event, SessionError> {
-        match command {
+        self.apply_from(command, None)
+    }
+
+    /// [`Session::apply`] for a command from `client` (a browser tab), recorded with the
+    /// event so a retry is recognised even after a restart.
+    pub fn apply_from(
+        &mut self,
+        command: Command,
+        client: Option<String>,
+    ) -> Result<&Event, SessionError> {
+        let event = match command {
             Command::Feedback {
                 episode,
                 feedback,
                 annotator,
                 revealed_goal,
-            } => self.answer(episode, Some(feedback), annotator, revealed_goal),
-            Command::Skip { episode, annotator } => self.answer(episode, None, annotator, false),
-            Command::Undo { seq, annotator } => self.undo(seq, annotator),
-        }
+            } => self.answer(episode, Some(feedback), annotator, revealed_goal, client),
+            Command::Skip { episode, annotator } => {
+                self.answer(episode, None, annotator, false, client)
+            }
+            Command::Undo { seq, annotator } => self.undo(seq, annotator, client),
+        };
+        event
     }
 
     fn answer(
@@ -445,6 +530,7 @@ impl Session {
         feedback: Option<Feedback>,
         annotator: Option<String>,
         revealed_goal: bool,
+        client: Option<String>,
     ) -> Result<&Event, SessionError> {
         let Some(p) = self.pending.take() else {
             return Err(if self.next_seq() == episode.seq {
@@ -519,29 +605,61 @@ impl Session {
             params_digest: digest(self.online.params()),
             undone: None,
             record: Some(Box::new(record)),
+            client,
         };
-        if let Some(store) = self.store.as_mut()
-            && let Err(e) = store.append(&event)
-        {
+        // JSON has no NaN or infinity (serde writes `null`), so a non-finite number in the
+        // log would make it unreadable: such an update is refused and undone here.
+        if !event.is_finite() || !self.online.params().iter().all(|x| x.is_finite()) {
+            self.online.restore(&before)?;
+            self.advance();
+            return Err(SessionError::NonFinite {
+                episode: episode.id,
+                lr: self.config.learner.lr,
+            });
+        }
+        let depth = self.stack.len();
+        let top = self.top_at(depth);
+        self.events.push(event);
+        self.stack.push(self.events.len() - 1);
+        // The next episode, rolled out with the updated parameters, must be finite too
+        // (parameters near f32's limit are finite themselves but overflow the next logits).
+        self.advance();
+        let next_finite = self.pending.as_ref().is_none_or(|n| {
+            n.steps
+                .iter()
+                .all(|s| s.entropy.is_finite() && s.probs.iter().all(|p| p.is_finite()))
+        });
+        let stored = match (next_finite, self.store.as_mut()) {
+            (false, _) => Err(SessionError::NonFinite {
+                episode: p.episode.id.clone(),
+                lr: self.config.learner.lr,
+            }),
+            (true, Some(store)) => store.append(self.events.last().expect("just pushed")),
+            (true, None) => Ok(()),
+        };
+        if let Err(e) = stored {
             // Not acknowledged: back to the state before, the same episode pending (rolled
             // out again so the tape holds its forward pass).
+            self.events.pop();
+            self.stack.pop();
             self.online.restore(&before)?;
             self.advance();
             return Err(e);
         }
-        let depth = self.stack.len();
-        self.recent.push_back((depth, self.top_at(depth), before));
+        self.recent.push_back((depth, top, before));
         if self.recent.len() > RECENT_SNAPSHOTS {
             self.recent.pop_front();
         }
-        self.events.push(event);
-        self.stack.push(self.events.len() - 1);
         self.after_event();
-        self.advance();
         Ok(self.last_event())
     }
 
-    fn undo(&mut self, seq: u64, annotator: Option<String>) -> Result<&Event, SessionError> {
+    fn undo(
+        &mut self,
+        seq: u64,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<&Event, SessionError> {
         if seq != self.next_seq() {
             return Err(SessionError::StaleUndo {
                 next: self.next_seq(),
@@ -571,6 +689,7 @@ impl Session {
             params_digest: digest(self.online.params()),
             undone: Some(undone.seq),
             record: None,
+            client,
         };
         if let Some(store) = self.store.as_mut()
             && let Err(e) = store.append(&event)

@@ -176,11 +176,18 @@ struct ExportRecord<'a> {
     ground_truth_success: Option<bool>,
 }
 
+/// One CSV cell. A cell a spreadsheet would run as a formula (starting with `=`, `+`, `-`,
+/// `@`, a tab or a carriage return, OWASP's list) gets a `'` in front, so an annotator
+/// named `=HYPERLINK(...)` stays text.
 fn csv_field(s: &str) -> String {
+    let s = match s.starts_with(['=', '+', '-', '@', '\t', '\r']) {
+        true => format!("'{s}"),
+        false => s.to_string(),
+    };
     if s.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
-        s.to_string()
+        s
     }
 }
 
@@ -273,6 +280,10 @@ mod tests {
     #[test]
     fn csv_fields_are_quoted_when_needed() {
         assert_eq!(csv_field("plain"), "plain");
+        // Issue 14, item 10: no formula runs when the export is opened in a spreadsheet.
+        assert_eq!(csv_field("=HYPERLINK(\"x\")"), "\"'=HYPERLINK(\"\"x\"\")\"");
+        assert_eq!(csv_field("+1"), "'+1");
+        assert_eq!(csv_field("@me"), "'@me");
         assert_eq!(csv_field("a, \"b\""), "\"a, \"\"b\"\"\"");
     }
 }

@@ -78,6 +78,15 @@ pub fn parse_script(text: &str, path: &Path) -> Result<Vec<ScriptLine>, SessionE
             }
         };
         let annotator = words.next().map(str::to_string);
+        if let Some(a) = &annotator
+            && let Err(e) = super::validate_label("annotator", a)
+        {
+            return Err(SessionError::Script {
+                path: path.to_path_buf(),
+                line: i + 1,
+                reason: e.to_string(),
+            });
+        }
         if let Some(extra) = words.next() {
             return Err(SessionError::Script {
                 path: path.to_path_buf(),

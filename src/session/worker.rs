@@ -8,10 +8,10 @@
 //! episode (id and sequence number), so of two tabs answering the same episode one wins and
 //! the other is told [`Refusal::Stale`] with the episode now pending. A retried request
 //! whose reply was lost carries the same client id: the worker recognises the answer it
-//! already applied for that client and returns the original event again, marked
-//! `repeated`, instead of refusing it.
+//! already applied for that client (the client id is logged with the event, so this holds
+//! across restarts) and returns the original event again, marked `repeated`, instead of
+//! refusing it.
 
-use std::collections::HashMap;
 use std::sync::{Arc, Mutex, mpsc};
 use std::thread::JoinHandle;
 
@@ -67,6 +67,9 @@ pub enum Refusal {
     NothingToUndo,
     #[error("{0}")]
     Failed(String),
+    /// The disk is full: nothing was written, the answer can be sent again later.
+    #[error("{0}")]
+    NoSpace(String),
     #[error("the session's learner thread has stopped")]
     Gone,
 }
@@ -83,32 +86,50 @@ pub struct Snapshot {
 
 type Reply = Box<dyn FnOnce(Outcome) + Send>;
 
+/// Where a worker publishes its snapshots. It may outlive the worker: a server keeps one
+/// per session, so a page subscribed to it hears of changes whether or not the session is
+/// open at the moment (a closed session cannot change).
+pub type Publisher = Arc<watch::Sender<Snapshot>>;
+
 /// An open session on its learner thread.
 pub struct Worker {
     tx: Mutex<Option<mpsc::Sender<(Request, Reply)>>>,
-    snapshot: watch::Receiver<Snapshot>,
+    publish: Publisher,
     thread: Mutex<Option<JoinHandle<Session>>>,
     world: Arc<World>,
 }
 
 impl Worker {
     /// Moves `session` to its own thread; its first snapshot is ready when this returns.
-    pub fn spawn(mut session: Session, mut observer: Option<Observer>) -> std::io::Result<Worker> {
+    pub fn spawn(session: Session, observer: Option<Observer>) -> std::io::Result<Worker> {
+        let view = Arc::new(View::of(&session));
+        let publish = Arc::new(watch::channel(Snapshot { version: 0, view }).0);
+        Worker::spawn_into(session, observer, publish)
+    }
+
+    /// [`Worker::spawn`] publishing into `publish`, whose version goes on from where it is.
+    /// The first snapshot replaces the last one without waking subscribers (nothing changed
+    /// while the session was closed).
+    pub fn spawn_into(
+        mut session: Session,
+        mut observer: Option<Observer>,
+        publish: Publisher,
+    ) -> std::io::Result<Worker> {
         let (tx, rx) = mpsc::channel::<(Request, Reply)>();
         let world = Arc::clone(session.world());
-        let (publish, snapshot) = watch::channel(Snapshot {
-            version: 0,
-            view: Arc::new(View::of(&session)),
+        let view = Arc::new(View::of(&session));
+        publish.send_if_modified(|s| {
+            s.view = view;
+            false
         });
+        let publisher = Arc::clone(&publish);
         let thread = std::thread::Builder::new()
             .name(format!("feedtta-learner-{}", session.config().name))
             .spawn(move || {
-                // Answers applied since the session was opened here, by event seq: the
-                // client that sent each, for recognising retries.
-                let mut clients: HashMap<u64, String> = HashMap::new();
-                let mut version = 0;
+                let publish = publisher;
+                let mut version = publish.borrow().version;
                 for (request, reply) in rx {
-                    let mut outcome = apply(&mut session, &mut clients, request);
+                    let mut outcome = apply(&mut session, request);
                     if let Ok(applied) = &mut outcome
                         && !applied.repeated
                     {
@@ -130,7 +151,7 @@ impl Worker {
             })?;
         Ok(Worker {
             tx: Mutex::new(Some(tx)),
-            snapshot,
+            publish,
             thread: Mutex::new(Some(thread)),
             world,
         })
@@ -163,12 +184,12 @@ impl Worker {
 
     /// The state as last published.
     pub fn snapshot(&self) -> Snapshot {
-        self.snapshot.borrow().clone()
+        self.publish.borrow().clone()
     }
 
     /// A receiver that wakes on every change (Server-Sent Events, a second view).
     pub fn subscribe(&self) -> watch::Receiver<Snapshot> {
-        self.snapshot.clone()
+        self.publish.subscribe()
     }
 
     pub fn world(&self) -> &Arc<World> {
@@ -187,13 +208,10 @@ impl Worker {
     }
 }
 
-fn apply(session: &mut Session, clients: &mut HashMap<u64, String>, request: Request) -> Outcome {
-    match session.apply(request.command.clone()) {
+fn apply(session: &mut Session, request: Request) -> Outcome {
+    match session.apply_from(request.command.clone(), request.client.clone()) {
         Ok(event) => {
             let event = event.clone();
-            if let Some(c) = &request.client {
-                clients.insert(event.seq, c.clone());
-            }
             Ok(Applied {
                 event,
                 repeated: false,
@@ -203,9 +221,9 @@ fn apply(session: &mut Session, clients: &mut HashMap<u64, String>, request: Req
         Err(e) => {
             let seq = request.command.seq();
             // A retry: the same client already had exactly this applied.
-            if let Some(client) = &request.client
-                && clients.get(&seq) == Some(client)
+            if request.client.is_some()
                 && let Some(event) = session.events().iter().find(|e| e.seq == seq)
+                && event.client == request.client
                 && request.command.matches(event)
             {
                 return Ok(Applied {
@@ -224,6 +242,7 @@ fn apply(session: &mut Session, clients: &mut HashMap<u64, String>, request: Req
                 }
                 SessionError::SessionFinished { .. } => Refusal::Finished(e.to_string()),
                 SessionError::NothingToUndo => Refusal::NothingToUndo,
+                other if other.is_disk_full() => Refusal::NoSpace(other.to_string()),
                 other => Refusal::Failed(other.to_string()),
             })
         }

@@ -111,11 +111,9 @@ pub struct UndoBody {
 
 fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError> {
     match v {
-        Some(s) if s.len() > 64 || s.chars().any(char::is_control) => Err(ApiError::new(
-            StatusCode::BAD_REQUEST,
-            format!("{what}: at most 64 printable characters"),
-        )),
-        _ => Ok(()),
+        Some(s) => crate::session::validate_label(what, s)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e)),
+        None => Ok(()),
     }
 }
 

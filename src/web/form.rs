@@ -96,12 +96,22 @@ pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String,
     settings
         .check()
         .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+    state.places.world(&settings.world)?;
+    let policy = match req
+        .policy
+        .as_deref()
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+    {
+        Some(p) => Some(state.places.policy(p)?),
+        None => None,
+    };
     let world = settings.world.clone();
     let name = req.name.trim().to_string();
     state.hub.dir_of(&name)?;
     let s = Arc::clone(state);
     blocking(move || {
-        let policy = (s.resolver)(&world, req.policy.as_deref().filter(|p| !p.is_empty()))
+        let policy = (s.resolver)(&world, policy.as_deref().and_then(|p| p.to_str()))
             .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
         let new = settings
             .build(policy)
@@ -110,8 +120,16 @@ pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String,
             super::HubError::Session(
                 ref inner @ (crate::session::SessionError::World(_)
                 | crate::session::SessionError::Learn(_)
-                | crate::session::SessionError::Checkpoint(_)),
+                | crate::session::SessionError::BadSetting(_)),
             ) => ApiError::new(StatusCode::BAD_REQUEST, inner),
+            // What the checkpoint's parser said may quote the file: not for the client.
+            super::HubError::Session(crate::session::SessionError::BadPolicy(ref c)) => {
+                eprintln!("creating session {name}: {c}");
+                ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    "policy: not a readable policy checkpoint",
+                )
+            }
             e => e.into(),
         })?;
         Ok(name)

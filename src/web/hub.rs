@@ -3,9 +3,10 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
 
-use crate::session::{Observer, Session, SessionError, Worker, validate_name};
+use crate::session::{Observer, Publisher, Session, SessionError, Snapshot, Worker, validate_name};
 
 /// Makes the observer of a session as the server opens it (a Rerun recording, say): called
 /// once per session on its learner thread's behalf; `None` observes nothing.
@@ -24,10 +25,30 @@ pub enum HubError {
     Thread(#[from] std::io::Error),
 }
 
-/// The sessions directory and the sessions open on this server.
+/// One session as the server knows it: open on a worker or not, when it was last used,
+/// and where its snapshots are published (kept across closing and reopening, so a page's
+/// live-refresh stream does not keep the session open).
+struct Slot {
+    /// Also the session's own lock: whoever holds it opens or closes the session.
+    worker: Mutex<Option<Arc<Worker>>>,
+    /// Made when the session is first opened here.
+    publish: OnceLock<Publisher>,
+    last_used: Mutex<Instant>,
+}
+
+impl Slot {
+    fn touch(&self) {
+        if let Ok(mut t) = self.last_used.lock() {
+            *t = Instant::now();
+        }
+    }
+}
+
+/// The sessions directory and the sessions open on this server. Each session has its own
+/// lock, so opening one (which may re-execute its log) holds up no other.
 pub struct Hub {
     root: PathBuf,
-    open: Mutex<HashMap<String, Arc<Worker>>>,
+    slots: Mutex<HashMap<String, Arc<Slot>>>,
     observer: Option<Box<ObserverFactory>>,
 }
 
@@ -35,14 +56,9 @@ impl Hub {
     pub fn new(root: PathBuf, observer: Option<Box<ObserverFactory>>) -> Hub {
         Hub {
             root,
-            open: Mutex::new(HashMap::new()),
+            slots: Mutex::new(HashMap::new()),
             observer,
         }
-    }
-
-    fn spawn(&self, session: Session) -> Result<Worker, HubError> {
-        let observer = self.observer.as_ref().and_then(|f| f(&session));
-        Ok(Worker::spawn(session, observer)?)
     }
 
     pub fn root(&self) -> &Path {
@@ -55,20 +71,55 @@ impl Hub {
         Ok(self.root.join(name))
     }
 
+    /// The slot of `name`, made on first use (the map's lock is held only for this).
+    fn slot(&self, name: &str) -> Arc<Slot> {
+        let mut slots = self.slots.lock().unwrap_or_else(|p| p.into_inner());
+        Arc::clone(slots.entry(name.to_string()).or_insert_with(|| {
+            Arc::new(Slot {
+                worker: Mutex::new(None),
+                publish: OnceLock::new(),
+                last_used: Mutex::new(Instant::now()),
+            })
+        }))
+    }
+
+    /// Puts `session` on a worker in `slot` (whose lock the caller holds).
+    fn spawn(
+        &self,
+        slot: &Slot,
+        worker: &mut Option<Arc<Worker>>,
+        session: Session,
+    ) -> Result<Arc<Worker>, HubError> {
+        let publish = slot.publish.get_or_init(|| {
+            let view = Arc::new(crate::session::View::of(&session));
+            Arc::new(tokio::sync::watch::channel(Snapshot { version: 0, view }).0)
+        });
+        let observer = self.observer.as_ref().and_then(|f| f(&session));
+        let w = Arc::new(Worker::spawn_into(session, observer, Arc::clone(publish))?);
+        *worker = Some(Arc::clone(&w));
+        slot.touch();
+        Ok(w)
+    }
+
     /// The open session `name`, opening it first if needed. Blocking (it may re-execute a
-    /// log): call from a blocking task.
+    /// log): call from a blocking task. Only requests for the same session wait for it.
     pub fn get(&self, name: &str) -> Result<Arc<Worker>, HubError> {
         let dir = self.dir_of(name)?;
-        let mut open = self.open.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(l) = open.get(name) {
-            return Ok(Arc::clone(l));
-        }
         if !dir.join(crate::session::CONFIG_FILE).exists() {
             return Err(HubError::NotFound(name.to_string()));
         }
-        let live = Arc::new(self.spawn(Session::open(&dir)?)?);
-        open.insert(name.to_string(), Arc::clone(&live));
-        Ok(live)
+        let slot = self.slot(name);
+        let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(w) = worker.as_ref() {
+            slot.touch();
+            return Ok(Arc::clone(w));
+        }
+        let session = Session::open(&dir)?;
+        // As `session open` does: a torn tail set aside is said where the operator looks.
+        for w in &session.resume_info().warnings {
+            eprintln!("session {name}: {w}");
+        }
+        self.spawn(&slot, &mut worker, session)
     }
 
     /// Creates session `name` and opens it. Blocking.
@@ -78,20 +129,80 @@ impl Hub {
         new: &crate::session::NewSession,
     ) -> Result<Arc<Worker>, HubError> {
         let dir = self.dir_of(name)?;
-        let mut open = self.open.lock().unwrap_or_else(|p| p.into_inner());
-        let live = Arc::new(self.spawn(Session::create(&dir, new)?)?);
-        open.insert(name.to_string(), Arc::clone(&live));
-        Ok(live)
+        let slot = self.slot(name);
+        let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
+        let session = Session::create(&dir, new)?;
+        self.spawn(&slot, &mut worker, session)
+    }
+
+    /// A receiver of `name`'s snapshots that does not keep it open (live refresh). Opens
+    /// the session once if the server has not seen it yet. Blocking.
+    pub fn watch(&self, name: &str) -> Result<tokio::sync::watch::Receiver<Snapshot>, HubError> {
+        let known = self
+            .slots
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(name)
+            .and_then(|s| s.publish.get().map(|p| p.subscribe()));
+        match known {
+            Some(rx) => Ok(rx),
+            None => self.get(name).map(|w| w.subscribe()),
+        }
+    }
+
+    /// Closes the sessions no request has used for `idle`: queued commands finish first,
+    /// then the learner thread ends and the session's lock is released (a terminal may
+    /// open it now). A later request opens it again. Returns how many were closed.
+    pub fn close_idle(&self, idle: Duration) -> usize {
+        let slots: Vec<Arc<Slot>> = self
+            .slots
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .values()
+            .cloned()
+            .collect();
+        let mut closed = 0;
+        for slot in slots {
+            let quiet = slot.last_used.lock().map_or(false, |t| t.elapsed() >= idle);
+            if !quiet {
+                continue;
+            }
+            let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
+            // Not while a request holds it (it is about to send a command).
+            if worker.as_ref().is_some_and(|w| Arc::strong_count(w) == 1) {
+                if let Some(w) = worker.take() {
+                    w.shutdown();
+                    closed += 1;
+                }
+            }
+        }
+        closed
+    }
+
+    /// How many sessions are open now.
+    pub fn open_count(&self) -> usize {
+        self.slots
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .values()
+            .filter(|s| s.worker.lock().is_ok_and(|w| w.is_some()))
+            .count()
     }
 
     /// Closes every open session: queued commands finish first.
     pub fn close_all(&self) {
-        let open: Vec<Arc<Worker>> = {
-            let mut map = self.open.lock().unwrap_or_else(|p| p.into_inner());
-            map.drain().map(|(_, l)| l).collect()
-        };
-        for l in open {
-            l.shutdown();
+        let slots: Vec<Arc<Slot>> = self
+            .slots
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .values()
+            .cloned()
+            .collect();
+        for slot in slots {
+            let w = slot.worker.lock().unwrap_or_else(|p| p.into_inner()).take();
+            if let Some(w) = w {
+                w.shutdown();
+            }
         }
     }
 }

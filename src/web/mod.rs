@@ -14,8 +14,10 @@
 mod api;
 mod form;
 pub mod hub;
+pub mod listen;
 mod listing;
 mod pages;
+pub mod places;
 mod svg;
 
 use std::path::PathBuf;
@@ -41,14 +43,75 @@ const COOKIE: &str = "feedtta_token";
 /// names none. Given by the binary (which may train it once); blocking.
 pub type PolicyResolver = dyn Fn(&str, Option<&str>) -> Result<PathBuf, String> + Send + Sync;
 
+/// How a server bounds what requests may make it do.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// Where real-scan data (and further policies) may be read from.
+    pub data_dir: Option<PathBuf>,
+    /// Whether a request may start training a world's base policy (else only cached ones).
+    pub allow_training: bool,
+    /// Close a session after this long without a request (its lock is released; the next
+    /// request opens it again). `None`: never.
+    pub idle_close: Option<std::time::Duration>,
+    /// Connections served at once; more wait in the kernel's queue.
+    pub max_connections: usize,
+    /// Live-refresh streams open at once; more are answered 503.
+    pub max_streams: usize,
+    /// How long a client may take to send a request's headers.
+    pub header_timeout: std::time::Duration,
+}
+
+impl Default for ServeOptions {
+    fn default() -> Self {
+        ServeOptions {
+            data_dir: None,
+            allow_training: true,
+            idle_close: Some(std::time::Duration::from_secs(600)),
+            max_connections: 512,
+            max_streams: 128,
+            header_timeout: std::time::Duration::from_secs(10),
+        }
+    }
+}
+
 pub struct AppState {
     pub hub: Hub,
     token: String,
     pub resolver: Box<PolicyResolver>,
+    /// Where requests may make the server read from.
+    pub places: places::Places,
+    pub options: ServeOptions,
     /// World offered by default in the creation form.
     pub default_world: String,
     /// Set when the server shuts down, so event streams end and connections drain.
     stopping: tokio::sync::watch::Sender<bool>,
+    /// Live-refresh streams open now.
+    streams: std::sync::atomic::AtomicUsize,
+}
+
+/// One live-refresh stream counted against [`ServeOptions::max_streams`] while it lives.
+pub(crate) struct StreamGuard(Shared);
+
+impl StreamGuard {
+    pub(crate) fn take(state: &Shared) -> Option<StreamGuard> {
+        use std::sync::atomic::Ordering;
+        let max = state.options.max_streams;
+        state
+            .streams
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| {
+                (n < max).then_some(n + 1)
+            })
+            .ok()
+            .map(|_| StreamGuard(Arc::clone(state)))
+    }
+}
+
+impl Drop for StreamGuard {
+    fn drop(&mut self) {
+        self.0
+            .streams
+            .fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+    }
 }
 
 impl AppState {
@@ -61,12 +124,38 @@ impl AppState {
         resolver: Box<PolicyResolver>,
         observer: Option<Box<ObserverFactory>>,
     ) -> Arc<AppState> {
+        AppState::with_options(
+            root,
+            token,
+            default_world,
+            resolver,
+            observer,
+            ServeOptions::default(),
+        )
+    }
+
+    pub fn with_options(
+        root: PathBuf,
+        token: String,
+        default_world: String,
+        resolver: Box<PolicyResolver>,
+        observer: Option<Box<ObserverFactory>>,
+        options: ServeOptions,
+    ) -> Arc<AppState> {
+        let places = places::Places::new(
+            &root,
+            &crate::learn::base::cache_dir(),
+            options.data_dir.as_deref(),
+        );
         Arc::new(AppState {
             hub: Hub::new(root, observer),
             token,
             resolver,
+            places,
+            options,
             default_world,
             stopping: tokio::sync::watch::channel(false).0,
+            streams: std::sync::atomic::AtomicUsize::new(0),
         })
     }
 
@@ -103,15 +192,16 @@ fn query_token(uri: &Uri) -> Option<String> {
         .map(|t| t.to_string())
 }
 
-fn presented_tokens(headers: &HeaderMap) -> Vec<String> {
-    let mut out = Vec::new();
-    if let Some(v) = headers
+fn bearer_token(headers: &HeaderMap) -> Option<String> {
+    headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
-    {
-        out.push(v.trim().to_string());
-    }
+        .map(|v| v.trim().to_string())
+}
+
+fn cookie_tokens(headers: &HeaderMap) -> Vec<String> {
+    let mut out = Vec::new();
     for c in headers.get_all(header::COOKIE) {
         if let Ok(c) = c.to_str() {
             for part in c.split(';') {
@@ -124,20 +214,64 @@ fn presented_tokens(headers: &HeaderMap) -> Vec<String> {
     out
 }
 
+/// A path on this server for a redirect: the request's path with any run of leading `/`
+/// or `\\` made one `/`, so `//evil.example/` cannot become a redirect to another host.
+fn local_path(path: &str) -> String {
+    format!("/{}", path.trim_start_matches(['/', '\\']))
+}
+
+/// Whether a state-changing request carrying only the cookie comes from a page of this
+/// server (as Jupyter checks): `Sec-Fetch-Site: same-origin`, else an `Origin` whose host
+/// and port are the request's `Host`. A browser sends at least one of them with every
+/// cross-site POST; SameSite alone does not help, since other ports of the host are
+/// same-site.
+fn same_origin(headers: &HeaderMap) -> bool {
+    let header = |name| {
+        headers
+            .get(name)
+            .and_then(|v: &HeaderValue| v.to_str().ok())
+    };
+    if let Some(site) = header("sec-fetch-site") {
+        return site == "same-origin" || site == "none";
+    }
+    match (header("origin"), header("host")) {
+        (Some(origin), Some(host)) => origin
+            .split_once("://")
+            .is_some_and(|(_, rest)| rest.trim_end_matches('/') == host),
+        _ => false,
+    }
+}
+
+fn forbidden(why: &str) -> Response {
+    (StatusCode::FORBIDDEN, format!("403: {why}\n")).into_response()
+}
+
 async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Response {
-    if presented_tokens(request.headers())
+    let reading = matches!(
+        *request.method(),
+        axum::http::Method::GET | axum::http::Method::HEAD
+    );
+    let headers = request.headers();
+    let bearer = bearer_token(headers).is_some_and(|t| token_eq(&t, &state.token));
+    if bearer {
+        return next.run(request).await;
+    }
+    if cookie_tokens(headers)
         .iter()
         .any(|t| token_eq(t, &state.token))
     {
+        // A cookie goes with every request the browser makes, a forged one from another
+        // site included: state changes need proof that the page is ours.
+        if !reading && !same_origin(headers) {
+            return forbidden("cross-site request refused (Origin / Sec-Fetch-Site)");
+        }
         return next.run(request).await;
     }
-    if let Some(t) = query_token(request.uri())
+    // `?token=` only opens pages: on anything else it would let a link change state.
+    if reading
+        && let Some(t) = query_token(request.uri())
         && token_eq(&t, &state.token)
     {
-        if request.method() != axum::http::Method::GET {
-            // A redirect would turn the request into a GET and lose its body.
-            return next.run(request).await;
-        }
         // Keep the token out of the address bar and history: a cookie from now on.
         let rest: Vec<&str> = request
             .uri()
@@ -146,9 +280,10 @@ async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Resp
             .split('&')
             .filter(|kv| !kv.is_empty() && !kv.starts_with("token="))
             .collect();
+        let path = local_path(request.uri().path());
         let path = match rest.is_empty() {
-            true => request.uri().path().to_string(),
-            false => format!("{}?{}", request.uri().path(), rest.join("&")),
+            true => path,
+            false => format!("{path}?{}", rest.join("&")),
         };
         let cookie = format!("{COOKIE}={t}; HttpOnly; SameSite=Strict; Path=/");
         let mut response = Redirect::to(&path).into_response();
@@ -201,15 +336,23 @@ pub struct ApiError {
 /// operator's console, not for whoever sent the request.
 pub const SERVER_FAULT: &str = "something went wrong on the server; its console has the detail";
 
+/// What a client is told when the server's disk is full (507).
+pub const DISK_FULL: &str =
+    "the server's disk is full: nothing was stored; send it again once there is space";
+
 impl ApiError {
     /// A client error carries its message; a server fault (5xx) is logged with its detail
     /// and answered with [`SERVER_FAULT`].
     pub fn new(status: StatusCode, message: impl std::fmt::Display) -> ApiError {
         if status.is_server_error() {
             eprintln!("server error {}: {message}", status.as_u16());
+            let said = match status {
+                StatusCode::INSUFFICIENT_STORAGE => DISK_FULL,
+                _ => SERVER_FAULT,
+            };
             return ApiError {
                 status,
-                body: json!({ "error": SERVER_FAULT }),
+                body: json!({ "error": said }),
             };
         }
         ApiError {
@@ -232,6 +375,7 @@ impl From<HubError> for ApiError {
             HubError::NotFound(_) => StatusCode::NOT_FOUND,
             HubError::Session(crate::session::SessionError::Exists(_)) => StatusCode::CONFLICT,
             HubError::Session(crate::session::SessionError::Locked { .. }) => StatusCode::CONFLICT,
+            HubError::Session(s) if s.is_disk_full() => StatusCode::INSUFFICIENT_STORAGE,
             _ => StatusCode::INTERNAL_SERVER_ERROR,
         };
         ApiError::new(status, e)
@@ -254,6 +398,7 @@ impl From<Refusal> for ApiError {
             Refusal::Finished(_) | Refusal::NothingToUndo => {
                 ApiError::new(StatusCode::CONFLICT, &r)
             }
+            Refusal::NoSpace(_) => ApiError::new(StatusCode::INSUFFICIENT_STORAGE, &r),
             Refusal::Failed(_) | Refusal::Gone => {
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, &r)
             }
@@ -348,8 +493,41 @@ mod tests {
             header::COOKIE,
             HeaderValue::from_static("a=b; feedtta_token=t2"),
         );
-        assert_eq!(presented_tokens(&h), ["t1", "t2"]);
+        assert_eq!(bearer_token(&h).as_deref(), Some("t1"));
+        assert_eq!(cookie_tokens(&h), ["t2"]);
         let uri: Uri = "/s/x?step=2&token=t3".parse().unwrap();
         assert_eq!(query_token(&uri).as_deref(), Some("t3"));
+    }
+
+    /// Issue 14, item 7.
+    #[test]
+    fn redirects_stay_on_this_server() {
+        assert_eq!(local_path("//evil.example/"), "/evil.example/");
+        assert_eq!(local_path("/\\\\evil.example"), "/evil.example");
+        assert_eq!(local_path("/s/a"), "/s/a");
+    }
+
+    /// Issue 14, item 6.
+    #[test]
+    fn same_origin_needs_fetch_metadata_or_a_matching_origin() {
+        let h = |pairs: &[(&'static str, &'static str)]| {
+            let mut h = HeaderMap::new();
+            for (k, v) in pairs {
+                h.insert(*k, HeaderValue::from_static(v));
+            }
+            h
+        };
+        assert!(same_origin(&h(&[("sec-fetch-site", "same-origin")])));
+        assert!(!same_origin(&h(&[("sec-fetch-site", "same-site")])));
+        assert!(!same_origin(&h(&[("sec-fetch-site", "cross-site")])));
+        assert!(same_origin(&h(&[
+            ("origin", "http://127.0.0.1:8080"),
+            ("host", "127.0.0.1:8080")
+        ])));
+        assert!(!same_origin(&h(&[
+            ("origin", "http://127.0.0.1:9999"),
+            ("host", "127.0.0.1:8080")
+        ])));
+        assert!(!same_origin(&h(&[("host", "127.0.0.1:8080")])));
     }
 }

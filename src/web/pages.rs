@@ -343,29 +343,37 @@ pub async fn events_stream(
     State(state): State<Shared>,
     Path(name): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>, ApiError> {
-    let live = live(&state, &name).await?;
-    let rx = live.subscribe();
+    // A bounded number of streams, so they cannot take every connection the server has.
+    let guard = super::StreamGuard::take(&state).ok_or_else(|| {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "too many live-refresh streams open; the page still works without one",
+        )
+    })?;
+    let s = Arc::clone(&state);
+    let rx = blocking(move || s.hub.watch(&name).map_err(ApiError::from)).await?;
     let stop = state.stopping();
-    let stream = futures_util::stream::unfold((rx, stop), |(mut rx, mut stop)| async move {
-        if *stop.borrow() {
-            return None;
-        }
-        tokio::select! {
-            changed = rx.changed() => changed.ok()?,
-            _ = stop.changed() => return None,
-        }
-        let snap = rx.borrow_and_update().clone();
-        let data = json!({
-            "version": snap.version,
-            "next_seq": snap.view.next_seq,
-            "answered": snap.view.progress.0,
-            "episodes": snap.view.progress.1,
+    let stream =
+        futures_util::stream::unfold((rx, stop, guard), |(mut rx, mut stop, guard)| async move {
+            if *stop.borrow() {
+                return None;
+            }
+            tokio::select! {
+                changed = rx.changed() => changed.ok()?,
+                _ = stop.changed() => return None,
+            }
+            let snap = rx.borrow_and_update().clone();
+            let data = json!({
+                "version": snap.version,
+                "next_seq": snap.view.next_seq,
+                "answered": snap.view.progress.0,
+                "episodes": snap.view.progress.1,
+            });
+            Some((
+                Ok(SseEvent::default().event("update").data(data.to_string())),
+                (rx, stop, guard),
+            ))
         });
-        Some((
-            Ok(SseEvent::default().event("update").data(data.to_string())),
-            (rx, stop),
-        ))
-    });
     Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
 }
 

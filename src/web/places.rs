@@ -1,0 +1,138 @@
+//! Where a request may make the server read from: policies from the sessions directory, the
+//! cache or `--data-dir`; real-scan worlds from `--data-dir` only. Whatever the request
+//! names, the answer is the same whether the file exists or not, and no error echoes what
+//! a file holds, so the server cannot be used to probe or read its disk.
+
+use std::path::{Path, PathBuf};
+
+use axum::http::StatusCode;
+
+use super::ApiError;
+
+/// The places a server reads from on a request's behalf.
+#[derive(Debug, Clone, Default)]
+pub struct Places {
+    /// Where named policies may be (canonical paths).
+    policy_roots: Vec<PathBuf>,
+    /// Where real-scan data may be (canonical), if anywhere.
+    data_dir: Option<PathBuf>,
+}
+
+fn canonical(p: &Path) -> Option<PathBuf> {
+    std::fs::canonicalize(p).ok()
+}
+
+impl Places {
+    /// Policies from `sessions`, `cache` and `data_dir`; real scans from `data_dir`.
+    pub fn new(sessions: &Path, cache: &Path, data_dir: Option<&Path>) -> Places {
+        let data_dir = data_dir.and_then(canonical);
+        let policy_roots = [Some(sessions), Some(cache)]
+            .into_iter()
+            .flatten()
+            .filter_map(canonical)
+            .chain(data_dir.clone())
+            .collect();
+        Places {
+            policy_roots,
+            data_dir,
+        }
+    }
+
+    fn inside(roots: &[PathBuf], p: &Path) -> Option<PathBuf> {
+        canonical(p).filter(|c| roots.iter().any(|r| c.starts_with(r)))
+    }
+
+    /// The policy file a request names: absolute, or relative to one of the places.
+    pub fn policy(&self, name: &str) -> Result<PathBuf, ApiError> {
+        let p = Path::new(name);
+        let found = if p.is_absolute() {
+            Places::inside(&self.policy_roots, p)
+        } else {
+            self.policy_roots
+                .iter()
+                .find_map(|r| Places::inside(&self.policy_roots, &r.join(p)))
+        };
+        found.filter(|c| c.is_file()).ok_or_else(|| {
+            ApiError::new(
+                StatusCode::BAD_REQUEST,
+                "policy: no such checkpoint among those this server offers (the sessions \
+                 directory, its cache, --data-dir)",
+            )
+        })
+    }
+
+    /// Checks that a world spec reads only from `--data-dir` (synthetic worlds read nothing).
+    pub fn world(&self, spec: &str) -> Result<(), ApiError> {
+        let Some((kind, rest)) = spec
+            .split_once(':')
+            .filter(|(k, _)| *k == "r2r" || *k == "reverie")
+        else {
+            return Ok(());
+        };
+        let refused = || {
+            ApiError::new(
+                StatusCode::BAD_REQUEST,
+                format!(
+                    "world: {kind} data is read only from the server's --data-dir{}",
+                    if self.data_dir.is_none() {
+                        " (this server was started without one)"
+                    } else {
+                        ""
+                    }
+                ),
+            )
+        };
+        let root = self.data_dir.as_ref().ok_or_else(refused)?;
+        let (dir, paths) = crate::world::matterport::parse_location(spec, rest)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+        let roots = std::slice::from_ref(root);
+        for p in [Some(dir), paths.connectivity, paths.bbox]
+            .into_iter()
+            .flatten()
+        {
+            Places::inside(roots, &p).ok_or_else(refused)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_configured_places_are_read() {
+        let base = std::env::temp_dir().join(format!("feedtta-places-{}", std::process::id()));
+        let (sessions, cache, data) = (base.join("s"), base.join("c"), base.join("d"));
+        for d in [&sessions, &cache, &data.join("r2r")] {
+            std::fs::create_dir_all(d).unwrap();
+        }
+        std::fs::write(cache.join("p.safetensors"), b"x").unwrap();
+        let places = Places::new(&sessions, &cache, Some(&data));
+        assert!(places.policy("p.safetensors").is_ok());
+        assert!(
+            places
+                .policy(cache.join("p.safetensors").to_str().unwrap())
+                .is_ok()
+        );
+        let outside = places.policy("/etc/passwd").unwrap_err();
+        let missing = places.policy("/etc/nothing-here").unwrap_err();
+        assert_eq!(outside.body, missing.body, "existence is not revealed");
+        assert!(places.policy("../../../../etc/passwd").is_err());
+        assert!(places.world("synth:7").is_ok());
+        assert!(
+            places
+                .world(&format!("r2r:{}", data.join("r2r").display()))
+                .is_ok()
+        );
+        let etc = places.world("r2r:/etc").unwrap_err();
+        let nowhere = places.world("r2r:/no/such/dir").unwrap_err();
+        assert_eq!(etc.body, nowhere.body);
+        let none = Places::new(&sessions, &cache, None);
+        assert!(
+            none.world(&format!("r2r:{}", data.join("r2r").display()))
+                .is_err()
+        );
+        let _ = std::fs::remove_dir_all(&base);
+    }
+}

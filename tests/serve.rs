@@ -1,0 +1,302 @@
+//! `feedtta serve` as a process under faults and abuse (issue 14): a retry across a kill -9,
+//! a failed create on a full disk, a torn log reported, slow and half-sent requests, the
+//! cap on live-refresh streams, and SIGTERM.
+#![cfg(unix)]
+
+mod common;
+use common::{Server, feedtta, scratch, shipped_policy, succeeded};
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::os::unix::process::CommandExt;
+use std::path::Path;
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+
+const TOKEN: &str = "serve-test-token-0123456789";
+
+fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(60)))
+        .build()
+        .into()
+}
+
+fn call(method: &str, url: &str, body: Option<Value>) -> (u16, Value) {
+    let a = agent();
+    let auth = format!("Bearer {TOKEN}");
+    let mut r = match (method, body) {
+        ("GET", _) => a.get(url).header("Authorization", &auth).call().unwrap(),
+        (_, b) => a
+            .post(url)
+            .header("Authorization", &auth)
+            .send_json(b.unwrap_or(json!({})))
+            .unwrap(),
+    };
+    let status = r.status().as_u16();
+    let text = r.body_mut().read_to_string().unwrap_or_default();
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+    )
+}
+
+fn start(root: &Path, extra: &[&str]) -> Server {
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        "--token".as_ref(),
+        TOKEN.as_ref(),
+        "--sessions".as_ref(),
+        root.as_os_str(),
+        "--no-train".as_ref(),
+    ];
+    args.extend(extra.iter().map(std::ffi::OsStr::new));
+    Server::start(&args)
+}
+
+fn stop(mut server: Child) -> std::process::ExitStatus {
+    // SAFETY: kill(2) on a child we spawned and still own.
+    unsafe {
+        libc::kill(server.id() as i32, libc::SIGINT);
+    }
+    server.wait().unwrap()
+}
+
+fn new_session(root: &Path, name: &str) {
+    let out = feedtta()
+        .args([
+            "session",
+            "new",
+            name,
+            "--world",
+            "synth:7",
+            "--episodes",
+            "6",
+            "--seed",
+            "2",
+        ])
+        .arg("--policy")
+        .arg(shipped_policy())
+        .arg("--sessions")
+        .arg(root)
+        .output()
+        .unwrap();
+    succeeded(&out);
+}
+
+/// Item 3: the answer was applied, the reply lost to a kill -9; the same request sent to the
+/// restarted server gets the original event back.
+#[test]
+fn a_retry_after_a_kill_gets_the_original_event() {
+    let root = scratch("serve", "retry");
+    new_session(&root, "r1");
+    let server = start(&root, &[]);
+    let url = format!("{}/api/sessions/r1", server.base);
+    let (_, st) = call("GET", &url, None);
+    let answer = json!({"episode_id": st["pending"]["episode_id"], "seq": st["pending"]["seq"],
+                        "feedback": "success", "client": "tab-1"});
+    let (s, first) = call("POST", &format!("{url}/feedback"), Some(answer.clone()));
+    assert_eq!(s, 200, "{first}");
+    let mut child = server.child;
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let server = start(&root, &[]);
+    let url = format!("{}/api/sessions/r1", server.base);
+    let (s, again) = call("POST", &format!("{url}/feedback"), Some(answer));
+    assert_eq!(s, 200, "a 409 before the fix: {again}");
+    assert_eq!(again["repeated"], true);
+    assert_eq!(again["event"], first["event"]);
+    let (s, other) = call(
+        "POST",
+        &format!("{url}/feedback"),
+        Some(
+            json!({"episode_id": st["pending"]["episode_id"], "seq": st["pending"]["seq"],
+                    "feedback": "success", "client": "tab-2"}),
+        ),
+    );
+    assert_eq!(s, 409, "another client's copy is still refused: {other}");
+    assert!(stop(server.child).success());
+}
+
+/// Item 4: when the session's files cannot be written (here a file-size limit stands in for
+/// a full disk), creating answers a server fault, twice (not "exists" the second time), and
+/// leaves no directory behind.
+#[test]
+fn a_create_that_cannot_write_leaves_nothing_behind() {
+    let root = scratch("serve", "full");
+    std::fs::create_dir_all(&root).unwrap();
+    let mut cmd = feedtta();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--token",
+        TOKEN,
+        "--no-train",
+        "--sessions",
+    ])
+    .arg(&root)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::null());
+    // SAFETY: only async-signal-safe calls (setrlimit, signal) between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            let lim = libc::rlimit {
+                rlim_cur: 4096,
+                rlim_max: 4096,
+            };
+            libc::setrlimit(libc::RLIMIT_FSIZE, &lim);
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn().unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let base = loop {
+        let line = lines.next().expect("the server printed its URL").unwrap();
+        if let Some(url) = line.strip_prefix("open: ") {
+            break url.split("/?token=").next().unwrap().to_string();
+        }
+    };
+    let policy = shipped_policy();
+    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
+    let mut meta = policy.as_os_str().to_owned();
+    meta.push(".json");
+    std::fs::copy(&meta, root.join("base.safetensors.json")).unwrap();
+    for _ in 0..2 {
+        let (s, v) = call(
+            "POST",
+            &format!("{base}/api/sessions"),
+            Some(json!({"name": "big", "world": "synth:7", "episodes": 3,
+                        "policy": "base.safetensors"})),
+        );
+        assert!((500..600).contains(&s), "{s} {v}");
+        assert!(!root.join("big").exists(), "a partial directory was left");
+    }
+    assert!(stop(child).success());
+}
+
+/// Item 5: a torn tail set aside when the server opens a session is reported on its console.
+#[test]
+fn a_torn_log_is_reported_when_the_server_opens_it() {
+    let root = scratch("serve", "torn");
+    new_session(&root, "t1");
+    let script = root.join("s.txt");
+    std::fs::write(&script, "fail\nsuccess\n").unwrap();
+    let out = feedtta()
+        .args(["session", "run", "t1", "--script"])
+        .arg(&script)
+        .arg("--sessions")
+        .arg(&root)
+        .output()
+        .unwrap();
+    succeeded(&out);
+    let mut log = std::fs::OpenOptions::new()
+        .append(true)
+        .open(root.join("t1/events.jsonl"))
+        .unwrap();
+    log.write_all(b"{\"seq\":3,\"ti").unwrap();
+    let mut child = feedtta()
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--token",
+            TOKEN,
+            "--no-train",
+            "--sessions",
+        ])
+        .arg(&root)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let base = loop {
+        let line = lines.next().expect("the server printed its URL").unwrap();
+        if let Some(url) = line.strip_prefix("open: ") {
+            break url.split("/?token=").next().unwrap().to_string();
+        }
+    };
+    let (s, _) = call("GET", &format!("{base}/api/sessions/t1"), None);
+    assert_eq!(s, 200);
+    let mut stderr = child.stderr.take().unwrap();
+    assert!(stop(child).success());
+    let mut said = String::new();
+    stderr.read_to_string(&mut said).unwrap();
+    assert!(said.contains("torn"), "{said}");
+}
+
+/// Items 14 and 15: connections that send half a request (or nothing) are closed after the
+/// header timeout, so an authorised request gets through even when they outnumber the
+/// connection cap; live-refresh streams are capped; SIGTERM stops the server as Ctrl-C does.
+#[test]
+fn slow_clients_and_streams_cannot_starve_the_server_and_sigterm_is_graceful() {
+    let root = scratch("serve", "slow");
+    new_session(&root, "s1");
+    let server = start(
+        &root,
+        &[
+            "--max-connections",
+            "8",
+            "--max-streams",
+            "2",
+            "--header-timeout",
+            "1",
+        ],
+    );
+    let addr = server.base.trim_start_matches("http://").to_string();
+    let mut idle: Vec<TcpStream> = (0..12)
+        .map(|i| {
+            let mut c = TcpStream::connect(&addr).unwrap();
+            if i % 2 == 0 {
+                c.write_all(b"GET / HTTP/1.1\r\nHost: x\r\n").unwrap();
+            }
+            c
+        })
+        .collect();
+    let t0 = Instant::now();
+    let (s, _) = call("GET", &format!("{}/api/sessions/s1", server.base), None);
+    assert_eq!(s, 200);
+    assert!(t0.elapsed() < Duration::from_secs(15), "{:?}", t0.elapsed());
+    // The half-sent ones were closed by the server.
+    let c = &mut idle[0];
+    c.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut buf = [0u8; 64];
+    let n = c.read(&mut buf).unwrap_or(0);
+    assert_eq!(n, 0, "a half-sent request is closed: {:?}", &buf[..n]);
+    drop(idle);
+    // Two live-refresh streams, then the third is refused.
+    let stream = |expect: &str| {
+        let mut c = TcpStream::connect(&addr).unwrap();
+        write!(
+            c,
+            "GET /s/s1/events HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {TOKEN}\r\n\r\n"
+        )
+        .unwrap();
+        c.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        let mut head = [0u8; 12];
+        c.read_exact(&mut head).unwrap();
+        let head = String::from_utf8_lossy(&head).to_string();
+        assert!(head.ends_with(expect), "{head}");
+        c
+    };
+    let _a = stream("200");
+    let _b = stream("200");
+    let _c = stream("503");
+    // SIGTERM: finishes what is in flight and exits cleanly, as Ctrl-C does.
+    let mut child = server.child;
+    // SAFETY: kill(2) on a child we spawned and still own.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let rest: Vec<String> = server.lines.map_while(Result::ok).collect();
+    assert!(child.wait().unwrap().success());
+    assert!(
+        rest.iter()
+            .any(|l| l.contains("every acknowledged label is on disk")),
+        "{rest:?}"
+    );
+}

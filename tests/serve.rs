@@ -229,6 +229,25 @@ fn a_torn_log_is_reported_when_the_server_opens_it() {
     assert!(said.contains("torn"), "{said}");
 }
 
+/// The status of one HTTP/1.1 response read off `c` (head, then the body its
+/// Content-Length declares).
+fn read_response(c: &mut TcpStream) -> u16 {
+    let mut head = Vec::new();
+    let mut byte = [0u8; 1];
+    while !head.ends_with(b"\r\n\r\n") {
+        c.read_exact(&mut byte).unwrap();
+        head.push(byte[0]);
+    }
+    let head = String::from_utf8_lossy(&head).to_ascii_lowercase();
+    let len: usize = head
+        .lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .map_or(0, |v| v.trim().parse().unwrap());
+    let mut body = vec![0u8; len];
+    c.read_exact(&mut body).unwrap();
+    head[9..12].parse().unwrap()
+}
+
 /// Items 14 and 15: connections that send half a request (or nothing) are closed after the
 /// header timeout, so an authorised request gets through even when they outnumber the
 /// connection cap; live-refresh streams are capped; SIGTERM stops the server as Ctrl-C does.
@@ -286,6 +305,23 @@ fn slow_clients_and_streams_cannot_starve_the_server_and_sigterm_is_graceful() {
     let _a = stream("200");
     let _b = stream("200");
     let _c = stream("503");
+    // A kept-alive connection idle after a request with a body is not a slow client.
+    let mut c = TcpStream::connect(&addr).unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let body = r#"{"seq": 999}"#;
+    let post = format!(
+        "POST /api/sessions/s1/undo HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    for _ in 0..2 {
+        c.write_all(post.as_bytes()).unwrap();
+        assert_eq!(
+            read_response(&mut c),
+            409,
+            "stale undo, on the same connection"
+        );
+        std::thread::sleep(Duration::from_millis(2500));
+    }
     // SIGTERM: finishes what is in flight and exits cleanly, as Ctrl-C does.
     let mut child = server.child;
     // SAFETY: kill(2) on a child we spawned and still own.

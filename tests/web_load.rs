@@ -166,3 +166,190 @@ fn fifty_sessions_driven_concurrently() {
     }
     assert!(wall < Duration::from_secs(600), "bounded in time");
 }
+
+/// A pseudo-random gap with mean `mean` (exponential: arrivals form a Poisson process),
+/// from a seeded xorshift so every run asks the same schedule.
+fn exponential(state: &mut u64, mean: Duration) -> Duration {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    let u = ((*state >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    mean.mul_f64(-u.ln())
+}
+
+/// Open loop at human pace (issue 14): N annotators, each answering its own session on a
+/// Poisson schedule (one label every 2 s on average), the schedule kept whatever the
+/// server's answer time (a late answer does not delay the next). Reports p50/p99 latency and
+/// the sustained rate; every log is replayed afterwards. In release the floor is checked:
+/// 200 sessions, p99 at most 50 ms, nothing lost:
+/// `cargo test --release --no-default-features --test web_load -- --nocapture`
+/// (`FEEDTTA_PACE_SESSIONS`, `FEEDTTA_PACE_SECONDS`; a debug build runs 40 for 10 s).
+#[test]
+fn annotators_at_human_pace_get_answers_fast() {
+    let release = !cfg!(debug_assertions);
+    let sessions = env_or("FEEDTTA_PACE_SESSIONS", if release { 200 } else { 40 });
+    let seconds = env_or("FEEDTTA_PACE_SECONDS", if release { 30 } else { 10 });
+    let mean = Duration::from_secs(2);
+    let root = std::env::temp_dir().join(format!("feedtta-pace-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let policy = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("sessions/synth7-feedtta-sgr/policy.safetensors");
+    // Where one label's time goes, on one session in process (no HTTP): the update, the
+    // fsync'd append and the next rollout (all inside `apply`), then the published view.
+    {
+        let mut s = feedtta::session::Session::create(
+            &root.join("probe"),
+            &feedtta::session::NewSession {
+                world: "synth:7".into(),
+                split: feedtta::world::Split::ValUnseen,
+                policy: policy.clone(),
+                learner: feedtta::learn::LearnerConfig::default(),
+                rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
+                seed: 1,
+                episodes: Some(60),
+                checkpoint_every: 25,
+                trajectories: None,
+            },
+        )
+        .unwrap();
+        let (mut apply, mut update, mut view) = (Vec::new(), Vec::new(), Vec::new());
+        for k in 0..50 {
+            let c = s
+                .command_for(
+                    if k % 3 == 0 {
+                        feedtta::session::Decision::Success
+                    } else {
+                        feedtta::session::Decision::Fail
+                    },
+                    None,
+                )
+                .unwrap();
+            let t = Instant::now();
+            let e = s.apply(c).unwrap().clone();
+            apply.push(t.elapsed().as_secs_f64() * 1e3);
+            update.push(e.record.unwrap().update.micros / 1e3);
+            let t = Instant::now();
+            let v = feedtta::session::View::of(&s);
+            view.push(t.elapsed().as_secs_f64() * 1e3);
+            drop(v);
+        }
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        println!(
+            "a label's time (median of 50, in process): apply {:.2} ms, of which the update {:.2} ms (the rest: the fsync'd append and the next rollout); then the published view {:.2} ms",
+            med(&mut apply),
+            med(&mut update),
+            med(&mut view)
+        );
+    }
+    let state = feedtta::web::AppState::new(
+        root.clone(),
+        TOKEN.into(),
+        "synth:7".into(),
+        Box::new(move |_, _| Ok(policy.clone())),
+        None,
+    );
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let listener = runtime
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .unwrap();
+    let base = format!("http://{}", listener.local_addr().unwrap());
+    let app = feedtta::web::router(Arc::clone(&state));
+    runtime.spawn(async move { axum::serve(listener, app).await });
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .timeout_global(Some(Duration::from_secs(120)))
+        .http_status_as_error(false)
+        .build()
+        .into();
+    let episodes = 4 * seconds / 2 + 20;
+    let ids: Vec<usize> = (0..sessions).collect();
+    std::thread::scope(|s| {
+        for chunk in ids.chunks(sessions.div_ceil(8).max(1)) {
+            let (agent, base) = (agent.clone(), base.clone());
+            s.spawn(move || {
+                for &i in chunk {
+                    let (status, v) = call(
+                        &agent,
+                        "POST",
+                        &format!("{base}/api/sessions"),
+                        Some(json!({"name": format!("pace-{i}"), "world": "synth:7",
+                                    "episodes": episodes, "seed": i})),
+                    );
+                    assert_eq!(status, 201, "{v}");
+                }
+            });
+        }
+    });
+    let start = Instant::now() + Duration::from_millis(200);
+    let end = start + Duration::from_secs(seconds as u64);
+    let runs: Vec<(Vec<Duration>, u64)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..sessions)
+            .map(|i| {
+                let (agent, base) = (agent.clone(), base.clone());
+                s.spawn(move || {
+                    let url = format!("{base}/api/sessions/pace-{i}");
+                    let mut rng = 0x9e37_79b9_7f4a_7c15u64 ^ (i as u64 + 1).wrapping_mul(0xff51);
+                    let (_, mut st) = call(&agent, "GET", &url, None);
+                    let mut lat = Vec::new();
+                    let mut due = start + exponential(&mut rng, mean);
+                    while due < end {
+                        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                            std::thread::sleep(wait);
+                        }
+                        let p = &st["pending"];
+                        let body = json!({"episode_id": p["episode_id"], "seq": p["seq"],
+                                          "feedback": if lat.len() % 3 == 0 { "success" } else { "fail" },
+                                          "client": format!("pace-{i}")});
+                        let t = Instant::now();
+                        let (status, v) =
+                            call(&agent, "POST", &format!("{url}/feedback"), Some(body));
+                        lat.push(t.elapsed());
+                        assert_eq!(status, 200, "{v}");
+                        st = v["state"].clone();
+                        due += exponential(&mut rng, mean);
+                    }
+                    (lat, st["answered"].as_u64().unwrap())
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let wall = end.duration_since(start);
+    state.stop();
+    state.hub.close_all();
+    let mut sorted: Vec<Duration> = runs.iter().flat_map(|r| r.0.iter().copied()).collect();
+    sorted.sort();
+    let q = |f: f64| sorted[((sorted.len() as f64 * f) as usize).min(sorted.len() - 1)];
+    let (p50, p99) = (q(0.5), q(0.99));
+    println!(
+        "human pace: {sessions} annotators, one label per {:.0} s each on average, {} labels in {:.0} s ({:.1} labels/s sustained); latency p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+        mean.as_secs_f64(),
+        sorted.len(),
+        wall.as_secs_f64(),
+        sorted.len() as f64 / wall.as_secs_f64(),
+        p50.as_secs_f64() * 1e3,
+        p99.as_secs_f64() * 1e3,
+        sorted[sorted.len() - 1].as_secs_f64() * 1e3,
+    );
+    // Nothing lost: each log holds what its client was told, and replays bit for bit.
+    for (i, run) in runs.iter().enumerate() {
+        let dir = root.join(format!("pace-{i}"));
+        let report = feedtta::session::replay(&dir, &mut |_, _| {}, None).unwrap();
+        assert_eq!(report.answers as u64, run.1, "session pace-{i}");
+        assert_eq!(report.answers, run.0.len(), "session pace-{i}");
+    }
+    if release {
+        assert!(
+            p99 <= Duration::from_millis(50),
+            "p99 {:.1} ms over the 50 ms floor",
+            p99.as_secs_f64() * 1e3
+        );
+    }
+}

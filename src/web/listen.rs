@@ -68,6 +68,22 @@ pub struct TimedIo {
     deadline: Option<Pin<Box<Sleep>>>,
     /// How much of `\r\n\r\n` the bytes read so far end with.
     matched: usize,
+    /// The current head's bytes, lower-cased (to find its Content-Length), up to a bound.
+    head: Vec<u8>,
+    /// Body bytes still to come after the last head: they owe no deadline.
+    body_left: u64,
+}
+
+/// How much of a request head is kept to look for its Content-Length.
+const HEAD_KEPT: usize = 8 * 1024;
+
+/// The Content-Length a (lower-cased) request head declares, if any.
+fn content_length(head: &[u8]) -> u64 {
+    let text = String::from_utf8_lossy(head);
+    text.lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0)
 }
 
 impl TimedIo {
@@ -79,19 +95,28 @@ impl TimedIo {
             // A new connection owes its first request head.
             deadline: Some(Box::pin(tokio::time::sleep(timeout))),
             matched: 0,
+            head: Vec::new(),
+            body_left: 0,
         }
     }
 
-    /// Follows the bytes read: a head ends at `\r\n\r\n`; any byte after it begins the
-    /// next (a body's bytes count as such, which only closes a connection left idle
-    /// mid-way, as a server may).
+    /// Follows the bytes read: a head ends at `\r\n\r\n` and is followed by the body its
+    /// Content-Length declares; the first byte after that begins the next head. (A chunked
+    /// body's bytes count as a head, which only closes a connection left idle mid-way.)
     fn saw(&mut self, bytes: &[u8]) {
         const END: &[u8; 4] = b"\r\n\r\n";
         for &b in bytes {
+            if self.body_left > 0 {
+                self.body_left -= 1;
+                continue;
+            }
             if self.deadline.is_none() {
                 self.deadline = Some(Box::pin(tokio::time::sleep_until(
                     Instant::now() + self.timeout,
                 )));
+            }
+            if self.head.len() < HEAD_KEPT {
+                self.head.push(b.to_ascii_lowercase());
             }
             self.matched = match (b == END[self.matched], b == b'\r') {
                 (true, _) => self.matched + 1,
@@ -101,6 +126,8 @@ impl TimedIo {
             if self.matched == END.len() {
                 self.matched = 0;
                 self.deadline = None;
+                self.body_left = content_length(&self.head);
+                self.head.clear();
             }
         }
     }
@@ -168,4 +195,18 @@ pub fn connection_budget(asked: usize) -> usize {
         }
     }
     asked
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_declared_body_length_is_found() {
+        assert_eq!(
+            content_length(b"post / http/1.1\r\ncontent-length: 42\r\nhost: x\r\n\r\n"),
+            42
+        );
+        assert_eq!(content_length(b"get / http/1.1\r\nhost: x\r\n\r\n"), 0);
+    }
 }

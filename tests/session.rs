@@ -603,3 +603,29 @@ fn an_update_that_would_overflow_is_refused_and_changes_nothing() {
     assert!(SessionFiles::read(&dir).is_ok());
     replay(&dir, &mut |_, _| {}, None).unwrap();
 }
+
+/// Issue 14, item 5: the lock is taken before the existence check, so of several creators
+/// of one name exactly one succeeds, and the others leave the winner's session whole.
+#[test]
+fn of_concurrent_creators_of_one_name_one_wins_and_nothing_is_lost() {
+    let dir = tmp("race");
+    let results: Vec<Result<Session, SessionError>> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..4)
+            .map(|_| s.spawn(|| Session::create(&dir, &settings(5, 25, 3))))
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let wins = results.iter().filter(|r| r.is_ok()).count();
+    assert_eq!(wins, 1, "{results:?}");
+    for r in &results {
+        if let Err(e) = r {
+            assert!(
+                matches!(e, SessionError::Exists(_) | SessionError::Locked { .. }),
+                "{e}"
+            );
+        }
+    }
+    drop(results);
+    let s = Session::open(&dir).expect("the winner's session is whole");
+    assert_eq!(s.progress(), (0, 5));
+}

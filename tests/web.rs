@@ -645,3 +645,51 @@ async fn idle_sessions_are_closed_and_reopened_on_demand() {
     assert_eq!(st, StatusCode::OK, "{v}");
     assert_eq!(state.hub.open_count(), 1, "reopened on demand");
 }
+
+/// Issue 14, item 13: opening one session (which re-executes its log) holds up no request
+/// for another: each session has its own lock.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn opening_a_session_holds_up_no_other() {
+    let (app, state, root) = app("per-session");
+    create(&app, "small", 4).await;
+    // A session whose log takes a while to re-execute (no checkpoints).
+    let settings = feedtta::session::NewSession {
+        world: "synth:7".into(),
+        split: feedtta::world::Split::ValUnseen,
+        policy: policy(),
+        learner: feedtta::learn::LearnerConfig::default(),
+        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
+        seed: 5,
+        episodes: Some(120),
+        checkpoint_every: 100_000,
+        trajectories: None,
+    };
+    let dir = root.join("big");
+    tokio::task::spawn_blocking(move || {
+        let mut s = feedtta::session::Session::create(&dir, &settings).unwrap();
+        for _ in 0..100 {
+            let c = s
+                .command_for(feedtta::session::Decision::Fail, None)
+                .unwrap();
+            s.apply(c).unwrap();
+        }
+    })
+    .await
+    .unwrap();
+    let app2 = app.clone();
+    let t0 = std::time::Instant::now();
+    let big = tokio::spawn(async move { json_of(&app2, get("/api/sessions/big")).await });
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let t1 = std::time::Instant::now();
+    let (s, _) = json_of(&app, get("/api/sessions/small")).await;
+    let small = t1.elapsed();
+    assert_eq!(s, StatusCode::OK);
+    let (s, v) = big.await.unwrap();
+    let open = t0.elapsed();
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert!(
+        small * 4 < open,
+        "the other session answered in {small:?} while the big one took {open:?} to open"
+    );
+    state.hub.close_all();
+}

@@ -205,21 +205,24 @@ impl Session {
             None => world.tasks(new.split).len(),
         };
         let episodes = new.episodes.unwrap_or(available).min(available);
-        let fresh = !dir.exists();
-        std::fs::create_dir_all(dir).map_err(store::io(dir))?;
-        // The lock first, then the check: of two creators of one name, exactly one gets on.
-        let lock = match store::lock(dir) {
-            Ok(lock) => lock,
-            Err(e) => {
-                if fresh {
-                    let _ = std::fs::remove_dir_all(dir);
-                }
-                return Err(e);
-            }
+        if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(store::io(parent))?;
+        }
+        // Whether this call made the directory: only then may a failure remove it.
+        let fresh = match std::fs::create_dir(dir) {
+            Ok(()) => true,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => false,
+            Err(e) => return Err(store::io(dir)(e)),
         };
+        // The lock first, then the check: of two creators of one name, exactly one gets on,
+        // and the other touches nothing (the directory may be the winner's by now).
+        let lock = store::lock(dir)?;
         if dir.join(CONFIG_FILE).exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
+        // A second handle on the lock keeps it held through the clean-up below (the first
+        // goes into the store, and with it on an error).
+        let guard = lock.try_clone().map_err(store::io(dir))?;
         let written = Session::write_new(
             dir, new, name, lock, world, learner, model, params, meta, external, episodes,
         );
@@ -237,12 +240,12 @@ impl Session {
                     TRAJECTORIES_FILE.to_string(),
                     EVENTS_FILE.to_string(),
                     CONFIG_FILE.to_string(),
-                    store::LOCK_FILE.to_string(),
                 ] {
                     let _ = std::fs::remove_file(dir.join(f));
                 }
             }
         }
+        drop(guard);
         written
     }
 

@@ -507,6 +507,25 @@ mod tests {
         assert_eq!(local_path("/s/a"), "/s/a");
     }
 
+    /// Issue 14, item 4: a full disk is a 507 that says so, other faults a generic 500.
+    #[test]
+    fn a_full_disk_is_a_507() {
+        use crate::session::SessionError;
+        let io = |code| SessionError::Io {
+            path: "/srv/sessions/a/policy.safetensors".into(),
+            source: std::io::Error::from_raw_os_error(code),
+        };
+        let full = ApiError::from(HubError::Session(io(28)));
+        assert_eq!(full.status, StatusCode::INSUFFICIENT_STORAGE);
+        assert_eq!(full.body["error"], DISK_FULL);
+        let other = ApiError::from(HubError::Session(io(5)));
+        assert_eq!(other.status, StatusCode::INTERNAL_SERVER_ERROR);
+        assert_eq!(
+            other.body["error"], SERVER_FAULT,
+            "no path goes to the client"
+        );
+    }
+
     /// Issue 14, item 6.
     #[test]
     fn same_origin_needs_fetch_metadata_or_a_matching_origin() {

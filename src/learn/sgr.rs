@@ -56,7 +56,7 @@ impl RegConfig {
         if !(self.p > 0.0 && self.p < 1.0) {
             return Err(LearnError::InvalidP(self.p));
         }
-        if !(self.alpha.abs() <= crate::learn::MAX_ABS_ALPHA) {
+        if self.alpha.is_nan() || self.alpha.abs() > crate::learn::MAX_ABS_ALPHA {
             return Err(LearnError::InvalidAlpha(self.alpha));
         }
         if self.kind == RegKind::None {

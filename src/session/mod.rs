@@ -512,7 +512,7 @@ impl Session {
         command: Command,
         client: Option<String>,
     ) -> Result<&Event, SessionError> {
-        let event = match command {
+        match command {
             Command::Feedback {
                 episode,
                 feedback,
@@ -523,8 +523,7 @@ impl Session {
                 self.answer(episode, None, annotator, false, client)
             }
             Command::Undo { seq, annotator } => self.undo(seq, annotator, client),
-        };
-        event
+        }
     }
 
     fn answer(

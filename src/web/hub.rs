@@ -163,17 +163,17 @@ impl Hub {
             .collect();
         let mut closed = 0;
         for slot in slots {
-            let quiet = slot.last_used.lock().map_or(false, |t| t.elapsed() >= idle);
+            let quiet = slot.last_used.lock().is_ok_and(|t| t.elapsed() >= idle);
             if !quiet {
                 continue;
             }
             let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
             // Not while a request holds it (it is about to send a command).
-            if worker.as_ref().is_some_and(|w| Arc::strong_count(w) == 1) {
-                if let Some(w) = worker.take() {
-                    w.shutdown();
-                    closed += 1;
-                }
+            if worker.as_ref().is_some_and(|w| Arc::strong_count(w) == 1)
+                && let Some(w) = worker.take()
+            {
+                w.shutdown();
+                closed += 1;
             }
         }
         closed

@@ -287,16 +287,34 @@ fn annotators_at_human_pace_get_answers_fast() {
             });
         }
     });
-    let start = Instant::now() + Duration::from_millis(200);
-    let end = start + Duration::from_secs(seconds as u64);
+    // Every annotator has its page (the state) before the clock starts, as after a warm-up.
+    let ready = std::sync::Barrier::new(sessions);
+    let clock: std::sync::OnceLock<(Instant, Instant)> = std::sync::OnceLock::new();
     let runs: Vec<(Vec<Duration>, u64)> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..sessions)
             .map(|i| {
-                let (agent, base) = (agent.clone(), base.clone());
+                let (base, ready, clock) = (base.clone(), &ready, &clock);
                 s.spawn(move || {
+                    // One connection per annotator, kept alive, as a browser tab has.
+                    let agent: ureq::Agent = ureq::Agent::config_builder()
+                        .timeout_global(Some(Duration::from_secs(120)))
+                        .http_status_as_error(false)
+                        .build()
+                        .into();
                     let url = format!("{base}/api/sessions/pace-{i}");
-                    let mut rng = 0x9e37_79b9_7f4a_7c15u64 ^ (i as u64 + 1).wrapping_mul(0xff51);
+                    // SplitMix64 of the annotator's number: nearby seeds, unrelated streams.
+                    let mut rng = {
+                        let mut z = (i as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+                        (z ^ (z >> 31)) | 1
+                    };
                     let (_, mut st) = call(&agent, "GET", &url, None);
+                    ready.wait();
+                    let &(start, end) = clock.get_or_init(|| {
+                        let start = Instant::now();
+                        (start, start + Duration::from_secs(seconds as u64))
+                    });
                     let mut lat = Vec::new();
                     let mut due = start + exponential(&mut rng, mean);
                     while due < end {
@@ -311,6 +329,14 @@ fn annotators_at_human_pace_get_answers_fast() {
                         let (status, v) =
                             call(&agent, "POST", &format!("{url}/feedback"), Some(body));
                         lat.push(t.elapsed());
+                        if std::env::var_os("FEEDTTA_PACE_TRACE").is_some() && t.elapsed() > Duration::from_millis(20) {
+                            eprintln!(
+                                "slow {:?} at {:?} session {i} label {}",
+                                t.elapsed(),
+                                t.duration_since(start),
+                                lat.len()
+                            );
+                        }
                         assert_eq!(status, 200, "{v}");
                         st = v["state"].clone();
                         due += exponential(&mut rng, mean);
@@ -321,7 +347,7 @@ fn annotators_at_human_pace_get_answers_fast() {
             .collect();
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    let wall = end.duration_since(start);
+    let wall = Duration::from_secs(seconds as u64);
     state.stop();
     state.hub.close_all();
     let mut sorted: Vec<Duration> = runs.iter().flat_map(|r| r.0.iter().copied()).collect();

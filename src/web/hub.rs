@@ -122,6 +122,21 @@ impl Hub {
         self.spawn(&slot, &mut worker, session)
     }
 
+    /// The session `name` if it is open now, without waiting (a session being opened or
+    /// closed is not).
+    pub fn get_open(&self, name: &str) -> Option<Arc<Worker>> {
+        let slot = self
+            .slots
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(name)
+            .cloned()?;
+        let worker = slot.worker.try_lock().ok()?;
+        let w = Arc::clone(worker.as_ref()?);
+        slot.touch();
+        Some(w)
+    }
+
     /// Creates session `name` and opens it. Blocking.
     pub fn create(
         &self,

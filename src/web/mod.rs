@@ -416,7 +416,12 @@ pub async fn blocking<T: Send + 'static>(
 }
 
 /// The session `name`, opened if needed.
+/// The session `name`, opened if needed. An open session is found without leaving the
+/// runtime; only opening one (which may re-execute its log) goes to a blocking task.
 pub async fn live(state: &Shared, name: &str) -> Result<Arc<Worker>, ApiError> {
+    if let Some(w) = state.hub.get_open(name) {
+        return Ok(w);
+    }
     let (state, name) = (Arc::clone(state), name.to_string());
     blocking(move || state.hub.get(&name).map_err(ApiError::from)).await
 }

@@ -124,7 +124,7 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         let path = base_policy_path(world);
         if !path.exists() && !allow_training {
             return Err(format!(
-                "no cached base policy for {world}, and this server does not train one                  (`feedtta pretrain --world {world}` caches it)"
+                "no cached base policy for {world}, and this server does not train one (`feedtta pretrain --world {world}` caches it)"
             ));
         }
         trainings

@@ -110,7 +110,10 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
         ..a.new.settings()
     };
     settings.check().map_err(|e| UsageError(e.to_string()))?;
-    // Read the script first: a bad script should not leave a new empty session behind.
+    // Check the script and its annotator first: a bad one should not leave a new empty
+    // session behind.
+    session::validate_label("--annotator", &a.script.annotator)
+        .map_err(|e| UsageError(e.to_string()))?;
     let script = a
         .script
         .script

@@ -139,10 +139,23 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
     a.rerun.check()?;
     let observer: Option<Box<feedtta::web::ObserverFactory>> = a.rerun.wanted().then(|| {
         let rerun = a.rerun.clone();
+        // A session closed while idle and opened again records to a new file, so the first
+        // recording is not overwritten: FILE-<session>.rrd, then FILE-<session>-2.rrd, ...
+        let opened = std::sync::Mutex::new(std::collections::HashMap::<String, usize>::new());
         let factory: Box<feedtta::web::ObserverFactory> = Box::new(move |session| {
             let name = &session.config().name;
+            let n = {
+                let mut opened = opened.lock().unwrap_or_else(|p| p.into_inner());
+                let n = opened.entry(name.clone()).or_insert(0);
+                *n += 1;
+                *n
+            };
+            let file = match n {
+                1 => name.clone(),
+                n => format!("{name}-{n}"),
+            };
             let args = super::rerun::RerunArgs {
-                rerun: rerun.rerun.as_deref().map(|t| recording_path(t, name)),
+                rerun: rerun.rerun.as_deref().map(|t| recording_path(t, &file)),
                 rerun_connect: rerun.rerun_connect.clone(),
             };
             match super::rerun::Rec::start(&args, std::sync::Arc::clone(session.world())) {

@@ -169,13 +169,7 @@ impl Hub {
     /// then the learner thread ends and the session's lock is released (a terminal may
     /// open it now). A later request opens it again. Returns how many were closed.
     pub fn close_idle(&self, idle: Duration) -> usize {
-        let slots: Vec<Arc<Slot>> = self
-            .slots
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .values()
-            .cloned()
-            .collect();
+        let slots = self.all_slots();
         let mut closed = 0;
         for slot in slots {
             let quiet = slot.last_used.lock().is_ok_and(|t| t.elapsed() >= idle);
@@ -194,6 +188,16 @@ impl Hub {
         closed
     }
 
+    /// Every slot, copied out so no lock on the map is held while sessions close.
+    fn all_slots(&self) -> Vec<Arc<Slot>> {
+        self.slots
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .values()
+            .cloned()
+            .collect()
+    }
+
     /// How many sessions are open now.
     pub fn open_count(&self) -> usize {
         self.slots
@@ -206,13 +210,7 @@ impl Hub {
 
     /// Closes every open session: queued commands finish first.
     pub fn close_all(&self) {
-        let slots: Vec<Arc<Slot>> = self
-            .slots
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .values()
-            .cloned()
-            .collect();
+        let slots = self.all_slots();
         for slot in slots {
             let w = slot.worker.lock().unwrap_or_else(|p| p.into_inner()).take();
             if let Some(w) = w {

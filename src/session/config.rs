@@ -51,6 +51,8 @@ pub const TRAJECTORIES_FILE: &str = "trajectories.json";
 /// The initial policy: where it came from, the copy in the session directory, its digest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyRecord {
+    /// The name of the file it was copied from, without its directory (the copy is `file`,
+    /// the digest identifies it anywhere).
     pub source: String,
     pub file: String,
     pub digest: String,

@@ -16,6 +16,15 @@ use crate::policy::Model;
 use crate::policy::checkpoint::{self, digest_bytes};
 use crate::world::World;
 
+/// What a session records of a file it copied in: its name, no directory, so session.json
+/// names nothing of the machine it was made on (the copy and its digest say the rest).
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
 impl Session {
     /// Creates `dir` as a new session (copying the policy into it) and opens it.
     pub fn create(dir: &Path, new: &NewSession) -> Result<Session, SessionError> {
@@ -132,7 +141,7 @@ impl Session {
                     source: new
                         .trajectories
                         .as_deref()
-                        .map(|p| p.display().to_string())
+                        .map(file_name)
                         .unwrap_or_default(),
                     file: TRAJECTORIES_FILE.to_string(),
                     digest: digest_bytes(bytes.iter().copied()),
@@ -148,7 +157,7 @@ impl Session {
             world: new.world.clone(),
             split: new.split,
             policy: PolicyRecord {
-                source: new.policy.display().to_string(),
+                source: file_name(&new.policy),
                 file: store::POLICY_FILE.to_string(),
                 digest: meta.param_digest.clone(),
             },

@@ -36,17 +36,14 @@ fn call(agent: &ureq::Agent, method: &str, url: &str, body: Option<Value>) -> (u
     )
 }
 
-#[test]
-fn fifty_sessions_driven_concurrently() {
-    let sessions = env_or("FEEDTTA_LOAD_SESSIONS", 50);
-    let labels = env_or("FEEDTTA_LOAD_LABELS", 20);
-    let root = std::env::temp_dir().join(format!("feedtta-load-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
-    let policy = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("sessions/synth7-feedtta-sgr/policy.safetensors");
+/// The server on a loopback port, on a runtime of its own (two workers, as the machine has
+/// cores); sessions start from `policy`.
+fn serve(
+    root: &Path,
+    policy: std::path::PathBuf,
+) -> (Arc<feedtta::web::AppState>, tokio::runtime::Runtime, String) {
     let state = feedtta::web::AppState::new(
-        root.clone(),
+        root.to_path_buf(),
         TOKEN.into(),
         "synth:7".into(),
         Box::new(move |_, _| Ok(policy.clone())),
@@ -63,12 +60,29 @@ fn fifty_sessions_driven_concurrently() {
     let base = format!("http://{}", listener.local_addr().unwrap());
     let app = feedtta::web::router(Arc::clone(&state));
     runtime.spawn(async move { axum::serve(listener, app).await });
+    (state, runtime, base)
+}
 
-    let agent: ureq::Agent = ureq::Agent::config_builder()
+fn new_agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
         .timeout_global(Some(Duration::from_secs(120)))
         .http_status_as_error(false)
         .build()
-        .into();
+        .into()
+}
+
+#[test]
+fn fifty_sessions_driven_concurrently() {
+    let sessions = env_or("FEEDTTA_LOAD_SESSIONS", 50);
+    let labels = env_or("FEEDTTA_LOAD_LABELS", 20);
+    let root = std::env::temp_dir().join(format!("feedtta-load-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let policy = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("sessions/synth7-feedtta-sgr/policy.safetensors");
+    let (state, _runtime, base) = serve(&root, policy.clone());
+
+    let agent = new_agent();
     let t0 = Instant::now();
     let ids: Vec<usize> = (0..sessions).collect();
     std::thread::scope(|s| {
@@ -245,29 +259,8 @@ fn annotators_at_human_pace_get_answers_fast() {
             med(&mut view)
         );
     }
-    let state = feedtta::web::AppState::new(
-        root.clone(),
-        TOKEN.into(),
-        "synth:7".into(),
-        Box::new(move |_, _| Ok(policy.clone())),
-        None,
-    );
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let listener = runtime
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .unwrap();
-    let base = format!("http://{}", listener.local_addr().unwrap());
-    let app = feedtta::web::router(Arc::clone(&state));
-    runtime.spawn(async move { axum::serve(listener, app).await });
-    let agent: ureq::Agent = ureq::Agent::config_builder()
-        .timeout_global(Some(Duration::from_secs(120)))
-        .http_status_as_error(false)
-        .build()
-        .into();
+    let (state, _runtime, base) = serve(&root, policy.clone());
+    let agent = new_agent();
     let episodes = 4 * seconds / 2 + 20;
     let ids: Vec<usize> = (0..sessions).collect();
     std::thread::scope(|s| {
@@ -296,11 +289,7 @@ fn annotators_at_human_pace_get_answers_fast() {
                 let (base, ready, clock) = (base.clone(), &ready, &clock);
                 s.spawn(move || {
                     // One connection per annotator, kept alive, as a browser tab has.
-                    let agent: ureq::Agent = ureq::Agent::config_builder()
-                        .timeout_global(Some(Duration::from_secs(120)))
-                        .http_status_as_error(false)
-                        .build()
-                        .into();
+                    let agent = new_agent();
                     let url = format!("{base}/api/sessions/pace-{i}");
                     // SplitMix64 of the annotator's number: nearby seeds, unrelated streams.
                     let mut rng = {

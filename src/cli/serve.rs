@@ -9,12 +9,12 @@ use clap::Args;
 
 use std::time::Duration;
 
-use feedtta::learn::base::{Trainings, base_policy_path};
+use feedtta::learn::base::{BaseSettings, Trainings, base_policy_path, train_base};
 use feedtta::web::ServeOptions;
 use feedtta::web::listen::{CappedListener, connection_budget};
 
 use super::args::SessionsDir;
-use super::args::{UsageError, load_policy, load_world};
+use super::args::{TrainingPrinter, UsageError, load_world};
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -130,8 +130,13 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         trainings
             .once(&path, || {
                 let w = load_world(world)?;
-                println!("training the base policy of {world} for a request");
-                load_policy(&w, world, None).map(drop)
+                println!("no cached base policy for {world}: training it for a request");
+                // Trained and cached only: the session being created loads its copy.
+                let mut printer = TrainingPrinter::new(world);
+                train_base(&w, world, &BaseSettings::default(), &path, &mut |t| {
+                    printer.show(t)
+                })?;
+                anyhow::Ok(())
             })
             .map_err(|e| format!("{e:#}"))?;
         Ok(path)

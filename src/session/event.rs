@@ -60,9 +60,13 @@ impl Event {
             && u.reversed_fraction.is_finite()
             && u.micros.is_finite()
             && r.success_estimate.is_none_or(f32::is_finite)
-            && r.steps
-                .iter()
-                .all(|s| s.entropy.is_finite() && s.probs.iter().all(|p| p.is_finite()))
+            && r.steps.iter().all(StepRecord::is_finite)
+    }
+}
+
+impl StepRecord {
+    pub fn is_finite(&self) -> bool {
+        self.entropy.is_finite() && self.probs.iter().all(|p| p.is_finite())
     }
 }
 

@@ -115,6 +115,13 @@ pub struct ResumeInfo {
     pub warnings: Vec<String>,
 }
 
+fn non_finite(p: &Pending, config: &SessionConfig) -> SessionError {
+    SessionError::NonFinite {
+        episode: p.episode.id.clone(),
+        lr: config.learner.lr,
+    }
+}
+
 /// The stream of a session: the split's instructions in the seeded order `adapt` uses
 /// (general order, nothing held out), cut to `episodes`.
 pub fn stream_of(world: &World, split: Split, seed: u64, episodes: Option<usize>) -> Vec<TaskRef> {
@@ -450,35 +457,26 @@ impl Session {
             record: Some(Box::new(record)),
             client,
         };
-        // JSON has no NaN or infinity (serde writes `null`), so a non-finite number in the
-        // log would make it unreadable: such an update is refused and undone here.
-        if !event.is_finite() || !self.online.params().iter().all(|x| x.is_finite()) {
-            self.online.restore(&before)?;
-            self.advance();
-            return Err(SessionError::NonFinite {
-                episode: episode.id,
-                lr: self.config.learner.lr,
-            });
-        }
         let depth = self.stack.len();
         let top = self.top_at(depth);
+        // JSON has no NaN or infinity (serde writes `null`), so a non-finite number in the
+        // log would make it unreadable: such an update is refused and undone. The next
+        // episode, rolled out with the updated parameters, counts too (parameters near f32's
+        // limit are finite themselves but overflow the next logits).
+        let finite = event.is_finite() && self.online.params().iter().all(|x| x.is_finite());
         self.events.push(event);
         self.stack.push(self.events.len() - 1);
-        // The next episode, rolled out with the updated parameters, must be finite too
-        // (parameters near f32's limit are finite themselves but overflow the next logits).
-        self.advance();
-        let next_finite = self.pending.as_ref().is_none_or(|n| {
-            n.steps
-                .iter()
-                .all(|s| s.entropy.is_finite() && s.probs.iter().all(|p| p.is_finite()))
-        });
-        let stored = match (next_finite, self.store.as_mut()) {
-            (false, _) => Err(SessionError::NonFinite {
-                episode: p.episode.id.clone(),
-                lr: self.config.learner.lr,
-            }),
-            (true, Some(store)) => store.append(self.events.last().expect("just pushed")),
-            (true, None) => Ok(()),
+        let stored = if finite {
+            self.advance();
+            match (&self.pending, self.store.as_mut()) {
+                (Some(next), _) if !next.steps.iter().all(StepRecord::is_finite) => {
+                    Err(non_finite(&p, &self.config))
+                }
+                (_, Some(store)) => store.append(self.events.last().expect("just pushed")),
+                (_, None) => Ok(()),
+            }
+        } else {
+            Err(non_finite(&p, &self.config))
         };
         if let Err(e) = stored {
             // Not acknowledged: back to the state before, the same episode pending (rolled

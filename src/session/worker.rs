@@ -102,26 +102,38 @@ pub struct Worker {
 impl Worker {
     /// Moves `session` to its own thread; its first snapshot is ready when this returns.
     pub fn spawn(session: Session, observer: Option<Observer>) -> std::io::Result<Worker> {
-        let view = Arc::new(View::of(&session));
-        let publish = Arc::new(watch::channel(Snapshot { version: 0, view }).0);
-        Worker::spawn_into(session, observer, publish)
+        Worker::start(session, observer, None)
     }
 
     /// [`Worker::spawn`] publishing into `publish`, whose version goes on from where it is.
     /// The first snapshot replaces the last one without waking subscribers (nothing changed
     /// while the session was closed).
     pub fn spawn_into(
+        session: Session,
+        observer: Option<Observer>,
+        publish: Publisher,
+    ) -> std::io::Result<Worker> {
+        Worker::start(session, observer, Some(publish))
+    }
+
+    fn start(
         mut session: Session,
         mut observer: Option<Observer>,
-        publish: Publisher,
+        publish: Option<Publisher>,
     ) -> std::io::Result<Worker> {
         let (tx, rx) = mpsc::channel::<(Request, Reply)>();
         let world = Arc::clone(session.world());
         let view = Arc::new(View::of(&session));
-        publish.send_if_modified(|s| {
-            s.view = view;
-            false
-        });
+        let publish = match publish {
+            Some(p) => {
+                p.send_if_modified(|s| {
+                    s.view = view;
+                    false
+                });
+                p
+            }
+            None => Arc::new(watch::channel(Snapshot { version: 0, view }).0),
+        };
         let publisher = Arc::clone(&publish);
         let thread = std::thread::Builder::new()
             .name(format!("feedtta-learner-{}", session.config().name))

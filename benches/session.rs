@@ -29,8 +29,9 @@ fn session(c: &mut Criterion) {
             rollout: AdaptConfig::default().rollout,
             seed: 0,
             episodes: None,
-            // No checkpoint inside the measured loop: those are every K events, timed apart.
-            checkpoint_every: usize::MAX,
+            // No checkpoint inside the measured loop (at most one per 100,000 events): those
+            // are every K events, timed apart.
+            checkpoint_every: feedtta::session::MAX_CHECKPOINT_EVERY,
             trajectories: None,
         },
     )

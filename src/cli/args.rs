@@ -30,7 +30,7 @@ pub struct SourceArgs {
 /// The learner's settings, shared by `adapt` and the session commands.
 #[derive(Debug, Clone, Args)]
 pub struct LearnerArgs {
-    /// none, feedtta, tent, fstta or dense.
+    /// none, feedtta, tent, fstta, dense or atena.
     #[arg(long, default_value = "feedtta")]
     pub method: String,
     /// Gradient regulariser for feedtta/dense: sgr, gd, gs or none [default: sgr].
@@ -57,6 +57,23 @@ pub struct LearnerArgs {
     /// Beyond the paper, off by default: a reward baseline, ema:DECAY.
     #[arg(long)]
     pub baseline: Option<String>,
+    /// Ask for at most N labels over the stream (default: every episode).
+    #[arg(long, value_name = "N")]
+    pub budget: Option<usize>,
+    /// Which episodes to ask about within the budget: first (the paper's first-K), entropy
+    /// (ATENA: high mean step entropy) or uncertain (predicted success nearest 0.5)
+    /// [default: first].
+    #[arg(long, value_name = "RULE")]
+    pub query: Option<String>,
+    /// What the learner does with episodes not asked about: none, or predictor[:CONFIDENCE]
+    /// to learn from the success predictor's own label when it is that sure [default: none;
+    /// confidence 0.8].
+    #[arg(long, value_name = "RULE")]
+    pub self_label: Option<String>,
+    /// After each label, K further updates on earlier labels (importance-corrected)
+    /// [default: 0].
+    #[arg(long, value_name = "K")]
+    pub replay: Option<usize>,
 }
 
 impl LearnerArgs {
@@ -71,6 +88,10 @@ impl LearnerArgs {
             optimizer: self.optimizer.clone(),
             clip: self.clip,
             baseline: self.baseline.clone(),
+            budget: self.budget,
+            query: self.query.clone(),
+            self_label: self.self_label.clone(),
+            replay: self.replay,
         }
     }
 

@@ -14,7 +14,8 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::online::{Online, Played, rng};
+use super::online::{Label, Online, Played, rng};
+use super::predictor::PredictorQuality;
 use super::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
@@ -134,6 +135,12 @@ pub struct EpisodeRecord {
     pub reversed_fraction: f32,
     /// What a perfect judge would say (success with the right object, for object goals).
     pub success_verdict: bool,
+    /// Whether the oracle was asked (`--budget`, `--query`).
+    pub asked: bool,
+    /// The success predictor's P(success), made before the episode was labelled.
+    pub guess: f32,
+    /// The predictor's own label, for an episode not asked about (`--self-label`).
+    pub self_label: Option<Feedback>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -172,6 +179,11 @@ pub struct AdaptReport {
     pub timing: Timing,
     /// The oracle's feedback against the ground truth (the form of Table 4).
     pub oracle_quality: OracleQuality,
+    /// Labels asked of the oracle over the stream.
+    pub labels_used: usize,
+    /// The success predictor's guesses against the ground truth, over the stream episodes
+    /// played after its first label.
+    pub predictor: PredictorQuality,
 }
 
 /// How good the feedback was: accuracy, precision and recall of its success judgments over
@@ -363,6 +375,7 @@ pub fn run_adapt_observed(
     };
     let (mut rollout_us, mut update_us) = (Vec::new(), Vec::new());
     let (mut hits, mut base_hits, mut fb_given, mut fb_pos) = (0usize, 0usize, 0usize, 0usize);
+    let mut guesses: Vec<(f32, bool)> = Vec::new();
     let mut index = 0;
     let mut last_params = base_params.to_vec();
     for (segment, heldout) in &plan.segments {
@@ -386,10 +399,25 @@ pub fn run_adapt_observed(
                 viewpoint: rollout.path[rollout.path.len() - 1],
                 heading: end.map_or(ep.heading, |p| p.1),
             };
-            let feedback = oracle.judge_seen(index, total, truth, &seen)?;
+            let judged = online.judge(&rollout, total - index);
+            let feedback = if judged.ask {
+                oracle.judge_seen(index, total, truth, &seen)?
+            } else {
+                None
+            };
             let t2 = std::time::Instant::now();
-            let stats: UpdateStats = online.learn(scene, ep, &rollout, feedback, truth);
+            let label = if judged.ask {
+                Label::Asked(feedback)
+            } else {
+                Label::NotAsked
+            };
+            let labelled = online.predictor_labels() > 0;
+            let learned = online.learn(world, split, task, index, &rollout, &judged, label, truth);
+            let stats: UpdateStats = learned.stats;
             let t3 = std::time::Instant::now();
+            if labelled {
+                guesses.push((judged.guess, truth.success));
+            }
             if measure_time {
                 rollout_us.push((t1 - t0).as_secs_f64() * 1e6);
                 if stats.updated {
@@ -437,6 +465,9 @@ pub fn run_adapt_observed(
                 grad_norm: stats.grad_norm,
                 reversed_fraction: stats.reversed_fraction,
                 success_verdict: truth.success,
+                asked: judged.ask,
+                guess: judged.guess,
+                self_label: (!judged.ask).then_some(learned.feedback).flatten(),
             });
             scores.push(score);
             base_scores.push(base.score);
@@ -516,6 +547,8 @@ pub fn run_adapt_observed(
             no_feedback: records.iter().filter(|r| r.feedback.is_none()).count(),
             stats: oracle.stats(),
         },
+        labels_used: online.labels_used(),
+        predictor: PredictorQuality::of(&guesses),
         per_episode: records,
         timing: Timing {
             rollout_us_median: median(rollout_us),

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::LearnError;
+use super::query::{LabelConfig, Query, SelfLabel};
 use super::sgr::{RegConfig, RegKind};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -15,6 +16,8 @@ pub enum Method {
     Tent,
     Fstta,
     Dense,
+    /// ATENA's mixture-entropy update (see [`super::atena::Atena`]).
+    Atena,
 }
 
 impl std::str::FromStr for Method {
@@ -26,6 +29,7 @@ impl std::str::FromStr for Method {
             "tent" => Method::Tent,
             "fstta" => Method::Fstta,
             "dense" => Method::Dense,
+            "atena" => Method::Atena,
             _ => return Err(LearnError::UnknownMethod(s.to_string())),
         })
     }
@@ -88,6 +92,11 @@ pub struct LearnerConfig {
     /// Beyond the paper: subtract an exponential moving average of F (decay) from F.
     pub baseline_decay: Option<f32>,
     pub fstta: FsttaConfig,
+    /// Which labels are asked for and how they are reused; left out of the record when it
+    /// is the default (ask about every episode, reuse nothing), so the paper's runs keep
+    /// their bytes.
+    #[serde(default, skip_serializing_if = "LabelConfig::is_default")]
+    pub labels: LabelConfig,
 }
 
 /// The largest learning rate accepted. The paper's are 1e-5 to 1e-4 (Adam) and this
@@ -119,6 +128,7 @@ impl Default for LearnerConfig {
             max_grad_norm: Some(5.0),
             baseline_decay: None,
             fstta: FsttaConfig::default(),
+            labels: LabelConfig::default(),
         }
     }
 }
@@ -151,6 +161,11 @@ impl LearnerConfig {
         if let Some(d) = self.baseline_decay {
             out += &format!(", baseline ema:{d}");
         }
+        let labels = self.labels.describe();
+        if !labels.is_empty() {
+            out += ", ";
+            out += &labels;
+        }
         out
     }
 
@@ -175,6 +190,7 @@ impl LearnerConfig {
             return Err(LearnError::BadBaseline(format!("ema:{d}")));
         }
         self.reg = self.reg.check()?;
+        self.labels = self.labels.check()?;
         Ok(self)
     }
 }
@@ -206,6 +222,14 @@ pub struct LearnerSettings {
     pub clip: Option<f32>,
     /// `ema:DECAY`.
     pub baseline: Option<String>,
+    /// Most labels asked over the stream.
+    pub budget: Option<usize>,
+    /// first, entropy or uncertain.
+    pub query: Option<String>,
+    /// none or predictor[:CONFIDENCE].
+    pub self_label: Option<String>,
+    /// Further updates on earlier labels after each label.
+    pub replay: Option<usize>,
 }
 
 impl LearnerSettings {
@@ -233,6 +257,15 @@ impl LearnerSettings {
             learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
         }
         learner.baseline_decay = self.baseline.as_deref().map(parse_baseline).transpose()?;
+        learner.labels = LabelConfig {
+            budget: self.budget,
+            query: self.query.as_deref().map_or(Ok(Query::First), str::parse)?,
+            self_label: self
+                .self_label
+                .as_deref()
+                .map_or(Ok(SelfLabel::None), str::parse)?,
+            replay: self.replay.unwrap_or(0),
+        };
         learner.check()
     }
 }

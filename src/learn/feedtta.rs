@@ -5,7 +5,9 @@ use rand_chacha::ChaCha8Rng;
 use super::LearnError;
 use super::LearnerState;
 use super::config::LearnerConfig;
-use super::learner::{Learner, Reinforce, Signal, UpdateStats};
+use super::learner::{Learner, Reinforce, Replayed, Signal, UpdateStats};
+use super::learner::{tempered_chosen, tempered_ground};
+use super::reuse::clipped_weight;
 use super::take;
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
@@ -62,6 +64,48 @@ impl Learner for FeedTta {
             &weights,
             f,
             signal.temperature,
+            rng,
+        )
+    }
+
+    /// The label again, each decision's weight corrected by PPO's clipped ratio of its
+    /// probability now to its probability then ([`clipped_weight`]); the baseline, when
+    /// one is kept, centres the label but is not updated (the label was counted once).
+    fn replay(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        label: Replayed<'_>,
+        rng: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        let mut f = label.feedback.sign();
+        if self.core.config.baseline_decay.is_some() {
+            f -= self.baseline;
+        }
+        let now = tempered_chosen(tape, &rollout.actions, label.temperature);
+        let t_len = rollout.actions.len();
+        let gamma = self.core.config.gamma;
+        let weights: Vec<f32> = (0..t_len)
+            .map(|t| {
+                let a = gamma.powi((t_len - t - 1) as i32) * f;
+                clipped_weight(a, now[t] / label.probs[t])
+            })
+            .collect();
+        let ground = match (rollout.ground_action, label.ground_prob) {
+            (Some(g), Some(then)) => tempered_ground(tape, g, label.temperature)
+                .map_or(0.0, |now| clipped_weight(f, now / then)),
+            _ => 0.0,
+        };
+        self.core.step(
+            model,
+            params,
+            tape,
+            rollout,
+            &weights,
+            ground,
+            label.temperature,
             rng,
         )
     }

@@ -87,6 +87,16 @@ pub struct Signal<'a> {
     pub temperature: f32,
 }
 
+/// An earlier label being reused, with what the policy did then.
+#[derive(Debug, Clone, Copy)]
+pub struct Replayed<'a> {
+    pub feedback: Feedback,
+    /// Probabilities of the chosen actions when the episode was played (at `temperature`).
+    pub probs: &'a [f32],
+    pub ground_prob: Option<f32>,
+    pub temperature: f32,
+}
+
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct UpdateStats {
     pub updated: bool,
@@ -107,6 +117,22 @@ pub trait Learner: Send {
         signal: Signal<'_>,
         rng: &mut ChaCha8Rng,
     ) -> UpdateStats;
+
+    /// Another update from an earlier labelled episode (`--replay`), its stored actions
+    /// rolled out again under the current parameters on `tape`. Learners that cannot reuse
+    /// a label leave the parameters alone (the default).
+    #[allow(clippy::too_many_arguments)]
+    fn replay(
+        &mut self,
+        _model: &Model,
+        _params: &mut [f32],
+        _tape: &mut Tape<f32>,
+        _rollout: &Rollout,
+        _label: Replayed<'_>,
+        _rng: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        UpdateStats::default()
+    }
 
     /// Everything [`Learner::update`] reads that an earlier update wrote.
     fn state(&self) -> LearnerState;
@@ -181,6 +207,37 @@ fn score_function_gradient(
     }
     grads.fill(0.0);
     model.backward(params, tape, grads, false);
+}
+
+/// The probability `softmax(s_t/τ)` gave each chosen action, from the forward pass on `tape`.
+pub(crate) fn tempered_chosen(tape: &Tape<f32>, actions: &[usize], temperature: f32) -> Vec<f32> {
+    let mut scratch = Vec::new();
+    actions
+        .iter()
+        .enumerate()
+        .map(|(t, &a)| {
+            let off = tape.logit_offset(t);
+            let n = tape.steps[t].n_opt;
+            scratch.clear();
+            scratch.extend(tape.logits[off..off + n].iter().map(|s| s / temperature));
+            softmax_inplace(&mut scratch);
+            scratch[a]
+        })
+        .collect()
+}
+
+/// The probability the tempered grounding distribution gave option `g`.
+pub(crate) fn tempered_ground(tape: &Tape<f32>, g: usize, temperature: f32) -> Option<f32> {
+    if !tape.grounded() || g >= tape.g_probs.len() {
+        return None;
+    }
+    let mut scratch: Vec<f32> = tape
+        .g_probs
+        .iter()
+        .map(|p| p.max(1e-30).ln() / temperature)
+        .collect();
+    softmax_inplace(&mut scratch);
+    Some(scratch[g])
 }
 
 /// Scales `g` down to norm `max` when its norm `n` exceeds it.

@@ -3,6 +3,7 @@
 //! pretraining of the base policy, and the paper's experiments.
 
 pub mod adapt;
+mod atena;
 pub mod base;
 pub mod config;
 mod dense;
@@ -12,10 +13,14 @@ mod fstta;
 pub mod learner;
 pub mod online;
 pub mod optim;
+pub mod predictor;
 pub mod pretrain;
+pub mod query;
+pub mod reuse;
 pub mod sgr;
 mod tent;
 
+pub use atena::Atena;
 pub use config::{
     FsttaConfig, LearnerConfig, LearnerSettings, MAX_ABS_ALPHA, MAX_CLIP, MAX_LR, Method,
     Optimizer, parse_baseline,
@@ -23,13 +28,15 @@ pub use config::{
 pub use dense::DenseReinforce;
 pub use feedtta::FeedTta;
 pub use fstta::Fstta;
-pub use learner::{DenseReward, Frozen, Learner, Signal, UpdateStats};
+pub use learner::{DenseReward, Frozen, Learner, Replayed, Signal, UpdateStats};
+pub use predictor::{Predictor, PredictorQuality};
+pub use query::{LabelConfig, Query, SelfLabel};
 pub use sgr::{RegConfig, RegKind};
 pub use tent::Tent;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum LearnError {
-    #[error("unknown method `{0}` (expected none, feedtta, tent, fstta or dense)")]
+    #[error("unknown method `{0}` (expected none, feedtta, tent, fstta, dense or atena)")]
     UnknownMethod(String),
     #[error("unknown regulariser `{0}` (expected sgr, gd, gs or none)")]
     UnknownReg(String),
@@ -59,6 +66,8 @@ pub enum LearnError {
     InvalidAlpha(f32),
     #[error("unknown optimiser `{0}` (expected sgd or adam)")]
     UnknownOptimizer(String),
+    #[error("{0}")]
+    BadLabels(String),
     #[error("learner state: {0}")]
     BadState(String),
 }
@@ -143,5 +152,6 @@ pub fn build(config: &LearnerConfig, model: &Model) -> Box<dyn Learner> {
         Method::Dense => Box::new(DenseReinforce::new(config, n)),
         Method::Tent => Box::new(Tent::new(config, n)),
         Method::Fstta => Box::new(Fstta::new(config, model)),
+        Method::Atena => Box::new(Atena::new(config, n)),
     }
 }

@@ -8,12 +8,25 @@
 //! `rng(seed, 5)` that advances with every update. The state that carries from one episode
 //! to the next is therefore the parameters, the learner's own state and that stream's
 //! position: [`OnlineState`], which is what undo restores and a checkpoint stores.
+//!
+//! Beside the learner sit what makes each label count (see [`super::query`]): the success
+//! predictor, the asker that spends a label budget, and the buffer of labels reused by
+//! `--replay`. All three are part of [`OnlineState`] (keys of its learner map), and none
+//! draws from a generator unless reuse is on (which picks the replayed label from the
+//! learner's stream), so with the default label settings every update is exactly the
+//! paper's.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use rand::RngExt;
+
+use super::learner::{tempered_chosen, tempered_ground};
+use super::predictor::{FEATURES, Predictor, features};
+use super::query::{Asker, Query, SelfLabel};
+use super::reuse::{Buffer, Entry};
 use super::{DenseReward, LearnError, Learner, LearnerConfig, LearnerState, Method, Signal};
-use super::{UpdateStats, build};
+use super::{Replayed, UpdateStats, build};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
@@ -48,6 +61,38 @@ pub struct Played {
     pub score: EpisodeScore,
 }
 
+/// What the learner makes of an episode it just played, before anyone labels it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Judged {
+    pub features: [f32; FEATURES],
+    /// The success predictor's P(success).
+    pub guess: f32,
+    /// How much the query rule wants this label (mean step entropy, or closeness of the
+    /// guess to 0.5).
+    pub query_score: f32,
+    /// Whether the episode is to be shown to the person (or oracle).
+    pub ask: bool,
+}
+
+/// Where the label an update learns from came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Label {
+    /// A person or oracle was asked (`None`: asked, no answer).
+    Asked(Option<Feedback>),
+    /// Nobody was asked: the self-label rule decides.
+    NotAsked,
+}
+
+/// What [`Online::learn`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Learned {
+    pub stats: UpdateStats,
+    /// The feedback the learner used: the answer, or its own label for an episode not asked.
+    pub feedback: Option<Feedback>,
+    /// Further updates on reused labels.
+    pub replayed: usize,
+}
+
 pub struct Online {
     pub agent: Agent,
     /// The learner's copy of the model: updates borrow it while the agent's tape is borrowed.
@@ -59,6 +104,9 @@ pub struct Online {
     mode: RolloutMode,
     seed: u64,
     learn_rng: ChaCha8Rng,
+    predictor: Predictor,
+    asker: Asker,
+    buffer: Buffer,
 }
 
 impl Online {
@@ -81,6 +129,39 @@ impl Online {
             mode,
             seed,
             learn_rng: rng(seed, LEARN_PURPOSE),
+            predictor: Predictor::default(),
+            asker: Asker::default(),
+            buffer: Buffer::default(),
+        }
+    }
+
+    /// Labels the success predictor has learned from.
+    pub fn predictor_labels(&self) -> usize {
+        self.predictor.labels()
+    }
+
+    /// Labels asked for so far.
+    pub fn labels_used(&self) -> usize {
+        self.asker.used()
+    }
+
+    /// The predictor's guess and the query decision for the episode [`Online::play`] just
+    /// rolled out (its forward pass on the tape), `remaining` stream episodes being left
+    /// including this one. Changes nothing: [`Online::learn`] records the decision.
+    pub fn judge(&self, rollout: &Rollout, remaining: usize) -> Judged {
+        let x = features(rollout, &self.agent.tape);
+        let guess = self.predictor.predict(&x);
+        let labels = &self.config.labels;
+        let query_score = match labels.query {
+            Query::First => 0.0,
+            Query::Entropy => x[0],
+            Query::Uncertain => 1.0 - (2.0 * guess - 1.0).abs(),
+        };
+        Judged {
+            features: x,
+            guess,
+            query_score,
+            ask: self.asker.would_ask(labels, query_score, remaining),
         }
     }
 
@@ -111,10 +192,12 @@ impl Online {
     }
 
     /// Back to the base policy with a fresh learner (a new per-scene segment); the learner's
-    /// generator goes on.
+    /// generator goes on, and so do the predictor, the label budget and the reuse buffer
+    /// (what was learned about judging episodes is not the policy's adaptation).
     pub fn reset(&mut self) {
         self.params.clone_from(&self.base);
         self.learner = build(&self.config, &self.model);
+        self.buffer = Buffer::default();
     }
 
     fn roll(
@@ -161,10 +244,87 @@ impl Online {
         self.roll(true, world, split, task, index, self.mode)
     }
 
-    /// One update from the episode [`Online::play`] just rolled out. `truth` reaches only
-    /// the dense-reward baseline (Table 7's comparison), with the distances to the goal;
-    /// every other learner sees the trajectory and `feedback` alone.
+    /// One update from the episode [`Online::play`] just rolled out, judged by
+    /// [`Online::judge`]. `truth` reaches only the dense-reward baseline (Table 7's
+    /// comparison), with the distances to the goal; every other learner sees the trajectory
+    /// and the label alone. An answered label also trains the predictor and, with
+    /// `--replay K`, joins the reuse buffer and is followed by K updates on labels from it.
+    #[allow(clippy::too_many_arguments)]
     pub fn learn(
+        &mut self,
+        world: &World,
+        split: Split,
+        task: TaskRef,
+        index: usize,
+        rollout: &Rollout,
+        judged: &Judged,
+        label: Label,
+        truth: Verdict,
+    ) -> Learned {
+        let ep = &world.episodes(split)[task.episode];
+        let scene = &world.scenes[ep.scene];
+        let labels = self.config.labels;
+        self.asker.record(
+            &labels,
+            judged.query_score,
+            matches!(label, Label::Asked(_)),
+        );
+        let feedback = match label {
+            Label::Asked(f) => f,
+            Label::NotAsked => match labels.self_label {
+                SelfLabel::None => None,
+                SelfLabel::Predictor { confidence } => {
+                    if judged.guess >= confidence {
+                        Some(Feedback::Success)
+                    } else if judged.guess <= 1.0 - confidence {
+                        Some(Feedback::Fail)
+                    } else {
+                        None
+                    }
+                }
+            },
+        };
+        let answered = match label {
+            Label::Asked(Some(f)) => Some(f),
+            _ => None,
+        };
+        let temperature = self.mode.temperature();
+        // What the policy did, read before the update changes nothing on the tape.
+        let entry = (answered.is_some() && labels.replay > 0).then(|| Entry {
+            task,
+            index,
+            feedback: answered.unwrap_or(Feedback::Fail),
+            actions: rollout.actions.clone(),
+            ground: rollout.ground_action,
+            probs: tempered_chosen(&self.agent.tape, &rollout.actions, temperature),
+            ground_prob: rollout
+                .ground_action
+                .and_then(|g| tempered_ground(&self.agent.tape, g, temperature)),
+        });
+        let stats = self.update(scene, ep, rollout, feedback, truth);
+        if let Some(f) = answered {
+            self.predictor
+                .train(&judged.features, f == Feedback::Success);
+        }
+        let mut replayed = 0;
+        if let Some(entry) = entry {
+            self.buffer.push(entry);
+            for _ in 0..labels.replay {
+                let pick = self.learn_rng.random_range(0..self.buffer.len());
+                if let Some(e) = self.buffer.get(pick).cloned() {
+                    self.reuse(world, split, &e);
+                    replayed += 1;
+                }
+            }
+        }
+        Learned {
+            stats,
+            feedback,
+            replayed,
+        }
+    }
+
+    fn update(
         &mut self,
         scene: &Scene,
         ep: &Episode,
@@ -195,15 +355,64 @@ impl Online {
         )
     }
 
+    /// One update from reused label `e`: its actions rolled out again under the current
+    /// parameters (the simulator is deterministic, so the same path), then the learner's
+    /// replay update.
+    fn reuse(&mut self, world: &World, split: Split, e: &Entry) {
+        let ep = &world.episodes(split)[e.task.episode];
+        let scene = &world.scenes[ep.scene];
+        let actions = &e.actions;
+        let mut forced = |t: usize, _: crate::world::Vp, _: &[crate::world::Vp], _: &[f32]| {
+            actions.get(t).copied()
+        };
+        // Greedy draws nothing; the generator is only the signature's.
+        let mut unused = rng(self.seed, 0);
+        let mut rollout = self.agent.rollout(
+            &self.params,
+            scene,
+            ep,
+            e.task.instruction,
+            RolloutMode::Greedy,
+            &mut unused,
+            Some(&mut forced),
+        );
+        if rollout.actions != e.actions {
+            // Cannot happen with a deterministic simulator; a mismatched replay would
+            // credit the label to decisions it was not given for.
+            return;
+        }
+        rollout.ground_action = e.ground;
+        let label = Replayed {
+            feedback: e.feedback,
+            probs: &e.probs,
+            ground_prob: e.ground_prob,
+            temperature: self.mode.temperature(),
+        };
+        self.learner.replay(
+            &self.model,
+            &mut self.params,
+            &mut self.agent.tape,
+            &rollout,
+            label,
+            &mut self.learn_rng,
+        );
+    }
+
     /// The agent with the adapted and the base parameters, for evaluations beside the stream.
     pub fn parts(&mut self) -> (&mut Agent, &[f32], &[f32]) {
         (&mut self.agent, &self.params, &self.base)
     }
 
     pub fn snapshot(&self) -> OnlineState {
+        let mut learner = self.learner.state();
+        self.predictor.state(&mut learner);
+        self.asker.state(&mut learner);
+        if self.config.labels.replay > 0 {
+            self.buffer.state(&mut learner);
+        }
         OnlineState {
             params: self.params.clone(),
-            learner: self.learner.state(),
+            learner,
             rng_word_pos: self.learn_rng.get_word_pos(),
         }
     }
@@ -219,7 +428,16 @@ impl Online {
         }
         let mut learner = build(&self.config, &self.model);
         learner.restore(&state.learner)?;
+        let mut predictor = Predictor::default();
+        predictor.restore(&state.learner)?;
+        let mut asker = Asker::default();
+        asker.restore(&state.learner)?;
+        let mut buffer = Buffer::default();
+        buffer.restore(&state.learner)?;
         self.learner = learner;
+        self.predictor = predictor;
+        self.asker = asker;
+        self.buffer = buffer;
         self.params.clone_from(&state.params);
         self.learn_rng = rng(self.seed, LEARN_PURPOSE);
         self.learn_rng.set_word_pos(state.rng_word_pos);

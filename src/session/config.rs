@@ -154,11 +154,24 @@ impl NewSessionSettings {
                 .map_err(|e: BadRolloutMode| SessionError::BadSetting(e.to_string()))?,
             None => crate::learn::adapt::AdaptConfig::default().rollout,
         };
+        let learner = self.learner.config()?;
+        let labels = learner.labels;
+        if labels.budget.is_some()
+            || labels.query != crate::learn::Query::First
+            || labels.self_label != crate::learn::SelfLabel::None
+        {
+            // A session shows a person every episode it plays; choosing which to show (and
+            // labelling the rest itself) is `adapt`'s for now.
+            return Err(SessionError::BadSetting(
+                "--budget, --query and --self-label are for `feedtta adapt` and `experiment                  budget`; a session asks about every episode (--replay works in sessions)"
+                    .into(),
+            ));
+        }
         Ok(NewSession {
             world: self.world.clone(),
             split: self.split()?,
             policy,
-            learner: self.learner.config()?,
+            learner,
             rollout,
             seed: self.seed,
             episodes: self.episodes,

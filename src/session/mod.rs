@@ -65,7 +65,7 @@ pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapsh
 
 use crate::eval::ResultEntry;
 use crate::learn::adapt::{Order, plan_stream};
-use crate::learn::online::{Online, OnlineState, Played};
+use crate::learn::online::{Judged, Label, Online, OnlineState, Played};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
@@ -100,6 +100,8 @@ pub struct Pending {
     pub base: EpisodeScore,
     pub trajectory_digest: String,
     pub shown_ms: u64,
+    /// The success predictor's guess, made before anyone answers.
+    pub judged: Judged,
 }
 
 /// How a session was brought back when it was opened.
@@ -331,6 +333,9 @@ impl Session {
             }
         };
         let steps = step_records(&played.rollout, &self.online.agent.tape);
+        let judged = self
+            .online
+            .judge(&played.rollout, self.stream.len() - index);
         self.pending = Some(Pending {
             episode: EpisodeRef {
                 id: self.instr_id(task),
@@ -344,6 +349,7 @@ impl Session {
             score: played.score,
             base: base.score,
             shown_ms: now_ms(),
+            judged,
         });
     }
 
@@ -409,7 +415,19 @@ impl Session {
         let truth = Verdict::of(&p.score);
         let t0 = Instant::now();
         // An external session's learner is `none` (see `create`): it changes nothing.
-        let stats = self.online.learn(scene, ep, &p.rollout, feedback, truth);
+        let stats = self
+            .online
+            .learn(
+                &world,
+                self.config.split,
+                p.task,
+                p.index,
+                &p.rollout,
+                &p.judged,
+                Label::Asked(feedback),
+                truth,
+            )
+            .stats;
         let micros = t0.elapsed().as_secs_f64() * 1e6;
         let action = match feedback {
             Some(Feedback::Success) => Action::Success,
@@ -430,7 +448,8 @@ impl Session {
                 .predicted_object
                 .map(|o| scene.objects[o].id.clone()),
             steps: p.steps.clone(),
-            success_estimate: None,
+            // An external session's episodes have no decisions to judge.
+            success_estimate: (!self.is_external()).then_some(p.judged.guess),
             truth: Some(TruthRecord {
                 score: p.score.clone(),
                 base: p.base.clone(),

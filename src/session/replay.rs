@@ -9,6 +9,7 @@ use serde::Serialize;
 use super::event::{step_records, trajectory_digest};
 use super::files::load_parts;
 use super::{Action, Command, EVENTS_FILE, Event, Session, SessionError, effective, store};
+use crate::learn::online::Label;
 use crate::oracle::Verdict;
 use crate::policy::checkpoint::digest;
 use crate::world::World;
@@ -199,13 +200,17 @@ impl Session {
                 r.trajectory_digest
             )));
         }
-        let ep = &world.episodes(split)[task.episode];
-        let scene = &world.scenes[ep.scene];
+        let judged = self
+            .online
+            .judge(&played.rollout, self.stream.len() - r.index);
         self.online.learn(
-            scene,
-            ep,
+            &world,
+            split,
+            task,
+            r.index,
             &played.rollout,
-            r.feedback,
+            &judged,
+            Label::Asked(r.feedback),
             Verdict::of(&played.score),
         );
         let d = digest(self.online.params());

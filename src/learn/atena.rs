@@ -1,0 +1,103 @@
+//! ATENA's update (Ko et al., NeurIPS 2025, the FeedTTA authors' follow-up): mixture
+//! entropy optimisation on episodic feedback.
+
+use rand_chacha::ChaCha8Rng;
+
+use super::LearnError;
+use super::LearnerState;
+use super::config::LearnerConfig;
+use super::learner::{Learner, Replayed, Signal, Stepper, UpdateStats};
+use super::learner::{clip, neg_entropy_grad, norm};
+use crate::oracle::Feedback;
+use crate::policy::agent::Rollout;
+use crate::policy::model::{Model, Tape};
+
+/// ATENA's mixture-entropy update, at this project's size: after a success the episode's
+/// action distributions are sharpened (one step of entropy minimisation, mean over its
+/// steps), after a failure flattened (entropy maximisation), so the policy grows confident
+/// where it was right and uncertain — and therefore exploring — where it was wrong. It uses
+/// no regulariser (ATENA has none), clips like FeedTTA, and with `--query entropy
+/// --self-label predictor` gets ATENA's entropy-threshold questions and self-prediction
+/// labels (`experiment budget` runs it so). The paper's exact weighting between the two
+/// terms is not given in the issue that asked for it; equal weights, as here, are its
+/// symmetric reading. A replayed label applies the same update again: the objective reads
+/// the current distributions at the replayed states, so it needs no importance correction.
+pub struct Atena {
+    config: LearnerConfig,
+    grads: Vec<f32>,
+    stepper: Stepper,
+}
+
+impl Atena {
+    /// A fresh learner over `n` parameters.
+    pub(super) fn new(config: &LearnerConfig, n: usize) -> Atena {
+        Atena {
+            config: config.clone(),
+            grads: vec![0.0; n],
+            stepper: Stepper::new(config.optimizer, config.lr, n),
+        }
+    }
+
+    fn step(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        feedback: Feedback,
+    ) -> UpdateStats {
+        let t_len = rollout.actions.len();
+        // Ascending −H sharpens (success); ascending +H flattens (failure).
+        neg_entropy_grad(tape, 0..t_len, feedback.sign() / t_len.max(1) as f32);
+        self.grads.fill(0.0);
+        model.backward(params, tape, &mut self.grads, false);
+        let mask = model.adaptable_mask();
+        let grad_norm = norm(mask, &self.grads);
+        clip(&mut self.grads, grad_norm, self.config.max_grad_norm);
+        self.stepper.ascend(params, &self.grads, mask);
+        UpdateStats {
+            updated: true,
+            grad_norm,
+            reversed_fraction: 0.0,
+        }
+    }
+}
+
+impl Learner for Atena {
+    fn update(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        signal: Signal<'_>,
+        _: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        match signal.feedback {
+            Some(f) => self.step(model, params, tape, rollout, f),
+            None => UpdateStats::default(),
+        }
+    }
+
+    fn replay(
+        &mut self,
+        model: &Model,
+        params: &mut [f32],
+        tape: &mut Tape<f32>,
+        rollout: &Rollout,
+        label: Replayed<'_>,
+        _: &mut ChaCha8Rng,
+    ) -> UpdateStats {
+        self.step(model, params, tape, rollout, label.feedback)
+    }
+
+    fn state(&self) -> LearnerState {
+        let mut s = LearnerState::new();
+        self.stepper.state(&mut s);
+        s
+    }
+
+    fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        self.stepper.restore(state)
+    }
+}

@@ -23,6 +23,28 @@ pub fn escape(s: &str) -> String {
 
 /// A line plot of curves as a standalone SVG: one polyline per series, with axes and a legend.
 pub fn document(title: &str, y_label: &str, series: &[(String, Vec<f64>)]) -> String {
+    chart(title, "episode", &[], y_label, series)
+}
+
+/// [`document`] over categories: point `j` of every series sits above `ticks[j]`, and the
+/// x axis is named `x_label` (gain against labels used).
+pub fn categories(
+    title: &str,
+    x_label: &str,
+    ticks: &[String],
+    y_label: &str,
+    series: &[(String, Vec<f64>)],
+) -> String {
+    chart(title, x_label, ticks, y_label, series)
+}
+
+fn chart(
+    title: &str,
+    x_label: &str,
+    ticks: &[String],
+    y_label: &str,
+    series: &[(String, Vec<f64>)],
+) -> String {
     let (w, h, left, right, top, bottom) = (720.0, 420.0, 60.0, 180.0, 30.0, 40.0);
     let n = series
         .iter()
@@ -73,10 +95,19 @@ pub fn document(title: &str, y_label: &str, series: &[(String, Vec<f64>)]) -> St
             y(v) + 4.0
         );
     }
+    for (j, t) in ticks.iter().enumerate() {
+        out += &format!(
+            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n",
+            x(j),
+            h - bottom + 14.0,
+            esc(t)
+        );
+    }
     out += &format!(
-        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">episode</text>\n",
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n",
         (left + w - right) / 2.0,
-        h - 10.0
+        h - 10.0,
+        esc(x_label)
     );
     out += &format!(
         "<text x=\"14\" y=\"{}\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">{}</text>\n",

@@ -192,3 +192,49 @@ fn session_commands_replay_show_export_and_name_what_is_wrong() {
 fn tmp(name: &str) -> std::path::PathBuf {
     scratch_file("cli", name)
 }
+
+/// With the label settings at their defaults (no budget, `first`, no self-labels, no
+/// replay), `adapt` gives what the build before them gave (tests/fixtures, written by
+/// 333a79b): every figure the same; only the keys added since (`labels_used`, `predictor`,
+/// and per episode `asked`, `guess`, `self_label`) are new.
+#[test]
+fn default_label_settings_reproduce_the_earlier_report() {
+    let out = common::scratch_file("cli", "adapt-default.json");
+    let policy = common::shipped_policy();
+    let run = common::feedtta()
+        .args([
+            "adapt",
+            "--world",
+            "synth:7",
+            "--episodes",
+            "40",
+            "--seed",
+            "1",
+        ])
+        .arg("--policy")
+        .arg(&policy)
+        .arg("--json")
+        .arg(&out)
+        .output()
+        .unwrap();
+    common::succeeded(&run);
+    let mut now: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let before: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(common::repo().join("tests/fixtures/adapt-default-before-labels.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(now["labels_used"], 40);
+    let map = now.as_object_mut().unwrap();
+    map.remove("labels_used");
+    map.remove("predictor");
+    for e in map["per_episode"].as_array_mut().unwrap() {
+        let e = e.as_object_mut().unwrap();
+        assert_eq!(e.remove("asked"), Some(serde_json::Value::Bool(true)));
+        assert_eq!(e.remove("self_label"), Some(serde_json::Value::Null));
+        assert!(e.remove("guess").is_some());
+    }
+    // The policy path is recorded as given; the fixture was written from the repository.
+    map["config"]["policy"] = before["config"]["policy"].clone();
+    assert_eq!(now, before);
+}

@@ -288,3 +288,90 @@ fn experiments_on_two_threads_match_sequential_runs() {
         }
     }
 }
+
+#[test]
+fn a_budget_is_never_exceeded_and_only_asked_episodes_reach_the_oracle() {
+    use feedtta::learn::{Query, SelfLabel};
+    let (params, _) = base();
+    for query in [Query::First, Query::Entropy, Query::Uncertain] {
+        let mut config = adapt_config(Method::Feedtta, OracleSpec::Gt);
+        config.episodes = Some(60);
+        config.learner.labels.budget = Some(12);
+        config.learner.labels.query = query;
+        config.learner.labels.self_label = SelfLabel::Predictor { confidence: 0.6 };
+        config.learner.labels.replay = 2;
+        let r = run_adapt(
+            world(),
+            &mut agent(),
+            params,
+            &config,
+            serde_json::json!({}),
+            false,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert!(r.labels_used <= 12, "{query:?}: {}", r.labels_used);
+        let asked = r.per_episode.iter().filter(|e| e.asked).count();
+        assert_eq!(asked, r.labels_used, "{query:?}");
+        for e in &r.per_episode {
+            // The oracle answers only what it was asked; the predictor labels only the rest.
+            assert!(e.asked || e.feedback.is_none(), "{query:?}: {e:?}");
+            assert!(!e.asked || e.self_label.is_none(), "{query:?}: {e:?}");
+            assert!((0.0..=1.0).contains(&e.guess));
+        }
+        if query == Query::First {
+            assert!(r.per_episode[..12].iter().all(|e| e.asked));
+        }
+        assert_eq!(r.predictor.judged, 59, "guesses after the first label");
+        // Same configuration, same bytes.
+        let again = run_adapt(
+            world(),
+            &mut agent(),
+            params,
+            &config,
+            serde_json::json!({}),
+            false,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert_eq!(
+            serde_json::to_string(&r).unwrap(),
+            serde_json::to_string(&again).unwrap()
+        );
+    }
+}
+
+#[test]
+fn atena_sharpens_after_success_and_flattens_after_failure() {
+    let (params, _) = base();
+    let w = world();
+    let mut agent = agent();
+    let ep = &w.episodes(Split::ValUnseen)[0];
+    let scene = &w.scenes[ep.scene];
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let config = learner(Method::Atena, RegKind::None);
+    // The first decision's state does not depend on the parameters: its entropy compares.
+    let mean_entropy = |agent: &mut Agent, p: &[f32]| {
+        let mut unused = ChaCha8Rng::seed_from_u64(0);
+        let r = agent.rollout(p, scene, ep, 0, RolloutMode::Greedy, &mut unused, None);
+        r.entropies[0]
+    };
+    let h0 = mean_entropy(&mut agent, params);
+    for (feedback, sharper) in [(Feedback::Success, true), (Feedback::Fail, false)] {
+        let mut l = build(&config, &agent.model);
+        let mut p = params.clone();
+        let model = agent.model.clone();
+        let rollout = agent.rollout(&p, scene, ep, 0, RolloutMode::Greedy, &mut rng, None);
+        let signal = Signal {
+            feedback: Some(feedback),
+            dense: None,
+            temperature: 1.0,
+        };
+        for _ in 0..5 {
+            agent.rollout(&p, scene, ep, 0, RolloutMode::Greedy, &mut rng, None);
+            l.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut rng);
+        }
+        let h = mean_entropy(&mut agent, &p);
+        assert_eq!(h < h0, sharper, "{feedback:?}: {h0} -> {h}");
+    }
+}

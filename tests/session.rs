@@ -629,3 +629,41 @@ fn of_concurrent_creators_of_one_name_one_wins_and_nothing_is_lost() {
     let s = Session::open(&dir).expect("the winner's session is whole");
     assert_eq!(s.progress(), (0, 5));
 }
+
+/// With `--replay`, the reuse buffer and the success predictor are learner state: undo,
+/// reopening (from checkpoints) and replay all come back to the same parameters, and every
+/// answered episode carries the predictor's guess.
+#[test]
+fn label_reuse_and_the_predictor_survive_undo_reopen_and_replay() {
+    let mut config = settings(30, 4, 5);
+    config.learner.labels.replay = 2;
+    let script = "fail\nsuccess\ngt\nfail\nundo\nsuccess\ngt\ngt\nundo\nundo\nfail\ngt\ngt\n";
+    let whole = tmp("reuse-whole");
+    let mut a = Session::create(&whole, &config).unwrap();
+    run(&mut a, script);
+    let parts = tmp("reuse-parts");
+    let mut b = Session::create(&parts, &config).unwrap();
+    for (i, l) in script.lines().enumerate() {
+        run(&mut b, l);
+        if i % 3 == 1 {
+            drop(b);
+            b = Session::open(&parts).unwrap();
+            assert_eq!(b.params_digest(), b.events()[i].params_digest);
+        }
+    }
+    assert_eq!(a.params_digest(), b.params_digest());
+    // Reuse changes the updates: the same labels without it end elsewhere.
+    let plain = tmp("reuse-plain");
+    let mut c = Session::create(&plain, &settings(30, 4, 5)).unwrap();
+    run(&mut c, script);
+    assert_ne!(a.params_digest(), c.params_digest());
+    let guesses: Vec<f32> = a
+        .answers()
+        .map(|e| e.record.as_ref().unwrap().success_estimate.unwrap())
+        .collect();
+    assert!(guesses.iter().all(|g| (0.0..=1.0).contains(g)));
+    assert!(guesses.windows(2).any(|w| w[0] != w[1]), "{guesses:?}");
+    drop(b);
+    let r = replay(&parts, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, a.params_digest());
+}

@@ -174,6 +174,16 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "heldout_fraction": config.heldout_fraction,
         "adaptable_parameters": model.num_adaptable(),
     });
+    let mut record = record;
+    if !config.learner.labels.is_default()
+        && let Some(map) = record.as_object_mut()
+    {
+        // Only when set, so the paper's runs keep their records byte for byte.
+        map.insert(
+            "labels".into(),
+            serde_json::to_value(config.learner.labels)?,
+        );
+    }
     let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
@@ -244,6 +254,32 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             q.stats.calls, q.stats.cached, q.stats.invalid_answers
         );
     }
+    let self_labelled = report
+        .per_episode
+        .iter()
+        .filter(|e| e.self_label.is_some())
+        .count();
+    let labels = config.learner.labels.describe();
+    println!(
+        "  labels: {} asked of {} episodes{}; {self_labelled} self-labelled",
+        report.labels_used,
+        report.per_episode.len(),
+        if labels.is_empty() {
+            String::new()
+        } else {
+            format!(" ({labels})")
+        },
+    );
+    let pq = &report.predictor;
+    let num = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.3}"));
+    println!(
+        "  success predictor vs ground truth over {} episodes: AUROC {}, Brier {}, ECE {}, accuracy {}",
+        pq.judged,
+        num(pq.auroc),
+        num(pq.brier),
+        num(pq.ece),
+        pc(pq.accuracy.map(|a| 100.0 * a))
+    );
     let t = &report.timing;
     println!(
         "  timing: rollout {} us, update {} us (medians)",

@@ -54,20 +54,22 @@ pub struct LearnerArgs {
     /// Clip each episode's gradient to this L2 norm, 0 for none [default: 5].
     #[arg(long)]
     pub clip: Option<f32>,
-    /// Beyond the paper, off by default: a reward baseline, ema:DECAY.
+    /// Beyond the paper, off by default (ema:0.9 with --budget): a reward baseline, ema:DECAY.
     #[arg(long)]
     pub baseline: Option<String>,
-    /// Ask for at most N labels over the stream (default: every episode).
+    /// Ask for at most N labels over the stream (default: every episode). With a budget the
+    /// defaults below become `--query uncertain --self-label predictor:0.7 --baseline ema:0.9`
+    /// (chosen by `feedtta experiment budget`); without one they are the paper's FeedTTA.
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
     /// Which episodes to ask about within the budget: first (the paper's first-K), entropy
     /// (ATENA: high mean step entropy) or uncertain (predicted success nearest 0.5)
-    /// [default: first].
+    /// [default: first; uncertain with --budget].
     #[arg(long, value_name = "RULE")]
     pub query: Option<String>,
     /// What the learner does with episodes not asked about: none, or predictor[:CONFIDENCE]
-    /// to learn from the success predictor's own label when it is that sure [default: none;
-    /// confidence 0.8].
+    /// to learn from the success predictor's own label when it is that sure [default: none,
+    /// predictor:0.7 with --budget; CONFIDENCE 0.8 when left out].
     #[arg(long, value_name = "RULE")]
     pub self_label: Option<String>,
     /// After each label, K further updates on earlier labels (importance-corrected)

@@ -19,7 +19,7 @@ use super::args::{UsageError, load_policy, load_world};
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
     /// One of: methods, regularizers, feedback-accuracy, first-k, interval, forgetting, dense,
-    /// order, grid, path-length, exploration, or all.
+    /// order, grid, path-length, exploration, budget, or all.
     pub name: String,
     #[arg(long, default_value = "synth:7")]
     pub world: String,
@@ -158,6 +158,64 @@ fn curves(dir: &Path, name: &str, results: &[VariantResult]) -> anyhow::Result<(
     Ok(())
 }
 
+/// The budget experiment's plot (held-out gain against labels used, one line per rule) and
+/// every run's figures as CSV.
+fn gains(dir: &Path, name: &str, results: &[VariantResult]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut csv =
+        String::from("variant,seed,labels_used,heldout_sr_gain,stream_sr_gain,predictor_auroc\n");
+    for v in results {
+        for (seed, r) in &v.reports {
+            let _ = writeln!(
+                csv,
+                "\"{}\",{seed},{},{:.4},{:.4},{}",
+                v.variant.label,
+                r.labels_used,
+                r.heldout_metrics.sr - r.heldout_base_metrics.sr,
+                r.metrics.sr - r.base_metrics.sr,
+                r.predictor
+                    .auroc
+                    .map_or_else(String::new, |a| format!("{a:.4}"))
+            );
+        }
+    }
+    std::fs::write(dir.join(format!("{name}.csv")), csv)?;
+    let (rules, budgets) = feedtta::learn::experiment::tables::budget_axes(results);
+    let series: Vec<(String, Vec<f64>)> = rules
+        .iter()
+        .map(|rule| {
+            let ys = budgets
+                .iter()
+                .map(|b| {
+                    results
+                        .iter()
+                        .find(|v| v.variant.label == format!("{rule}, {b}"))
+                        .map_or(f64::NAN, |v| {
+                            v.stat(|r| r.heldout_metrics.sr - r.heldout_base_metrics.sr)
+                                .mean
+                        })
+                })
+                .collect();
+            (rule.clone(), ys)
+        })
+        .collect();
+    let ticks: Vec<String> = budgets
+        .iter()
+        .map(|b| b.trim_end_matches(" labels").to_string())
+        .collect();
+    std::fs::write(
+        dir.join(format!("{name}_gain.svg")),
+        plot::categories(
+            &format!("{name}: held-out SR gain against labels used"),
+            "labels used",
+            &ticks,
+            "Δ held-out SR (points)",
+            &series,
+        ),
+    )?;
+    Ok(())
+}
+
 pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     let seeds: Vec<u64> = args
         .seeds
@@ -241,6 +299,14 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         );
         match name {
             "grid" => body += ", and `--p P --alpha A` for each cell.\n\n",
+            "budget" => {
+                body += ", and per rule `--budget N` (left out for all labels) with:\n\n";
+                for v in vs.iter().filter(|v| v.label.ends_with(", all labels")) {
+                    let rule = v.label.trim_end_matches(", all labels");
+                    let _ = writeln!(body, "- {rule}: `{}`", v.flags);
+                }
+                body += "\n";
+            }
             _ if vs.iter().all(|v| v.flags.is_empty()) => body += ".\n\n",
             _ => {
                 body += ", and per variant:\n\n";
@@ -251,7 +317,13 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
             }
         }
         body += &table;
-        if name != "grid" {
+        if name == "budget" {
+            let _ = writeln!(
+                body,
+                "\nPlot: `results/{label}_gain.svg` (Δ held-out SR against labels used, mean over seeds); every run in `results/{label}.csv`.\n"
+            );
+            gains(&dir, label, &results)?;
+        } else if name != "grid" {
             let _ = writeln!(
                 body,
                 "\nCurves: `results/{label}.csv` (every {CURVE_STRIDE}th episode), `results/{label}_sr.svg`, `results/{label}_weight_l1.svg`.\n"

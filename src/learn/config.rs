@@ -195,6 +195,12 @@ impl LearnerConfig {
     }
 }
 
+/// The reward baseline a budgeted run uses unless `--baseline` says otherwise.
+pub const BUDGET_BASELINE_DECAY: f32 = 0.9;
+
+/// The self-label confidence a budgeted run uses unless `--self-label` says otherwise.
+pub const BUDGET_SELF_LABEL_CONFIDENCE: f32 = 0.7;
+
 /// Parses `--baseline ema:DECAY`.
 pub fn parse_baseline(s: &str) -> Result<f32, LearnError> {
     s.strip_prefix("ema:")
@@ -257,13 +263,27 @@ impl LearnerSettings {
             learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
         }
         learner.baseline_decay = self.baseline.as_deref().map(parse_baseline).transpose()?;
+        // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
+        // are the defaults: ask where the predictor is least sure, learn from its confident
+        // guesses elsewhere, against a reward baseline. Without one, the paper's FeedTTA.
+        let budgeted = self.budget.is_some();
+        if budgeted && self.baseline.is_none() {
+            learner.baseline_decay = Some(BUDGET_BASELINE_DECAY);
+        }
         learner.labels = LabelConfig {
             budget: self.budget,
-            query: self.query.as_deref().map_or(Ok(Query::First), str::parse)?,
-            self_label: self
-                .self_label
-                .as_deref()
-                .map_or(Ok(SelfLabel::None), str::parse)?,
+            query: match self.query.as_deref() {
+                Some(q) => q.parse()?,
+                None if budgeted => Query::Uncertain,
+                None => Query::First,
+            },
+            self_label: match self.self_label.as_deref() {
+                Some(s) => s.parse()?,
+                None if budgeted => SelfLabel::Predictor {
+                    confidence: BUDGET_SELF_LABEL_CONFIDENCE,
+                },
+                None => SelfLabel::None,
+            },
             replay: self.replay.unwrap_or(0),
         };
         learner.check()

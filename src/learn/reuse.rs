@@ -52,7 +52,9 @@ pub fn clipped_weight(advantage: f32, ratio: f32) -> f32 {
     if past || !ratio.is_finite() {
         0.0
     } else {
-        advantage * ratio
+        // PPO leaves a negative advantage's weight unbounded as the ratio grows; capping
+        // the ratio there too (as dual-clip PPO does) keeps every weight within (1 + ε)·|A|.
+        advantage * ratio.min(1.0 + EPSILON)
     }
 }
 

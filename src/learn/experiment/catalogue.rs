@@ -3,7 +3,7 @@
 
 use super::Variant;
 use crate::learn::adapt::{AdaptConfig, Order};
-use crate::learn::{LearnError, Method, RegKind};
+use crate::learn::{LearnError, Method, Query, RegKind, SelfLabel};
 use crate::oracle::OracleSpec;
 
 #[derive(Debug, thiserror::Error)]
@@ -26,7 +26,21 @@ pub const NAMES: &[&str] = &[
     "grid",
     "path-length",
     "exploration",
+    "budget",
 ];
+
+/// Label budgets of `experiment budget` (`None`: every episode).
+pub const BUDGETS: [Option<usize>; 5] = [Some(50), Some(100), Some(200), Some(400), None];
+
+/// The confidence self-labels need in `experiment budget` (tuned on seeds 1–3 of synth:7
+/// among 0.6, 0.7 and 0.9): the budgeted default.
+pub const SELF_LABEL_CONFIDENCE: f32 = crate::learn::config::BUDGET_SELF_LABEL_CONFIDENCE;
+
+/// The `--replay` of `experiment budget`.
+pub const BUDGET_REPLAY: usize = 4;
+
+/// The learning rate of ATENA's entropy update (see `methods`).
+pub const ATENA_LR: f32 = 1e-4;
 
 /// The default FeedTTA+SGR run (`feedtta adapt`'s defaults), which every variant modifies.
 pub fn base_config(episodes: Option<usize>) -> AdaptConfig {
@@ -123,11 +137,123 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
                 entropy_lr(Method::Fstta),
             )?);
             v.push(variant(
+                "atena",
+                &format!("--method atena --lr {ATENA_LR}"),
+                base,
+                |c| {
+                    method(Method::Atena)(c);
+                    c.learner.lr = ATENA_LR;
+                },
+            )?);
+            v.push(variant(
                 "feedtta + sgr",
                 "--method feedtta --reg sgr",
                 base,
                 |_| {},
             )?);
+        }
+        "budget" => {
+            let confident = SelfLabel::Predictor {
+                confidence: SELF_LABEL_CONFIDENCE,
+            };
+            let sl = format!("--self-label predictor:{SELF_LABEL_CONFIDENCE}");
+            let rules: [(&str, String, Method, Query, SelfLabel, usize); 8] = [
+                (
+                    "first (paper)",
+                    String::new(),
+                    Method::Feedtta,
+                    Query::First,
+                    SelfLabel::None,
+                    0,
+                ),
+                (
+                    "entropy",
+                    "--query entropy".into(),
+                    Method::Feedtta,
+                    Query::Entropy,
+                    SelfLabel::None,
+                    0,
+                ),
+                (
+                    "uncertain",
+                    "--query uncertain".into(),
+                    Method::Feedtta,
+                    Query::Uncertain,
+                    SelfLabel::None,
+                    0,
+                ),
+                (
+                    "first + replay",
+                    format!("--replay {BUDGET_REPLAY}"),
+                    Method::Feedtta,
+                    Query::First,
+                    SelfLabel::None,
+                    BUDGET_REPLAY,
+                ),
+                (
+                    "uncertain + self-labels",
+                    format!("--query uncertain {sl}"),
+                    Method::Feedtta,
+                    Query::Uncertain,
+                    confident,
+                    0,
+                ),
+                (
+                    "uncertain + self-labels + replay",
+                    format!("--query uncertain {sl} --replay {BUDGET_REPLAY}"),
+                    Method::Feedtta,
+                    Query::Uncertain,
+                    confident,
+                    BUDGET_REPLAY,
+                ),
+                (
+                    "default with --budget (+ baseline ema:0.9)",
+                    "--query uncertain --self-label predictor:0.7 --baseline ema:0.9".into(),
+                    Method::Feedtta,
+                    Query::Uncertain,
+                    confident,
+                    0,
+                ),
+                (
+                    "atena",
+                    format!(
+                        "--method atena --lr {ATENA_LR} --query entropy --self-label predictor"
+                    ),
+                    Method::Atena,
+                    Query::Entropy,
+                    SelfLabel::Predictor {
+                        confidence: crate::learn::query::DEFAULT_CONFIDENCE,
+                    },
+                    0,
+                ),
+            ];
+            for (name, flags, m, query, self_label, replay) in rules {
+                for budget in BUDGETS {
+                    let (label, budget_flag) = match budget {
+                        Some(n) => (format!("{name}, {n} labels"), format!("--budget {n} ")),
+                        None => (format!("{name}, all labels"), String::new()),
+                    };
+                    v.push(variant(
+                        &label,
+                        &format!("{budget_flag}{flags}"),
+                        base,
+                        |c| {
+                            method(m)(c);
+                            if m == Method::Atena {
+                                c.learner.lr = ATENA_LR;
+                            }
+                            c.learner.labels.budget = budget;
+                            c.learner.labels.query = query;
+                            c.learner.labels.self_label = self_label;
+                            c.learner.labels.replay = replay;
+                            if name.starts_with("default") {
+                                c.learner.baseline_decay =
+                                    Some(crate::learn::config::BUDGET_BASELINE_DECAY);
+                            }
+                        },
+                    )?);
+                }
+            }
         }
         "regularizers" => {
             v.push(variant(

@@ -170,8 +170,73 @@ pub fn exploration_table(results: &[VariantResult]) -> String {
 }
 
 /// The table experiment `name` is shown with.
+/// `experiment budget`: one row per rule, one column per budget, each cell the held-out SR
+/// change over the base policy (mean ± std over seeds), then the same for the stream, then
+/// the predictor's AUROC. Variant labels are `RULE, N labels`.
+pub fn budget_table(results: &[VariantResult]) -> String {
+    let (rules, budgets) = budget_axes(results);
+    let mut t = String::new();
+    let header = |t: &mut String, what: &str| {
+        let _ = write!(t, "| {what} |");
+        for b in &budgets {
+            let _ = write!(t, " {b} |");
+        }
+        t.push('\n');
+        t.push_str("| --- |");
+        for _ in &budgets {
+            t.push_str(" --- |");
+        }
+        t.push('\n');
+    };
+    let sections: [(&str, fn(&AdaptReport) -> f64); 4] = [
+        ("Δ held-out SR by labels used", delta_held),
+        ("Δ stream SR", delta_sr),
+        ("labels used", |r| r.labels_used as f64),
+        ("predictor AUROC", |r| r.predictor.auroc.unwrap_or(f64::NAN)),
+    ];
+    for (k, (what, f)) in sections.iter().enumerate() {
+        if k > 0 {
+            t.push('\n');
+        }
+        header(&mut t, what);
+        for rule in &rules {
+            let _ = write!(t, "| {rule} |");
+            for b in &budgets {
+                match results
+                    .iter()
+                    .find(|v| v.variant.label == format!("{rule}, {b}"))
+                {
+                    Some(v) => {
+                        let _ = write!(t, " {} |", v.stat(f));
+                    }
+                    None => t.push_str(" |"),
+                }
+            }
+            t.push('\n');
+        }
+    }
+    t
+}
+
+/// The rules and budgets (`50 labels`, ..., `all labels`) of a budget experiment, in order.
+pub fn budget_axes(results: &[VariantResult]) -> (Vec<String>, Vec<String>) {
+    let (mut rules, mut budgets): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
+    for v in results {
+        if let Some((rule, budget)) = v.variant.label.rsplit_once(", ") {
+            if !rules.iter().any(|r| r == rule) {
+                rules.push(rule.to_string());
+            }
+            if !budgets.iter().any(|b| b == budget) {
+                budgets.push(budget.to_string());
+            }
+        }
+    }
+    (rules, budgets)
+}
+
 pub fn table_for(name: &str, results: &[VariantResult]) -> String {
     match name {
+        "budget" => budget_table(results),
         "forgetting" => forgetting_table(results),
         "grid" => grid_table(results),
         "path-length" => path_length_table(results),

@@ -135,8 +135,8 @@ impl Predictor {
         let z = self.standardised(x);
         let y = if success { 1.0 } else { 0.0 };
         let err = self.predict(x) - y;
-        for i in 0..FEATURES {
-            self.scratch[i] = err * z[i] + L2 * self.w[i];
+        for ((g, &zi), &wi) in self.scratch.iter_mut().zip(&z).zip(&self.w) {
+            *g = err * zi + L2 * wi;
         }
         self.scratch[FEATURES] = err;
         self.adam.step(&mut self.w, &self.scratch);

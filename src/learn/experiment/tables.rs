@@ -170,6 +170,9 @@ pub fn exploration_table(results: &[VariantResult]) -> String {
 }
 
 /// The table experiment `name` is shown with.
+/// A table's title and the figure its cells show.
+type Column = (&'static str, fn(&AdaptReport) -> f64);
+
 /// `experiment budget`: one row per rule, one column per budget, each cell the held-out SR
 /// change over the base policy (mean ± std over seeds), then the same for the stream, then
 /// the predictor's AUROC. Variant labels are `RULE, N labels`.
@@ -188,7 +191,7 @@ pub fn budget_table(results: &[VariantResult]) -> String {
         }
         t.push('\n');
     };
-    let sections: [(&str, fn(&AdaptReport) -> f64); 4] = [
+    let sections: [Column; 4] = [
         ("Δ held-out SR by labels used", delta_held),
         ("Δ stream SR", delta_sr),
         ("labels used", |r| r.labels_used as f64),

@@ -23,22 +23,12 @@ pub fn escape(s: &str) -> String {
 
 /// A line plot of curves as a standalone SVG: one polyline per series, with axes and a legend.
 pub fn document(title: &str, y_label: &str, series: &[(String, Vec<f64>)]) -> String {
-    chart(title, "episode", &[], y_label, series)
+    categories(title, "episode", &[], y_label, series)
 }
 
-/// [`document`] over categories: point `j` of every series sits above `ticks[j]`, and the
-/// x axis is named `x_label` (gain against labels used).
+/// [`document`] over categories: point `j` of every series sits above `ticks[j]` (none: no
+/// tick labels), and the x axis is named `x_label` (gain against labels used).
 pub fn categories(
-    title: &str,
-    x_label: &str,
-    ticks: &[String],
-    y_label: &str,
-    series: &[(String, Vec<f64>)],
-) -> String {
-    chart(title, x_label, ticks, y_label, series)
-}
-
-fn chart(
     title: &str,
     x_label: &str,
     ticks: &[String],

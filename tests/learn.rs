@@ -50,6 +50,20 @@ fn learner(method: Method, kind: RegKind) -> LearnerConfig {
     config.check().unwrap()
 }
 
+/// The base policy adapted on the compact world's stream under `config`.
+fn adapt(config: &AdaptConfig) -> feedtta::learn::adapt::AdaptReport {
+    run_adapt(
+        world(),
+        &mut agent(),
+        &base().0,
+        config,
+        serde_json::json!({}),
+        false,
+        &mut |_, _| {},
+    )
+    .unwrap()
+}
+
 fn adapt_config(method: Method, oracle: OracleSpec) -> AdaptConfig {
     AdaptConfig {
         split: Split::ValUnseen,
@@ -82,18 +96,8 @@ fn pretraining_learns_to_imitate_the_expert() {
 
 #[test]
 fn adapt_is_deterministic_and_the_base_does_not_depend_on_the_method() {
-    let (params, _) = base();
     let run = |method| {
-        let r = run_adapt(
-            world(),
-            &mut agent(),
-            params,
-            &adapt_config(method, OracleSpec::Gt),
-            serde_json::json!({}),
-            false,
-            &mut |_, _| {},
-        )
-        .unwrap();
+        let r = adapt(&adapt_config(method, OracleSpec::Gt));
         serde_json::to_string(&r).unwrap()
     };
     let a = run(Method::Feedtta);
@@ -120,18 +124,8 @@ fn adapt_is_deterministic_and_the_base_does_not_depend_on_the_method() {
 
 #[test]
 fn sparse_oracles_give_fewer_updates() {
-    let (params, _) = base();
     let updates = |oracle| {
-        let r = run_adapt(
-            world(),
-            &mut agent(),
-            params,
-            &adapt_config(Method::Feedtta, oracle),
-            serde_json::json!({}),
-            false,
-            &mut |_, _| {},
-        )
-        .unwrap();
+        let r = adapt(&adapt_config(Method::Feedtta, oracle));
         r.per_episode.iter().filter(|e| e.updated).count()
     };
     assert_eq!(updates(OracleSpec::Gt), 40);
@@ -271,16 +265,7 @@ fn experiments_on_two_threads_match_sequential_runs() {
         for (seed, report) in &r.reports {
             let mut config = v.config.clone();
             config.seed = *seed;
-            let alone = run_adapt(
-                world(),
-                &mut agent(),
-                params,
-                &config,
-                serde_json::json!({}),
-                false,
-                &mut |_, _| {},
-            )
-            .unwrap();
+            let alone = adapt(&config);
             assert_eq!(
                 serde_json::to_string(report).unwrap(),
                 serde_json::to_string(&alone).unwrap()
@@ -292,7 +277,6 @@ fn experiments_on_two_threads_match_sequential_runs() {
 #[test]
 fn a_budget_is_never_exceeded_and_only_asked_episodes_reach_the_oracle() {
     use feedtta::learn::{Query, SelfLabel};
-    let (params, _) = base();
     for query in [Query::First, Query::Entropy, Query::Uncertain] {
         let mut config = adapt_config(Method::Feedtta, OracleSpec::Gt);
         config.episodes = Some(60);
@@ -300,16 +284,7 @@ fn a_budget_is_never_exceeded_and_only_asked_episodes_reach_the_oracle() {
         config.learner.labels.query = query;
         config.learner.labels.self_label = SelfLabel::Predictor { confidence: 0.6 };
         config.learner.labels.replay = 2;
-        let r = run_adapt(
-            world(),
-            &mut agent(),
-            params,
-            &config,
-            serde_json::json!({}),
-            false,
-            &mut |_, _| {},
-        )
-        .unwrap();
+        let r = adapt(&config);
         assert!(r.labels_used <= 12, "{query:?}: {}", r.labels_used);
         let asked = r.per_episode.iter().filter(|e| e.asked).count();
         assert_eq!(asked, r.labels_used, "{query:?}");
@@ -324,16 +299,7 @@ fn a_budget_is_never_exceeded_and_only_asked_episodes_reach_the_oracle() {
         }
         assert_eq!(r.predictor.judged, 59, "guesses after the first label");
         // Same configuration, same bytes.
-        let again = run_adapt(
-            world(),
-            &mut agent(),
-            params,
-            &config,
-            serde_json::json!({}),
-            false,
-            &mut |_, _| {},
-        )
-        .unwrap();
+        let again = adapt(&config);
         assert_eq!(
             serde_json::to_string(&r).unwrap(),
             serde_json::to_string(&again).unwrap()

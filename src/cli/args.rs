@@ -54,7 +54,7 @@ pub struct LearnerArgs {
     /// Clip each episode's gradient to this L2 norm, 0 for none [default: 5].
     #[arg(long)]
     pub clip: Option<f32>,
-    /// Beyond the paper, off by default (ema:0.9 with --budget): a reward baseline, ema:DECAY.
+    /// Beyond the paper, off by default (ema:0.9 with --budget): a reward baseline, ema:DECAY or none.
     #[arg(long)]
     pub baseline: Option<String>,
     /// Ask for at most N labels over the stream (default: every episode). With a budget the

@@ -10,7 +10,9 @@ use clap::Args;
 
 use feedtta::learn::adapt::AdaptReport;
 use feedtta::learn::experiment::catalogue::{NAMES, base_config, default_flags, variants};
-use feedtta::learn::experiment::tables::table_for;
+use feedtta::learn::experiment::tables::{
+    budget_axes, budget_variant, delta_held, delta_sr, table_for,
+};
 use feedtta::learn::experiment::{VariantResult, run_variants};
 use feedtta::plot;
 
@@ -171,8 +173,8 @@ fn gains(dir: &Path, name: &str, results: &[VariantResult]) -> anyhow::Result<()
                 "\"{}\",{seed},{},{:.4},{:.4},{}",
                 v.variant.label,
                 r.labels_used,
-                r.heldout_metrics.sr - r.heldout_base_metrics.sr,
-                r.metrics.sr - r.base_metrics.sr,
+                delta_held(r),
+                delta_sr(r),
                 r.predictor
                     .auroc
                     .map_or_else(String::new, |a| format!("{a:.4}"))
@@ -180,20 +182,14 @@ fn gains(dir: &Path, name: &str, results: &[VariantResult]) -> anyhow::Result<()
         }
     }
     std::fs::write(dir.join(format!("{name}.csv")), csv)?;
-    let (rules, budgets) = feedtta::learn::experiment::tables::budget_axes(results);
+    let (rules, budgets) = budget_axes(results);
     let series: Vec<(String, Vec<f64>)> = rules
         .iter()
         .map(|rule| {
             let ys = budgets
                 .iter()
                 .map(|b| {
-                    results
-                        .iter()
-                        .find(|v| v.variant.label == format!("{rule}, {b}"))
-                        .map_or(f64::NAN, |v| {
-                            v.stat(|r| r.heldout_metrics.sr - r.heldout_base_metrics.sr)
-                                .mean
-                        })
+                    budget_variant(results, rule, b).map_or(f64::NAN, |v| v.stat(delta_held).mean)
                 })
                 .collect();
             (rule.clone(), ys)

@@ -6,8 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use super::LearnError;
 use super::LearnerState;
 use super::config::LearnerConfig;
-use super::learner::{Learner, Replayed, Signal, Stepper, UpdateStats};
-use super::learner::{clip, neg_entropy_grad, norm};
+use super::learner::{Learner, Replayed, Signal, Stepper, UpdateStats, entropy_step};
 use crate::oracle::Feedback;
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
@@ -23,7 +22,7 @@ use crate::policy::model::{Model, Tape};
 /// symmetric reading. A replayed label applies the same update again: the objective reads
 /// the current distributions at the replayed states, so it needs no importance correction.
 pub struct Atena {
-    config: LearnerConfig,
+    max_grad_norm: Option<f32>,
     grads: Vec<f32>,
     stepper: Stepper,
 }
@@ -32,7 +31,7 @@ impl Atena {
     /// A fresh learner over `n` parameters.
     pub(super) fn new(config: &LearnerConfig, n: usize) -> Atena {
         Atena {
-            config: config.clone(),
+            max_grad_norm: config.max_grad_norm,
             grads: vec![0.0; n],
             stepper: Stepper::new(config.optimizer, config.lr, n),
         }
@@ -48,18 +47,16 @@ impl Atena {
     ) -> UpdateStats {
         let t_len = rollout.actions.len();
         // Ascending −H sharpens (success); ascending +H flattens (failure).
-        neg_entropy_grad(tape, 0..t_len, feedback.sign() / t_len.max(1) as f32);
-        self.grads.fill(0.0);
-        model.backward(params, tape, &mut self.grads, false);
-        let mask = model.adaptable_mask();
-        let grad_norm = norm(mask, &self.grads);
-        clip(&mut self.grads, grad_norm, self.config.max_grad_norm);
-        self.stepper.ascend(params, &self.grads, mask);
-        UpdateStats {
-            updated: true,
-            grad_norm,
-            reversed_fraction: 0.0,
-        }
+        entropy_step(
+            model,
+            params,
+            tape,
+            t_len,
+            feedback.sign() / t_len.max(1) as f32,
+            self.max_grad_norm,
+            &mut self.grads,
+            &mut self.stepper,
+        )
     }
 }
 

@@ -201,11 +201,15 @@ pub const BUDGET_BASELINE_DECAY: f32 = 0.9;
 /// The self-label confidence a budgeted run uses unless `--self-label` says otherwise.
 pub const BUDGET_SELF_LABEL_CONFIDENCE: f32 = 0.7;
 
-/// Parses `--baseline ema:DECAY`.
-pub fn parse_baseline(s: &str) -> Result<f32, LearnError> {
+/// Parses `--baseline ema:DECAY` (or `none`).
+pub fn parse_baseline(s: &str) -> Result<Option<f32>, LearnError> {
+    if s == "none" {
+        return Ok(None);
+    }
     s.strip_prefix("ema:")
         .and_then(|d| d.parse::<f32>().ok())
         .filter(|d| (0.0..1.0).contains(d))
+        .map(Some)
         .ok_or_else(|| LearnError::BadBaseline(s.to_string()))
 }
 
@@ -239,6 +243,31 @@ pub struct LearnerSettings {
 }
 
 impl LearnerSettings {
+    /// The flags that give these settings (`--budget 200 --query uncertain ...`), in the
+    /// order `feedtta adapt --help` lists them with the label flags first.
+    pub fn flags(&self) -> String {
+        let mut out: Vec<String> = Vec::new();
+        let mut flag = |name: &str, value: Option<String>| {
+            if let Some(v) = value {
+                out.push(format!("--{name} {v}"));
+            }
+        };
+        flag("budget", self.budget.map(|b| b.to_string()));
+        flag("method", self.method.clone());
+        flag("reg", self.reg.clone());
+        flag("p", self.p.map(|x| x.to_string()));
+        flag("alpha", self.alpha.map(|x| x.to_string()));
+        flag("lr", self.lr.map(|x| x.to_string()));
+        flag("gamma", self.gamma.map(|x| x.to_string()));
+        flag("optimizer", self.optimizer.clone());
+        flag("clip", self.clip.map(|x| x.to_string()));
+        flag("query", self.query.clone());
+        flag("self-label", self.self_label.clone());
+        flag("baseline", self.baseline.clone());
+        flag("replay", self.replay.map(|x| x.to_string()));
+        out.join(" ")
+    }
+
     /// The checked config. The regulariser belongs to the feedback learners (FeedTTA and the
     /// dense baseline); for the others it is set to none whatever was asked.
     pub fn config(&self) -> Result<LearnerConfig, LearnError> {
@@ -262,14 +291,16 @@ impl LearnerSettings {
         if let Some(c) = self.clip {
             learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
         }
-        learner.baseline_decay = self.baseline.as_deref().map(parse_baseline).transpose()?;
         // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
         // are the defaults: ask where the predictor is least sure, learn from its confident
-        // guesses elsewhere, against a reward baseline. Without one, the paper's FeedTTA.
+        // guesses elsewhere, against a reward baseline (FeedTTA's; no other learner reads
+        // one). Without a budget, the paper's FeedTTA.
         let budgeted = self.budget.is_some();
-        if budgeted && self.baseline.is_none() {
-            learner.baseline_decay = Some(BUDGET_BASELINE_DECAY);
-        }
+        learner.baseline_decay = match self.baseline.as_deref() {
+            Some(b) => parse_baseline(b)?,
+            None if budgeted && learner.method == Method::Feedtta => Some(BUDGET_BASELINE_DECAY),
+            None => None,
+        };
         learner.labels = LabelConfig {
             budget: self.budget,
             query: match self.query.as_deref() {
@@ -287,5 +318,48 @@ impl LearnerSettings {
             replay: self.replay.unwrap_or(0),
         };
         learner.check()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_budget_brings_the_budgeted_defaults_and_flags_spell_settings_back() {
+        let budget = |more: LearnerSettings| LearnerSettings {
+            budget: Some(200),
+            ..more
+        };
+        let defaults = budget(LearnerSettings::default()).config().unwrap();
+        let spelled = budget(LearnerSettings {
+            query: Some("uncertain".into()),
+            self_label: Some(format!("predictor:{BUDGET_SELF_LABEL_CONFIDENCE}")),
+            baseline: Some(format!("ema:{BUDGET_BASELINE_DECAY}")),
+            ..LearnerSettings::default()
+        });
+        assert_eq!(defaults, spelled.config().unwrap());
+        assert_eq!(
+            spelled.flags(),
+            "--budget 200 --query uncertain --self-label predictor:0.7 --baseline ema:0.9"
+        );
+        // Every default can be turned off again: the paper's first-K under a budget.
+        let paper = budget(LearnerSettings {
+            query: Some("first".into()),
+            self_label: Some("none".into()),
+            baseline: Some("none".into()),
+            ..LearnerSettings::default()
+        })
+        .config()
+        .unwrap();
+        assert_eq!(paper.baseline_decay, None);
+        assert_eq!(paper.labels.query, Query::First);
+        assert_eq!(paper.labels.self_label, SelfLabel::None);
+        // Without a budget nothing changes.
+        assert_eq!(
+            LearnerSettings::default().config().unwrap(),
+            LearnerConfig::default()
+        );
+        assert!(parse_baseline("ema:1.5").is_err());
     }
 }

@@ -30,6 +30,12 @@ impl FeedTta {
             baseline: 0.0,
         }
     }
+
+    /// Eq. 2's weights: `γ^(T−t−1)·f` for steps `t < T`.
+    fn discounted(&self, f: f32, t_len: usize) -> impl Iterator<Item = f32> {
+        let gamma = self.core.config.gamma;
+        (0..t_len).map(move |t| gamma.powi((t_len - t - 1) as i32) * f)
+    }
 }
 
 impl Learner for FeedTta {
@@ -51,11 +57,7 @@ impl Learner for FeedTta {
             self.baseline = decay * self.baseline + (1.0 - decay) * f;
             f = centred;
         }
-        let t_len = rollout.actions.len();
-        let gamma = self.core.config.gamma;
-        let weights: Vec<f32> = (0..t_len)
-            .map(|t| gamma.powi((t_len - t - 1) as i32) * f)
-            .collect();
+        let weights: Vec<f32> = self.discounted(f, rollout.actions.len()).collect();
         self.core.step(
             model,
             params,
@@ -85,13 +87,10 @@ impl Learner for FeedTta {
             f -= self.baseline;
         }
         let now = tempered_chosen(tape, &rollout.actions, label.temperature);
-        let t_len = rollout.actions.len();
-        let gamma = self.core.config.gamma;
-        let weights: Vec<f32> = (0..t_len)
-            .map(|t| {
-                let a = gamma.powi((t_len - t - 1) as i32) * f;
-                clipped_weight(a, now[t] / label.probs[t])
-            })
+        let weights: Vec<f32> = self
+            .discounted(f, rollout.actions.len())
+            .zip(now.iter().zip(label.probs))
+            .map(|(a, (now, then))| clipped_weight(a, now / then))
             .collect();
         let ground = match (rollout.ground_action, label.ground_prob) {
             (Some(g), Some(then)) => tempered_ground(tape, g, label.temperature)

@@ -324,6 +324,33 @@ impl Reinforce {
     }
 }
 
+/// One ascent step on `scale · Σ_t −H(π(·|s_t))` over the episode's steps (Tent with
+/// `scale = 1/T`; ATENA with `±1/T` by the label), the gradient clipped to `max_norm` first.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn entropy_step(
+    model: &Model,
+    params: &mut [f32],
+    tape: &mut Tape<f32>,
+    steps: usize,
+    scale: f32,
+    max_norm: Option<f32>,
+    grads: &mut [f32],
+    stepper: &mut Stepper,
+) -> UpdateStats {
+    neg_entropy_grad(tape, 0..steps, scale);
+    grads.fill(0.0);
+    model.backward(params, tape, grads, false);
+    let mask = model.adaptable_mask();
+    let grad_norm = norm(mask, grads);
+    clip(grads, grad_norm, max_norm);
+    stepper.ascend(params, grads, mask);
+    UpdateStats {
+        updated: true,
+        grad_norm,
+        reversed_fraction: 0.0,
+    }
+}
+
 /// Sets `tape.dlogits` to the gradient of `−H(π(·|s_t))` w.r.t. the scores for the steps in
 /// `steps` (each scaled by `scale`): `∂(−H)/∂s_k = p_k (ln p_k + H)`.
 pub(super) fn neg_entropy_grad(tape: &mut Tape<f32>, steps: std::ops::Range<usize>, scale: f32) {

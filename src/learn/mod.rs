@@ -56,7 +56,7 @@ pub enum LearnError {
         "alpha = {alpha} with p = {p} makes the rescaling 1/(alpha*p + 1 - p) undefined or negative"
     )]
     UndefinedRescaling { p: f32, alpha: f32 },
-    #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1))")]
+    #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1), or none)")]
     BadBaseline(String),
     #[error("invalid gradient clip {0}: must lie in (0, {MAX_CLIP}] (0 turns clipping off)")]
     BadClip(f32),

@@ -16,14 +16,12 @@
 //! learner's stream), so with the default label settings every update is exactly the
 //! paper's.
 
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-use rand::RngExt;
 
 use super::learner::{tempered_chosen, tempered_ground};
 use super::predictor::{FEATURES, Predictor, features};
-use super::query::{Asker, Query, SelfLabel};
+use super::query::{Asker, Query};
 use super::reuse::{Buffer, Entry};
 use super::{DenseReward, LearnError, Learner, LearnerConfig, LearnerState, Method, Signal};
 use super::{Replayed, UpdateStats, build};
@@ -31,7 +29,7 @@ use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
 use crate::policy::agent::{Agent, Rollout, RolloutMode};
-use crate::world::{Episode, Scene, Split, TaskRef, World};
+use crate::world::{Episode, Scene, Split, TaskRef, Vp, World};
 
 /// A generator for one purpose, derived from the run's seed.
 pub fn rng(seed: u64, purpose: u64) -> ChaCha8Rng {
@@ -89,8 +87,6 @@ pub struct Learned {
     pub stats: UpdateStats,
     /// The feedback the learner used: the answer, or its own label for an episode not asked.
     pub feedback: Option<Feedback>,
-    /// Further updates on reused labels.
-    pub replayed: usize,
 }
 
 pub struct Online {
@@ -269,59 +265,43 @@ impl Online {
             judged.query_score,
             matches!(label, Label::Asked(_)),
         );
-        let feedback = match label {
-            Label::Asked(f) => f,
-            Label::NotAsked => match labels.self_label {
-                SelfLabel::None => None,
-                SelfLabel::Predictor { confidence } => {
-                    if judged.guess >= confidence {
-                        Some(Feedback::Success)
-                    } else if judged.guess <= 1.0 - confidence {
-                        Some(Feedback::Fail)
-                    } else {
-                        None
-                    }
-                }
-            },
-        };
-        let answered = match label {
-            Label::Asked(Some(f)) => Some(f),
-            _ => None,
+        let (feedback, answered) = match label {
+            Label::Asked(f) => (f, f),
+            Label::NotAsked => (labels.self_label.label(judged.guess), None),
         };
         let temperature = self.mode.temperature();
-        // What the policy did, read before the update changes nothing on the tape.
-        let entry = (answered.is_some() && labels.replay > 0).then(|| Entry {
-            task,
-            index,
-            feedback: answered.unwrap_or(Feedback::Fail),
-            actions: rollout.actions.clone(),
-            ground: rollout.ground_action,
-            probs: tempered_chosen(&self.agent.tape, &rollout.actions, temperature),
-            ground_prob: rollout
-                .ground_action
-                .and_then(|g| tempered_ground(&self.agent.tape, g, temperature)),
-        });
+        // What the policy did, for reusing the answer later.
+        let entry = answered
+            .filter(|_| labels.replay > 0)
+            .map(|feedback| Entry {
+                task,
+                index,
+                feedback,
+                actions: rollout.actions.clone(),
+                ground: rollout.ground_action,
+                probs: tempered_chosen(&self.agent.tape, &rollout.actions, temperature),
+                ground_prob: rollout
+                    .ground_action
+                    .and_then(|g| tempered_ground(&self.agent.tape, g, temperature)),
+            });
         let stats = self.update(scene, ep, rollout, feedback, truth);
         if let Some(f) = answered {
             self.predictor
                 .train(&judged.features, f == Feedback::Success);
         }
-        let mut replayed = 0;
         if let Some(entry) = entry {
-            self.buffer.push(entry);
+            // Taken out while its entries are replayed (each replay needs `self` mutably).
+            let mut buffer = std::mem::take(&mut self.buffer);
+            buffer.push(entry);
             for _ in 0..labels.replay {
-                let pick = self.learn_rng.random_range(0..self.buffer.len());
-                if let Some(e) = self.buffer.get(pick).cloned() {
-                    self.reuse(world, split, &e);
-                    replayed += 1;
+                let pick = self.learn_rng.random_range(0..buffer.len());
+                if let Some(e) = buffer.get(pick) {
+                    self.reuse(world, split, e);
                 }
             }
+            self.buffer = buffer;
         }
-        Learned {
-            stats,
-            feedback,
-            replayed,
-        }
+        Learned { stats, feedback }
     }
 
     fn update(
@@ -362,9 +342,7 @@ impl Online {
         let ep = &world.episodes(split)[e.task.episode];
         let scene = &world.scenes[ep.scene];
         let actions = &e.actions;
-        let mut forced = |t: usize, _: crate::world::Vp, _: &[crate::world::Vp], _: &[f32]| {
-            actions.get(t).copied()
-        };
+        let mut forced = |t: usize, _: Vp, _: &[Vp], _: &[f32]| actions.get(t).copied();
         // Greedy draws nothing; the generator is only the signature's.
         let mut unused = rng(self.seed, 0);
         let mut rollout = self.agent.rollout(

@@ -9,6 +9,7 @@ use std::collections::VecDeque;
 use serde::{Deserialize, Serialize};
 
 use super::{LearnError, LearnerState, take};
+use crate::oracle::Feedback;
 
 /// How episodes are chosen to be asked about.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -37,6 +38,16 @@ impl std::str::FromStr for Query {
     }
 }
 
+impl std::fmt::Display for Query {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Query::First => "first",
+            Query::Entropy => "entropy",
+            Query::Uncertain => "uncertain",
+        })
+    }
+}
+
 /// What the learner does with an episode nobody was asked about.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -47,6 +58,20 @@ pub enum SelfLabel {
     /// Learns from the success predictor's own label when its guess is at least
     /// `confidence` one way or the other (ATENA's self-active learning).
     Predictor { confidence: f32 },
+}
+
+impl SelfLabel {
+    /// The label for an episode nobody was asked about, whose predicted success is `guess`.
+    pub fn label(self, guess: f32) -> Option<Feedback> {
+        match self {
+            SelfLabel::None => None,
+            SelfLabel::Predictor { confidence } if guess >= confidence => Some(Feedback::Success),
+            SelfLabel::Predictor { confidence } if guess <= 1.0 - confidence => {
+                Some(Feedback::Fail)
+            }
+            SelfLabel::Predictor { .. } => None,
+        }
+    }
 }
 
 /// The confidence `--self-label predictor` uses when none is given.
@@ -133,7 +158,7 @@ impl LabelConfig {
             parts.push(format!("budget {b}"));
         }
         if self.query != Query::First {
-            parts.push(format!("query {:?}", self.query).to_lowercase());
+            parts.push(format!("query {}", self.query));
         }
         if self.self_label != SelfLabel::None {
             parts.push(format!("self-label {}", self.self_label));
@@ -201,13 +226,6 @@ impl Asker {
         self.used += usize::from(asked);
     }
 
-    /// [`Asker::would_ask`], then [`Asker::record`].
-    pub fn ask(&mut self, config: &LabelConfig, score: f32, remaining: usize) -> bool {
-        let ask = self.would_ask(config, score, remaining);
-        self.record(config, score, ask);
-        ask
-    }
-
     pub fn state(&self, out: &mut LearnerState) {
         out.insert(format!("{PREFIX}used"), vec![self.used as f32]);
         out.insert(
@@ -240,6 +258,13 @@ impl Asker {
 mod tests {
     use super::*;
 
+    /// Decides and records, as a learner does over one episode.
+    fn ask(a: &mut Asker, config: &LabelConfig, score: f32, remaining: usize) -> bool {
+        let yes = a.would_ask(config, score, remaining);
+        a.record(config, score, yes);
+        yes
+    }
+
     #[test]
     fn parses_flags() {
         assert_eq!("entropy".parse::<Query>().unwrap(), Query::Entropy);
@@ -269,7 +294,7 @@ mod tests {
             let mut asked = Vec::new();
             for i in 0..total {
                 let score = ((i * 7919) % 101) as f32;
-                if asker.ask(&config, score, total - i) {
+                if ask(&mut asker, &config, score, total - i) {
                     asked.push(i);
                 }
             }
@@ -294,7 +319,7 @@ mod tests {
         };
         let mut a = Asker::default();
         for i in 0..30 {
-            a.ask(&config, i as f32 * 0.37 % 1.0, 100 - i);
+            ask(&mut a, &config, i as f32 * 0.37 % 1.0, 100 - i);
         }
         let mut s = LearnerState::new();
         a.state(&mut s);
@@ -302,7 +327,10 @@ mod tests {
         b.restore(&s).unwrap();
         for i in 30..60 {
             let x = i as f32 * 0.37 % 1.0;
-            assert_eq!(a.ask(&config, x, 100 - i), b.ask(&config, x, 100 - i));
+            assert_eq!(
+                ask(&mut a, &config, x, 100 - i),
+                ask(&mut b, &config, x, 100 - i)
+            );
         }
     }
 }

@@ -5,8 +5,7 @@ use rand_chacha::ChaCha8Rng;
 use super::LearnError;
 use super::LearnerState;
 use super::config::LearnerConfig;
-use super::learner::{Learner, Signal, Stepper, UpdateStats};
-use super::learner::{neg_entropy_grad, norm};
+use super::learner::{Learner, Signal, Stepper, UpdateStats, entropy_step};
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
 
@@ -38,17 +37,17 @@ impl Learner for Tent {
         _: &mut ChaCha8Rng,
     ) -> UpdateStats {
         let t_len = rollout.actions.len();
-        neg_entropy_grad(tape, 0..t_len, 1.0 / t_len.max(1) as f32);
-        self.grads.fill(0.0);
-        model.backward(params, tape, &mut self.grads, false);
-        let mask = model.adaptable_mask();
-        let grad_norm = norm(mask, &self.grads);
-        self.stepper.ascend(params, &self.grads, mask);
-        UpdateStats {
-            updated: true,
-            grad_norm,
-            reversed_fraction: 0.0,
-        }
+        // Tent does not clip (its gradients are small; see `experiment methods`).
+        entropy_step(
+            model,
+            params,
+            tape,
+            t_len,
+            1.0 / t_len.max(1) as f32,
+            None,
+            &mut self.grads,
+            &mut self.stepper,
+        )
     }
 
     fn state(&self) -> LearnerState {

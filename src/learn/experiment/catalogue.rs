@@ -3,7 +3,7 @@
 
 use super::Variant;
 use crate::learn::adapt::{AdaptConfig, Order};
-use crate::learn::{LearnError, Method, Query, RegKind, SelfLabel};
+use crate::learn::{LearnError, LearnerSettings, Method, RegKind};
 use crate::oracle::OracleSpec;
 
 #[derive(Debug, thiserror::Error)]
@@ -153,105 +153,71 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
             )?);
         }
         "budget" => {
-            let confident = SelfLabel::Predictor {
-                confidence: SELF_LABEL_CONFIDENCE,
-            };
-            let sl = format!("--self-label predictor:{SELF_LABEL_CONFIDENCE}");
-            let rules: [(&str, String, Method, Query, SelfLabel, usize); 8] = [
-                (
-                    "first (paper)",
-                    String::new(),
-                    Method::Feedtta,
-                    Query::First,
-                    SelfLabel::None,
-                    0,
-                ),
-                (
-                    "entropy",
-                    "--query entropy".into(),
-                    Method::Feedtta,
-                    Query::Entropy,
-                    SelfLabel::None,
-                    0,
-                ),
-                (
-                    "uncertain",
-                    "--query uncertain".into(),
-                    Method::Feedtta,
-                    Query::Uncertain,
-                    SelfLabel::None,
-                    0,
-                ),
+            // Each rule as the flags a person would type, turned into a learner by the same
+            // path `adapt` takes, so the captions reproduce the runs exactly. Rules other
+            // than the budgeted default spell out what they leave off (with a budget,
+            // `--query`, `--self-label` and `--baseline` have budgeted defaults).
+            let rule =
+                |query: &str, self_label: String, baseline: &str, replay: usize| LearnerSettings {
+                    query: Some(query.into()),
+                    self_label: Some(self_label),
+                    baseline: Some(baseline.into()),
+                    replay: (replay > 0).then_some(replay),
+                    ..LearnerSettings::default()
+                };
+            let confident = format!("predictor:{SELF_LABEL_CONFIDENCE}");
+            let none = || "none".to_string();
+            let rules = [
+                ("first (paper)", rule("first", none(), "none", 0)),
+                ("entropy", rule("entropy", none(), "none", 0)),
+                ("uncertain", rule("uncertain", none(), "none", 0)),
                 (
                     "first + replay",
-                    format!("--replay {BUDGET_REPLAY}"),
-                    Method::Feedtta,
-                    Query::First,
-                    SelfLabel::None,
-                    BUDGET_REPLAY,
+                    rule("first", none(), "none", BUDGET_REPLAY),
                 ),
                 (
                     "uncertain + self-labels",
-                    format!("--query uncertain {sl}"),
-                    Method::Feedtta,
-                    Query::Uncertain,
-                    confident,
-                    0,
+                    rule("uncertain", confident.clone(), "none", 0),
                 ),
                 (
                     "uncertain + self-labels + replay",
-                    format!("--query uncertain {sl} --replay {BUDGET_REPLAY}"),
-                    Method::Feedtta,
-                    Query::Uncertain,
-                    confident,
-                    BUDGET_REPLAY,
+                    rule("uncertain", confident.clone(), "none", BUDGET_REPLAY),
                 ),
                 (
                     "default with --budget (+ baseline ema:0.9)",
-                    "--query uncertain --self-label predictor:0.7 --baseline ema:0.9".into(),
-                    Method::Feedtta,
-                    Query::Uncertain,
-                    confident,
-                    0,
+                    rule("uncertain", confident, "ema:0.9", 0),
                 ),
                 (
                     "atena",
-                    format!(
-                        "--method atena --lr {ATENA_LR} --query entropy --self-label predictor"
-                    ),
-                    Method::Atena,
-                    Query::Entropy,
-                    SelfLabel::Predictor {
-                        confidence: crate::learn::query::DEFAULT_CONFIDENCE,
+                    LearnerSettings {
+                        method: Some("atena".into()),
+                        lr: Some(ATENA_LR),
+                        query: Some("entropy".into()),
+                        self_label: Some("predictor".into()),
+                        ..LearnerSettings::default()
                     },
-                    0,
                 ),
             ];
-            for (name, flags, m, query, self_label, replay) in rules {
+            for (name, settings) in rules {
                 for budget in BUDGETS {
-                    let (label, budget_flag) = match budget {
-                        Some(n) => (format!("{name}, {n} labels"), format!("--budget {n} ")),
-                        None => (format!("{name}, all labels"), String::new()),
+                    let label = match budget {
+                        Some(n) => format!("{name}, {n} labels"),
+                        None => format!("{name}, all labels"),
                     };
-                    v.push(variant(
-                        &label,
-                        &format!("{budget_flag}{flags}"),
-                        base,
-                        |c| {
-                            method(m)(c);
-                            if m == Method::Atena {
-                                c.learner.lr = ATENA_LR;
-                            }
-                            c.learner.labels.budget = budget;
-                            c.learner.labels.query = query;
-                            c.learner.labels.self_label = self_label;
-                            c.learner.labels.replay = replay;
-                            if name.starts_with("default") {
-                                c.learner.baseline_decay =
-                                    Some(crate::learn::config::BUDGET_BASELINE_DECAY);
-                            }
-                        },
-                    )?);
+                    let settings = LearnerSettings {
+                        budget,
+                        ..settings.clone()
+                    };
+                    let learner =
+                        settings
+                            .config()
+                            .map_err(|source| ExperimentError::BadVariant {
+                                label: label.clone(),
+                                source,
+                            })?;
+                    v.push(variant(&label, &settings.flags(), base, |c| {
+                        c.learner = learner
+                    })?);
                 }
             }
         }

@@ -6,10 +6,12 @@ use std::fmt::Write as _;
 use super::VariantResult;
 use crate::learn::adapt::AdaptReport;
 
-fn delta_sr(r: &AdaptReport) -> f64 {
+/// Stream SR change over the base policy, in points.
+pub fn delta_sr(r: &AdaptReport) -> f64 {
     r.metrics.sr - r.base_metrics.sr
 }
-fn delta_held(r: &AdaptReport) -> f64 {
+/// Held-out SR change over the base policy, in points.
+pub fn delta_held(r: &AdaptReport) -> f64 {
     r.heldout_metrics.sr - r.heldout_base_metrics.sr
 }
 
@@ -205,10 +207,7 @@ pub fn budget_table(results: &[VariantResult]) -> String {
         for rule in &rules {
             let _ = write!(t, "| {rule} |");
             for b in &budgets {
-                match results
-                    .iter()
-                    .find(|v| v.variant.label == format!("{rule}, {b}"))
-                {
+                match budget_variant(results, rule, b) {
                     Some(v) => {
                         let _ = write!(t, " {} |", v.stat(f));
                     }
@@ -219,6 +218,17 @@ pub fn budget_table(results: &[VariantResult]) -> String {
         }
     }
     t
+}
+
+/// The run of `rule` at `budget` (`200 labels`) in a budget experiment.
+pub fn budget_variant<'a>(
+    results: &'a [VariantResult],
+    rule: &str,
+    budget: &str,
+) -> Option<&'a VariantResult> {
+    results
+        .iter()
+        .find(|v| v.variant.label == format!("{rule}, {budget}"))
 }
 
 /// The rules and budgets (`50 labels`, ..., `all labels`) of a budget experiment, in order.

@@ -270,15 +270,10 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             format!(" ({labels})")
         },
     );
-    let pq = &report.predictor;
-    let num = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.3}"));
     println!(
-        "  success predictor vs ground truth over {} episodes: AUROC {}, Brier {}, ECE {}, accuracy {}",
-        pq.judged,
-        num(pq.auroc),
-        num(pq.brier),
-        num(pq.ece),
-        pc(pq.accuracy.map(|a| 100.0 * a))
+        "  success predictor vs ground truth over {} episodes: {}",
+        report.predictor.judged,
+        report.predictor.describe()
     );
     let t = &report.timing;
     println!(

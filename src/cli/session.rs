@@ -186,8 +186,9 @@ fn drive(s: &mut Session, script: &ScriptArgs) -> anyhow::Result<()> {
 /// events there agree with the lines before. Prints the per-command latency.
 fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::Result<()> {
     session::validate_label("--annotator", annotator).map_err(|e| UsageError(e.to_string()))?;
-    let done = s.events().len();
-    for (line, event) in lines.iter().zip(s.events()) {
+    // The predictor's events are the session's own: a line stands for a person's event.
+    let done = s.events().iter().filter(|e| !e.is_auto()).count();
+    for (line, event) in lines.iter().zip(s.events().iter().filter(|e| !e.is_auto())) {
         if !line.decision.matches(event.action) {
             return Err(UsageError(format!(
                 "script line {} says {:?}, but event {} of the session is {:?}: not the script \
@@ -199,7 +200,7 @@ fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::
     }
     if done > lines.len() {
         return Err(UsageError(format!(
-            "the session has {done} events, the script only {} decisions",
+            "the session has {done} events from people, the script only {} decisions",
             lines.len()
         ))
         .into());
@@ -305,6 +306,38 @@ fn print_summary(sm: &Summary, dir: &Path) {
         println!("  annotator       {}", line(&a.overall));
         println!("    last 50       {}", line(&a.last_50));
     }
+    if sm.predicted > 0 {
+        let labels = sm.self_labels.as_ref().map_or(String::new(), |a| {
+            format!(
+                " (accuracy {} %, precision {} %, recall {} %)",
+                pct(a.overall.accuracy),
+                pct(a.overall.precision),
+                pct(a.overall.recall)
+            )
+        });
+        println!(
+            "  predictor       answered {} episodes not asked: {} self-labels{labels}, {} passed",
+            sm.predicted,
+            sm.self_labelled,
+            sm.predicted - sm.self_labelled
+        );
+    }
+    if let Some(q) = &sm.predictor {
+        println!(
+            "  success guess   {} over {} episodes (against the ground truth)",
+            q.describe(),
+            q.judged
+        );
+        let bins: Vec<String> = q
+            .reliability
+            .iter()
+            .map(|b| format!("{:.2}->{:.2} ({})", b.predicted, b.observed, b.episodes))
+            .collect();
+        println!(
+            "    reliability   guessed->observed (episodes): {}",
+            bins.join("  ")
+        );
+    }
     if let Some(u) = sm.update_us_median {
         println!(
             "  updates         {u:.0} us median, last {} us",
@@ -314,15 +347,23 @@ fn print_summary(sm: &Summary, dir: &Path) {
     let c = &sm.curves;
     let n = c.weight_l1.len();
     if n > 0 {
-        println!("  curves          answer  feedback SR  SR (gt)  base SR  weight L1");
+        let predicted = sm.predicted > 0;
+        println!(
+            "  curves          answer  feedback SR{}  SR (gt)  base SR  weight L1",
+            if predicted { "  predictor SR" } else { "" }
+        );
         let step = n.div_ceil(10).max(1);
         let mut shown: Vec<usize> = (step - 1..n).step_by(step).collect();
         if shown.last() != Some(&(n - 1)) {
             shown.push(n - 1);
         }
         for i in shown {
+            let by_predictor = match predicted {
+                true => format!("  {:>12}", pct(c.cumulative_predictor_sr[i])),
+                false => String::new(),
+            };
             println!(
-                "                  {:>6}  {:>11}  {:>7}  {:>7}  {:>9.3}",
+                "                  {:>6}  {:>11}{by_predictor}  {:>7}  {:>7}  {:>9.3}",
                 i + 1,
                 pct(c.cumulative_feedback_sr[i]),
                 pct(c.cumulative_sr.get(i).copied()),

@@ -193,6 +193,20 @@ pub struct ReliabilityBin {
 }
 
 impl PredictorQuality {
+    /// `AUROC 0.712, Brier 0.190, ECE 0.081, accuracy 73.2 %` (`-` for what is absent): how
+    /// `adapt` and `session show` print it.
+    pub fn describe(&self) -> String {
+        let num = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.3}"));
+        format!(
+            "AUROC {}, Brier {}, ECE {}, accuracy {}",
+            num(self.auroc),
+            num(self.brier),
+            num(self.ece),
+            self.accuracy
+                .map_or("-".into(), |a| format!("{:.1} %", 100.0 * a))
+        )
+    }
+
     /// Scores `(guess, truth)` pairs.
     pub fn of(pairs: &[(f32, bool)]) -> PredictorQuality {
         let n = pairs.len();

@@ -86,11 +86,17 @@ fn reorders_or_hides(c: char) -> bool {
 
 /// Checks a name recorded with events (an annotator, a client id): at most 64 characters,
 /// none of them a control, bidirectional or invisible one, so it reads as what it is in
-/// every export.
+/// every export; and not [`super::PREDICTOR`], the session's own name for the episodes it
+/// labels itself.
 pub fn validate_label(what: &str, name: &str) -> Result<(), SessionError> {
     if name.chars().count() > 64 || name.chars().any(|c| c.is_control() || reorders_or_hides(c)) {
         return Err(SessionError::BadSetting(format!(
             "{what}: at most 64 characters, no control, bidirectional or invisible ones"
+        )));
+    }
+    if name == super::PREDICTOR {
+        return Err(SessionError::BadSetting(format!(
+            "{what}: `{name}` is the session's own name for the episodes it labels itself"
         )));
     }
     Ok(())
@@ -155,18 +161,6 @@ impl NewSessionSettings {
             None => crate::learn::adapt::AdaptConfig::default().rollout,
         };
         let learner = self.learner.config()?;
-        let labels = learner.labels;
-        if labels.budget.is_some()
-            || labels.query != crate::learn::Query::First
-            || labels.self_label != crate::learn::SelfLabel::None
-        {
-            // A session shows a person every episode it plays; choosing which to show (and
-            // labelling the rest itself) is `adapt`'s for now.
-            return Err(SessionError::BadSetting(
-                "--budget, --query and --self-label are for `feedtta adapt` and `experiment                  budget`; a session asks about every episode (--replay works in sessions)"
-                    .into(),
-            ));
-        }
         Ok(NewSession {
             world: self.world.clone(),
             split: self.split()?,

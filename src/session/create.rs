@@ -182,6 +182,13 @@ impl Session {
         let mut session =
             Session::assemble(dir, config, world, model, params, entries, Some(store));
         session.advance();
+        // The first episodes are always asked (the asker's warm-up), but the rule is the
+        // session's to apply, not this function's to assume.
+        if let Err(e) = session.settle() {
+            session
+                .warnings
+                .push(format!("the predictor's answer to the first episode: {e}"));
+        }
         Ok(session)
     }
 }

@@ -17,6 +17,8 @@ pub enum SessionError {
     },
     #[error("undo issued at event {got}, but the session is at event {next}: refresh and retry")]
     StaleUndo { next: u64, got: u64 },
+    #[error("{0} was chosen to ask a person; the predictor answers only the others")]
+    ChosenToAsk(EpisodeRef),
     #[error("nothing to undo")]
     NothingToUndo,
     #[error("the session is finished: all {total} episodes are answered")]

@@ -43,12 +43,27 @@ pub enum Command {
         episode: EpisodeRef,
         annotator: Option<String>,
     },
-    /// Revert the last answer and its update; its episode is pending again. `seq` is the
-    /// sequence number the issuer saw as next ([`Session::next_seq`]).
+    /// Revert the last answer a person gave and its update, with the predictor's answers
+    /// after it; its episode is pending again. `seq` is the sequence number the issuer saw as
+    /// next ([`Session::next_seq`]).
     Undo { seq: u64, annotator: Option<String> },
+    /// An episode the session chose not to ask about (`--budget`, `--query`): the learner
+    /// labels it itself (`--self-label`) or passes it, logged with annotator [`PREDICTOR`].
+    /// The session issues these itself right after the episode is rolled out; one for an
+    /// episode chosen to ask is refused.
+    Auto { episode: EpisodeRef },
 }
 
+/// The annotator of the events the session logs for the episodes it did not ask about; no
+/// person may take the name.
+pub const PREDICTOR: &str = "predictor";
+
 impl Event {
+    /// Whether the session logged this for an episode it did not ask about.
+    pub fn is_auto(&self) -> bool {
+        self.action != Action::Undo && self.annotator.as_deref() == Some(PREDICTOR)
+    }
+
     /// Whether every number the event carries is finite (JSON can hold no other).
     pub fn is_finite(&self) -> bool {
         let Some(r) = &self.record else {
@@ -74,29 +89,40 @@ impl Command {
     /// The sequence number the event this command logs will get.
     pub fn seq(&self) -> u64 {
         match self {
-            Command::Feedback { episode, .. } | Command::Skip { episode, .. } => episode.seq,
+            Command::Feedback { episode, .. }
+            | Command::Skip { episode, .. }
+            | Command::Auto { episode } => episode.seq,
             Command::Undo { seq, .. } => *seq,
         }
     }
 
-    /// The action the command's event records.
-    pub fn action(&self) -> Action {
+    /// The annotator the command names.
+    pub fn annotator(&self) -> Option<&str> {
         match self {
-            Command::Feedback { feedback, .. } => Action::of(*feedback),
-            Command::Skip { .. } => Action::Skip,
-            Command::Undo { .. } => Action::Undo,
+            Command::Feedback { annotator, .. }
+            | Command::Skip { annotator, .. }
+            | Command::Undo { annotator, .. } => annotator.as_deref(),
+            Command::Auto { .. } => Some(PREDICTOR),
         }
     }
 
     /// Whether `event` is what applying this command logged (a retry recognised).
     pub fn matches(&self, event: &Event) -> bool {
-        let same_episode = match self {
-            Command::Feedback { episode, .. } | Command::Skip { episode, .. } => {
-                event.episode_id == episode.id
+        let (same_episode, same_action) = match self {
+            Command::Feedback {
+                episode, feedback, ..
+            } => (
+                event.episode_id == episode.id,
+                event.action == Action::of(*feedback),
+            ),
+            Command::Skip { episode, .. } => {
+                (event.episode_id == episode.id, event.action == Action::Skip)
             }
-            Command::Undo { .. } => true,
+            // The learner chose the action: any answer from the predictor.
+            Command::Auto { episode } => (event.episode_id == episode.id, event.is_auto()),
+            Command::Undo { .. } => (true, event.action == Action::Undo),
         };
-        event.seq == self.seq() && event.action == self.action() && same_episode
+        event.seq == self.seq() && same_action && same_episode
     }
 
     /// The command that applies logged event `event` again, with `pending` the episode then
@@ -110,6 +136,9 @@ impl Command {
             });
         }
         let episode = pending?.clone();
+        if event.is_auto() {
+            return Some(Command::Auto { episode });
+        }
         Some(match event.action.feedback() {
             Some(feedback) => Command::Feedback {
                 episode,
@@ -276,9 +305,17 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionErr
         };
         match e.action {
             Action::Undo => {
-                let top = stack
-                    .last()
-                    .map(|&j| events[j].seq)
+                // An undo reverts a person's answer and the predictor's answers after it.
+                let mut depth = stack.len();
+                while depth > 0
+                    && events[stack[depth - 1]].is_auto()
+                    && Some(events[stack[depth - 1]].seq) != e.undone
+                {
+                    depth -= 1;
+                }
+                let top = depth
+                    .checked_sub(1)
+                    .map(|d| events[stack[d]].seq)
                     .ok_or_else(|| corrupt("undo with no answer in effect".into()))?;
                 if e.undone != Some(top) {
                     return Err(corrupt(format!(
@@ -286,7 +323,7 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionErr
                         e.undone
                     )));
                 }
-                stack.pop();
+                stack.truncate(depth - 1);
             }
             action => {
                 let Some(r) = &e.record else {

@@ -50,8 +50,8 @@ pub use config::{
 };
 pub use error::SessionError;
 pub use event::{
-    Action, Command, EpisodeRecord, EpisodeRef, Event, StepRecord, TruthRecord, UpdateRecord,
-    effective, iso8601, now_ms,
+    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, StepRecord, TruthRecord,
+    UpdateRecord, effective, iso8601, now_ms,
 };
 pub use files::{SessionFiles, list};
 pub use replay::{EventObserver, ReplayReport, replay};
@@ -198,8 +198,15 @@ impl Session {
         }
         session.store = Some(store::Store::open(dir, lock, &log)?);
         session.advance();
+        let events = session.events.len();
+        // A crash may have come between a person's answer and the predictor's after it.
+        if let Err(e) = session.settle() {
+            warnings.push(format!(
+                "the predictor's answer to the pending episode: {e}"
+            ));
+        }
         session.resume = ResumeInfo {
-            events: session.events.len(),
+            events,
             checkpoint,
             reexecuted,
             millis: t0.elapsed().as_secs_f64() * 1e3,
@@ -354,7 +361,10 @@ impl Session {
     }
 
     /// Applies a command: on success its event is in the log (fsync'd) and the next episode
-    /// is pending; on error nothing has changed.
+    /// is pending; on error nothing has changed. Then the episodes the session chose not to
+    /// ask about (`--budget`, `--query`) are answered by the predictor, each its own event,
+    /// up to the next episode for a person (see [`Command::Auto`]). The event returned is
+    /// the command's own.
     pub fn apply(&mut self, command: Command) -> Result<&Event, SessionError> {
         self.apply_from(command, None)
     }
@@ -366,28 +376,77 @@ impl Session {
         command: Command,
         client: Option<String>,
     ) -> Result<&Event, SessionError> {
+        if !matches!(command, Command::Auto { .. }) {
+            if command.annotator() == Some(PREDICTOR) {
+                return Err(SessionError::BadSetting(format!(
+                    "annotator `{PREDICTOR}` is the session's own, for the episodes it labels \
+                     itself; choose another name"
+                )));
+            }
+            // A person answers only what is shown: the episodes before it that the
+            // predictor answers come first (they are pending only if logging them failed).
+            self.settle()?;
+        }
+        let at = self.step(command, client)?;
+        if let Err(e) = self.settle() {
+            self.warnings.push(format!(
+                "the predictor's answer to the next episode is not logged yet ({e}); it is \
+                 retried with the next command"
+            ));
+        }
+        Ok(&self.events[at])
+    }
+
+    /// Applies one command, logging one event (its index in `events`): what [`replay`]
+    /// re-executes, event by event.
+    fn step(&mut self, command: Command, client: Option<String>) -> Result<usize, SessionError> {
         match command {
             Command::Feedback {
                 episode,
                 feedback,
                 annotator,
                 revealed_goal,
-            } => self.answer(episode, Some(feedback), annotator, revealed_goal, client),
+            } => self.answer(
+                episode,
+                Label::Asked(Some(feedback)),
+                annotator,
+                revealed_goal,
+                client,
+            ),
             Command::Skip { episode, annotator } => {
-                self.answer(episode, None, annotator, false, client)
+                self.answer(episode, Label::Asked(None), annotator, false, client)
             }
+            Command::Auto { episode } => self.answer(
+                episode,
+                Label::NotAsked,
+                Some(PREDICTOR.to_string()),
+                false,
+                client,
+            ),
             Command::Undo { seq, annotator } => self.undo(seq, annotator, client),
         }
+    }
+
+    /// Logs the predictor's answers to the pending episodes not chosen to ask, until one is
+    /// (or the stream ends).
+    fn settle(&mut self) -> Result<(), SessionError> {
+        while let Some(p) = &self.pending
+            && !p.judged.ask
+        {
+            let episode = p.episode.clone();
+            self.step(Command::Auto { episode }, None)?;
+        }
+        Ok(())
     }
 
     fn answer(
         &mut self,
         episode: EpisodeRef,
-        feedback: Option<Feedback>,
+        label: Label,
         annotator: Option<String>,
         revealed_goal: bool,
         client: Option<String>,
-    ) -> Result<&Event, SessionError> {
+    ) -> Result<usize, SessionError> {
         let Some(p) = self.pending.take() else {
             return Err(if self.next_seq() == episode.seq {
                 SessionError::SessionFinished {
@@ -400,12 +459,20 @@ impl Session {
                 }
             });
         };
-        if p.episode != episode {
+        // Who answers is decided by the episode: a person what was chosen to ask, the
+        // predictor the rest.
+        let asked = matches!(label, Label::Asked(_));
+        if p.episode != episode || asked != p.judged.ask {
             let pending = Some(p.episode.clone());
+            let chosen = p.episode == episode && !asked;
             self.pending = Some(p);
-            return Err(SessionError::StaleEpisode {
-                pending,
-                got: episode,
+            return Err(if chosen {
+                SessionError::ChosenToAsk(episode)
+            } else {
+                SessionError::StaleEpisode {
+                    pending,
+                    got: episode,
+                }
             });
         }
         let before = self.online.snapshot();
@@ -415,19 +482,17 @@ impl Session {
         let truth = Verdict::of(&p.score);
         let t0 = Instant::now();
         // An external session's learner is `none` (see `create`): it changes nothing.
-        let stats = self
-            .online
-            .learn(
-                &world,
-                self.config.split,
-                p.task,
-                p.index,
-                &p.rollout,
-                &p.judged,
-                Label::Asked(feedback),
-                truth,
-            )
-            .stats;
+        let learned = self.online.learn(
+            &world,
+            self.config.split,
+            p.task,
+            p.index,
+            &p.rollout,
+            &p.judged,
+            label,
+            truth,
+        );
+        let (stats, feedback) = (learned.stats, learned.feedback);
         let micros = t0.elapsed().as_secs_f64() * 1e6;
         let action = match feedback {
             Some(Feedback::Success) => Action::Success,
@@ -511,7 +576,7 @@ impl Session {
             self.recent.pop_front();
         }
         self.after_event();
-        Ok(self.last_event())
+        Ok(self.events.len() - 1)
     }
 
     fn undo(
@@ -519,18 +584,20 @@ impl Session {
         seq: u64,
         annotator: Option<String>,
         client: Option<String>,
-    ) -> Result<&Event, SessionError> {
+    ) -> Result<usize, SessionError> {
         if seq != self.next_seq() {
             return Err(SessionError::StaleUndo {
                 next: self.next_seq(),
                 got: seq,
             });
         }
-        let Some(&top) = self.stack.last() else {
+        // The person's last answer, under the predictor's answers after it (which were
+        // made from the state it left, so they go with it).
+        let Some(depth) = self.stack.iter().rposition(|&i| !self.events[i].is_auto()) else {
             return Err(SessionError::NothingToUndo);
         };
+        let top = self.stack[depth];
         let current = self.online.snapshot();
-        let depth = self.stack.len() - 1;
         // Rebuilding re-rolls episodes on the agent's tape: on any failure, put the state
         // back and roll the pending episode out again so the tape is its forward pass.
         if let Err(e) = self.rebuild(depth) {
@@ -558,16 +625,12 @@ impl Session {
             self.advance();
             return Err(e);
         }
-        self.stack.pop();
+        self.stack.truncate(depth);
         self.recent.retain(|(d, _, _)| *d <= depth);
         self.events.push(event);
         self.after_event();
         self.advance();
-        Ok(self.last_event())
-    }
-
-    fn last_event(&self) -> &Event {
-        &self.events[self.events.len() - 1]
+        Ok(self.events.len() - 1)
     }
 
     /// Writes a checkpoint when one is due. The event is already safe in the log, so a

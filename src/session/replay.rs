@@ -78,7 +78,11 @@ pub fn replay(
         }
         let command = Command::again(logged, s.pending.as_ref().map(|p| &p.episode))
             .ok_or_else(|| divergence("an answer after the stream's end".into()))?;
-        let event = s.apply(command).map_err(|e| divergence(e.to_string()))?;
+        // One event at a time: the predictor's answers are in the log as their own lines.
+        let at = s
+            .step(command, logged.client.clone())
+            .map_err(|e| divergence(e.to_string()))?;
+        let event = &s.events[at];
         if event.params_digest != logged.params_digest {
             return Err(divergence(format!(
                 "parameter digest {} after the event, the log has {}",
@@ -210,7 +214,10 @@ impl Session {
             r.index,
             &played.rollout,
             &judged,
-            Label::Asked(r.feedback),
+            match e.is_auto() {
+                true => Label::NotAsked,
+                false => Label::Asked(r.feedback),
+            },
             Verdict::of(&played.score),
         );
         let d = digest(self.online.params());

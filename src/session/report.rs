@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::{Action, Event, SessionConfig, SessionFiles, iso8601};
 use crate::learn::Method;
+use crate::learn::predictor::PredictorQuality;
 pub use crate::metrics::Agreement;
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
 use crate::oracle::Feedback;
@@ -21,8 +22,11 @@ pub struct AnnotatorStats {
 /// One point per answer in effect, in stream order.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct SessionCurves {
-    /// Share of the labels so far that said success (skips do not count).
+    /// Share of the person's labels so far that said success (skips do not count).
     pub cumulative_feedback_sr: Vec<Option<f64>>,
+    /// The same for the labels the predictor gave the episodes not asked (all `None` when
+    /// the session asks about every episode).
+    pub cumulative_predictor_sr: Vec<Option<f64>>,
     /// Ground-truth SR of the adapted policy's episodes so far.
     pub cumulative_sr: Vec<f64>,
     /// Ground-truth SR of the base policy on the same episodes.
@@ -40,21 +44,32 @@ pub struct Summary {
     pub learner: String,
     /// Stream length.
     pub episodes: usize,
-    /// Answers in effect (labels and skips).
+    /// Answers in effect (labels and skips, a person's and the predictor's).
     pub answered: usize,
+    /// A person's labels in effect, those saying success, a person's skips.
     pub labelled: usize,
     pub labelled_success: usize,
     pub skipped: usize,
+    /// Episodes not asked, answered by the predictor, and those it labelled (the rest it
+    /// passed: not confident enough).
+    pub predicted: usize,
+    pub self_labelled: usize,
     pub events: usize,
     pub undos: usize,
-    /// Share of labels saying success, in percent.
+    /// Share of a person's labels saying success, in percent.
     pub feedback_sr: Option<f64>,
     /// Ground truth of the answered episodes (adapted policy, as shown) and of the base
     /// policy on them; ASR/PSR/CSR compare the two.
     pub metrics: Option<Metrics>,
     pub base_metrics: Option<Metrics>,
     pub rates: Option<AdaptationRates>,
+    /// A person's labels against the ground truth.
     pub annotator: Option<AnnotatorStats>,
+    /// The predictor's own labels against the ground truth.
+    pub self_labels: Option<AnnotatorStats>,
+    /// The predictor's guesses against the ground truth, over the episodes answered after
+    /// its first label (as `adapt --json` reports them); `None` when nothing was judged.
+    pub predictor: Option<PredictorQuality>,
     pub update_us_median: Option<f64>,
     pub last_update_us: Option<f64>,
     pub curves: SessionCurves,
@@ -63,29 +78,56 @@ pub struct Summary {
 impl Summary {
     pub fn new(config: &SessionConfig, events: &[Event], stack: &[usize]) -> Summary {
         let answers: Vec<&Event> = stack.iter().map(|&i| &events[i]).collect();
-        let records: Vec<&super::EpisodeRecord> =
-            answers.iter().filter_map(|e| e.record.as_deref()).collect();
-        let labelled: Vec<Feedback> = records.iter().filter_map(|r| r.feedback).collect();
+        // (record, whether the predictor answered it)
+        let records: Vec<(&super::EpisodeRecord, bool)> = answers
+            .iter()
+            .filter_map(|e| Some((e.record.as_deref()?, e.is_auto())))
+            .collect();
+        let by = |auto: bool| -> Vec<&super::EpisodeRecord> {
+            records
+                .iter()
+                .filter(|(_, a)| *a == auto)
+                .map(|(r, _)| *r)
+                .collect()
+        };
+        let (person, predicted) = (by(false), by(true));
+        let labelled: Vec<Feedback> = person.iter().filter_map(|r| r.feedback).collect();
         let successes = labelled.iter().filter(|f| **f == Feedback::Success).count();
-        let truths: Vec<&super::TruthRecord> =
-            records.iter().filter_map(|r| r.truth.as_ref()).collect();
+        let truths: Vec<&super::TruthRecord> = records
+            .iter()
+            .filter_map(|(r, _)| r.truth.as_ref())
+            .collect();
         let known = !truths.is_empty() && truths.len() == records.len();
         let scores: Vec<EpisodeScore> = truths.iter().map(|t| t.score.clone()).collect();
         let base: Vec<EpisodeScore> = truths.iter().map(|t| t.base.clone()).collect();
-        let pairs: Vec<(Feedback, bool)> = records
-            .iter()
-            .filter_map(|r| Some((r.feedback?, r.truth.as_ref()?.success)))
-            .collect();
+        let agreement = |rs: &[&super::EpisodeRecord]| {
+            let pairs: Vec<(Feedback, bool)> = rs
+                .iter()
+                .filter_map(|r| Some((r.feedback?, r.truth.as_ref()?.success)))
+                .collect();
+            (!pairs.is_empty()).then(|| AnnotatorStats {
+                overall: Agreement::of(pairs.iter().copied()),
+                last_50: Agreement::of(pairs[pairs.len().saturating_sub(50)..].iter().copied()),
+            })
+        };
         let mut curves = SessionCurves::default();
-        let (mut given, mut pos, mut hits, mut base_hits) = (0usize, 0usize, 0usize, 0usize);
-        for (n, r) in records.iter().enumerate() {
-            if let Some(f) = r.feedback {
-                given += 1;
-                pos += usize::from(f == Feedback::Success);
+        let (mut hits, mut base_hits) = (0usize, 0usize);
+        // (labels, saying success) of a person and of the predictor
+        let mut tally = [(0usize, 0usize); 2];
+        let share = |(n, pos): (usize, usize)| (n > 0).then(|| 100.0 * pos as f64 / n as f64);
+        // The predictor learns from a person's labels only; a guess counts once it has one.
+        let mut guesses: Vec<(f32, bool)> = Vec::new();
+        for (n, (r, auto)) in records.iter().enumerate() {
+            if let (Some(g), Some(t), true) = (r.success_estimate, &r.truth, tally[0].0 > 0) {
+                guesses.push((g, t.success));
             }
-            curves
-                .cumulative_feedback_sr
-                .push((given > 0).then(|| 100.0 * pos as f64 / given as f64));
+            if let Some(f) = r.feedback {
+                let t = &mut tally[usize::from(*auto)];
+                t.0 += 1;
+                t.1 += usize::from(f == Feedback::Success);
+            }
+            curves.cumulative_feedback_sr.push(share(tally[0]));
+            curves.cumulative_predictor_sr.push(share(tally[1]));
             if let Some(t) = &r.truth {
                 hits += usize::from(t.score.success);
                 base_hits += usize::from(t.base.success);
@@ -100,6 +142,7 @@ impl Summary {
         }
         let mut micros: Vec<f64> = records
             .iter()
+            .map(|(r, _)| r)
             .filter(|r| r.update.updated)
             .map(|r| r.update.micros)
             .collect();
@@ -116,7 +159,9 @@ impl Summary {
             answered: records.len(),
             labelled: labelled.len(),
             labelled_success: successes,
-            skipped: records.len() - labelled.len(),
+            skipped: person.len() - labelled.len(),
+            predicted: predicted.len(),
+            self_labelled: predicted.iter().filter(|r| r.feedback.is_some()).count(),
             events: events.len(),
             undos: events.iter().filter(|e| e.action == Action::Undo).count(),
             feedback_sr: (!labelled.is_empty())
@@ -124,10 +169,9 @@ impl Summary {
             metrics: known.then(|| summarize(&scores)),
             base_metrics: known.then(|| summarize(&base)),
             rates: known.then(|| adaptation_rates(&succ(&base), &succ(&scores))),
-            annotator: (!pairs.is_empty()).then(|| AnnotatorStats {
-                overall: Agreement::of(pairs.iter().copied()),
-                last_50: Agreement::of(pairs[pairs.len().saturating_sub(50)..].iter().copied()),
-            }),
+            annotator: agreement(&person),
+            self_labels: agreement(&predicted),
+            predictor: (!guesses.is_empty()).then(|| PredictorQuality::of(&guesses)),
             update_us_median: (!micros.is_empty()).then(|| micros[micros.len() / 2]),
             last_update_us,
             curves,

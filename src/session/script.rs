@@ -11,10 +11,11 @@
 //! success ana      # an optional second word names the annotator
 //! ```
 //!
-//! Line `i` of the decisions stands for event `i` of the log, so running a script on a
-//! session that already has events checks that they agree with its first lines and goes on
-//! from there: a script interrupted at any point (even by `kill -9`) is finished by running
-//! it again.
+//! Line `i` of the decisions stands for event `i` of the log not logged by the predictor
+//! (the episodes a session with `--budget` or `--query` does not ask about are answered by
+//! the session itself, see [`Command::Auto`]), so running a script on a session that
+//! already has events checks that they agree with its first lines and goes on from there: a
+//! script interrupted at any point (even by `kill -9`) is finished by running it again.
 
 use std::path::Path;
 

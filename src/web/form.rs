@@ -47,6 +47,15 @@ pub struct CreateRequest {
     pub lr: Option<String>,
     #[serde(default, deserialize_with = "text_or_number")]
     pub episodes: Option<String>,
+    /// Most episodes asked (`--budget`); the session answers the rest itself.
+    #[serde(default, deserialize_with = "text_or_number")]
+    pub budget: Option<String>,
+    /// `first`, `entropy` or `uncertain` (`--query`).
+    #[serde(default)]
+    pub query: Option<String>,
+    /// `none` or `predictor[:CONFIDENCE]` (`--self-label`).
+    #[serde(default, rename = "self_label")]
+    pub self_label: Option<String>,
     #[serde(default, deserialize_with = "text_or_number")]
     pub seed: Option<String>,
 }
@@ -81,6 +90,9 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
             p: field(&req.p, "p")?,
             alpha: field(&req.alpha, "alpha")?,
             lr: field(&req.lr, "lr")?,
+            budget: field(&req.budget, "budget")?,
+            query: text(&req.query),
+            self_label: text(&req.self_label),
             ..LearnerSettings::default()
         },
         rollout: None,

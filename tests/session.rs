@@ -667,3 +667,172 @@ fn label_reuse_and_the_predictor_survive_undo_reopen_and_replay() {
     let r = replay(&parts, &mut |_, _| {}, None).unwrap();
     assert_eq!(r.final_params_digest, a.params_digest());
 }
+
+/// The settings `--budget N` gives (uncertain queries, self-labels at 0.7, the baseline).
+fn budgeted(episodes: usize, budget: usize, seed: u64) -> NewSession {
+    let learner = feedtta::learn::LearnerSettings {
+        budget: Some(budget),
+        ..Default::default()
+    };
+    NewSession {
+        learner: learner.config().unwrap(),
+        ..settings(episodes, 7, seed)
+    }
+}
+
+/// A session with a budget shows a person only the episodes it chose to ask: the others
+/// are answered by the predictor as events of their own (labelled when it is confident,
+/// passed otherwise), never more than the budget is asked, undo goes back to the state
+/// before the person's last answer (the predictor's answers after it go with it), and the
+/// log reopens and replays to the same parameters.
+#[test]
+fn a_budgeted_session_asks_only_its_chosen_episodes_and_undo_takes_the_predictors_answers_with_it()
+{
+    let config = budgeted(90, 12, 3);
+    let script = "gt\nfail\ngt\ngt\nundo\nsuccess\ngt\ngt\ngt\nundo\nundo\ngt\ngt\ngt\nskip\ngt\ngt\ngt\ngt\ngt\ngt\ngt\n";
+    let dir = tmp("budget-whole");
+    let mut s = Session::create(&dir, &config).unwrap();
+    // The state a person saw before each answer in effect.
+    let mut before: Vec<String> = Vec::new();
+    let mut applied = 0;
+    for l in parse_script(script, Path::new("inline")).unwrap() {
+        let Some(p) = s.pending() else { break };
+        assert!(
+            p.judged.ask,
+            "a person is shown only episodes chosen to ask"
+        );
+        match l.decision {
+            Decision::Undo => {
+                let seq = decide(&mut s, l.decision).unwrap().seq;
+                assert_eq!(
+                    s.params_digest(),
+                    before.pop().unwrap(),
+                    "undo at event {seq}"
+                );
+                assert_eq!(s.events().last().unwrap().action, Action::Undo);
+            }
+            d => {
+                before.push(s.params_digest());
+                decide(&mut s, d).unwrap();
+            }
+        }
+        applied += 1;
+    }
+    assert!(
+        applied < script.lines().count(),
+        "the script ran out before the budget"
+    );
+    assert!(
+        s.pending().is_none(),
+        "the budget is spent: the predictor answered the rest"
+    );
+    let sm = s.summary();
+    assert_eq!(sm.answered, 90);
+    assert_eq!(sm.labelled + sm.skipped, 12, "{sm:?}");
+    assert_eq!(sm.predicted, 90 - 12);
+    assert!(
+        sm.self_labelled > 0 && sm.self_labelled < sm.predicted,
+        "{sm:?}"
+    );
+    assert!(
+        sm.predictor.as_ref().is_some_and(|q| q.judged > 60),
+        "{sm:?}"
+    );
+    for e in s.answers().filter(|e| e.is_auto()) {
+        let r = e.record.as_ref().unwrap();
+        let g = r.success_estimate.unwrap();
+        let expected = match g {
+            g if g >= 0.7 => Some(Feedback::Success),
+            g if g <= 0.3 => Some(Feedback::Fail),
+            _ => None,
+        };
+        assert_eq!(r.feedback, expected, "event {} guessed {g}", e.seq);
+    }
+    // Nobody may answer as the predictor, nor have it answer what a person is asked.
+    let (dir2, mut t) = (tmp("budget-refusals"), None);
+    t.replace(Session::create(&dir2, &config).unwrap());
+    let t = t.as_mut().unwrap();
+    let episode = t.pending().unwrap().episode.clone();
+    let as_predictor = Command::Skip {
+        episode: episode.clone(),
+        annotator: Some("predictor".into()),
+    };
+    assert!(matches!(
+        t.apply(as_predictor),
+        Err(SessionError::BadSetting(_))
+    ));
+    let auto = Command::Auto {
+        episode: episode.clone(),
+    };
+    assert!(matches!(t.apply(auto), Err(SessionError::ChosenToAsk(_))));
+    assert!(t.events().is_empty());
+    // Reopened between lines (from checkpoints) and replayed: the same parameters.
+    let parts = tmp("budget-parts");
+    let mut b = Session::create(&parts, &config).unwrap();
+    for (i, l) in parse_script(script, Path::new("inline"))
+        .unwrap()
+        .into_iter()
+        .take(applied)
+        .enumerate()
+    {
+        decide(&mut b, l.decision).unwrap();
+        if i % 4 == 2 {
+            drop(b);
+            b = Session::open(&parts).unwrap();
+        }
+    }
+    assert_eq!(b.params_digest(), s.params_digest());
+    assert_eq!(b.events().len(), s.events().len());
+    drop(b);
+    let r = replay(&parts, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, s.params_digest());
+}
+
+/// `session new --budget --query entropy --script` interrupted, then finished by `session
+/// run` with the whole script, ends where one uninterrupted run does: a script's lines are
+/// the person's events, the predictor's are the session's own.
+#[test]
+fn a_session_with_a_query_rule_replays_from_its_script() {
+    let root = tmp("query-script");
+    std::fs::create_dir_all(&root).unwrap();
+    let whole = "gt\ngt\nfail\ngt\nundo\ngt\nsuccess\ngt\ngt\nskip\ngt\ngt\ngt\n";
+    let half: String = whole.lines().take(6).map(|l| format!("{l}\n")).collect();
+    std::fs::write(root.join("whole.txt"), whole).unwrap();
+    std::fs::write(root.join("half.txt"), half).unwrap();
+    let new = |name: &str, script: &str| {
+        let out = common::feedtta()
+            .current_dir(&root)
+            .args([
+                "session",
+                "new",
+                name,
+                "--world",
+                "synth:7",
+                "--episodes",
+                "80",
+            ])
+            .args(["--budget", "11", "--query", "entropy", "--policy"])
+            .arg(policy())
+            .args(["--script", script])
+            .output()
+            .unwrap();
+        succeeded(&out)
+    };
+    let digest = |out: &str| out.lines().last().unwrap().to_string();
+    let one = digest(&new("one", "whole.txt"));
+    new("two", "half.txt");
+    let out = common::feedtta()
+        .current_dir(&root)
+        .args(["session", "run", "two", "--script", "whole.txt"])
+        .output()
+        .unwrap();
+    let text = succeeded(&out);
+    assert!(text.contains("skipping the first 6 script lines"), "{text}");
+    assert_eq!(digest(&text), one);
+    assert!(one.starts_with("parameters "), "{one}");
+    let files = SessionFiles::read(&root.join("sessions").join("two")).unwrap();
+    let auto = files.events.iter().filter(|e| e.is_auto()).count();
+    assert!(auto > 0, "entropy queries left episodes to the predictor");
+    let r = replay(&root.join("sessions").join("two"), &mut |_, _| {}, None).unwrap();
+    assert_eq!(format!("parameters {}", r.final_params_digest), one);
+}

@@ -138,6 +138,11 @@
       case "g":
         if (!revealed && !finished) window.location.assign("/s/" + encodeURIComponent(name) + "?reveal=1");
         break;
+      case "p": {
+        const guess = document.getElementById("guess");
+        if (guess) guess.open = !guess.open;
+        break;
+      }
       case "ArrowLeft": case "h": show(step - 1); break;
       case "ArrowRight": case "l": show(step + 1); break;
       case " ": play(); break;

@@ -333,3 +333,60 @@ fn without_a_terminal_annotate_says_so_and_exits_2() {
 fn tmp(name: &str) -> PathBuf {
     scratch("tui", name)
 }
+
+/// The predictor's guess is hidden until the person asks for it (`p`), hidden again at the
+/// next episode, and echoed after every answer; in a session with a budget the episodes it
+/// answered itself are counted, not shown, and undo still reverts the person's answer.
+#[test]
+fn the_guess_shows_on_request_and_after_the_answer() {
+    let learner = feedtta::learn::LearnerSettings {
+        budget: Some(3),
+        ..Default::default()
+    };
+    let mut s = Session::create(
+        &tmp("guess"),
+        &NewSession {
+            world: "synth:7".into(),
+            split: Split::ValUnseen,
+            policy: policy(),
+            learner: learner.config().unwrap(),
+            rollout: AdaptConfig::default().rollout,
+            seed: 1,
+            episodes: Some(12),
+            checkpoint_every: 25,
+            trajectories: None,
+        },
+    )
+    .unwrap();
+    let mut app = app_for(&s);
+    let guess = s.pending().unwrap().judged.guess;
+    let line = format!("predictor's guess: {:.0} % success", 100.0 * guess);
+    assert!(!screen(&app, 120, 40).contains("predictor's guess:"));
+    app.on_key(key('p'));
+    assert!(screen(&app, 120, 40).contains(&line), "{line}");
+    press(&mut app, &mut s, 'f');
+    let shown = screen(&app, 160, 40);
+    assert!(
+        !shown.contains("predictor's guess:"),
+        "hidden at the next episode"
+    );
+    assert!(
+        shown.contains(&format!(
+            "you said fail to {}",
+            s.answers().next().unwrap().episode_id
+        )),
+        "{shown}"
+    );
+    assert!(shown.contains(&format!("predictor: {:.0} % success", 100.0 * guess)));
+    // The budget of 3 is spent after three answers: the predictor answers the rest.
+    press(&mut app, &mut s, 's');
+    press(&mut app, &mut s, 'f');
+    assert!(s.pending().is_none());
+    let view = app.view.as_ref().unwrap();
+    assert_eq!((view.labelled, view.predicted), (3, 9));
+    assert!(screen(&app, 160, 40).contains("(+9 by predictor)"));
+    assert!(view.last_answer.as_ref().unwrap().predicted_after > 0);
+    press(&mut app, &mut s, 'u');
+    assert_eq!(s.summary().labelled, 2);
+    assert!(s.pending().unwrap().judged.ask);
+}

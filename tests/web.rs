@@ -598,7 +598,8 @@ async fn names_cannot_hide_text_or_run_formulas() {
     let (app, _, _) = app("names");
     let v = create(&app, "n1", 4).await;
     let pending = &v["pending"];
-    for bad in ["ana\u{202e}gnp.exe", "zero\u{200b}width"] {
+    // ... nor take the name of the session's own predictor.
+    for bad in ["ana\u{202e}gnp.exe", "zero\u{200b}width", "predictor"] {
         let answer = json!({"episode_id": pending["episode_id"], "seq": pending["seq"],
                             "feedback": "fail", "annotator": bad});
         let (s, _) = json_of(&app, post("/api/sessions/n1/feedback", answer)).await;
@@ -692,4 +693,62 @@ async fn opening_a_session_holds_up_no_other() {
         "the other session answered in {small:?} while the big one took {open:?} to open"
     );
     state.hub.close_all();
+}
+
+/// A session created with a label budget asks the browser about only its chosen episodes:
+/// the page offers the predictor's guess folded away (shown on `p`), after the budget the
+/// predictor has answered the rest, and the summary shows its labels, its quality and the
+/// reliability curve.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_budgeted_session_asks_the_browser_only_its_chosen_episodes() {
+    let (app, _state, _root) = app("budget");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "b", "world": "synth:7", "episodes": 10, "seed": 3, "budget": 2}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let (_, page, _) = send(&app, get("/s/b")).await;
+    assert!(
+        page.contains(r#"<details id="guess"><summary>Predictor's guess"#),
+        "{page}"
+    );
+    for _ in 0..2 {
+        let (_, st) = json_of(&app, get("/api/sessions/b")).await;
+        let (ep, seq) = (&st["pending"]["episode_id"], &st["pending"]["seq"]);
+        let (s, a) = json_of(
+            &app,
+            post(
+                "/api/sessions/b/feedback",
+                json!({"episode_id": ep, "seq": seq, "feedback": "fail"}),
+            ),
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK, "{a}");
+    }
+    let (_, st) = json_of(&app, get("/api/sessions/b")).await;
+    assert!(
+        st["pending"].is_null(),
+        "the predictor answered the rest: {st}"
+    );
+    let (_, page, _) = send(&app, get("/s/b")).await;
+    assert!(page.contains("you said fail to"), "{page}");
+    assert!(page.contains("(+8 by the predictor)"), "{page}");
+    let (_, summary, _) = send(&app, get("/s/b/summary")).await;
+    for what in [
+        "answered 8 episodes not asked",
+        "success guess",
+        "reliability",
+    ] {
+        assert!(summary.contains(what), "{what}: {summary}");
+    }
+    let (s, v) = json_of(
+        &app,
+        post("/api/sessions", json!({"name": "c", "budget": "lots"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
 }

@@ -306,37 +306,9 @@ fn print_summary(sm: &Summary, dir: &Path) {
         println!("  annotator       {}", line(&a.overall));
         println!("    last 50       {}", line(&a.last_50));
     }
-    if sm.predicted > 0 {
-        let labels = sm.self_labels.as_ref().map_or(String::new(), |a| {
-            format!(
-                " (accuracy {} %, precision {} %, recall {} %)",
-                pct(a.overall.accuracy),
-                pct(a.overall.precision),
-                pct(a.overall.recall)
-            )
-        });
-        println!(
-            "  predictor       answered {} episodes not asked: {} self-labels{labels}, {} passed",
-            sm.predicted,
-            sm.self_labelled,
-            sm.predicted - sm.self_labelled
-        );
-    }
-    if let Some(q) = &sm.predictor {
-        println!(
-            "  success guess   {} over {} episodes (against the ground truth)",
-            q.describe(),
-            q.judged
-        );
-        let bins: Vec<String> = q
-            .reliability
-            .iter()
-            .map(|b| format!("{:.2}->{:.2} ({})", b.predicted, b.observed, b.episodes))
-            .collect();
-        println!(
-            "    reliability   guessed->observed (episodes): {}",
-            bins.join("  ")
-        );
+    for (what, text) in sm.predictor_lines() {
+        let indent = if what == "reliability" { "    " } else { "  " };
+        println!("{indent}{what:<width$}{text}", width = 16 - indent.len());
     }
     if let Some(u) = sm.update_us_median {
         println!(

@@ -179,6 +179,54 @@ impl Summary {
     }
 }
 
+impl Summary {
+    /// What the predictor did, in words, for `session show` and the web summary: the
+    /// episodes it answered (with its labels against the ground truth), its guesses'
+    /// quality, and the reliability curve. Empty when it neither answered nor judged.
+    pub fn predictor_lines(&self) -> Vec<(&'static str, String)> {
+        let mut out = Vec::new();
+        if self.predicted > 0 {
+            let labels = self.self_labels.as_ref().map_or(String::new(), |a| {
+                format!(
+                    " (accuracy {} %, precision {} %, recall {} %)",
+                    percent(a.overall.accuracy, "-", ""),
+                    percent(a.overall.precision, "-", ""),
+                    percent(a.overall.recall, "-", "")
+                )
+            });
+            out.push((
+                "predictor",
+                format!(
+                    "answered {} episodes not asked: {} self-labels{labels}, {} passed",
+                    self.predicted,
+                    self.self_labelled,
+                    self.predicted - self.self_labelled
+                ),
+            ));
+        }
+        if let Some(q) = &self.predictor {
+            out.push((
+                "success guess",
+                format!(
+                    "{} over {} episodes (against the ground truth)",
+                    q.describe(),
+                    q.judged
+                ),
+            ));
+            let bins: Vec<String> = q
+                .reliability
+                .iter()
+                .map(|b| format!("{:.2}->{:.2} ({})", b.predicted, b.observed, b.episodes))
+                .collect();
+            out.push((
+                "reliability",
+                format!("guessed->observed (episodes): {}", bins.join("  ")),
+            ));
+        }
+        out
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ExportFormat {
     Jsonl,

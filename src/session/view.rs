@@ -4,6 +4,7 @@
 use std::sync::Arc;
 
 use super::{EpisodeRef, Session, SessionCurves, StepRecord};
+use crate::oracle::Feedback;
 use crate::world::{Goal, Split, Vp, World};
 
 /// The pending episode as drawn.
@@ -26,6 +27,45 @@ pub struct PendingView {
     pub expert: Vec<Vp>,
     pub goal: Vp,
     pub goal_object: Option<String>,
+    /// The success predictor's guess for this episode, P(success) from the policy's own
+    /// signals (never the goal). Front ends show it before the answer only when asked, so
+    /// it does not sway the person; `None` for another agent's episodes.
+    pub guess: Option<f32>,
+}
+
+/// A person's last answer in effect, with what the predictor guessed for it and did after.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LastAnswer {
+    pub episode_id: String,
+    /// `None`: skipped.
+    pub feedback: Option<Feedback>,
+    pub guess: Option<f32>,
+    /// Episodes the predictor answered since (not asked), and of them those it labelled.
+    pub predicted_after: usize,
+    pub labelled_after: usize,
+}
+
+impl LastAnswer {
+    /// `you said fail to 3233_0 · predictor: 72 % success · then it answered 3 itself (2
+    /// labelled)`: the line both front ends show after an answer.
+    pub fn describe(&self) -> String {
+        let said = match self.feedback {
+            Some(Feedback::Success) => "said success to",
+            Some(Feedback::Fail) => "said fail to",
+            None => "skipped",
+        };
+        let mut out = format!("you {said} {}", self.episode_id);
+        if let Some(g) = self.guess {
+            out += &format!(" · predictor: {:.0} % success", 100.0 * g);
+        }
+        if self.predicted_after > 0 {
+            out += &format!(
+                " · then it answered {} itself ({} labelled)",
+                self.predicted_after, self.labelled_after
+            );
+        }
+        out
+    }
 }
 
 impl PendingView {
@@ -56,6 +96,9 @@ pub struct View {
     pub ground_truth_sr: Option<f64>,
     pub base_sr: Option<f64>,
     pub labelled: usize,
+    /// Episodes the predictor answered (not asked) so far.
+    pub predicted: usize,
+    pub last_answer: Option<LastAnswer>,
     pub last_update_us: Option<f64>,
     /// What the last event was, for the status line.
     pub last_event: Option<String>,
@@ -94,6 +137,29 @@ impl View {
                     Goal::Object { object, .. } => Some(scene.objects[*object].category.clone()),
                     Goal::Viewpoint => None,
                 },
+                guess: (!session.is_external()).then_some(p.judged.guess),
+            }
+        });
+        let answers: Vec<&super::Event> = session.answers().collect();
+        let person = answers.iter().rposition(|e| !e.is_auto());
+        let undone = session
+            .events()
+            .last()
+            .is_some_and(|e| e.action == super::Action::Undo);
+        // Echoed only right after it was given (after an undo the status says so instead).
+        let last_answer = person.filter(|_| !undone).map(|i| {
+            let e = answers[i];
+            let after = &answers[i + 1..];
+            let record = e.record.as_deref();
+            LastAnswer {
+                episode_id: e.episode_id.clone(),
+                feedback: record.and_then(|r| r.feedback),
+                guess: record.and_then(|r| r.success_estimate),
+                predicted_after: after.len(),
+                labelled_after: after
+                    .iter()
+                    .filter(|e| e.record.as_ref().is_some_and(|r| r.feedback.is_some()))
+                    .count(),
             }
         });
         let last_event = session.events().last().map(|e| {
@@ -114,12 +180,15 @@ impl View {
             learner: config.learner.describe(),
             progress: session.progress(),
             next_seq: session.next_seq(),
-            can_undo: session.progress().0 > 0,
+            // Undo reverts a person's answer (the predictor's go with it).
+            can_undo: person.is_some(),
             pending,
             feedback_sr: summary.feedback_sr,
             ground_truth_sr: summary.metrics.as_ref().map(|m| m.sr),
             base_sr: summary.base_metrics.as_ref().map(|m| m.sr),
             labelled: summary.labelled,
+            predicted: summary.predicted,
+            last_answer,
             last_update_us: summary.last_update_us,
             curves: summary.curves,
             last_event,

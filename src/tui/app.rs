@@ -85,6 +85,9 @@ pub struct App {
     pub step: usize,
     /// The expert path and goal of this episode.
     pub reveal: Reveal,
+    /// Whether the predictor's guess for this episode is shown before the answer: off at
+    /// every new episode, so the person judges first unless they ask.
+    pub show_guess: bool,
     pub message: Option<String>,
     /// The panorama at (episode seq, step), rendered once per position.
     pub pano: Option<(u64, usize, RgbImage)>,
@@ -107,6 +110,7 @@ impl App {
             mode: Mode::Watching,
             step: 0,
             reveal: Reveal::Hidden,
+            show_guess: false,
             message: None,
             pano: None,
             seen: Vec::new(),
@@ -195,6 +199,7 @@ impl App {
                     Reveal::Hidden | Reveal::HiddenAgain => Reveal::Shown,
                 };
             }
+            Intent::Guess => self.show_guess = !self.show_guess,
             Intent::Success | Intent::Fail | Intent::Skip => return self.answer(intent),
             Intent::Undo => {
                 let view = self.view.as_ref()?;
@@ -273,6 +278,7 @@ impl App {
                 (_, false) => Mode::Watching,
             };
             self.reveal = Reveal::Hidden;
+            self.show_guess = false;
         }
         self.view = Some(*view);
         self.refresh();

@@ -22,6 +22,7 @@ pub enum Intent {
     Skip,
     Undo,
     Reveal,
+    Guess,
     Prev,
     Next,
     Play,
@@ -32,12 +33,13 @@ pub enum Intent {
 }
 
 impl Intent {
-    pub const ALL: [Intent; 12] = [
+    pub const ALL: [Intent; 13] = [
         Intent::Success,
         Intent::Fail,
         Intent::Skip,
         Intent::Undo,
         Intent::Reveal,
+        Intent::Guess,
         Intent::Prev,
         Intent::Next,
         Intent::Play,
@@ -54,6 +56,7 @@ impl Intent {
             Intent::Skip => "skip",
             Intent::Undo => "undo",
             Intent::Reveal => "reveal",
+            Intent::Guess => "guess",
             Intent::Prev => "prev",
             Intent::Next => "next",
             Intent::Play => "play",
@@ -71,6 +74,7 @@ impl Intent {
             Intent::Skip => "pass it without a label",
             Intent::Undo => "undo the last answer and its update",
             Intent::Reveal => "reveal the expert path and the goal (recorded)",
+            Intent::Guess => "show / hide the success predictor's guess before answering",
             Intent::Prev => "previous step",
             Intent::Next => "next step",
             Intent::Play => "play / pause the trajectory",
@@ -89,6 +93,7 @@ impl Intent {
             Intent::Skip => &[Char('k')],
             Intent::Undo => &[Char('u')],
             Intent::Reveal => &[Char('g')],
+            Intent::Guess => &[Char('p')],
             Intent::Prev => &[Left, Char('h')],
             Intent::Next => &[Right, Char('l')],
             Intent::Play => &[Char(' ')],

@@ -380,16 +380,32 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         }
         None => Line::from("no decision at this position (step limit reached)"),
     };
-    let keys = Line::from(vec![Span::styled(
+    let mut keys = vec![Span::styled(
         format!(
-            "{}/{} step  {} play  {} reveal goal  —  judge: did the agent follow the instruction?",
+            "{}/{} step  {} play  {} reveal goal  {} predictor's guess  —  judge: did the agent follow the instruction?",
             app.keys.label(Intent::Prev),
             app.keys.label(Intent::Next),
             app.keys.label(Intent::Play),
             app.keys.label(Intent::Reveal),
+            app.keys.label(Intent::Guess),
         ),
         Style::new().fg(Color::DarkGray),
-    )]);
+    )];
+    if app.show_guess {
+        let guess = p
+            .guess
+            .map_or("none for another agent's episodes".into(), |g| {
+                format!("{:.0} % success", 100.0 * g)
+            });
+        keys.insert(
+            0,
+            Span::styled(
+                format!("predictor's guess: {guess}  "),
+                Style::new().fg(Color::Cyan).bold(),
+            ),
+        );
+    }
+    let keys = Line::from(keys);
     frame.render_widget(
         Paragraph::new(vec![Line::from(scrub), dist, keys]).wrap(Wrap { trim: false }),
         area,
@@ -445,11 +461,17 @@ fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
         .filter_map(|(i, y)| y.map(|y| ((i + 1) as f64, y)))
         .collect();
     let truth = xs(&c.cumulative_sr);
+    let by_predictor: Vec<(f64, f64)> = c
+        .cumulative_predictor_sr
+        .iter()
+        .enumerate()
+        .filter_map(|(i, y)| y.map(|y| ((i + 1) as f64, y)))
+        .collect();
     let x_max = (n.max(2)) as f64;
     let x_axis = Axis::default()
         .bounds([1.0, x_max])
         .labels(["1".to_string(), format!("{}", n.max(2))]);
-    let chart = Chart::new(vec![
+    let mut series = vec![
         Dataset::default()
             .name("SR by feedback")
             .marker(Marker::Braille)
@@ -462,18 +484,29 @@ fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
             .graph_type(GraphType::Line)
             .style(Style::new().fg(Color::Green))
             .data(&truth),
-    ])
-    .block(
-        Block::default()
-            .borders(Borders::ALL)
-            .title(" cumulative success rate (%) "),
-    )
-    .x_axis(x_axis.clone())
-    .y_axis(
-        Axis::default()
-            .bounds([0.0, 100.0])
-            .labels(["0", "50", "100"]),
-    );
+    ];
+    if !by_predictor.is_empty() {
+        series.push(
+            Dataset::default()
+                .name("SR by predictor")
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(Color::Cyan))
+                .data(&by_predictor),
+        );
+    }
+    let chart = Chart::new(series)
+        .block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" cumulative success rate (%) "),
+        )
+        .x_axis(x_axis.clone())
+        .y_axis(
+            Axis::default()
+                .bounds([0.0, 100.0])
+                .labels(["0", "50", "100"]),
+        );
     frame.render_widget(chart, sr);
     let first = c.weight_l1.first().copied().unwrap_or(0.0);
     let delta: Vec<(f64, f64)> = c
@@ -506,7 +539,10 @@ fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
     );
     frame.render_widget(l1_chart, l1);
     let text = vec![
-        Line::from(format!("labels    {}", view.labelled)),
+        Line::from(match view.predicted {
+            0 => format!("labels    {}", view.labelled),
+            n => format!("labels    {} (+{n} by predictor)", view.labelled),
+        }),
         Line::from(format!("SR (fb)   {}", pct(view.feedback_sr))),
         Line::from(format!("SR (gt)   {}", pct(view.ground_truth_sr))),
         Line::from(format!("base SR   {}", pct(view.base_sr))),
@@ -547,18 +583,25 @@ fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
             format!("  {m}"),
             Style::new().fg(Color::LightRed),
         ));
-    } else if let Some(e) = app.view.as_ref().and_then(|v| v.last_event.as_ref()) {
-        spans.push(Span::styled(
-            format!("  {e}"),
-            Style::new().fg(Color::DarkGray),
-        ));
+    } else if let Some(view) = &app.view {
+        // After an answer, what the predictor had guessed (never before, unless asked).
+        let text = match (&view.last_answer, &view.last_event) {
+            (Some(a), _) => Some(a.describe()),
+            (None, e) => e.clone(),
+        };
+        if let Some(t) = text {
+            spans.push(Span::styled(
+                format!("  {t}"),
+                Style::new().fg(Color::DarkGray),
+            ));
+        }
     }
     frame.render_widget(Paragraph::new(Line::from(spans)), area);
 }
 
 fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let w = 76.min(area.width);
-    let h = 22.min(area.height);
+    let h = 23.min(area.height);
     let r = Rect::new(
         area.x + (area.width - w) / 2,
         area.y + (area.height - h) / 2,

@@ -78,6 +78,9 @@ struct SessionPage {
     last_update: String,
     finished: bool,
     last_event: String,
+    /// The predictor's guess for the pending episode, in words (shown on request).
+    guess: Option<String>,
+    labels: String,
 }
 
 fn charts(c: &SessionCurves) -> (String, String) {
@@ -95,7 +98,15 @@ fn charts(c: &SessionCurves) -> (String, String) {
                 "base",
                 c.cumulative_base_sr.iter().map(|&v| Some(v)).collect(),
             ),
-        ],
+        ]
+        .into_iter()
+        .chain(
+            c.cumulative_predictor_sr
+                .iter()
+                .any(Option::is_some)
+                .then(|| ("s-pred", "predictor", c.cumulative_predictor_sr.clone())),
+        )
+        .collect::<Vec<_>>(),
         Some((0.0, 100.0)),
     );
     let l1 = crate::plot::inline(
@@ -160,7 +171,16 @@ pub async fn session_show(
             .last_update_us
             .map_or("–".into(), |u| format!("{:.2} ms", u / 1e3)),
         finished: view.pending.is_none(),
-        last_event: view.last_event.clone().unwrap_or_default(),
+        // After an answer, what the predictor had guessed for it.
+        last_event: match &view.last_answer {
+            Some(a) => a.describe(),
+            None => view.last_event.clone().unwrap_or_default(),
+        },
+        guess: None,
+        labels: match view.predicted {
+            0 => view.labelled.to_string(),
+            n => format!("{} (+{n} by the predictor)", view.labelled),
+        },
     };
     if let Some(p) = &view.pending {
         let scene = &world.scenes[p.scene];
@@ -168,6 +188,7 @@ pub async fn session_show(
         page.scan = p.scan.clone();
         page.instruction = p.instruction.clone();
         page.last_step = p.path.len().saturating_sub(1);
+        page.guess = p.guess.map(|g| format!("{:.0} % success", 100.0 * g));
         page.maps = svg::episode_maps(scene, &p.path, &p.expert, p.goal, reveal);
         page.goal_text = match &p.goal_object {
             Some(o) => format!("goal: the {o}, seen from {}", scene.viewpoints[p.goal].id),
@@ -281,6 +302,11 @@ pub async fn summary_show(
         lines.push(("annotator vs ground truth".to_string(), line(&a.overall)));
         lines.push(("  over the last 50".to_string(), line(&a.last_50)));
     }
+    lines.extend(
+        s.predictor_lines()
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v)),
+    );
     let (sr_chart, l1_chart) = charts(&s.curves);
     Ok(render(&SummaryPage {
         name: s.name.clone(),

@@ -13,7 +13,9 @@
 //! panorama                            the panorama at the step (PNG), as the annotator sees it
 //! log/instruction                     text log, once per episode
 //! log/feedback                        text log: success / fail / skip / undo, the annotator
-//! curves/sr_feedback                  cumulative SR by the labels (percent)
+//! curves/sr_feedback                  cumulative SR by a person's (or oracle's) labels (percent)
+//! curves/sr_predictor                 cumulative SR by the labels the predictor gave the
+//!                                     episodes a session did not ask about (percent)
 //! curves/sr_ground_truth              cumulative SR by ground truth (percent)
 //! curves/weight_l1                    L1 magnitude of the adaptable weights
 //! curves/grad_norm                    the update's raw gradient norm
@@ -269,8 +271,27 @@ struct Logger {
     /// Where the next new house goes along x, so houses stand side by side, not on top of
     /// each other.
     next_x: f64,
-    /// The answers in effect: (label, ground truth), for the cumulative curves.
-    answers: Vec<(Option<Feedback>, Option<bool>)>,
+    /// The answers in effect, for the cumulative curves.
+    answers: Vec<Answered>,
+}
+
+#[derive(Debug, PartialEq)]
+struct Answered {
+    seq: Option<u64>,
+    feedback: Option<Feedback>,
+    success: Option<bool>,
+    /// Given by the session's predictor, not a person.
+    auto: bool,
+}
+
+/// Takes back what undoing event `undone` reverted: that answer and the predictor's answers
+/// after it.
+fn revert(answers: &mut Vec<Answered>, undone: u64) {
+    while let Some(a) = answers.pop() {
+        if a.seq == Some(undone) {
+            break;
+        }
+    }
 }
 
 fn rgb(c: [u8; 3]) -> rerun::Color {
@@ -297,7 +318,7 @@ impl Logger {
                 self.rec.set_time_sequence("event", seq as i64);
                 self.rec.set_time_sequence("episode", index as i64);
                 self.rec.set_time_sequence("step", 0);
-                self.answers.pop();
+                revert(&mut self.answers, undone);
                 self.rec.log(
                     "log/feedback",
                     &rerun::TextLog::new(format!("undo of event {undone}"))
@@ -458,20 +479,32 @@ impl Logger {
                 },
             ),
         )?;
-        self.answers.push((e.feedback, e.success));
+        self.answers.push(Answered {
+            seq: e.seq,
+            feedback: e.feedback,
+            success: e.success,
+            auto: e.seq.is_some() && e.annotator.as_deref() == Some(crate::session::PREDICTOR),
+        });
         self.log_curves(Some(e))
     }
 
     fn log_curves(&mut self, e: Option<&EpisodeItem>) -> rerun::RecordingStreamResult<()> {
-        let labels: Vec<Feedback> = self.answers.iter().filter_map(|a| a.0).collect();
-        if !labels.is_empty() {
-            let ok = labels.iter().filter(|f| **f == Feedback::Success).count();
-            self.rec.log(
-                "curves/sr_feedback",
-                &rerun::Scalars::single(100.0 * ok as f64 / labels.len() as f64),
-            )?;
+        for (path, auto) in [("curves/sr_feedback", false), ("curves/sr_predictor", true)] {
+            let labels: Vec<Feedback> = self
+                .answers
+                .iter()
+                .filter(|a| a.auto == auto)
+                .filter_map(|a| a.feedback)
+                .collect();
+            if !labels.is_empty() {
+                let ok = labels.iter().filter(|f| **f == Feedback::Success).count();
+                self.rec.log(
+                    path,
+                    &rerun::Scalars::single(100.0 * ok as f64 / labels.len() as f64),
+                )?;
+            }
         }
-        let truths: Vec<bool> = self.answers.iter().filter_map(|a| a.1).collect();
+        let truths: Vec<bool> = self.answers.iter().filter_map(|a| a.success).collect();
         if !truths.is_empty() {
             let ok = truths.iter().filter(|t| **t).count();
             self.rec.log(
@@ -519,6 +552,19 @@ mod tests {
             reversed_fraction: 0.05,
             weight_l1: 10.0,
         }))
+    }
+
+    #[test]
+    fn an_undo_takes_back_the_predictors_answers_with_the_persons() {
+        let a = |seq: u64, auto: bool| Answered {
+            seq: Some(seq),
+            feedback: Some(Feedback::Fail),
+            success: Some(false),
+            auto,
+        };
+        let mut answers = vec![a(1, false), a(2, false), a(3, true), a(4, true)];
+        revert(&mut answers, 2);
+        assert_eq!(answers, vec![a(1, false)]);
     }
 
     #[test]

@@ -141,14 +141,19 @@ impl Worker {
                 let publish = publisher;
                 let mut version = publish.borrow().version;
                 for (request, reply) in rx {
+                    let before = session.events().len();
                     let mut outcome = apply(&mut session, request);
                     if let Ok(applied) = &mut outcome
                         && !applied.repeated
                     {
                         applied.warnings.extend(session.take_warnings());
-                        if let Some(w) = observer.as_mut().and_then(|o| o(&session, &applied.event))
-                        {
-                            applied.warnings.push(w);
+                        // The command's event and the predictor's answers logged after it.
+                        if let Some(o) = observer.as_mut() {
+                            for event in &session.events()[before..] {
+                                if let Some(w) = o(&session, event) {
+                                    applied.warnings.push(w);
+                                }
+                            }
                         }
                         version += 1;
                         publish.send_replace(Snapshot {

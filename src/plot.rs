@@ -136,7 +136,7 @@ pub fn inline(
     series: &[(&str, &str, Vec<Option<f64>>)],
     range: Option<(f64, f64)>,
 ) -> String {
-    let (w, h, pad) = (300.0, 140.0, 28.0);
+    let (w, h, pad) = (360.0, 140.0, 34.0);
     let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
     let values = series.iter().flat_map(|s| s.2.iter().flatten().copied());
     let (lo, hi) = range.unwrap_or_else(|| {
@@ -149,6 +149,7 @@ pub fn inline(
             (0.0, 1.0)
         }
     });
+    let decimals = tick_decimals(lo, hi);
     let x = |i: usize| pad + (w - pad - 6.0) * (i as f64) / ((n.max(2) - 1) as f64);
     let y = |v: f64| h - pad + (pad - h + 8.0) * (v - lo) / (hi - lo);
     let mut out = format!(
@@ -158,8 +159,8 @@ pub fn inline(
         h - pad,
         h - pad,
         h - pad,
-        fmt_tick(lo),
-        fmt_tick(hi),
+        fmt_axis(lo, decimals),
+        fmt_axis(hi, decimals),
         w - 24.0,
         h - 10.0,
         t = escape(title),
@@ -174,7 +175,7 @@ pub fn inline(
             out,
             r#"<polyline class="{class}" points="{}"/><text class="legend {class}" x="{:.1}" y="{:.1}">{}</text>"#,
             pts.join(" "),
-            pad + 6.0 + 95.0 * k as f64,
+            pad + 6.0 + 82.0 * k as f64,
             h - 2.0,
             escape(label)
         );
@@ -183,17 +184,38 @@ pub fn inline(
     out
 }
 
-fn fmt_tick(v: f64) -> String {
-    if v.abs() >= 100.0 {
-        format!("{v:.0}")
-    } else {
-        format!("{v:.1}")
+/// Decimals that tell `lo` from `hi` apart on an axis (two significant digits of the
+/// span, at most six): a weight change of 0.004 reads `0.004`, not `0.0` at both ends.
+pub fn tick_decimals(lo: f64, hi: f64) -> usize {
+    let span = (hi - lo).abs();
+    if !span.is_finite() || span == 0.0 {
+        return 1;
+    }
+    (1.0 - span.log10().floor()).clamp(0.0, 6.0) as usize
+}
+
+/// An axis value with `decimals` decimals, without a sign on zero.
+pub fn fmt_axis(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => s,
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn axis_labels_have_the_digits_the_span_needs() {
+        assert_eq!(tick_decimals(0.0, 100.0), 0);
+        assert_eq!(tick_decimals(-0.02, 0.0), 3);
+        assert_eq!(fmt_axis(-0.0004, 3), "0.000");
+        assert_eq!(fmt_axis(-0.0214, 3), "-0.021");
+        assert_eq!(tick_decimals(3161.1, 3161.7), 2);
+        assert_eq!(tick_decimals(1.0, 1.0), 1);
+    }
 
     #[test]
     fn escapes_markup() {

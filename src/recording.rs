@@ -419,6 +419,7 @@ impl Logger {
             tile_height: 36,
             centre_on_heading: true,
             highlight,
+            text_scale: 1,
         };
         for (t, &vp) in e.path.iter().enumerate() {
             self.rec.set_time_sequence("step", t as i64);

@@ -98,6 +98,10 @@
     document.querySelectorAll("[data-step]").forEach((el) => {
       el.classList.toggle("current", Number(el.dataset.step) === step);
     });
+    // The instruction's words naming something in view at this step.
+    document.querySelectorAll("[data-in-view]").forEach((el) => {
+      el.classList.toggle("inview", el.dataset.inView.split(" ").includes(String(step)));
+    });
   }
   function play() {
     if (timer) {
@@ -125,7 +129,8 @@
   on("fail", () => answer("fail"));
   on("skip", skip);
   on("undo", undo);
-  if (!finished) show(0);
+  // Opens where the agent stopped, as the terminal does: that is what is judged.
+  if (!finished) show(lastStep);
 
   document.addEventListener("keydown", (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
@@ -143,6 +148,8 @@
         if (guess) guess.open = !guess.open;
         break;
       }
+      case "Home": show(0); break;
+      case "End": show(lastStep); break;
       case "ArrowLeft": case "h": show(step - 1); break;
       case "ArrowRight": case "l": show(step + 1); break;
       case " ": play(); break;

@@ -64,6 +64,20 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
         .output()
         .unwrap();
     succeeded(&out);
+    // What the first episode's final step shows, computed from the session itself.
+    let final_step = {
+        let s = feedtta::session::Session::open(&root.join("web1")).unwrap();
+        let p = s.pending().unwrap();
+        let ep = &s.world().episodes(s.config().split)[p.task.episode];
+        let scene = &s.world().scenes[ep.scene];
+        let vp = *p.rollout.path.last().unwrap();
+        let names: Vec<String> = scene.sightings[vp]
+            .iter()
+            .filter(|o| !o.views.is_empty())
+            .map(|o| scene.objects[o.object].category.clone())
+            .collect();
+        (p.rollout.path.len(), names)
+    };
 
     let Server {
         child: mut server,
@@ -117,14 +131,23 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
         seen["url_after_token"], "",
         "the token leaves the address bar"
     );
-    assert!(
-        seen["step_label"]
-            .as_str()
-            .unwrap()
-            .starts_with("step 2 / "),
-        "→ moved the scrubber: {}",
-        seen["step_label"]
+    // Issue 17: it opens on the final step, whose objects are named under the panorama,
+    // and Home / End move the scrubber.
+    let steps = final_step.0;
+    assert_eq!(seen["opened_on"], format!("step {steps} / {steps}"));
+    let words = seen["seen_final"].as_str().unwrap();
+    assert!(words.contains("the agent stopped here"), "{words}");
+    for name in &final_step.1 {
+        assert!(words.contains(name.as_str()), "{name} in {words}");
+    }
+    assert_eq!(seen["after_home"], format!("step 1 / {steps}"));
+    assert!(!seen["seen_first"].as_str().unwrap().contains("stopped"));
+    assert_eq!(
+        seen["step_label"],
+        format!("step 2 / {steps}"),
+        "→ moved the scrubber"
     );
+    assert_eq!(seen["after_end"], format!("step {steps} / {steps}"));
     assert_eq!(seen["other_tab"], "2 / 10 answered");
     let log = std::fs::read_to_string(root.join("web1/events.jsonl")).unwrap();
     let actions: Vec<String> = log

@@ -390,3 +390,71 @@ fn the_guess_shows_on_request_and_after_the_answer() {
     assert_eq!(s.summary().labelled, 2);
     assert!(s.pending().unwrap().judged.ask);
 }
+
+/// The instruction rows of the screen with every underlined (highlighted) run in `[ ]`.
+fn instruction_marked(app: &App, w: u16, h: u16) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| ui::draw(f, app)).unwrap();
+    let buf = t.backend().buffer().clone();
+    let mut out = String::new();
+    for y in 2..5 {
+        let mut inside = false;
+        for x in 0..w {
+            let cell = &buf[(x, y)];
+            let marked = cell.modifier.contains(ratatui::style::Modifier::UNDERLINED);
+            if marked != inside {
+                out.push(if marked { '[' } else { ']' });
+                inside = marked;
+            }
+            out.push_str(cell.symbol());
+        }
+        if inside {
+            out.push(']');
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// The words of the instruction that name something in view at the step shown stand out,
+/// and move with the scrubber (issue 17: a reading aid, not a verdict).
+#[test]
+fn instruction_words_naming_what_is_in_view_are_highlighted() {
+    let mut s = session("words", 40);
+    // The first episode whose instruction names something the agent saw on the way.
+    let (mut app, step) = loop {
+        let app = app_for(&s);
+        let p = s.pending().unwrap();
+        let scene = &s.world().scenes[s.world().episodes(Split::ValUnseen)[p.task.episode].scene];
+        let instruction = s.world().episodes(Split::ValUnseen)[p.task.episode].instructions
+            [p.task.instruction]
+            .clone();
+        let headings: Vec<f64> = p
+            .rollout
+            .trajectory
+            .trajectory
+            .iter()
+            .map(|t| t.1)
+            .collect();
+        let hit = (0..p.rollout.path.len()).find(|&t| {
+            let v = feedtta::render::describe::InView::at(scene, p.rollout.path[t], headings[t]);
+            feedtta::render::describe::mark_words(&instruction, &v.words)
+                .iter()
+                .any(|w| w.1)
+        });
+        if let Some(t) = hit {
+            break (app, t);
+        }
+        let c = s
+            .command_for(feedtta::session::Decision::Skip, None)
+            .unwrap();
+        s.apply(c).unwrap();
+    };
+    app.on_key(KeyEvent::new(KeyCode::Home, KeyModifiers::NONE));
+    for _ in 0..step {
+        app.on_key(KeyEvent::new(KeyCode::Right, KeyModifiers::NONE));
+    }
+    let marked = instruction_marked(&app, 120, 40);
+    assert!(marked.contains('['), "{marked}");
+    insta::assert_snapshot!("instruction_marked_120x40", marked);
+}

@@ -76,6 +76,8 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         tile_height: args.tile_width * 3 / 4,
         centre_on_heading: true,
         highlight: None,
+        // Legible at the picture's own size: letters 2 px per font pixel from 128 px tiles.
+        text_scale: (args.tile_width / 64).max(1),
     };
     let img = render_panorama(scene, &pano, &opts);
     let png = img.encode_png()?;

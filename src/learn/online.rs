@@ -89,6 +89,15 @@ pub struct Learned {
     pub feedback: Option<Feedback>,
 }
 
+fn l1(params: &[f32], mask: &[bool]) -> f64 {
+    params
+        .iter()
+        .zip(mask)
+        .filter(|(_, m)| **m)
+        .map(|(x, _)| x.abs() as f64)
+        .sum()
+}
+
 pub struct Online {
     pub agent: Agent,
     /// The learner's copy of the model: updates borrow it while the agent's tape is borrowed.
@@ -179,12 +188,12 @@ impl Online {
 
     /// L1 norm of the adaptable parameters (the weight-magnitude curve).
     pub fn weight_l1(&self) -> f64 {
-        self.params
-            .iter()
-            .zip(self.model.adaptable_mask())
-            .filter(|(_, m)| **m)
-            .map(|(x, _)| x.abs() as f64)
-            .sum()
+        l1(&self.params, self.model.adaptable_mask())
+    }
+
+    /// The same for the base policy, before any update: where the curve starts.
+    pub fn base_weight_l1(&self) -> f64 {
+        l1(&self.base, self.model.adaptable_mask())
     }
 
     /// Back to the base policy with a fresh learner (a new per-scene segment); the learner's

@@ -2,11 +2,109 @@
 //! under the panorama (its cells are too coarse for the picture's labels), and a text-only
 //! language-model oracle reads it instead of the image.
 
+use std::collections::BTreeSet;
+
 use crate::world::{Scene, Vp, view_direction, wrap_angle};
 
 /// Objects seen from `vp`, grouped by their direction relative to `heading` (30° bins,
 /// AHEAD first, then clockwise), each as "colour category".
 pub fn seen_from(scene: &Scene, vp: Vp, heading: f64) -> Vec<(String, Vec<String>)> {
+    seen(scene, vp, heading, false)
+}
+
+/// What a person judging the episode is shown under the panorama at one step: the room
+/// (when the world knows it) and the objects by direction with their size and colour, in
+/// words. Nothing about the goal.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct InView {
+    pub place: Option<String>,
+    /// (direction, names) as [`seen_from`] groups them, each name "size colour category".
+    pub by_direction: Vec<(String, Vec<String>)>,
+    /// The words that name something in view (object categories, the room's kind),
+    /// lower-case: what [`mark_words`] highlights in the instruction.
+    pub words: BTreeSet<String>,
+}
+
+impl InView {
+    pub fn at(scene: &Scene, vp: Vp, heading: f64) -> InView {
+        let region = scene.region_of(vp);
+        let mut words = BTreeSet::new();
+        let mut add = |name: &str| {
+            for w in name.split(|c: char| !c.is_alphanumeric()) {
+                // "room" of "dining room" names nothing in particular.
+                if w.chars().count() >= 3 && !matches!(w, "room" | "area") {
+                    words.insert(w.to_lowercase());
+                }
+            }
+        };
+        for s in &scene.sightings[vp] {
+            add(&scene.objects[s.object].category);
+        }
+        if let Some(r) = region {
+            add(&r.kind);
+        }
+        InView {
+            place: region.map(|r| r.kind.clone()),
+            by_direction: seen(scene, vp, heading, true),
+            words,
+        }
+    }
+
+    /// `AHEAD small yellow cabinet · R90 green plant`, or `no objects`.
+    pub fn objects_line(&self) -> String {
+        if self.by_direction.is_empty() {
+            return "no objects".into();
+        }
+        let parts: Vec<String> = self
+            .by_direction
+            .iter()
+            .map(|(dir, names)| format!("{dir} {}", names.join(", ")))
+            .collect();
+        parts.join(" · ")
+    }
+}
+
+/// The instruction cut into words and the text between them, each word marked when it
+/// names something in `words` (a plural `s`/`es` is dropped for the comparison): a reading
+/// aid for the person, not a verdict. Concatenated, the pieces give `instruction` back.
+pub fn mark_words(instruction: &str, words: &BTreeSet<String>) -> Vec<(String, bool)> {
+    let names = |w: &str| names_in(w, words);
+    let mut out: Vec<(String, bool)> = Vec::new();
+    let mut rest = instruction;
+    while !rest.is_empty() {
+        let word_len = rest
+            .char_indices()
+            .find(|(_, c)| !c.is_alphanumeric())
+            .map_or(rest.len(), |(i, _)| i);
+        let (piece, marked) = if word_len > 0 {
+            let w = &rest[..word_len];
+            (w, names(w))
+        } else {
+            let gap = rest
+                .char_indices()
+                .find(|(_, c)| c.is_alphanumeric())
+                .map_or(rest.len(), |(i, _)| i);
+            (&rest[..gap], false)
+        };
+        match out.last_mut() {
+            // Unmarked pieces run together, so a line is a few spans, not one per word.
+            Some((text, false)) if !marked => text.push_str(piece),
+            _ => out.push((piece.to_string(), marked)),
+        }
+        rest = &rest[piece.len()..];
+    }
+    out
+}
+
+/// Whether instruction word `w` names one of `words` (case and a plural `s`/`es` aside).
+pub fn names_in(w: &str, words: &BTreeSet<String>) -> bool {
+    let w = w.to_lowercase();
+    words.contains(&w)
+        || w.strip_suffix('s').is_some_and(|x| words.contains(x))
+        || w.strip_suffix("es").is_some_and(|x| words.contains(x))
+}
+
+fn seen(scene: &Scene, vp: Vp, heading: f64, size: bool) -> Vec<(String, Vec<String>)> {
     let mut by_dir: std::collections::BTreeMap<i64, Vec<String>> = Default::default();
     for s in &scene.sightings[vp] {
         let Some(v) = s
@@ -23,6 +121,10 @@ pub fn seen_from(scene: &Scene, vp: Vp, heading: f64) -> Vec<(String, Vec<String
         let name = match &o.attributes.colour {
             Some(c) => format!("{c} {}", o.category),
             None => o.category.clone(),
+        };
+        let name = match (&o.attributes.size, size) {
+            (Some(z), true) => format!("{z} {name}"),
+            _ => name,
         };
         by_dir.entry(rel.rem_euclid(360)).or_default().push(name);
     }
@@ -61,4 +163,34 @@ pub fn describe_viewpoint(scene: &Scene, vp: Vp, heading: f64) -> String {
         out.push_str(&format!(" {dir}: {}.", names.join(", ")));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn words_naming_what_is_in_view_are_marked_and_the_text_comes_back_whole() {
+        let words: BTreeSet<String> = ["cabinet", "washroom", "plant"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let text = "Find the small yellow Cabinet in the washroom, by the plants; dust it.";
+        let pieces = mark_words(text, &words);
+        let marked: Vec<&str> = pieces
+            .iter()
+            .filter(|p| p.1)
+            .map(|p| p.0.as_str())
+            .collect();
+        assert_eq!(marked, ["Cabinet", "washroom", "plants"]);
+        assert_eq!(
+            pieces.iter().map(|p| p.0.as_str()).collect::<String>(),
+            text
+        );
+        assert_eq!(mark_words("", &words), []);
+        assert_eq!(
+            mark_words("é café", &words),
+            [("é café".to_string(), false)]
+        );
+    }
 }

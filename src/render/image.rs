@@ -88,10 +88,14 @@ impl RgbImage {
     }
 
     /// Text on a solid backing box, so labels stay legible on any background.
-    pub fn draw_label(&mut self, x: i64, y: i64, text: &str, fg: [u8; 3], bg: [u8; 3]) {
-        let w = font::text_width(text, 1) as i64;
-        self.fill_rect(x - 1, y - 1, w + 2, font::HEIGHT as i64 + 2, bg);
-        self.draw_text(x, y, text, 1, fg);
+    pub fn draw_label(&mut self, x: i64, y: i64, text: &str, scale: u32, fg: [u8; 3], bg: [u8; 3]) {
+        let (w, h, m) = (
+            font::text_width(text, scale) as i64,
+            (font::HEIGHT * scale) as i64,
+            scale as i64,
+        );
+        self.fill_rect(x - m, y - m, w + 2 * m, h + 2 * m, bg);
+        self.draw_text(x, y, text, scale, fg);
     }
 
     pub fn encode_png(&self) -> Result<Vec<u8>, ImageError> {

@@ -22,6 +22,10 @@ pub struct PanoramaOptions {
     pub centre_on_heading: bool,
     /// A candidate (index into the panorama's candidates) to mark as the one taken.
     pub highlight: Option<usize>,
+    /// Pixels per font pixel for labels, heading marks and markers: 1 for pictures seen at
+    /// their size or smaller (the terminal's cells), 2 for a page that shows the picture
+    /// about as wide as it is, where 5×7 letters would be too small to read.
+    pub text_scale: u32,
 }
 
 impl Default for PanoramaOptions {
@@ -31,19 +35,23 @@ impl Default for PanoramaOptions {
             tile_height: 96,
             centre_on_heading: true,
             highlight: None,
+            text_scale: 1,
         }
     }
 }
 
-const HEADER: u32 = 14;
-const FOOTER: u32 = 14;
+/// Header and footer bands: a line of text and its margins.
+fn band(scale: u32) -> u32 {
+    (super::font::HEIGHT + 7) * scale
+}
 const GRID: [u8; 3] = [20, 20, 20];
 const MARKER: [u8; 3] = [255, 220, 0];
 const AGENT: [u8; 3] = [230, 30, 30];
 
 /// Image size for `opts`.
 pub fn panorama_size(opts: &PanoramaOptions) -> (u32, u32) {
-    (12 * opts.tile_width, HEADER + 3 * opts.tile_height + FOOTER)
+    let s = opts.text_scale.max(1);
+    (12 * opts.tile_width, 2 * band(s) + 3 * opts.tile_height)
 }
 
 /// A stable colour for objects whose scene gives none (real scans): derived from the name.
@@ -59,8 +67,8 @@ fn name_colour(name: &str) -> [u8; 3] {
     ]
 }
 
-fn truncate_to(text: &str, max_px: u32) -> String {
-    let max_chars = ((max_px + 1) / 6) as usize;
+fn truncate_to(text: &str, max_px: u32, scale: u32) -> String {
+    let max_chars = ((max_px + scale) / (6 * scale)) as usize;
     text.chars().take(max_chars).collect()
 }
 
@@ -68,6 +76,10 @@ fn truncate_to(text: &str, max_px: u32) -> String {
 pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -> RgbImage {
     let (tw, th) = (opts.tile_width as i64, opts.tile_height as i64);
     let (w, h) = panorama_size(opts);
+    let scale = opts.text_scale.max(1);
+    let k = scale as i64;
+    let header = band(scale) as i64;
+    let glyph_h = (super::font::HEIGHT * scale) as i64;
     let mut img = RgbImage::new(w, h, [40, 40, 40]);
     let light = scene.lighting;
     let region = scene.region_of(pano.viewpoint);
@@ -94,15 +106,15 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             r if r > 0 => format!("R{r}"),
             r => format!("L{}", -r),
         };
-        let x = col * tw + (tw - super::font::text_width(&label, 1) as i64) / 2;
+        let x = col * tw + (tw - super::font::text_width(&label, scale) as i64) / 2;
         let fg = if rel == 0 { AGENT } else { [220, 220, 220] };
-        img.draw_text(x, 4, &label, 1, fg);
+        img.draw_text(x, 4 * k, &label, scale, fg);
     }
     for view in 0..36u8 {
         let bin = (view % 12) as i64;
         let row = (view / 12) as i64;
         let x0 = column_of_bin(bin) * tw;
-        let y0 = HEADER as i64 + (2 - row) * th;
+        let y0 = header + (2 - row) * th;
         // Room surfaces: ceiling above, walls at eye level, floor below.
         match row {
             2 => {
@@ -133,25 +145,26 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
         for &(_, bb, c) in &objects {
             let bx = x0 + (bb[0] * sx) as i64;
             let by = y0 + (bb[1] * sy) as i64;
-            let bw = ((bb[2] * sx) as i64).max(2);
-            let bh = ((bb[3] * sy) as i64).max(2);
+            let bw = ((bb[2] * sx) as i64).max(2 * k);
+            let bh = ((bb[3] * sy) as i64).max(2 * k);
             img.fill_rect(bx, by, bw, bh, c);
             img.stroke_rect(bx, by, bw, bh, shade(c, 0.45));
         }
         // Labels after all boxes so none is painted over.
         for &(name, bb, c) in &objects {
-            let label = truncate_to(name, opts.tile_width.saturating_sub(4));
+            let label = truncate_to(name, opts.tile_width.saturating_sub(4), scale);
             let bx = (x0 + (bb[0] * sx) as i64).clamp(x0 + 2, x0 + tw - 2);
-            let by = (y0 + (bb[1] * sy) as i64 + 2).clamp(y0 + 2, y0 + th - 10);
-            let lw = super::font::text_width(&label, 1) as i64;
+            let by = (y0 + (bb[1] * sy) as i64 + 2).clamp(y0 + 2, y0 + th - glyph_h - 3);
+            let lw = super::font::text_width(&label, scale) as i64;
             let lx = bx.min(x0 + tw - lw - 2);
-            img.draw_label(lx, by, &label, contrast(shade(c, 0.6)), shade(c, 0.6));
+            let bg = shade(c, 0.6);
+            img.draw_label(lx, by, &label, scale, contrast(bg), bg);
         }
         img.stroke_rect(x0, y0, tw, th, GRID);
     }
     // The agent's heading: a red frame around the level view it faces.
     let ax = column_of_bin(agent_bin) * tw;
-    let ay = HEADER as i64 + th;
+    let ay = header + th;
     img.stroke_rect(ax, ay, tw, th, AGENT);
     img.stroke_rect(ax + 1, ay + 1, tw - 2, th - 2, AGENT);
     // Candidate markers at the direction of each navigable viewpoint.
@@ -164,28 +177,41 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
         let bin = (c.view % 12) as i64;
         let row = (c.view / 12) as i64;
         let x = column_of_bin(bin) * tw + (px as f32 * sx) as i64;
-        let y = HEADER as i64 + (2 - row) * th + (py as f32 * sy) as i64;
-        if opts.highlight == Some(i) {
+        let y = header + (2 - row) * th + (py as f32 * sy) as i64;
+        let taken = opts.highlight == Some(i);
+        if taken {
             // The direction taken: a larger red ring around the marker.
-            img.fill_disc(x, y, 11, AGENT);
+            img.fill_disc(x, y, 11 * k, AGENT);
         }
-        img.fill_disc(x, y, 7, [0, 0, 0]);
-        img.fill_disc(x, y, 6, MARKER);
+        img.fill_disc(x, y, 7 * k, [0, 0, 0]);
+        img.fill_disc(x, y, 6 * k, MARKER);
         let n = (i + 1).to_string();
         img.draw_text(
-            x - super::font::text_width(&n, 1) as i64 / 2,
-            y - 3,
+            x - super::font::text_width(&n, scale) as i64 / 2,
+            y - 3 * k,
             &n,
-            1,
+            scale,
             [0, 0, 0],
         );
+        if taken && scale > 1 {
+            // Where a person reads the picture at its size, the ring gets words too.
+            let w = super::font::text_width("TAKEN", scale) as i64;
+            img.draw_label(
+                x - w / 2,
+                y - 12 * k - glyph_h,
+                "TAKEN",
+                scale,
+                [255, 255, 255],
+                AGENT,
+            );
+        }
         let target = scene.region_of(c.viewpoint);
         if target.map(|r| &r.id) != region.map(|r| &r.id)
             && let Some(t) = target
         {
-            let label = truncate_to(&t.kind, opts.tile_width.saturating_sub(4));
-            let lw = super::font::text_width(&label, 1) as i64;
-            img.draw_label(x - lw / 2, y + 10, &label, [0, 0, 0], MARKER);
+            let label = truncate_to(&t.kind, opts.tile_width.saturating_sub(4), scale);
+            let lw = super::font::text_width(&label, scale) as i64;
+            img.draw_label(x - lw / 2, y + 10 * k, &label, scale, [0, 0, 0], MARKER);
         }
     }
     // Footer: where this is.
@@ -199,10 +225,10 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     );
     let place = region.map(|r| r.kind.as_str()).unwrap_or("");
     img.draw_text(
-        4,
-        (h - FOOTER + 4) as i64,
+        4 * k,
+        h as i64 - header + 4 * k,
         &format!("{footer}  {place}"),
-        1,
+        scale,
         [230, 230, 230],
     );
     img

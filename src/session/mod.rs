@@ -706,6 +706,8 @@ impl Session {
     }
 
     pub fn summary(&self) -> Summary {
-        Summary::new(&self.config, &self.events, &self.stack)
+        let mut s = Summary::new(&self.config, &self.events, &self.stack);
+        s.curves.weight_l1_start = Some(self.online.base_weight_l1());
+        s
     }
 }

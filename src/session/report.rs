@@ -33,6 +33,23 @@ pub struct SessionCurves {
     pub cumulative_base_sr: Vec<f64>,
     /// L1 magnitude of the adaptable weights after each answer.
     pub weight_l1: Vec<f64>,
+    /// ... and before the first: the initial policy's (known to an open session; a summary
+    /// from the files alone leaves it out and charts start from the first answer).
+    pub weight_l1_start: Option<f64>,
+}
+
+impl SessionCurves {
+    /// The weight-magnitude curve as the change from the start (else from the first answer),
+    /// with what it is measured from: the change is what a person watches, the magnitude
+    /// itself (thousands) hides it.
+    pub fn weight_change(&self) -> (Vec<f64>, &'static str) {
+        let (from, what) = match (self.weight_l1_start, self.weight_l1.first()) {
+            (Some(s), _) => (s, "weight L1 change from the start"),
+            (None, Some(&f)) => (f, "weight L1 change from the first answer"),
+            (None, None) => (0.0, "weight L1 change from the start"),
+        };
+        (self.weight_l1.iter().map(|&v| v - from).collect(), what)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -8,6 +8,7 @@ use ratatui::crossterm::event::{KeyEvent, KeyEventKind};
 
 use super::keys::{Intent, KeyMap};
 use crate::oracle::Feedback;
+use crate::render::describe::InView;
 use crate::render::{PanoramaOptions, RgbImage, TopDown, render_panorama};
 use crate::session::{Command, Outcome, View};
 use crate::sim::observe;
@@ -93,7 +94,7 @@ pub struct App {
     pub pano: Option<(u64, usize, RgbImage)>,
     /// The objects seen from that position, by direction relative to the agent, in words
     /// (the cells are too coarse for the picture's labels).
-    pub seen: Vec<(String, Vec<String>)>,
+    pub in_view: InView,
     /// The top-down geometry of the pending episode's scene.
     pub topdown: Option<(usize, TopDown)>,
 }
@@ -113,7 +114,7 @@ impl App {
             show_guess: false,
             message: None,
             pano: None,
-            seen: Vec::new(),
+            in_view: InView::default(),
             topdown: None,
         }
     }
@@ -326,8 +327,9 @@ impl App {
             tile_height: PANO_TILE * 3 / 4,
             centre_on_heading: true,
             highlight: chosen.filter(|&a| a < pano.candidates.len()),
+            text_scale: 1,
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));
-        self.seen = crate::render::describe::seen_from(scene, vp, heading);
+        self.in_view = InView::at(scene, vp, heading);
     }
 }

@@ -1,6 +1,7 @@
 //! Drawing the annotator from `&App`: instruction and progress, the top-down map, the
 //! panorama, the step scrubber with the policy's distribution, the learning curves, the keys.
 
+use crate::render::describe::mark_words;
 use crate::session::percent;
 use ratatui::Frame;
 use ratatui::layout::{Alignment, Constraint, Layout, Rect};
@@ -58,10 +59,20 @@ pub fn draw(frame: &mut Frame, app: &App) {
     draw_header(frame, app, view, header, gauge);
     match &view.pending {
         Some(p) => {
-            let text = Line::from(vec![
-                "Instruction: ".bold(),
-                Span::raw(p.instruction.as_str()),
-            ]);
+            // The words naming something in view at this step stand out (a reading aid).
+            let mut text = vec!["Instruction: ".bold()];
+            for (piece, marked) in mark_words(&p.instruction, &app.in_view.words) {
+                text.push(match marked {
+                    true => Span::styled(
+                        piece,
+                        Style::new()
+                            .fg(Color::Cyan)
+                            .add_modifier(Modifier::BOLD | Modifier::UNDERLINED),
+                    ),
+                    false => Span::raw(piece),
+                });
+            }
+            let text = Line::from(text);
             frame.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), instr);
             let [map, pano] =
                 Layout::horizontal([Constraint::Percentage(38), Constraint::Percentage(62)])
@@ -72,7 +83,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
         }
         None => draw_finished(frame, app, view, instr.union(main).union(steps)),
     }
-    draw_curves(frame, view, curves);
+    draw_curves(frame, app, view, curves);
     draw_status(frame, app, status);
     if matches!(app.mode, Mode::Help { .. }) {
         draw_help(frame, app, view, area);
@@ -266,7 +277,7 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         ..img
     };
     let mut seen = vec![Span::styled("seen here: ", Style::new().bold())];
-    for (i, (dir, names)) in app.seen.iter().enumerate() {
+    for (i, (dir, names)) in app.in_view.by_direction.iter().enumerate() {
         if i > 0 {
             seen.push(Span::raw(" · "));
         }
@@ -276,8 +287,14 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         ));
         seen.push(Span::raw(names.join(", ")));
     }
-    if app.seen.is_empty() {
+    if app.in_view.by_direction.is_empty() {
         seen.push(Span::raw("no objects"));
+    }
+    if let Some(place) = &app.in_view.place {
+        seen.push(Span::styled(
+            format!(" — in the {place}"),
+            Style::new().fg(Color::DarkGray),
+        ));
     }
     frame.render_widget(
         Paragraph::new(Line::from(seen)).wrap(Wrap { trim: true }),
@@ -439,7 +456,31 @@ fn draw_finished(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     );
 }
 
-fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
+/// Okabe–Ito colours, readable with the common colour-vision deficiencies (the 256-colour
+/// palette's nearest where the terminal has no 24-bit colour).
+#[derive(Clone, Copy)]
+enum Series {
+    Labels,
+    Truth,
+    Predictor,
+    Weights,
+}
+
+fn colour(s: Series, truecolor: bool) -> Color {
+    let (rgb, indexed) = match s {
+        Series::Labels => ([0xe6, 0x9f, 0x00], 214),
+        Series::Truth => ([0x56, 0xb4, 0xe9], 74),
+        Series::Predictor => ([0xd5, 0x5e, 0x00], 166),
+        Series::Weights => ([0xcc, 0x79, 0xa7], 175),
+    };
+    match truecolor {
+        true => Color::Rgb(rgb[0], rgb[1], rgb[2]),
+        false => Color::Indexed(indexed),
+    }
+}
+
+fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
+    let tc = app.truecolor;
     let [sr, l1, stats] = Layout::horizontal([
         Constraint::Percentage(45),
         Constraint::Percentage(30),
@@ -471,27 +512,32 @@ fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
     let x_axis = Axis::default()
         .bounds([1.0, x_max])
         .labels(["1".to_string(), format!("{}", n.max(2))]);
+    // Each name carries the latest value: the curve's reading in words.
+    let named = |what: &str, d: &[(f64, f64)]| match d.last() {
+        Some((_, y)) => format!("{what} {y:.1}"),
+        None => what.to_string(),
+    };
     let mut series = vec![
         Dataset::default()
-            .name("SR by feedback")
+            .name(named("SR by feedback", &fb))
             .marker(Marker::Braille)
             .graph_type(GraphType::Line)
-            .style(Style::new().fg(Color::Yellow))
+            .style(Style::new().fg(colour(Series::Labels, tc)))
             .data(&fb),
         Dataset::default()
-            .name("SR by ground truth")
+            .name(named("SR by ground truth", &truth))
             .marker(Marker::Braille)
             .graph_type(GraphType::Line)
-            .style(Style::new().fg(Color::Green))
+            .style(Style::new().fg(colour(Series::Truth, tc)))
             .data(&truth),
     ];
     if !by_predictor.is_empty() {
         series.push(
             Dataset::default()
-                .name("SR by predictor")
+                .name(named("SR by predictor", &by_predictor))
                 .marker(Marker::Braille)
                 .graph_type(GraphType::Line)
-                .style(Style::new().fg(Color::Cyan))
+                .style(Style::new().fg(colour(Series::Predictor, tc)))
                 .data(&by_predictor),
         );
     }
@@ -508,35 +554,40 @@ fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
                 .labels(["0", "50", "100"]),
         );
     frame.render_widget(chart, sr);
-    let first = c.weight_l1.first().copied().unwrap_or(0.0);
-    let delta: Vec<(f64, f64)> = c
-        .weight_l1
+    let (change, what) = c.weight_change();
+    let delta: Vec<(f64, f64)> = change
         .iter()
         .enumerate()
-        .map(|(i, &y)| ((i + 1) as f64, y - first))
+        .map(|(i, &y)| ((i + 1) as f64, y))
         .collect();
     let (lo, hi) = delta
         .iter()
         .fold((0f64, 0f64), |(lo, hi), &(_, y)| (lo.min(y), hi.max(y)));
-    let pad = ((hi - lo) * 0.1).max(1e-3);
+    let pad = ((hi - lo) * 0.1).max(1e-4);
+    let decimals = crate::plot::tick_decimals(lo - pad, hi + pad);
+    let axis = |v: f64| crate::plot::fmt_axis(v, decimals);
     let l1_chart = Chart::new(vec![
         Dataset::default()
             .marker(Marker::Braille)
             .graph_type(GraphType::Line)
-            .style(Style::new().fg(Color::Magenta))
+            .style(Style::new().fg(colour(Series::Weights, tc)))
             .data(&delta),
     ])
-    .block(
-        Block::default()
-            .borders(Borders::ALL)
-            .title(" weight L1 − first "),
-    )
+    .block(Block::default().borders(Borders::ALL).title(format!(
+        " weight L1 − {}: {} ",
+        if what.ends_with("start") {
+            "start"
+        } else {
+            "first"
+        },
+        crate::plot::fmt_axis(change.last().copied().unwrap_or(0.0), decimals + 1)
+    )))
     .x_axis(x_axis)
-    .y_axis(
-        Axis::default()
-            .bounds([lo - pad, hi + pad])
-            .labels([format!("{:.2}", lo - pad), format!("{:.2}", hi + pad)]),
-    );
+    .y_axis(Axis::default().bounds([lo - pad, hi + pad]).labels([
+        axis(lo - pad),
+        axis(0.0),
+        axis(hi + pad),
+    ]));
     frame.render_widget(l1_chart, l1);
     let text = vec![
         Line::from(match view.predicted {
@@ -552,8 +603,8 @@ fn draw_curves(frame: &mut Frame, view: &View, area: Rect) {
                 .map_or("-".into(), |u| format!("{u:.0} µs"))
         )),
         Line::from(format!(
-            "L1        {:.3}",
-            c.weight_l1.last().copied().unwrap_or(0.0)
+            "L1 change {:+.5}",
+            change.last().copied().unwrap_or(0.0)
         )),
     ];
     frame.render_widget(

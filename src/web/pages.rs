@@ -17,6 +17,7 @@ use serde_json::json;
 use super::listing::{Row, files, rows};
 use super::pct;
 use super::{ApiError, Shared, blocking, live, svg};
+use crate::render::describe::{InView, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
 use crate::session::SessionCurves;
 use crate::sim::observe;
@@ -49,6 +50,15 @@ pub async fn sessions_index(State(state): State<Shared>) -> Result<Html<String>,
 /// One step of the pending episode as the page lists it.
 struct StepRow {
     label: String,
+    /// What is in view at the step, in words (and, at the last, that the agent stopped).
+    seen: String,
+}
+
+/// A piece of the instruction; a word naming something in view at some step lists those
+/// steps (`data-in-view`, for the scrubber to highlight it).
+struct WordPiece {
+    text: String,
+    steps: String,
 }
 
 #[derive(Template)]
@@ -65,6 +75,7 @@ struct SessionPage {
     episode_id: String,
     scan: String,
     instruction: String,
+    words: Vec<WordPiece>,
     steps: Vec<StepRow>,
     last_step: usize,
     reveal: bool,
@@ -84,40 +95,53 @@ struct SessionPage {
 }
 
 fn charts(c: &SessionCurves) -> (String, String) {
-    let sr = crate::plot::inline(
-        "cumulative success rate (%)",
-        &[
-            ("s-fb", "feedback", c.cumulative_feedback_sr.clone()),
-            (
-                "s-gt",
-                "ground truth",
-                c.cumulative_sr.iter().map(|&v| Some(v)).collect(),
-            ),
-            (
-                "s-base",
-                "base",
-                c.cumulative_base_sr.iter().map(|&v| Some(v)).collect(),
-            ),
-        ]
-        .into_iter()
-        .chain(
-            c.cumulative_predictor_sr
-                .iter()
-                .any(Option::is_some)
-                .then(|| ("s-pred", "predictor", c.cumulative_predictor_sr.clone())),
-        )
-        .collect::<Vec<_>>(),
-        Some((0.0, 100.0)),
+    // Each legend entry carries the latest value, so the chart's reading is in words too.
+    let named = |what: &str, v: &[Option<f64>]| match v.iter().rev().flatten().next() {
+        Some(x) => format!("{what} {x:.1}"),
+        None => what.to_string(),
+    };
+    let some = |v: &[f64]| v.iter().map(|&x| Some(x)).collect::<Vec<_>>();
+    let mut series = vec![
+        (
+            "s-fb",
+            named("labels", &c.cumulative_feedback_sr),
+            c.cumulative_feedback_sr.clone(),
+        ),
+        (
+            "s-gt",
+            named("truth", &some(&c.cumulative_sr)),
+            some(&c.cumulative_sr),
+        ),
+        (
+            "s-base",
+            named("base", &some(&c.cumulative_base_sr)),
+            some(&c.cumulative_base_sr),
+        ),
+    ];
+    if c.cumulative_predictor_sr.iter().any(Option::is_some) {
+        series.push((
+            "s-pred",
+            named("predictor", &c.cumulative_predictor_sr),
+            c.cumulative_predictor_sr.clone(),
+        ));
+    }
+    let series: Vec<(&str, &str, Vec<Option<f64>>)> = series
+        .iter()
+        .map(|(class, label, v)| (*class, label.as_str(), v.clone()))
+        .collect();
+    let sr = crate::plot::inline("cumulative success rate (%)", &series, Some((0.0, 100.0)));
+    let (change, what) = c.weight_change();
+    let latest = change.last().copied().unwrap_or(0.0);
+    // The axis always holds zero (no change), so the chart reads as movement from the start.
+    let (lo, hi) = (
+        change.iter().copied().fold(0.0, f64::min),
+        change.iter().copied().fold(0.0, f64::max),
     );
-    let l1 = crate::plot::inline(
-        "L1 magnitude of the adapted weights",
-        &[(
-            "s-l1",
-            "weight L1",
-            c.weight_l1.iter().map(|&v| Some(v)).collect(),
-        )],
-        None,
-    );
+    let pad = ((hi - lo) * 0.1).max(1e-4);
+    let (lo, hi) = (lo - pad, hi + pad);
+    let decimals = crate::plot::tick_decimals(lo, hi);
+    let label = format!("{what}: {}", crate::plot::fmt_axis(latest, decimals + 1));
+    let l1 = crate::plot::inline(what, &[("s-l1", &label, some(&change))], Some((lo, hi)));
     (sr, l1)
 }
 
@@ -157,6 +181,7 @@ pub async fn session_show(
         episode_id: String::new(),
         scan: String::new(),
         instruction: String::new(),
+        words: Vec::new(),
         steps: Vec::new(),
         last_step: 0,
         reveal,
@@ -195,6 +220,29 @@ pub async fn session_show(
             None => format!("goal: viewpoint {}", scene.viewpoints[p.goal].id),
         };
         let uncertain = p.uncertain_step();
+        let in_view: Vec<InView> = (0..p.path.len())
+            .map(|t| InView::at(scene, p.path[t], p.headings.get(t).copied().unwrap_or(0.0)))
+            .collect();
+        let all: std::collections::BTreeSet<String> = in_view
+            .iter()
+            .flat_map(|v| v.words.iter().cloned())
+            .collect();
+        page.words = mark_words(&p.instruction, &all)
+            .into_iter()
+            .map(|(text, marked)| {
+                let steps: Vec<String> = match marked {
+                    true => (0..in_view.len())
+                        .filter(|&t| names_in(&text, &in_view[t].words))
+                        .map(|t| t.to_string())
+                        .collect(),
+                    false => Vec::new(),
+                };
+                WordPiece {
+                    text,
+                    steps: steps.join(" "),
+                }
+            })
+            .collect();
         page.steps = (0..p.path.len())
             .map(|t| {
                 let here = &scene.viewpoints[p.path[t]].id;
@@ -227,7 +275,15 @@ pub async fn session_show(
                     ),
                     None => format!("step {}/{} at {here}: end of the trajectory", t + 1, p.path.len()),
                 };
-                StepRow { label }
+                let v = &in_view[t];
+                let mut seen = format!("seen here: {}", v.objects_line());
+                if let Some(place) = &v.place {
+                    seen += &format!(" — in the {place}");
+                }
+                if t + 1 == p.path.len() {
+                    seen += " — the agent stopped here";
+                }
+                StepRow { label, seen }
             })
             .collect();
     }
@@ -338,9 +394,12 @@ pub async fn panorama_show(
         };
         let scene = &world.scenes[p.scene];
         let pano = observe(scene, vp, heading);
+        // Drawn about as wide as the page shows it, letters twice the font's pixels: legible
+        // at the page's size (a 5×7 font shrunk by the browser is not).
         let opts = PanoramaOptions {
-            tile_width: 96,
-            tile_height: 72,
+            tile_width: 128,
+            tile_height: 96,
+            text_scale: 2,
             centre_on_heading: true,
             highlight: p
                 .steps

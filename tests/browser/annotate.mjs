@@ -36,8 +36,17 @@ await page.goto(`${base}/s/${session}?token=${token}`);
 await waitFor(page, "0 / 10 answered");
 seen.url_after_token = new URL(page.url()).search; // the token must not stay in the address bar
 await page.waitForFunction(() => document.querySelector("#pano")?.complete);
+const stepLabel = async () => (await page.locator("#step-label").textContent()).trim();
+// It opens where the agent stopped, with what is in view there in words.
+seen.opened_on = await stepLabel();
+seen.seen_final = (await page.locator("ol.seen li.current").textContent()).trim();
+await page.keyboard.press("Home");
+seen.after_home = await stepLabel();
+seen.seen_first = (await page.locator("ol.seen li.current").textContent()).trim();
 await page.keyboard.press("ArrowRight");
-seen.step_label = (await page.locator("#step-label").textContent()).trim();
+seen.step_label = await stepLabel();
+await page.keyboard.press("End");
+seen.after_end = await stepLabel();
 await page.keyboard.press("f");
 await waitFor(page, "1 / 10 answered");
 await page.keyboard.press("s");

@@ -340,9 +340,14 @@ async fn pages_metrics_export_and_live_events() {
         assert!(page.contains(needle), "{needle}");
     }
     assert!(
-        !page.contains("class=\"expert\""),
-        "the expert path stays hidden until revealed"
+        !page.contains("class=\"expert\"") && !page.contains("goal:"),
+        "the expert path and the goal stay hidden until revealed"
     );
+    // Issue 17: the final step is shown first, its objects named in words, and the keys
+    // that move the scrubber are listed.
+    assert!(page.contains("class=\"current\">seen here: "), "{page}");
+    assert!(page.contains("the agent stopped here"));
+    assert!(page.contains("<kbd>Home</kbd>/<kbd>End</kbd>"));
     let (_, revealed, _) = send(&app, get("/s/f1?reveal=1")).await;
     assert!(revealed.contains("class=\"expert\""));
     let (s, png, h) = send(&app, get("/s/f1/pano/1/0")).await;

@@ -55,6 +55,18 @@ fn benches(c: &mut Criterion) {
     c.bench_function("render/panorama png encode", |b| {
         b.iter(|| img.encode_png().unwrap())
     });
+    // What the browser page requests per step: drawn and encoded.
+    let page = PanoramaOptions::page(Some(0));
+    c.bench_function(
+        "render/panorama as the page serves it (1536x344, letters x2) + png",
+        |b| {
+            b.iter(|| {
+                render_panorama(scene, black_box(&pano), &page)
+                    .encode_png()
+                    .unwrap()
+            })
+        },
+    );
 }
 
 criterion_group!(foundation, benches);

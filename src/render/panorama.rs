@@ -40,6 +40,21 @@ impl Default for PanoramaOptions {
     }
 }
 
+impl PanoramaOptions {
+    /// The browser page's panorama: drawn about as wide as the page shows it (1536 px),
+    /// letters twice the font's pixels, so labels and heading marks read at the page's size
+    /// (a 5×7 font shrunk by the browser does not).
+    pub fn page(highlight: Option<usize>) -> PanoramaOptions {
+        PanoramaOptions {
+            tile_width: 128,
+            tile_height: 96,
+            centre_on_heading: true,
+            highlight,
+            text_scale: 2,
+        }
+    }
+}
+
 /// Header and footer bands: a line of text and its margins.
 fn band(scale: u32) -> u32 {
     (super::font::HEIGHT + 7) * scale

@@ -394,19 +394,12 @@ pub async fn panorama_show(
         };
         let scene = &world.scenes[p.scene];
         let pano = observe(scene, vp, heading);
-        // Drawn about as wide as the page shows it, letters twice the font's pixels: legible
-        // at the page's size (a 5×7 font shrunk by the browser is not).
-        let opts = PanoramaOptions {
-            tile_width: 128,
-            tile_height: 96,
-            text_scale: 2,
-            centre_on_heading: true,
-            highlight: p
-                .steps
+        let opts = PanoramaOptions::page(
+            p.steps
                 .get(step)
                 .map(|s| s.action)
                 .filter(|&a| a < pano.candidates.len()),
-        };
+        );
         render_panorama(scene, &pano, &opts)
             .encode_png()
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))

@@ -668,7 +668,7 @@ fn label_reuse_and_the_predictor_survive_undo_reopen_and_replay() {
     assert_eq!(r.final_params_digest, a.params_digest());
 }
 
-/// The settings `--budget N` gives (uncertain queries, self-labels at 0.7, the baseline).
+/// The settings `--budget N` gives (uncertain queries, confident self-labels, the baseline).
 fn budgeted(episodes: usize, budget: usize, seed: u64) -> NewSession {
     let learner = feedtta::learn::LearnerSettings {
         budget: Some(budget),
@@ -741,9 +741,10 @@ fn a_budgeted_session_asks_only_its_chosen_episodes_and_undo_takes_the_predictor
     for e in s.answers().filter(|e| e.is_auto()) {
         let r = e.record.as_ref().unwrap();
         let g = r.success_estimate.unwrap();
+        let c = feedtta::learn::config::BUDGET_SELF_LABEL_CONFIDENCE;
         let expected = match g {
-            g if g >= 0.7 => Some(Feedback::Success),
-            g if g <= 0.3 => Some(Feedback::Fail),
+            g if g >= c => Some(Feedback::Success),
+            g if g <= 1.0 - c => Some(Feedback::Fail),
             _ => None,
         };
         assert_eq!(r.feedback, expected, "event {} guessed {g}", e.seq);

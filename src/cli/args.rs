@@ -58,7 +58,7 @@ pub struct LearnerArgs {
     #[arg(long)]
     pub baseline: Option<String>,
     /// Ask for at most N labels over the stream (default: every episode). With a budget the
-    /// defaults below become `--query uncertain --self-label predictor:0.7 --baseline ema:0.9`
+    /// defaults below become `--query uncertain --self-label predictor:0.8 --baseline ema:0.9`
     /// (chosen by `feedtta experiment budget`); without one they are the paper's FeedTTA.
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
@@ -69,7 +69,7 @@ pub struct LearnerArgs {
     pub query: Option<String>,
     /// What the learner does with episodes not asked about: none, or predictor[:CONFIDENCE]
     /// to learn from the success predictor's own label when it is that sure [default: none,
-    /// predictor:0.7 with --budget; CONFIDENCE 0.8 when left out].
+    /// predictor:0.8 with --budget and when CONFIDENCE is left out].
     #[arg(long, value_name = "RULE")]
     pub self_label: Option<String>,
     /// After each label, K further updates on earlier labels (importance-corrected)

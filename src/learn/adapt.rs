@@ -399,7 +399,7 @@ pub fn run_adapt_observed(
                 viewpoint: rollout.path[rollout.path.len() - 1],
                 heading: end.map_or(ep.heading, |p| p.1),
             };
-            let judged = online.judge(&rollout, total - index);
+            let judged = online.judge(world, split, task, &rollout, total - index);
             let feedback = if judged.ask {
                 oracle.judge_seen(index, total, truth, &seen)?
             } else {

@@ -198,8 +198,10 @@ impl LearnerConfig {
 /// The reward baseline a budgeted run uses unless `--baseline` says otherwise.
 pub const BUDGET_BASELINE_DECAY: f32 = 0.9;
 
-/// The self-label confidence a budgeted run uses unless `--self-label` says otherwise.
-pub const BUDGET_SELF_LABEL_CONFIDENCE: f32 = 0.7;
+/// The self-label confidence a budgeted run uses unless `--self-label` says otherwise: 0.8,
+/// the best of 0.6–0.9 at 50–400 labels on seeds 1–3 of synth:7 once the predictor saw what
+/// is in view where the agent stopped (0.7 was the best before).
+pub const BUDGET_SELF_LABEL_CONFIDENCE: f32 = 0.8;
 
 /// Parses `--baseline ema:DECAY` (or `none`).
 pub fn parse_baseline(s: &str) -> Result<Option<f32>, LearnError> {
@@ -341,7 +343,7 @@ mod tests {
         assert_eq!(defaults, spelled.config().unwrap());
         assert_eq!(
             spelled.flags(),
-            "--budget 200 --query uncertain --self-label predictor:0.7 --baseline ema:0.9"
+            "--budget 200 --query uncertain --self-label predictor:0.8 --baseline ema:0.9"
         );
         // Every default can be turned off again: the paper's first-K under a budget.
         let paper = budget(LearnerSettings {

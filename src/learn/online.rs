@@ -153,8 +153,21 @@ impl Online {
     /// The predictor's guess and the query decision for the episode [`Online::play`] just
     /// rolled out (its forward pass on the tape), `remaining` stream episodes being left
     /// including this one. Changes nothing: [`Online::learn`] records the decision.
-    pub fn judge(&self, rollout: &Rollout, remaining: usize) -> Judged {
-        let x = features(rollout, &self.agent.tape);
+    pub fn judge(
+        &self,
+        world: &World,
+        split: Split,
+        task: TaskRef,
+        rollout: &Rollout,
+        remaining: usize,
+    ) -> Judged {
+        let ep = &world.episodes(split)[task.episode];
+        let x = features(
+            rollout,
+            &self.agent.tape,
+            &world.scenes[ep.scene],
+            &ep.instructions[task.instruction],
+        );
         let guess = self.predictor.predict(&x);
         let labels = &self.config.labels;
         let query_score = match labels.query {

@@ -6,7 +6,11 @@
 //!   largest and final step entropy, the probability the policy gave to stopping where it
 //!   stopped, the mean log-probability and the smallest probability of its chosen actions,
 //!   the episode's length, how much of its path revisits viewpoints, whether the step cap
-//!   ended it, and the grounding head's confidence (REVERIE-style instructions). The policy's
+//!   ended it, and the grounding head's confidence (REVERIE-style instructions); and what a
+//!   person judging the episode looks at first, from what the agent perceives where it
+//!   stopped: the share of the instruction's object words (words naming an object category
+//!   of the house) that name something in view there, whether any does, and whether the
+//!   instruction names the room it stopped in ([`InView`]). The policy's
 //!   hidden state is left out: a few hundred labels cannot fit a head over its 64 dimensions
 //!   without overfitting, and these summaries already carry what the final state says about
 //!   the policy's certainty.
@@ -22,22 +26,66 @@ use serde::{Deserialize, Serialize};
 
 use super::optim::Adam;
 use super::{LearnError, LearnerState, take};
+use std::collections::BTreeSet;
+
 use crate::policy::agent::Rollout;
 use crate::policy::model::Tape;
+use crate::render::describe::{InView, names_in};
+use crate::world::Scene;
 
 /// Number of inputs (without the bias).
-pub const FEATURES: usize = 10;
+pub const FEATURES: usize = 13;
 
 const LR: f32 = 0.05;
 const L2: f32 = 1e-3;
 const PREFIX: &str = "predictor.";
 
-/// The predictor's inputs for the episode whose forward pass is on `tape`.
-pub fn features(rollout: &Rollout, tape: &Tape<f32>) -> [f32; FEATURES] {
+/// The predictor's inputs for the episode whose forward pass is on `tape`, played in
+/// `scene` following `instruction`.
+pub fn features(
+    rollout: &Rollout,
+    tape: &Tape<f32>,
+    scene: &Scene,
+    instruction: &str,
+) -> [f32; FEATURES] {
     let t_len = rollout.actions.len();
     let mut x = [0f32; FEATURES];
     if t_len == 0 {
         return x;
+    }
+    if let (Some(&vp), Some(end)) = (rollout.path.last(), rollout.trajectory.trajectory.last()) {
+        let view = InView::at(scene, vp, end.1);
+        let objects: BTreeSet<String> = scene
+            .objects
+            .iter()
+            .flat_map(|o| o.category.split(|c: char| !c.is_alphanumeric()))
+            .filter(|w| w.chars().count() >= 3)
+            .map(str::to_lowercase)
+            .collect();
+        let words: Vec<&str> = instruction
+            .split(|c: char| !c.is_alphanumeric())
+            .filter(|w| names_in(w, &objects))
+            .collect();
+        let in_view = words.iter().filter(|w| names_in(w, &view.words)).count();
+        if !words.is_empty() {
+            x[10] = in_view as f32 / words.len() as f32;
+        }
+        x[11] = if in_view > 0 { 1.0 } else { 0.0 };
+        let room: BTreeSet<String> = view
+            .place
+            .iter()
+            .flat_map(|p| p.split(' '))
+            .filter(|w| w.chars().count() >= 3 && !matches!(*w, "room" | "area"))
+            .map(str::to_lowercase)
+            .collect();
+        x[12] = if instruction
+            .split(|c: char| !c.is_alphanumeric())
+            .any(|w| names_in(w, &room))
+        {
+            1.0
+        } else {
+            0.0
+        };
     }
     let n = t_len as f32;
     let ent = &rollout.entropies;
@@ -156,6 +204,12 @@ impl Predictor {
     pub fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
         let key = format!("{PREFIX}w");
         if !state.contains_key(&key) {
+            *self = Predictor::default();
+            return Ok(());
+        }
+        // A state from before the inputs about what is in view (11 weights) starts afresh:
+        // its weights do not fit the new inputs.
+        if state.get(&key).is_some_and(|w| w.len() == 11) {
             *self = Predictor::default();
             return Ok(());
         }

@@ -340,9 +340,13 @@ impl Session {
             }
         };
         let steps = step_records(&played.rollout, &self.online.agent.tape);
-        let judged = self
-            .online
-            .judge(&played.rollout, self.stream.len() - index);
+        let judged = self.online.judge(
+            &world,
+            split,
+            task,
+            &played.rollout,
+            self.stream.len() - index,
+        );
         self.pending = Some(Pending {
             episode: EpisodeRef {
                 id: self.instr_id(task),

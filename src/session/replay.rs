@@ -204,9 +204,13 @@ impl Session {
                 r.trajectory_digest
             )));
         }
-        let judged = self
-            .online
-            .judge(&played.rollout, self.stream.len() - r.index);
+        let judged = self.online.judge(
+            &world,
+            split,
+            task,
+            &played.rollout,
+            self.stream.len() - r.index,
+        );
         self.online.learn(
             &world,
             split,

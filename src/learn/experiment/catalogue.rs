@@ -33,7 +33,7 @@ pub const NAMES: &[&str] = &[
 pub const BUDGETS: [Option<usize>; 5] = [Some(50), Some(100), Some(200), Some(400), None];
 
 /// The confidence self-labels need in `experiment budget` (tuned on seeds 1–3 of synth:7
-/// among 0.6, 0.7 and 0.9): the budgeted default.
+/// among 0.6–0.9): the budgeted default.
 pub const SELF_LABEL_CONFIDENCE: f32 = crate::learn::config::BUDGET_SELF_LABEL_CONFIDENCE;
 
 /// The `--replay` of `experiment budget`.

@@ -24,13 +24,13 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::optim::Adam;
-use super::{LearnError, LearnerState, take};
 use std::collections::BTreeSet;
 
+use super::optim::Adam;
+use super::{LearnError, LearnerState, take};
 use crate::policy::agent::Rollout;
 use crate::policy::model::Tape;
-use crate::render::describe::{InView, names_in};
+use crate::render::describe::{InView, name_words, names_in};
 use crate::world::Scene;
 
 /// Number of inputs (without the bias).
@@ -58,9 +58,7 @@ pub fn features(
         let objects: BTreeSet<String> = scene
             .objects
             .iter()
-            .flat_map(|o| o.category.split(|c: char| !c.is_alphanumeric()))
-            .filter(|w| w.chars().count() >= 3)
-            .map(str::to_lowercase)
+            .flat_map(|o| name_words(&o.category))
             .collect();
         let words: Vec<&str> = instruction
             .split(|c: char| !c.is_alphanumeric())
@@ -71,13 +69,7 @@ pub fn features(
             x[10] = in_view as f32 / words.len() as f32;
         }
         x[11] = if in_view > 0 { 1.0 } else { 0.0 };
-        let room: BTreeSet<String> = view
-            .place
-            .iter()
-            .flat_map(|p| p.split(' '))
-            .filter(|w| w.chars().count() >= 3 && !matches!(*w, "room" | "area"))
-            .map(str::to_lowercase)
-            .collect();
+        let room: BTreeSet<String> = view.place.iter().flat_map(|p| name_words(p)).collect();
         x[12] = if instruction
             .split(|c: char| !c.is_alphanumeric())
             .any(|w| names_in(w, &room))

@@ -28,21 +28,11 @@ pub struct InView {
 impl InView {
     pub fn at(scene: &Scene, vp: Vp, heading: f64) -> InView {
         let region = scene.region_of(vp);
-        let mut words = BTreeSet::new();
-        let mut add = |name: &str| {
-            for w in name.split(|c: char| !c.is_alphanumeric()) {
-                // "room" of "dining room" names nothing in particular.
-                if w.chars().count() >= 3 && !matches!(w, "room" | "area") {
-                    words.insert(w.to_lowercase());
-                }
-            }
-        };
-        for s in &scene.sightings[vp] {
-            add(&scene.objects[s.object].category);
-        }
-        if let Some(r) = region {
-            add(&r.kind);
-        }
+        let mut words: BTreeSet<String> = scene.sightings[vp]
+            .iter()
+            .flat_map(|s| name_words(&scene.objects[s.object].category))
+            .collect();
+        words.extend(region.into_iter().flat_map(|r| name_words(&r.kind)));
         InView {
             place: region.map(|r| r.kind.clone()),
             by_direction: seen(scene, vp, heading, true),
@@ -94,6 +84,15 @@ pub fn mark_words(instruction: &str, words: &BTreeSet<String>) -> Vec<(String, b
         rest = &rest[piece.len()..];
     }
     out
+}
+
+/// The words of an object's or a room's name that can name it in an instruction, lower-case:
+/// three letters or more, and not "room" or "area" (the "room" of "dining room" names
+/// nothing in particular).
+pub fn name_words(name: &str) -> impl Iterator<Item = String> + '_ {
+    name.split(|c: char| !c.is_alphanumeric())
+        .filter(|w| w.chars().count() >= 3 && !matches!(w.to_lowercase().as_str(), "room" | "area"))
+        .map(str::to_lowercase)
 }
 
 /// Whether instruction word `w` names one of `words` (case and a plural `s`/`es` aside).

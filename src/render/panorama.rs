@@ -55,6 +55,77 @@ impl PanoramaOptions {
     }
 }
 
+/// The 30° bin of the column the agent faces (the middle one, 6, when centred).
+fn agent_bin(pano: &Panorama, centre_on_heading: bool) -> i64 {
+    if centre_on_heading {
+        ((pano.heading.rem_euclid(std::f64::consts::TAU) / 30f64.to_radians()).round() as i64)
+            .rem_euclid(12)
+    } else {
+        6
+    }
+}
+
+/// The picture's column (0–11) of heading bin `bin`.
+fn column_of(bin: i64, agent_bin: i64) -> i64 {
+    (bin - agent_bin + 6).rem_euclid(12)
+}
+
+/// The heading mark over column `col`, relative to the agent: `L30`, `AHEAD`, `R30`, ...
+pub fn heading_mark(col: i64) -> String {
+    match (col - 6) * 30 {
+        0 => "AHEAD".to_string(),
+        180 | -180 => "BEHIND".to_string(),
+        r if r > 0 => format!("R{r}"),
+        r => format!("L{}", -r),
+    }
+}
+
+/// An object's name where the panorama draws it: tile column (0–11, as the picture lays
+/// them out) and row (0 looking up, 1 level, 2 down, top to bottom), and the box's top-left
+/// corner as a fraction of the tile. For a front end that writes the names as text over
+/// the picture (the terminal, whose cells are too coarse for the picture's letters).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TileLabel {
+    pub col: u32,
+    pub row: u32,
+    pub fx: f32,
+    pub fy: f32,
+    pub name: String,
+    pub colour: [u8; 3],
+}
+
+/// Every object label of the panorama, largest box first within each tile (the order the
+/// picture draws them).
+pub fn tile_labels(scene: &Scene, pano: &Panorama, centre_on_heading: bool) -> Vec<TileLabel> {
+    let agent = agent_bin(pano, centre_on_heading);
+    let mut out = Vec::new();
+    for view in 0..36u8 {
+        let mut objects: Vec<(usize, BBox)> = pano.views[view as usize].objects.clone();
+        objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
+        for (o, bb) in objects {
+            let obj = &scene.objects[o];
+            out.push(TileLabel {
+                col: column_of((view % 12) as i64, agent) as u32,
+                row: 2 - (view / 12) as u32,
+                fx: bb[0] / VIEW_WIDTH as f32,
+                fy: bb[1] / VIEW_HEIGHT as f32,
+                name: obj.category.clone(),
+                colour: scene.lighting.apply(
+                    obj.attributes
+                        .rgb
+                        .unwrap_or_else(|| name_colour(&obj.category)),
+                ),
+            });
+        }
+    }
+    out
+}
+
+/// Height of the header band (the heading marks) over the tiles, in pixels.
+pub fn header_height(opts: &PanoramaOptions) -> u32 {
+    band(opts.text_scale.max(1))
+}
+
 /// Header and footer bands: a line of text and its margins.
 fn band(scale: u32) -> u32 {
     (super::font::HEIGHT + 7) * scale
@@ -101,13 +172,8 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     let wall = light.apply(region.and_then(|r| r.wall_rgb).unwrap_or([150, 150, 150]));
     let floor = light.apply(region.and_then(|r| r.floor_rgb).unwrap_or([105, 105, 105]));
     let ceiling = shade(wall, 1.1);
-    let agent_bin = if opts.centre_on_heading {
-        ((pano.heading.rem_euclid(std::f64::consts::TAU) / 30f64.to_radians()).round() as i64)
-            .rem_euclid(12)
-    } else {
-        6
-    };
-    let column_of_bin = |bin: i64| (bin - agent_bin + 6).rem_euclid(12);
+    let agent_bin = agent_bin(pano, opts.centre_on_heading);
+    let column_of_bin = |bin: i64| column_of(bin, agent_bin);
     let sx = opts.tile_width as f32 / VIEW_WIDTH as f32;
     let sy = opts.tile_height as f32 / VIEW_HEIGHT as f32;
     let focal = (VIEW_HEIGHT as f64 / 2.0) / (VIEW_VFOV_DEG.to_radians() / 2.0).tan();
@@ -115,12 +181,7 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     // Header: heading of each column relative to the agent.
     for col in 0..12i64 {
         let rel = (col - 6) * 30;
-        let label = match rel {
-            0 => "AHEAD".to_string(),
-            180 | -180 => "BEHIND".to_string(),
-            r if r > 0 => format!("R{r}"),
-            r => format!("L{}", -r),
-        };
+        let label = heading_mark(col);
         let x = col * tw + (tw - super::font::text_width(&label, scale) as i64) / 2;
         let fg = if rel == 0 { AGENT } else { [220, 220, 220] };
         img.draw_text(x, 4 * k, &label, scale, fg);

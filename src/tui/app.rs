@@ -71,6 +71,17 @@ pub enum Reveal {
 /// Tile width of the panorama rendered for the terminal: a few source pixels per cell.
 const PANO_TILE: u32 = 32;
 
+/// The panorama as the terminal renders it (no direction highlighted).
+pub fn pano_options() -> PanoramaOptions {
+    PanoramaOptions {
+        tile_width: PANO_TILE,
+        tile_height: PANO_TILE * 3 / 4,
+        centre_on_heading: true,
+        highlight: None,
+        text_scale: 1,
+    }
+}
+
 pub struct App {
     pub world: Arc<World>,
     pub keys: KeyMap,
@@ -323,11 +334,8 @@ impl App {
         let pano = observe(scene, vp, heading);
         let chosen = p.steps.get(step).map(|s| s.action);
         let opts = PanoramaOptions {
-            tile_width: PANO_TILE,
-            tile_height: PANO_TILE * 3 / 4,
-            centre_on_heading: true,
             highlight: chosen.filter(|&a| a < pano.candidates.len()),
-            text_scale: 1,
+            ..pano_options()
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));
         self.in_view = InView::at(scene, vp, heading);

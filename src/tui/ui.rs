@@ -2,6 +2,8 @@
 //! panorama, the step scrubber with the policy's distribution, the learning curves, the keys.
 
 use crate::render::describe::mark_words;
+use crate::render::image::{contrast, shade};
+use crate::render::panorama;
 use crate::session::percent;
 use ratatui::Frame;
 use ratatui::layout::{Alignment, Constraint, Layout, Rect};
@@ -13,7 +15,7 @@ use ratatui::widgets::{
     Axis, Block, Borders, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Wrap,
 };
 
-use super::app::{App, Mode, Reveal};
+use super::app::{App, Mode, Reveal, pano_options};
 use super::keys::Intent;
 use super::pano::HalfBlocks;
 use crate::session::{PendingView, View};
@@ -229,6 +231,82 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     frame.render_widget(canvas, inner);
 }
 
+/// The picture's letters are a few pixels across, far below a cell: the heading marks (when a
+/// tile is at least five cells wide) and, in the larger forward-half view, the objects'
+/// names are written over it as text at their places, in the picture's label colours.
+fn draw_panorama_words(
+    frame: &mut Frame,
+    app: &App,
+    p: &PendingView,
+    image_height: u32,
+    half: bool,
+    area: Rect,
+) {
+    let step = app.step.min(p.path.len().saturating_sub(1));
+    let (Some(&vp), Some(&heading)) = (p.path.get(step), p.headings.get(step)) else {
+        return;
+    };
+    let (first, tiles) = if half { (3u32, 6u32) } else { (0, 12) };
+    let cell_w = area.width as f32 / tiles as f32;
+    if cell_w < 5.0 || area.height < 4 {
+        return;
+    }
+    let opts = pano_options();
+    let header = panorama::header_height(&opts) as f32;
+    let rows_per_px = area.height as f32 / image_height.max(1) as f32;
+    let buf = frame.buffer_mut();
+    let mut taken = vec![false; area.width as usize * area.height as usize];
+    let mut put = |x: f32, y: f32, text: &str, style: Style| {
+        let (cx, cy) = (x.max(0.0) as u16, (y.max(0.0) as u16).min(area.height - 1));
+        let len = (text.chars().count() as u16).min(area.width.saturating_sub(cx));
+        let at = |i: u16| cy as usize * area.width as usize + (cx + i) as usize;
+        if len == 0 || (0..len).any(|i| taken[at(i)]) {
+            return;
+        }
+        for (i, ch) in text.chars().take(len as usize).enumerate() {
+            taken[at(i as u16)] = true;
+            if let Some(cell) = buf.cell_mut((area.x + cx + i as u16, area.y + cy)) {
+                cell.set_char(ch).set_style(style);
+            }
+        }
+    };
+    let mid = (header / 2.0 * rows_per_px).floor();
+    for col in first..first + tiles {
+        let mark = panorama::heading_mark(col as i64);
+        let x = (col - first) as f32 * cell_w + (cell_w - mark.len() as f32) / 2.0;
+        let fg = if col == 6 { Color::Red } else { Color::White };
+        put(x, mid, &mark, Style::new().fg(fg).bg(Color::Black).bold());
+    }
+    if !half {
+        return;
+    }
+    let scene = &app.world.scenes[p.scene];
+    let pano = crate::sim::observe(scene, vp, heading);
+    let tile_h = opts.tile_height as f32;
+    let max = (cell_w as usize).saturating_sub(1);
+    for l in panorama::tile_labels(scene, &pano, opts.centre_on_heading) {
+        if l.col < first || l.col >= first + tiles {
+            continue;
+        }
+        let name: String = l.name.chars().take(max).collect();
+        let x = ((l.col - first) as f32 + l.fx) * cell_w;
+        let x = x.min((l.col - first + 1) as f32 * cell_w - name.chars().count() as f32);
+        let y = (header + (l.row as f32 + l.fy) * tile_h) * rows_per_px;
+        let bg = shade(l.colour, 0.6);
+        let style = Style::new()
+            .fg(rgb(contrast(bg), app.truecolor))
+            .bg(rgb(bg, app.truecolor));
+        put(x, y, &name, style);
+    }
+}
+
+fn rgb(c: [u8; 3], truecolor: bool) -> Color {
+    match truecolor {
+        true => Color::Rgb(c[0], c[1], c[2]),
+        false => Color::Indexed(super::pano::to_256(c)),
+    }
+}
+
 fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let scene = &app.world.scenes[p.scene];
     let step = app.step.min(p.path.len().saturating_sub(1));
@@ -269,6 +347,11 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             },
             img_rect,
         );
+    }
+    if let Some((seq, _, image)) = &app.pano
+        && *seq == p.episode.seq
+    {
+        draw_panorama_words(frame, app, p, image.height, half, img_rect);
     }
     // Below the picture, what it shows in words.
     let below = Rect {

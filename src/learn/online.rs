@@ -103,6 +103,8 @@ pub struct Online {
     /// The learner's copy of the model: updates borrow it while the agent's tape is borrowed.
     model: Model,
     base: Vec<f32>,
+    /// [`Online::base_weight_l1`], fixed with `base`: every published view asks for it.
+    base_l1: f64,
     params: Vec<f32>,
     config: LearnerConfig,
     learner: Box<dyn Learner>,
@@ -127,6 +129,7 @@ impl Online {
         Online {
             agent,
             params: base.clone(),
+            base_l1: l1(&base, model.adaptable_mask()),
             base,
             model,
             config: config.clone(),
@@ -206,7 +209,7 @@ impl Online {
 
     /// The same for the base policy, before any update: where the curve starts.
     pub fn base_weight_l1(&self) -> f64 {
-        l1(&self.base, self.model.adaptable_mask())
+        self.base_l1
     }
 
     /// Back to the base policy with a fresh learner (a new per-scene segment); the learner's

@@ -100,25 +100,37 @@ pub fn tile_labels(scene: &Scene, pano: &Panorama, centre_on_heading: bool) -> V
     let agent = agent_bin(pano, centre_on_heading);
     let mut out = Vec::new();
     for view in 0..36u8 {
-        let mut objects: Vec<(usize, BBox)> = pano.views[view as usize].objects.clone();
-        objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
-        for (o, bb) in objects {
-            let obj = &scene.objects[o];
+        for (name, bb, colour) in view_objects(scene, pano, view) {
             out.push(TileLabel {
                 col: column_of((view % 12) as i64, agent) as u32,
                 row: 2 - (view / 12) as u32,
                 fx: bb[0] / VIEW_WIDTH as f32,
                 fy: bb[1] / VIEW_HEIGHT as f32,
-                name: obj.category.clone(),
-                colour: scene.lighting.apply(
-                    obj.attributes
-                        .rgb
-                        .unwrap_or_else(|| name_colour(&obj.category)),
-                ),
+                name: name.to_string(),
+                colour,
             });
         }
     }
     out
+}
+
+/// The objects of one of the 36 views with the colour the camera records, largest box
+/// first (so small ones are drawn on top).
+fn view_objects<'a>(scene: &'a Scene, pano: &Panorama, view: u8) -> Vec<(&'a str, BBox, [u8; 3])> {
+    let mut objects: Vec<(&str, BBox, [u8; 3])> = pano.views[view as usize]
+        .objects
+        .iter()
+        .map(|&(o, bb)| {
+            let obj = &scene.objects[o];
+            let rgb = obj
+                .attributes
+                .rgb
+                .unwrap_or_else(|| name_colour(&obj.category));
+            (obj.category.as_str(), bb, scene.lighting.apply(rgb))
+        })
+        .collect();
+    objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
+    objects
 }
 
 /// Height of the header band (the heading marks) over the tiles, in pixels.
@@ -203,21 +215,7 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             }
             _ => img.fill_rect(x0, y0, tw, th, floor),
         }
-        // Each object once with the colour the camera records; largest first so small ones
-        // stay visible on top.
-        let mut objects: Vec<(&str, BBox, [u8; 3])> = pano.views[view as usize]
-            .objects
-            .iter()
-            .map(|&(o, bb)| {
-                let obj = &scene.objects[o];
-                let rgb = obj
-                    .attributes
-                    .rgb
-                    .unwrap_or_else(|| name_colour(&obj.category));
-                (obj.category.as_str(), bb, light.apply(rgb))
-            })
-            .collect();
-        objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
+        let objects = view_objects(scene, pano, view);
         for &(_, bb, c) in &objects {
             let bx = x0 + (bb[0] * sx) as i64;
             let by = y0 + (bb[1] * sy) as i64;

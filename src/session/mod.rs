@@ -56,7 +56,7 @@ pub use event::{
 pub use files::{SessionFiles, list};
 pub use replay::{EventObserver, ReplayReport, replay};
 pub use report::{
-    Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary, export, percent,
+    Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary, WeightChange, export, percent,
 };
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};

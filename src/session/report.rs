@@ -39,16 +39,56 @@ pub struct SessionCurves {
 }
 
 impl SessionCurves {
-    /// The weight-magnitude curve as the change from the start (else from the first answer),
-    /// with what it is measured from: the change is what a person watches, the magnitude
-    /// itself (thousands) hides it.
-    pub fn weight_change(&self) -> (Vec<f64>, &'static str) {
-        let (from, what) = match (self.weight_l1_start, self.weight_l1.first()) {
-            (Some(s), _) => (s, "weight L1 change from the start"),
-            (None, Some(&f)) => (f, "weight L1 change from the first answer"),
-            (None, None) => (0.0, "weight L1 change from the start"),
+    /// The weight-magnitude curve as the change from the start (else from the first answer):
+    /// the change is what a person watches, the magnitude itself (thousands) hides it.
+    pub fn weight_change(&self) -> WeightChange {
+        let (from, from_start) = match (self.weight_l1_start, self.weight_l1.first()) {
+            (Some(s), _) => (s, true),
+            (None, Some(&f)) => (f, false),
+            (None, None) => (0.0, true),
         };
-        (self.weight_l1.iter().map(|&v| v - from).collect(), what)
+        let values: Vec<f64> = self.weight_l1.iter().map(|&v| v - from).collect();
+        // The axis always holds zero (no change), padded a little.
+        let (lo, hi) = values
+            .iter()
+            .fold((0f64, 0f64), |(lo, hi), &y| (lo.min(y), hi.max(y)));
+        let pad = ((hi - lo) * 0.1).max(1e-4);
+        let (lo, hi) = (lo - pad, hi + pad);
+        WeightChange {
+            values,
+            from_start,
+            axis: (lo, hi),
+            decimals: crate::plot::tick_decimals(lo, hi),
+        }
+    }
+}
+
+/// [`SessionCurves::weight_change`]: the curve and how both front ends draw its axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WeightChange {
+    pub values: Vec<f64>,
+    /// Measured from the initial policy (else from the first answer).
+    pub from_start: bool,
+    /// The axis bounds, zero within.
+    pub axis: (f64, f64),
+    /// Decimals that tell the bounds apart.
+    pub decimals: usize,
+}
+
+impl WeightChange {
+    pub fn title(&self) -> &'static str {
+        match self.from_start {
+            true => "weight L1 change from the start",
+            false => "weight L1 change from the first answer",
+        }
+    }
+
+    /// The latest change, one digit finer than the axis.
+    pub fn latest(&self) -> String {
+        crate::plot::fmt_axis(
+            self.values.last().copied().unwrap_or(0.0),
+            self.decimals + 1,
+        )
     }
 }
 

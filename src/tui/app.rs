@@ -9,6 +9,7 @@ use ratatui::crossterm::event::{KeyEvent, KeyEventKind};
 use super::keys::{Intent, KeyMap};
 use crate::oracle::Feedback;
 use crate::render::describe::InView;
+use crate::render::panorama::{TileLabel, tile_labels};
 use crate::render::{PanoramaOptions, RgbImage, TopDown, render_panorama};
 use crate::session::{Command, Outcome, View};
 use crate::sim::observe;
@@ -103,6 +104,8 @@ pub struct App {
     pub message: Option<String>,
     /// The panorama at (episode seq, step), rendered once per position.
     pub pano: Option<(u64, usize, RgbImage)>,
+    /// The objects' names at their places in that panorama, written over it as text.
+    pub pano_labels: Vec<TileLabel>,
     /// The objects seen from that position, by direction relative to the agent, in words
     /// (the cells are too coarse for the picture's labels).
     pub in_view: InView,
@@ -125,6 +128,7 @@ impl App {
             show_guess: false,
             message: None,
             pano: None,
+            pano_labels: Vec::new(),
             in_view: InView::default(),
             topdown: None,
         }
@@ -338,6 +342,7 @@ impl App {
             ..pano_options()
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));
+        self.pano_labels = tile_labels(scene, &pano, opts.centre_on_heading);
         self.in_view = InView::at(scene, vp, heading);
     }
 }

@@ -34,6 +34,14 @@ pub fn to_256(c: [u8; 3]) -> u8 {
     }
 }
 
+/// `c` as the terminal draws it: itself with 24-bit colour, else the palette's nearest.
+pub fn terminal_colour(c: [u8; 3], truecolor: bool) -> Color {
+    match truecolor {
+        true => Color::Rgb(c[0], c[1], c[2]),
+        false => Color::Indexed(to_256(c)),
+    }
+}
+
 pub struct HalfBlocks<'a> {
     pub image: &'a RgbImage,
     pub truecolor: bool,
@@ -65,11 +73,7 @@ impl HalfBlocks<'_> {
     }
 
     fn colour(&self, c: [u8; 3]) -> Color {
-        if self.truecolor {
-            Color::Rgb(c[0], c[1], c[2])
-        } else {
-            Color::Indexed(to_256(c))
-        }
+        terminal_colour(c, self.truecolor)
     }
 }
 

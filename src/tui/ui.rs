@@ -17,7 +17,7 @@ use ratatui::widgets::{
 
 use super::app::{App, Mode, Reveal, pano_options};
 use super::keys::Intent;
-use super::pano::HalfBlocks;
+use super::pano::{HalfBlocks, terminal_colour};
 use crate::session::{PendingView, View};
 
 /// Below this the screen says so instead of drawing a cramped one.
@@ -234,18 +234,7 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
 /// The picture's letters are a few pixels across, far below a cell: the heading marks (when a
 /// tile is at least five cells wide) and, in the larger forward-half view, the objects'
 /// names are written over it as text at their places, in the picture's label colours.
-fn draw_panorama_words(
-    frame: &mut Frame,
-    app: &App,
-    p: &PendingView,
-    image_height: u32,
-    half: bool,
-    area: Rect,
-) {
-    let step = app.step.min(p.path.len().saturating_sub(1));
-    let (Some(&vp), Some(&heading)) = (p.path.get(step), p.headings.get(step)) else {
-        return;
-    };
+fn draw_panorama_words(frame: &mut Frame, app: &App, image_height: u32, half: bool, area: Rect) {
     let (first, tiles) = if half { (3u32, 6u32) } else { (0, 12) };
     let cell_w = area.width as f32 / tiles as f32;
     if cell_w < 5.0 || area.height < 4 {
@@ -280,11 +269,9 @@ fn draw_panorama_words(
     if !half {
         return;
     }
-    let scene = &app.world.scenes[p.scene];
-    let pano = crate::sim::observe(scene, vp, heading);
     let tile_h = opts.tile_height as f32;
     let max = (cell_w as usize).saturating_sub(1);
-    for l in panorama::tile_labels(scene, &pano, opts.centre_on_heading) {
+    for l in &app.pano_labels {
         if l.col < first || l.col >= first + tiles {
             continue;
         }
@@ -294,16 +281,9 @@ fn draw_panorama_words(
         let y = (header + (l.row as f32 + l.fy) * tile_h) * rows_per_px;
         let bg = shade(l.colour, 0.6);
         let style = Style::new()
-            .fg(rgb(contrast(bg), app.truecolor))
-            .bg(rgb(bg, app.truecolor));
+            .fg(terminal_colour(contrast(bg), app.truecolor))
+            .bg(terminal_colour(bg, app.truecolor));
         put(x, y, &name, style);
-    }
-}
-
-fn rgb(c: [u8; 3], truecolor: bool) -> Color {
-    match truecolor {
-        true => Color::Rgb(c[0], c[1], c[2]),
-        false => Color::Indexed(super::pano::to_256(c)),
     }
 }
 
@@ -347,11 +327,7 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             },
             img_rect,
         );
-    }
-    if let Some((seq, _, image)) = &app.pano
-        && *seq == p.episode.seq
-    {
-        draw_panorama_words(frame, app, p, image.height, half, img_rect);
+        draw_panorama_words(frame, app, image.height, half, img_rect);
     }
     // Below the picture, what it shows in words.
     let below = Rect {
@@ -572,25 +548,15 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     .areas(area);
     let c = &view.curves;
     let n = c.weight_l1.len();
-    let xs = |v: &[f64]| -> Vec<(f64, f64)> {
-        v.iter()
-            .enumerate()
-            .map(|(i, &y)| ((i + 1) as f64, y))
+    // (answer number, value), skipping answers without one.
+    let points = |v: &mut dyn Iterator<Item = Option<f64>>| -> Vec<(f64, f64)> {
+        v.enumerate()
+            .filter_map(|(i, y)| y.map(|y| ((i + 1) as f64, y)))
             .collect()
     };
-    let fb: Vec<(f64, f64)> = c
-        .cumulative_feedback_sr
-        .iter()
-        .enumerate()
-        .filter_map(|(i, y)| y.map(|y| ((i + 1) as f64, y)))
-        .collect();
-    let truth = xs(&c.cumulative_sr);
-    let by_predictor: Vec<(f64, f64)> = c
-        .cumulative_predictor_sr
-        .iter()
-        .enumerate()
-        .filter_map(|(i, y)| y.map(|y| ((i + 1) as f64, y)))
-        .collect();
+    let fb = points(&mut c.cumulative_feedback_sr.iter().copied());
+    let truth = points(&mut c.cumulative_sr.iter().map(|&y| Some(y)));
+    let by_predictor = points(&mut c.cumulative_predictor_sr.iter().copied());
     let x_max = (n.max(2)) as f64;
     let x_axis = Axis::default()
         .bounds([1.0, x_max])
@@ -637,18 +603,15 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
                 .labels(["0", "50", "100"]),
         );
     frame.render_widget(chart, sr);
-    let (change, what) = c.weight_change();
+    let change = c.weight_change();
     let delta: Vec<(f64, f64)> = change
+        .values
         .iter()
         .enumerate()
         .map(|(i, &y)| ((i + 1) as f64, y))
         .collect();
-    let (lo, hi) = delta
-        .iter()
-        .fold((0f64, 0f64), |(lo, hi), &(_, y)| (lo.min(y), hi.max(y)));
-    let pad = ((hi - lo) * 0.1).max(1e-4);
-    let decimals = crate::plot::tick_decimals(lo - pad, hi + pad);
-    let axis = |v: f64| crate::plot::fmt_axis(v, decimals);
+    let (lo, hi) = change.axis;
+    let axis = |v: f64| crate::plot::fmt_axis(v, change.decimals);
     let l1_chart = Chart::new(vec![
         Dataset::default()
             .marker(Marker::Braille)
@@ -658,19 +621,15 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     ])
     .block(Block::default().borders(Borders::ALL).title(format!(
         " weight L1 − {}: {} ",
-        if what.ends_with("start") {
-            "start"
-        } else {
-            "first"
-        },
-        crate::plot::fmt_axis(change.last().copied().unwrap_or(0.0), decimals + 1)
+        if change.from_start { "start" } else { "first" },
+        change.latest()
     )))
     .x_axis(x_axis)
-    .y_axis(Axis::default().bounds([lo - pad, hi + pad]).labels([
-        axis(lo - pad),
-        axis(0.0),
-        axis(hi + pad),
-    ]));
+    .y_axis(
+        Axis::default()
+            .bounds([lo, hi])
+            .labels([axis(lo), axis(0.0), axis(hi)]),
+    );
     frame.render_widget(l1_chart, l1);
     let text = vec![
         Line::from(match view.predicted {
@@ -687,7 +646,7 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
         )),
         Line::from(format!(
             "L1 change {:+.5}",
-            change.last().copied().unwrap_or(0.0)
+            change.values.last().copied().unwrap_or(0.0)
         )),
     ];
     frame.render_widget(

@@ -101,47 +101,28 @@ fn charts(c: &SessionCurves) -> (String, String) {
         None => what.to_string(),
     };
     let some = |v: &[f64]| v.iter().map(|&x| Some(x)).collect::<Vec<_>>();
-    let mut series = vec![
-        (
-            "s-fb",
-            named("labels", &c.cumulative_feedback_sr),
-            c.cumulative_feedback_sr.clone(),
-        ),
-        (
-            "s-gt",
-            named("truth", &some(&c.cumulative_sr)),
-            some(&c.cumulative_sr),
-        ),
-        (
-            "s-base",
-            named("base", &some(&c.cumulative_base_sr)),
-            some(&c.cumulative_base_sr),
-        ),
+    let mut raw: Vec<(&str, &str, Vec<Option<f64>>)> = vec![
+        ("s-fb", "labels", c.cumulative_feedback_sr.clone()),
+        ("s-gt", "truth", some(&c.cumulative_sr)),
+        ("s-base", "base", some(&c.cumulative_base_sr)),
     ];
     if c.cumulative_predictor_sr.iter().any(Option::is_some) {
-        series.push((
-            "s-pred",
-            named("predictor", &c.cumulative_predictor_sr),
-            c.cumulative_predictor_sr.clone(),
-        ));
+        raw.push(("s-pred", "predictor", c.cumulative_predictor_sr.clone()));
     }
-    let series: Vec<(&str, &str, Vec<Option<f64>>)> = series
-        .iter()
-        .map(|(class, label, v)| (*class, label.as_str(), v.clone()))
+    let labels: Vec<String> = raw.iter().map(|(_, what, v)| named(what, v)).collect();
+    let series: Vec<(&str, &str, Vec<Option<f64>>)> = raw
+        .into_iter()
+        .zip(&labels)
+        .map(|((class, _, v), label)| (class, label.as_str(), v))
         .collect();
     let sr = crate::plot::inline("cumulative success rate (%)", &series, Some((0.0, 100.0)));
-    let (change, what) = c.weight_change();
-    let latest = change.last().copied().unwrap_or(0.0);
-    // The axis always holds zero (no change), so the chart reads as movement from the start.
-    let (lo, hi) = (
-        change.iter().copied().fold(0.0, f64::min),
-        change.iter().copied().fold(0.0, f64::max),
+    let change = c.weight_change();
+    let label = format!("{}: {}", change.title(), change.latest());
+    let l1 = crate::plot::inline(
+        change.title(),
+        &[("s-l1", &label, some(&change.values))],
+        Some(change.axis),
     );
-    let pad = ((hi - lo) * 0.1).max(1e-4);
-    let (lo, hi) = (lo - pad, hi + pad);
-    let decimals = crate::plot::tick_decimals(lo, hi);
-    let label = format!("{what}: {}", crate::plot::fmt_axis(latest, decimals + 1));
-    let l1 = crate::plot::inline(what, &[("s-l1", &label, some(&change))], Some((lo, hi)));
     (sr, l1)
 }
 

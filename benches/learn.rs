@@ -11,7 +11,7 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use feedtta::learn::{LearnerConfig, Signal, build};
 use feedtta::oracle::Feedback;
-use feedtta::policy::agent::{Agent, RolloutMode};
+use feedtta::policy::agent::{Agent, Decision, RolloutMode};
 use feedtta::policy::{Model, ModelConfig};
 use feedtta::sim::DEFAULT_STEP_CAP;
 use feedtta::world::{Split, World};
@@ -30,14 +30,14 @@ fn benches(c: &mut Criterion) {
     let config = LearnerConfig::default().check().unwrap();
 
     let goal = ep.goal_viewpoint();
-    let mut expert = |_: usize, vp: usize, cands: &[usize], _: &[f32]| {
+    let mut expert = |d: &Decision<'_>| {
         let next = scene
             .graph
-            .shortest_path(vp, goal)
+            .shortest_path(d.here, goal)
             .and_then(|p| p.get(1).copied());
         Some(
-            next.and_then(|n| cands.iter().position(|&c| c == n))
-                .unwrap_or(cands.len()),
+            next.and_then(|n| d.options.iter().position(|&c| c == n))
+                .unwrap_or(d.options.len()),
         )
     };
     let mut rng = ChaCha8Rng::seed_from_u64(1);

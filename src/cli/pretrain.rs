@@ -26,6 +26,13 @@ pub struct PretrainArgs {
     pub hidden: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// `local`: choose among the neighbouring viewpoints each step. `graph`: keep a map of
+    /// the episode and choose among every viewpoint seen but not visited (walking the known
+    /// route there), with word matches between the instruction and the objects in view; STOP
+    /// ends at the visited viewpoint it scored best. The checkpoint records the kind, and
+    /// every command that takes `--policy` runs either.
+    #[arg(long, default_value = "local", value_parser = ["local", "graph"])]
+    pub policy_kind: String,
 }
 
 pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
@@ -39,6 +46,12 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
         lr: args.lr,
         hidden: args.hidden,
         seed: args.seed,
+        kind: args
+            .policy_kind
+            .parse()
+            .map_err(|e: feedtta::policy::model::ModelError| {
+                super::args::UsageError(e.to_string())
+            })?,
     };
     let mut printer = TrainingPrinter::new(&args.world);
     train_base(&world, &args.world, &settings, &out, &mut |t| {

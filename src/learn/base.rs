@@ -11,7 +11,7 @@ use super::pretrain::{PretrainConfig, PretrainReport, pretrain};
 use crate::policy::agent::Agent;
 use crate::policy::checkpoint::{self, CheckpointError, CheckpointMeta, save};
 use crate::policy::model::ModelError;
-use crate::policy::{Model, ModelConfig};
+use crate::policy::{Model, ModelConfig, PolicyKind};
 use crate::world::{Split, World};
 
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +36,8 @@ pub struct BaseSettings {
     pub lr: Option<f32>,
     pub hidden: usize,
     pub seed: u64,
+    /// Which navigator ([`PolicyKind`]); the cached base policy is local.
+    pub kind: PolicyKind,
 }
 
 impl Default for BaseSettings {
@@ -45,6 +47,7 @@ impl Default for BaseSettings {
             lr: None,
             hidden: 32,
             seed: 0,
+            kind: PolicyKind::Local,
         }
     }
 }
@@ -120,6 +123,7 @@ pub fn train_base(
     }
     let model = Model::new(ModelConfig {
         hidden: settings.hidden,
+        kind: settings.kind,
         ..ModelConfig::default()
     })?;
     report(Training::Start {

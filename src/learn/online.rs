@@ -28,8 +28,8 @@ use super::{Replayed, UpdateStats, build};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
-use crate::policy::agent::{Agent, Rollout, RolloutMode};
-use crate::world::{Episode, Scene, Split, TaskRef, Vp, World};
+use crate::policy::agent::{Agent, Decision, Rollout, RolloutMode};
+use crate::world::{Episode, Scene, Split, TaskRef, World};
 
 /// A generator for one purpose, derived from the run's seed.
 pub fn rng(seed: u64, purpose: u64) -> ChaCha8Rng {
@@ -367,7 +367,7 @@ impl Online {
         let ep = &world.episodes(split)[e.task.episode];
         let scene = &world.scenes[ep.scene];
         let actions = &e.actions;
-        let mut forced = |t: usize, _: Vp, _: &[Vp], _: &[f32]| actions.get(t).copied();
+        let mut forced = |d: &Decision<'_>| actions.get(d.step).copied();
         // Greedy draws nothing; the generator is only the signature's.
         let mut unused = rng(self.seed, 0);
         let mut rollout = self.agent.rollout(

@@ -6,6 +6,12 @@
 //! is the expert's next move from there (a shortest-path hop towards the goal, or STOP at it),
 //! and for object instructions the target among the objects seen at the final viewpoint.
 //! The loss is cross-entropy on those labels, minimised with Adam in mini-batches.
+//!
+//! The graph policy's expert is re-planned from the map at every decision
+//! ([`expert_choice`]): the frontier node that starts a shortest path to the goal through what
+//! the agent may walk, or STOP at the goal. When the policy's own moves have already passed
+//! the goal, no move is right in the graph action space (visited nodes are not options), so
+//! that decision gets no label and the episode is ended by STOP (at the best STOP score).
 
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
@@ -15,9 +21,13 @@ use serde::{Deserialize, Serialize};
 use super::optim::{Adam, clip_norm};
 use super::{evaluate, target_object};
 use crate::metrics::{Metrics, summarize};
-use crate::policy::agent::{Agent, RolloutMode};
+use crate::policy::agent::{Agent, Decision, RolloutMode};
+use crate::policy::graph::{Expert, expert_choice};
 use crate::policy::model::Model;
 use crate::world::{Split, World};
+
+/// A decision the expert gives no label for ([`Expert::Behind`]).
+const NO_LABEL: usize = usize::MAX;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PretrainConfig {
@@ -98,15 +108,26 @@ pub fn pretrain(
                 let goal = ep.goal_viewpoint();
                 labels.clear();
                 let mut coin = ChaCha8Rng::seed_from_u64(rng.random());
-                let mut expert = |_step: usize, vp: usize, cands: &[usize], _s: &[f32]| {
-                    let label = if vp == goal {
-                        cands.len()
-                    } else {
-                        let next = scene.graph.shortest_path(vp, goal).map(|p| p[1]);
-                        next.and_then(|n| cands.iter().position(|&c| c == n))
-                            .unwrap_or(cands.len())
+                let mut expert = |d: &Decision<'_>| {
+                    let stop = d.options.len();
+                    let label = match d.map {
+                        // The graph policy: re-planned from the map as it stands.
+                        Some(map) => match expert_choice(scene, map, d.here, goal) {
+                            Expert::Stop => stop,
+                            Expert::Go(i) => i,
+                            Expert::Behind => NO_LABEL,
+                        },
+                        None if d.here == goal => stop,
+                        None => {
+                            let next = scene.graph.shortest_path(d.here, goal).map(|p| p[1]);
+                            next.and_then(|n| d.options.iter().position(|&c| c == n))
+                                .unwrap_or(stop)
+                        }
                     };
                     labels.push(label);
+                    if label == NO_LABEL {
+                        return Some(stop);
+                    }
                     coin.random_bool(teacher as f64).then_some(label)
                 };
                 let sample = RolloutMode::Sample { temperature: 1.0 };
@@ -122,6 +143,9 @@ pub fn pretrain(
                 let tape = &mut agent.tape;
                 tape.zero_loss_grads();
                 for (i, &label) in labels.iter().enumerate() {
+                    if label == NO_LABEL {
+                        continue;
+                    }
                     let off = tape.logit_offset(i);
                     let n = tape.steps[i].n_opt;
                     let probs = tape.step_probs(i);

@@ -8,7 +8,8 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::features::{Encoders, StepObs};
-use super::model::{Model, Tape};
+use super::graph::TopoMap;
+use super::model::{Model, PolicyKind, Tape};
 use crate::sim::{Action, Sim, Trajectory, observe};
 use crate::world::{Episode, InstructionStyle, Lexicon, Scene, Vp};
 
@@ -64,8 +65,11 @@ pub struct Rollout {
     pub trajectory: Trajectory,
     /// Viewpoints visited, start first.
     pub path: Vec<Vp>,
-    /// Option chosen at each step (the last option of a step is STOP).
+    /// Option chosen at each decision (the last option of a decision is STOP).
     pub actions: Vec<usize>,
+    /// Index into `path` where each decision was made: `0, 1, 2, …` for the local policy,
+    /// whose every decision is one hop; the graph policy may walk several hops per decision.
+    pub decisions: Vec<usize>,
     /// Entropy (nats) of each step's action distribution, at temperature 1.
     pub entropies: Vec<f32>,
     /// Probability of the chosen action at each step, at temperature 1.
@@ -76,9 +80,24 @@ pub struct Rollout {
     pub ground_action: Option<usize>,
 }
 
-/// Picks an action given the step index, the current viewpoint, the candidates' viewpoints
-/// and the scores. Used by pretraining to mix the expert in; `None` means the rollout mode.
-pub type Chooser<'a> = dyn FnMut(usize, Vp, &[Vp], &[f32]) -> Option<usize> + 'a;
+/// What a [`Chooser`] is shown at each decision.
+#[derive(Debug, Clone, Copy)]
+pub struct Decision<'a> {
+    /// Decision index (0-based).
+    pub step: usize,
+    /// Where the agent stands.
+    pub here: Vp,
+    /// The options' viewpoints, STOP excluded (the last option is STOP).
+    pub options: &'a [Vp],
+    /// The options' scores (logits), STOP last.
+    pub scores: &'a [f32],
+    /// The graph policy's map (visited and frontier); `None` for the local policy.
+    pub map: Option<&'a TopoMap>,
+}
+
+/// Picks an action at a decision. Used by pretraining to mix the expert in and by label
+/// reuse to replay recorded actions; `None` means the rollout mode.
+pub type Chooser<'a> = dyn FnMut(&Decision<'_>) -> Option<usize> + 'a;
 
 /// A model with its reusable buffers.
 #[derive(Debug, Clone)]
@@ -87,6 +106,9 @@ pub struct Agent {
     pub encoders: Encoders,
     pub step_cap: usize,
     obs: StepObs,
+    /// The graph policy's panorama observation, before the map turns it into options.
+    local: StepObs,
+    map: TopoMap,
     tokens: Vec<f32>,
     scratch: Vec<f32>,
     pub tape: Tape<f32>,
@@ -132,6 +154,8 @@ impl Agent {
             encoders: Encoders::new(lexicon),
             step_cap,
             obs: StepObs::default(),
+            local: StepObs::default(),
+            map: TopoMap::default(),
             tokens: Vec::new(),
             scratch: Vec::new(),
             tape: Tape::default(),
@@ -142,6 +166,23 @@ impl Agent {
     /// learner's backward pass until the next rollout.
     #[allow(clippy::too_many_arguments)]
     pub fn rollout(
+        &mut self,
+        params: &[f32],
+        scene: &Scene,
+        episode: &Episode,
+        k: usize,
+        mode: RolloutMode,
+        rng: &mut impl rand::Rng,
+        chooser: Option<&mut Chooser<'_>>,
+    ) -> Rollout {
+        if self.model.kind() == PolicyKind::Graph {
+            return self.rollout_graph(params, scene, episode, k, mode, rng, chooser);
+        }
+        self.rollout_local(params, scene, episode, k, mode, rng, chooser)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn rollout_local(
         &mut self,
         params: &[f32],
         scene: &Scene,
@@ -181,9 +222,14 @@ impl Agent {
             cand_vps.clear();
             cand_vps.extend(pano.candidates.iter().map(|c| c.viewpoint));
             let logits = &self.tape.logits[off..off + n];
-            let forced = chooser
-                .as_mut()
-                .and_then(|c| c(step, sim.state().viewpoint, &cand_vps, logits));
+            let decision = Decision {
+                step,
+                here: sim.state().viewpoint,
+                options: &cand_vps,
+                scores: logits,
+                map: None,
+            };
+            let forced = chooser.as_mut().and_then(|c| c(&decision));
             let a = forced.unwrap_or_else(|| pick(logits, mode, rng, &mut self.scratch));
             chosen_probs.push(self.tape.step_probs(step)[a]);
             model.act(params, a, &mut self.tape);
@@ -197,13 +243,46 @@ impl Agent {
                 unreachable!("options come from the simulator's own candidates");
             }
         }
+        let decisions = (0..actions.len()).collect();
+        self.finish(
+            params,
+            scene,
+            episode,
+            k,
+            mode,
+            rng,
+            sim,
+            actions,
+            decisions,
+            entropies,
+            chosen_probs,
+        )
+    }
+
+    /// Grounding at the final viewpoint (object instructions) and the rollout record.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &mut self,
+        params: &[f32],
+        scene: &Scene,
+        episode: &Episode,
+        k: usize,
+        mode: RolloutMode,
+        rng: &mut impl rand::Rng,
+        sim: Sim<'_>,
+        actions: Vec<usize>,
+        decisions: Vec<usize>,
+        entropies: Vec<f32>,
+        chosen_probs: Vec<f32>,
+    ) -> Rollout {
+        let model = &self.model;
         let mut predicted_object = None;
         let mut ground_action = None;
         if episode.style == InstructionStyle::GoalOriented {
             let end = sim.state().viewpoint;
             let pano = observe(scene, end, sim.state().heading);
             self.encoders
-                .observe(scene, &pano, sim.path(), &mut self.obs);
+                .observe_as(model.kind(), scene, &pano, sim.path(), &mut self.obs);
             if model.ground(params, &self.obs, &mut self.tape).is_some() {
                 let g = pick(
                     &self.tape.g_probs.iter().map(|p| p.ln()).collect::<Vec<_>>(),
@@ -219,6 +298,7 @@ impl Agent {
             trajectory: sim.trajectory(&episode.instr_id(k)),
             path: sim.path().to_vec(),
             actions,
+            decisions,
             entropies,
             chosen_probs,
             predicted_object,
@@ -226,8 +306,135 @@ impl Agent {
         }
     }
 
+    /// The graph policy's rollout ([`super::graph`]): decisions over the map's frontier and
+    /// STOP, each walked along the shortest known route; the end is the visited viewpoint
+    /// with the highest STOP probability.
+    #[allow(clippy::too_many_arguments)]
+    fn rollout_graph(
+        &mut self,
+        params: &[f32],
+        scene: &Scene,
+        episode: &Episode,
+        k: usize,
+        mode: RolloutMode,
+        rng: &mut impl rand::Rng,
+        mut chooser: Option<&mut Chooser<'_>>,
+    ) -> Rollout {
+        let model = &self.model;
+        self.encoders
+            .instruction(&episode.instructions[k], &mut self.tokens);
+        model.begin(params, &self.tokens, &mut self.tape);
+        self.map.clear();
+        // The simulator's own cap never binds: decisions are capped here, and a walk is
+        // at most one hop per viewpoint of the scene.
+        let walk_cap = (self.step_cap + 1) * scene.viewpoints.len().max(1);
+        let mut sim = match Sim::new(scene, episode.start(), episode.heading, walk_cap) {
+            Ok(s) => s,
+            Err(_) => unreachable!("episode start is a viewpoint of its scene"),
+        };
+        let mut actions = Vec::new();
+        let mut decisions = Vec::new();
+        let mut entropies = Vec::new();
+        let mut chosen_probs = Vec::new();
+        let mut cand_vps = Vec::new();
+        let mut options = Vec::new();
+        // STOP probability where each decision was made (DUET's stop scores).
+        let mut stop_scores: Vec<(Vp, f32)> = Vec::new();
+        loop {
+            let here = sim.state().viewpoint;
+            let pano = sim.observe();
+            cand_vps.clear();
+            cand_vps.extend(pano.candidates.iter().map(|c| c.viewpoint));
+            self.encoders
+                .observe_as(PolicyKind::Graph, scene, &pano, sim.path(), &mut self.local);
+            self.map.arrive(scene, here, &cand_vps, &self.local);
+            self.map.options(
+                scene,
+                here,
+                sim.state().heading,
+                &cand_vps,
+                &self.local,
+                &mut self.obs,
+            );
+            options.clear();
+            options.extend_from_slice(&self.map.frontier);
+            let probs = model.step(params, &self.obs, &mut self.tape);
+            entropies.push(
+                -probs
+                    .iter()
+                    .map(|&p| if p > 0.0 { p * p.ln() } else { 0.0 })
+                    .sum::<f32>(),
+            );
+            let n = self.obs.num_options();
+            stop_scores.push((here, probs[n - 1]));
+            let step = self.tape.steps.len() - 1;
+            let off = self.tape.logit_offset(step);
+            let logits = &self.tape.logits[off..off + n];
+            let decision = Decision {
+                step,
+                here,
+                options: &options,
+                scores: logits,
+                map: Some(&self.map),
+            };
+            let forced = chooser.as_mut().and_then(|c| c(&decision));
+            let a = forced.unwrap_or_else(|| pick(logits, mode, rng, &mut self.scratch));
+            chosen_probs.push(self.tape.step_probs(step)[a]);
+            model.act(params, a, &mut self.tape);
+            actions.push(a);
+            decisions.push(sim.path().len() - 1);
+            if a + 1 < n {
+                let route = self.map.route(options[a]).map(|(p, _)| p);
+                walk(&mut sim, route.as_deref().unwrap_or(&[]));
+                if actions.len() < self.step_cap {
+                    continue;
+                }
+                // Capped: this viewpoint was never scored, so the end is among the others.
+                self.map.stand(scene, sim.state().viewpoint);
+            }
+            let best = stop_scores
+                .iter()
+                .fold(None::<(Vp, f32)>, |b, &(v, p)| match b {
+                    Some((_, bp)) if bp >= p => b,
+                    _ => Some((v, p)),
+                })
+                .map_or(here, |(v, _)| v);
+            let route = self.map.route(best).map(|(p, _)| p);
+            walk(&mut sim, route.as_deref().unwrap_or(&[]));
+            if sim.step(Action::Stop).is_err() {
+                unreachable!("the walk never reaches the simulator's cap");
+            }
+            break;
+        }
+        self.finish(
+            params,
+            scene,
+            episode,
+            k,
+            mode,
+            rng,
+            sim,
+            actions,
+            decisions,
+            entropies,
+            chosen_probs,
+        )
+    }
+
     /// Object rows seen at the final viewpoint of the last rollout (for grounding labels).
     pub fn final_objects(&self) -> &[usize] {
         &self.obs.object_ids
+    }
+}
+
+/// Walks `route` (its first viewpoint is where the simulator stands) hop by hop.
+fn walk(sim: &mut Sim<'_>, route: &[Vp]) {
+    for &next in route.iter().skip(1) {
+        let Some(i) = sim.candidates().iter().position(|c| c.viewpoint == next) else {
+            unreachable!("map routes follow the navigation graph");
+        };
+        if sim.step(Action::Move(i)).is_err() {
+            unreachable!("the walk never reaches the simulator's cap");
+        }
     }
 }

@@ -33,6 +33,7 @@ use std::collections::HashMap;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::model::PolicyKind;
 use crate::sim::Panorama;
 use crate::world::lexicon::EMBED_DIM;
 use crate::world::{Lexicon, Lighting, Scene, VIEW_HEIGHT, VIEW_WIDTH, tokenize};
@@ -46,6 +47,12 @@ pub const OBJ_IN: usize = EMBED_DIM + 3 + 2;
 /// whether the direction opens into another region (a doorway is visible), and whether the
 /// agent has already been there this episode (its own memory, not a map).
 pub const CAND_FIXED: usize = EMBED_DIM + 3 + 4 + 4;
+/// What the graph policy adds to an option's fixed input: the best word match between the
+/// instruction and an object in that direction's view, how many objects there match (/ 2),
+/// and how far the option is in hops along the known map (/ 4; 0 for a neighbour).
+pub const GRAPH_CAND_EXTRA: usize = 3;
+/// What the graph policy adds to an object's input: its word match with the instruction.
+pub const GRAPH_OBJ_EXTRA: usize = 1;
 /// How far the light moves a visual embedding (see the module doc).
 pub const LIGHT_RESPONSE: f32 = 2.0;
 /// Instructions are cut at this many tokens.
@@ -84,7 +91,7 @@ impl Clone for StepObs {
 
 impl StepObs {
     pub fn num_objects(&self) -> usize {
-        self.objects.len() / OBJ_IN
+        self.object_ids.len()
     }
     /// Candidates including STOP.
     pub fn num_options(&self) -> usize {
@@ -99,12 +106,38 @@ impl StepObs {
     }
 }
 
+/// Words of an instruction that never name an object: articles, prepositions and the
+/// language of moving. WordNet has nouns for some ("turn", "left", "walk"), and an object
+/// never answers to them.
+const NOT_OBJECT_WORDS: &[&str] = &[
+    "the", "and", "you", "your", "then", "into", "onto", "with", "from", "that", "this", "there",
+    "here", "where", "which", "who", "its", "for", "are", "was", "will", "until", "once", "when",
+    "after", "before", "through", "towards", "toward", "between", "across", "past", "near", "next",
+    "front", "behind", "inside", "outside", "around", "over", "under", "above", "below", "left",
+    "right", "turn", "walk", "head", "go", "stop", "wait", "exit", "enter", "continue", "straight",
+    "forward", "back", "side", "way", "end", "top", "bottom", "step", "steps", "room", "area",
+    "please", "bring", "find", "get", "take", "move", "make", "one", "two", "three", "first",
+    "second", "third", "level", "floor", "down", "stand",
+];
+
+/// A match this good counts as the instruction naming the object (a synonym or a kind of
+/// it, [`Lexicon::relatedness`]); the count feature counts these.
+pub const MATCH_NAMED: f32 = 0.5;
+
 /// Word and name vectors, cached; the only way the policy reads the lexicon.
 #[derive(Debug, Clone)]
 pub struct Encoders {
     lexicon: Lexicon,
     cache: HashMap<String, [f32; EMBED_DIM]>,
     response: [[f32; 3]; EMBED_DIM],
+    /// The current instruction's words that may name an object.
+    instr_words: Vec<String>,
+    /// Object name → its match with the current instruction.
+    name_match: HashMap<String, f32>,
+    /// (instruction word, name word) → relatedness, across episodes.
+    related: HashMap<(String, String), f32>,
+    /// The last observation's object matches, one per row (graph inputs only).
+    matches: Vec<f32>,
 }
 
 impl Encoders {
@@ -121,7 +154,56 @@ impl Encoders {
             lexicon,
             cache: HashMap::new(),
             response,
+            instr_words: Vec::new(),
+            name_match: HashMap::new(),
+            related: HashMap::new(),
+            matches: Vec::new(),
         }
+    }
+
+    /// How well the current instruction names an object called `name`, in [0, 1]: the best
+    /// [`Lexicon::relatedness`] between one of its words and the whole name or its head
+    /// (last) word, a modifier word counting half ("towel" names a "towel rack" less than a
+    /// "bath towel"). Reads the instruction and the name, never the goal.
+    pub fn name_match(&mut self, name: &str) -> f32 {
+        if let Some(&m) = self.name_match.get(name) {
+            return m;
+        }
+        let words = tokenize(name);
+        let whole = words.join("_");
+        let mut best = 0f32;
+        let instr = std::mem::take(&mut self.instr_words);
+        for w in &instr {
+            for (i, nw) in words.iter().enumerate() {
+                let weight = if i + 1 == words.len() { 1.0 } else { 0.5 };
+                if weight <= best {
+                    continue;
+                }
+                let r = self.related(w, nw);
+                best = best.max(weight * r);
+            }
+            if words.len() > 1 && best < 1.0 {
+                best = best.max(self.related(w, &whole));
+            }
+        }
+        self.instr_words = instr;
+        self.name_match.insert(name.to_string(), best);
+        best
+    }
+
+    fn related(&mut self, a: &str, b: &str) -> f32 {
+        let key = (a.to_string(), b.to_string());
+        if let Some(&r) = self.related.get(&key) {
+            return r;
+        }
+        let r = self.lexicon.relatedness(a, b);
+        self.related.insert(key, r);
+        r
+    }
+
+    /// The last observation's object matches, one per object row (graph inputs only).
+    pub fn matches(&self) -> &[f32] {
+        &self.matches
     }
 
     pub fn word(&mut self, w: &str) -> [f32; EMBED_DIM] {
@@ -163,6 +245,16 @@ impl Encoders {
     pub fn instruction(&mut self, text: &str, out: &mut Vec<f32>) {
         out.clear();
         let words = tokenize(text);
+        self.name_match.clear();
+        self.instr_words.clear();
+        for w in &words {
+            if w.len() >= 3
+                && !NOT_OBJECT_WORDS.contains(&w.as_str())
+                && !self.instr_words.contains(w)
+            {
+                self.instr_words.push(w.clone());
+            }
+        }
         let n = words.len().clamp(1, MAX_TOKENS);
         for (i, w) in words.iter().take(MAX_TOKENS).enumerate() {
             out.extend_from_slice(&self.word(w));
@@ -184,7 +276,23 @@ impl Encoders {
         visited: &[usize],
         out: &mut StepObs,
     ) {
+        self.observe_as(PolicyKind::Local, scene, pano, visited, out);
+    }
+
+    /// [`Encoders::observe`] with the inputs of `kind`: the graph policy's rows also carry
+    /// each object's [`Encoders::name_match`] and each option's best match, count of named
+    /// objects and hops (0 here: every option of one panorama is a neighbour).
+    pub fn observe_as(
+        &mut self,
+        kind: PolicyKind,
+        scene: &Scene,
+        pano: &Panorama,
+        visited: &[usize],
+        out: &mut StepObs,
+    ) {
+        let graph = kind == PolicyKind::Graph;
         out.clear();
+        self.matches.clear();
         let light = scene.lighting;
         let area = (VIEW_WIDTH * VIEW_HEIGHT) as f32;
         // Objects seen from here, one row each, with the views they are seen in.
@@ -202,6 +310,11 @@ impl Encoders {
                 .fold((0f32, 1u8), |a, b| if b.0 > a.0 { b } else { a });
             out.objects
                 .extend_from_slice(&[best.sqrt(), row as f32 - 1.0]);
+            if graph {
+                let m = self.name_match(&o.category);
+                out.objects.push(m);
+                self.matches.push(m);
+            }
             out.object_ids.push(s.object);
         }
         let place = |enc: &mut Self, vp: usize| -> ([f32; EMBED_DIM], [f32; 3]) {
@@ -237,6 +350,11 @@ impl Encoders {
                 f32::from(u8::from(doorway)),
                 f32::from(u8::from(been)),
             ]);
+            if graph {
+                let rows = &out.cand_objects[start as usize..];
+                out.cand_fixed
+                    .extend_from_slice(&match_features(&self.matches, rows, 0));
+            }
             out.cand_ranges.push((start, start + count));
         }
         // STOP: here, with everything seen from here.
@@ -255,6 +373,23 @@ impl Encoders {
             0.0,
             0.0,
         ]);
+        if graph {
+            let rows = &out.cand_objects[start as usize..];
+            out.cand_fixed
+                .extend_from_slice(&match_features(&self.matches, rows, 0));
+        }
         out.cand_ranges.push((start, out.cand_objects.len() as u32));
     }
+}
+
+/// The graph policy's extra option inputs ([`GRAPH_CAND_EXTRA`]): the best match among the
+/// object rows `rows` (indices into `matches`), how many are named (/ 2), and `hops` (/ 4).
+pub fn match_features(matches: &[f32], rows: &[u16], hops: usize) -> [f32; GRAPH_CAND_EXTRA] {
+    let (mut best, mut named) = (0f32, 0usize);
+    for &r in rows {
+        let m = matches[r as usize];
+        best = best.max(m);
+        named += usize::from(m >= MATCH_NAMED);
+    }
+    [best, named as f32 / 2.0, hops as f32 / 4.0]
 }

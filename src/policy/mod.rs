@@ -4,8 +4,9 @@
 pub mod agent;
 pub mod checkpoint;
 pub mod features;
+pub mod graph;
 pub mod model;
 pub mod ops;
 
 pub use features::{Encoders, StepObs};
-pub use model::{Model, ModelConfig, Tape};
+pub use model::{Model, ModelConfig, PolicyKind, Tape};

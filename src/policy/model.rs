@@ -32,12 +32,75 @@ use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
 
-use super::features::{CAND_FIXED, LANG_IN, OBJ_IN, StepObs};
+use super::features::{CAND_FIXED, GRAPH_CAND_EXTRA, GRAPH_OBJ_EXTRA, LANG_IN, OBJ_IN, StepObs};
 use super::ops::{Scalar, add_assign, dot, matvec, matvec_t_add, outer_add, softmax_inplace};
+
+/// Which navigator: the same network reading two action spaces.
+///
+/// - `Local`: the options are the navigable viewpoints next to the agent, then STOP.
+/// - `Graph`: the options are the episode map's frontier (every viewpoint seen but not yet
+///   visited, however far) then STOP, and the agent walks the shortest known path to the
+///   one chosen; STOP ends at the visited viewpoint whose STOP probability was highest
+///   (see [`crate::policy::graph`]). Its inputs add the instruction-to-object word matches
+///   (`GRAPH_CAND_EXTRA` per option, `GRAPH_OBJ_EXTRA` per object) and how far each option is.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyKind {
+    #[default]
+    Local,
+    Graph,
+}
+
+impl PolicyKind {
+    pub fn is_local(&self) -> bool {
+        *self == PolicyKind::Local
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Local => "local",
+            PolicyKind::Graph => "graph",
+        }
+    }
+    /// Width of one option's fixed input.
+    pub fn cand_fixed(self) -> usize {
+        match self {
+            PolicyKind::Local => CAND_FIXED,
+            PolicyKind::Graph => CAND_FIXED + GRAPH_CAND_EXTRA,
+        }
+    }
+    /// Width of one object's input.
+    pub fn obj_in(self) -> usize {
+        match self {
+            PolicyKind::Local => OBJ_IN,
+            PolicyKind::Graph => OBJ_IN + GRAPH_OBJ_EXTRA,
+        }
+    }
+}
+
+impl std::fmt::Display for PolicyKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PolicyKind {
+    type Err = ModelError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "local" => Ok(PolicyKind::Local),
+            "graph" => Ok(PolicyKind::Graph),
+            _ => Err(ModelError::UnknownKind(s.to_string())),
+        }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelConfig {
     pub hidden: usize,
+    /// Absent in checkpoints written before the graph policy: those are all local, and a
+    /// local config still writes exactly the JSON it always did.
+    #[serde(default, skip_serializing_if = "PolicyKind::is_local")]
+    pub kind: PolicyKind,
     /// Names of the parameter tensors a learner may change at test time.
     pub adaptable: Vec<String>,
 }
@@ -52,6 +115,7 @@ impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
             hidden: 32,
+            kind: PolicyKind::Local,
             adaptable: DEFAULT_ADAPTABLE.iter().map(|s| s.to_string()).collect(),
         }
     }
@@ -112,6 +176,8 @@ pub enum ModelError {
     UnknownTensor(String),
     #[error("hidden size must be between 4 and 256, not {0}")]
     BadHidden(usize),
+    #[error("unknown policy kind `{0}` (expected local or graph)")]
+    UnknownKind(String),
 }
 
 /// The policy's structure (no parameter values: those are a `&[T]` the caller owns).
@@ -122,11 +188,9 @@ pub struct Model {
     slots: Slots,
     /// 1 for adaptable dimensions, 0 for frozen ones.
     adaptable_mask: Vec<bool>,
-}
-
-/// Input width of the visual encoder.
-pub fn cand_in(hidden: usize) -> usize {
-    CAND_FIXED + hidden
+    /// Width of an option's fixed input and of an object's input ([`PolicyKind`]).
+    cand_fixed: usize,
+    obj_in: usize,
 }
 
 impl Model {
@@ -138,9 +202,9 @@ impl Model {
         let shapes: [(&str, [usize; 2]); 18] = [
             ("lang.w", [h, LANG_IN]),
             ("lang.b", [h, 1]),
-            ("obj.w", [h, OBJ_IN]),
+            ("obj.w", [h, config.kind.obj_in()]),
             ("obj.b", [h, 1]),
-            ("vis.w", [h, cand_in(h)]),
+            ("vis.w", [h, config.kind.cand_fixed() + h]),
             ("vis.b", [h, 1]),
             ("init.w", [h, h]),
             ("init.b", [h, 1]),
@@ -198,6 +262,8 @@ impl Model {
             adaptable_mask[e.range()].fill(true);
         }
         Ok(Model {
+            cand_fixed: config.kind.cand_fixed(),
+            obj_in: config.kind.obj_in(),
             config,
             layout,
             slots,
@@ -207,6 +273,15 @@ impl Model {
 
     pub fn hidden(&self) -> usize {
         self.config.hidden
+    }
+
+    pub fn kind(&self) -> PolicyKind {
+        self.config.kind
+    }
+
+    /// Input width of the visual encoder: an option's fixed input, then its pooled objects.
+    fn cand_in(&self) -> usize {
+        self.cand_fixed + self.hidden()
     }
 
     pub fn num_params(&self) -> usize {
@@ -282,7 +357,8 @@ impl Model {
     pub fn step<'t, T: Scalar>(&self, p: &[T], obs: &StepObs, tape: &'t mut Tape<T>) -> &'t [T] {
         let h = self.hidden();
         let s = &self.slots;
-        let ci = cand_in(h);
+        let ci = self.cand_in();
+        let (cf, oi) = (self.cand_fixed, self.obj_in);
         let k = obs.num_objects();
         let m = obs.num_options();
         let step = tape.steps.len();
@@ -314,7 +390,7 @@ impl Model {
             .extend(obs.objects.iter().map(|&x| T::from_f64(x as f64)));
         tape.z.resize(tape.z.len() + k * h, T::default());
         for o in 0..k {
-            let x = &tape.obj_in[(rec.obj_off + o) * OBJ_IN..(rec.obj_off + o + 1) * OBJ_IN];
+            let x = &tape.obj_in[(rec.obj_off + o) * oi..(rec.obj_off + o + 1) * oi];
             let z = &mut tape.z[(rec.obj_off + o) * h..(rec.obj_off + o + 1) * h];
             z.copy_from_slice(&p[s.obj_b.clone()]);
             matvec(z, &p[s.obj_w.clone()], x, true);
@@ -328,14 +404,14 @@ impl Model {
         for j in 0..m {
             let row = rec.opt_off + j;
             let vin = &mut tape.vin[row * ci..(row + 1) * ci];
-            for (d, &x) in vin[..CAND_FIXED]
+            for (d, &x) in vin[..cf]
                 .iter_mut()
-                .zip(&obs.cand_fixed[j * CAND_FIXED..(j + 1) * CAND_FIXED])
+                .zip(&obs.cand_fixed[j * cf..(j + 1) * cf])
             {
                 *d = T::from_f64(x as f64);
             }
             let (a, b) = obs.cand_ranges[j];
-            let pooled = &mut vin[CAND_FIXED..];
+            let pooled = &mut vin[cf..];
             pooled.fill(T::default());
             if b > a {
                 let inv = T::from_f64(1.0 / (b - a) as f64);
@@ -480,7 +556,7 @@ impl Model {
             matvec(
                 z,
                 &p[s.obj_w.clone()],
-                &tape.g_obj_in[o * OBJ_IN..(o + 1) * OBJ_IN],
+                &tape.g_obj_in[o * self.obj_in..(o + 1) * self.obj_in],
                 true,
             );
             for x in z.iter_mut() {
@@ -524,7 +600,8 @@ impl Model {
     ) {
         let h = self.hidden();
         let s = &self.slots;
-        let ci = cand_in(h);
+        let ci = self.cand_in();
+        let (cf, oi) = (self.cand_fixed, self.obj_in);
         let n_tok = tape.n_tok;
         let zero = T::default();
         let one = T::from_f64(1.0);
@@ -565,7 +642,7 @@ impl Model {
                         &mut ws.dpre,
                         &ws.dgz[o * h..(o + 1) * h],
                         &tape.g_z[o * h..(o + 1) * h],
-                        &tape.g_obj_in[o * OBJ_IN..(o + 1) * OBJ_IN],
+                        &tape.g_obj_in[o * self.obj_in..(o + 1) * self.obj_in],
                         grads,
                         &s.obj_w,
                         &s.obj_b,
@@ -670,7 +747,7 @@ impl Model {
                         for &o in &obs.cand_objects[a as usize..b as usize] {
                             let zrow = rec.obj_off + o as usize;
                             for d in 0..h {
-                                ws.dz[zrow * h + d] += ws.dvin[CAND_FIXED + d] * inv;
+                                ws.dz[zrow * h + d] += ws.dvin[cf + d] * inv;
                             }
                         }
                     }
@@ -681,7 +758,7 @@ impl Model {
                         &mut ws.dpre,
                         &ws.dz[zrow * h..(zrow + 1) * h],
                         &tape.z[zrow * h..(zrow + 1) * h],
-                        &tape.obj_in[zrow * OBJ_IN..(zrow + 1) * OBJ_IN],
+                        &tape.obj_in[zrow * oi..(zrow + 1) * oi],
                         grads,
                         &s.obj_w,
                         &s.obj_b,
@@ -927,15 +1004,24 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn random_obs(rng: &mut ChaCha8Rng, n_obj: usize, n_cand: usize) -> StepObs {
+        random_obs_of(PolicyKind::Local, rng, n_obj, n_cand)
+    }
+
+    fn random_obs_of(
+        kind: PolicyKind,
+        rng: &mut ChaCha8Rng,
+        n_obj: usize,
+        n_cand: usize,
+    ) -> StepObs {
         let mut o = StepObs::default();
         for i in 0..n_obj {
             o.objects
-                .extend((0..OBJ_IN).map(|_| rng.random::<f32>() - 0.5));
+                .extend((0..kind.obj_in()).map(|_| rng.random::<f32>() - 0.5));
             o.object_ids.push(i);
         }
         for j in 0..=n_cand {
             o.cand_fixed
-                .extend((0..CAND_FIXED).map(|_| rng.random::<f32>() - 0.5));
+                .extend((0..kind.cand_fixed()).map(|_| rng.random::<f32>() - 0.5));
             let start = o.cand_objects.len() as u32;
             for k in 0..n_obj {
                 if (j + k) % 2 == 0 {
@@ -957,15 +1043,19 @@ mod tests {
     }
 
     fn episode(rng: &mut ChaCha8Rng) -> Episode {
+        episode_of(PolicyKind::Local, rng)
+    }
+
+    fn episode_of(kind: PolicyKind, rng: &mut ChaCha8Rng) -> Episode {
         let tokens: Vec<f32> = (0..5 * LANG_IN)
             .map(|_| rng.random::<f32>() - 0.5)
             .collect();
         let steps = vec![
-            (random_obs(rng, 3, 2), 0),
-            (random_obs(rng, 0, 3), 2),
-            (random_obs(rng, 2, 1), 1),
+            (random_obs_of(kind, rng, 3, 2), 0),
+            (random_obs_of(kind, rng, 0, 3), 2),
+            (random_obs_of(kind, rng, 2, 1), 1),
         ];
-        let ground = random_obs(rng, 4, 0);
+        let ground = random_obs_of(kind, rng, 4, 0);
         let weights = steps
             .iter()
             .map(|(o, _)| {
@@ -1015,9 +1105,21 @@ mod tests {
 
     #[test]
     fn backward_matches_finite_differences_in_f64() {
+        gradient_check(PolicyKind::Local);
+    }
+
+    /// The graph policy's inputs are wider (word matches, hops) and its options are the
+    /// map's frontier; the network and its backward pass are the same code.
+    #[test]
+    fn graph_policy_backward_matches_finite_differences_in_f64() {
+        gradient_check(PolicyKind::Graph);
+    }
+
+    fn gradient_check(kind: PolicyKind) {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let model = Model::new(ModelConfig {
             hidden: 6,
+            kind,
             ..ModelConfig::default()
         })
         .unwrap();
@@ -1026,7 +1128,7 @@ mod tests {
             .iter()
             .map(|&x| x as f64 + 0.05 * (rng.random::<f64>() - 0.5))
             .collect();
-        let ep = episode(&mut rng);
+        let ep = episode_of(kind, &mut rng);
         let mut tape = Tape::default();
         loss(&model, &p, &ep, &mut tape);
         tape.zero_loss_grads();
@@ -1165,6 +1267,7 @@ mod tests {
         let bad = ModelConfig {
             hidden: 8,
             adaptable: vec!["act.w".into(), "nope".into()],
+            ..ModelConfig::default()
         };
         assert!(matches!(Model::new(bad), Err(ModelError::UnknownTensor(n)) if n == "nope"));
     }

@@ -265,6 +265,7 @@ impl Session {
             trajectory: entry.trajectory.clone(),
             path: entry.path.clone(),
             actions: Vec::new(),
+            decisions: Vec::new(),
             entropies: Vec::new(),
             chosen_probs: Vec::new(),
             predicted_object: predicted,

@@ -10,8 +10,12 @@
 //! of its own, so its cosine similarity to its canonical word is about `1 / sqrt(1 + d²)`.
 //! `d` is [`LanguageShift::synonym_distance`](super::synth::LanguageShift).
 
+use std::sync::Arc;
+
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+use super::wordnet::WordNet;
 
 /// Dimension of the word vectors.
 pub const EMBED_DIM: usize = 32;
@@ -66,9 +70,21 @@ pub const SHIFT_SYNONYMS: &[(&str, &[&str])] = &[
 
 /// The embedding table. Cheap to clone; vectors are computed on demand (callers cache the
 /// rows of their own vocabulary).
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Real scans also carry WordNet (when its files are found), which the graph policy's
+/// word-to-object matches read through [`Lexicon::relatedness`]; the word vectors themselves
+/// stay the hash table above, so the local policy reads exactly what it always has.
+#[derive(Debug, Clone)]
 pub struct Lexicon {
     synonym_distance: f32,
+    wordnet: Option<Arc<WordNet>>,
+}
+
+impl PartialEq for Lexicon {
+    fn eq(&self, other: &Self) -> bool {
+        self.synonym_distance == other.synonym_distance
+            && self.wordnet.as_ref().map(|w| &w.dir) == other.wordnet.as_ref().map(|w| &w.dir)
+    }
 }
 
 fn fnv1a(word: &str) -> u64 {
@@ -107,7 +123,34 @@ impl Lexicon {
     #[track_caller]
     pub fn new(synonym_distance: f32) -> Self {
         assert!(synonym_distance.is_finite() && synonym_distance >= 0.0);
-        Lexicon { synonym_distance }
+        Lexicon {
+            synonym_distance,
+            wordnet: None,
+        }
+    }
+
+    /// The same table, with WordNet for [`Lexicon::relatedness`].
+    pub fn with_wordnet(mut self, wordnet: Arc<WordNet>) -> Self {
+        self.wordnet = Some(wordnet);
+        self
+    }
+
+    pub fn wordnet(&self) -> Option<&WordNet> {
+        self.wordnet.as_deref()
+    }
+
+    /// How well word `a` names what word `b` names, in [0, 1]: WordNet's graded score
+    /// ([`WordNet::relatedness`]) when the world has it; otherwise what the word vectors
+    /// say, `max(0, 2 cos − 1)` (1 for the same word, about 0.8 for a synthetic synonym at
+    /// distance 0.5, nothing for unrelated words, whose cosine is near 0).
+    pub fn relatedness(&self, a: &str, b: &str) -> f32 {
+        if a == b {
+            return 1.0;
+        }
+        match &self.wordnet {
+            Some(wn) => wn.relatedness(a, b),
+            None => (2.0 * cosine(&self.embed(a), &self.embed(b)) - 1.0).max(0.0),
+        }
     }
 
     pub fn synonym_distance(&self) -> f32 {

@@ -25,6 +25,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::graph::NavGraph;
+use super::wordnet::WordNet;
 use super::{
     Episode, Goal, InstructionStyle, Lexicon, Lighting, ObjectAttributes, Scene, SceneObject,
     Sighting, Split, ViewBox, Viewpoint, World, WorldError,
@@ -51,6 +52,10 @@ impl Dataset {
 pub struct DataPaths {
     pub connectivity: Option<PathBuf>,
     pub bbox: Option<PathBuf>,
+    /// WordNet's folder (`data.noun`, `index.noun`); default: `wordnet/` in or beside the
+    /// episode folder, then Debian's `/usr/share/wordnet`. Without one, words match only
+    /// themselves.
+    pub wordnet: Option<PathBuf>,
 }
 
 impl DataPaths {
@@ -63,6 +68,9 @@ impl DataPaths {
         }
         if let Some(b) = &self.bbox {
             s.push_str(&format!("|bbox={}", b.display()));
+        }
+        if let Some(w) = &self.wordnet {
+            s.push_str(&format!("|wordnet={}", w.display()));
         }
         s
     }
@@ -84,9 +92,10 @@ pub fn parse_location(spec: &str, rest: &str) -> Result<(PathBuf, DataPaths), Wo
         match part.split_once('=') {
             Some(("connectivity", p)) if !p.is_empty() => paths.connectivity = Some(p.into()),
             Some(("bbox", p)) if !p.is_empty() => paths.bbox = Some(p.into()),
+            Some(("wordnet", p)) if !p.is_empty() => paths.wordnet = Some(p.into()),
             _ => {
                 return Err(WorldError::InvalidConfig(format!(
-                    "`{part}` in `{spec}`: expected `connectivity=PATH` or `bbox=PATH`"
+                    "`{part}` in `{spec}`: expected `connectivity=PATH`, `bbox=PATH` or `wordnet=PATH`"
                 )));
             }
         }
@@ -387,12 +396,25 @@ pub fn load(
             });
         }
     }
+    let mut lexicon = Lexicon::new(1.0);
+    let wordnet_dir = match &paths.wordnet {
+        Some(w) => Some(w.clone()),
+        None => WordNet::find(&[
+            dir.join("wordnet"),
+            parent.join("wordnet"),
+            PathBuf::from("/usr/share/wordnet"),
+        ]),
+    };
+    if let Some(w) = wordnet_dir {
+        let wn = WordNet::load(&w).map_err(|e| data_err(&w, e))?;
+        lexicon = lexicon.with_wordnet(std::sync::Arc::new(wn));
+    }
     Ok(World::new(
         name.to_string(),
         scenes,
         split_scenes.map(|s| s.into_iter().collect()),
         episodes,
-        Lexicon::new(1.0),
+        lexicon,
     ))
 }
 

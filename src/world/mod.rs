@@ -12,6 +12,7 @@ pub mod lexicon;
 pub mod matterport;
 pub mod summary;
 pub mod synth;
+pub mod wordnet;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;

@@ -1,0 +1,280 @@
+//! The graph policy's topological map: DUET's dual-scale idea at this project's size.
+//!
+//! During an episode the agent keeps a map of what it has seen: the viewpoints it has
+//! visited and the frontier, every navigable viewpoint seen from a visited one but not yet
+//! visited itself. Each frontier node remembers what was seen toward it (the last time it
+//! was seen): the place and wall appearance of that direction, the objects in that view with
+//! their word matches, its elevation. At every decision the options are all frontier nodes
+//! (in the order they were discovered) and STOP. An option's input is the local policy's
+//! candidate input, with the direction and distance recomputed from where the agent stands
+//! (the heading toward the node and the length of the shortest known path), plus the graph
+//! inputs: its best word match, how many objects named by the instruction are in that view,
+//! and how many hops away it is.
+//!
+//! How the local scale is fused in: the frontier nodes next to the agent are exactly its local
+//! candidates, and their inputs are the live view of this panorama (seen now, not remembered),
+//! with hops 0; the network scores near and far nodes with one scorer, so a neighbour's fine
+//! view competes directly with a remembered far node. (DUET adds a learned gate between a
+//! local and a global scorer; with one scorer of this size we found no need for a second.)
+//!
+//! The agent walks the shortest known path to the node chosen (every viewpoint on the way is
+//! listed in the trajectory). STOP, or the step cap, ends the episode at the visited
+//! viewpoint whose STOP probability was highest when the agent stood there, walking back if
+//! it is not here, as DUET does: so going one node too far costs nothing.
+
+use std::collections::{BinaryHeap, HashMap};
+
+use super::features::{CAND_FIXED, GRAPH_CAND_EXTRA, StepObs};
+use crate::world::lexicon::EMBED_DIM;
+use crate::world::{Scene, Vp, elevation_between, heading_between, wrap_angle};
+
+/// Where the direction and distance inputs sit in an option's fixed input (see
+/// [`super::features::CAND_FIXED`]).
+const SIN_HEADING: usize = EMBED_DIM + 3;
+const COS_HEADING: usize = EMBED_DIM + 4;
+const SIN_ELEVATION: usize = EMBED_DIM + 5;
+const DISTANCE: usize = EMBED_DIM + 6;
+const HOPS: usize = CAND_FIXED + GRAPH_CAND_EXTRA - 1;
+
+/// What a frontier node remembers.
+#[derive(Debug, Clone, Default)]
+struct Node {
+    /// Its option input as last seen (direction fields are recomputed at each decision).
+    fixed: Vec<f32>,
+    /// The object rows of that view, `obj_in` values each, and their scene ids.
+    objects: Vec<f32>,
+    ids: Vec<usize>,
+}
+
+/// One episode's map. Reused across episodes (cleared by [`TopoMap::clear`]).
+#[derive(Debug, Clone, Default)]
+pub struct TopoMap {
+    /// Visited viewpoints, in the order first reached.
+    pub visited: Vec<Vp>,
+    /// Seen but not visited, in the order first seen: the options of the next decision.
+    pub frontier: Vec<Vp>,
+    nodes: HashMap<Vp, Node>,
+    /// Shortest known routes from the current viewpoint: (length, previous) per viewpoint.
+    routes: HashMap<Vp, (f64, Vp)>,
+}
+
+#[derive(PartialEq)]
+struct Queued(f64, Vp);
+impl Eq for Queued {}
+impl PartialOrd for Queued {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Queued {
+    /// A min-heap on length, ties by viewpoint index (so routes never depend on hashing).
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other
+            .0
+            .total_cmp(&self.0)
+            .then_with(|| other.1.cmp(&self.1))
+    }
+}
+
+impl TopoMap {
+    pub fn clear(&mut self) {
+        self.visited.clear();
+        self.frontier.clear();
+        self.nodes.clear();
+        self.routes.clear();
+    }
+
+    pub fn is_visited(&self, vp: Vp) -> bool {
+        self.visited.contains(&vp)
+    }
+
+    /// The agent stands at `here` and has observed `local` there (the graph inputs of this
+    /// panorama, [`super::Encoders::observe_as`], candidates in the panorama's order, with
+    /// `cands` their viewpoints): `here` leaves the frontier, its unvisited neighbours join
+    /// it or refresh what they remember, and the known routes from `here` are recomputed.
+    pub fn arrive(&mut self, scene: &Scene, here: Vp, cands: &[Vp], local: &StepObs) {
+        self.visit(here);
+        let width = local.cand_fixed.len() / local.num_options().max(1);
+        let obj_in = local.objects.len() / local.num_objects().max(1);
+        for (j, &vp) in cands.iter().enumerate() {
+            if self.is_visited(vp) {
+                continue;
+            }
+            if !self.frontier.contains(&vp) {
+                self.frontier.push(vp);
+            }
+            let node = self.nodes.entry(vp).or_default();
+            node.fixed.clear();
+            node.fixed
+                .extend_from_slice(&local.cand_fixed[j * width..(j + 1) * width]);
+            node.objects.clear();
+            node.ids.clear();
+            let (a, b) = local.cand_ranges[j];
+            for &o in &local.cand_objects[a as usize..b as usize] {
+                let o = o as usize;
+                node.objects
+                    .extend_from_slice(&local.objects[o * obj_in..(o + 1) * obj_in]);
+                node.ids.push(local.object_ids[o]);
+            }
+        }
+        self.route_from(scene, here);
+    }
+
+    /// The agent stands at `here` without looking (the step cap ended the episode there):
+    /// it is visited, and the known routes start from it.
+    pub fn stand(&mut self, scene: &Scene, here: Vp) {
+        self.visit(here);
+        self.route_from(scene, here);
+    }
+
+    fn visit(&mut self, here: Vp) {
+        if !self.is_visited(here) {
+            self.visited.push(here);
+        }
+        self.frontier.retain(|&v| v != here);
+        self.nodes.remove(&here);
+    }
+
+    /// Dijkstra from `here` through visited viewpoints; a frontier node is reached from its
+    /// best visited neighbour.
+    fn route_from(&mut self, scene: &Scene, here: Vp) {
+        self.routes.clear();
+        self.routes.insert(here, (0.0, here));
+        let mut heap = BinaryHeap::new();
+        heap.push(Queued(0.0, here));
+        while let Some(Queued(d, v)) = heap.pop() {
+            if self.routes.get(&v).is_some_and(|&(best, _)| d > best) {
+                continue;
+            }
+            if !self.is_visited(v) {
+                continue; // a frontier node ends a route
+            }
+            for &(nb, w) in scene.graph.neighbours(v) {
+                if !self.is_visited(nb) && !self.nodes.contains_key(&nb) {
+                    continue;
+                }
+                let nd = d + w;
+                if self.routes.get(&nb).is_none_or(|&(best, _)| nd < best) {
+                    self.routes.insert(nb, (nd, v));
+                    heap.push(Queued(nd, nb));
+                }
+            }
+        }
+    }
+
+    /// The shortest known route from the viewpoint of the last [`TopoMap::arrive`] to `to`
+    /// (a visited or frontier viewpoint), both ends included; its length in metres.
+    pub fn route(&self, to: Vp) -> Option<(Vec<Vp>, f64)> {
+        let &(len, _) = self.routes.get(&to)?;
+        let mut path = vec![to];
+        let mut v = to;
+        while let Some(&(d, prev)) = self.routes.get(&v) {
+            if d == 0.0 && prev == v {
+                break;
+            }
+            path.push(prev);
+            v = prev;
+        }
+        path.reverse();
+        Some((path, len))
+    }
+
+    /// The graph decision's observation into `out`: every frontier node, then STOP (the
+    /// local observation's STOP option). Objects are the local rows (for the neighbours and
+    /// STOP) followed by each remembered far node's rows.
+    pub fn options(
+        &self,
+        scene: &Scene,
+        here: Vp,
+        heading: f64,
+        cands: &[Vp],
+        local: &StepObs,
+        out: &mut StepObs,
+    ) {
+        out.clear();
+        out.objects.extend_from_slice(&local.objects);
+        out.object_ids.extend_from_slice(&local.object_ids);
+        let width = local.cand_fixed.len() / local.num_options().max(1);
+        let obj_in = local.objects.len() / local.num_objects().max(1);
+        let pos = scene.graph.position(here);
+        for &f in &self.frontier {
+            let (path, len) = self.route(f).unwrap_or_else(|| (vec![here, f], 0.0));
+            let start = out.cand_objects.len() as u32;
+            let fixed_at = out.cand_fixed.len();
+            match cands.iter().position(|&c| c == f) {
+                Some(j) => {
+                    // A neighbour: this panorama's own view of it.
+                    out.cand_fixed
+                        .extend_from_slice(&local.cand_fixed[j * width..(j + 1) * width]);
+                    let (a, b) = local.cand_ranges[j];
+                    out.cand_objects
+                        .extend_from_slice(&local.cand_objects[a as usize..b as usize]);
+                }
+                None => {
+                    let node = &self.nodes[&f];
+                    out.cand_fixed.extend_from_slice(&node.fixed);
+                    let first = out.object_ids.len();
+                    out.objects.extend_from_slice(&node.objects);
+                    out.object_ids.extend_from_slice(&node.ids);
+                    let n = node.ids.len();
+                    debug_assert_eq!(node.objects.len(), n * obj_in.max(1) * usize::from(n > 0));
+                    out.cand_objects
+                        .extend((first..first + n).map(|o| o as u16));
+                    let there = scene.graph.position(f);
+                    let h = wrap_angle(heading_between(pos, there) - heading);
+                    let fixed = &mut out.cand_fixed[fixed_at..];
+                    fixed[SIN_HEADING] = h.sin() as f32;
+                    fixed[COS_HEADING] = h.cos() as f32;
+                    fixed[SIN_ELEVATION] = elevation_between(pos, there).sin() as f32;
+                    fixed[DISTANCE] = (len / 3.0) as f32;
+                    fixed[HOPS] = (path.len().saturating_sub(2)) as f32 / 4.0;
+                }
+            }
+            out.cand_ranges.push((start, out.cand_objects.len() as u32));
+        }
+        let stop = local.num_options() - 1;
+        out.cand_fixed
+            .extend_from_slice(&local.cand_fixed[stop * width..(stop + 1) * width]);
+        let (a, b) = local.cand_ranges[stop];
+        let start = out.cand_objects.len() as u32;
+        out.cand_objects
+            .extend_from_slice(&local.cand_objects[a as usize..b as usize]);
+        out.cand_ranges.push((start, out.cand_objects.len() as u32));
+    }
+}
+
+/// What the imitation expert does at a map state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Expert {
+    /// The goal is here.
+    Stop,
+    /// Go to this frontier option.
+    Go(usize),
+    /// The goal was visited earlier: STOP ends there if the policy scored it best, and no
+    /// move in the graph action space is right, so there is no label.
+    Behind,
+}
+
+/// The imitation expert's choice in the graph action space, re-planned from any map state:
+/// from `here`, the frontier node `f` minimising (shortest known route to `f`) + (shortest
+/// path from `f` to the goal), ties to the earliest discovered; that is the first leg of a
+/// shortest path to the goal given what the agent may walk.
+pub fn expert_choice(scene: &Scene, map: &TopoMap, here: Vp, goal: Vp) -> Expert {
+    if here == goal {
+        return Expert::Stop;
+    }
+    if map.is_visited(goal) {
+        return Expert::Behind;
+    }
+    let mut best: Option<(f64, usize)> = None;
+    for (i, &f) in map.frontier.iter().enumerate() {
+        let Some((_, known)) = map.route(f) else {
+            continue;
+        };
+        let cost = known + scene.graph.distance(f, goal);
+        if best.is_none_or(|(b, _)| cost < b - 1e-9) {
+            best = Some((cost, i));
+        }
+    }
+    best.map_or(Expert::Behind, |(_, i)| Expert::Go(i))
+}

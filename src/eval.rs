@@ -24,6 +24,29 @@ use crate::metrics::{EpisodeScore, Metrics, score_episode, summarize};
 use crate::sim::{Trajectory, TrajectoryPoint};
 use crate::world::{Goal, Split, TaskRef, Vp, World, WorldError};
 
+/// A policy's rollout as one results-file entry: its instr_id, the trajectory as walked, and
+/// for an object instruction `predObjId` (the object's id, a number when the id is one, as
+/// REVERIE's own files write it). [`read_results`] reads it back.
+pub fn result_entry(
+    world: &World,
+    split: Split,
+    task: TaskRef,
+    rollout: &crate::policy::agent::Rollout,
+) -> Value {
+    let ep = &world.episodes(split)[task.episode];
+    let mut entry = serde_json::json!({
+        "instr_id": ep.instr_id(task.instruction),
+        "trajectory": rollout.trajectory.trajectory,
+    });
+    if let Some(o) = rollout.predicted_object {
+        let id = &world.scenes[ep.scene].objects[o].id;
+        entry["predObjId"] = id
+            .parse::<i64>()
+            .map_or_else(|_| Value::String(id.clone()), Value::from);
+    }
+    entry
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     #[error("{}: {source}", path.display())]

@@ -7,6 +7,7 @@ pub mod annotate;
 mod args;
 mod eval;
 mod experiment;
+mod predict;
 mod pretrain;
 mod render;
 mod replay;
@@ -46,6 +47,8 @@ pub enum Verb {
     Serve(serve::ServeArgs),
     /// Score an agent's R2R/REVERIE results file as the official evaluation scripts do.
     Eval(eval::EvalArgs),
+    /// Write a policy's greedy episodes on a split as an R2R/REVERIE results file.
+    Predict(predict::PredictArgs),
     /// Reproduce one of the paper's analyses (or `all`) into docs/results.md.
     Experiment(experiment::ExperimentArgs),
     /// Annotation sessions: new, run (from a script), list, show.
@@ -65,11 +68,13 @@ fn fold_data_args(command: &mut Option<Verb>) -> Result<(), UsageError> {
         Some(Verb::Pretrain(a)) => a.data.fold(&mut a.world),
         Some(Verb::Adapt(a)) => a.source.data.fold(&mut a.source.world),
         Some(Verb::Eval(a)) => a.data.fold(&mut a.world),
+        Some(Verb::Predict(a)) => a.data.fold(&mut a.world),
         Some(Verb::Experiment(a)) => {
             a.as_typed = format!("--world {}", a.world);
             for (flag, p) in [
                 ("connectivity", &a.data.connectivity),
                 ("bbox", &a.data.bbox),
+                ("wordnet", &a.data.wordnet),
             ] {
                 if let Some(p) = p {
                     a.as_typed += &format!(" --{flag} {}", p.display());
@@ -94,6 +99,7 @@ pub fn run(mut cli: Cli) -> anyhow::Result<()> {
         Some(Verb::Pretrain(a)) => pretrain::pretrain(&a),
         Some(Verb::Adapt(a)) => adapt::adapt(&a),
         Some(Verb::Eval(a)) => eval::eval(&a),
+        Some(Verb::Predict(a)) => predict::predict(&a),
         Some(Verb::Serve(a)) => serve::serve(&a),
         Some(Verb::Experiment(a)) => experiment::experiment(&a),
         Some(Verb::Session(a)) => session::run(&a),

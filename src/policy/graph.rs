@@ -195,7 +195,6 @@ impl TopoMap {
         out.objects.extend_from_slice(&local.objects);
         out.object_ids.extend_from_slice(&local.object_ids);
         let width = local.cand_fixed.len() / local.num_options().max(1);
-        let obj_in = local.objects.len() / local.num_objects().max(1);
         let pos = scene.graph.position(here);
         for &f in &self.frontier {
             let (path, len) = self.route(f).unwrap_or_else(|| (vec![here, f], 0.0));
@@ -217,7 +216,6 @@ impl TopoMap {
                     out.objects.extend_from_slice(&node.objects);
                     out.object_ids.extend_from_slice(&node.ids);
                     let n = node.ids.len();
-                    debug_assert_eq!(node.objects.len(), n * obj_in.max(1) * usize::from(n > 0));
                     out.cand_objects
                         .extend((first..first + n).map(|o| o as u16));
                     let there = scene.graph.position(f);

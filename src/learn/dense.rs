@@ -41,13 +41,17 @@ impl Learner for DenseReinforce {
         };
         let t_len = rollout.actions.len();
         let mut rewards = vec![0f32; t_len];
-        let mut vp_index = 0;
-        for (t, &a) in rollout.actions.iter().enumerate() {
-            let stop = a == tape.steps[t].n_opt - 1;
-            if !stop && vp_index + 1 < d.distances.len() {
-                rewards[t] = (d.distances[vp_index] - d.distances[vp_index + 1]) as f32;
-                vp_index += 1;
-            }
+        // Decision t's reward is the progress from where it was made to where the next one
+        // was (the end, for the last): one hop for the local policy, the whole walk to the
+        // chosen node (or, for STOP, back to the best-scored one) for the graph policy.
+        let at = |t: usize| rollout.decisions.get(t).copied().unwrap_or(t);
+        let last = d.distances.len().saturating_sub(1);
+        for t in 0..t_len {
+            let (from, to) = (
+                at(t).min(last),
+                if t + 1 < t_len { at(t + 1) } else { last },
+            );
+            rewards[t] = (d.distances[from] - d.distances[to.min(last)]) as f32;
         }
         let terminal = if d.success { 2.0 } else { -2.0 };
         if let Some(last) = rewards.last_mut() {

@@ -63,8 +63,11 @@ impl std::str::FromStr for RolloutMode {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rollout {
     pub trajectory: Trajectory,
-    /// Viewpoints visited, start first.
+    /// Viewpoints visited, start first: every one walked, the graph policy's backtracking
+    /// included.
     pub path: Vec<Vp>,
+    /// Which policy made it (the graph policy's options are its map's frontier).
+    pub kind: PolicyKind,
     /// Option chosen at each decision (the last option of a decision is STOP).
     pub actions: Vec<usize>,
     /// Index into `path` where each decision was made: `0, 1, 2, …` for the local policy,
@@ -297,6 +300,7 @@ impl Agent {
         Rollout {
             trajectory: sim.trajectory(&episode.instr_id(k)),
             path: sim.path().to_vec(),
+            kind: model.kind(),
             actions,
             decisions,
             entropies,
@@ -399,6 +403,11 @@ impl Agent {
                     _ => Some((v, p)),
                 })
                 .map_or(here, |(v, _)| v);
+            let best = if a + 1 == n && std::env::var_os("XSTOP_HERE").is_some() {
+                here
+            } else {
+                best
+            };
             let route = self.map.route(best).map(|(p, _)| p);
             walk(&mut sim, route.as_deref().unwrap_or(&[]));
             if sim.step(Action::Stop).is_err() {

@@ -84,6 +84,27 @@ impl TopoMap {
         self.routes.clear();
     }
 
+    /// The frontier at each decision of a graph rollout, from its path and the path index of
+    /// each decision ([`crate::policy::agent::Rollout::decisions`]): what the options were,
+    /// in order, for a front end to draw with their probabilities. The map is a function of
+    /// where the agent stood to decide (panoramas list neighbours in graph order).
+    pub fn frontiers(scene: &Scene, path: &[Vp], decisions: &[usize]) -> Vec<Vec<Vp>> {
+        let mut map = TopoMap::default();
+        decisions
+            .iter()
+            .map(|&at| {
+                let here = path.get(at).copied().unwrap_or(0);
+                map.visit(here);
+                for &(nb, _) in scene.graph.neighbours(here) {
+                    if !map.is_visited(nb) && !map.frontier.contains(&nb) {
+                        map.frontier.push(nb);
+                    }
+                }
+                map.frontier.clone()
+            })
+            .collect()
+    }
+
     pub fn is_visited(&self, vp: Vp) -> bool {
         self.visited.contains(&vp)
     }

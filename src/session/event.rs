@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 use super::SessionError;
 use crate::metrics::EpisodeScore;
 use crate::oracle::Feedback;
-use crate::policy::Tape;
 use crate::policy::agent::Rollout;
 use crate::policy::checkpoint::digest_bytes;
+use crate::policy::{PolicyKind, Tape};
 use crate::sim::Trajectory;
 
 /// Names an episode as shown: its instruction id and the sequence number the event
@@ -213,6 +213,11 @@ pub struct StepRecord {
     pub probs: Vec<f32>,
     /// Its entropy in nats.
     pub entropy: f32,
+    /// The graph policy's decisions: the path index where it was made (its options were
+    /// the map's frontier there, [`crate::policy::graph`]). Absent for the local policy,
+    /// whose decision `t` is made at path index `t`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub at: Option<usize>,
 }
 
 /// Ground truth of an episode, when the world knows it: for metrics and the annotator's
@@ -375,6 +380,7 @@ pub(super) fn step_records(rollout: &Rollout, tape: &Tape<f32>) -> Vec<StepRecor
             action,
             probs: tape.step_probs(t).to_vec(),
             entropy: rollout.entropies[t],
+            at: (rollout.kind == PolicyKind::Graph).then(|| rollout.decisions[t]),
         })
         .collect()
 }

@@ -264,6 +264,7 @@ impl Session {
         let rollout = Rollout {
             trajectory: entry.trajectory.clone(),
             path: entry.path.clone(),
+            kind: crate::policy::PolicyKind::Local,
             actions: Vec::new(),
             decisions: Vec::new(),
             entropies: Vec::new(),

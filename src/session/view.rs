@@ -20,7 +20,11 @@ pub struct PendingView {
     /// Viewpoints visited, start first; `headings[t]` is the heading at `path[t]`.
     pub path: Vec<Vp>,
     pub headings: Vec<f64>,
+    /// The policy's decisions: one per path step for the local policy; the graph policy's
+    /// say where they were made ([`StepRecord::at`]).
     pub steps: Vec<StepRecord>,
+    /// The graph policy's options at each decision (its map's frontier; empty otherwise).
+    pub frontiers: Vec<Vec<Vp>>,
     /// Object id grounded at the end, if the instruction asks for one.
     pub predicted_object: Option<String>,
     /// The expert path and goal: drawn only once the annotator reveals them.
@@ -69,13 +73,41 @@ impl LastAnswer {
 }
 
 impl PendingView {
-    /// The step of highest entropy: the paper's "uncertainty zone" (appendix E).
+    /// The path step of highest entropy: the paper's "uncertainty zone" (appendix E).
     pub fn uncertain_step(&self) -> Option<usize> {
         self.steps
             .iter()
             .enumerate()
             .max_by(|a, b| a.1.entropy.total_cmp(&b.1.entropy))
-            .map(|(t, _)| t)
+            .map(|(t, s)| s.at.unwrap_or(t))
+    }
+
+    /// The decision made at path step `t`, if one was (the graph policy walks some steps
+    /// without deciding).
+    pub fn decision_at(&self, t: usize) -> Option<usize> {
+        match self.steps.first().and_then(|s| s.at) {
+            None => (t < self.steps.len()).then_some(t),
+            Some(_) => self.steps.iter().position(|s| s.at == Some(t)),
+        }
+    }
+
+    /// The panorama candidate (neighbour index at `path[t]`) the path leaves by, if it moves:
+    /// the local policy's action there, or the graph policy's next hop on its route.
+    pub fn taken(&self, scene: &crate::world::Scene, t: usize) -> Option<usize> {
+        let (&here, &next) = (self.path.get(t)?, self.path.get(t + 1)?);
+        scene
+            .graph
+            .neighbours(here)
+            .iter()
+            .position(|&(nb, _)| nb == next)
+    }
+
+    /// The graph policy's options at path step `t` with their probabilities: the frontier
+    /// viewpoints, then STOP's probability. `None` where no graph decision was made.
+    pub fn frontier_at(&self, t: usize) -> Option<(&[Vp], &[f32])> {
+        let d = self.decision_at(t)?;
+        let f = self.frontiers.get(d)?;
+        Some((f, &self.steps[d].probs))
     }
 }
 
@@ -127,6 +159,13 @@ impl View {
                     .map(|t| t.1)
                     .collect(),
                 steps: p.steps.clone(),
+                frontiers: match p.steps.first().and_then(|s| s.at) {
+                    Some(_) => {
+                        let at: Vec<usize> = p.steps.iter().filter_map(|s| s.at).collect();
+                        crate::policy::graph::TopoMap::frontiers(scene, &p.rollout.path, &at)
+                    }
+                    None => Vec::new(),
+                },
                 predicted_object: p
                     .rollout
                     .predicted_object

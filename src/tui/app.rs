@@ -336,9 +336,8 @@ impl App {
             return;
         };
         let pano = observe(scene, vp, heading);
-        let chosen = p.steps.get(step).map(|s| s.action);
         let opts = PanoramaOptions {
-            highlight: chosen.filter(|&a| a < pano.candidates.len()),
+            highlight: p.taken(scene, step).filter(|_| !p.steps.is_empty()),
             ..pano_options()
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));

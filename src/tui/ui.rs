@@ -216,6 +216,26 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                         ctx.print(x, y, Span::styled(s, Style::new().fg(c).bold()));
                     }
                 };
+            // The graph policy's options at this step: its frontier, the likelier brighter.
+            if let Some((nodes, probs)) = p.frontier_at(step) {
+                for (i, &v) in nodes.iter().enumerate() {
+                    if on_floor(v) {
+                        let q = probs.get(i).copied().unwrap_or(0.0);
+                        let (x, y) = pos(v);
+                        let s = if q >= 0.1 {
+                            format!("○{:.0}", q * 100.0)
+                        } else {
+                            "○".to_string()
+                        };
+                        let c = if q >= 0.1 {
+                            Color::LightCyan
+                        } else {
+                            Color::Cyan
+                        };
+                        ctx.print(x, y, Span::styled(s, Style::new().fg(c)));
+                    }
+                }
+            }
             if let Some(v) = uncertain {
                 mark(ctx, v, "!", Color::LightRed);
             }
@@ -359,7 +379,14 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         Paragraph::new(Line::from(seen)).wrap(Wrap { trim: true }),
         below,
     );
+    let scene = &app.world.scenes[p.scene];
     let text = match (p.steps.get(step), step + 1 == p.path.len()) {
+        _ if !p.frontiers.is_empty() => match p.taken(scene, step) {
+            None => {
+                "the episode ended here: the visited viewpoint it scored best for STOP".to_string()
+            }
+            Some(k) => format!("ringed marker {}: the next hop of its route", k + 1),
+        },
         (Some(s), _) if s.action + 1 == s.probs.len() => {
             "the agent stopped here (red frame: where it faces)".to_string()
         }
@@ -417,13 +444,40 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         scrub.push(Span::raw(format!(
             "   uncertainty zone (highest entropy): step {} H {:.2}",
             u + 1,
-            p.steps[u].entropy
+            p.decision_at(u).map_or(0.0, |d| p.steps[d].entropy)
         )));
     }
     if app.playing() {
         scrub.push(Span::styled("   ▶ playing", Style::new().fg(Color::Green)));
     }
-    let dist = match p.steps.get(step) {
+    let frontier = p.frontier_at(step);
+    let dist = match p.decision_at(step).map(|d| &p.steps[d]) {
+        Some(s) if frontier.is_some() => {
+            // The graph policy: its options are the map's frontier, drawn on the map; here
+            // the most probable few.
+            let scene = &app.world.scenes[p.scene];
+            let nodes = frontier.map_or(&[][..], |(f, _)| f);
+            let mut order: Vec<usize> = (0..s.probs.len()).collect();
+            order.sort_by(|&a, &b| s.probs[b].total_cmp(&s.probs[a]));
+            let mut spans = vec![Span::raw(format!(
+                "policy over {} frontier nodes + STOP (H {:.2} nats): ",
+                nodes.len(),
+                s.entropy
+            ))];
+            for &i in order.iter().take(4) {
+                let name = match nodes.get(i) {
+                    Some(&v) => scene.viewpoints[v].id.chars().take(8).collect::<String>(),
+                    None => "STOP".to_string(),
+                };
+                let style = if i == s.action {
+                    Style::new().fg(Color::Yellow).add_modifier(Modifier::BOLD)
+                } else {
+                    Style::new()
+                };
+                spans.push(Span::styled(format!("{name} {:.2}  ", s.probs[i]), style));
+            }
+            Line::from(spans)
+        }
         Some(s) => {
             let scene = &app.world.scenes[p.scene];
             let here = p.path[step];
@@ -453,6 +507,9 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         // Another agent's trajectory (an external session) carries no distributions.
         None if p.steps.is_empty() => {
             Line::from("another agent's trajectory: its action probabilities are not known")
+        }
+        None if !p.frontiers.is_empty() && step + 1 < n => {
+            Line::from("walking the known route to the node the policy chose")
         }
         None => Line::from("no decision at this position (step limit reached)"),
     };

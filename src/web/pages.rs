@@ -195,7 +195,10 @@ pub async fn session_show(
         page.instruction = p.instruction.clone();
         page.last_step = p.path.len().saturating_sub(1);
         page.guess = p.guess.map(|g| format!("{:.0} % success", 100.0 * g));
-        page.maps = svg::episode_maps(scene, &p.path, &p.expert, p.goal, reveal);
+        let frontiers: Vec<svg::Frontier<'_>> = (0..p.path.len())
+            .filter_map(|t| p.frontier_at(t).map(|(f, q)| (t, f, q)))
+            .collect();
+        page.maps = svg::episode_maps(scene, &p.path, &p.expert, p.goal, reveal, &frontiers);
         page.goal_text = match &p.goal_object {
             Some(o) => format!("goal: the {o}, seen from {}", scene.viewpoints[p.goal].id),
             None => format!("goal: viewpoint {}", scene.viewpoints[p.goal].id),
@@ -227,12 +230,17 @@ pub async fn session_show(
         page.steps = (0..p.path.len())
             .map(|t| {
                 let here = &scene.viewpoints[p.path[t]].id;
-                let label = match p.steps.get(t) {
-                    Some(s) => {
-                        let chosen = if s.action + 1 == s.probs.len() {
-                            "STOP".to_string()
-                        } else {
-                            format!("direction {}", s.action + 1)
+                let label = match p.decision_at(t).map(|d| (d, &p.steps[d])) {
+                    Some((d, s)) => {
+                        let chosen = match p.frontiers.get(d) {
+                            _ if s.action + 1 == s.probs.len() => "STOP".to_string(),
+                            Some(f) => format!(
+                                "frontier {} of {} ({})",
+                                s.action + 1,
+                                f.len(),
+                                f.get(s.action).map_or("?", |&v| scene.viewpoints[v].id.as_str())
+                            ),
+                            None => format!("direction {}", s.action + 1),
                         };
                         let probs: Vec<String> =
                             s.probs.iter().map(|q| format!("{q:.2}")).collect();
@@ -251,6 +259,11 @@ pub async fn session_show(
                     }
                     None if p.steps.is_empty() => format!(
                         "step {}/{} at {here} (another agent's trajectory)",
+                        t + 1,
+                        p.path.len()
+                    ),
+                    None if t + 1 < p.path.len() => format!(
+                        "step {}/{} at {here}: walking the known route to the node chosen",
                         t + 1,
                         p.path.len()
                     ),
@@ -375,12 +388,7 @@ pub async fn panorama_show(
         };
         let scene = &world.scenes[p.scene];
         let pano = observe(scene, vp, heading);
-        let opts = PanoramaOptions::page(
-            p.steps
-                .get(step)
-                .map(|s| s.action)
-                .filter(|&a| a < pano.candidates.len()),
-        );
+        let opts = PanoramaOptions::page(p.taken(scene, step).filter(|_| !p.steps.is_empty()));
         render_panorama(scene, &pano, &opts)
             .encode_png()
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))

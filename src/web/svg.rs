@@ -10,10 +10,22 @@ use crate::world::{Scene, Vp};
 
 const WIDTH: f64 = 460.0;
 
+/// The graph policy's options at one path step: the frontier viewpoints and the
+/// probabilities (STOP's last).
+pub type Frontier<'a> = (usize, &'a [Vp], &'a [f32]);
+
 /// One SVG per floor the agent's path (or, revealed, the expert's) touches: graph, rooms,
 /// the path with a marker per step (`data-step`, for the scrubber), start and end; the
-/// expert path and goal only when `reveal`.
-pub fn episode_maps(scene: &Scene, path: &[Vp], expert: &[Vp], goal: Vp, reveal: bool) -> String {
+/// expert path and goal only when `reveal`. For the graph policy, each decision's frontier
+/// with its probabilities, shown with the step it was decided at.
+pub fn episode_maps(
+    scene: &Scene,
+    path: &[Vp],
+    expert: &[Vp],
+    goal: Vp,
+    reveal: bool,
+    frontiers: &[Frontier<'_>],
+) -> String {
     let map = TopDown::new(scene);
     let mut floors: Vec<u8> = path.iter().map(|&v| scene.viewpoints[v].floor).collect();
     if reveal {
@@ -87,6 +99,37 @@ pub fn episode_maps(scene: &Scene, path: &[Vp], expert: &[Vp], goal: Vp, reveal:
             }
         }
         out.push_str(&polyline("path", path));
+        for &(t, nodes, probs) in frontiers {
+            let _ = write!(out, r#"<g class="frontier" data-step="{t}">"#);
+            for (i, &v) in nodes.iter().enumerate() {
+                if !on_floor(v) {
+                    continue;
+                }
+                let (x, y) = pos(v);
+                let q = probs.get(i).copied().unwrap_or(0.0);
+                let _ = write!(
+                    out,
+                    r#"<circle class="frontier-node" cx="{x:.1}" cy="{y:.1}" r="{:.1}"><title>frontier {}: {:.0} %</title></circle><text class="frontier-score" x="{:.1}" y="{:.1}">{:.0}</text>"#,
+                    3.0 + 6.0 * q.sqrt(),
+                    escape(&scene.viewpoints[v].id),
+                    q * 100.0,
+                    x + 5.0,
+                    y - 5.0,
+                    q * 100.0
+                );
+            }
+            if let Some(q) = probs.last() {
+                let (x, y) = pos(path[t.min(path.len() - 1)]);
+                let _ = write!(
+                    out,
+                    r#"<text class="frontier-score stop" x="{:.1}" y="{:.1}">STOP {:.0}</text>"#,
+                    x + 5.0,
+                    y + 14.0,
+                    q * 100.0
+                );
+            }
+            out.push_str("</g>");
+        }
         for (t, &v) in path.iter().enumerate() {
             if on_floor(v) {
                 let (x, y) = pos(v);

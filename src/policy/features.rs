@@ -49,10 +49,12 @@ pub const OBJ_IN: usize = EMBED_DIM + 3 + 2;
 pub const CAND_FIXED: usize = EMBED_DIM + 3 + 4 + 4;
 /// What the graph policy adds to an option's fixed input: the best word match between the
 /// instruction and an object in that direction's view, how many objects there match (/ 2),
-/// and how far the option is in hops along the known map (/ 4; 0 for a neighbour).
-pub const GRAPH_CAND_EXTRA: usize = 3;
-/// What the graph policy adds to an object's input: its word match with the instruction.
-pub const GRAPH_OBJ_EXTRA: usize = 1;
+/// the best match to the instruction's last third (where the goal is usually named), and
+/// how far the option is in hops along the known map (/ 4; 0 for a neighbour).
+pub const GRAPH_CAND_EXTRA: usize = 4;
+/// What the graph policy adds to an object's input: its word match with the instruction,
+/// and with the instruction's last third.
+pub const GRAPH_OBJ_EXTRA: usize = 2;
 /// How far the light moves a visual embedding (see the module doc).
 pub const LIGHT_RESPONSE: f32 = 2.0;
 /// Instructions are cut at this many tokens.
@@ -131,13 +133,16 @@ pub struct Encoders {
     cache: HashMap<String, [f32; EMBED_DIM]>,
     response: [[f32; 3]; EMBED_DIM],
     /// The current instruction's words that may name an object.
-    instr_words: Vec<String>,
+    /// With each, whether it comes in the instruction's last third (where the goal is
+    /// usually named: "... and stop by the bed").
+    instr_words: Vec<(String, bool)>,
     /// Object name → its match with the current instruction.
-    name_match: HashMap<String, f32>,
+    name_match: HashMap<String, [f32; 2]>,
     /// (instruction word, name word) → relatedness, across episodes.
     related: HashMap<(String, String), f32>,
-    /// The last observation's object matches, one per row (graph inputs only).
-    matches: Vec<f32>,
+    /// The last observation's object matches (any word, last-third words), one per row
+    /// (graph inputs only).
+    matches: Vec<[f32; 2]>,
 }
 
 impl Encoders {
@@ -164,26 +169,30 @@ impl Encoders {
     /// How well the current instruction names an object called `name`, in [0, 1]: the best
     /// [`Lexicon::relatedness`] between one of its words and the whole name or its head
     /// (last) word, a modifier word counting half ("towel" names a "towel rack" less than a
-    /// "bath towel"). Reads the instruction and the name, never the goal.
-    pub fn name_match(&mut self, name: &str) -> f32 {
+    /// "bath towel"). The second value counts only the words of the instruction's last
+    /// third. Reads the instruction and the name, never the goal.
+    pub fn name_match(&mut self, name: &str) -> [f32; 2] {
         if let Some(&m) = self.name_match.get(name) {
             return m;
         }
         let words = tokenize(name);
         let whole = words.join("_");
-        let mut best = 0f32;
+        let mut best = [0f32; 2];
         let instr = std::mem::take(&mut self.instr_words);
-        for w in &instr {
+        for (w, late) in &instr {
+            let mut m = 0f32;
             for (i, nw) in words.iter().enumerate() {
                 let weight = if i + 1 == words.len() { 1.0 } else { 0.5 };
-                if weight <= best {
-                    continue;
+                if weight > m {
+                    m = m.max(weight * self.related(w, nw));
                 }
-                let r = self.related(w, nw);
-                best = best.max(weight * r);
             }
-            if words.len() > 1 && best < 1.0 {
-                best = best.max(self.related(w, &whole));
+            if words.len() > 1 && m < 1.0 {
+                m = m.max(self.related(w, &whole));
+            }
+            best[0] = best[0].max(m);
+            if *late {
+                best[1] = best[1].max(m);
             }
         }
         self.instr_words = instr;
@@ -202,7 +211,7 @@ impl Encoders {
     }
 
     /// The last observation's object matches, one per object row (graph inputs only).
-    pub fn matches(&self) -> &[f32] {
+    pub fn matches(&self) -> &[[f32; 2]] {
         &self.matches
     }
 
@@ -247,12 +256,14 @@ impl Encoders {
         let words = tokenize(text);
         self.name_match.clear();
         self.instr_words.clear();
-        for w in &words {
-            if w.len() >= 3
-                && !NOT_OBJECT_WORDS.contains(&w.as_str())
-                && !self.instr_words.contains(w)
-            {
-                self.instr_words.push(w.clone());
+        for (i, w) in words.iter().enumerate() {
+            if w.len() < 3 || NOT_OBJECT_WORDS.contains(&w.as_str()) {
+                continue;
+            }
+            let late = 3 * i >= 2 * words.len();
+            match self.instr_words.iter_mut().find(|(x, _)| x == w) {
+                Some(entry) => entry.1 |= late,
+                None => self.instr_words.push((w.clone(), late)),
             }
         }
         let n = words.len().clamp(1, MAX_TOKENS);
@@ -312,7 +323,7 @@ impl Encoders {
                 .extend_from_slice(&[best.sqrt(), row as f32 - 1.0]);
             if graph {
                 let m = self.name_match(&o.category);
-                out.objects.push(m);
+                out.objects.extend_from_slice(&m);
                 self.matches.push(m);
             }
             out.object_ids.push(s.object);
@@ -383,13 +394,19 @@ impl Encoders {
 }
 
 /// The graph policy's extra option inputs ([`GRAPH_CAND_EXTRA`]): the best match among the
-/// object rows `rows` (indices into `matches`), how many are named (/ 2), and `hops` (/ 4).
-pub fn match_features(matches: &[f32], rows: &[u16], hops: usize) -> [f32; GRAPH_CAND_EXTRA] {
-    let (mut best, mut named) = (0f32, 0usize);
+/// object rows `rows` (indices into `matches`), how many are named (/ 2), the best match to
+/// the instruction's last third, and `hops` (/ 4).
+pub fn match_features(
+    matches: &[[f32; 2]],
+    rows: &[u16],
+    hops: usize,
+) -> [f32; GRAPH_CAND_EXTRA] {
+    let (mut best, mut late, mut named) = (0f32, 0f32, 0usize);
     for &r in rows {
-        let m = matches[r as usize];
+        let [m, l] = matches[r as usize];
         best = best.max(m);
+        late = late.max(l);
         named += usize::from(m >= MATCH_NAMED);
     }
-    [best, named as f32 / 2.0, hops as f32 / 4.0]
+    [best, named as f32 / 2.0, late, hops as f32 / 4.0]
 }

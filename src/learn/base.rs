@@ -29,6 +29,9 @@ pub enum BaseError {
     },
 }
 
+/// Pretraining epochs for the graph policy when `--epochs` is not given.
+pub const GRAPH_EPOCHS: usize = 30;
+
 /// How a base policy is trained (the `pretrain` flags); the default is what the cache holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BaseSettings {
@@ -112,6 +115,12 @@ pub fn train_base(
         seed: settings.seed,
         ..PretrainConfig::default()
     };
+    // The graph policy's inputs and action space take longer to learn: 30 epochs rather
+    // than 20 raised val_seen SR on both real tasks (R2R 34.8 → 37.1, REVERIE 18.6 → 26.1;
+    // chosen on val_seen, docs/results.md) and stays under 4 minutes on two cores.
+    if settings.kind == PolicyKind::Graph {
+        config.epochs = GRAPH_EPOCHS;
+    }
     if let Some(e) = settings.epochs {
         config.epochs = e;
     }

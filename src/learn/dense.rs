@@ -46,12 +46,9 @@ impl Learner for DenseReinforce {
         // chosen node (or, for STOP, back to the best-scored one) for the graph policy.
         let at = |t: usize| rollout.decisions.get(t).copied().unwrap_or(t);
         let last = d.distances.len().saturating_sub(1);
-        for t in 0..t_len {
-            let (from, to) = (
-                at(t).min(last),
-                if t + 1 < t_len { at(t + 1) } else { last },
-            );
-            rewards[t] = (d.distances[from] - d.distances[to.min(last)]) as f32;
+        for (t, r) in rewards.iter_mut().enumerate() {
+            let to = if t + 1 < t_len { at(t + 1) } else { last };
+            *r = (d.distances[at(t).min(last)] - d.distances[to.min(last)]) as f32;
         }
         let terminal = if d.success { 2.0 } else { -2.0 };
         if let Some(last) = rewards.last_mut() {

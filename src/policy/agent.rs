@@ -403,11 +403,6 @@ impl Agent {
                     _ => Some((v, p)),
                 })
                 .map_or(here, |(v, _)| v);
-            let best = if a + 1 == n && std::env::var_os("XSTOP_HERE").is_some() {
-                here
-            } else {
-                best
-            };
             let route = self.map.route(best).map(|(p, _)| p);
             walk(&mut sim, route.as_deref().unwrap_or(&[]));
             if sim.step(Action::Stop).is_err() {

@@ -12,7 +12,18 @@
 //!   and its heading, elevation and distance relative to the agent;
 //! - for "here" (the STOP option): the current room's appearance and every object seen here.
 //!
-//! Never the goal, never another viewpoint's objects, never a map.
+//! Never the goal, never another viewpoint's objects, never a map of the house. (The graph
+//! policy, [`super::graph`], remembers what it has itself seen this episode: the viewpoints
+//! it has stood at and what it saw toward each neighbour; that is its own memory, built
+//! from these same observations.)
+//!
+//! # Word matches (graph policy)
+//! The graph policy also gets, for each object row, how well the instruction names it
+//! ([`Encoders::name_match`]: the best [`Lexicon::relatedness`] between an instruction
+//! word and the object's name, WordNet's synonyms and kinds on real scans) and the same
+//! counting only the instruction's last third; and for each option the best of these among
+//! the objects in its view and how many are named. The instruction's words and the objects'
+//! names, nothing else.
 //!
 //! On a real scan (Matterport graph + REVERIE `BBox` files, see `world::matterport`) that
 //! comes down to: each object's name (through the visual embedding below), its box size and
@@ -396,11 +407,7 @@ impl Encoders {
 /// The graph policy's extra option inputs ([`GRAPH_CAND_EXTRA`]): the best match among the
 /// object rows `rows` (indices into `matches`), how many are named (/ 2), the best match to
 /// the instruction's last third, and `hops` (/ 4).
-pub fn match_features(
-    matches: &[[f32; 2]],
-    rows: &[u16],
-    hops: usize,
-) -> [f32; GRAPH_CAND_EXTRA] {
+pub fn match_features(matches: &[[f32; 2]], rows: &[u16], hops: usize) -> [f32; GRAPH_CAND_EXTRA] {
     let (mut best, mut late, mut named) = (0f32, 0f32, 0usize);
     for &r in rows {
         let [m, l] = matches[r as usize];

@@ -341,3 +341,40 @@ fn atena_sharpens_after_success_and_flattens_after_failure() {
         assert_eq!(h < h0, sharper, "{feedback:?}: {h0} -> {h}");
     }
 }
+
+#[test]
+fn a_fail_weight_scales_only_the_fail_updates() {
+    let (params, _) = base();
+    let w = world();
+    let mut agent = agent();
+    let ep = &w.episodes(Split::ValUnseen)[0];
+    let scene = &w.scenes[ep.scene];
+    let moved = |fail_weight: Option<f32>, feedback: Feedback, agent: &mut Agent| {
+        let mut config = learner(Method::Feedtta, RegKind::None);
+        config.fail_weight = fail_weight;
+        let mut l = build(&config, &agent.model);
+        let mut p = params.clone();
+        let model = agent.model.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let rollout = agent.rollout(&p, scene, ep, 0, RolloutMode::Greedy, &mut rng, None);
+        let signal = Signal {
+            feedback: Some(feedback),
+            dense: None,
+            temperature: 1.0,
+        };
+        l.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut rng);
+        p.iter()
+            .zip(params)
+            .map(|(a, b)| (a - b).abs())
+            .sum::<f32>()
+    };
+    let full = moved(None, Feedback::Fail, &mut agent);
+    let quarter = moved(Some(0.25), Feedback::Fail, &mut agent);
+    assert!(full > 0.0);
+    assert!((quarter / full - 0.25).abs() < 0.02, "{quarter} / {full}");
+    assert_eq!(moved(Some(0.0), Feedback::Fail, &mut agent), 0.0);
+    assert_eq!(
+        moved(Some(0.25), Feedback::Success, &mut agent),
+        moved(None, Feedback::Success, &mut agent)
+    );
+}

@@ -76,6 +76,10 @@ pub struct LearnerArgs {
     /// [default: 0].
     #[arg(long, value_name = "K")]
     pub replay: Option<usize>,
+    /// Beyond the paper: a fail label's weight relative to a success's, in [0, 1]
+    /// (success-weighted steps, for streams where nearly every label is fail) [default: 1].
+    #[arg(long, value_name = "W")]
+    pub fail_weight: Option<f32>,
 }
 
 impl LearnerArgs {
@@ -94,6 +98,7 @@ impl LearnerArgs {
             query: self.query.clone(),
             self_label: self.self_label.clone(),
             replay: self.replay,
+            fail_weight: self.fail_weight,
         }
     }
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::args::{DataArgs, TrainingPrinter, load_world};
-use feedtta::learn::base::{BaseSettings, base_policy_path, train_base};
+use feedtta::learn::base::{BaseSettings, train_base, trained_policy_path};
 
 #[derive(Debug, Args)]
 pub struct PretrainArgs {
@@ -15,7 +15,8 @@ pub struct PretrainArgs {
     #[command(flatten)]
     pub data: DataArgs,
     /// Output checkpoint (safetensors; metadata goes to `<out>.json`). Default: the world's
-    /// cached base policy, which `adapt` and the annotator use.
+    /// cached base policy, which `adapt` and the annotator use; for `--policy-kind graph`,
+    /// `graph-<world>.safetensors` beside it (pass it with `--policy`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     #[arg(long)]
@@ -26,6 +27,10 @@ pub struct PretrainArgs {
     pub hidden: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// How often the expert drives in the last epoch (DAgger; 1 in the first, linearly
+    /// between) [default: 0.2].
+    #[arg(long)]
+    pub teacher_end: Option<f32>,
     /// `local`: choose among the neighbouring viewpoints each step. `graph`: keep a map of
     /// the episode and choose among every viewpoint seen but not visited (walking the known
     /// route there), with word matches between the instruction and the objects in view; STOP
@@ -37,15 +42,12 @@ pub struct PretrainArgs {
 
 pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
     let world = load_world(&args.world)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| base_policy_path(&args.world));
     let settings = BaseSettings {
         epochs: args.epochs,
         lr: args.lr,
         hidden: args.hidden,
         seed: args.seed,
+        teacher_end: args.teacher_end,
         kind: args
             .policy_kind
             .parse()
@@ -53,12 +55,17 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
                 super::args::UsageError(e.to_string())
             })?,
     };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| trained_policy_path(&args.world, settings.kind));
     let mut printer = TrainingPrinter::new(&args.world);
     train_base(&world, &args.world, &settings, &out, &mut |t| {
         printer.show(t)
     })
     .map_err(|e| match e {
         e @ (feedtta::learn::base::BaseError::BadLearningRate(_)
+        | feedtta::learn::base::BaseError::BadTeacher(_)
         | feedtta::learn::base::BaseError::Model(_)) => {
             super::args::UsageError(e.to_string()).into()
         }

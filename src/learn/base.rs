@@ -18,6 +18,8 @@ use crate::world::{Split, World};
 pub enum BaseError {
     #[error("--lr must be positive, not {0}")]
     BadLearningRate(f32),
+    #[error("--teacher-end must lie in [0, 1], not {0}")]
+    BadTeacher(f32),
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
@@ -41,6 +43,8 @@ pub struct BaseSettings {
     pub seed: u64,
     /// Which navigator ([`PolicyKind`]); the cached base policy is local.
     pub kind: PolicyKind,
+    /// The expert's share of the last epoch's decisions (DAgger), from 1 at the first.
+    pub teacher_end: Option<f32>,
 }
 
 impl Default for BaseSettings {
@@ -51,6 +55,7 @@ impl Default for BaseSettings {
             hidden: 32,
             seed: 0,
             kind: PolicyKind::Local,
+            teacher_end: None,
         }
     }
 }
@@ -85,6 +90,22 @@ pub fn cache_dir() -> PathBuf {
     match std::env::var_os("HOME") {
         Some(h) => PathBuf::from(h).join(".cache").join("feedtta"),
         None => PathBuf::from(".feedtta-cache"),
+    }
+}
+
+/// Where `feedtta pretrain --policy-kind KIND` writes by default: the world's cached base
+/// policy for the local kind (what `adapt` and the annotator load); a file of its own for
+/// the graph kind, so training one never replaces the other (pass it with `--policy`).
+pub fn trained_policy_path(world: &str, kind: PolicyKind) -> PathBuf {
+    let local = base_policy_path(world);
+    match kind {
+        PolicyKind::Local => local,
+        PolicyKind::Graph => local.with_file_name(
+            local
+                .file_name()
+                .map(|n| n.to_string_lossy().replacen("base-", "graph-", 1))
+                .unwrap_or_default(),
+        ),
     }
 }
 
@@ -123,6 +144,12 @@ pub fn train_base(
     }
     if let Some(e) = settings.epochs {
         config.epochs = e;
+    }
+    if let Some(t) = settings.teacher_end {
+        if !(0.0..=1.0).contains(&t) {
+            return Err(BaseError::BadTeacher(t));
+        }
+        config.teacher_end = t;
     }
     if let Some(lr) = settings.lr {
         if !(lr.is_finite() && lr > 0.0) {

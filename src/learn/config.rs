@@ -91,6 +91,12 @@ pub struct LearnerConfig {
     pub max_grad_norm: Option<f32>,
     /// Beyond the paper: subtract an exponential moving average of F (decay) from F.
     pub baseline_decay: Option<f32>,
+    /// Beyond the paper: a "fail" label's F is `-fail_weight` instead of −1 (success-weighted
+    /// steps). Where nearly every label is fail, full-weight failures mostly push probability
+    /// away from whatever was done; a smaller weight makes the few successes count. Left out
+    /// of the record when absent (the paper's ±1), so earlier runs keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fail_weight: Option<f32>,
     pub fstta: FsttaConfig,
     /// Which labels are asked for and how they are reused; left out of the record when it
     /// is the default (ask about every episode, reuse nothing), so the paper's runs keep
@@ -127,6 +133,7 @@ impl Default for LearnerConfig {
             gamma: 0.9,
             max_grad_norm: Some(5.0),
             baseline_decay: None,
+            fail_weight: None,
             fstta: FsttaConfig::default(),
             labels: LabelConfig::default(),
         }
@@ -161,6 +168,9 @@ impl LearnerConfig {
         if let Some(d) = self.baseline_decay {
             out += &format!(", baseline ema:{d}");
         }
+        if let Some(w) = self.fail_weight {
+            out += &format!(", fail weight {w}");
+        }
         let labels = self.labels.describe();
         if !labels.is_empty() {
             out += ", ";
@@ -188,6 +198,11 @@ impl LearnerConfig {
             && !(0.0..1.0).contains(&d)
         {
             return Err(LearnError::BadBaseline(format!("ema:{d}")));
+        }
+        if let Some(w) = self.fail_weight
+            && !(0.0..=1.0).contains(&w)
+        {
+            return Err(LearnError::BadFailWeight(w));
         }
         self.reg = self.reg.check()?;
         self.labels = self.labels.check()?;
@@ -242,6 +257,8 @@ pub struct LearnerSettings {
     pub self_label: Option<String>,
     /// Further updates on earlier labels after each label.
     pub replay: Option<usize>,
+    /// A fail label's weight relative to a success's, in [0, 1] (1: the paper).
+    pub fail_weight: Option<f32>,
 }
 
 impl LearnerSettings {
@@ -267,6 +284,7 @@ impl LearnerSettings {
         flag("self-label", self.self_label.clone());
         flag("baseline", self.baseline.clone());
         flag("replay", self.replay.map(|x| x.to_string()));
+        flag("fail-weight", self.fail_weight.map(|x| x.to_string()));
         out.join(" ")
     }
 
@@ -293,6 +311,7 @@ impl LearnerSettings {
         if let Some(c) = self.clip {
             learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
         }
+        learner.fail_weight = self.fail_weight.filter(|&w| w != 1.0);
         // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
         // are the defaults: ask where the predictor is least sure, learn from its confident
         // guesses elsewhere, against a reward baseline (FeedTTA's; no other learner reads
@@ -326,6 +345,26 @@ impl LearnerSettings {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fail_weight_of_one_is_the_paper_and_out_of_range_weights_are_refused() {
+        let with = |w: f32| {
+            LearnerSettings {
+                fail_weight: Some(w),
+                ..LearnerSettings::default()
+            }
+            .config()
+        };
+        assert_eq!(with(1.0).unwrap(), LearnerConfig::default());
+        let quarter = with(0.25).unwrap();
+        assert_eq!(quarter.fail_weight, Some(0.25));
+        assert!(quarter.describe().contains("fail weight 0.25"));
+        assert!(matches!(with(1.5), Err(LearnError::BadFailWeight(_))));
+        assert!(matches!(with(-0.1), Err(LearnError::BadFailWeight(_))));
+        // The paper's record keeps its bytes: no fail_weight key.
+        let json = serde_json::to_string(&LearnerConfig::default()).unwrap();
+        assert!(!json.contains("fail_weight"), "{json}");
+    }
 
     #[test]
     fn a_budget_brings_the_budgeted_defaults_and_flags_spell_settings_back() {

@@ -31,6 +31,14 @@ impl FeedTta {
         }
     }
 
+    /// F with a fail label's weight applied ([`LearnerConfig::fail_weight`]).
+    fn weighted(&self, f: f32) -> f32 {
+        match self.core.config.fail_weight {
+            Some(w) if f < 0.0 => f * w,
+            _ => f,
+        }
+    }
+
     /// Eq. 2's weights: `γ^(T−t−1)·f` for steps `t < T`.
     fn discounted(&self, f: f32, t_len: usize) -> impl Iterator<Item = f32> {
         let gamma = self.core.config.gamma;
@@ -51,7 +59,7 @@ impl Learner for FeedTta {
         let Some(fb) = signal.feedback else {
             return UpdateStats::default();
         };
-        let mut f = fb.sign();
+        let mut f = self.weighted(fb.sign());
         if let Some(decay) = self.core.config.baseline_decay {
             let centred = f - self.baseline;
             self.baseline = decay * self.baseline + (1.0 - decay) * f;
@@ -82,7 +90,7 @@ impl Learner for FeedTta {
         label: Replayed<'_>,
         rng: &mut ChaCha8Rng,
     ) -> UpdateStats {
-        let mut f = label.feedback.sign();
+        let mut f = self.weighted(label.feedback.sign());
         if self.core.config.baseline_decay.is_some() {
             f -= self.baseline;
         }

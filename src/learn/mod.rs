@@ -58,6 +58,8 @@ pub enum LearnError {
     UndefinedRescaling { p: f32, alpha: f32 },
     #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1), or none)")]
     BadBaseline(String),
+    #[error("invalid fail weight {0}: must lie in [0, 1]")]
+    BadFailWeight(f32),
     #[error("invalid gradient clip {0}: must lie in (0, {MAX_CLIP}] (0 turns clipping off)")]
     BadClip(f32),
     #[error(

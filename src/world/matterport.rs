@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::graph::NavGraph;
-use super::wordnet::WordNet;
+use super::wordnet::{WordNet, WordNetError};
 use super::{
     Episode, Goal, InstructionStyle, Lexicon, Lighting, ObjectAttributes, Scene, SceneObject,
     Sighting, Split, ViewBox, Viewpoint, World, WorldError,
@@ -406,7 +406,12 @@ pub fn load(
         ]),
     };
     if let Some(w) = wordnet_dir {
-        let wn = WordNet::load(&w).map_err(|e| data_err(&w, e))?;
+        let wn = WordNet::load(&w).map_err(|e| match e {
+            WordNetError::Io { path, source } => data_err(&path, source),
+            WordNetError::Format { path, line, reason } => {
+                data_err(&path, format!("line {line}: {reason}"))
+            }
+        })?;
         lexicon = lexicon.with_wordnet(std::sync::Arc::new(wn));
     }
     Ok(World::new(

@@ -5,6 +5,7 @@
 //! policy; so that the episode has a realistic length, the actions follow the expert path of
 //! the first val-unseen episode (through the same chooser hook pretraining uses), which makes
 //! every step's forward pass and the whole backward pass the size a real episode has.
+//! `graph_benches` does the same for the graph policy.
 
 use std::hint::black_box;
 
@@ -12,7 +13,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use feedtta::learn::{LearnerConfig, Signal, build};
 use feedtta::oracle::Feedback;
 use feedtta::policy::agent::{Agent, Decision, RolloutMode};
-use feedtta::policy::{Model, ModelConfig};
+use feedtta::policy::graph::{Expert, expert_choice};
+use feedtta::policy::{Model, ModelConfig, PolicyKind};
 use feedtta::sim::DEFAULT_STEP_CAP;
 use feedtta::world::{Split, World};
 use rand::SeedableRng;
@@ -70,5 +72,57 @@ fn benches(c: &mut Criterion) {
     });
 }
 
-criterion_group!(learn, benches);
+/// The graph policy's episode: the map, its options and the walks. On a REVERIE scan when
+/// `FEEDTTA_DATA` is set (real scans see many more objects per view), else on synth:7; the
+/// decisions follow the graph expert re-planned from the map, as pretraining does.
+fn graph_benches(c: &mut Criterion) {
+    let spec = std::env::var("FEEDTTA_DATA")
+        .map(|d| format!("reverie:{d}/reverie"))
+        .unwrap_or_else(|_| "synth:7".into());
+    let world = World::from_spec(&spec).unwrap();
+    let model = Model::new(ModelConfig {
+        kind: PolicyKind::Graph,
+        ..ModelConfig::default()
+    })
+    .unwrap();
+    let params = model.init_params(&mut ChaCha8Rng::seed_from_u64(0));
+    let mut agent = Agent::new(model.clone(), world.lexicon.clone(), DEFAULT_STEP_CAP);
+    let ep = &world.episodes(Split::ValUnseen)[0];
+    let scene = &world.scenes[ep.scene];
+    let mode = RolloutMode::Sample { temperature: 1.0 };
+    let config = LearnerConfig::default().check().unwrap();
+    let goal = ep.goal_viewpoint();
+    let mut expert = |d: &Decision<'_>| match d.map.map(|m| expert_choice(scene, m, d.here, goal)) {
+        Some(Expert::Go(i)) => Some(i),
+        _ => Some(d.options.len()),
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let r = agent.rollout(&params, scene, ep, 0, mode, &mut rng, Some(&mut expert));
+    let name = format!(
+        "learn/graph rollout ({} decisions, {} viewpoints walked, {spec})",
+        r.actions.len(),
+        r.path.len()
+    );
+    c.bench_function(&name, |b| {
+        b.iter(|| {
+            black_box(agent.rollout(&params, scene, ep, 0, mode, &mut rng, Some(&mut expert)))
+        })
+    });
+    let mut learner = build(&config, &model);
+    let mut p = params.clone();
+    let mut lrng = ChaCha8Rng::seed_from_u64(2);
+    c.bench_function("learn/graph rollout + feedtta+sgr update", |b| {
+        b.iter(|| {
+            let rollout = agent.rollout(&p, scene, ep, 0, mode, &mut rng, Some(&mut expert));
+            let signal = Signal {
+                feedback: Some(Feedback::Fail),
+                dense: None,
+                temperature: 1.0,
+            };
+            black_box(learner.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut lrng))
+        })
+    });
+}
+
+criterion_group!(learn, benches, graph_benches);
 criterion_main!(learn);

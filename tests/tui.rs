@@ -458,3 +458,47 @@ fn instruction_words_naming_what_is_in_view_are_highlighted() {
     assert!(marked.contains('['), "{marked}");
     insta::assert_snapshot!("instruction_marked_120x40", marked);
 }
+
+/// A graph policy's session: the map shows the frontier with the options' probabilities and
+/// the line under the scrubber names the likeliest frontier nodes.
+#[test]
+fn a_graph_policy_shows_its_frontier() {
+    use feedtta::policy::checkpoint::{CheckpointMeta, save};
+    use feedtta::policy::{Model, ModelConfig, PolicyKind};
+    use rand::SeedableRng;
+    let dir = tmp("graph-frontier");
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = Model::new(ModelConfig {
+        kind: PolicyKind::Graph,
+        ..ModelConfig::default()
+    })
+    .unwrap();
+    let params = model.init_params(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
+    let checkpoint = dir.join("graph.safetensors");
+    save(
+        &checkpoint,
+        &model,
+        &params,
+        &CheckpointMeta::new(&model, &params, "synth:7"),
+    )
+    .unwrap();
+    let s = Session::create(
+        &dir.join("session"),
+        &NewSession {
+            world: "synth:7".into(),
+            split: Split::ValUnseen,
+            policy: checkpoint,
+            learner: LearnerConfig::default(),
+            rollout: AdaptConfig::default().rollout,
+            seed: 1,
+            episodes: Some(5),
+            checkpoint_every: 25,
+            trajectories: None,
+        },
+    )
+    .unwrap();
+    let app = app_for(&s);
+    let shown = screen(&app, 120, 40);
+    assert!(shown.contains("frontier nodes + STOP"), "{shown}");
+    insta::assert_snapshot!("graph_policy_120x40", shown);
+}

@@ -195,48 +195,34 @@ impl Agent {
         rng: &mut impl rand::Rng,
         mut chooser: Option<&mut Chooser<'_>>,
     ) -> Rollout {
+        let mut sim = self.begin(params, scene, episode, k, self.step_cap);
         let model = &self.model;
-        self.encoders
-            .instruction(&episode.instructions[k], &mut self.tokens);
-        model.begin(params, &self.tokens, &mut self.tape);
-        // A valid start (the world guarantees it) cannot fail here.
-        let mut sim = match Sim::new(scene, episode.start(), episode.heading, self.step_cap) {
-            Ok(s) => s,
-            Err(_) => unreachable!("episode start is a viewpoint of its scene"),
-        };
-        let mut actions = Vec::new();
-        let mut entropies = Vec::new();
-        let mut chosen_probs = Vec::new();
+        let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
         while !sim.is_done() {
             let pano = sim.observe();
             self.encoders
                 .observe(scene, &pano, sim.path(), &mut self.obs);
-            let probs = model.step(params, &self.obs, &mut self.tape);
-            entropies.push(
-                -probs
-                    .iter()
-                    .map(|&p| if p > 0.0 { p * p.ln() } else { 0.0 })
-                    .sum::<f32>(),
-            );
-            let step = self.tape.steps.len() - 1;
-            let off = self.tape.logit_offset(step);
-            let n = self.obs.num_options();
             cand_vps.clear();
             cand_vps.extend(pano.candidates.iter().map(|c| c.viewpoint));
-            let logits = &self.tape.logits[off..off + n];
-            let decision = Decision {
-                step,
-                here: sim.state().viewpoint,
-                options: &cand_vps,
-                scores: logits,
-                map: None,
-            };
-            let forced = chooser.as_mut().and_then(|c| c(&decision));
-            let a = forced.unwrap_or_else(|| pick(logits, mode, rng, &mut self.scratch));
-            chosen_probs.push(self.tape.step_probs(step)[a]);
-            model.act(params, a, &mut self.tape);
-            actions.push(a);
+            let here = sim.state().viewpoint;
+            let (a, _) = decide(
+                Scored {
+                    model,
+                    params,
+                    obs: &self.obs,
+                    here,
+                    options: &cand_vps,
+                    map: None,
+                },
+                &mut self.tape,
+                &mut self.scratch,
+                mode,
+                rng,
+                &mut chooser,
+                &mut trace,
+            );
+            let n = self.obs.num_options();
             let action = if a == n - 1 {
                 Action::Stop
             } else {
@@ -246,20 +232,27 @@ impl Agent {
                 unreachable!("options come from the simulator's own candidates");
             }
         }
-        let decisions = (0..actions.len()).collect();
-        self.finish(
-            params,
-            scene,
-            episode,
-            k,
-            mode,
-            rng,
-            sim,
-            actions,
-            decisions,
-            entropies,
-            chosen_probs,
-        )
+        trace.decisions = (0..trace.actions.len()).collect();
+        self.finish(params, scene, episode, k, mode, rng, sim, trace)
+    }
+
+    /// Encodes instruction `k` of `episode` onto a fresh tape and puts the agent at its start.
+    fn begin<'s>(
+        &mut self,
+        params: &[f32],
+        scene: &'s Scene,
+        episode: &Episode,
+        k: usize,
+        cap: usize,
+    ) -> Sim<'s> {
+        self.encoders
+            .instruction(&episode.instructions[k], &mut self.tokens);
+        self.model.begin(params, &self.tokens, &mut self.tape);
+        // A valid start (the world guarantees it) cannot fail here.
+        match Sim::new(scene, episode.start(), episode.heading, cap) {
+            Ok(s) => s,
+            Err(_) => unreachable!("episode start is a viewpoint of its scene"),
+        }
     }
 
     /// Grounding at the final viewpoint (object instructions) and the rollout record.
@@ -273,10 +266,7 @@ impl Agent {
         mode: RolloutMode,
         rng: &mut impl rand::Rng,
         sim: Sim<'_>,
-        actions: Vec<usize>,
-        decisions: Vec<usize>,
-        entropies: Vec<f32>,
-        chosen_probs: Vec<f32>,
+        trace: Trace,
     ) -> Rollout {
         let model = &self.model;
         let mut predicted_object = None;
@@ -301,10 +291,10 @@ impl Agent {
             trajectory: sim.trajectory(&episode.instr_id(k)),
             path: sim.path().to_vec(),
             kind: model.kind(),
-            actions,
-            decisions,
-            entropies,
-            chosen_probs,
+            actions: trace.actions,
+            decisions: trace.decisions,
+            entropies: trace.entropies,
+            chosen_probs: trace.chosen_probs,
             predicted_object,
             ground_action,
         }
@@ -324,22 +314,13 @@ impl Agent {
         rng: &mut impl rand::Rng,
         mut chooser: Option<&mut Chooser<'_>>,
     ) -> Rollout {
-        let model = &self.model;
-        self.encoders
-            .instruction(&episode.instructions[k], &mut self.tokens);
-        model.begin(params, &self.tokens, &mut self.tape);
-        self.map.clear();
         // The simulator's own cap never binds: decisions are capped here, and a walk is
         // at most one hop per viewpoint of the scene.
         let walk_cap = (self.step_cap + 1) * scene.viewpoints.len().max(1);
-        let mut sim = match Sim::new(scene, episode.start(), episode.heading, walk_cap) {
-            Ok(s) => s,
-            Err(_) => unreachable!("episode start is a viewpoint of its scene"),
-        };
-        let mut actions = Vec::new();
-        let mut decisions = Vec::new();
-        let mut entropies = Vec::new();
-        let mut chosen_probs = Vec::new();
+        let mut sim = self.begin(params, scene, episode, k, walk_cap);
+        self.map.clear();
+        let model = &self.model;
+        let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
         let mut options = Vec::new();
         // STOP probability where each decision was made (DUET's stop scores).
@@ -362,35 +343,30 @@ impl Agent {
             );
             options.clear();
             options.extend_from_slice(&self.map.frontier);
-            let probs = model.step(params, &self.obs, &mut self.tape);
-            entropies.push(
-                -probs
-                    .iter()
-                    .map(|&p| if p > 0.0 { p * p.ln() } else { 0.0 })
-                    .sum::<f32>(),
-            );
-            let n = self.obs.num_options();
-            stop_scores.push((here, probs[n - 1]));
-            let step = self.tape.steps.len() - 1;
-            let off = self.tape.logit_offset(step);
-            let logits = &self.tape.logits[off..off + n];
-            let decision = Decision {
-                step,
+            let scored = Scored {
+                model,
+                params,
+                obs: &self.obs,
                 here,
                 options: &options,
-                scores: logits,
                 map: Some(&self.map),
             };
-            let forced = chooser.as_mut().and_then(|c| c(&decision));
-            let a = forced.unwrap_or_else(|| pick(logits, mode, rng, &mut self.scratch));
-            chosen_probs.push(self.tape.step_probs(step)[a]);
-            model.act(params, a, &mut self.tape);
-            actions.push(a);
-            decisions.push(sim.path().len() - 1);
+            let (a, stop) = decide(
+                scored,
+                &mut self.tape,
+                &mut self.scratch,
+                mode,
+                rng,
+                &mut chooser,
+                &mut trace,
+            );
+            let n = self.obs.num_options();
+            stop_scores.push((here, stop));
+            trace.decisions.push(sim.path().len() - 1);
             if a + 1 < n {
                 let route = self.map.route(options[a]).map(|(p, _)| p);
                 walk(&mut sim, route.as_deref().unwrap_or(&[]));
-                if actions.len() < self.step_cap {
+                if trace.actions.len() < self.step_cap {
                     continue;
                 }
                 // Capped: this viewpoint was never scored, so the end is among the others.
@@ -410,25 +386,71 @@ impl Agent {
             }
             break;
         }
-        self.finish(
-            params,
-            scene,
-            episode,
-            k,
-            mode,
-            rng,
-            sim,
-            actions,
-            decisions,
-            entropies,
-            chosen_probs,
-        )
+        self.finish(params, scene, episode, k, mode, rng, sim, trace)
     }
 
     /// Object rows seen at the final viewpoint of the last rollout (for grounding labels).
     pub fn final_objects(&self) -> &[usize] {
         &self.obs.object_ids
     }
+}
+
+/// What a rollout records per decision, as it goes.
+#[derive(Debug, Default)]
+struct Trace {
+    actions: Vec<usize>,
+    decisions: Vec<usize>,
+    entropies: Vec<f32>,
+    chosen_probs: Vec<f32>,
+}
+
+/// A decision about to be made: the model, what it scores, and what a chooser is shown.
+struct Scored<'a> {
+    model: &'a Model,
+    params: &'a [f32],
+    obs: &'a StepObs,
+    here: Vp,
+    options: &'a [Vp],
+    map: Option<&'a TopoMap>,
+}
+
+/// One decision of either policy: the model scores the options, the chooser (or the rollout
+/// mode) picks one, the tape records it, and `trace` its action, entropy and probability.
+/// Returns the action and STOP's probability.
+fn decide(
+    d: Scored<'_>,
+    tape: &mut Tape<f32>,
+    scratch: &mut Vec<f32>,
+    mode: RolloutMode,
+    rng: &mut impl rand::Rng,
+    chooser: &mut Option<&mut Chooser<'_>>,
+    trace: &mut Trace,
+) -> (usize, f32) {
+    let probs = d.model.step(d.params, d.obs, tape);
+    trace.entropies.push(
+        -probs
+            .iter()
+            .map(|&p| if p > 0.0 { p * p.ln() } else { 0.0 })
+            .sum::<f32>(),
+    );
+    let n = d.obs.num_options();
+    let stop = probs[n - 1];
+    let step = tape.steps.len() - 1;
+    let off = tape.logit_offset(step);
+    let logits = &tape.logits[off..off + n];
+    let decision = Decision {
+        step,
+        here: d.here,
+        options: d.options,
+        scores: logits,
+        map: d.map,
+    };
+    let forced = chooser.as_mut().and_then(|c| c(&decision));
+    let a = forced.unwrap_or_else(|| pick(logits, mode, rng, scratch));
+    trace.chosen_probs.push(tape.step_probs(step)[a]);
+    d.model.act(d.params, a, tape);
+    trace.actions.push(a);
+    (a, stop)
 }
 
 /// Walks `route` (its first viewpoint is where the simulator stands) hop by hop.

@@ -19,6 +19,7 @@ pub struct PretrainArgs {
     /// `graph-<world>.safetensors` beside it (pass it with `--policy`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Passes over the train split [default: 20; 30 for `--policy-kind graph`].
     #[arg(long)]
     pub epochs: Option<usize>,
     #[arg(long)]

@@ -133,6 +133,9 @@ const NOT_OBJECT_WORDS: &[&str] = &[
     "second", "third", "level", "floor", "down", "stand",
 ];
 
+/// Word pairs whose relatedness is kept between episodes, at most.
+const RELATED_CACHE: usize = 200_000;
+
 /// A match this good counts as the instruction naming the object (a synonym or a kind of
 /// it, [`Lexicon::relatedness`]); the count feature counts these.
 pub const MATCH_NAMED: f32 = 0.5;
@@ -143,9 +146,8 @@ pub struct Encoders {
     lexicon: Lexicon,
     cache: HashMap<String, [f32; EMBED_DIM]>,
     response: [[f32; 3]; EMBED_DIM],
-    /// The current instruction's words that may name an object.
-    /// With each, whether it comes in the instruction's last third (where the goal is
-    /// usually named: "... and stop by the bed").
+    /// The current instruction's words that may name an object, each with whether it comes
+    /// in the instruction's last third (where the goal is usually named: "... by the bed").
     instr_words: Vec<(String, bool)>,
     /// Object name → its match with the current instruction.
     name_match: HashMap<String, [f32; 2]>,
@@ -217,6 +219,10 @@ impl Encoders {
             return r;
         }
         let r = self.lexicon.relatedness(a, b);
+        // Bounded: a long run meets ever more word pairs, and recomputing one is cheap.
+        if self.related.len() >= RELATED_CACHE {
+            self.related.clear();
+        }
         self.related.insert(key, r);
         r
     }

@@ -322,7 +322,6 @@ impl Agent {
         let model = &self.model;
         let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
-        let mut options = Vec::new();
         // STOP probability where each decision was made (DUET's stop scores).
         let mut stop_scores: Vec<(Vp, f32)> = Vec::new();
         loop {
@@ -341,14 +340,12 @@ impl Agent {
                 &self.local,
                 &mut self.obs,
             );
-            options.clear();
-            options.extend_from_slice(&self.map.frontier);
             let scored = Scored {
                 model,
                 params,
                 obs: &self.obs,
                 here,
-                options: &options,
+                options: &self.map.frontier,
                 map: Some(&self.map),
             };
             let (a, stop) = decide(
@@ -364,7 +361,7 @@ impl Agent {
             stop_scores.push((here, stop));
             trace.decisions.push(sim.path().len() - 1);
             if a + 1 < n {
-                let route = self.map.route(options[a]).map(|(p, _)| p);
+                let route = self.map.route(self.map.frontier[a]).map(|(p, _)| p);
                 walk(&mut sim, route.as_deref().unwrap_or(&[]));
                 if trace.actions.len() < self.step_cap {
                     continue;

@@ -54,8 +54,16 @@ pub struct TopoMap {
     /// Seen but not visited, in the order first seen: the options of the next decision.
     pub frontier: Vec<Vp>,
     nodes: HashMap<Vp, Node>,
-    /// Shortest known routes from the current viewpoint: (length, previous) per viewpoint.
-    routes: HashMap<Vp, (f64, Vp)>,
+    /// Shortest known routes from the current viewpoint, per viewpoint.
+    routes: HashMap<Vp, Leg>,
+}
+
+/// The last leg of a shortest known route: its length, hops, and the viewpoint before.
+#[derive(Debug, Clone, Copy)]
+struct Leg {
+    len: f64,
+    hops: usize,
+    prev: Vp,
 }
 
 #[derive(PartialEq)]
@@ -96,9 +104,7 @@ impl TopoMap {
                 let here = path.get(at).copied().unwrap_or(0);
                 map.visit(here);
                 for &(nb, _) in scene.graph.neighbours(here) {
-                    if !map.is_visited(nb) && !map.frontier.contains(&nb) {
-                        map.frontier.push(nb);
-                    }
+                    map.discover(nb);
                 }
                 map.frontier.clone()
             })
@@ -118,11 +124,8 @@ impl TopoMap {
         let width = local.cand_fixed.len() / local.num_options().max(1);
         let obj_in = local.objects.len() / local.num_objects().max(1);
         for (j, &vp) in cands.iter().enumerate() {
-            if self.is_visited(vp) {
+            if !self.discover(vp) {
                 continue;
-            }
-            if !self.frontier.contains(&vp) {
-                self.frontier.push(vp);
             }
             let node = self.nodes.entry(vp).or_default();
             node.fixed.clear();
@@ -148,6 +151,18 @@ impl TopoMap {
         self.route_from(scene, here);
     }
 
+    /// `vp` is seen: it joins the frontier unless visited or already there. Whether it is
+    /// on the frontier now.
+    fn discover(&mut self, vp: Vp) -> bool {
+        if self.is_visited(vp) {
+            return false;
+        }
+        if !self.frontier.contains(&vp) {
+            self.frontier.push(vp);
+        }
+        true
+    }
+
     fn visit(&mut self, here: Vp) {
         if !self.is_visited(here) {
             self.visited.push(here);
@@ -160,13 +175,19 @@ impl TopoMap {
     /// best visited neighbour.
     fn route_from(&mut self, scene: &Scene, here: Vp) {
         self.routes.clear();
-        self.routes.insert(here, (0.0, here));
+        let start = Leg {
+            len: 0.0,
+            hops: 0,
+            prev: here,
+        };
+        self.routes.insert(here, start);
         let mut heap = BinaryHeap::new();
         heap.push(Queued(0.0, here));
         while let Some(Queued(d, v)) = heap.pop() {
-            if self.routes.get(&v).is_some_and(|&(best, _)| d > best) {
-                continue;
-            }
+            let hops = match self.routes.get(&v) {
+                Some(leg) if d <= leg.len => leg.hops,
+                _ => continue,
+            };
             if !self.is_visited(v) {
                 continue; // a frontier node ends a route
             }
@@ -174,27 +195,34 @@ impl TopoMap {
                 if !self.is_visited(nb) && !self.nodes.contains_key(&nb) {
                     continue;
                 }
-                let nd = d + w;
-                if self.routes.get(&nb).is_none_or(|&(best, _)| nd < best) {
-                    self.routes.insert(nb, (nd, v));
-                    heap.push(Queued(nd, nb));
+                let len = d + w;
+                if self.routes.get(&nb).is_none_or(|leg| len < leg.len) {
+                    let leg = Leg {
+                        len,
+                        hops: hops + 1,
+                        prev: v,
+                    };
+                    self.routes.insert(nb, leg);
+                    heap.push(Queued(len, nb));
                 }
             }
         }
     }
 
+    /// The length of the shortest known route to `to` (see [`TopoMap::route`]).
+    pub fn known_length(&self, to: Vp) -> Option<f64> {
+        self.routes.get(&to).map(|leg| leg.len)
+    }
+
     /// The shortest known route from the viewpoint of the last [`TopoMap::arrive`] to `to`
     /// (a visited or frontier viewpoint), both ends included; its length in metres.
     pub fn route(&self, to: Vp) -> Option<(Vec<Vp>, f64)> {
-        let &(len, _) = self.routes.get(&to)?;
+        let len = self.known_length(to)?;
         let mut path = vec![to];
         let mut v = to;
-        while let Some(&(d, prev)) = self.routes.get(&v) {
-            if d == 0.0 && prev == v {
-                break;
-            }
-            path.push(prev);
-            v = prev;
+        while let Some(leg) = self.routes.get(&v).filter(|leg| leg.hops > 0) {
+            path.push(leg.prev);
+            v = leg.prev;
         }
         path.reverse();
         Some((path, len))
@@ -218,7 +246,10 @@ impl TopoMap {
         let width = local.cand_fixed.len() / local.num_options().max(1);
         let pos = scene.graph.position(here);
         for &f in &self.frontier {
-            let (path, len) = self.route(f).unwrap_or_else(|| (vec![here, f], 0.0));
+            let (len, hops) = self
+                .routes
+                .get(&f)
+                .map_or((0.0, 1), |leg| (leg.len, leg.hops));
             let start = out.cand_objects.len() as u32;
             let fixed_at = out.cand_fixed.len();
             match cands.iter().position(|&c| c == f) {
@@ -246,7 +277,7 @@ impl TopoMap {
                     fixed[COS_HEADING] = h.cos() as f32;
                     fixed[SIN_ELEVATION] = elevation_between(pos, there).sin() as f32;
                     fixed[DISTANCE] = (len / 3.0) as f32;
-                    fixed[HOPS] = (path.len().saturating_sub(2)) as f32 / 4.0;
+                    fixed[HOPS] = hops.saturating_sub(1) as f32 / 4.0;
                 }
             }
             out.cand_ranges.push((start, out.cand_objects.len() as u32));
@@ -287,7 +318,7 @@ pub fn expert_choice(scene: &Scene, map: &TopoMap, here: Vp, goal: Vp) -> Expert
     }
     let mut best: Option<(f64, usize)> = None;
     for (i, &f) in map.frontier.iter().enumerate() {
-        let Some((_, known)) = map.route(f) else {
+        let Some(known) = map.known_length(f) else {
             continue;
         };
         let cost = known + scene.graph.distance(f, goal);

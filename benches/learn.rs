@@ -12,11 +12,11 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use feedtta::learn::{LearnerConfig, Signal, build};
 use feedtta::oracle::Feedback;
-use feedtta::policy::agent::{Agent, Decision, RolloutMode};
+use feedtta::policy::agent::{Agent, Chooser, Decision, RolloutMode};
 use feedtta::policy::graph::{Expert, expert_choice};
 use feedtta::policy::{Model, ModelConfig, PolicyKind};
 use feedtta::sim::DEFAULT_STEP_CAP;
-use feedtta::world::{Split, World};
+use feedtta::world::{Episode, Scene, Split, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -28,8 +28,6 @@ fn benches(c: &mut Criterion) {
     let ep = &world.episodes(Split::ValUnseen)[0];
     let scene = &world.scenes[ep.scene];
     let mode = RolloutMode::Sample { temperature: 1.0 };
-    // `feedtta adapt`'s defaults: FeedTTA with SGR p 0.05, alpha -0.2, clipped SGD.
-    let config = LearnerConfig::default().check().unwrap();
 
     let goal = ep.goal_viewpoint();
     let mut expert = |d: &Decision<'_>| {
@@ -56,20 +54,17 @@ fn benches(c: &mut Criterion) {
         },
     );
 
-    let mut learner = build(&config, &model);
-    let mut p = params.clone();
-    let mut lrng = ChaCha8Rng::seed_from_u64(2);
-    c.bench_function("learn/rollout + feedtta+sgr update", |b| {
-        b.iter(|| {
-            let rollout = agent.rollout(&p, scene, ep, 0, mode, &mut rng, Some(&mut expert));
-            let signal = Signal {
-                feedback: Some(Feedback::Fail),
-                dense: None,
-                temperature: 1.0,
-            };
-            black_box(learner.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut lrng))
-        })
-    });
+    let name = "learn/rollout + feedtta+sgr update";
+    bench_update(
+        c,
+        name,
+        &mut agent,
+        &params,
+        scene,
+        ep,
+        &mut rng,
+        &mut expert,
+    );
 }
 
 /// The graph policy's episode: the map, its options and the walks. On a REVERIE scan when
@@ -90,7 +85,6 @@ fn graph_benches(c: &mut Criterion) {
     let ep = &world.episodes(Split::ValUnseen)[0];
     let scene = &world.scenes[ep.scene];
     let mode = RolloutMode::Sample { temperature: 1.0 };
-    let config = LearnerConfig::default().check().unwrap();
     let goal = ep.goal_viewpoint();
     let mut expert = |d: &Decision<'_>| match d.map.map(|m| expert_choice(scene, m, d.here, goal)) {
         Some(Expert::Go(i)) => Some(i),
@@ -108,12 +102,42 @@ fn graph_benches(c: &mut Criterion) {
             black_box(agent.rollout(&params, scene, ep, 0, mode, &mut rng, Some(&mut expert)))
         })
     });
+    let name = "learn/graph rollout + feedtta+sgr update";
+    bench_update(
+        c,
+        name,
+        &mut agent,
+        &params,
+        scene,
+        ep,
+        &mut rng,
+        &mut expert,
+    );
+}
+
+/// One rollout and the default FeedTTA+SGR update from its tape, per iteration: what
+/// `adapt` does per labelled episode.
+#[allow(clippy::too_many_arguments)]
+fn bench_update(
+    c: &mut Criterion,
+    name: &str,
+    agent: &mut Agent,
+    params: &[f32],
+    scene: &Scene,
+    ep: &Episode,
+    rng: &mut ChaCha8Rng,
+    expert: &mut Chooser<'_>,
+) {
+    // `feedtta adapt`'s defaults: FeedTTA with SGR p 0.05, alpha -0.2, clipped SGD.
+    let config = LearnerConfig::default().check().unwrap();
+    let model = agent.model.clone();
+    let mode = RolloutMode::Sample { temperature: 1.0 };
     let mut learner = build(&config, &model);
-    let mut p = params.clone();
+    let mut p = params.to_vec();
     let mut lrng = ChaCha8Rng::seed_from_u64(2);
-    c.bench_function("learn/graph rollout + feedtta+sgr update", |b| {
+    c.bench_function(name, |b| {
         b.iter(|| {
-            let rollout = agent.rollout(&p, scene, ep, 0, mode, &mut rng, Some(&mut expert));
+            let rollout = agent.rollout(&p, scene, ep, 0, mode, rng, Some(&mut *expert));
             let signal = Signal {
                 feedback: Some(Feedback::Fail),
                 dense: None,

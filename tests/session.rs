@@ -485,18 +485,30 @@ fn kill_9_at_any_instant_loses_nothing_acknowledged() {
         c.stderr(std::process::Stdio::piped());
         c
     };
-    // A fixed sequence of delays (ms) from a small LCG: reproducible, spread over startup,
-    // world building, rollouts, appends and checkpoints.
+    // Delays (ms) from a small LCG: reproducible, spread over startup, world building,
+    // rollouts, appends and checkpoints. The windows scale with the machine: a kill that made
+    // no progress (no new event, no session yet) lengthens every later window by half, so a
+    // machine that needs seconds to start still gets past its start; after `KILLS` kills the
+    // last run finishes unkilled, so a very slow machine ends too, having been killed in
+    // every phase it reached.
+    const KILLS: usize = 24;
     let mut x: u64 = 12345;
     let mut acknowledged = 0;
     let mut kills = 0;
+    let mut progressed = 0;
+    let mut scale = 1.0f64;
     loop {
-        let new = !dir.join("session.json").exists();
-        let mut child = args(new).spawn().unwrap();
+        let existed = dir.join("session.json").exists();
+        let mut child = args(!existed).spawn().unwrap();
+        if kills >= KILLS {
+            let out = child.wait_with_output().unwrap();
+            succeeded(&out);
+            break;
+        }
         x = x
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
-        let delay = 150 + (x >> 33) % 900;
+        let delay = ((150 + (x >> 33) % 900) as f64 * scale) as u64;
         std::thread::sleep(std::time::Duration::from_millis(delay));
         if child.try_wait().unwrap().is_some() {
             let out = child.wait_with_output().unwrap();
@@ -506,22 +518,29 @@ fn kill_9_at_any_instant_loses_nothing_acknowledged() {
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         kills += 1;
+        let mut n = 0;
         if dir.join("session.json").exists() {
             let s = Session::open(&dir).unwrap_or_else(|e| panic!("after kill {kills}: {e}"));
-            let n = s.events().len();
+            n = s.events().len();
             assert!(n >= acknowledged, "events went from {acknowledged} to {n}");
             if let Some(last) = s.events().last() {
                 assert_eq!(s.params_digest(), last.params_digest);
             }
-            acknowledged = n;
         }
-        assert!(kills < 60, "the script never finished");
+        if n > acknowledged || (!existed && dir.join("session.json").exists()) {
+            progressed += 1;
+        } else {
+            scale *= 1.5;
+        }
+        acknowledged = n;
     }
     assert!(
-        kills >= 2,
-        "the test should interrupt the run (only {kills} kills)"
+        kills >= 2 && progressed >= 1,
+        "the test should interrupt the run mid-way ({kills} kills, {progressed} with progress)"
     );
-    eprintln!("finished after {kills} kills, {acknowledged} events seen between them");
+    eprintln!(
+        "finished after {kills} kills ({progressed} with progress, windows ×{scale:.2}), {acknowledged} events seen between them"
+    );
     let killed = Session::open(&dir).unwrap();
     assert_eq!(killed.events().len(), 48);
     let twin_dir = tmp("kill-twin");

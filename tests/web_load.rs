@@ -37,17 +37,24 @@ fn call(agent: &ureq::Agent, method: &str, url: &str, body: Option<Value>) -> (u
 }
 
 /// The server on a loopback port, on a runtime of its own (two workers, as the machine has
-/// cores); sessions start from `policy`.
+/// cores), served as `feedtta serve` serves (its listener, limits and deadlines); sessions
+/// start from `policy`. As an operator of a load would, it lets more sessions be created per
+/// minute than the default.
 fn serve(
     root: &Path,
     policy: std::path::PathBuf,
 ) -> (Arc<feedtta::web::AppState>, tokio::runtime::Runtime, String) {
-    let state = feedtta::web::AppState::new(
+    let options = feedtta::web::ServeOptions {
+        creates_per_minute: 10_000,
+        ..feedtta::web::ServeOptions::default()
+    };
+    let state = feedtta::web::AppState::with_options(
         root.to_path_buf(),
         TOKEN.into(),
         "synth:7".into(),
         Box::new(move |_, _| Ok(policy.clone())),
         None,
+        options,
     );
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -58,9 +65,31 @@ fn serve(
         .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
         .unwrap();
     let base = format!("http://{}", listener.local_addr().unwrap());
-    let app = feedtta::web::router(Arc::clone(&state));
-    runtime.spawn(async move { axum::serve(listener, app).await });
+    // Until the runtime is dropped with the test.
+    let forever = std::future::pending::<()>();
+    runtime.spawn(feedtta::web::serve(listener, Arc::clone(&state), forever));
     (state, runtime, base)
+}
+
+/// `n` connections from clients without the token, left open beside the annotators: half
+/// sent a request, read its 401 and stay idle; half sent nothing at all.
+fn idle_strangers(base: &str, n: usize) -> Vec<std::net::TcpStream> {
+    use std::io::{Read, Write};
+    let addr = base.trim_start_matches("http://");
+    (0..n)
+        .filter_map(|i| {
+            let mut c = std::net::TcpStream::connect(addr).ok()?;
+            if i % 2 == 0 {
+                c.write_all(b"GET /api/sessions HTTP/1.1\r\nHost: x\r\n\r\n")
+                    .ok()?;
+                c.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
+                let mut head = [0u8; 12];
+                c.read_exact(&mut head).ok()?;
+                assert_eq!(&head[9..12], b"401");
+            }
+            Some(c)
+        })
+        .collect()
 }
 
 fn new_agent() -> ureq::Agent {
@@ -280,6 +309,12 @@ fn annotators_at_human_pace_get_answers_fast() {
             });
         }
     });
+    // Strangers without the token hold connections open all along.
+    let strangers = idle_strangers(&base, env_or("FEEDTTA_PACE_STRANGERS", 1000));
+    println!(
+        "{} idle connections without the token open beside the annotators",
+        strangers.len()
+    );
     // Every annotator has its page (the state) before the clock starts, as after a warm-up.
     let ready = std::sync::Barrier::new(sessions);
     let clock: std::sync::OnceLock<(Instant, Instant)> = std::sync::OnceLock::new();
@@ -337,6 +372,7 @@ fn annotators_at_human_pace_get_answers_fast() {
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
     let wall = Duration::from_secs(seconds as u64);
+    drop(strangers);
     state.stop();
     state.hub.close_all();
     let mut sorted: Vec<Duration> = runs.iter().flat_map(|r| r.0.iter().copied()).collect();

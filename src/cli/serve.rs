@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use feedtta::learn::base::{BaseSettings, Trainings, base_policy_path, train_base};
 use feedtta::web::ServeOptions;
-use feedtta::web::listen::{CappedListener, connection_budget};
+use feedtta::web::listen::{Budget, Limits};
 
 use super::args::SessionsDir;
 use super::args::{TrainingPrinter, UsageError, load_world};
@@ -43,15 +43,31 @@ pub struct ServeArgs {
     /// keep every session open until the server stops).
     #[arg(long, default_value_t = 600, value_name = "SECONDS")]
     pub idle_close: u64,
-    /// Connections served at once (also bounded by the open-file limit).
+    /// Connections served at once (also bounded by the open-file limit, after the open
+    /// sessions' files).
     #[arg(long, default_value_t = 512)]
     pub max_connections: usize,
+    /// Of those, connections that have not yet made a request with the token; beyond it the
+    /// oldest of them is closed (default: a quarter of --max-connections).
+    #[arg(long, value_name = "N")]
+    pub max_unproven: Option<usize>,
+    /// Sessions open at once (each holds 2 files; also bounded by the open-file limit).
+    /// Opening or creating one more is answered 503 until one closes (see --idle-close).
+    #[arg(long, default_value_t = 256)]
+    pub max_open_sessions: usize,
+    /// Sessions created per minute; more are answered 429.
+    #[arg(long, default_value_t = 60, value_name = "N")]
+    pub creates_per_minute: usize,
     /// Live-refresh streams open at once; more are refused (pages work without them).
     #[arg(long, default_value_t = 128)]
     pub max_streams: usize,
-    /// Seconds a client may take to send a request's headers.
+    /// Seconds a client may take to send a request's headers, and again its body.
     #[arg(long, default_value_t = 10, value_name = "SECONDS")]
     pub header_timeout: u64,
+    /// Seconds a kept-alive connection may stay idle between requests (more than 15, the
+    /// live-refresh stream's heartbeat).
+    #[arg(long, default_value_t = 60, value_name = "SECONDS")]
+    pub idle_timeout: u64,
     /// Record every session the server opens: `--rerun FILE.rrd` writes one recording per
     /// session, `FILE-<session>.rrd`; `--rerun-connect` streams each to a running viewer.
     #[command(flatten)]
@@ -180,19 +196,29 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         });
         factory
     });
+    let budget = Budget::here(a.max_connections, a.max_open_sessions);
     let options = ServeOptions {
         data_dir: a.data_dir.clone(),
         allow_training,
         idle_close: (a.idle_close > 0).then(|| Duration::from_secs(a.idle_close)),
-        max_connections: connection_budget(a.max_connections),
+        limits: Limits {
+            max_connections: budget.connections,
+            max_unproven: a
+                .max_unproven
+                .unwrap_or_else(|| Limits::unproven_for(budget.connections))
+                .clamp(1, budget.connections.saturating_sub(1).max(1)),
+            head_timeout: Duration::from_secs(a.header_timeout.max(1)),
+            idle_timeout: Duration::from_secs(a.idle_timeout.max(16)),
+        },
         max_streams: a.max_streams,
-        header_timeout: Duration::from_secs(a.header_timeout.max(1)),
+        max_open_sessions: budget.open_sessions,
+        creates_per_minute: a.creates_per_minute.max(1),
     };
     anyhow::ensure!(
-        options.max_streams < options.max_connections,
+        options.max_streams < options.limits.max_connections,
         UsageError(format!(
             "--max-streams ({}) must leave connections for requests (at most {} here)",
-            options.max_streams, options.max_connections
+            options.max_streams, options.limits.max_connections
         ))
     );
     let state = feedtta::web::AppState::with_options(
@@ -218,8 +244,6 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
             println!("listening beyond this machine: every request needs the token above");
         }
         println!("Ctrl-C (or SIGTERM) stops the server (answers in flight are finished first)");
-        let app = feedtta::web::router(std::sync::Arc::clone(&state));
-        let stopper = std::sync::Arc::clone(&state);
         if let Some(idle) = options.idle_close {
             let reaper = std::sync::Arc::clone(&state);
             tokio::spawn(async move {
@@ -232,16 +256,12 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
                 }
             });
         }
-        let listener =
-            CappedListener::new(listener, options.max_connections, options.header_timeout);
-        axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                stop_signal().await;
-                println!("stopping: finishing requests in flight");
-                stopper.stop();
-            })
-            .await
-            .context("serving")?;
+        feedtta::web::serve(listener, std::sync::Arc::clone(&state), async {
+            stop_signal().await;
+            println!("stopping: finishing requests in flight");
+        })
+        .await
+        .context("serving")?;
         anyhow::Ok(())
     })?;
     // Every queued command is applied (and fsync'd) before the sessions close.

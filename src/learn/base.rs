@@ -110,7 +110,8 @@ pub fn trained_policy_path(world: &str, kind: PolicyKind) -> PathBuf {
 }
 
 pub fn base_policy_path(world: &str) -> PathBuf {
-    let name: String = world
+    // Aliases (`synth:07`, `synth:+7`) share the canonical spelling's file.
+    let name: String = crate::world::spec::canonical(world)
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
         .collect();

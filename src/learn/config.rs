@@ -20,18 +20,39 @@ pub enum Method {
     Atena,
 }
 
+impl Method {
+    /// Every method with its name, in the order the form and `--help` list them: the one
+    /// list the CLI, the API, the page's form and the errors read.
+    pub const ALL: [(Method, &'static str); 6] = [
+        (Method::Feedtta, "feedtta"),
+        (Method::None, "none"),
+        (Method::Tent, "tent"),
+        (Method::Fstta, "fstta"),
+        (Method::Dense, "dense"),
+        (Method::Atena, "atena"),
+    ];
+
+    pub fn name(self) -> &'static str {
+        Method::ALL
+            .iter()
+            .find(|(m, _)| *m == self)
+            .map_or("none", |(_, n)| n)
+    }
+
+    /// The names, comma-separated, for help and errors.
+    pub fn names() -> String {
+        Method::ALL.map(|(_, n)| n).join(", ")
+    }
+}
+
 impl std::str::FromStr for Method {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Ok(match s {
-            "none" => Method::None,
-            "feedtta" => Method::Feedtta,
-            "tent" => Method::Tent,
-            "fstta" => Method::Fstta,
-            "dense" => Method::Dense,
-            "atena" => Method::Atena,
-            _ => return Err(LearnError::UnknownMethod(s.to_string())),
-        })
+        Method::ALL
+            .iter()
+            .find(|(_, n)| *n == s)
+            .map(|(m, _)| *m)
+            .ok_or_else(|| LearnError::UnknownMethod(s.to_string()))
     }
 }
 
@@ -235,7 +256,7 @@ pub fn parse_baseline(s: &str) -> Result<Option<f32>, LearnError> {
 /// is the one place they become a checked config, so every front end applies the same rules.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LearnerSettings {
-    /// none, feedtta, tent, fstta or dense.
+    /// One of [`Method::ALL`].
     pub method: Option<String>,
     /// sgr, gd, gs or none.
     pub reg: Option<String>,

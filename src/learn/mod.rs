@@ -36,9 +36,9 @@ pub use tent::Tent;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum LearnError {
-    #[error("unknown method `{0}` (expected none, feedtta, tent, fstta, dense or atena)")]
+    #[error("unknown method `{0}` (expected one of {names})", names = Method::names())]
     UnknownMethod(String),
-    #[error("unknown regulariser `{0}` (expected sgr, gd, gs or none)")]
+    #[error("unknown regulariser `{0}` (expected one of {names})", names = RegKind::names())]
     UnknownReg(String),
     #[error("invalid learning rate {0}: must lie in (0, {MAX_LR}]")]
     InvalidLearningRate(f32),

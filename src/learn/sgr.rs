@@ -19,16 +19,29 @@ pub enum RegKind {
     Gs,
 }
 
+impl RegKind {
+    /// Every regulariser with its name, as the form and `--help` list them.
+    pub const ALL: [(RegKind, &'static str); 4] = [
+        (RegKind::Sgr, "sgr"),
+        (RegKind::Gd, "gd"),
+        (RegKind::Gs, "gs"),
+        (RegKind::None, "none"),
+    ];
+
+    /// The names, comma-separated, for help and errors.
+    pub fn names() -> String {
+        RegKind::ALL.map(|(_, n)| n).join(", ")
+    }
+}
+
 impl std::str::FromStr for RegKind {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Ok(match s {
-            "none" => RegKind::None,
-            "sgr" => RegKind::Sgr,
-            "gd" => RegKind::Gd,
-            "gs" => RegKind::Gs,
-            _ => return Err(LearnError::UnknownReg(s.to_string())),
-        })
+        RegKind::ALL
+            .iter()
+            .find(|(_, n)| *n == s)
+            .map(|(r, _)| *r)
+            .ok_or_else(|| LearnError::UnknownReg(s.to_string()))
     }
 }
 

@@ -84,19 +84,54 @@ fn reorders_or_hides(c: char) -> bool {
         | '\u{180E}' | '\u{E0000}'..='\u{E007F}')
 }
 
+/// Letters that draw nothing: Hangul fillers and the blank Braille pattern. A name made of
+/// them (or of spaces) looks empty on every screen.
+fn is_blank_letter(c: char) -> bool {
+    matches!(
+        c,
+        '\u{115F}' | '\u{1160}' | '\u{3164}' | '\u{FFA0}' | '\u{2800}'
+    )
+}
+
+/// What a name looks like, for comparing names: NFKC (fullwidth `ｐ` is `p`, a no-break
+/// space a space), lower-cased, trimmed, then the UTS 39 skeleton (Cyrillic `е` is `e`).
+/// Two names with one key read the same to a person.
+pub fn name_key(name: &str) -> String {
+    use unicode_normalization::UnicodeNormalization;
+    let folded: String = name.nfkc().collect::<String>().to_lowercase();
+    let skeleton: String =
+        unicode_security::confusable_detection::skeleton(folded.trim()).collect();
+    skeleton.trim().to_string()
+}
+
+/// Whether `name` reads as [`super::PREDICTOR`], the session's own name for the episodes it
+/// labels itself (`Predictor`, ` predictor`, `prеdictor` with a Cyrillic `е` all do).
+pub fn is_predictor_name(name: &str) -> bool {
+    name_key(name) == name_key(super::PREDICTOR)
+}
+
 /// Checks a name recorded with events (an annotator, a client id): at most 64 characters,
-/// none of them a control, bidirectional or invisible one, so it reads as what it is in
-/// every export; and not [`super::PREDICTOR`], the session's own name for the episodes it
-/// labels itself.
+/// none of them a control, bidirectional or invisible one, at least one visible letter or
+/// digit, so it reads as what it is in every export; and not one that reads as
+/// [`super::PREDICTOR`] ([`is_predictor_name`]).
 pub fn validate_label(what: &str, name: &str) -> Result<(), SessionError> {
     if name.chars().count() > 64 || name.chars().any(|c| c.is_control() || reorders_or_hides(c)) {
         return Err(SessionError::BadSetting(format!(
             "{what}: at most 64 characters, no control, bidirectional or invisible ones"
         )));
     }
-    if name == super::PREDICTOR {
+    if !name
+        .chars()
+        .any(|c| c.is_alphanumeric() && !is_blank_letter(c))
+    {
         return Err(SessionError::BadSetting(format!(
-            "{what}: `{name}` is the session's own name for the episodes it labels itself"
+            "{what}: needs at least one visible letter or digit"
+        )));
+    }
+    if is_predictor_name(name) {
+        return Err(SessionError::BadSetting(format!(
+            "{what}: `{name}` reads as `{}`, the session's own name for the episodes it labels itself",
+            super::PREDICTOR
         )));
     }
     Ok(())
@@ -174,5 +209,40 @@ impl NewSessionSettings {
                 .unwrap_or(super::DEFAULT_CHECKPOINT_EVERY),
             trajectories: self.trajectories.clone(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 25, item 8: look-alikes of the predictor's name and names that look empty.
+    #[test]
+    fn look_alike_and_blank_names_are_refused() {
+        for name in [
+            "predictor",
+            "Predictor",
+            " predictor",
+            "predictor\u{a0}",
+            "pr\u{435}dictor",
+            "\u{ff50}\u{ff52}\u{ff45}\u{ff44}\u{ff49}\u{ff43}\u{ff54}\u{ff4f}\u{ff52}",
+            "PREDICTOR",
+        ] {
+            let e = validate_label("annotator", name).unwrap_err().to_string();
+            assert!(e.contains("reads as"), "{name:?}: {e}");
+        }
+        for name in [
+            "\u{3164}",
+            "\u{2800}\u{2800}",
+            "\u{115F}",
+            "   ",
+            "\u{3164} \u{2800}",
+        ] {
+            let e = validate_label("annotator", name).unwrap_err().to_string();
+            assert!(e.contains("visible"), "{name:?}: {e}");
+        }
+        for ok in ["alice", "Bob 2", "李雷", "predictor-2", "no-predictor"] {
+            validate_label("annotator", ok).unwrap_or_else(|e| panic!("{ok:?}: {e}"));
+        }
     }
 }

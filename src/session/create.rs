@@ -81,13 +81,33 @@ impl Session {
         };
         // The lock first, then the check: of two creators of one name, exactly one gets on,
         // and the other touches nothing (the directory may be the winner's by now).
-        let lock = store::lock(dir)?;
+        let lock = match store::lock(dir) {
+            Ok(l) => l,
+            // Another creator holds it: the directory is theirs now, leave it alone.
+            Err(e @ SessionError::Locked { .. }) => return Err(e),
+            Err(e) => {
+                // The lock file could not be written (a full disk): a directory this call
+                // made goes again, rather than staying behind holding an empty `lock`.
+                if fresh {
+                    let _ = std::fs::remove_dir_all(dir);
+                }
+                return Err(e);
+            }
+        };
         if dir.join(CONFIG_FILE).exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
         // A second handle on the lock keeps it held through the clean-up below (the first
         // goes into the store, and with it on an error).
-        let guard = lock.try_clone().map_err(store::io(dir))?;
+        let guard = match lock.try_clone() {
+            Ok(g) => g,
+            Err(e) => {
+                if fresh {
+                    let _ = std::fs::remove_dir_all(dir);
+                }
+                return Err(store::io(dir)(e));
+            }
+        };
         let written = Session::write_new(
             dir, new, name, lock, world, learner, model, params, meta, external, episodes,
         );

@@ -80,7 +80,73 @@ pub enum SessionError {
     Trajectories(#[from] EvalError),
 }
 
+/// Where a file of a session is, as a client may be told: `` `NAME` `` for the session's
+/// folder, `` `NAME`: events.jsonl `` or `` `NAME`: checkpoints/00000004.safetensors `` for a
+/// file in it; never the folder the sessions live in.
+fn in_session(path: &std::path::Path) -> String {
+    let name = |p: &std::path::Path| {
+        p.file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+    };
+    let parent = path.parent().unwrap_or(path);
+    let is_session = |p: &std::path::Path| p.join(super::CONFIG_FILE).exists();
+    if is_session(path) {
+        return format!("`{}`", name(path));
+    }
+    if is_session(parent) {
+        return format!("`{}`: {}", name(parent), name(path));
+    }
+    match parent.parent() {
+        Some(grand) if is_session(grand) => {
+            format!("`{}`: {}/{}", name(grand), name(parent), name(path))
+        }
+        _ => format!("`{}`", name(parent)),
+    }
+}
+
 impl SessionError {
+    /// The error as a client of the server is told it: which session (and which of its
+    /// files), not where the session lives on the server's disk or what its lock holds.
+    pub fn public(&self) -> String {
+        match self {
+            SessionError::Locked { path, .. } => format!(
+                "session {} is open in another process; close it there first",
+                in_session(path.parent().unwrap_or(path))
+            ),
+            SessionError::Exists(p) => format!("session {} already exists", in_session(p)),
+            SessionError::NotFound(p) => format!("no session {}", in_session(p)),
+            SessionError::Corrupt { path, line, reason } => {
+                format!("session {}:{line}: {reason}", in_session(path))
+            }
+            SessionError::BadFile { path, reason } => {
+                format!("session {}: {reason}", in_session(path))
+            }
+            SessionError::Schema { path, found } => format!(
+                "session {}: schema_version {found} is not supported (this build reads {SCHEMA_VERSION})",
+                in_session(path)
+            ),
+            SessionError::Divergence {
+                path,
+                line,
+                seq,
+                what,
+            } => format!(
+                "session {}:{line}: event {seq} does not replay: {what}",
+                in_session(path)
+            ),
+            SessionError::Io { path, .. } => {
+                format!(
+                    "session {}: the file could not be read or written",
+                    in_session(path)
+                )
+            }
+            SessionError::Checkpoint(_) | SessionError::BadPolicy(_) => {
+                "a checkpoint could not be read".to_string()
+            }
+            other => other.to_string(),
+        }
+    }
+
     /// Whether the error is the disk (or the user's quota) being full: a server answers it
     /// with 507 rather than a bare 500.
     pub fn is_disk_full(&self) -> bool {

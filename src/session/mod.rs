@@ -383,7 +383,7 @@ impl Session {
         client: Option<String>,
     ) -> Result<&Event, SessionError> {
         if !matches!(command, Command::Auto { .. }) {
-            if command.annotator() == Some(PREDICTOR) {
+            if command.annotator().is_some_and(config::is_predictor_name) {
                 return Err(SessionError::BadSetting(format!(
                     "annotator `{PREDICTOR}` is the session's own, for the episodes it labels \
                      itself; choose another name"

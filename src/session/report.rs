@@ -325,15 +325,22 @@ struct ExportRecord<'a> {
     ground_truth_success: Option<bool>,
 }
 
-/// One CSV cell. A cell a spreadsheet would run as a formula (starting with `=`, `+`, `-`,
-/// `@`, a tab or a carriage return, OWASP's list) gets a `'` in front, so an annotator
-/// named `=HYPERLINK(...)` stays text.
+/// The characters a spreadsheet starts a formula with (OWASP's list), and their fullwidth
+/// forms, which spreadsheets in CJK locales read as the same.
+const FORMULA_STARTS: [char; 10] = [
+    '=', '+', '-', '@', '\t', '\r', '\u{FF1D}', '\u{FF0B}', '\u{FF0D}', '\u{FF20}',
+];
+
+/// One CSV cell. A cell a spreadsheet would run as a formula (starting, after any spaces,
+/// with one of [`FORMULA_STARTS`]) gets a `'` in front, so an annotator named
+/// `=HYPERLINK(...)` stays text. A cell holding any separator a spreadsheet may split on
+/// (`,`, `;` in locales with a decimal comma, a tab) or a quote or line break is quoted.
 fn csv_field(s: &str) -> String {
-    let s = match s.starts_with(['=', '+', '-', '@', '\t', '\r']) {
+    let s = match s.trim_start_matches(' ').starts_with(FORMULA_STARTS) {
         true => format!("'{s}"),
         false => s.to_string(),
     };
-    if s.contains([',', '"', '\n', '\r']) {
+    if s.contains([',', ';', '\t', '"', '\n', '\r']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
         s
@@ -434,5 +441,12 @@ mod tests {
         assert_eq!(csv_field("+1"), "'+1");
         assert_eq!(csv_field("@me"), "'@me");
         assert_eq!(csv_field("a, \"b\""), "\"a, \"\"b\"\"\"");
+        // Issue 25, item 10: `;` splits cells where the decimal point is a comma, and a
+        // fullwidth `＝` starts a formula too.
+        assert_eq!(csv_field("x;=1+1"), "\"x;=1+1\"");
+        assert_eq!(csv_field("\u{FF1D}1+1"), "'\u{FF1D}1+1");
+        assert_eq!(csv_field("\u{FF0B}1"), "'\u{FF0B}1");
+        assert_eq!(csv_field(" =1+1"), "' =1+1");
+        assert_eq!(csv_field("a\tb"), "\"a\tb\"");
     }
 }

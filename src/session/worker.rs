@@ -143,6 +143,7 @@ impl Worker {
                 for (request, reply) in rx {
                     let before = session.events().len();
                     let mut outcome = apply(&mut session, request);
+                    let refused = outcome.is_err();
                     if let Ok(applied) = &mut outcome
                         && !applied.repeated
                     {
@@ -153,6 +154,20 @@ impl Worker {
                                 if let Some(w) = o(&session, event) {
                                     applied.warnings.push(w);
                                 }
+                            }
+                        }
+                        version += 1;
+                        publish.send_replace(Snapshot {
+                            version,
+                            view: Arc::new(View::of(&session)),
+                        });
+                    } else if refused {
+                        // A refused command may still have logged what was owed before it
+                        // (the predictor's answers, once the disk has room again): every
+                        // view shows the session as it is, not as it was.
+                        if let Some(o) = observer.as_mut() {
+                            for event in &session.events()[before..] {
+                                let _ = o(&session, event);
                             }
                         }
                         version += 1;

@@ -104,6 +104,15 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
 }
 
 pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String, ApiError> {
+    state.take_creation().map_err(|wait| {
+        ApiError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            format!(
+                "too many sessions created in the last minute (at most {}); try again in {wait} s",
+                state.options.creates_per_minute
+            ),
+        )
+    })?;
     let settings = settings(state, &req)?;
     settings
         .check()
@@ -159,11 +168,7 @@ pub async fn sessions_create_form(
             let s = Arc::clone(&state);
             let rows = blocking(move || Ok(rows(&s))).await?;
             let message = e.body["error"].as_str().map(str::to_string);
-            let page = render(&IndexPage {
-                rows,
-                default_world: state.default_world.clone(),
-                message,
-            })?;
+            let page = render(&IndexPage::new(rows, state.default_world.clone(), message))?;
             Ok((e.status, page).into_response())
         }
     }

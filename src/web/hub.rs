@@ -3,6 +3,7 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
@@ -23,6 +24,10 @@ pub enum HubError {
     Session(#[from] SessionError),
     #[error("could not start the learner thread: {0}")]
     Thread(#[from] std::io::Error),
+    #[error(
+        "too many open sessions ({0} are open, the most this server holds); try again once one closes"
+    )]
+    TooManyOpen(usize),
 }
 
 /// One session as the server knows it: open on a worker or not, when it was last used,
@@ -50,15 +55,36 @@ pub struct Hub {
     root: PathBuf,
     slots: Mutex<HashMap<String, Arc<Slot>>>,
     observer: Option<Box<ObserverFactory>>,
+    /// Sessions open (or being opened) now, and the most allowed: each holds files the
+    /// server's open-file budget reserved for it.
+    open: AtomicUsize,
+    max_open: usize,
 }
 
 impl Hub {
-    pub fn new(root: PathBuf, observer: Option<Box<ObserverFactory>>) -> Hub {
+    pub fn new(root: PathBuf, observer: Option<Box<ObserverFactory>>, max_open: usize) -> Hub {
         Hub {
             root,
             slots: Mutex::new(HashMap::new()),
             observer,
+            open: AtomicUsize::new(0),
+            max_open: max_open.max(1),
         }
+    }
+
+    /// Takes one of the open-session places, or refuses: before any file is opened, so the
+    /// refusal comes before the server runs out of them.
+    fn reserve(&self) -> Result<(), HubError> {
+        self.open
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| {
+                (n < self.max_open).then_some(n + 1)
+            })
+            .map(|_| ())
+            .map_err(HubError::TooManyOpen)
+    }
+
+    fn release(&self) {
+        self.open.fetch_sub(1, Ordering::SeqCst);
     }
 
     pub fn root(&self) -> &Path {
@@ -95,7 +121,13 @@ impl Hub {
             Arc::new(tokio::sync::watch::channel(Snapshot { version: 0, view }).0)
         });
         let observer = self.observer.as_ref().and_then(|f| f(&session));
-        let w = Arc::new(Worker::spawn_into(session, observer, Arc::clone(publish))?);
+        let w = match Worker::spawn_into(session, observer, Arc::clone(publish)) {
+            Ok(w) => Arc::new(w),
+            Err(e) => {
+                self.release();
+                return Err(e.into());
+            }
+        };
         *worker = Some(Arc::clone(&w));
         slot.touch();
         Ok(w)
@@ -114,7 +146,14 @@ impl Hub {
             slot.touch();
             return Ok(Arc::clone(w));
         }
-        let session = Session::open(&dir)?;
+        self.reserve()?;
+        let session = match Session::open(&dir) {
+            Ok(s) => s,
+            Err(e) => {
+                self.release();
+                return Err(e.into());
+            }
+        };
         // As `session open` does: a torn tail set aside is said where the operator looks.
         for w in &session.resume_info().warnings {
             eprintln!("session {name}: {w}");
@@ -146,7 +185,14 @@ impl Hub {
         let dir = self.dir_of(name)?;
         let slot = self.slot(name);
         let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
-        let session = Session::create(&dir, new)?;
+        self.reserve()?;
+        let session = match Session::create(&dir, new) {
+            Ok(s) => s,
+            Err(e) => {
+                self.release();
+                return Err(e.into());
+            }
+        };
         self.spawn(&slot, &mut worker, session)
     }
 
@@ -182,6 +228,7 @@ impl Hub {
                 && let Some(w) = worker.take()
             {
                 w.shutdown();
+                self.release();
                 closed += 1;
             }
         }
@@ -200,12 +247,7 @@ impl Hub {
 
     /// How many sessions are open now.
     pub fn open_count(&self) -> usize {
-        self.slots
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .values()
-            .filter(|s| s.worker.lock().is_ok_and(|w| w.is_some()))
-            .count()
+        self.open.load(Ordering::SeqCst)
     }
 
     /// Closes every open session: queued commands finish first.
@@ -215,6 +257,7 @@ impl Hub {
             let w = slot.worker.lock().unwrap_or_else(|p| p.into_inner()).take();
             if let Some(w) = w {
                 w.shutdown();
+                self.release();
             }
         }
     }

@@ -49,14 +49,17 @@ pub(super) fn listing(
                     feedback_sr: s.feedback_sr,
                 }
             })
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.public())
         })
         .collect())
 }
 
 /// The index's rows; an unreadable sessions directory is shown, not hidden as "no sessions".
 pub(super) fn rows(state: &Shared) -> Vec<Result<Row, String>> {
-    listing(state.hub.root()).unwrap_or_else(|e| vec![Err(e.to_string())])
+    listing(state.hub.root()).unwrap_or_else(|e| {
+        eprintln!("listing sessions: {e}");
+        vec![Err("the sessions directory could not be read".to_string())]
+    })
 }
 
 /// One session's files (blocking reads on a blocking task); 404 if there is none.

@@ -53,12 +53,15 @@ pub struct ServeOptions {
     /// Close a session after this long without a request (its lock is released; the next
     /// request opens it again). `None`: never.
     pub idle_close: Option<std::time::Duration>,
-    /// Connections served at once; more wait in the kernel's queue.
-    pub max_connections: usize,
+    /// Connections held at once, how many of them may be unproven, and their deadlines.
+    pub limits: listen::Limits,
     /// Live-refresh streams open at once; more are answered 503.
     pub max_streams: usize,
-    /// How long a client may take to send a request's headers.
-    pub header_timeout: std::time::Duration,
+    /// Sessions open at once (each holds 2 files); opening or creating one more is
+    /// answered 503 "too many open sessions".
+    pub max_open_sessions: usize,
+    /// Sessions created per minute; more are answered 429.
+    pub creates_per_minute: usize,
 }
 
 impl Default for ServeOptions {
@@ -67,9 +70,15 @@ impl Default for ServeOptions {
             data_dir: None,
             allow_training: true,
             idle_close: Some(std::time::Duration::from_secs(600)),
-            max_connections: 512,
+            limits: listen::Limits {
+                max_connections: 512,
+                max_unproven: listen::Limits::unproven_for(512),
+                head_timeout: std::time::Duration::from_secs(10),
+                idle_timeout: std::time::Duration::from_secs(60),
+            },
             max_streams: 128,
-            header_timeout: std::time::Duration::from_secs(10),
+            max_open_sessions: 256,
+            creates_per_minute: 60,
         }
     }
 }
@@ -87,6 +96,8 @@ pub struct AppState {
     stopping: tokio::sync::watch::Sender<bool>,
     /// Live-refresh streams open now.
     streams: std::sync::atomic::AtomicUsize,
+    /// When the sessions of the last minute were created (for `creates_per_minute`).
+    creations: std::sync::Mutex<std::collections::VecDeque<std::time::Instant>>,
 }
 
 /// One live-refresh stream counted against [`ServeOptions::max_streams`] while it lives.
@@ -148,7 +159,7 @@ impl AppState {
             options.data_dir.as_deref(),
         );
         Arc::new(AppState {
-            hub: Hub::new(root, observer),
+            hub: Hub::new(root, observer, options.max_open_sessions),
             token,
             resolver,
             places,
@@ -156,7 +167,27 @@ impl AppState {
             default_world,
             stopping: tokio::sync::watch::channel(false).0,
             streams: std::sync::atomic::AtomicUsize::new(0),
+            creations: std::sync::Mutex::new(std::collections::VecDeque::new()),
         })
+    }
+
+    /// Counts one session creation against `creates_per_minute`, or says how many seconds
+    /// until one is allowed again.
+    pub(crate) fn take_creation(&self) -> Result<(), u64> {
+        let now = std::time::Instant::now();
+        let minute = std::time::Duration::from_secs(60);
+        let mut q = self.creations.lock().unwrap_or_else(|p| p.into_inner());
+        while q.front().is_some_and(|t| now.duration_since(*t) >= minute) {
+            q.pop_front();
+        }
+        if q.len() >= self.options.creates_per_minute.max(1) {
+            let wait = q
+                .front()
+                .map_or(minute, |t| minute - now.duration_since(*t));
+            return Err(wait.as_secs().max(1));
+        }
+        q.push_back(now);
+        Ok(())
     }
 
     /// Ends every event stream (call on shutdown, before waiting for connections to close).
@@ -247,6 +278,31 @@ fn forbidden(why: &str) -> Response {
 }
 
 async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Response {
+    let peer = request
+        .extensions()
+        .get::<axum::extract::ConnectInfo<listen::Peer>>()
+        .map(|c| c.0.clone());
+    let response = check_token(&state, request, next).await;
+    match response.status() {
+        // A client without the token gets one answer per connection: it cannot hold a
+        // connection open by asking again.
+        StatusCode::UNAUTHORIZED => {
+            let mut response = response;
+            response
+                .headers_mut()
+                .insert(header::CONNECTION, HeaderValue::from_static("close"));
+            response
+        }
+        _ => {
+            if let Some(p) = peer {
+                p.prove();
+            }
+            response
+        }
+    }
+}
+
+async fn check_token(state: &Shared, request: Request, next: Next) -> Response {
     let reading = matches!(
         *request.method(),
         axum::http::Method::GET | axum::http::Method::HEAD
@@ -344,7 +400,8 @@ impl ApiError {
     /// A client error carries its message; a server fault (5xx) is logged with its detail
     /// and answered with [`SERVER_FAULT`].
     pub fn new(status: StatusCode, message: impl std::fmt::Display) -> ApiError {
-        if status.is_server_error() {
+        // 503 says which limit was reached (no path, no OS error): the client may wait.
+        if status.is_server_error() && status != StatusCode::SERVICE_UNAVAILABLE {
             eprintln!("server error {}: {message}", status.as_u16());
             let said = match status {
                 StatusCode::INSUFFICIENT_STORAGE => DISK_FULL,
@@ -373,12 +430,21 @@ impl From<HubError> for ApiError {
         let status = match &e {
             HubError::BadName(_) => StatusCode::BAD_REQUEST,
             HubError::NotFound(_) => StatusCode::NOT_FOUND,
+            HubError::TooManyOpen(_) => StatusCode::SERVICE_UNAVAILABLE,
             HubError::Session(crate::session::SessionError::Exists(_)) => StatusCode::CONFLICT,
             HubError::Session(crate::session::SessionError::Locked { .. }) => StatusCode::CONFLICT,
             HubError::Session(s) if s.is_disk_full() => StatusCode::INSUFFICIENT_STORAGE,
             _ => StatusCode::INTERNAL_SERVER_ERROR,
         };
-        ApiError::new(status, e)
+        match &e {
+            // Which session, not where it lives or what its lock holds (the console keeps
+            // the detail).
+            HubError::Session(s) if !status.is_server_error() => {
+                eprintln!("refused: {s}");
+                ApiError::new(status, s.public())
+            }
+            _ => ApiError::new(status, e),
+        }
     }
 }
 
@@ -446,6 +512,24 @@ async fn static_show(uri: Uri) -> Response {
 /// A rate as the pages print it (`62.5 %`, `–` when there is none yet).
 pub(super) fn pct(x: Option<f64>) -> String {
     crate::session::percent(x, "–", " %")
+}
+
+/// Serves [`router`] on `listener` under `state`'s connection limits (see [`listen`]) until
+/// `shutdown` resolves; then event streams end and connections in flight finish. The binary
+/// and the load tests both serve through this.
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    state: Shared,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let listener = listen::CappedListener::new(listener, state.options.limits);
+    let app = router(Arc::clone(&state)).into_make_service_with_connect_info::<listen::Peer>();
+    axum::serve(listener, app)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            state.stop();
+        })
+        .await
 }
 
 /// The whole application.

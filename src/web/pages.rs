@@ -35,16 +35,62 @@ pub(super) struct IndexPage {
     pub(super) rows: Vec<Result<Row, String>>,
     pub(super) default_world: String,
     pub(super) message: Option<String>,
+    pub(super) form: CreateForm,
+}
+
+/// The creation form's choices and defaults, read from the engine's own lists
+/// ([`crate::learn::Method::ALL`], [`crate::learn::RegKind::ALL`],
+/// [`crate::world::Split::ALL`]) and [`LearnerConfig::default`], so a
+/// method added there appears here by itself.
+pub(super) struct CreateForm {
+    pub(super) methods: Vec<&'static str>,
+    pub(super) regs: Vec<&'static str>,
+    pub(super) splits: Vec<&'static str>,
+    pub(super) p: f32,
+    pub(super) alpha: f32,
+    pub(super) lr: f32,
+}
+
+impl Default for CreateForm {
+    fn default() -> Self {
+        let d = crate::learn::LearnerConfig::default();
+        // The split a session gets when none is chosen comes first.
+        let mut splits: Vec<&'static str> = crate::world::Split::ALL
+            .iter()
+            .rev()
+            .map(|s| s.name())
+            .collect();
+        splits.sort_by_key(|s| *s != crate::world::Split::ValUnseen.name());
+        CreateForm {
+            methods: crate::learn::Method::ALL.iter().map(|(_, n)| *n).collect(),
+            regs: crate::learn::RegKind::ALL.iter().map(|(_, n)| *n).collect(),
+            splits,
+            p: d.reg.p,
+            alpha: d.reg.alpha,
+            lr: d.lr,
+        }
+    }
+}
+
+impl IndexPage {
+    pub(super) fn new(
+        rows: Vec<Result<Row, String>>,
+        default_world: String,
+        message: Option<String>,
+    ) -> IndexPage {
+        IndexPage {
+            rows,
+            default_world,
+            message,
+            form: CreateForm::default(),
+        }
+    }
 }
 
 pub async fn sessions_index(State(state): State<Shared>) -> Result<Html<String>, ApiError> {
     let s = Arc::clone(&state);
     let rows = blocking(move || Ok(rows(&s))).await?;
-    render(&IndexPage {
-        rows,
-        default_world: state.default_world.clone(),
-        message: None,
-    })
+    render(&IndexPage::new(rows, state.default_world.clone(), None))
 }
 
 /// One step of the pending episode as the page lists it.
@@ -470,8 +516,13 @@ mod tests {
             ],
             default_world: evil.into(),
             message: Some(evil.into()),
+            form: CreateForm::default(),
         };
         let html = page.render().unwrap();
+        // Issue 25: the form lists every method of the engine's one list, atena included.
+        for (_, m) in crate::learn::Method::ALL {
+            assert!(html.contains(&format!("<option>{m}</option>")), "{m}");
+        }
         assert!(!html.contains("<script>alert"), "{html}");
         // askama writes `<` as `&#60;`; whichever entity, the text is there and inert.
         assert!(

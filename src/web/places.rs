@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use axum::http::StatusCode;
 
 use super::ApiError;
+use crate::world::spec::WorldSpec;
 
 /// The places a server reads from on a request's behalf.
 #[derive(Debug, Clone, Default)]
@@ -61,19 +62,21 @@ impl Places {
         })
     }
 
-    /// Checks that a world spec reads only from `--data-dir` (synthetic worlds read nothing).
+    /// Checks that a world spec reads only from `--data-dir` (synthetic worlds read
+    /// nothing): every path field of the spec ([`WorldSpec::paths`]), with one answer
+    /// whether a path is outside, missing or not a folder.
     pub fn world(&self, spec: &str) -> Result<(), ApiError> {
-        let Some((kind, rest)) = spec
-            .split_once(':')
-            .filter(|(k, _)| *k == "r2r" || *k == "reverie")
-        else {
+        let parsed =
+            WorldSpec::parse(spec).map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+        let paths = parsed.paths();
+        if paths.is_empty() {
             return Ok(());
-        };
+        }
         let refused = || {
             ApiError::new(
                 StatusCode::BAD_REQUEST,
                 format!(
-                    "world: {kind} data is read only from the server's --data-dir{}",
+                    "world: real-scan data is read only from the server's --data-dir{}",
                     if self.data_dir.is_none() {
                         " (this server was started without one)"
                     } else {
@@ -83,14 +86,9 @@ impl Places {
             )
         };
         let root = self.data_dir.as_ref().ok_or_else(refused)?;
-        let (dir, paths) = crate::world::matterport::parse_location(spec, rest)
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
         let roots = std::slice::from_ref(root);
-        for p in [Some(dir), paths.connectivity, paths.bbox]
-            .into_iter()
-            .flatten()
-        {
-            Places::inside(roots, &p).ok_or_else(refused)?;
+        for (_, p) in paths {
+            Places::inside(roots, p).ok_or_else(refused)?;
         }
         Ok(())
     }
@@ -128,6 +126,20 @@ mod tests {
         let etc = places.world("r2r:/etc").unwrap_err();
         let nowhere = places.world("r2r:/no/such/dir").unwrap_err();
         assert_eq!(etc.body, nowhere.body);
+        // Every path field is sandboxed, wordnet's too, with the same answer whether the
+        // path exists or not (issue 25, item 5).
+        let inside = data.join("r2r").display().to_string();
+        for field in ["connectivity", "bbox", "wordnet"] {
+            let passwd = places
+                .world(&format!("r2r:{inside}|{field}=/etc/passwd"))
+                .unwrap_err();
+            let nowhere = places
+                .world(&format!("r2r:{inside}|{field}=/no/such/dir"))
+                .unwrap_err();
+            assert_eq!(passwd.body, nowhere.body, "{field}");
+            assert_eq!(passwd.body, etc.body, "{field}");
+            assert!(!passwd.body.to_string().contains("/etc"), "{field}");
+        }
         let none = Places::new(&sessions, &cache, None);
         assert!(
             none.world(&format!("r2r:{}", data.join("r2r").display()))

@@ -39,6 +39,14 @@ pub enum Dataset {
 }
 
 impl Dataset {
+    /// The spec's prefix: `r2r` or `reverie`.
+    pub fn kind(self) -> &'static str {
+        match self {
+            Dataset::R2r => "r2r",
+            Dataset::Reverie => "reverie",
+        }
+    }
+
     fn prefix(self) -> &'static str {
         match self {
             Dataset::R2r => "R2R",
@@ -59,18 +67,33 @@ pub struct DataPaths {
 }
 
 impl DataPaths {
+    /// The path of field `name` (one of [`super::spec::PATH_FIELDS`]).
+    pub fn get(&self, name: &str) -> Option<&Path> {
+        match name {
+            "connectivity" => self.connectivity.as_deref(),
+            "bbox" => self.bbox.as_deref(),
+            "wordnet" => self.wordnet.as_deref(),
+            _ => None,
+        }
+    }
+
+    fn slot(&mut self, name: &str) -> Option<&mut Option<PathBuf>> {
+        match name {
+            "connectivity" => Some(&mut self.connectivity),
+            "bbox" => Some(&mut self.bbox),
+            "wordnet" => Some(&mut self.wordnet),
+            _ => None,
+        }
+    }
+
     /// The spec that names `dir` with these paths: `KIND:DIR[|connectivity=PATH][|bbox=PATH]`,
     /// the form [`parse_location`] reads back (and session files store).
     pub fn spec(&self, kind: &str, dir: &Path) -> String {
         let mut s = format!("{kind}:{}", dir.display());
-        if let Some(c) = &self.connectivity {
-            s.push_str(&format!("|connectivity={}", c.display()));
-        }
-        if let Some(b) = &self.bbox {
-            s.push_str(&format!("|bbox={}", b.display()));
-        }
-        if let Some(w) = &self.wordnet {
-            s.push_str(&format!("|wordnet={}", w.display()));
+        for f in super::spec::PATH_FIELDS {
+            if let Some(p) = self.get(f.name) {
+                s.push_str(&format!("|{}={}", f.name, p.display()));
+            }
         }
         s
     }
@@ -89,13 +112,20 @@ pub fn parse_location(spec: &str, rest: &str) -> Result<(PathBuf, DataPaths), Wo
     }
     let mut paths = DataPaths::default();
     for part in parts {
-        match part.split_once('=') {
-            Some(("connectivity", p)) if !p.is_empty() => paths.connectivity = Some(p.into()),
-            Some(("bbox", p)) if !p.is_empty() => paths.bbox = Some(p.into()),
-            Some(("wordnet", p)) if !p.is_empty() => paths.wordnet = Some(p.into()),
-            _ => {
+        let slot = part
+            .split_once('=')
+            .filter(|(_, p)| !p.is_empty())
+            .and_then(|(name, p)| paths.slot(name).map(|slot| (slot, p)));
+        match slot {
+            Some((slot, p)) => *slot = Some(p.into()),
+            None => {
+                let expected: Vec<String> = super::spec::PATH_FIELDS
+                    .iter()
+                    .map(|f| format!("`{}=PATH`", f.name))
+                    .collect();
                 return Err(WorldError::InvalidConfig(format!(
-                    "`{part}` in `{spec}`: expected `connectivity=PATH`, `bbox=PATH` or `wordnet=PATH`"
+                    "`{part}` in `{spec}`: expected {}",
+                    expected.join(", ")
                 )));
             }
         }

@@ -10,6 +10,7 @@
 pub mod graph;
 pub mod lexicon;
 pub mod matterport;
+pub mod spec;
 pub mod summary;
 pub mod synth;
 pub mod wordnet;
@@ -365,42 +366,8 @@ impl World {
     /// or real scans, `r2r:DIR` / `reverie:DIR` with optional `|connectivity=PATH` and
     /// `|bbox=PATH` (see [`matterport::parse_location`]).
     pub fn from_spec(spec: &str) -> Result<World, WorldError> {
-        let mut parts = spec.split(':');
-        let kind = parts.next().unwrap_or("");
-        match kind {
-            "synth" => {
-                let seed = match parts.next() {
-                    None => synth::DEFAULT_SEED,
-                    Some(s) => s.parse::<u64>().map_err(|e| WorldError::BadSeed {
-                        spec: spec.to_string(),
-                        reason: e.to_string(),
-                    })?,
-                };
-                let mut config = synth::SynthConfig::default();
-                if let Some(shifts) = parts.next() {
-                    config = config.with_shifts(shifts).ok_or_else(|| {
-                        WorldError::InvalidConfig(format!(
-                            "unknown shift list `{shifts}` in `{spec}` (expected all, none, or appearance+language+layout)"
-                        ))
-                    })?;
-                }
-                if parts.next().is_some() {
-                    return Err(WorldError::UnknownWorld(spec.to_string()));
-                }
-                synth::generate(spec, seed, &config)
-            }
-            "r2r" | "reverie" => {
-                let dataset = if kind == "r2r" {
-                    matterport::Dataset::R2r
-                } else {
-                    matterport::Dataset::Reverie
-                };
-                let rest = spec.split_once(':').map_or("", |(_, r)| r);
-                let (dir, paths) = matterport::parse_location(spec, rest)?;
-                matterport::load(dataset, &dir, &paths, spec)
-            }
-            _ => Err(WorldError::UnknownWorld(spec.to_string())),
-        }
+        let parsed = spec::WorldSpec::parse(spec)?;
+        parsed.build(&parsed.canonical())
     }
 
     /// [`World::from_spec`], shared: every caller naming the same spec while one still holds
@@ -411,13 +378,15 @@ impl World {
         use std::sync::{Arc, Mutex, Weak};
         static CACHE: Mutex<BTreeMap<String, Weak<World>>> = Mutex::new(BTreeMap::new());
         // Held while building, so concurrent callers of one spec build it once.
+        // Keyed by the canonical spelling: `synth:07` is `synth:7`'s world.
+        let key = spec::canonical(spec);
         let mut cache = CACHE.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(w) = cache.get(spec).and_then(Weak::upgrade) {
+        if let Some(w) = cache.get(&key).and_then(Weak::upgrade) {
             return Ok(w);
         }
         cache.retain(|_, w| w.strong_count() > 0);
         let world = Arc::new(World::from_spec(spec)?);
-        cache.insert(spec.to_string(), Arc::downgrade(&world));
+        cache.insert(key, Arc::downgrade(&world));
         Ok(world)
     }
 

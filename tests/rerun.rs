@@ -146,7 +146,24 @@ fn ctrl_c_during_adapt_leaves_a_complete_recording() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_secs(4));
+    // Interrupted once the recording is under way: at least 4 s in, and once the file has
+    // grown since it first had bytes (episodes are being logged), however slow the machine.
+    let t0 = std::time::Instant::now();
+    let size = || std::fs::metadata(&rrd).map_or(0, |m| m.len());
+    let mut first = 0;
+    loop {
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let now = size();
+        if first == 0 {
+            first = now;
+        }
+        let grown = first > 0 && now > first;
+        if (grown && t0.elapsed() >= std::time::Duration::from_secs(4))
+            || t0.elapsed() > std::time::Duration::from_secs(180)
+        {
+            break;
+        }
+    }
     // SAFETY: sending a signal to our own child process.
     unsafe {
         libc::kill(child.id() as libc::pid_t, libc::SIGINT);

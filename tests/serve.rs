@@ -336,3 +336,256 @@ fn slow_clients_and_streams_cannot_starve_the_server_and_sigterm_is_graceful() {
         "{rest:?}"
     );
 }
+
+/// Raises this process's soft open-file limit toward `want` (children inherit it), so a
+/// test can hold a thousand connections on a machine whose default is 1,024.
+fn raise_fd_limit(want: u64) {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit/setrlimit on a struct we own.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < want {
+            lim.rlim_cur = want.min(lim.rlim_max);
+            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+        }
+    }
+}
+
+/// An authorised request on a new connection, timed.
+fn timed_get(url: &str) -> Duration {
+    let t0 = Instant::now();
+    let (s, v) = call("GET", url, None);
+    assert_eq!(s, 200, "{v}");
+    t0.elapsed()
+}
+
+/// Issue 25, item 1: a thousand connections that each sent one request without the token,
+/// read the 401 and stay idle, and a thousand more that sent nothing, lock no one out: a
+/// 401 closes its connection, and connections that never showed the token have a budget of
+/// their own (the oldest closed for a newcomer). Before, the first 512 held every slot.
+#[test]
+fn strangers_without_the_token_cannot_lock_anyone_out() {
+    raise_fd_limit(8192);
+    let root = scratch("serve", "lockout");
+    new_session(&root, "s1");
+    let server = start(&root, &[]);
+    let addr = server.base.trim_start_matches("http://").to_string();
+    let url = format!("{}/api/sessions/s1", server.base);
+    let mut held = Vec::new();
+    for _ in 0..1000 {
+        let mut c = TcpStream::connect(&addr).unwrap();
+        c.write_all(b"GET /api/sessions HTTP/1.1\r\nHost: x\r\n\r\n")
+            .unwrap();
+        c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+        let mut head = [0u8; 12];
+        c.read_exact(&mut head).unwrap();
+        assert_eq!(&head[9..12], b"401");
+        held.push(c);
+    }
+    // The server closed the first of them after its 401 (the read ends, it does not wait).
+    let mut rest = Vec::new();
+    held[0].read_to_end(&mut rest).unwrap();
+    let rest = String::from_utf8_lossy(&rest).to_lowercase();
+    assert!(rest.contains("connection: close"), "{rest}");
+    let t = timed_get(&url);
+    assert!(
+        t < Duration::from_secs(1),
+        "answered in {t:?} beside 1,000 401s"
+    );
+    for _ in 0..1000 {
+        held.push(TcpStream::connect(&addr).unwrap());
+    }
+    let t = timed_get(&url);
+    assert!(
+        t < Duration::from_secs(1),
+        "answered in {t:?} beside 1,000 silent connections"
+    );
+    drop(held);
+    assert!(stop(server.child).success());
+}
+
+/// Issue 25, item 2: a request whose body never comes (a declared length, or a chunked body
+/// with no chunk) is cut off after the header timeout; before, it held its connection for
+/// as long as the client liked.
+#[test]
+fn a_body_that_never_comes_is_cut_off() {
+    let root = scratch("serve", "body");
+    new_session(&root, "s1");
+    let server = start(&root, &["--header-timeout", "1"]);
+    let addr = server.base.trim_start_matches("http://").to_string();
+    for framing in ["Content-Length: 16000", "Transfer-Encoding: chunked"] {
+        let mut c = TcpStream::connect(&addr).unwrap();
+        write!(
+            c,
+            "POST /api/sessions/s1/feedback HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: application/json\r\n{framing}\r\n\r\n"
+        )
+        .unwrap();
+        c.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+        let t0 = Instant::now();
+        let mut got = Vec::new();
+        match c.read_to_end(&mut got) {
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset => {}
+            Err(e) => panic!("{framing}: still open after {:?} ({e})", t0.elapsed()),
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "{framing}: closed only after {:?}",
+            t0.elapsed()
+        );
+    }
+    // A kept-alive connection that has finished its request is not cut by that deadline.
+    let t = timed_get(&format!("{}/api/sessions/s1", server.base));
+    assert!(t < Duration::from_secs(5));
+    assert!(stop(server.child).success());
+}
+
+/// Issue 25, item 3: under `ulimit -n 256`, the open sessions' files are reserved before
+/// connections get theirs: creating sessions stops with 503 "too many open sessions" before
+/// the files run out, and an authorised request is still answered beside 150 idle
+/// connections. Before, 80 sessions and 150 idle connections hung every request.
+#[test]
+fn open_sessions_keep_their_files_under_a_small_open_file_limit() {
+    let root = scratch("serve", "fds");
+    std::fs::create_dir_all(&root).unwrap();
+    let policy = shipped_policy();
+    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
+    std::fs::copy(
+        policy.with_extension("safetensors.json"),
+        root.join("base.safetensors.json"),
+    )
+    .unwrap();
+    let mut cmd = feedtta();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--token",
+        TOKEN,
+        "--no-train",
+    ])
+    .args(["--creates-per-minute", "1000", "--sessions"])
+    .arg(&root)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::null());
+    // SAFETY: only an async-signal-safe call (setrlimit) between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            let lim = libc::rlimit {
+                rlim_cur: 256,
+                rlim_max: 256,
+            };
+            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn().unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let base = loop {
+        let line = lines.next().expect("the server printed its URL").unwrap();
+        if let Some(url) = line.strip_prefix("open: ") {
+            break url.split("/?token=").next().unwrap().to_string();
+        }
+    };
+    let (mut created, mut refused) = (0, 0);
+    for i in 0..80 {
+        let (s, v) = call(
+            "POST",
+            &format!("{base}/api/sessions"),
+            Some(
+                json!({"name": format!("f{i}"), "world": "synth:7", "episodes": 3,
+                        "seed": i, "policy": "base.safetensors"}),
+            ),
+        );
+        match s {
+            201 => created += 1,
+            503 => {
+                assert!(
+                    v["error"]
+                        .as_str()
+                        .unwrap()
+                        .contains("too many open sessions"),
+                    "{v}"
+                );
+                refused += 1;
+            }
+            _ => panic!("session f{i}: {s} {v}"),
+        }
+    }
+    assert!(
+        created >= 16 && refused > 0,
+        "{created} created, {refused} refused"
+    );
+    let addr = base.trim_start_matches("http://").to_string();
+    let idle: Vec<TcpStream> = (0..150)
+        .map(|_| TcpStream::connect(&addr).unwrap())
+        .collect();
+    let t = timed_get(&format!("{base}/api/sessions/f0"));
+    assert!(t < Duration::from_secs(2), "answered in {t:?}");
+    drop(idle);
+    assert!(stop(child).success());
+}
+
+/// Issue 25, item 7: a create whose files cannot be written at all (here a file-size limit
+/// of 0 stands in for a full disk: even the lock's one line fails) leaves no directory
+/// holding an empty `lock`.
+#[test]
+fn a_create_that_cannot_even_lock_leaves_nothing_behind() {
+    let root = scratch("serve", "full-lock");
+    std::fs::create_dir_all(&root).unwrap();
+    let mut cmd = feedtta();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--token",
+        TOKEN,
+        "--no-train",
+    ])
+    .arg("--sessions")
+    .arg(&root)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::null());
+    // SAFETY: only async-signal-safe calls (setrlimit, signal) between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            let lim = libc::rlimit {
+                rlim_cur: 0,
+                rlim_max: 0,
+            };
+            libc::setrlimit(libc::RLIMIT_FSIZE, &lim);
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn().unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let base = loop {
+        let line = lines.next().expect("the server printed its URL").unwrap();
+        if let Some(url) = line.strip_prefix("open: ") {
+            break url.split("/?token=").next().unwrap().to_string();
+        }
+    };
+    let policy = shipped_policy();
+    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
+    std::fs::copy(
+        policy.with_extension("safetensors.json"),
+        root.join("base.safetensors.json"),
+    )
+    .unwrap();
+    let (s, v) = call(
+        "POST",
+        &format!("{base}/api/sessions"),
+        Some(json!({"name": "z1", "world": "synth:7", "episodes": 3,
+                    "policy": "base.safetensors"})),
+    );
+    assert!((500..600).contains(&s), "{s} {v}");
+    assert!(
+        !root.join("z1").exists(),
+        "left behind: {:?}",
+        std::fs::read_dir(root.join("z1")).map(|d| d.count())
+    );
+    assert!(stop(child).success());
+}

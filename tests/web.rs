@@ -18,15 +18,23 @@ use tower::ServiceExt;
 const TOKEN: &str = "test-token-0123456789";
 
 fn app(name: &str) -> (Router, Arc<feedtta::web::AppState>, PathBuf) {
+    app_with(name, feedtta::web::ServeOptions::default())
+}
+
+fn app_with(
+    name: &str,
+    options: feedtta::web::ServeOptions,
+) -> (Router, Arc<feedtta::web::AppState>, PathBuf) {
     let root = std::env::temp_dir().join(format!("feedtta-web-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&root).unwrap();
-    let state = feedtta::web::AppState::new(
+    let state = feedtta::web::AppState::with_options(
         root.clone(),
         TOKEN.into(),
         "synth:7".into(),
         Box::new(|_, p| Ok(p.map_or_else(policy, PathBuf::from))),
         None,
+        options,
     );
     (feedtta::web::router(Arc::clone(&state)), state, root)
 }
@@ -756,4 +764,183 @@ async fn a_budgeted_session_asks_the_browser_only_its_chosen_episodes() {
     )
     .await;
     assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
+}
+
+/// Issue 25, item 8: names that read as the predictor's, whatever their case, spacing,
+/// script or width, and names that look empty are refused; item 10: a cell with `;` is
+/// quoted and a fullwidth `＝` escaped in the CSV export.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn look_alike_names_are_refused_and_every_formula_stays_text() {
+    let (app, _, _) = app("look-alike");
+    let mut v = create(&app, "n1", 6).await;
+    for bad in [
+        "Predictor",
+        " predictor",
+        "predictor\u{a0}",
+        "pr\u{435}dictor",
+        "\u{ff50}\u{ff52}\u{ff45}\u{ff44}\u{ff49}\u{ff43}\u{ff54}\u{ff4f}\u{ff52}",
+        "\u{3164}\u{3164}",
+        "\u{2800}",
+        "\u{115f}",
+    ] {
+        let pending = &v["pending"];
+        let answer = json!({"episode_id": pending["episode_id"], "seq": pending["seq"],
+                            "feedback": "fail", "annotator": bad});
+        let (s, e) = json_of(&app, post("/api/sessions/n1/feedback", answer)).await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{bad:?}: {e}");
+    }
+    for name in ["x;=1+1", "\u{ff1d}1+1"] {
+        let pending = &v["pending"];
+        let answer = json!({"episode_id": pending["episode_id"], "seq": pending["seq"],
+                            "feedback": "fail", "annotator": name});
+        let (s, r) = json_of(&app, post("/api/sessions/n1/feedback", answer)).await;
+        assert_eq!(s, StatusCode::OK, "{r}");
+        v = r["state"].clone();
+    }
+    let (_, csv, _) = send(&app, get("/api/sessions/n1/export?format=csv")).await;
+    assert!(csv.contains("\"x;=1+1\""), "{csv}");
+    assert!(csv.contains("'\u{ff1d}1+1"), "{csv}");
+    assert!(!csv.contains(",\u{ff1d}1+1"), "{csv}");
+}
+
+/// Issue 25, item 5: every path field of a world spec (`|wordnet=` too) is read only from
+/// `--data-dir`, with one answer whether the path exists or not.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_path_of_a_world_spec_stays_in_the_data_dir() {
+    let data = std::env::temp_dir().join(format!("feedtta-web-data-{}", std::process::id()));
+    std::fs::create_dir_all(data.join("r2r")).unwrap();
+    let options = feedtta::web::ServeOptions {
+        data_dir: Some(data.clone()),
+        ..feedtta::web::ServeOptions::default()
+    };
+    let (app, _, _) = app_with("wordnet", options);
+    let inside = data.join("r2r").canonicalize().unwrap();
+    let mut answers = Vec::new();
+    for field in ["wordnet", "bbox", "connectivity"] {
+        for p in ["/etc/passwd", "/etc", "/no/such/dir"] {
+            let world = format!("r2r:{}|{field}={p}", inside.display());
+            let (s, v) = json_of(
+                &app,
+                post("/api/sessions", json!({"name": "w1", "world": world})),
+            )
+            .await;
+            assert_eq!(s, StatusCode::BAD_REQUEST, "{field}={p}: {v}");
+            assert!(!v.to_string().contains("/etc"), "{v}");
+            answers.push(v);
+        }
+    }
+    assert!(answers.windows(2).all(|w| w[0] == w[1]), "{answers:?}");
+    let _ = std::fs::remove_dir_all(&data);
+}
+
+/// Issue 25, item 9: a locked session's 409 and a corrupt session's row say which session,
+/// not where it lives on the server or what its lock file holds.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn errors_name_the_session_not_its_path() {
+    let (app, _, root) = app("no-paths");
+    let settings = feedtta::session::NewSession {
+        world: "synth:7".into(),
+        split: feedtta::world::Split::ValUnseen,
+        policy: policy(),
+        learner: feedtta::learn::LearnerConfig::default(),
+        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
+        seed: 1,
+        episodes: Some(4),
+        checkpoint_every: 2,
+        trajectories: None,
+    };
+    let dir = root.join("held");
+    let held = tokio::task::spawn_blocking(move || {
+        feedtta::session::Session::create(&dir, &settings).unwrap()
+    })
+    .await
+    .unwrap();
+    let (s, v) = json_of(&app, get("/api/sessions/held")).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{v}");
+    let text = v.to_string();
+    assert!(text.contains("`held`"), "{text}");
+    let root_text = root.display().to_string();
+    assert!(
+        !text.contains(&root_text) && !text.contains("pid "),
+        "{text}"
+    );
+    drop(held);
+    std::fs::create_dir_all(root.join("broken")).unwrap();
+    std::fs::write(root.join("broken/session.json"), "{not json").unwrap();
+    let (s, list, _) = send(&app, get("/api/sessions")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(list.contains("broken"), "{list}");
+    assert!(!list.contains(&root_text), "{list}");
+    let (_, page, _) = send(&app, get("/")).await;
+    assert!(!page.contains(&root_text), "{page}");
+}
+
+/// Issue 25, item 4: creations per minute and open sessions are capped (429 and 503, each
+/// saying why), and the page's form offers every method of the engine's list.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn creations_and_open_sessions_are_capped() {
+    let options = feedtta::web::ServeOptions {
+        creates_per_minute: 3,
+        max_open_sessions: 2,
+        ..feedtta::web::ServeOptions::default()
+    };
+    let (app, state, _) = app_with("caps", options);
+    create(&app, "c1", 3).await;
+    create(&app, "c2", 3).await;
+    let body = json!({"name": "c3", "world": "synth:7", "episodes": 3});
+    let (s, v) = json_of(&app, post("/api/sessions", body.clone())).await;
+    assert_eq!(s, StatusCode::SERVICE_UNAVAILABLE, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .unwrap()
+            .contains("too many open sessions"),
+        "{v}"
+    );
+    let s2 = Arc::clone(&state);
+    tokio::task::spawn_blocking(move || s2.hub.close_idle(Duration::ZERO))
+        .await
+        .unwrap();
+    assert_eq!(state.hub.open_count(), 0);
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "c4", "world": "synth:7", "episodes": 3}),
+        ),
+    )
+    .await;
+    assert_eq!(
+        s,
+        StatusCode::TOO_MANY_REQUESTS,
+        "the fourth creation in a minute: {v}"
+    );
+    assert!(v["error"].as_str().unwrap().contains("try again in"), "{v}");
+    let (_, page, _) = send(&app, get("/")).await;
+    for (_, m) in feedtta::learn::Method::ALL {
+        assert!(page.contains(&format!("<option>{m}</option>")), "{m}");
+    }
+}
+
+/// Issue 25, item 6: a refused command republishes the session's view, so a page that
+/// showed a stale state (after a refusal that logged what was owed) catches up.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_refused_command_republishes_the_view() {
+    let (app, state, _) = app("republish");
+    let v = create(&app, "r1", 4).await;
+    let answer = |client: &str| {
+        json!({"episode_id": v["pending"]["episode_id"], "seq": v["pending"]["seq"],
+               "feedback": "fail", "client": client})
+    };
+    let (s, r) = json_of(&app, post("/api/sessions/r1/feedback", answer("tab-1"))).await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    let worker = state.hub.get_open("r1").unwrap();
+    let before = worker.snapshot().version;
+    // The same answer from another tab: stale, refused by the session.
+    let (s, r) = json_of(&app, post("/api/sessions/r1/feedback", answer("tab-2"))).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{r}");
+    assert!(
+        worker.snapshot().version > before,
+        "no new snapshot after the refusal"
+    );
 }

@@ -58,9 +58,10 @@ pub struct ServeArgs {
     /// Sessions created per minute; more are answered 429.
     #[arg(long, default_value_t = 60, value_name = "N")]
     pub creates_per_minute: usize,
-    /// Live-refresh streams open at once; more are refused (pages work without them).
-    #[arg(long, default_value_t = 128)]
-    pub max_streams: usize,
+    /// Live-refresh streams open at once; more are refused (pages work without them)
+    /// [default: 128, or half the connections when the open-file limit allows fewer].
+    #[arg(long, value_name = "N")]
+    pub max_streams: Option<usize>,
     /// Seconds a client may take to send a request's headers, and again its body.
     #[arg(long, default_value_t = 10, value_name = "SECONDS")]
     pub header_timeout: u64,
@@ -210,7 +211,9 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
             head_timeout: Duration::from_secs(a.header_timeout.max(1)),
             idle_timeout: Duration::from_secs(a.idle_timeout.max(16)),
         },
-        max_streams: a.max_streams,
+        max_streams: a
+            .max_streams
+            .unwrap_or_else(|| 128.min(budget.connections / 2)),
         max_open_sessions: budget.open_sessions,
         creates_per_minute: a.creates_per_minute.max(1),
     };

@@ -284,6 +284,18 @@ mod tests {
     use super::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
 
+    /// Issue 25, item 4: aliases of one world share its cached base policy, so a server
+    /// trains it once however the request spells it.
+    #[test]
+    fn aliases_share_one_cached_base_policy() {
+        let canon = base_policy_path("synth:7");
+        for alias in ["synth:07", "synth:+7", "synth:7:all"] {
+            assert_eq!(base_policy_path(alias), canon, "{alias}");
+        }
+        assert_ne!(base_policy_path("synth:7:none"), canon, "another world");
+        assert_ne!(base_policy_path("synth:8"), canon);
+    }
+
     /// Issue 14, item 11: many requests for one world train it once; trainings of
     /// different worlds never run more than `max` at a time.
     #[test]

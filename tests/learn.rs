@@ -35,7 +35,7 @@ fn base() -> &'static (Vec<f32>, feedtta::learn::pretrain::PretrainReport) {
             epochs: 6,
             ..PretrainConfig::default()
         };
-        pretrain(world(), &mut agent(), &config, &mut |_, _, _| {})
+        pretrain(world(), &mut agent(), &config, &mut |_, _, _| true).expect("never stopped")
     })
 }
 

@@ -589,3 +589,118 @@ fn a_create_that_cannot_even_lock_leaves_nothing_behind() {
     );
     assert!(stop(child).success());
 }
+
+/// Starts `serve` with its own empty cache (so every world's base policy must be trained),
+/// on a free port; gives the child, its base URL and the rest of its output.
+fn start_training_server(root: &Path, extra: &[&str]) -> Server {
+    let cache = root.join("cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    let mut child = feedtta()
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--token",
+            TOKEN,
+            "--sessions",
+        ])
+        .arg(root.join("sessions"))
+        .args(extra)
+        .env("FEEDTTA_CACHE", &cache)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let base = loop {
+        let line = lines.next().expect("the server printed its URL").unwrap();
+        if let Some(url) = line.strip_prefix("open: ") {
+            break url.split("/?token=").next().unwrap().to_string();
+        }
+    };
+    Server { child, base, lines }
+}
+
+/// A creation request on a raw connection (so the test can walk away from it).
+fn create_raw(addr: &str, name: &str, world: &str) -> TcpStream {
+    let mut c = TcpStream::connect(addr).unwrap();
+    let body = json!({"name": name, "world": world, "episodes": 3}).to_string();
+    write!(
+        c,
+        "POST /api/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    c
+}
+
+/// Waits (up to two minutes) for a line of the server's output containing `what`.
+fn wait_line(lines: &mut std::io::Lines<BufReader<std::process::ChildStdout>>, what: &str) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let what = what.to_string();
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            for line in lines.by_ref() {
+                let Ok(line) = line else { break };
+                if line.contains(&what) {
+                    let _ = tx.send(());
+                    return;
+                }
+            }
+        });
+        rx.recv_timeout(Duration::from_secs(120))
+            .unwrap_or_else(|_| panic!("the server never said `{what}`"));
+    });
+}
+
+/// Issue 25, item 4: a training a request started stops once its client has gone, the
+/// queue of worlds waiting to train is bounded (503), and SIGTERM during a training exits
+/// within seconds, not after it (150 s and more before).
+#[test]
+fn trainings_stop_when_nobody_waits_and_on_sigterm() {
+    let root = scratch("serve", "trainings");
+    let mut server = start_training_server(&root, &["--max-trainings-queued", "1"]);
+    let addr = server.base.trim_start_matches("http://").to_string();
+    let first = create_raw(&addr, "a", "synth:5");
+    wait_line(&mut server.lines, "training it for a request");
+    // Another world while one trains: refused, not queued without end.
+    let (s, v) = call(
+        "POST",
+        &format!("{}/api/sessions", server.base),
+        Some(json!({"name": "b", "world": "synth:6", "episodes": 3})),
+    );
+    assert_eq!(s, 503, "{v}");
+    assert!(
+        v["error"].as_str().unwrap().contains("waiting to train"),
+        "{v}"
+    );
+    drop(first);
+    wait_line(&mut server.lines, "training for synth:5 stopped");
+    assert!(!root.join("cache").read_dir().unwrap().any(|e| {
+        e.unwrap()
+            .file_name()
+            .to_string_lossy()
+            .ends_with(".safetensors")
+    }));
+    // The same world again (an alias of it), then SIGTERM while it trains.
+    let mut again = create_raw(&addr, "c", "synth:05");
+    wait_line(&mut server.lines, "training it for a request");
+    let t0 = Instant::now();
+    let mut child = server.child;
+    // SAFETY: kill(2) on a child we spawned and still own.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    again
+        .set_read_timeout(Some(Duration::from_secs(60)))
+        .unwrap();
+    let mut head = [0u8; 12];
+    again.read_exact(&mut head).unwrap();
+    assert_eq!(&head[9..12], b"503", "the waiting request is told");
+    assert!(child.wait().unwrap().success());
+    assert!(
+        t0.elapsed() < Duration::from_secs(30),
+        "SIGTERM took {:?}",
+        t0.elapsed()
+    );
+}

@@ -32,7 +32,7 @@ fn app_with(
         root.clone(),
         TOKEN.into(),
         "synth:7".into(),
-        Box::new(|_, p| Ok(p.map_or_else(policy, PathBuf::from))),
+        Box::new(|_, p, _| Ok(p.map_or_else(policy, PathBuf::from))),
         None,
         options,
     );
@@ -502,7 +502,7 @@ async fn a_retry_is_recognised_by_a_fresh_server() {
         root.clone(),
         TOKEN.into(),
         "synth:7".into(),
-        Box::new(|_, p| Ok(p.map_or_else(policy, PathBuf::from))),
+        Box::new(|_, p, _| Ok(p.map_or_else(policy, PathBuf::from))),
         None,
     );
     let app = feedtta::web::router(Arc::clone(&state));

@@ -52,7 +52,7 @@ fn serve(
         root.to_path_buf(),
         TOKEN.into(),
         "synth:7".into(),
-        Box::new(move |_, _| Ok(policy.clone())),
+        Box::new(move |_, _, _| Ok(policy.clone())),
         None,
         options,
     );

@@ -9,7 +9,9 @@ use clap::Args;
 
 use std::time::Duration;
 
-use feedtta::learn::base::{BaseSettings, Trainings, base_policy_path, train_base};
+use feedtta::learn::base::{
+    BaseError, BaseSettings, Trainings, base_policy_path, train_base_until,
+};
 use feedtta::web::ServeOptions;
 use feedtta::web::listen::{Budget, Limits};
 
@@ -58,6 +60,10 @@ pub struct ServeArgs {
     /// Sessions created per minute; more are answered 429.
     #[arg(long, default_value_t = 60, value_name = "N")]
     pub creates_per_minute: usize,
+    /// Worlds whose base policy may wait to be trained (one trains at a time); a request
+    /// for one more is answered 503.
+    #[arg(long, default_value_t = 4, value_name = "N")]
+    pub max_trainings_queued: usize,
     /// Live-refresh streams open at once; more are refused (pages work without them)
     /// [default: 128, or half the connections when the open-file limit allows fewer].
     #[arg(long, value_name = "N")]
@@ -132,30 +138,52 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&root).with_context(|| format!("creating {}", root.display()))?;
     // One training per world at a time, shared by every request waiting for it, one world
     // at a time (a training takes both cores).
-    let trainings = std::sync::Arc::new(Trainings::new(1));
+    let trainings = std::sync::Arc::new(Trainings::bounded(1, a.max_trainings_queued));
     let allow_training = !a.no_train;
-    let resolver: Box<feedtta::web::PolicyResolver> = Box::new(move |world, policy| {
+    let trainer = std::sync::Arc::clone(&trainings);
+    let resolver: Box<feedtta::web::PolicyResolver> = Box::new(move |world, policy, gone| {
+        use feedtta::learn::base::TrainingRefused;
+        use feedtta::web::Unresolved;
         if let Some(p) = policy {
             return Ok(PathBuf::from(p));
         }
         let path = base_policy_path(world);
         if !path.exists() && !allow_training {
-            return Err(format!(
+            return Err(Unresolved::Refused(format!(
                 "no cached base policy for {world}, and this server does not train one (`feedtta pretrain --world {world}` caches it)"
-            ));
+            )));
         }
-        trainings
-            .once(&path, || {
-                let w = load_world(world)?;
+        enum Failed {
+            Refused(TrainingRefused),
+            Other(anyhow::Error),
+        }
+        impl From<TrainingRefused> for Failed {
+            fn from(r: TrainingRefused) -> Failed {
+                Failed::Refused(r)
+            }
+        }
+        trainer
+            .once(&path, std::sync::Arc::clone(gone), |stop| {
+                let w = load_world(world).map_err(Failed::Other)?;
                 println!("no cached base policy for {world}: training it for a request");
                 // Trained and cached only: the session being created loads its copy.
                 let mut printer = TrainingPrinter::new(world);
-                train_base(&w, world, &BaseSettings::default(), &path, &mut |t| {
+                match train_base_until(&w, world, &BaseSettings::default(), &path, &mut |t| {
                     printer.show(t)
-                })?;
-                anyhow::Ok(())
+                }, stop)
+                {
+                    Ok(()) => Ok(()),
+                    Err(BaseError::Cancelled) => {
+                        println!("training for {world} stopped: nobody waits for it any more, or the server is stopping");
+                        Err(Failed::Refused(TrainingRefused::Cancelled))
+                    }
+                    Err(e) => Err(Failed::Other(e.into())),
+                }
             })
-            .map_err(|e| format!("{e:#}"))?;
+            .map_err(|e| match e {
+                Failed::Refused(r) => Unresolved::Busy(r.to_string()),
+                Failed::Other(e) => Unresolved::Refused(format!("{e:#}")),
+            })?;
         Ok(path)
     });
     a.rerun.check()?;
@@ -259,9 +287,11 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
                 }
             });
         }
-        feedtta::web::serve(listener, std::sync::Arc::clone(&state), async {
+        feedtta::web::serve(listener, std::sync::Arc::clone(&state), async move {
             stop_signal().await;
             println!("stopping: finishing requests in flight");
+            // A training in progress stops at its next batch rather than hold the exit.
+            trainings.stop();
         })
         .await
         .context("serving")?;

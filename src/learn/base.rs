@@ -20,6 +20,8 @@ pub enum BaseError {
     BadLearningRate(f32),
     #[error("--teacher-end must lie in [0, 1], not {0}")]
     BadTeacher(f32),
+    #[error("the training was stopped before it finished; nothing was written")]
+    Cancelled,
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
@@ -133,6 +135,19 @@ pub fn train_base(
     out: &Path,
     report: &mut dyn FnMut(Training<'_>),
 ) -> Result<(), BaseError> {
+    train_base_until(world, spec, settings, out, report, &|| false)
+}
+
+/// [`train_base`], stopped at the next batch once `stop()` says so (nothing is written
+/// then: [`BaseError::Cancelled`]).
+pub fn train_base_until(
+    world: &World,
+    spec: &str,
+    settings: &BaseSettings,
+    out: &Path,
+    report: &mut dyn FnMut(Training<'_>),
+    stop: &dyn Fn() -> bool,
+) -> Result<(), BaseError> {
     let mut config = PretrainConfig {
         seed: settings.seed,
         ..PretrainConfig::default()
@@ -176,8 +191,10 @@ pub fn train_base(
     );
     let total = world.tasks(Split::Train).len() * config.epochs;
     let (params, trained) = pretrain(world, &mut agent, &config, &mut |done, _, loss| {
-        report(Training::Episodes { done, total, loss })
-    });
+        report(Training::Episodes { done, total, loss });
+        !stop()
+    })
+    .ok_or(BaseError::Cancelled)?;
     report(Training::Done(&trained));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         create_dir(dir)?;
@@ -186,7 +203,7 @@ pub fn train_base(
         vocabulary: world.vocabulary(Split::Train).into_iter().collect(),
         pretrain: serde_json::to_value(&config).ok(),
         report: serde_json::to_value(&trained).ok(),
-        ..CheckpointMeta::new(&model, &params, spec)
+        ..CheckpointMeta::new(&model, &params, &crate::world::spec::canonical(spec))
     };
     save(out, &model, &params, &meta)?;
     report(Training::Saved(out));
@@ -233,46 +250,137 @@ pub fn load_or_train(
 }
 
 /// Trainings of base policies shared by everyone who asks (a server's requests): one per
-/// world at a time, however many wait for it, and at most `max` worlds at once; whoever
-/// comes after a training finds the cached checkpoint and loads it.
+/// world at a time, however many wait for it; at most `max` worlds training at once and at
+/// most `max_worlds` worlds waiting or training (more are refused, not queued without end).
+/// A training stops at its next batch when everyone who asked for it has gone (a client
+/// that left) or when [`Trainings::stop`] is called (a server shutting down).
 pub struct Trainings {
-    /// One lock per cache file: held while that world trains.
-    per_world:
-        std::sync::Mutex<std::collections::HashMap<PathBuf, std::sync::Arc<std::sync::Mutex<()>>>>,
+    /// Per cache file: the lock held while that world trains, and the callers waiting for
+    /// it, each with the flag that says it has gone.
+    per_world: std::sync::Mutex<std::collections::HashMap<PathBuf, std::sync::Arc<WorldQueue>>>,
     running: std::sync::Mutex<usize>,
     freed: std::sync::Condvar,
     max: usize,
+    max_worlds: usize,
+    stopping: std::sync::atomic::AtomicBool,
+}
+
+#[derive(Default)]
+struct WorldQueue {
+    lock: std::sync::Mutex<()>,
+    waiting: std::sync::Mutex<Vec<std::sync::Arc<std::sync::atomic::AtomicBool>>>,
+}
+
+/// Why [`Trainings::once`] did not train.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TrainingRefused {
+    #[error("{0} worlds are already waiting to train their base policy; try again later")]
+    QueueFull(usize),
+    #[error("the training was stopped (everyone who asked for it left, or the server is stopping)")]
+    Cancelled,
 }
 
 impl Trainings {
     pub fn new(max: usize) -> Trainings {
+        Trainings::bounded(max, 4)
+    }
+
+    /// At most `max` trainings at once, and `max_worlds` worlds waiting or training.
+    pub fn bounded(max: usize, max_worlds: usize) -> Trainings {
         Trainings {
             per_world: std::sync::Mutex::new(std::collections::HashMap::new()),
             running: std::sync::Mutex::new(0),
             freed: std::sync::Condvar::new(),
             max: max.max(1),
+            max_worlds: max_worlds.max(1),
+            stopping: std::sync::atomic::AtomicBool::new(false),
         }
     }
 
+    /// Stops every training at its next batch, and refuses new ones.
+    pub fn stop(&self) {
+        self.stopping
+            .store(true, std::sync::atomic::Ordering::SeqCst);
+        self.freed.notify_all();
+    }
+
     /// Runs `train` unless `path` exists (checked again once this world's turn comes), one
-    /// caller per `path` at a time and at most `max` trainings at once. Blocking.
-    pub fn once<E>(&self, path: &Path, train: impl FnOnce() -> Result<(), E>) -> Result<(), E> {
-        let world = {
+    /// caller per `path` at a time and at most `max` trainings at once. `gone` is set when
+    /// this caller no longer wants the answer; `train` is handed the question "should I
+    /// stop?" (true once every caller waiting for this world has gone, or on
+    /// [`Trainings::stop`]) and says how it ended. Blocking.
+    pub fn once<E: From<TrainingRefused>>(
+        &self,
+        path: &Path,
+        gone: std::sync::Arc<std::sync::atomic::AtomicBool>,
+        train: impl FnOnce(&dyn Fn() -> bool) -> Result<(), E>,
+    ) -> Result<(), E> {
+        use std::sync::atomic::Ordering;
+        if self.stopping.load(Ordering::SeqCst) {
+            return Err(TrainingRefused::Cancelled.into());
+        }
+        let queue = {
             let mut map = self.per_world.lock().unwrap_or_else(|p| p.into_inner());
+            // Worlds nobody waits for any more leave the map.
+            map.retain(|_, q| std::sync::Arc::strong_count(q) > 1);
+            if !map.contains_key(path) && map.len() >= self.max_worlds {
+                return Err(TrainingRefused::QueueFull(map.len()).into());
+            }
             std::sync::Arc::clone(map.entry(path.to_path_buf()).or_default())
         };
-        let _mine = world.lock().unwrap_or_else(|p| p.into_inner());
+        queue
+            .waiting
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(std::sync::Arc::clone(&gone));
+        let result = self.turn(path, &queue, train);
+        queue
+            .waiting
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .retain(|g| !std::sync::Arc::ptr_eq(g, &gone));
+        result
+    }
+
+    fn turn<E: From<TrainingRefused>>(
+        &self,
+        path: &Path,
+        queue: &WorldQueue,
+        train: impl FnOnce(&dyn Fn() -> bool) -> Result<(), E>,
+    ) -> Result<(), E> {
+        use std::sync::atomic::Ordering;
+        let _mine = queue.lock.lock().unwrap_or_else(|p| p.into_inner());
         if path.exists() {
             return Ok(());
         }
+        let stop = || {
+            self.stopping.load(Ordering::SeqCst)
+                || queue
+                    .waiting
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .iter()
+                    .all(|g| g.load(Ordering::SeqCst))
+        };
         {
             let mut running = self.running.lock().unwrap_or_else(|p| p.into_inner());
             while *running >= self.max {
-                running = self.freed.wait(running).unwrap_or_else(|p| p.into_inner());
+                if stop() {
+                    return Err(TrainingRefused::Cancelled.into());
+                }
+                running = self
+                    .freed
+                    .wait_timeout(running, std::time::Duration::from_millis(200))
+                    .map(|(g, _)| g)
+                    .unwrap_or_else(|p| p.into_inner().0);
             }
             *running += 1;
         }
-        let result = train();
+        let result = if stop() {
+            Err(TrainingRefused::Cancelled.into())
+        } else {
+            train(&stop)
+        };
         *self.running.lock().unwrap_or_else(|p| p.into_inner()) -= 1;
         self.freed.notify_one();
         result
@@ -314,15 +422,16 @@ mod tests {
                 let (trainings, runs, now, peak, dir) = (&trainings, &runs, &now, &peak, &dir);
                 s.spawn(move || {
                     let path = dir.join(format!("w{}.safetensors", i % 3));
+                    let gone = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
                     trainings
-                        .once(&path, || {
+                        .once(&path, gone, |_| {
                             runs.fetch_add(1, Ordering::SeqCst);
                             let n = now.fetch_add(1, Ordering::SeqCst) + 1;
                             peak.fetch_max(n, Ordering::SeqCst);
                             std::thread::sleep(std::time::Duration::from_millis(30));
                             std::fs::write(&path, b"trained").unwrap();
                             now.fetch_sub(1, Ordering::SeqCst);
-                            Ok::<(), ()>(())
+                            Ok::<(), TrainingRefused>(())
                         })
                         .unwrap();
                     assert!(path.exists());

@@ -71,15 +71,16 @@ pub struct PretrainReport {
     pub seconds: f64,
 }
 
-/// Progress callback: (tasks done, tasks total, running loss).
-pub type Progress<'a> = dyn FnMut(usize, usize, f64) + 'a;
+/// Progress callback: (tasks done, tasks total, running loss) → whether to go on (`false`
+/// stops the training after this batch, and [`pretrain`] gives `None`).
+pub type Progress<'a> = dyn FnMut(usize, usize, f64) -> bool + 'a;
 
 pub fn pretrain(
     world: &World,
     agent: &mut Agent,
     config: &PretrainConfig,
     progress: &mut Progress<'_>,
-) -> (Vec<f32>, PretrainReport) {
+) -> Option<(Vec<f32>, PretrainReport)> {
     let started = std::time::Instant::now();
     let model: Model = agent.model.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
@@ -183,7 +184,9 @@ pub fn pretrain(
             }
             clip_norm(&mut grads, config.grad_clip);
             adam.step(&mut params, &grads);
-            progress(done, total, loss_sum / steps.max(1) as f64);
+            if !progress(done, total, loss_sum / steps.max(1) as f64) {
+                return None;
+            }
         }
         epochs.push(EpochStats {
             epoch,
@@ -214,5 +217,5 @@ pub fn pretrain(
         val_unseen,
         seconds: started.elapsed().as_secs_f64(),
     };
-    (params, report)
+    Some((params, report))
 }

@@ -131,9 +131,11 @@ pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String,
     let name = req.name.trim().to_string();
     state.hub.dir_of(&name)?;
     let s = Arc::clone(state);
-    blocking(move || {
-        let policy = (s.resolver)(&world, policy.as_deref().and_then(|p| p.to_str()))
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+    // Dropped with this future if the client leaves while its base policy trains.
+    let gone = super::GoneOnDrop(Arc::new(std::sync::atomic::AtomicBool::new(false)));
+    let flag = Arc::clone(&gone.0);
+    let created = blocking(move || {
+        let policy = (s.resolver)(&world, policy.as_deref().and_then(|p| p.to_str()), &flag)?;
         let new = settings
             .build(policy)
             .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
@@ -155,7 +157,9 @@ pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String,
         })?;
         Ok(name)
     })
-    .await
+    .await;
+    drop(gone);
+    created
 }
 
 pub async fn sessions_create_form(

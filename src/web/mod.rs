@@ -40,8 +40,40 @@ pub const MAX_BODY: usize = 16 * 1024;
 const COOKIE: &str = "feedtta_token";
 
 /// Resolves the policy a new session starts from: the world's base policy when the request
-/// names none. Given by the binary (which may train it once); blocking.
-pub type PolicyResolver = dyn Fn(&str, Option<&str>) -> Result<PathBuf, String> + Send + Sync;
+/// names none. Given by the binary (which may train it once); blocking. The flag is set
+/// once the request's client has gone, so a training nobody waits for any more can stop.
+pub type PolicyResolver = dyn Fn(&str, Option<&str>, &Arc<std::sync::atomic::AtomicBool>) -> Result<PathBuf, Unresolved>
+    + Send
+    + Sync;
+
+/// Why no policy was found for a new session.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Unresolved {
+    /// The request cannot be met as asked (400): no cached policy and no training here.
+    #[error("{0}")]
+    Refused(String),
+    /// Not now (503): the training queue is full, or it was stopped.
+    #[error("{0}")]
+    Busy(String),
+}
+
+impl From<Unresolved> for ApiError {
+    fn from(u: Unresolved) -> ApiError {
+        match u {
+            Unresolved::Refused(m) => ApiError::new(StatusCode::BAD_REQUEST, m),
+            Unresolved::Busy(m) => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, m),
+        }
+    }
+}
+
+/// Sets its flag when dropped: with the request's future (the client left) or after it.
+pub(crate) struct GoneOnDrop(pub(crate) Arc<std::sync::atomic::AtomicBool>);
+
+impl Drop for GoneOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
 
 /// How a server bounds what requests may make it do.
 #[derive(Debug, Clone)]

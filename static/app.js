@@ -163,6 +163,14 @@
   source.addEventListener("update", (e) => {
     try {
       const data = JSON.parse(e.data);
+      if (root.dataset.busy === "1" && data.predictor_busy) {
+        // The predictor at work: its progress, without reloading the page each slice.
+        const p = document.getElementById("progress");
+        if (p) p.textContent = data.answered + " / " + data.episodes + " answered";
+        const bar = document.querySelector(".progress progress");
+        if (bar) bar.value = data.answered;
+        return;
+      }
       if (data.next_seq !== seq && !busy) {
         say("updated elsewhere — refreshing");
         reload();

@@ -944,3 +944,63 @@ async fn a_refused_command_republishes_the_view() {
         "no new snapshot after the refusal"
     );
 }
+
+/// Issue 25, item 4: `budget: 0` makes the predictor answer every episode. One request does
+/// at most a slice of that work ([`feedtta::session::SETTLE_CHUNK`] answers); the worker
+/// gives the rest between requests, publishing its progress, and a person's answer meanwhile
+/// is told to wait. The log replays as any other.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_predictors_answers_are_given_in_the_background() {
+    let (app, state, root) = app("background");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "b0", "world": "synth:7", "episodes": 120, "seed": 3, "budget": 0}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let answered = v["answered"].as_u64().unwrap() as usize;
+    assert!(
+        answered <= feedtta::session::SETTLE_CHUNK,
+        "the creation gave {answered} answers itself"
+    );
+    let mut seen_busy = v["predictor_busy"] == true;
+    let t0 = std::time::Instant::now();
+    let last = loop {
+        let (_, st) = json_of(&app, get("/api/sessions/b0")).await;
+        if st["predictor_busy"] == true {
+            seen_busy = true;
+            assert!(st["pending"].is_null(), "{st}");
+            // Nothing is a person's to answer yet.
+            let (s, r) = json_of(
+                &app,
+                post(
+                    "/api/sessions/b0/skip",
+                    json!({"episode_id": "x_0", "seq": st["next_seq"]}),
+                ),
+            )
+            .await;
+            assert!(
+                s == StatusCode::CONFLICT || s == StatusCode::BAD_REQUEST,
+                "{s} {r}"
+            );
+        }
+        if st["answered"] == 120 {
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(300), "{st}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(seen_busy, "the predictor's work was seen under way");
+    assert!(
+        last["pending"].is_null() && last["predictor_busy"] == false,
+        "{last}"
+    );
+    let (_, page, _) = send(&app, get("/s/b0")).await;
+    assert!(page.contains("All 120 episodes are answered"), "{page}");
+    state.hub.close_all();
+    let report = feedtta::session::replay(&root.join("b0"), &mut |_, _| {}, None).expect("replays");
+    assert_eq!(report.answers, 120);
+}

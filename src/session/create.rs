@@ -28,6 +28,16 @@ fn file_name(path: &Path) -> String {
 impl Session {
     /// Creates `dir` as a new session (copying the policy into it) and opens it.
     pub fn create(dir: &Path, new: &NewSession) -> Result<Session, SessionError> {
+        Session::create_bounded(dir, new, None)
+    }
+
+    /// [`Session::create`], giving at most `settle_limit` of the predictor's answers owed
+    /// (see [`Session::set_settle_limit`]).
+    pub fn create_bounded(
+        dir: &Path,
+        new: &NewSession,
+        settle_limit: Option<usize>,
+    ) -> Result<Session, SessionError> {
         let name = dir
             .file_name()
             .and_then(|n| n.to_str())
@@ -109,7 +119,18 @@ impl Session {
             }
         };
         let written = Session::write_new(
-            dir, new, name, lock, world, learner, model, params, meta, external, episodes,
+            dir,
+            new,
+            name,
+            lock,
+            world,
+            learner,
+            model,
+            params,
+            meta,
+            external,
+            episodes,
+            settle_limit,
         );
         if written.is_err() {
             // A failed create leaves nothing behind (a full disk, say): the directory if
@@ -150,6 +171,7 @@ impl Session {
         meta: checkpoint::CheckpointMeta,
         external: Option<(Vec<u8>, Vec<ResultEntry>)>,
         episodes: usize,
+        settle_limit: Option<usize>,
     ) -> Result<Session, SessionError> {
         let copy = dir.join(store::POLICY_FILE);
         checkpoint::save(&copy, &model, &params, &meta)?;
@@ -201,6 +223,7 @@ impl Session {
         let entries = external.map(|(_, e)| e);
         let mut session =
             Session::assemble(dir, config, world, model, params, entries, Some(store));
+        session.set_settle_limit(settle_limit);
         session.advance();
         // The first episodes are always asked (the asker's warm-up), but the rule is the
         // session's to apply, not this function's to assume.

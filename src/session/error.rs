@@ -21,6 +21,10 @@ pub enum SessionError {
     ChosenToAsk(EpisodeRef),
     #[error("nothing to undo")]
     NothingToUndo,
+    #[error(
+        "the predictor is still answering the episodes it was not asked about ({answered} of {total} answered); the next one for a person comes when it is done"
+    )]
+    PredictorBusy { answered: usize, total: usize },
     #[error("the session is finished: all {total} episodes are answered")]
     SessionFinished { total: usize },
     #[error("{path}: {source}")]

@@ -156,7 +156,16 @@ pub struct Session {
     warnings: Vec<String>,
     /// The results file's entries, for an external session.
     external: Option<Arc<Vec<ResultEntry>>>,
+    /// At most this many of the predictor's answers per command (the rest are owed, for a
+    /// [`Worker`] to give in the background); `None`: all of them at once.
+    settle_limit: Option<usize>,
 }
+
+/// How many of the predictor's answers a worker gives at a time: one command (a person's
+/// answer, a session being opened or created) does at most this much of that work, and the
+/// worker gives the rest between requests, publishing its progress. With `budget: 0` on a
+/// 1,200-episode stream, that is 75 slices of about 0.2 s rather than one 13 s request.
+pub const SETTLE_CHUNK: usize = 16;
 
 impl std::fmt::Debug for Session {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -174,6 +183,12 @@ impl Session {
     /// Every file is checked before any is touched; a torn final line of the log is then
     /// set aside (see [`store`]) and reported in [`Session::resume_info`].
     pub fn open(dir: &Path) -> Result<Session, SessionError> {
+        Session::open_bounded(dir, None)
+    }
+
+    /// [`Session::open`], giving at most `settle_limit` of the predictor's answers owed
+    /// (see [`Session::set_settle_limit`]).
+    pub fn open_bounded(dir: &Path, settle_limit: Option<usize>) -> Result<Session, SessionError> {
         let t0 = Instant::now();
         let config = store::read_config(dir)?;
         let lock = store::lock(dir)?;
@@ -197,6 +212,7 @@ impl Session {
             ));
         }
         session.store = Some(store::Store::open(dir, lock, &log)?);
+        session.settle_limit = settle_limit;
         session.advance();
         let events = session.events.len();
         // A crash may have come between a person's answer and the predictor's after it.
@@ -250,6 +266,7 @@ impl Session {
             use_checkpoints: true,
             resume: ResumeInfo::default(),
             warnings: Vec::new(),
+            settle_limit: None,
             external: external.map(Arc::new),
         }
     }
@@ -390,8 +407,13 @@ impl Session {
                 )));
             }
             // A person answers only what is shown: the episodes before it that the
-            // predictor answers come first (they are pending only if logging them failed).
+            // predictor answers come first (they are pending if logging them failed, or
+            // while a worker gives them in the background).
             self.settle()?;
+            if self.owes() {
+                let (answered, total) = self.progress();
+                return Err(SessionError::PredictorBusy { answered, total });
+            }
         }
         let at = self.step(command, client)?;
         if let Err(e) = self.settle() {
@@ -434,15 +456,35 @@ impl Session {
     }
 
     /// Logs the predictor's answers to the pending episodes not chosen to ask, until one is
-    /// (or the stream ends).
+    /// (or the stream ends), at most the session's settle limit of them.
     fn settle(&mut self) -> Result<(), SessionError> {
-        while let Some(p) = &self.pending
+        self.settle_some(self.settle_limit.unwrap_or(usize::MAX))
+            .map(|_| ())
+    }
+
+    /// Logs up to `max` of the predictor's answers owed; returns how many.
+    pub fn settle_some(&mut self, max: usize) -> Result<usize, SessionError> {
+        let mut n = 0;
+        while n < max
+            && let Some(p) = &self.pending
             && !p.judged.ask
         {
             let episode = p.episode.clone();
             self.step(Command::Auto { episode }, None)?;
+            n += 1;
         }
-        Ok(())
+        Ok(n)
+    }
+
+    /// Whether the pending episode is the predictor's to answer: answers are owed before a
+    /// person has anything to answer.
+    pub fn owes(&self) -> bool {
+        self.pending.as_ref().is_some_and(|p| !p.judged.ask)
+    }
+
+    /// At most `limit` of the predictor's answers per command from now on (`None`: all).
+    pub fn set_settle_limit(&mut self, limit: Option<usize>) {
+        self.settle_limit = limit;
     }
 
     fn answer(

@@ -122,7 +122,12 @@ pub struct View {
     /// The sequence number the next event gets (an undo names it).
     pub next_seq: u64,
     pub can_undo: bool,
+    /// The episode for a person to answer; `None` when the session is finished, or while
+    /// the predictor gives its answers owed before the next one ([`View::predictor_busy`]).
     pub pending: Option<PendingView>,
+    /// The predictor is answering the episodes it was not asked about (in the background,
+    /// a slice at a time); `progress` grows as it goes.
+    pub predictor_busy: bool,
     pub curves: SessionCurves,
     pub feedback_sr: Option<f64>,
     pub ground_truth_sr: Option<f64>,
@@ -141,7 +146,8 @@ impl View {
         let world: &Arc<World> = session.world();
         let config = session.config();
         let summary = session.summary();
-        let pending = session.pending().map(|p| {
+        let predictor_busy = session.owes();
+        let pending = session.pending().filter(|_| !predictor_busy).map(|p| {
             let ep = &world.episodes(config.split)[p.task.episode];
             let scene = &world.scenes[ep.scene];
             PendingView {
@@ -222,6 +228,7 @@ impl View {
             // Undo reverts a person's answer (the predictor's go with it).
             can_undo: person.is_some(),
             pending,
+            predictor_busy,
             feedback_sr: summary.feedback_sr,
             ground_truth_sr: summary.metrics.as_ref().map(|m| m.sr),
             base_sr: summary.base_metrics.as_ref().map(|m| m.sr),

@@ -140,8 +140,46 @@ impl Worker {
             .spawn(move || {
                 let publish = publisher;
                 let mut version = publish.borrow().version;
-                for (request, reply) in rx {
+                // What the front ends see: published after every change and every refusal.
+                let republish = |session: &Session, version: &mut u64| {
+                    *version += 1;
+                    publish.send_replace(Snapshot {
+                        version: *version,
+                        view: Arc::new(View::of(session)),
+                    });
+                };
+                // Owed predictor answers are given a slice at a time between requests, so
+                // no request waits for all of them; after a failure (a full disk) they wait
+                // for the next request.
+                session.set_settle_limit(Some(super::SETTLE_CHUNK));
+                let mut stalled = false;
+                loop {
+                    let next = if session.owes() && !stalled {
+                        match rx.try_recv() {
+                            Ok(r) => Some(r),
+                            Err(mpsc::TryRecvError::Empty) => None,
+                            Err(mpsc::TryRecvError::Disconnected) => break,
+                        }
+                    } else {
+                        match rx.recv() {
+                            Ok(r) => Some(r),
+                            Err(_) => break,
+                        }
+                    };
                     let before = session.events().len();
+                    let Some((request, reply)) = next else {
+                        if session.settle_some(super::SETTLE_CHUNK).is_err() {
+                            stalled = true;
+                        }
+                        if let Some(o) = observer.as_mut() {
+                            for event in &session.events()[before..] {
+                                let _ = o(&session, event);
+                            }
+                        }
+                        republish(&session, &mut version);
+                        continue;
+                    };
+                    stalled = false;
                     let mut outcome = apply(&mut session, request);
                     let refused = outcome.is_err();
                     if let Ok(applied) = &mut outcome
@@ -156,11 +194,7 @@ impl Worker {
                                 }
                             }
                         }
-                        version += 1;
-                        publish.send_replace(Snapshot {
-                            version,
-                            view: Arc::new(View::of(&session)),
-                        });
+                        republish(&session, &mut version);
                     } else if refused {
                         // A refused command may still have logged what was owed before it
                         // (the predictor's answers, once the disk has room again): every
@@ -170,11 +204,7 @@ impl Worker {
                                 let _ = o(&session, event);
                             }
                         }
-                        version += 1;
-                        publish.send_replace(Snapshot {
-                            version,
-                            view: Arc::new(View::of(&session)),
-                        });
+                        republish(&session, &mut version);
                     }
                     // A client that went away does not undo what was applied.
                     reply(outcome);
@@ -273,6 +303,13 @@ fn apply(session: &mut Session, request: Request) -> Outcome {
                     }
                 }
                 SessionError::SessionFinished { .. } => Refusal::Finished(e.to_string()),
+                // Nothing is pending for a person yet: the client is shown the state as it
+                // is (the predictor at work) and answers when its next episode comes.
+                SessionError::PredictorBusy { .. } => Refusal::Stale {
+                    message: e.to_string(),
+                    pending: None,
+                    next_seq: session.next_seq(),
+                },
                 SessionError::NothingToUndo => Refusal::NothingToUndo,
                 other if other.is_disk_full() => Refusal::NoSpace(other.to_string()),
                 other => Refusal::Failed(other.to_string()),

@@ -244,7 +244,11 @@ impl App {
             return None;
         }
         let Some(p) = &view.pending else {
-            self.message = Some("the session is finished (u undoes the last answer)".into());
+            self.message = Some(match view.predictor_busy {
+                true => "the predictor is still answering; your next episode comes when it is done"
+                    .into(),
+                false => "the session is finished (u undoes the last answer)".into(),
+            });
             return None;
         };
         let episode = p.episode.clone();

@@ -83,6 +83,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
             draw_panorama(frame, app, p, pano);
             draw_steps(frame, app, p, steps);
         }
+        None if view.predictor_busy => draw_predicting(frame, view, instr.union(main).union(steps)),
         None => draw_finished(frame, app, view, instr.union(main).union(steps)),
     }
     draw_curves(frame, app, view, curves);
@@ -541,6 +542,27 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let keys = Line::from(keys);
     frame.render_widget(
         Paragraph::new(vec![Line::from(scrub), dist, keys]).wrap(Wrap { trim: false }),
+        area,
+    );
+}
+
+/// While the predictor answers the episodes it was not asked about, in slices between
+/// requests: the count moves, and the next episode for a person comes when it is done.
+fn draw_predicting(frame: &mut Frame, view: &View, area: Rect) {
+    let (done, total) = view.progress;
+    let text = vec![
+        Line::from(""),
+        Line::from("The predictor is answering the episodes it was not asked about.".bold()),
+        Line::from(format!(
+            "{done} of {total} answered; your next episode comes when it is done."
+        )),
+    ];
+    frame.render_widget(
+        Paragraph::new(text).alignment(Alignment::Center).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" predictor at work "),
+        ),
         area,
     );
 }

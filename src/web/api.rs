@@ -69,6 +69,7 @@ fn state_json(view: &View) -> serde_json::Value {
         "episodes": view.progress.1,
         "next_seq": view.next_seq,
         "pending": pending,
+        "predictor_busy": view.predictor_busy,
         "feedback_sr": view.feedback_sr,
         "sr": view.ground_truth_sr,
         "base_sr": view.base_sr,

@@ -147,7 +147,7 @@ impl Hub {
             return Ok(Arc::clone(w));
         }
         self.reserve()?;
-        let session = match Session::open(&dir) {
+        let session = match Session::open_bounded(&dir, Some(crate::session::SETTLE_CHUNK)) {
             Ok(s) => s,
             Err(e) => {
                 self.release();
@@ -186,7 +186,7 @@ impl Hub {
         let slot = self.slot(name);
         let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
         self.reserve()?;
-        let session = match Session::create(&dir, new) {
+        let session = match Session::create_bounded(&dir, new, Some(crate::session::SETTLE_CHUNK)) {
             Ok(s) => s,
             Err(e) => {
                 self.release();

@@ -134,6 +134,8 @@ struct SessionPage {
     base_sr: String,
     last_update: String,
     finished: bool,
+    /// The predictor is answering the episodes it was not asked about (progress moves).
+    busy: bool,
     last_event: String,
     /// The predictor's guess for the pending episode, in words (shown on request).
     guess: Option<String>,
@@ -222,7 +224,8 @@ pub async fn session_show(
         last_update: view
             .last_update_us
             .map_or("–".into(), |u| format!("{:.2} ms", u / 1e3)),
-        finished: view.pending.is_none(),
+        finished: view.pending.is_none() && !view.predictor_busy,
+        busy: view.predictor_busy,
         // After an answer, what the predictor had guessed for it.
         last_event: match &view.last_answer {
             Some(a) => a.describe(),
@@ -481,6 +484,7 @@ pub async fn events_stream(
                 "next_seq": snap.view.next_seq,
                 "answered": snap.view.progress.0,
                 "episodes": snap.view.progress.1,
+                "predictor_busy": snap.view.predictor_busy,
             });
             Some((
                 Ok(SseEvent::default().event("update").data(data.to_string())),

@@ -33,7 +33,7 @@ pub fn result_entry(
     task: TaskRef,
     rollout: &crate::policy::agent::Rollout,
 ) -> Value {
-    let ep = &world.episodes(split)[task.episode];
+    let ep = world.episode(split, task).0;
     let mut entry = serde_json::json!({
         "instr_id": ep.instr_id(task.instruction),
         "trajectory": rollout.trajectory.trajectory,
@@ -194,8 +194,7 @@ fn check_entry(
     if found != split {
         return Err(format!("the instruction belongs to {found}, not {split}"));
     }
-    let episode = &world.episodes(split)[task.episode];
-    let scene = &world.scenes[episode.scene];
+    let (episode, scene) = world.episode(split, task);
     let points = item
         .get("trajectory")
         .and_then(Value::as_array)
@@ -278,8 +277,7 @@ pub fn score_results(world: &World, split: Split, results: &Results) -> (Metrics
         .entries
         .iter()
         .map(|e| {
-            let episode = &world.episodes(split)[e.task.episode];
-            let scene = &world.scenes[episode.scene];
+            let (episode, scene) = world.episode(split, e.task);
             let predicted = match episode.goal {
                 Goal::Object { .. } => e.pred_object,
                 Goal::Viewpoint => None,

@@ -116,7 +116,7 @@ impl Item {
         }
         let r = event.record.as_deref()?;
         let (split, task) = world.find_task(&r.episode_id).ok()?;
-        let scene = &world.scenes[world.episodes(split)[task.episode].scene];
+        let scene = world.episode(split, task).1;
         Some(Item::Episode(Box::new(EpisodeItem {
             index: r.index,
             seq: Some(event.seq),
@@ -391,8 +391,7 @@ impl Logger {
 
     fn log_episode(&mut self, e: &EpisodeItem) -> rerun::RecordingStreamResult<()> {
         let world = Arc::clone(&self.world);
-        let ep = &world.episodes(e.split)[e.task.episode];
-        let scene = &world.scenes[ep.scene];
+        let (ep, scene) = world.episode(e.split, e.task);
         self.log_scene(ep.scene)?;
         if let Some(seq) = e.seq {
             self.rec.set_time_sequence("event", seq as i64);
@@ -537,7 +536,7 @@ mod tests {
     fn item(world: &World, index: usize) -> Item {
         let split = Split::ValUnseen;
         let task = world.tasks(split)[index % world.tasks(split).len()];
-        let ep = &world.episodes(split)[task.episode];
+        let ep = world.episode(split, task).0;
         Item::Episode(Box::new(EpisodeItem {
             index,
             seq: Some(index as u64 + 1),

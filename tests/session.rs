@@ -209,8 +209,11 @@ fn a_session_labelled_by_ground_truth_learns_exactly_as_adapt_does() {
     )
     .unwrap();
     let summary = s.summary();
-    assert_eq!(summary.curves.weight_l1, report.curves.weight_l1);
-    assert_eq!(summary.curves.cumulative_sr, report.curves.cumulative_sr);
+    assert_eq!(summary.curves.curves.weight_l1, report.curves.weight_l1);
+    assert_eq!(
+        summary.curves.curves.cumulative_sr,
+        report.curves.cumulative_sr
+    );
     let ids: Vec<&str> = s.answers().map(|e| e.episode_id.as_str()).collect();
     let adapt_ids: Vec<&str> = report
         .per_episode

@@ -6,9 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use super::args::{
-    LearnerArgs, SourceArgs, UsageError, load_policy, load_world, parse_rollout, parse_split,
-};
+use super::args::{LearnerArgs, SourceArgs, UsageError, load_policy, load_world, parse_rollout};
 use feedtta::learn::base::cache_dir;
 
 #[derive(Debug, Args)]
@@ -120,7 +118,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
 
     let usage = |e: String| -> anyhow::Error { UsageError(e).into() };
     let defaults = AdaptConfig::default();
-    let split = parse_split(&args.source.split)?;
+    let split = args.source.split.split;
     let learner = args.learner.config()?;
     let mut oracle: OracleSpec = args
         .oracle
@@ -138,9 +136,12 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             feedtta::oracle::OracleError::NeedsFrontEnd.to_string(),
         ));
     }
-    let world = load_world(&args.source.world)?;
-    let (model, params, meta, policy_path) =
-        load_policy(&world, &args.source.world, args.source.policy.as_deref())?;
+    let world = load_world(&args.source.world.spec)?;
+    let (model, params, meta, policy_path) = load_policy(
+        &world,
+        &args.source.world.spec,
+        args.source.policy.as_deref(),
+    )?;
     let config = AdaptConfig {
         split,
         learner,
@@ -153,7 +154,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         ..defaults
     };
     let record = serde_json::json!({
-        "world": args.source.world,
+        "world": args.source.world.spec,
         "split": split,
         "policy": policy_path.display().to_string(),
         "policy_digest": meta.param_digest,
@@ -215,7 +216,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     println!(
         "{} on {} {} ({} order, {} rollouts, oracle {}), seed {}",
         args.learner.method,
-        args.source.world,
+        args.source.world.spec,
         split,
         args.order,
         config.rollout,

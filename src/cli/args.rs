@@ -14,17 +14,51 @@ use feedtta::session::SessionError;
 use feedtta::world::spec::PATH_FIELDS;
 use feedtta::world::{Split, World};
 
+/// The world a command works on, declared once for every command that reads one: `--world`
+/// and the real-scan folders ([`DataArgs`]). A command with another default changes it with
+/// `#[command(mut_arg("world", ..))]`.
+#[derive(Debug, Clone, Args)]
+pub struct WorldArgs {
+    /// `synth[:SEED[:SHIFTS]]`, `r2r:DIR` or `reverie:DIR` (see `feedtta world --help`).
+    #[arg(
+        id = "world",
+        long = "world",
+        value_name = "SPEC",
+        default_value = "synth"
+    )]
+    pub spec: String,
+    #[command(flatten)]
+    pub data: DataArgs,
+}
+
+impl WorldArgs {
+    /// Folds `--connectivity`/`--bbox`/`--wordnet` into the spec (see [`DataArgs::fold`]).
+    pub fn fold(&mut self) -> Result<(), UsageError> {
+        self.data.fold(&mut self.spec)
+    }
+}
+
+/// The split a command works on, declared once: one spelling of the default, and R2R's
+/// file spellings (`val_unseen`) read as ours (`val-unseen`).
+#[derive(Debug, Clone, Copy, Args)]
+pub struct SplitArgs {
+    /// train, val-seen or val-unseen (`val_seen`, `val_unseen` are read too).
+    #[arg(long, default_value = "val-unseen", value_parser = split_value)]
+    pub split: Split,
+}
+
+fn split_value(s: &str) -> Result<Split, String> {
+    s.parse::<Split>().map_err(|e| e.to_string())
+}
+
 /// Where the episodes and the initial policy come from, shared by `adapt` and the session
 /// commands.
 #[derive(Debug, Clone, Args)]
 pub struct SourceArgs {
-    /// `synth[:SEED[:SHIFTS]]`, `r2r:DIR` or `reverie:DIR` (see `feedtta world --help`).
-    #[arg(long, default_value = "synth")]
-    pub world: String,
     #[command(flatten)]
-    pub data: DataArgs,
-    #[arg(long, default_value = "val-unseen")]
-    pub split: String,
+    pub world: WorldArgs,
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// Policy checkpoint (default: the world's cached base policy, trained once if missing).
     #[arg(long)]
     pub policy: Option<PathBuf>,
@@ -136,8 +170,8 @@ pub struct NewSessionArgs {
 impl NewSessionArgs {
     pub fn settings(&self) -> feedtta::session::NewSessionSettings {
         feedtta::session::NewSessionSettings {
-            world: self.source.world.clone(),
-            split: Some(self.source.split.clone()),
+            world: self.source.world.spec.clone(),
+            split: Some(self.source.split.split.name().to_string()),
             learner: self.learner.settings(),
             rollout: self.rollout.clone(),
             seed: self.seed,
@@ -227,11 +261,6 @@ pub(crate) fn load_world(spec: &str) -> anyhow::Result<World> {
 /// it instead of building it again (a real-scan world is a quarter-second load).
 pub(crate) fn load_shared_world(spec: &str) -> anyhow::Result<std::sync::Arc<World>> {
     World::shared(spec).map_err(|e| UsageError(e.to_string()).into())
-}
-
-pub(crate) fn parse_split(s: &str) -> anyhow::Result<Split> {
-    s.parse::<Split>()
-        .map_err(|e| UsageError(e.to_string()).into())
 }
 
 pub(crate) fn print_metrics_row(name: &str, m: &feedtta::metrics::Metrics) {

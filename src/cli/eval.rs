@@ -6,19 +6,19 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use super::args::{DataArgs, UsageError, load_world, parse_split, print_metrics_header};
+use super::args::{SplitArgs, UsageError, WorldArgs, load_world, print_metrics_header};
 use feedtta::eval::{EvalError, read_results, score_results};
 
+/// The world is required: a results file answers one (`r2r:DIR`, `reverie:DIR`, or a
+/// synthetic world; see `feedtta world --help`).
 #[derive(Debug, Args)]
+#[command(mut_arg("world", |a| a.default_value(None::<&str>).required(true)))]
 pub struct EvalArgs {
-    /// `r2r:DIR`, `reverie:DIR` (or a synthetic world); see `feedtta world --help`.
-    #[arg(long)]
-    pub world: String,
     #[command(flatten)]
-    pub data: DataArgs,
-    /// Split the trajectories answer: train, val_seen or val_unseen.
-    #[arg(long, default_value = "val_unseen")]
-    pub split: String,
+    pub world: WorldArgs,
+    /// The split the trajectories answer.
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// Results file in the R2R submission format: a JSON list of
     /// `{"instr_id", "trajectory": [[viewpoint, heading, elevation], ...]}` (REVERIE adds
     /// `predObjId`).
@@ -33,9 +33,9 @@ pub struct EvalArgs {
 }
 
 pub fn eval(a: &EvalArgs) -> anyhow::Result<()> {
-    let split = parse_split(&a.split)?;
+    let split = a.split.split;
     let started = Instant::now();
-    let world = load_world(&a.world)?;
+    let world = load_world(&a.world.spec)?;
     let loaded = started.elapsed();
     let results = read_results(&a.trajectories, &world, split, a.lenient).map_err(|e| match e {
         // A file that does not fit the world is the user's input, like a bad flag.

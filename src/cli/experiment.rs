@@ -18,15 +18,16 @@ use feedtta::plot;
 
 use super::args::{UsageError, load_policy, load_world};
 
+/// Experiments run on `synth:7` unless told otherwise (the world the paper's tables here
+/// were reproduced on).
 #[derive(Debug, Args)]
+#[command(mut_arg("world", |a| a.default_value("synth:7")))]
 pub struct ExperimentArgs {
     /// One of: methods, regularizers, feedback-accuracy, first-k, interval, forgetting, dense,
     /// order, grid, path-length, exploration, budget, or all.
     pub name: String,
-    #[arg(long, default_value = "synth:7")]
-    pub world: String,
     #[command(flatten)]
-    pub data: super::args::DataArgs,
+    pub world: super::args::WorldArgs,
     /// Comma-separated seeds.
     #[arg(long, default_value = "1,2,3")]
     pub seeds: String,
@@ -232,8 +233,8 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     for n in &names {
         variants(n, &base).map_err(|e| UsageError(e.to_string()))?;
     }
-    let world = load_world(&args.world)?;
-    let (model, params, _, _) = load_policy(&world, &args.world, args.policy.as_deref())?;
+    let world = load_world(&args.world.spec)?;
+    let (model, params, _, _) = load_policy(&world, &args.world.spec, args.policy.as_deref())?;
     let threads = args.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -274,7 +275,7 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         };
         let label = args.label.as_deref().unwrap_or(name);
         let world_flags = if args.as_typed.is_empty() {
-            format!("--world {}", args.world)
+            format!("--world {}", args.world.spec)
         } else {
             args.as_typed.clone()
         };

@@ -36,7 +36,7 @@ pub enum Verb {
     /// Label episodes in the terminal while the policy learns (what a bare `feedtta` runs).
     Annotate(Box<annotate::AnnotateArgs>),
     /// Summarise a world split: scenes, viewpoints, episodes, path lengths, vocabulary.
-    World(world::WorldArgs),
+    World(world::WorldCommandArgs),
     /// Render the start panorama of an episode to a PNG.
     Render(render::RenderArgs),
     /// Pretrain the base policy by imitation on the train split, then score it.
@@ -63,28 +63,28 @@ pub enum Verb {
 fn fold_data_args(command: &mut Option<Verb>) -> Result<(), UsageError> {
     use session::SessionCommand;
     match command {
-        Some(Verb::World(a)) => a.data.fold(&mut a.world),
-        Some(Verb::Render(a)) => a.data.fold(&mut a.world),
-        Some(Verb::Pretrain(a)) => a.data.fold(&mut a.world),
-        Some(Verb::Adapt(a)) => a.source.data.fold(&mut a.source.world),
-        Some(Verb::Eval(a)) => a.data.fold(&mut a.world),
-        Some(Verb::Predict(a)) => a.data.fold(&mut a.world),
+        Some(Verb::World(a)) => a.world.fold(),
+        Some(Verb::Render(a)) => a.world.fold(),
+        Some(Verb::Pretrain(a)) => a.world.fold(),
+        Some(Verb::Adapt(a)) => a.source.world.fold(),
+        Some(Verb::Eval(a)) => a.world.fold(),
+        Some(Verb::Predict(a)) => a.world.fold(),
         Some(Verb::Experiment(a)) => {
-            a.as_typed = format!("--world {}", a.world);
+            a.as_typed = format!("--world {}", a.world.spec);
             for (flag, p) in [
-                ("connectivity", &a.data.connectivity),
-                ("bbox", &a.data.bbox),
-                ("wordnet", &a.data.wordnet),
+                ("connectivity", &a.world.data.connectivity),
+                ("bbox", &a.world.data.bbox),
+                ("wordnet", &a.world.data.wordnet),
             ] {
                 if let Some(p) = p {
                     a.as_typed += &format!(" --{flag} {}", p.display());
                 }
             }
-            a.data.fold(&mut a.world)
+            a.world.fold()
         }
-        Some(Verb::Annotate(a)) => a.new.source.data.fold(&mut a.new.source.world),
+        Some(Verb::Annotate(a)) => a.new.source.world.fold(),
         Some(Verb::Session(a)) => match &mut a.command {
-            SessionCommand::New(n) => n.new.source.data.fold(&mut n.new.source.world),
+            SessionCommand::New(n) => n.new.source.world.fold(),
             _ => Ok(()),
         },
         _ => Ok(()),

@@ -7,22 +7,22 @@ use clap::Args;
 use rand::SeedableRng;
 
 use super::args::{
-    DataArgs, load_policy, load_world, parse_split, print_metrics_header, write_json,
+    SplitArgs, WorldArgs, load_policy, load_world, print_metrics_header, write_json,
 };
 use feedtta::eval::result_entry;
 use feedtta::metrics::{score_episode, summarize};
 use feedtta::policy::agent::{Agent, RolloutMode};
 
+/// The world is required (`r2r:DIR`, `reverie:DIR` or a synthetic world; see `feedtta
+/// world --help`).
 #[derive(Debug, Args)]
+#[command(mut_arg("world", |a| a.default_value(None::<&str>).required(true)))]
 pub struct PredictArgs {
-    /// `r2r:DIR`, `reverie:DIR` or a synthetic world; see `feedtta world --help`.
-    #[arg(long)]
-    pub world: String,
     #[command(flatten)]
-    pub data: DataArgs,
-    /// Split to answer: train, val_seen or val_unseen.
-    #[arg(long, default_value = "val_unseen")]
-    pub split: String,
+    pub world: WorldArgs,
+    /// The split to answer.
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// Checkpoint (either policy kind) [default: the world's cached base policy].
     #[arg(long)]
     pub policy: Option<PathBuf>,
@@ -34,10 +34,11 @@ pub struct PredictArgs {
 }
 
 pub fn predict(a: &PredictArgs) -> anyhow::Result<()> {
-    let split = parse_split(&a.split)?;
+    let split = a.split.split;
     let started = Instant::now();
-    let world = load_world(&a.world)?;
-    let (model, params, meta, policy_path) = load_policy(&world, &a.world, a.policy.as_deref())?;
+    let world = load_world(&a.world.spec)?;
+    let (model, params, meta, policy_path) =
+        load_policy(&world, &a.world.spec, a.policy.as_deref())?;
     let kind = model.kind();
     let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);
     let tasks = world.tasks(split);
@@ -50,8 +51,7 @@ pub fn predict(a: &PredictArgs) -> anyhow::Result<()> {
     let mut entries = Vec::with_capacity(tasks.len());
     let mut scores = Vec::with_capacity(tasks.len());
     for &task in &tasks {
-        let ep = &world.episodes(split)[task.episode];
-        let scene = &world.scenes[ep.scene];
+        let (ep, scene) = world.episode(split, task);
         let rollout = agent.rollout(
             &params,
             scene,

@@ -4,16 +4,14 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::args::{DataArgs, TrainingPrinter, load_world};
+use super::args::{TrainingPrinter, WorldArgs, load_world};
 use feedtta::learn::base::{BaseSettings, train_base, trained_policy_path};
 
 #[derive(Debug, Args)]
 pub struct PretrainArgs {
-    /// `synth[:SEED[:SHIFTS]]`, `r2r:DIR` or `reverie:DIR`; trains on its train split.
-    #[arg(long, default_value = "synth")]
-    pub world: String,
+    /// The world whose train split it trains on.
     #[command(flatten)]
-    pub data: DataArgs,
+    pub world: WorldArgs,
     /// Output checkpoint (safetensors; metadata goes to `<out>.json`). Default: the world's
     /// cached base policy, which `adapt` and the annotator use; for `--policy-kind graph`,
     /// `graph-<world>.safetensors` beside it (pass it with `--policy`).
@@ -42,7 +40,7 @@ pub struct PretrainArgs {
 }
 
 pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
-    let world = load_world(&args.world)?;
+    let world = load_world(&args.world.spec)?;
     let settings = BaseSettings {
         epochs: args.epochs,
         lr: args.lr,
@@ -59,9 +57,9 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| trained_policy_path(&args.world, settings.kind));
-    let mut printer = TrainingPrinter::new(&args.world);
-    train_base(&world, &args.world, &settings, &out, &mut |t| {
+        .unwrap_or_else(|| trained_policy_path(&args.world.spec, settings.kind));
+    let mut printer = TrainingPrinter::new(&args.world.spec);
+    train_base(&world, &args.world.spec, &settings, &out, &mut |t| {
         printer.show(t)
     })
     .map_err(|e| match e {

@@ -5,17 +5,15 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use super::args::{DataArgs, UsageError, load_world};
+use super::args::{UsageError, WorldArgs, load_world};
 use feedtta::render::{PanoramaOptions, render_panorama};
 use feedtta::sim::observe;
 
 #[derive(Debug, Args)]
 #[command(group = clap::ArgGroup::new("what").required(true).args(["episode", "scene"]))]
 pub struct RenderArgs {
-    #[arg(long, default_value = "synth")]
-    pub world: String,
     #[command(flatten)]
-    pub data: DataArgs,
+    pub world: WorldArgs,
     /// Instruction id, `<path_id>_<k>` (see `feedtta world`): renders its start panorama.
     #[arg(long)]
     pub episode: Option<String>,
@@ -37,13 +35,13 @@ pub struct RenderArgs {
 }
 
 pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
-    let world = load_world(&args.world)?;
+    let world = load_world(&args.world.spec)?;
     let (scene, vp, heading, caption) = match (&args.episode, &args.scene) {
         (Some(id), _) => {
             let (split, task) = world
                 .find_task(id)
-                .map_err(|e| UsageError(format!("{e} in world {}", args.world)))?;
-            let episode = &world.episodes(split)[task.episode];
+                .map_err(|e| UsageError(format!("{e} in world {}", args.world.spec)))?;
+            let episode = world.episode(split, task).0;
             let caption = format!(
                 "start of {id} ({split}): {}",
                 episode.instructions[task.instruction]
@@ -58,7 +56,7 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         (None, Some(scan)) => {
             let scene = world
                 .scene(scan)
-                .map_err(|e| UsageError(format!("{e} in world {}", args.world)))?;
+                .map_err(|e| UsageError(format!("{e} in world {}", args.world.spec)))?;
             let vp = match &args.viewpoint {
                 None => 0,
                 Some(v) => scene.viewpoint_index(v).ok_or_else(|| {

@@ -317,7 +317,7 @@ fn print_summary(sm: &Summary, dir: &Path) {
         );
     }
     let c = &sm.curves;
-    let n = c.weight_l1.len();
+    let n = c.curves.weight_l1.len();
     if n > 0 {
         let predicted = sm.predicted > 0;
         println!(
@@ -337,10 +337,10 @@ fn print_summary(sm: &Summary, dir: &Path) {
             println!(
                 "                  {:>6}  {:>11}{by_predictor}  {:>7}  {:>7}  {:>9.3}",
                 i + 1,
-                pct(c.cumulative_feedback_sr[i]),
-                pct(c.cumulative_sr.get(i).copied()),
-                pct(c.cumulative_base_sr.get(i).copied()),
-                c.weight_l1[i]
+                pct(c.curves.cumulative_feedback_sr[i]),
+                pct(c.curves.cumulative_sr.get(i).copied()),
+                pct(c.curves.cumulative_base_sr.get(i).copied()),
+                c.curves.weight_l1[i]
             );
         }
     }

@@ -5,23 +5,20 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use super::args::{DataArgs, load_world, parse_split};
+use super::args::{SplitArgs, WorldArgs, load_world};
 use feedtta::world::World;
 use feedtta::world::summary::{WorldSummary, summarize_world};
 
+/// The world to load: `synth`, `synth:SEED`, `synth:SEED:SHIFTS`, or real scans: `r2r:DIR`
+/// (DIR holds `R2R_<split>.json`) or `reverie:DIR` (`REVERIE_<split>.json`), with the
+/// Matterport `connectivity/` folder (and REVERIE's `BBox/`) in DIR, beside it, or named by
+/// --connectivity / --bbox.
 #[derive(Debug, Args)]
-pub struct WorldArgs {
-    /// World to load: `synth`, `synth:SEED`, `synth:SEED:SHIFTS`, or real scans: `r2r:DIR`
-    /// (DIR holds `R2R_<split>.json`) or `reverie:DIR` (`REVERIE_<split>.json`), with the
-    /// Matterport `connectivity/` folder (and REVERIE's `BBox/`) in DIR, beside it, or named
-    /// by --connectivity / --bbox.
-    #[arg(long, default_value = "synth")]
-    pub world: String,
+pub struct WorldCommandArgs {
     #[command(flatten)]
-    pub data: DataArgs,
-    /// Split: train, val-seen or val-unseen.
-    #[arg(long, default_value = "val-unseen")]
-    pub split: String,
+    pub world: WorldArgs,
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// Also write the summary as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -71,9 +68,9 @@ fn print_summary(s: &WorldSummary, world: &World) {
     }
 }
 
-pub fn world(args: &WorldArgs) -> anyhow::Result<()> {
-    let split = parse_split(&args.split)?;
-    let world = load_world(&args.world)?;
+pub fn world(args: &WorldCommandArgs) -> anyhow::Result<()> {
+    let split = args.split.split;
+    let world = load_world(&args.world.spec)?;
     let summary = summarize_world(&world, split);
     print_summary(&summary, &world);
     if let Some(path) = &args.json {

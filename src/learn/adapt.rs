@@ -118,8 +118,10 @@ impl TableRow {
     }
 }
 
+/// One episode of an `adapt` stream as its report lists it (`per_episode`); a session's
+/// logged episode is [`crate::session::EpisodeRecord`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeRecord {
+pub struct StreamEpisode {
     pub instr_id: String,
     pub scan: String,
     /// Ground-truth success of the adapted policy's episode (what SR counts).
@@ -143,16 +145,8 @@ pub struct EpisodeRecord {
     pub self_label: Option<Feedback>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Curves {
-    /// Cumulative SR (ground truth) of the adapted stream after each episode.
-    pub cumulative_sr: Vec<f64>,
-    /// Cumulative SR by the feedback given (episodes without feedback do not count).
-    pub cumulative_feedback_sr: Vec<Option<f64>>,
-    pub cumulative_base_sr: Vec<f64>,
-    /// L1 norm of the adaptable parameters after each episode.
-    pub weight_l1: Vec<f64>,
-}
+pub use super::curves::Curves;
+use super::curves::{CurvePoint, CurveTally};
 
 /// Wall-clock medians. They differ run to run, so they are written only when asked for
 /// (`--timing`), keeping the report byte-identical for identical runs.
@@ -175,7 +169,7 @@ pub struct AdaptReport {
     pub seen_metrics: Option<TableRow>,
     pub seen_base_metrics: Option<TableRow>,
     pub curves: Curves,
-    pub per_episode: Vec<EpisodeRecord>,
+    pub per_episode: Vec<StreamEpisode>,
     pub timing: Timing,
     /// The oracle's feedback against the ground truth (the form of Table 4).
     pub oracle_quality: OracleQuality,
@@ -367,22 +361,17 @@ pub fn run_adapt_observed(
     let mut base_greedy_scores: Vec<EpisodeScore> = Vec::new();
     let mut held_scores: Vec<EpisodeScore> = Vec::new();
     let mut held_base_scores: Vec<EpisodeScore> = Vec::new();
-    let mut curves = Curves {
-        cumulative_sr: Vec::new(),
-        cumulative_feedback_sr: Vec::new(),
-        cumulative_base_sr: Vec::new(),
-        weight_l1: Vec::new(),
-    };
+    let mut curves = Curves::default();
+    let mut tally = CurveTally::default();
     let (mut rollout_us, mut update_us) = (Vec::new(), Vec::new());
-    let (mut hits, mut base_hits, mut fb_given, mut fb_pos) = (0usize, 0usize, 0usize, 0usize);
+
     let mut guesses: Vec<(f32, bool)> = Vec::new();
     let mut index = 0;
     let mut last_params = base_params.to_vec();
     for (segment, heldout) in &plan.segments {
         online.reset();
         for &task in segment {
-            let ep = &world.episodes(split)[task.episode];
-            let scene = &world.scenes[ep.scene];
+            let (ep, scene) = world.episode(split, task);
             let base = online.play_base(world, split, task, index, config.rollout);
             if sampling {
                 let greedy = online.play_base(world, split, task, index, RolloutMode::Greedy);
@@ -425,22 +414,14 @@ pub fn run_adapt_observed(
                 }
             }
             index += 1;
-            hits += usize::from(score.success);
-            base_hits += usize::from(base.score.success);
-            if let Some(f) = feedback {
-                fb_given += 1;
-                fb_pos += usize::from(f == Feedback::Success);
-            }
-            curves
-                .cumulative_sr
-                .push(100.0 * hits as f64 / index as f64);
-            curves
-                .cumulative_base_sr
-                .push(100.0 * base_hits as f64 / index as f64);
-            curves
-                .cumulative_feedback_sr
-                .push((fb_given > 0).then(|| 100.0 * fb_pos as f64 / fb_given as f64));
-            curves.weight_l1.push(online.weight_l1());
+            tally.push(
+                &mut curves,
+                CurvePoint {
+                    truth: Some((score.success, base.score.success)),
+                    feedback,
+                    weight_l1: online.weight_l1(),
+                },
+            );
             observe(&AdaptStep {
                 index: index - 1,
                 split,
@@ -451,7 +432,7 @@ pub fn run_adapt_observed(
                 stats,
                 weight_l1: online.weight_l1(),
             });
-            records.push(EpisodeRecord {
+            records.push(StreamEpisode {
                 instr_id: ep.instr_id(task.instruction),
                 scan: ep.scan.clone(),
                 success: score.success,

@@ -6,6 +6,7 @@ pub mod adapt;
 mod atena;
 pub mod base;
 pub mod config;
+pub mod curves;
 mod dense;
 pub mod experiment;
 mod feedtta;
@@ -124,8 +125,7 @@ pub fn evaluate(
     tasks
         .iter()
         .map(|&task| {
-            let ep = &world.episodes(split)[task.episode];
-            let scene = &world.scenes[ep.scene];
+            let (ep, scene) = world.episode(split, task);
             let rollout = agent.rollout(params, scene, ep, task.instruction, mode, rng, None);
             let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
             Scored {
@@ -139,7 +139,7 @@ pub fn evaluate(
 
 /// The object the episode asks for, if any (ground truth: for labels and metrics only).
 pub fn target_object(world: &World, split: Split, task: TaskRef) -> Option<usize> {
-    match world.episodes(split)[task.episode].goal {
+    match world.episode(split, task).0.goal {
         Goal::Object { object, .. } => Some(object),
         Goal::Viewpoint => None,
     }

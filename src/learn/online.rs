@@ -164,7 +164,7 @@ impl Online {
         rollout: &Rollout,
         remaining: usize,
     ) -> Judged {
-        let ep = &world.episodes(split)[task.episode];
+        let ep = world.episode(split, task).0;
         let x = features(
             rollout,
             &self.agent.tape,
@@ -230,8 +230,7 @@ impl Online {
         index: usize,
         mode: RolloutMode,
     ) -> Played {
-        let ep = &world.episodes(split)[task.episode];
-        let scene = &world.scenes[ep.scene];
+        let (ep, scene) = world.episode(split, task);
         let params = if adapted { &self.params } else { &self.base };
         let rollout = self.agent.rollout(
             params,
@@ -282,8 +281,7 @@ impl Online {
         label: Label,
         truth: Verdict,
     ) -> Learned {
-        let ep = &world.episodes(split)[task.episode];
-        let scene = &world.scenes[ep.scene];
+        let (ep, scene) = world.episode(split, task);
         let labels = self.config.labels;
         self.asker.record(
             &labels,
@@ -364,8 +362,7 @@ impl Online {
     /// parameters (the simulator is deterministic, so the same path), then the learner's
     /// replay update.
     fn reuse(&mut self, world: &World, split: Split, e: &Entry) {
-        let ep = &world.episodes(split)[e.task.episode];
-        let scene = &world.scenes[ep.scene];
+        let (ep, scene) = world.episode(split, e.task);
         let actions = &e.actions;
         let mut forced = |d: &Decision<'_>| actions.get(d.step).copied();
         // Greedy draws nothing; the generator is only the signature's.

@@ -104,8 +104,7 @@ pub fn pretrain(
         for batch in tasks.chunks(config.batch) {
             grads.fill(0.0);
             for &task in batch {
-                let ep = &world.episodes(Split::Train)[task.episode];
-                let scene = &world.scenes[ep.scene];
+                let (ep, scene) = world.episode(Split::Train, task);
                 let goal = ep.goal_viewpoint();
                 labels.clear();
                 let mut coin = ChaCha8Rng::seed_from_u64(rng.random());

@@ -275,8 +275,7 @@ impl Session {
     /// actions (so no step records), and its score.
     fn external_episode(&self, index: usize) -> Option<Played> {
         let entry = self.external.as_ref()?.get(index)?;
-        let ep = &self.world.episodes(self.config.split)[entry.task.episode];
-        let scene = &self.world.scenes[ep.scene];
+        let (ep, scene) = self.world.episode(self.config.split, entry.task);
         let predicted = entry.pred_object;
         let rollout = Rollout {
             trajectory: entry.trajectory.clone(),
@@ -332,7 +331,10 @@ impl Session {
     }
 
     fn instr_id(&self, task: TaskRef) -> String {
-        self.world.episodes(self.config.split)[task.episode].instr_id(task.instruction)
+        self.world
+            .episode(self.config.split, task)
+            .0
+            .instr_id(task.instruction)
     }
 
     fn top_at(&self, depth: usize) -> Option<u64> {
@@ -525,8 +527,7 @@ impl Session {
         }
         let before = self.online.snapshot();
         let world = Arc::clone(&self.world);
-        let ep = &world.episodes(self.config.split)[p.task.episode];
-        let scene = &world.scenes[ep.scene];
+        let (ep, scene) = world.episode(self.config.split, p.task);
         let truth = Verdict::of(&p.score);
         let t0 = Instant::now();
         // An external session's learner is `none` (see `create`): it changes nothing.

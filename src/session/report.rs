@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::{Action, Event, SessionConfig, SessionFiles, iso8601};
 use crate::learn::Method;
+use crate::learn::curves::{CurvePoint, CurveTally, Curves, LabelShare};
 use crate::learn::predictor::PredictorQuality;
 pub use crate::metrics::Agreement;
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
@@ -19,20 +20,16 @@ pub struct AnnotatorStats {
     pub last_50: Agreement,
 }
 
-/// One point per answer in effect, in stream order.
+/// One point per answer in effect, in stream order: [`Curves`] as `adapt` computes them
+/// (its feedback curve is the person's labels; skips do not count), and the share of the
+/// predictor's own labels.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct SessionCurves {
-    /// Share of the person's labels so far that said success (skips do not count).
-    pub cumulative_feedback_sr: Vec<Option<f64>>,
-    /// The same for the labels the predictor gave the episodes not asked (all `None` when
+    #[serde(flatten)]
+    pub curves: Curves,
+    /// The share of the labels the predictor gave the episodes not asked (all `None` when
     /// the session asks about every episode).
     pub cumulative_predictor_sr: Vec<Option<f64>>,
-    /// Ground-truth SR of the adapted policy's episodes so far.
-    pub cumulative_sr: Vec<f64>,
-    /// Ground-truth SR of the base policy on the same episodes.
-    pub cumulative_base_sr: Vec<f64>,
-    /// L1 magnitude of the adaptable weights after each answer.
-    pub weight_l1: Vec<f64>,
     /// ... and before the first: the initial policy's (known to an open session; a summary
     /// from the files alone leaves it out and charts start from the first answer).
     pub weight_l1_start: Option<f64>,
@@ -42,12 +39,12 @@ impl SessionCurves {
     /// The weight-magnitude curve as the change from the start (else from the first answer):
     /// the change is what a person watches, the magnitude itself (thousands) hides it.
     pub fn weight_change(&self) -> WeightChange {
-        let (from, from_start) = match (self.weight_l1_start, self.weight_l1.first()) {
+        let (from, from_start) = match (self.weight_l1_start, self.curves.weight_l1.first()) {
             (Some(s), _) => (s, true),
             (None, Some(&f)) => (f, false),
             (None, None) => (0.0, true),
         };
-        let values: Vec<f64> = self.weight_l1.iter().map(|&v| v - from).collect();
+        let values: Vec<f64> = self.curves.weight_l1.iter().map(|&v| v - from).collect();
         // The axis always holds zero (no change), padded a little.
         let (lo, hi) = values
             .iter()
@@ -168,34 +165,28 @@ impl Summary {
             })
         };
         let mut curves = SessionCurves::default();
-        let (mut hits, mut base_hits) = (0usize, 0usize);
-        // (labels, saying success) of a person and of the predictor
-        let mut tally = [(0usize, 0usize); 2];
-        let share = |(n, pos): (usize, usize)| (n > 0).then(|| 100.0 * pos as f64 / n as f64);
+        let mut tally = CurveTally::default();
+        // The person's labels (counted in `tally` too) and the predictor's.
+        let (mut people, mut predictor) = (LabelShare::default(), LabelShare::default());
         // The predictor learns from a person's labels only; a guess counts once it has one.
         let mut guesses: Vec<(f32, bool)> = Vec::new();
-        for (n, (r, auto)) in records.iter().enumerate() {
-            if let (Some(g), Some(t), true) = (r.success_estimate, &r.truth, tally[0].0 > 0) {
+        for &(r, auto) in &records {
+            if let (Some(g), Some(t), true) = (r.success_estimate, &r.truth, people.labels() > 0) {
                 guesses.push((g, t.success));
             }
-            if let Some(f) = r.feedback {
-                let t = &mut tally[usize::from(*auto)];
-                t.0 += 1;
-                t.1 += usize::from(f == Feedback::Success);
+            match auto {
+                true => predictor.add(r.feedback),
+                false => people.add(r.feedback),
             }
-            curves.cumulative_feedback_sr.push(share(tally[0]));
-            curves.cumulative_predictor_sr.push(share(tally[1]));
-            if let Some(t) = &r.truth {
-                hits += usize::from(t.score.success);
-                base_hits += usize::from(t.base.success);
-                curves
-                    .cumulative_sr
-                    .push(100.0 * hits as f64 / (n + 1) as f64);
-                curves
-                    .cumulative_base_sr
-                    .push(100.0 * base_hits as f64 / (n + 1) as f64);
-            }
-            curves.weight_l1.push(r.weight_l1);
+            curves.cumulative_predictor_sr.push(predictor.percent());
+            tally.push(
+                &mut curves.curves,
+                CurvePoint {
+                    truth: r.truth.as_ref().map(|t| (t.score.success, t.base.success)),
+                    feedback: r.feedback.filter(|_| !auto),
+                    weight_l1: r.weight_l1,
+                },
+            );
         }
         let mut micros: Vec<f64> = records
             .iter()

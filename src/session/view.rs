@@ -148,8 +148,7 @@ impl View {
         let summary = session.summary();
         let predictor_busy = session.owes();
         let pending = session.pending().filter(|_| !predictor_busy).map(|p| {
-            let ep = &world.episodes(config.split)[p.task.episode];
-            let scene = &world.scenes[ep.scene];
+            let (ep, scene) = world.episode(config.split, p.task);
             PendingView {
                 episode: p.episode.clone(),
                 index: p.index,

@@ -626,15 +626,15 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     ])
     .areas(area);
     let c = &view.curves;
-    let n = c.weight_l1.len();
+    let n = c.curves.weight_l1.len();
     // (answer number, value), skipping answers without one.
     let points = |v: &mut dyn Iterator<Item = Option<f64>>| -> Vec<(f64, f64)> {
         v.enumerate()
             .filter_map(|(i, y)| y.map(|y| ((i + 1) as f64, y)))
             .collect()
     };
-    let fb = points(&mut c.cumulative_feedback_sr.iter().copied());
-    let truth = points(&mut c.cumulative_sr.iter().map(|&y| Some(y)));
+    let fb = points(&mut c.curves.cumulative_feedback_sr.iter().copied());
+    let truth = points(&mut c.curves.cumulative_sr.iter().map(|&y| Some(y)));
     let by_predictor = points(&mut c.cumulative_predictor_sr.iter().copied());
     let x_max = (n.max(2)) as f64;
     let x_axis = Axis::default()

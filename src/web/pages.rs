@@ -150,9 +150,9 @@ fn charts(c: &SessionCurves) -> (String, String) {
     };
     let some = |v: &[f64]| v.iter().map(|&x| Some(x)).collect::<Vec<_>>();
     let mut raw: Vec<(&str, &str, Vec<Option<f64>>)> = vec![
-        ("s-fb", "labels", c.cumulative_feedback_sr.clone()),
-        ("s-gt", "truth", some(&c.cumulative_sr)),
-        ("s-base", "base", some(&c.cumulative_base_sr)),
+        ("s-fb", "labels", c.curves.cumulative_feedback_sr.clone()),
+        ("s-gt", "truth", some(&c.curves.cumulative_sr)),
+        ("s-base", "base", some(&c.curves.cumulative_base_sr)),
     ];
     if c.cumulative_predictor_sr.iter().any(Option::is_some) {
         raw.push(("s-pred", "predictor", c.cumulative_predictor_sr.clone()));

@@ -394,6 +394,17 @@ impl World {
         split as usize
     }
 
+    /// Episode `task.episode` of `split`, with the scene it happens in: the one lookup every
+    /// rollout, score and view goes through.
+    ///
+    /// # Panics
+    /// If `task` is not one of `split`'s (tasks come from [`World::tasks`]).
+    #[track_caller]
+    pub fn episode(&self, split: Split, task: TaskRef) -> (&Episode, &Scene) {
+        let ep = &self.episodes(split)[task.episode];
+        (ep, &self.scenes[ep.scene])
+    }
+
     pub fn episodes(&self, split: Split) -> &[Episode] {
         &self.episodes[Self::split_index(split)]
     }

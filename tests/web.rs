@@ -1004,3 +1004,54 @@ async fn the_predictors_answers_are_given_in_the_background() {
     let report = feedtta::session::replay(&root.join("b0"), &mut |_, _| {}, None).expect("replays");
     assert_eq!(report.answers, 120);
 }
+
+/// Issue 25: the API takes every learner setting of the one list by name (`gamma` is not on
+/// the form, yet the API and the CLI have it), and refuses a key it does not know rather
+/// than ignore a typo.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_api_takes_every_learner_setting_and_refuses_unknown_ones() {
+    let (app, _, root) = app("settings");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "g1", "world": "synth:7", "episodes": 3, "gamma": 0.5,
+                   "optimizer": "adam", "fail_weight": "0.5"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let config = std::fs::read_to_string(root.join("g1/session.json")).unwrap();
+    assert!(
+        config.contains("\"gamma\": 0.5") || config.contains("\"gamma\":0.5"),
+        "{config}"
+    );
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "g2", "world": "synth:7", "lrr": 0.1}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .unwrap()
+            .contains("unknown setting `lrr`"),
+        "{v}"
+    );
+    // The form's urlencoded fields go through the same list.
+    let form = Request::post("/sessions")
+        .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded")
+        .body(Body::from(
+            "name=g3&world=synth%3A7&split=val-unseen&policy=&budget=&method=atena&reg=sgr&p=0.05&alpha=-0.2&lr=0.003&episodes=3&seed=0",
+        ))
+        .unwrap();
+    let (s, body, _) = send(&app, form).await;
+    assert_eq!(s, StatusCode::SEE_OTHER, "{body}");
+    let config = std::fs::read_to_string(root.join("g3/session.json")).unwrap();
+    assert!(config.contains("atena"), "{config}");
+}

@@ -158,7 +158,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "split": split,
         "policy": policy_path.display().to_string(),
         "policy_digest": meta.param_digest,
-        "method": args.learner.method,
+        "method": config.learner.method.name(),
         "reg": config.learner.reg.kind,
         "p": config.learner.reg.p,
         "alpha": config.learner.reg.alpha,
@@ -171,7 +171,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "rollout": config.rollout.to_string(),
         "episodes": config.episodes,
         "seed": config.seed,
-        "baseline": args.learner.baseline,
+        "baseline": args.learner.settings.baseline,
         "heldout_fraction": config.heldout_fraction,
         "adaptable_parameters": model.num_adaptable(),
     });
@@ -215,7 +215,7 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
     rec.finish()?;
     println!(
         "{} on {} {} ({} order, {} rollouts, oracle {}), seed {}",
-        args.learner.method,
+        config.learner.method.name(),
         args.source.world.spec,
         split,
         args.order,

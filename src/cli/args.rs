@@ -9,7 +9,7 @@ use clap::Args;
 
 use clap::builder::PossibleValuesParser;
 use feedtta::learn::base::{self, Training};
-use feedtta::learn::{Method, RegKind};
+use feedtta::learn::{LEARNER_SETTINGS, LearnerSettings, SettingKind};
 use feedtta::session::SessionError;
 use feedtta::world::spec::PATH_FIELDS;
 use feedtta::world::{Split, World};
@@ -64,80 +64,77 @@ pub struct SourceArgs {
     pub policy: Option<PathBuf>,
 }
 
-/// The learner's settings, shared by `adapt` and the session commands.
-#[derive(Debug, Clone, Args)]
+/// The learner's settings, shared by `adapt` and the session commands: one flag per entry
+/// of [`LEARNER_SETTINGS`], with its help and default from there (so a setting added to the
+/// table is a flag here, a field of the JSON API and, if it is on the form, a form field).
+#[derive(Debug, Clone, Default)]
 pub struct LearnerArgs {
-    /// The learner (every one of `feedtta::learn::Method::ALL`).
-    #[arg(long, default_value = "feedtta",
-          value_parser = PossibleValuesParser::new(Method::ALL.map(|(_, n)| n)))]
-    pub method: String,
-    /// Gradient regulariser for feedtta/dense [default: sgr].
-    #[arg(long, value_parser = PossibleValuesParser::new(RegKind::ALL.map(|(_, n)| n)))]
-    pub reg: Option<String>,
-    /// Reversion rate p (SGR's Bernoulli mask probability) [default: 0.05].
-    #[arg(long)]
-    pub p: Option<f32>,
-    /// Reversion magnitude alpha (< 0 for sgr, > 0 for gs; gd uses 0) [default: -0.2].
-    #[arg(long, allow_negative_numbers = true)]
-    pub alpha: Option<f32>,
-    /// Learning rate [default: 0.003].
-    #[arg(long)]
-    pub lr: Option<f32>,
-    /// Discount of the per-step weights gamma^(T-t-1) [default: 0.9].
-    #[arg(long)]
-    pub gamma: Option<f32>,
-    /// sgd (Eq. 6 as written) or adam [default: sgd].
-    #[arg(long)]
-    pub optimizer: Option<String>,
-    /// Clip each episode's gradient to this L2 norm, 0 for none [default: 5].
-    #[arg(long)]
-    pub clip: Option<f32>,
-    /// Beyond the paper, off by default (ema:0.9 with --budget): a reward baseline, ema:DECAY or none.
-    #[arg(long)]
-    pub baseline: Option<String>,
-    /// Ask for at most N labels over the stream (default: every episode). With a budget the
-    /// defaults below become `--query uncertain --self-label predictor:0.8 --baseline ema:0.9`
-    /// (chosen by `feedtta experiment budget`); without one they are the paper's FeedTTA.
-    #[arg(long, value_name = "N")]
-    pub budget: Option<usize>,
-    /// Which episodes to ask about within the budget: first (the paper's first-K), entropy
-    /// (ATENA: high mean step entropy) or uncertain (predicted success nearest 0.5)
-    /// [default: first; uncertain with --budget].
-    #[arg(long, value_name = "RULE")]
-    pub query: Option<String>,
-    /// What the learner does with episodes not asked about: none, or predictor[:CONFIDENCE]
-    /// to learn from the success predictor's own label when it is that sure [default: none,
-    /// predictor:0.8 with --budget and when CONFIDENCE is left out].
-    #[arg(long, value_name = "RULE")]
-    pub self_label: Option<String>,
-    /// After each label, K further updates on earlier labels (importance-corrected)
-    /// [default: 0].
-    #[arg(long, value_name = "K")]
-    pub replay: Option<usize>,
-    /// Beyond the paper: a fail label's weight relative to a success's, in [0, 1]
-    /// (success-weighted steps, for streams where nearly every label is fail) [default: 1].
-    #[arg(long, value_name = "W")]
-    pub fail_weight: Option<f32>,
+    pub settings: LearnerSettings,
+}
+
+impl clap::Args for LearnerArgs {
+    fn augment_args(mut cmd: clap::Command) -> clap::Command {
+        for s in LEARNER_SETTINGS {
+            let name = s.name;
+            let value_name = match (s.kind, name) {
+                (SettingKind::Count, _) => "N",
+                (SettingKind::Number, _) => "X",
+                (SettingKind::Choice(_), "method") => "METHOD",
+                (SettingKind::Choice(_), "reg") => "REG",
+                (SettingKind::Choice(_), "optimizer") => "OPTIMIZER",
+                _ => "RULE",
+            };
+            let mut arg = clap::Arg::new(name)
+                .long(s.flag)
+                .value_name(value_name)
+                .action(clap::ArgAction::Set)
+                .help(format!("{} [default: {}]", s.help, s.default_text()));
+            arg = match s.kind {
+                SettingKind::Choice(list) => {
+                    arg.value_parser(PossibleValuesParser::new(list.iter().copied()))
+                }
+                // Checked as the table says, so a bad value is a usage error (exit 2).
+                _ => arg
+                    .allow_negative_numbers(true)
+                    .value_parser(move |v: &str| {
+                        LearnerSettings::default()
+                            .set(name, v)
+                            .map(|()| v.to_string())
+                            .map_err(|e| e.to_string())
+                    }),
+            };
+            cmd = cmd.arg(arg);
+        }
+        cmd
+    }
+
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        LearnerArgs::augment_args(cmd)
+    }
+}
+
+impl clap::FromArgMatches for LearnerArgs {
+    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        let mut settings = LearnerSettings::default();
+        for s in LEARNER_SETTINGS {
+            if let Some(v) = m.get_one::<String>(s.name) {
+                settings.set(s.name, v).map_err(|e| {
+                    clap::Error::raw(clap::error::ErrorKind::ValueValidation, format!("{e}\n"))
+                })?;
+            }
+        }
+        Ok(LearnerArgs { settings })
+    }
+
+    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
+        *self = LearnerArgs::from_arg_matches(m)?;
+        Ok(())
+    }
 }
 
 impl LearnerArgs {
-    pub fn settings(&self) -> feedtta::learn::LearnerSettings {
-        feedtta::learn::LearnerSettings {
-            method: Some(self.method.clone()),
-            reg: self.reg.clone(),
-            p: self.p,
-            alpha: self.alpha,
-            lr: self.lr,
-            gamma: self.gamma,
-            optimizer: self.optimizer.clone(),
-            clip: self.clip,
-            baseline: self.baseline.clone(),
-            budget: self.budget,
-            query: self.query.clone(),
-            self_label: self.self_label.clone(),
-            replay: self.replay,
-            fail_weight: self.fail_weight,
-        }
+    pub fn settings(&self) -> LearnerSettings {
+        self.settings.clone()
     }
 
     /// The checked learner config these flags describe (defaults: [`LearnerConfig::default`]).

@@ -18,13 +18,13 @@ pub mod predictor;
 pub mod pretrain;
 pub mod query;
 pub mod reuse;
+pub mod settings;
 pub mod sgr;
 mod tent;
 
 pub use atena::Atena;
 pub use config::{
-    FsttaConfig, LearnerConfig, LearnerSettings, MAX_ABS_ALPHA, MAX_CLIP, MAX_LR, Method,
-    Optimizer, parse_baseline,
+    FsttaConfig, LearnerConfig, MAX_ABS_ALPHA, MAX_CLIP, MAX_LR, Method, Optimizer, parse_baseline,
 };
 pub use dense::DenseReinforce;
 pub use feedtta::FeedTta;
@@ -32,6 +32,7 @@ pub use fstta::Fstta;
 pub use learner::{DenseReward, Frozen, Learner, Replayed, Signal, UpdateStats};
 pub use predictor::{Predictor, PredictorQuality};
 pub use query::{LabelConfig, Query, SelfLabel};
+pub use settings::{Kind as SettingKind, LEARNER_SETTINGS, LearnerSettings, Setting};
 pub use sgr::{RegConfig, RegKind};
 pub use tent::Tent;
 
@@ -57,6 +58,14 @@ pub enum LearnError {
         "alpha = {alpha} with p = {p} makes the rescaling 1/(alpha*p + 1 - p) undefined or negative"
     )]
     UndefinedRescaling { p: f32, alpha: f32 },
+    #[error("unknown setting `{0}`")]
+    UnknownSetting(String),
+    #[error("{name} `{value}`: {reason}")]
+    BadSetting {
+        name: String,
+        value: String,
+        reason: String,
+    },
     #[error("invalid baseline `{0}` (expected ema:DECAY with DECAY in [0, 1), or none)")]
     BadBaseline(String),
     #[error("invalid fail weight {0}: must lie in [0, 1]")]

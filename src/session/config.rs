@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::SessionError;
 use crate::learn::LearnerConfig;
-use crate::learn::config::LearnerSettings;
+use crate::learn::LearnerSettings;
 use crate::policy::agent::{BadRolloutMode, RolloutMode};
 use crate::world::Split;
 

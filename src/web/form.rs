@@ -24,7 +24,8 @@ fn text_or_number<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Strin
     })
 }
 
-/// What creates a session, from the form or the API.
+/// What creates a session, from the form or the API: the session's own fields, and any of
+/// the learner settings of [`crate::learn::LEARNER_SETTINGS`] by name (`"lr": 0.001` or `lr=0.001`).
 #[derive(Debug, Deserialize)]
 pub struct CreateRequest {
     pub name: String,
@@ -35,29 +36,13 @@ pub struct CreateRequest {
     /// Policy checkpoint path on the server (default: the world's base policy).
     #[serde(default)]
     pub policy: Option<String>,
-    #[serde(default)]
-    pub method: Option<String>,
-    #[serde(default)]
-    pub reg: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub p: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub alpha: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub lr: Option<String>,
     #[serde(default, deserialize_with = "text_or_number")]
     pub episodes: Option<String>,
-    /// Most episodes asked (`--budget`); the session answers the rest itself.
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub budget: Option<String>,
-    /// `first`, `entropy` or `uncertain` (`--query`).
-    #[serde(default)]
-    pub query: Option<String>,
-    /// `none` or `predictor[:CONFIDENCE]` (`--self-label`).
-    #[serde(default, rename = "self_label")]
-    pub self_label: Option<String>,
     #[serde(default, deserialize_with = "text_or_number")]
     pub seed: Option<String>,
+    /// The learner settings given, by their names in [`crate::learn::LEARNER_SETTINGS`].
+    #[serde(flatten)]
+    pub learner: std::collections::BTreeMap<String, serde_json::Value>,
 }
 
 fn field<T: std::str::FromStr>(v: &Option<String>, name: &str) -> Result<Option<T>, ApiError>
@@ -81,20 +66,24 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
             .filter(|s| !s.is_empty())
             .map(str::to_string)
     };
+    let mut learner = LearnerSettings::default();
+    for (name, value) in &req.learner {
+        let given = match value {
+            serde_json::Value::Null => None,
+            serde_json::Value::String(s) => Some(s.trim().to_string()),
+            other => Some(other.to_string()),
+        };
+        let Some(text) = given.filter(|t| !t.is_empty()) else {
+            continue;
+        };
+        learner
+            .set(name, &text)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+    }
     Ok(NewSessionSettings {
         world: text(&req.world).unwrap_or_else(|| state.default_world.clone()),
         split: text(&req.split),
-        learner: LearnerSettings {
-            method: text(&req.method),
-            reg: text(&req.reg),
-            p: field(&req.p, "p")?,
-            alpha: field(&req.alpha, "alpha")?,
-            lr: field(&req.lr, "lr")?,
-            budget: field(&req.budget, "budget")?,
-            query: text(&req.query),
-            self_label: text(&req.self_label),
-            ..LearnerSettings::default()
-        },
+        learner,
         rollout: None,
         seed: field(&req.seed, "seed")?.unwrap_or(0),
         episodes: field(&req.episodes, "episodes")?,

@@ -38,22 +38,33 @@ pub(super) struct IndexPage {
     pub(super) form: CreateForm,
 }
 
-/// The creation form's choices and defaults, read from the engine's own lists
-/// ([`crate::learn::Method::ALL`], [`crate::learn::RegKind::ALL`],
-/// [`crate::world::Split::ALL`]) and [`LearnerConfig::default`], so a
-/// method added there appears here by itself.
+/// The creation form's choices and defaults, made from the engine's own lists: the splits
+/// ([`crate::world::Split::ALL`]) and the learner settings marked for the form in
+/// [`crate::learn::LEARNER_SETTINGS`] (their choices, help and defaults), so a method or a
+/// setting added there appears here by itself.
 pub(super) struct CreateForm {
-    pub(super) methods: Vec<&'static str>,
-    pub(super) regs: Vec<&'static str>,
     pub(super) splits: Vec<&'static str>,
-    pub(super) p: f32,
-    pub(super) alpha: f32,
-    pub(super) lr: f32,
+    pub(super) learner: Vec<FormField>,
+}
+
+/// One learner setting on the form.
+pub(super) struct FormField {
+    pub(super) name: &'static str,
+    pub(super) label: &'static str,
+    pub(super) help: String,
+    /// The choices of a select; empty for a text input.
+    pub(super) options: Vec<&'static str>,
+    /// The input's starting value (a number's default) ...
+    pub(super) value: String,
+    /// ... or, without one, what leaving it empty means.
+    pub(super) placeholder: String,
+    /// The keyboard a phone offers: `decimal`, `numeric`, or none for text.
+    pub(super) inputmode: &'static str,
 }
 
 impl Default for CreateForm {
     fn default() -> Self {
-        let d = crate::learn::LearnerConfig::default();
+        use crate::learn::SettingKind;
         // The split a session gets when none is chosen comes first.
         let mut splits: Vec<&'static str> = crate::world::Split::ALL
             .iter()
@@ -61,14 +72,30 @@ impl Default for CreateForm {
             .map(|s| s.name())
             .collect();
         splits.sort_by_key(|s| *s != crate::world::Split::ValUnseen.name());
-        CreateForm {
-            methods: crate::learn::Method::ALL.iter().map(|(_, n)| *n).collect(),
-            regs: crate::learn::RegKind::ALL.iter().map(|(_, n)| *n).collect(),
-            splits,
-            p: d.reg.p,
-            alpha: d.reg.alpha,
-            lr: d.lr,
-        }
+        let learner = crate::learn::LEARNER_SETTINGS
+            .iter()
+            .filter(|s| s.on_form)
+            .map(|s| FormField {
+                name: s.name,
+                label: s.label.unwrap_or(s.name),
+                help: format!("{} [default: {}]", s.help, s.default_text()),
+                options: match s.kind {
+                    SettingKind::Choice(list) => list.to_vec(),
+                    _ => Vec::new(),
+                },
+                value: s.form_value().unwrap_or_default(),
+                placeholder: match s.form_value() {
+                    Some(_) => String::new(),
+                    None => format!("({})", s.default_text()),
+                },
+                inputmode: match s.kind {
+                    SettingKind::Number => "decimal",
+                    SettingKind::Count => "numeric",
+                    _ => "",
+                },
+            })
+            .collect();
+        CreateForm { splits, learner }
     }
 }
 
@@ -523,9 +550,13 @@ mod tests {
             form: CreateForm::default(),
         };
         let html = page.render().unwrap();
-        // Issue 25: the form lists every method of the engine's one list, atena included.
+        // Issue 25: the form lists every method of the engine's one list, atena included,
+        // and a field for each learner setting the table puts on the form.
         for (_, m) in crate::learn::Method::ALL {
             assert!(html.contains(&format!("<option>{m}</option>")), "{m}");
+        }
+        for s in crate::learn::LEARNER_SETTINGS.iter().filter(|s| s.on_form) {
+            assert!(html.contains(&format!("name=\"{}\"", s.name)), "{}", s.name);
         }
         assert!(!html.contains("<script>alert"), "{html}");
         // askama writes `<` as `&#60;`; whichever entity, the text is there and inert.

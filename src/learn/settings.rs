@@ -1,0 +1,478 @@
+//! A learner's settings as a person gives them, declared once: [`LEARNER_SETTINGS`] lists
+//! each with its flag, help, default and the form of its value. The CLI's flags, the JSON
+//! API's fields and the browser's creation form are all made from that list, and
+//! [`LearnerSettings::config`] is the one place the values become a checked
+//! [`LearnerConfig`].
+
+use super::LearnError;
+use super::config::{
+    BUDGET_BASELINE_DECAY, BUDGET_SELF_LABEL_CONFIDENCE, LearnerConfig, Method, parse_baseline,
+};
+use super::query::{LabelConfig, Query, SelfLabel};
+use super::sgr::RegKind;
+
+/// The form of a setting's value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// One of these words.
+    Choice(&'static [&'static str]),
+    /// A number (it may be negative: alpha).
+    Number,
+    /// A whole number.
+    Count,
+    /// Free text with a grammar of its own (`ema:0.9`, `predictor:0.8`).
+    Text,
+}
+
+/// One learner setting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Setting {
+    /// Its name in the JSON API and the form (`self_label`).
+    pub name: &'static str,
+    /// Its command-line flag, without `--` (`self-label`).
+    pub flag: &'static str,
+    /// What it does, and where a value must lie.
+    pub help: &'static str,
+    pub kind: Kind,
+    /// On the browser's creation form (the rest are in the JSON API and the CLI).
+    pub on_form: bool,
+    /// The form's label when it is not the name.
+    pub label: Option<&'static str>,
+}
+
+const METHODS: [&str; 6] = [
+    Method::ALL[0].1,
+    Method::ALL[1].1,
+    Method::ALL[2].1,
+    Method::ALL[3].1,
+    Method::ALL[4].1,
+    Method::ALL[5].1,
+];
+const REGS: [&str; 4] = [
+    RegKind::ALL[0].1,
+    RegKind::ALL[1].1,
+    RegKind::ALL[2].1,
+    RegKind::ALL[3].1,
+];
+
+/// Every learner setting, in the order flags are spelled back ([`LearnerSettings::flags`])
+/// and listed in `--help`.
+pub const LEARNER_SETTINGS: [Setting; 14] = [
+    Setting {
+        name: "budget",
+        flag: "budget",
+        help: "Ask for at most N labels over the stream. With a budget the defaults below become \
+               `--query uncertain --self-label predictor:0.8 --baseline ema:0.9` (chosen by \
+               `feedtta experiment budget`); without one they are the paper's FeedTTA",
+        kind: Kind::Count,
+        on_form: true,
+        label: Some("labels"),
+    },
+    Setting {
+        name: "method",
+        flag: "method",
+        help: "The learner",
+        kind: Kind::Choice(&METHODS),
+        on_form: true,
+        label: None,
+    },
+    Setting {
+        name: "reg",
+        flag: "reg",
+        help: "Gradient regulariser for feedtta and dense",
+        kind: Kind::Choice(&REGS),
+        on_form: true,
+        label: None,
+    },
+    Setting {
+        name: "p",
+        flag: "p",
+        help: "Reversion rate p (SGR's Bernoulli mask probability), in (0, 1)",
+        kind: Kind::Number,
+        on_form: true,
+        label: None,
+    },
+    Setting {
+        name: "alpha",
+        flag: "alpha",
+        help: "Reversion magnitude alpha (< 0 for sgr, > 0 for gs; gd uses 0)",
+        kind: Kind::Number,
+        on_form: true,
+        label: None,
+    },
+    Setting {
+        name: "lr",
+        flag: "lr",
+        help: "Learning rate, in (0, 1]",
+        kind: Kind::Number,
+        on_form: true,
+        label: None,
+    },
+    Setting {
+        name: "gamma",
+        flag: "gamma",
+        help: "Discount of the per-step weights gamma^(T-t-1), in (0, 1]",
+        kind: Kind::Number,
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "optimizer",
+        flag: "optimizer",
+        help: "sgd (Eq. 6 as written) or adam",
+        kind: Kind::Choice(&["sgd", "adam"]),
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "clip",
+        flag: "clip",
+        help: "Clip each episode's gradient to this L2 norm, 0 for none",
+        kind: Kind::Number,
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "query",
+        flag: "query",
+        help: "Which episodes to ask about within the budget: first (the paper's first-K), \
+               entropy (ATENA: high mean step entropy) or uncertain (predicted success nearest \
+               0.5)",
+        kind: Kind::Choice(&["first", "entropy", "uncertain"]),
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "self_label",
+        flag: "self-label",
+        help: "What the learner does with episodes not asked about: none, or \
+               predictor[:CONFIDENCE] to learn from the success predictor's own label when it \
+               is that sure",
+        kind: Kind::Text,
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "baseline",
+        flag: "baseline",
+        help: "Beyond the paper: a reward baseline, ema:DECAY or none",
+        kind: Kind::Text,
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "replay",
+        flag: "replay",
+        help: "After each label, N further updates on earlier labels (importance-corrected)",
+        kind: Kind::Count,
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "fail_weight",
+        flag: "fail-weight",
+        help: "Beyond the paper: a fail label's weight relative to a success's, in [0, 1] \
+               (success-weighted steps, for streams where nearly every label is fail)",
+        kind: Kind::Number,
+        on_form: false,
+        label: None,
+    },
+];
+
+impl Setting {
+    /// Its default in words, read from [`LearnerConfig::default`] (and the budget's rules).
+    pub fn default_text(&self) -> String {
+        let d = LearnerConfig::default();
+        match self.name {
+            "budget" => "every episode".into(),
+            "method" => d.method.name().into(),
+            "reg" => "sgr".into(),
+            "p" => d.reg.p.to_string(),
+            "alpha" => d.reg.alpha.to_string(),
+            "lr" => d.lr.to_string(),
+            "gamma" => d.gamma.to_string(),
+            "optimizer" => "sgd".into(),
+            "clip" => d.max_grad_norm.unwrap_or(0.0).to_string(),
+            "query" => "first; uncertain with --budget".into(),
+            "self_label" => {
+                format!("none; predictor:{BUDGET_SELF_LABEL_CONFIDENCE} with --budget")
+            }
+            "baseline" => format!("none; ema:{BUDGET_BASELINE_DECAY} with --budget"),
+            "replay" => "0".into(),
+            "fail_weight" => "1".into(),
+            _ => String::new(),
+        }
+    }
+
+    /// The default a form field starts with: the number itself for a number with one.
+    pub fn form_value(&self) -> Option<String> {
+        match self.kind {
+            Kind::Number => Some(self.default_text()),
+            _ => None,
+        }
+    }
+}
+
+/// A learner's settings as a person gives them (command-line flags, the browser's form, the
+/// JSON API): every field left out keeps [`LearnerConfig::default`]'s value. [`Self::config`]
+/// is the one place they become a checked config, so every front end applies the same rules.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LearnerSettings {
+    /// One of [`Method::ALL`].
+    pub method: Option<String>,
+    /// sgr, gd, gs or none.
+    pub reg: Option<String>,
+    pub p: Option<f32>,
+    pub alpha: Option<f32>,
+    pub lr: Option<f32>,
+    pub gamma: Option<f32>,
+    /// sgd or adam.
+    pub optimizer: Option<String>,
+    /// Gradient clip norm; 0 for none.
+    pub clip: Option<f32>,
+    /// `ema:DECAY`.
+    pub baseline: Option<String>,
+    /// Most labels asked over the stream.
+    pub budget: Option<usize>,
+    /// first, entropy or uncertain.
+    pub query: Option<String>,
+    /// none or predictor[:CONFIDENCE].
+    pub self_label: Option<String>,
+    /// Further updates on earlier labels after each label.
+    pub replay: Option<usize>,
+    /// A fail label's weight relative to a success's, in [0, 1] (1: the paper).
+    pub fail_weight: Option<f32>,
+}
+
+impl LearnerSettings {
+    /// The flags that give these settings (`--budget 200 --query uncertain ...`), in the
+    /// table's order ([`LEARNER_SETTINGS`]: the label flags first).
+    pub fn flags(&self) -> String {
+        LEARNER_SETTINGS
+            .iter()
+            .filter_map(|s| Some(format!("--{} {}", s.flag, self.get(s.name)?)))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// The setting `name` (one of [`LEARNER_SETTINGS`]) from its text, as a flag, a form
+    /// field or a JSON value gives it. Only the text's form is checked here (a number, a
+    /// listed choice); [`Self::config`] checks the values together.
+    pub fn set(&mut self, name: &str, text: &str) -> Result<(), LearnError> {
+        let text = text.trim();
+        let bad = |reason: String| LearnError::BadSetting {
+            name: name.to_string(),
+            value: text.to_string(),
+            reason,
+        };
+        let number = || text.parse::<f32>().map_err(|e| bad(e.to_string()));
+        let count = || text.parse::<usize>().map_err(|e| bad(e.to_string()));
+        let spec = LEARNER_SETTINGS
+            .iter()
+            .find(|s| s.name == name)
+            .ok_or_else(|| LearnError::UnknownSetting(name.to_string()))?;
+        if let Kind::Choice(list) = spec.kind
+            && !list.contains(&text)
+        {
+            return Err(bad(format!("expected one of {}", list.join(", "))));
+        }
+        let word = || Some(text.to_string());
+        match name {
+            "method" => self.method = word(),
+            "reg" => self.reg = word(),
+            "p" => self.p = Some(number()?),
+            "alpha" => self.alpha = Some(number()?),
+            "lr" => self.lr = Some(number()?),
+            "gamma" => self.gamma = Some(number()?),
+            "optimizer" => self.optimizer = word(),
+            "clip" => self.clip = Some(number()?),
+            "baseline" => self.baseline = word(),
+            "budget" => self.budget = Some(count()?),
+            "query" => self.query = word(),
+            "self_label" => self.self_label = word(),
+            "replay" => self.replay = Some(count()?),
+            "fail_weight" => self.fail_weight = Some(number()?),
+            _ => return Err(LearnError::UnknownSetting(name.to_string())),
+        }
+        Ok(())
+    }
+
+    /// The setting `name` as text, if it was given.
+    pub fn get(&self, name: &str) -> Option<String> {
+        let num = |x: Option<f32>| x.map(|x| x.to_string());
+        match name {
+            "method" => self.method.clone(),
+            "reg" => self.reg.clone(),
+            "p" => num(self.p),
+            "alpha" => num(self.alpha),
+            "lr" => num(self.lr),
+            "gamma" => num(self.gamma),
+            "optimizer" => self.optimizer.clone(),
+            "clip" => num(self.clip),
+            "baseline" => self.baseline.clone(),
+            "budget" => self.budget.map(|b| b.to_string()),
+            "query" => self.query.clone(),
+            "self_label" => self.self_label.clone(),
+            "replay" => self.replay.map(|r| r.to_string()),
+            "fail_weight" => num(self.fail_weight),
+            _ => None,
+        }
+    }
+
+    /// The checked config. The regulariser belongs to the feedback learners (FeedTTA and the
+    /// dense baseline); for the others it is set to none whatever was asked.
+    pub fn config(&self) -> Result<LearnerConfig, LearnError> {
+        let mut learner = LearnerConfig::default();
+        if let Some(m) = &self.method {
+            learner.method = m.parse()?;
+        }
+        if let Some(reg) = &self.reg {
+            learner.reg.kind = reg.parse()?;
+        }
+        if !matches!(learner.method, Method::Feedtta | Method::Dense) {
+            learner.reg.kind = RegKind::None;
+        }
+        learner.reg.p = self.p.unwrap_or(learner.reg.p);
+        learner.reg.alpha = self.alpha.unwrap_or(learner.reg.alpha);
+        learner.lr = self.lr.unwrap_or(learner.lr);
+        learner.gamma = self.gamma.unwrap_or(learner.gamma);
+        if let Some(o) = &self.optimizer {
+            learner.optimizer = o.parse()?;
+        }
+        if let Some(c) = self.clip {
+            learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
+        }
+        learner.fail_weight = self.fail_weight.filter(|&w| w != 1.0);
+        // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
+        // are the defaults: ask where the predictor is least sure, learn from its confident
+        // guesses elsewhere, against a reward baseline (FeedTTA's; no other learner reads
+        // one). Without a budget, the paper's FeedTTA.
+        let budgeted = self.budget.is_some();
+        learner.baseline_decay = match self.baseline.as_deref() {
+            Some(b) => parse_baseline(b)?,
+            None if budgeted && learner.method == Method::Feedtta => Some(BUDGET_BASELINE_DECAY),
+            None => None,
+        };
+        learner.labels = LabelConfig {
+            budget: self.budget,
+            query: match self.query.as_deref() {
+                Some(q) => q.parse()?,
+                None if budgeted => Query::Uncertain,
+                None => Query::First,
+            },
+            self_label: match self.self_label.as_deref() {
+                Some(s) => s.parse()?,
+                None if budgeted => SelfLabel::Predictor {
+                    confidence: BUDGET_SELF_LABEL_CONFIDENCE,
+                },
+                None => SelfLabel::None,
+            },
+            replay: self.replay.unwrap_or(0),
+        };
+        learner.check()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learn::config::Optimizer;
+
+    #[test]
+    fn a_fail_weight_of_one_is_the_paper_and_out_of_range_weights_are_refused() {
+        let with = |w: f32| {
+            LearnerSettings {
+                fail_weight: Some(w),
+                ..LearnerSettings::default()
+            }
+            .config()
+        };
+        assert_eq!(with(1.0).unwrap(), LearnerConfig::default());
+        let quarter = with(0.25).unwrap();
+        assert_eq!(quarter.fail_weight, Some(0.25));
+        assert!(quarter.describe().contains("fail weight 0.25"));
+        assert!(matches!(with(1.5), Err(LearnError::BadFailWeight(_))));
+        assert!(matches!(with(-0.1), Err(LearnError::BadFailWeight(_))));
+        // The paper's record keeps its bytes: no fail_weight key.
+        let json = serde_json::to_string(&LearnerConfig::default()).unwrap();
+        assert!(!json.contains("fail_weight"), "{json}");
+    }
+
+    #[test]
+    fn a_budget_brings_the_budgeted_defaults_and_flags_spell_settings_back() {
+        let budget = |more: LearnerSettings| LearnerSettings {
+            budget: Some(200),
+            ..more
+        };
+        let defaults = budget(LearnerSettings::default()).config().unwrap();
+        let spelled = budget(LearnerSettings {
+            query: Some("uncertain".into()),
+            self_label: Some(format!("predictor:{BUDGET_SELF_LABEL_CONFIDENCE}")),
+            baseline: Some(format!("ema:{BUDGET_BASELINE_DECAY}")),
+            ..LearnerSettings::default()
+        });
+        assert_eq!(defaults, spelled.config().unwrap());
+        assert_eq!(
+            spelled.flags(),
+            "--budget 200 --query uncertain --self-label predictor:0.8 --baseline ema:0.9"
+        );
+        // Every default can be turned off again: the paper's first-K under a budget.
+        let paper = budget(LearnerSettings {
+            query: Some("first".into()),
+            self_label: Some("none".into()),
+            baseline: Some("none".into()),
+            ..LearnerSettings::default()
+        })
+        .config()
+        .unwrap();
+        assert_eq!(paper.baseline_decay, None);
+        assert_eq!(paper.labels.query, Query::First);
+        assert_eq!(paper.labels.self_label, SelfLabel::None);
+        // Without a budget nothing changes.
+        assert_eq!(
+            LearnerSettings::default().config().unwrap(),
+            LearnerConfig::default()
+        );
+        assert!(parse_baseline("ema:1.5").is_err());
+    }
+
+    /// Issue 25: every setting of the table can be set from text and read back, and the
+    /// table names each field of [`LearnerSettings`] once.
+    #[test]
+    fn every_setting_round_trips_through_its_text() {
+        let mut s = LearnerSettings::default();
+        for (name, text) in [
+            ("budget", "200"),
+            ("method", "atena"),
+            ("reg", "gs"),
+            ("p", "0.1"),
+            ("alpha", "-0.3"),
+            ("lr", "0.01"),
+            ("gamma", "0.8"),
+            ("optimizer", "adam"),
+            ("clip", "0"),
+            ("query", "entropy"),
+            ("self_label", "predictor:0.7"),
+            ("baseline", "ema:0.5"),
+            ("replay", "2"),
+            ("fail_weight", "0.5"),
+        ] {
+            s.set(name, text).unwrap();
+            assert_eq!(s.get(name).as_deref(), Some(text), "{name}");
+        }
+        assert_eq!(LEARNER_SETTINGS.len(), 14);
+        let mut names: Vec<&str> = LEARNER_SETTINGS.iter().map(|s| s.name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), 14, "each setting once");
+        assert!(s.set("method", "nope").is_err());
+        assert!(s.set("lr", "fast").is_err());
+        assert!(matches!(
+            s.set("lrr", "1"),
+            Err(LearnError::UnknownSetting(_))
+        ));
+        assert_eq!(METHODS.len(), Method::ALL.len());
+        assert_eq!(REGS.len(), RegKind::ALL.len());
+        let _ = Optimizer::Sgd;
+    }
+}

@@ -86,6 +86,63 @@ fn new_session(root: &Path, name: &str) {
     succeeded(&out);
 }
 
+/// A limit the server runs under, set between fork and exec.
+#[derive(Clone, Copy)]
+enum Limit {
+    /// RLIMIT_FSIZE in bytes, standing in for a full disk (SIGXFSZ ignored, so a write that
+    /// would pass it fails as a full disk's does).
+    FileSize(u64),
+    /// RLIMIT_NOFILE: `ulimit -n`.
+    OpenFiles(u64),
+}
+
+/// `serve --no-train` on `root` with `extra` flags, under `limit`.
+fn start_limited(root: &Path, extra: &[&str], limit: Limit) -> Server {
+    let mut cmd = feedtta();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--token",
+        TOKEN,
+        "--no-train",
+    ])
+    .arg("--sessions")
+    .arg(root)
+    .args(extra)
+    .stderr(Stdio::null());
+    // SAFETY: only async-signal-safe calls (setrlimit, signal) between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            let (resource, n) = match limit {
+                Limit::FileSize(n) => {
+                    libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                    (libc::RLIMIT_FSIZE, n)
+                }
+                Limit::OpenFiles(n) => (libc::RLIMIT_NOFILE, n),
+            };
+            let lim = libc::rlimit {
+                rlim_cur: n,
+                rlim_max: n,
+            };
+            libc::setrlimit(resource, &lim);
+            Ok(())
+        });
+    }
+    Server::launch(cmd)
+}
+
+/// The shipped policy copied into `root` as `base.safetensors`, where a request may name it.
+fn copy_policy(root: &Path) {
+    let policy = shipped_policy();
+    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
+    std::fs::copy(
+        policy.with_extension("safetensors.json"),
+        root.join("base.safetensors.json"),
+    )
+    .unwrap();
+}
+
 /// Item 3: the answer was applied, the reply lost to a kill -9; the same request sent to the
 /// restarted server gets the original event back.
 #[test]
@@ -127,44 +184,10 @@ fn a_retry_after_a_kill_gets_the_original_event() {
 fn a_create_that_cannot_write_leaves_nothing_behind() {
     let root = scratch("serve", "full");
     std::fs::create_dir_all(&root).unwrap();
-    let mut cmd = feedtta();
-    cmd.args([
-        "serve",
-        "--addr",
-        "127.0.0.1:0",
-        "--token",
-        TOKEN,
-        "--no-train",
-        "--sessions",
-    ])
-    .arg(&root)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::null());
-    // SAFETY: only async-signal-safe calls (setrlimit, signal) between fork and exec.
-    unsafe {
-        cmd.pre_exec(|| {
-            let lim = libc::rlimit {
-                rlim_cur: 4096,
-                rlim_max: 4096,
-            };
-            libc::setrlimit(libc::RLIMIT_FSIZE, &lim);
-            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
-            Ok(())
-        });
-    }
-    let mut child = cmd.spawn().unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("the server printed its URL").unwrap();
-        if let Some(url) = line.strip_prefix("open: ") {
-            break url.split("/?token=").next().unwrap().to_string();
-        }
-    };
-    let policy = shipped_policy();
-    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
-    let mut meta = policy.as_os_str().to_owned();
-    meta.push(".json");
-    std::fs::copy(&meta, root.join("base.safetensors.json")).unwrap();
+    let server = start_limited(&root, &[], Limit::FileSize(4096));
+    // Its output stays read until the end: a server writing to a closed pipe would stop.
+    let (child, base, _lines) = (server.child, server.base, server.lines);
+    copy_policy(&root);
     for _ in 0..2 {
         let (s, v) = call(
             "POST",
@@ -450,45 +473,14 @@ fn a_body_that_never_comes_is_cut_off() {
 fn open_sessions_keep_their_files_under_a_small_open_file_limit() {
     let root = scratch("serve", "fds");
     std::fs::create_dir_all(&root).unwrap();
-    let policy = shipped_policy();
-    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
-    std::fs::copy(
-        policy.with_extension("safetensors.json"),
-        root.join("base.safetensors.json"),
-    )
-    .unwrap();
-    let mut cmd = feedtta();
-    cmd.args([
-        "serve",
-        "--addr",
-        "127.0.0.1:0",
-        "--token",
-        TOKEN,
-        "--no-train",
-    ])
-    .args(["--creates-per-minute", "1000", "--sessions"])
-    .arg(&root)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::null());
-    // SAFETY: only an async-signal-safe call (setrlimit) between fork and exec.
-    unsafe {
-        cmd.pre_exec(|| {
-            let lim = libc::rlimit {
-                rlim_cur: 256,
-                rlim_max: 256,
-            };
-            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
-            Ok(())
-        });
-    }
-    let mut child = cmd.spawn().unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("the server printed its URL").unwrap();
-        if let Some(url) = line.strip_prefix("open: ") {
-            break url.split("/?token=").next().unwrap().to_string();
-        }
-    };
+    copy_policy(&root);
+    let server = start_limited(
+        &root,
+        &["--creates-per-minute", "1000"],
+        Limit::OpenFiles(256),
+    );
+    // Its output stays read until the end: a server writing to a closed pipe would stop.
+    let (child, base, _lines) = (server.child, server.base, server.lines);
     let (mut created, mut refused) = (0, 0);
     for i in 0..80 {
         let (s, v) = call(
@@ -535,46 +527,10 @@ fn open_sessions_keep_their_files_under_a_small_open_file_limit() {
 fn a_create_that_cannot_even_lock_leaves_nothing_behind() {
     let root = scratch("serve", "full-lock");
     std::fs::create_dir_all(&root).unwrap();
-    let mut cmd = feedtta();
-    cmd.args([
-        "serve",
-        "--addr",
-        "127.0.0.1:0",
-        "--token",
-        TOKEN,
-        "--no-train",
-    ])
-    .arg("--sessions")
-    .arg(&root)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::null());
-    // SAFETY: only async-signal-safe calls (setrlimit, signal) between fork and exec.
-    unsafe {
-        cmd.pre_exec(|| {
-            let lim = libc::rlimit {
-                rlim_cur: 0,
-                rlim_max: 0,
-            };
-            libc::setrlimit(libc::RLIMIT_FSIZE, &lim);
-            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
-            Ok(())
-        });
-    }
-    let mut child = cmd.spawn().unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("the server printed its URL").unwrap();
-        if let Some(url) = line.strip_prefix("open: ") {
-            break url.split("/?token=").next().unwrap().to_string();
-        }
-    };
-    let policy = shipped_policy();
-    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
-    std::fs::copy(
-        policy.with_extension("safetensors.json"),
-        root.join("base.safetensors.json"),
-    )
-    .unwrap();
+    let server = start_limited(&root, &[], Limit::FileSize(0));
+    // Its output stays read until the end: a server writing to a closed pipe would stop.
+    let (child, base, _lines) = (server.child, server.base, server.lines);
+    copy_policy(&root);
     let (s, v) = call(
         "POST",
         &format!("{base}/api/sessions"),
@@ -595,30 +551,20 @@ fn a_create_that_cannot_even_lock_leaves_nothing_behind() {
 fn start_training_server(root: &Path, extra: &[&str]) -> Server {
     let cache = root.join("cache");
     std::fs::create_dir_all(&cache).unwrap();
-    let mut child = feedtta()
-        .args([
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--token",
-            TOKEN,
-            "--sessions",
-        ])
-        .arg(root.join("sessions"))
-        .args(extra)
-        .env("FEEDTTA_CACHE", &cache)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let base = loop {
-        let line = lines.next().expect("the server printed its URL").unwrap();
-        if let Some(url) = line.strip_prefix("open: ") {
-            break url.split("/?token=").next().unwrap().to_string();
-        }
-    };
-    Server { child, base, lines }
+    let mut cmd = feedtta();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--token",
+        TOKEN,
+        "--sessions",
+    ])
+    .arg(root.join("sessions"))
+    .args(extra)
+    .env("FEEDTTA_CACHE", &cache)
+    .stderr(Stdio::null());
+    Server::launch(cmd)
 }
 
 /// A creation request on a raw connection (so the test can walk away from it).

@@ -39,6 +39,25 @@ fn app_with(
     (feedtta::web::router(Arc::clone(&state)), state, root)
 }
 
+/// A synth:7 session's settings, made in the test rather than through the API.
+fn new_session(
+    seed: u64,
+    episodes: usize,
+    checkpoint_every: usize,
+) -> feedtta::session::NewSession {
+    feedtta::session::NewSession {
+        world: "synth:7".into(),
+        split: feedtta::world::Split::ValUnseen,
+        policy: policy(),
+        learner: feedtta::learn::LearnerConfig::default(),
+        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
+        seed,
+        episodes: Some(episodes),
+        checkpoint_every,
+        trajectories: None,
+    }
+}
+
 fn get(uri: &str) -> Request<Body> {
     Request::get(uri)
         .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
@@ -667,17 +686,7 @@ async fn opening_a_session_holds_up_no_other() {
     let (app, state, root) = app("per-session");
     create(&app, "small", 4).await;
     // A session whose log takes a while to re-execute (no checkpoints).
-    let settings = feedtta::session::NewSession {
-        world: "synth:7".into(),
-        split: feedtta::world::Split::ValUnseen,
-        policy: policy(),
-        learner: feedtta::learn::LearnerConfig::default(),
-        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
-        seed: 5,
-        episodes: Some(120),
-        checkpoint_every: 100_000,
-        trajectories: None,
-    };
+    let settings = new_session(5, 120, 100_000);
     let dir = root.join("big");
     tokio::task::spawn_blocking(move || {
         let mut s = feedtta::session::Session::create(&dir, &settings).unwrap();
@@ -838,17 +847,7 @@ async fn every_path_of_a_world_spec_stays_in_the_data_dir() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn errors_name_the_session_not_its_path() {
     let (app, _, root) = app("no-paths");
-    let settings = feedtta::session::NewSession {
-        world: "synth:7".into(),
-        split: feedtta::world::Split::ValUnseen,
-        policy: policy(),
-        learner: feedtta::learn::LearnerConfig::default(),
-        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
-        seed: 1,
-        episodes: Some(4),
-        checkpoint_every: 2,
-        trajectories: None,
-    };
+    let settings = new_session(1, 4, 2);
     let dir = root.join("held");
     let held = tokio::task::spawn_blocking(move || {
         feedtta::session::Session::create(&dir, &settings).unwrap()

@@ -210,37 +210,41 @@ impl DataArgs {
     /// path made absolute, so a session file or a cache key names the same files from any
     /// working directory.
     pub fn fold(&self, world: &mut String) -> Result<(), UsageError> {
-        use feedtta::world::matterport::{DataPaths, parse_location};
-        let Some((kind, rest)) = world
-            .split_once(':')
-            .filter(|(k, _)| *k == "r2r" || *k == "reverie")
+        use feedtta::world::spec::WorldSpec;
+        let given = [&self.connectivity, &self.bbox, &self.wordnet];
+        let parsed = WorldSpec::parse(world).map_err(|e| UsageError(e.to_string()))?;
+        let WorldSpec::Scans {
+            dataset,
+            dir,
+            mut paths,
+        } = parsed
         else {
-            if self.connectivity.is_some() || self.bbox.is_some() || self.wordnet.is_some() {
+            if given.iter().any(|p| p.is_some()) {
                 return Err(UsageError(format!(
                     "--connectivity, --bbox and --wordnet apply to `r2r:DIR` and `reverie:DIR` worlds, not `{world}`"
                 )));
             }
             return Ok(());
         };
-        let (dir, mut paths) =
-            parse_location(world, rest).map_err(|e| UsageError(e.to_string()))?;
-        if let Some(c) = &self.connectivity {
-            paths.connectivity = Some(c.clone());
+        for (flag, value) in [
+            (&mut paths.connectivity, &self.connectivity),
+            (&mut paths.bbox, &self.bbox),
+            (&mut paths.wordnet, &self.wordnet),
+        ] {
+            if let Some(v) = value {
+                *flag = Some(v.clone());
+            }
         }
-        if let Some(b) = &self.bbox {
-            paths.bbox = Some(b.clone());
+        let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        for p in [&mut paths.connectivity, &mut paths.bbox, &mut paths.wordnet] {
+            *p = p.as_deref().map(abs);
         }
-        if let Some(w) = &self.wordnet {
-            paths.wordnet = Some(w.clone());
+        *world = WorldSpec::Scans {
+            dataset,
+            dir: abs(&dir),
+            paths,
         }
-        let abs =
-            |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-        let paths = DataPaths {
-            connectivity: paths.connectivity.as_deref().map(abs),
-            bbox: paths.bbox.as_deref().map(abs),
-            wordnet: paths.wordnet.as_deref().map(abs),
-        };
-        *world = paths.spec(kind, &abs(&dir));
+        .canonical();
         Ok(())
     }
 }

@@ -114,26 +114,11 @@ impl WorldSpec {
     /// `KIND:DIR|connectivity=..|bbox=..|wordnet=..` in that order.
     pub fn canonical(&self) -> String {
         match self {
-            WorldSpec::Synth { seed, shifts } => {
-                let list = match shifts {
-                    [true, true, true] => None,
-                    [false, false, false] => Some("none".to_string()),
-                    on => Some(
-                        SHIFTS
-                            .iter()
-                            .zip(on)
-                            .filter(|(_, on)| **on)
-                            .map(|(s, _)| *s)
-                            .collect::<Vec<_>>()
-                            .join("+"),
-                    ),
-                };
-                match (seed, list) {
-                    (&synth::DEFAULT_SEED, None) => "synth".to_string(),
-                    (seed, None) => format!("synth:{seed}"),
-                    (seed, Some(l)) => format!("synth:{seed}:{l}"),
-                }
-            }
+            WorldSpec::Synth { seed, shifts } => match (seed, shift_list(shifts)) {
+                (&synth::DEFAULT_SEED, None) => "synth".to_string(),
+                (seed, None) => format!("synth:{seed}"),
+                (seed, Some(l)) => format!("synth:{seed}:{l}"),
+            },
             WorldSpec::Scans {
                 dataset,
                 dir,
@@ -164,17 +149,7 @@ impl WorldSpec {
         match self {
             WorldSpec::Synth { seed, shifts } => {
                 let mut config = synth::SynthConfig::default();
-                if *shifts != [true; 3] {
-                    let list = match shifts {
-                        [false, false, false] => "none".to_string(),
-                        on => SHIFTS
-                            .iter()
-                            .zip(on)
-                            .filter(|(_, on)| **on)
-                            .map(|(s, _)| *s)
-                            .collect::<Vec<_>>()
-                            .join("+"),
-                    };
+                if let Some(list) = shift_list(shifts) {
                     config = config.with_shifts(&list).ok_or_else(|| {
                         WorldError::InvalidConfig(format!("unknown shift list `{list}`"))
                     })?;
@@ -187,6 +162,24 @@ impl WorldSpec {
                 paths,
             } => super::matterport::load(*dataset, dir, paths, name),
         }
+    }
+}
+
+/// The shifts as a spec writes them: `None` for all of them (the default, left out), `none`,
+/// or the ones on joined by `+` in [`SHIFTS`]'s order.
+fn shift_list(shifts: &[bool; 3]) -> Option<String> {
+    match shifts {
+        [true, true, true] => None,
+        [false, false, false] => Some("none".to_string()),
+        on => Some(
+            SHIFTS
+                .iter()
+                .zip(on)
+                .filter(|(_, on)| **on)
+                .map(|(s, _)| *s)
+                .collect::<Vec<_>>()
+                .join("+"),
+        ),
     }
 }
 

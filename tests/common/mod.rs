@@ -61,13 +61,17 @@ pub struct Server {
 impl Server {
     /// Starts `serve` on a free loopback port with `args` after it, and waits for its URL.
     pub fn start(args: &[&std::ffi::OsStr]) -> Server {
-        let mut child = feedtta()
-            .args(["serve", "--addr", "127.0.0.1:0"])
+        let mut cmd = feedtta();
+        cmd.args(["serve", "--addr", "127.0.0.1:0"])
             .args(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap();
+            .stderr(Stdio::inherit());
+        Server::launch(cmd)
+    }
+
+    /// Spawns `cmd` (a `feedtta serve` on port 0, set up as the caller needs) and waits for
+    /// the URL it prints.
+    pub fn launch(mut cmd: Command) -> Server {
+        let mut child = cmd.stdout(Stdio::piped()).spawn().unwrap();
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
         let base = loop {
             let line = lines.next().expect("the server printed its URL").unwrap();

@@ -650,3 +650,45 @@ fn trainings_stop_when_nobody_waits_and_on_sigterm() {
         t0.elapsed()
     );
 }
+
+/// Issue 25, item 7: a checkpoint that cannot be written (a file-size limit of 40 kB stands
+/// in for a full disk: the log's lines fit, a 58 kB checkpoint does not) leaves no
+/// `checkpoints/*.tmp` behind; the answer itself is applied and logged.
+#[test]
+fn a_checkpoint_that_cannot_be_written_leaves_no_tmp() {
+    let root = scratch("serve", "full-checkpoint");
+    let out = feedtta()
+        .args([
+            "session",
+            "new",
+            "c1",
+            "--world",
+            "synth:7",
+            "--episodes",
+            "6",
+        ])
+        .args(["--seed", "2", "--checkpoint-every", "1", "--policy"])
+        .arg(shipped_policy())
+        .arg("--sessions")
+        .arg(&root)
+        .output()
+        .unwrap();
+    succeeded(&out);
+    let server = start_limited(&root, &[], Limit::FileSize(40_000));
+    let (child, base, _lines) = (server.child, server.base, server.lines);
+    let url = format!("{base}/api/sessions/c1");
+    let (_, st) = call("GET", &url, None);
+    let answer = json!({"episode_id": st["pending"]["episode_id"], "seq": st["pending"]["seq"],
+                        "feedback": "fail"});
+    let (s, v) = call("POST", &format!("{url}/feedback"), Some(answer));
+    assert_eq!(s, 200, "{v}");
+    let left: Vec<String> = std::fs::read_dir(root.join("c1/checkpoints"))
+        .map(|d| {
+            d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".tmp"))
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    assert!(stop(child).success());
+}

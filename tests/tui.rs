@@ -502,3 +502,40 @@ fn a_graph_policy_shows_its_frontier() {
     assert!(shown.contains("frontier nodes + STOP"), "{shown}");
     insta::assert_snapshot!("graph_policy_120x40", shown);
 }
+
+/// Issue 25: while the predictor gives its owed answers in the background (`budget: 0`, a
+/// slice at a time), the screen says so and how far it is, instead of an episode to answer
+/// or "finished"; a key for an answer is told to wait.
+#[test]
+fn the_predictor_at_work_is_shown() {
+    let learner = feedtta::learn::LearnerSettings {
+        budget: Some(0),
+        ..Default::default()
+    }
+    .config()
+    .unwrap();
+    let s = Session::create_bounded(
+        &tmp("predicting"),
+        &NewSession {
+            world: "synth:7".into(),
+            split: Split::ValUnseen,
+            policy: policy(),
+            learner,
+            rollout: AdaptConfig::default().rollout,
+            seed: 1,
+            episodes: Some(40),
+            checkpoint_every: 25,
+            trajectories: None,
+        },
+        Some(4),
+    )
+    .unwrap();
+    assert!(s.owes());
+    let mut app = app_for(&s);
+    let shown = screen(&app, 120, 40);
+    assert!(shown.contains("predictor at work"), "{shown}");
+    assert!(shown.contains("4 of 40 answered"), "{shown}");
+    insta::assert_snapshot!("predictor_at_work_120x40", shown);
+    assert!(app.on_key(key('s')).is_none());
+    assert!(screen(&app, 120, 40).contains("the predictor is still answering"));
+}

@@ -88,7 +88,7 @@ impl clap::Args for LearnerArgs {
                 .long(s.flag)
                 .value_name(value_name)
                 .action(clap::ArgAction::Set)
-                .help(format!("{} [default: {}]", s.help, s.default_text()));
+                .help(s.describe());
             arg = match s.kind {
                 SettingKind::Choice(list) => {
                     arg.value_parser(PossibleValuesParser::new(list.iter().copied()))

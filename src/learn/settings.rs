@@ -6,7 +6,8 @@
 
 use super::LearnError;
 use super::config::{
-    BUDGET_BASELINE_DECAY, BUDGET_SELF_LABEL_CONFIDENCE, LearnerConfig, Method, parse_baseline,
+    BUDGET_BASELINE_DECAY, BUDGET_SELF_LABEL_CONFIDENCE, LearnerConfig, MAX_ABS_ALPHA, MAX_CLIP,
+    MAX_LR, Method, parse_baseline,
 };
 use super::query::{LabelConfig, Query, SelfLabel};
 use super::sgr::RegKind;
@@ -87,7 +88,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
     Setting {
         name: "p",
         flag: "p",
-        help: "Reversion rate p (SGR's Bernoulli mask probability), in (0, 1)",
+        help: "Reversion rate p (SGR's Bernoulli mask probability)",
         kind: Kind::Number,
         on_form: true,
         label: None,
@@ -103,7 +104,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
     Setting {
         name: "lr",
         flag: "lr",
-        help: "Learning rate, in (0, 1]",
+        help: "Learning rate",
         kind: Kind::Number,
         on_form: true,
         label: None,
@@ -111,7 +112,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
     Setting {
         name: "gamma",
         flag: "gamma",
-        help: "Discount of the per-step weights gamma^(T-t-1), in (0, 1]",
+        help: "Discount of the per-step weights gamma^(T-t-1)",
         kind: Kind::Number,
         on_form: false,
         label: None,
@@ -171,7 +172,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
     Setting {
         name: "fail_weight",
         flag: "fail-weight",
-        help: "Beyond the paper: a fail label's weight relative to a success's, in [0, 1] \
+        help: "Beyond the paper: a fail label's weight relative to a success's \
                (success-weighted steps, for streams where nearly every label is fail)",
         kind: Kind::Number,
         on_form: false,
@@ -180,6 +181,28 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
 ];
 
 impl Setting {
+    /// Where a value must lie, in words, from the bounds [`LearnerConfig::check`] applies
+    /// (`None` where the choices or the grammar say it).
+    pub fn bounds_text(&self) -> Option<String> {
+        Some(match self.name {
+            "p" => "in (0, 1)".into(),
+            "alpha" => format!("in [-{MAX_ABS_ALPHA}, {MAX_ABS_ALPHA}]"),
+            "lr" => format!("in (0, {MAX_LR}]"),
+            "gamma" => "in (0, 1]".into(),
+            "clip" => format!("at most {MAX_CLIP}"),
+            "fail_weight" => "in [0, 1]".into(),
+            _ => return None,
+        })
+    }
+
+    /// What `--help` and the form's tooltip say: the help, the bounds and the default.
+    pub fn describe(&self) -> String {
+        match self.bounds_text() {
+            Some(b) => format!("{}, {b} [default: {}]", self.help, self.default_text()),
+            None => format!("{} [default: {}]", self.help, self.default_text()),
+        }
+    }
+
     /// Its default in words, read from [`LearnerConfig::default`] (and the budget's rules).
     pub fn default_text(&self) -> String {
         let d = LearnerConfig::default();

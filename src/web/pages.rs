@@ -78,7 +78,7 @@ impl Default for CreateForm {
             .map(|s| FormField {
                 name: s.name,
                 label: s.label.unwrap_or(s.name),
-                help: format!("{} [default: {}]", s.help, s.default_text()),
+                help: s.describe(),
                 options: match s.kind {
                     SettingKind::Choice(list) => list.to_vec(),
                     _ => Vec::new(),

@@ -413,6 +413,7 @@ fn strangers_without_the_token_cannot_lock_anyone_out() {
     let rest = String::from_utf8_lossy(&rest).to_lowercase();
     assert!(rest.contains("connection: close"), "{rest}");
     let t = timed_get(&url);
+    eprintln!("answered in {t:?} beside 1,000 connections idle after their 401");
     assert!(
         t < Duration::from_secs(1),
         "answered in {t:?} beside 1,000 401s"
@@ -421,6 +422,7 @@ fn strangers_without_the_token_cannot_lock_anyone_out() {
         held.push(TcpStream::connect(&addr).unwrap());
     }
     let t = timed_get(&url);
+    eprintln!("answered in {t:?} beside 1,000 more that sent nothing");
     assert!(
         t < Duration::from_secs(1),
         "answered in {t:?} beside 1,000 silent connections"

@@ -396,6 +396,9 @@ fn strangers_without_the_token_cannot_lock_anyone_out() {
     let server = start(&root, &[]);
     let addr = server.base.trim_start_matches("http://").to_string();
     let url = format!("{}/api/sessions/s1", server.base);
+    // The client's own first request pays for its setup (in debug, most of a second): not
+    // the server's time, so it is made before the clock matters.
+    timed_get(&url);
     let mut held = Vec::new();
     for _ in 0..1000 {
         let mut c = TcpStream::connect(&addr).unwrap();

@@ -124,6 +124,10 @@ async fn stop_signal() {
 }
 
 pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
+    // The form's default world is read by the one parser too: a typo is said now, not at
+    // the first creation.
+    feedtta::world::spec::WorldSpec::parse(&a.world)
+        .map_err(|e| UsageError(format!("--world: {e}")))?;
     let token = match &a.token {
         Some(t) => {
             anyhow::ensure!(

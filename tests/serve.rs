@@ -697,3 +697,56 @@ fn a_checkpoint_that_cannot_be_written_leaves_no_tmp() {
     assert!(left.is_empty(), "left behind: {left:?}");
     assert!(stop(child).success());
 }
+
+/// Issue 25, item 4: aliases of a world are one world: with the base policy of `synth:7`
+/// cached, `synth:07` and `synth:+7` find it (before, each looked for a file of its own and
+/// would train anew), while `synth:7:none`, another world, does not.
+#[test]
+fn aliases_of_a_world_find_its_cached_base_policy() {
+    let root = scratch("serve", "aliases");
+    let cache = root.join("cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    let policy = shipped_policy();
+    std::fs::copy(&policy, cache.join("base-synth-7.safetensors")).unwrap();
+    std::fs::copy(
+        policy.with_extension("safetensors.json"),
+        cache.join("base-synth-7.safetensors.json"),
+    )
+    .unwrap();
+    let mut cmd = feedtta();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--token",
+        TOKEN,
+        "--no-train",
+    ])
+    .arg("--sessions")
+    .arg(root.join("sessions"))
+    .env("FEEDTTA_CACHE", &cache)
+    .stderr(Stdio::null());
+    let server = Server::launch(cmd);
+    for (name, world) in [("a", "synth:07"), ("b", "synth:+7"), ("c", "synth:7:all")] {
+        let (s, v) = call(
+            "POST",
+            &format!("{}/api/sessions", server.base),
+            Some(json!({"name": name, "world": world, "episodes": 3})),
+        );
+        assert_eq!(s, 201, "{world}: {v}");
+    }
+    let (s, v) = call(
+        "POST",
+        &format!("{}/api/sessions", server.base),
+        Some(json!({"name": "d", "world": "synth:7:none", "episodes": 3})),
+    );
+    assert_eq!(s, 400, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .unwrap()
+            .contains("no cached base policy"),
+        "{v}"
+    );
+    assert!(stop(server.child).success());
+}

@@ -76,17 +76,9 @@ impl clap::Args for LearnerArgs {
     fn augment_args(mut cmd: clap::Command) -> clap::Command {
         for s in LEARNER_SETTINGS {
             let name = s.name;
-            let value_name = match (s.kind, name) {
-                (SettingKind::Count, _) => "N",
-                (SettingKind::Number, _) => "X",
-                (SettingKind::Choice(_), "method") => "METHOD",
-                (SettingKind::Choice(_), "reg") => "REG",
-                (SettingKind::Choice(_), "optimizer") => "OPTIMIZER",
-                _ => "RULE",
-            };
             let mut arg = clap::Arg::new(name)
                 .long(s.flag)
-                .value_name(value_name)
+                .value_name(s.value_name)
                 .action(clap::ArgAction::Set)
                 .help(s.describe());
             arg = match s.kind {
@@ -226,18 +218,14 @@ impl DataArgs {
             }
             return Ok(());
         };
-        for (flag, value) in [
+        // A flag overrides the spec's part; every path is made absolute.
+        let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        for (part, flag) in [
             (&mut paths.connectivity, &self.connectivity),
             (&mut paths.bbox, &self.bbox),
             (&mut paths.wordnet, &self.wordnet),
         ] {
-            if let Some(v) = value {
-                *flag = Some(v.clone());
-            }
-        }
-        let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-        for p in [&mut paths.connectivity, &mut paths.bbox, &mut paths.wordnet] {
-            *p = p.as_deref().map(abs);
+            *part = flag.clone().or(part.take()).as_deref().map(abs);
         }
         *world = WorldSpec::Scans {
             dataset,

@@ -140,8 +140,8 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
     };
     let root = a.dir.root();
     std::fs::create_dir_all(&root).with_context(|| format!("creating {}", root.display()))?;
-    // One training per world at a time, shared by every request waiting for it, one world
-    // at a time (a training takes both cores).
+    // One training at a time (it takes both cores), shared by every request waiting for
+    // that world, and at most --max-trainings-queued worlds waiting.
     let trainings = std::sync::Arc::new(Trainings::bounded(1, a.max_trainings_queued));
     let allow_training = !a.no_train;
     let trainer = std::sync::Arc::clone(&trainings);
@@ -157,37 +157,24 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
                 "no cached base policy for {world}, and this server does not train one (`feedtta pretrain --world {world}` caches it)"
             )));
         }
-        enum Failed {
-            Refused(TrainingRefused),
-            Other(anyhow::Error),
-        }
-        impl From<TrainingRefused> for Failed {
-            fn from(r: TrainingRefused) -> Failed {
-                Failed::Refused(r)
-            }
-        }
-        trainer
-            .once(&path, std::sync::Arc::clone(gone), |stop| {
-                let w = load_world(world).map_err(Failed::Other)?;
-                println!("no cached base policy for {world}: training it for a request");
-                // Trained and cached only: the session being created loads its copy.
-                let mut printer = TrainingPrinter::new(world);
-                match train_base_until(&w, world, &BaseSettings::default(), &path, &mut |t| {
-                    printer.show(t)
-                }, stop)
-                {
-                    Ok(()) => Ok(()),
-                    Err(BaseError::Cancelled) => {
-                        println!("training for {world} stopped: nobody waits for it any more, or the server is stopping");
-                        Err(Failed::Refused(TrainingRefused::Cancelled))
-                    }
-                    Err(e) => Err(Failed::Other(e.into())),
+        trainer.once(&path, std::sync::Arc::clone(gone), |stop| {
+            let refused = |e: anyhow::Error| Unresolved::Refused(format!("{e:#}"));
+            let w = load_world(world).map_err(refused)?;
+            println!("no cached base policy for {world}: training it for a request");
+            // Trained and cached only: the session being created loads its copy.
+            let mut printer = TrainingPrinter::new(world);
+            let settings = BaseSettings::default();
+            match train_base_until(&w, world, &settings, &path, &mut |t| printer.show(t), stop) {
+                Ok(()) => Ok(()),
+                Err(BaseError::Cancelled) => {
+                    println!(
+                        "training for {world} stopped: nobody waits for it any more, or the server is stopping"
+                    );
+                    Err(TrainingRefused::Cancelled.into())
                 }
-            })
-            .map_err(|e| match e {
-                Failed::Refused(r) => Unresolved::Busy(r.to_string()),
-                Failed::Other(e) => Unresolved::Refused(format!("{e:#}")),
-            })?;
+                Err(e) => Err(refused(e.into())),
+            }
+        })?;
         Ok(path)
     });
     a.rerun.check()?;

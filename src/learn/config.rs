@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::LearnError;
+use super::names::{by_name, name_of, names};
 use super::query::LabelConfig;
 use super::sgr::{RegConfig, RegKind};
 
@@ -32,27 +33,17 @@ impl Method {
         (Method::Atena, "atena"),
     ];
 
-    pub fn name(self) -> &'static str {
-        Method::ALL
-            .iter()
-            .find(|(m, _)| *m == self)
-            .map_or("none", |(_, n)| n)
-    }
+    pub const NAMES: [&'static str; 6] = names(&Method::ALL);
 
-    /// The names, comma-separated, for help and errors.
-    pub fn names() -> String {
-        Method::ALL.map(|(_, n)| n).join(", ")
+    pub fn name(self) -> &'static str {
+        name_of(&Method::ALL, self)
     }
 }
 
 impl std::str::FromStr for Method {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Method::ALL
-            .iter()
-            .find(|(_, n)| *n == s)
-            .map(|(m, _)| *m)
-            .ok_or_else(|| LearnError::UnknownMethod(s.to_string()))
+        by_name(&Method::ALL, s).ok_or_else(|| LearnError::UnknownMethod(s.to_string()))
     }
 }
 
@@ -89,14 +80,21 @@ pub enum Optimizer {
     Adam,
 }
 
+impl Optimizer {
+    /// Every optimiser with its name.
+    pub const ALL: [(Optimizer, &'static str); 2] =
+        [(Optimizer::Sgd, "sgd"), (Optimizer::Adam, "adam")];
+    pub const NAMES: [&'static str; 2] = names(&Optimizer::ALL);
+
+    pub fn name(self) -> &'static str {
+        name_of(&Optimizer::ALL, self)
+    }
+}
+
 impl std::str::FromStr for Optimizer {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "sgd" => Ok(Optimizer::Sgd),
-            "adam" => Ok(Optimizer::Adam),
-            _ => Err(LearnError::UnknownOptimizer(s.to_string())),
-        }
+        by_name(&Optimizer::ALL, s).ok_or_else(|| LearnError::UnknownOptimizer(s.to_string()))
     }
 }
 

@@ -65,6 +65,11 @@ pub struct CurveTally {
 }
 
 impl CurveTally {
+    /// Labels counted in the feedback curve so far.
+    pub fn labels(&self) -> usize {
+        self.feedback.labels()
+    }
+
     /// Adds one episode's point to `curves`.
     pub fn push(&mut self, curves: &mut Curves, p: CurvePoint) {
         self.episodes += 1;

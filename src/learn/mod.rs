@@ -12,6 +12,7 @@ pub mod experiment;
 mod feedtta;
 mod fstta;
 pub mod learner;
+pub mod names;
 pub mod online;
 pub mod optim;
 pub mod predictor;
@@ -38,9 +39,9 @@ pub use tent::Tent;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum LearnError {
-    #[error("unknown method `{0}` (expected one of {names})", names = Method::names())]
+    #[error("unknown method `{0}` (expected one of {names})", names = Method::NAMES.join(", "))]
     UnknownMethod(String),
-    #[error("unknown regulariser `{0}` (expected one of {names})", names = RegKind::names())]
+    #[error("unknown regulariser `{0}` (expected one of {names})", names = RegKind::NAMES.join(", "))]
     UnknownReg(String),
     #[error("invalid learning rate {0}: must lie in (0, {MAX_LR}]")]
     InvalidLearningRate(f32),

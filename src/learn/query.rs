@@ -8,6 +8,7 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
+use super::names::{by_name, name_of, names};
 use super::{LearnError, LearnerState, take};
 use crate::oracle::Feedback;
 
@@ -24,27 +25,30 @@ pub enum Query {
     Uncertain,
 }
 
+impl Query {
+    /// Every rule with its name.
+    pub const ALL: [(Query, &'static str); 3] = [
+        (Query::First, "first"),
+        (Query::Entropy, "entropy"),
+        (Query::Uncertain, "uncertain"),
+    ];
+    pub const NAMES: [&'static str; 3] = names(&Query::ALL);
+}
+
 impl std::str::FromStr for Query {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "first" => Ok(Query::First),
-            "entropy" => Ok(Query::Entropy),
-            "uncertain" => Ok(Query::Uncertain),
-            _ => Err(LearnError::BadLabels(format!(
+        by_name(&Query::ALL, s).ok_or_else(|| {
+            LearnError::BadLabels(format!(
                 "unknown query `{s}` (expected first, entropy or uncertain)"
-            ))),
-        }
+            ))
+        })
     }
 }
 
 impl std::fmt::Display for Query {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Query::First => "first",
-            Query::Entropy => "entropy",
-            Query::Uncertain => "uncertain",
-        })
+        f.write_str(name_of(&Query::ALL, *self))
     }
 }
 

@@ -7,7 +7,7 @@
 use super::LearnError;
 use super::config::{
     BUDGET_BASELINE_DECAY, BUDGET_SELF_LABEL_CONFIDENCE, LearnerConfig, MAX_ABS_ALPHA, MAX_CLIP,
-    MAX_LR, Method, parse_baseline,
+    MAX_LR, Method, Optimizer, parse_baseline,
 };
 use super::query::{LabelConfig, Query, SelfLabel};
 use super::sgr::RegKind;
@@ -35,26 +35,13 @@ pub struct Setting {
     /// What it does, and where a value must lie.
     pub help: &'static str,
     pub kind: Kind,
+    /// What `--help` calls its value (`<N>`, `<METHOD>`).
+    pub value_name: &'static str,
     /// On the browser's creation form (the rest are in the JSON API and the CLI).
     pub on_form: bool,
     /// The form's label when it is not the name.
     pub label: Option<&'static str>,
 }
-
-const METHODS: [&str; 6] = [
-    Method::ALL[0].1,
-    Method::ALL[1].1,
-    Method::ALL[2].1,
-    Method::ALL[3].1,
-    Method::ALL[4].1,
-    Method::ALL[5].1,
-];
-const REGS: [&str; 4] = [
-    RegKind::ALL[0].1,
-    RegKind::ALL[1].1,
-    RegKind::ALL[2].1,
-    RegKind::ALL[3].1,
-];
 
 /// Every learner setting, in the order flags are spelled back ([`LearnerSettings::flags`])
 /// and listed in `--help`.
@@ -66,6 +53,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
                `--query uncertain --self-label predictor:0.8 --baseline ema:0.9` (chosen by \
                `feedtta experiment budget`); without one they are the paper's FeedTTA",
         kind: Kind::Count,
+        value_name: "N",
         on_form: true,
         label: Some("labels"),
     },
@@ -73,7 +61,8 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         name: "method",
         flag: "method",
         help: "The learner",
-        kind: Kind::Choice(&METHODS),
+        kind: Kind::Choice(&Method::NAMES),
+        value_name: "METHOD",
         on_form: true,
         label: None,
     },
@@ -81,7 +70,8 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         name: "reg",
         flag: "reg",
         help: "Gradient regulariser for feedtta and dense",
-        kind: Kind::Choice(&REGS),
+        kind: Kind::Choice(&RegKind::NAMES),
+        value_name: "REG",
         on_form: true,
         label: None,
     },
@@ -90,6 +80,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         flag: "p",
         help: "Reversion rate p (SGR's Bernoulli mask probability)",
         kind: Kind::Number,
+        value_name: "X",
         on_form: true,
         label: None,
     },
@@ -98,6 +89,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         flag: "alpha",
         help: "Reversion magnitude alpha (< 0 for sgr, > 0 for gs; gd uses 0)",
         kind: Kind::Number,
+        value_name: "X",
         on_form: true,
         label: None,
     },
@@ -106,6 +98,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         flag: "lr",
         help: "Learning rate",
         kind: Kind::Number,
+        value_name: "X",
         on_form: true,
         label: None,
     },
@@ -114,6 +107,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         flag: "gamma",
         help: "Discount of the per-step weights gamma^(T-t-1)",
         kind: Kind::Number,
+        value_name: "X",
         on_form: false,
         label: None,
     },
@@ -121,7 +115,8 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         name: "optimizer",
         flag: "optimizer",
         help: "sgd (Eq. 6 as written) or adam",
-        kind: Kind::Choice(&["sgd", "adam"]),
+        kind: Kind::Choice(&Optimizer::NAMES),
+        value_name: "OPTIMIZER",
         on_form: false,
         label: None,
     },
@@ -130,6 +125,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         flag: "clip",
         help: "Clip each episode's gradient to this L2 norm, 0 for none",
         kind: Kind::Number,
+        value_name: "X",
         on_form: false,
         label: None,
     },
@@ -139,7 +135,8 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         help: "Which episodes to ask about within the budget: first (the paper's first-K), \
                entropy (ATENA: high mean step entropy) or uncertain (predicted success nearest \
                0.5)",
-        kind: Kind::Choice(&["first", "entropy", "uncertain"]),
+        kind: Kind::Choice(&Query::NAMES),
+        value_name: "RULE",
         on_form: false,
         label: None,
     },
@@ -150,6 +147,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
                predictor[:CONFIDENCE] to learn from the success predictor's own label when it \
                is that sure",
         kind: Kind::Text,
+        value_name: "RULE",
         on_form: false,
         label: None,
     },
@@ -158,6 +156,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         flag: "baseline",
         help: "Beyond the paper: a reward baseline, ema:DECAY or none",
         kind: Kind::Text,
+        value_name: "RULE",
         on_form: false,
         label: None,
     },
@@ -166,6 +165,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         flag: "replay",
         help: "After each label, N further updates on earlier labels (importance-corrected)",
         kind: Kind::Count,
+        value_name: "N",
         on_form: false,
         label: None,
     },
@@ -175,6 +175,7 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         help: "Beyond the paper: a fail label's weight relative to a success's \
                (success-weighted steps, for streams where nearly every label is fail)",
         kind: Kind::Number,
+        value_name: "W",
         on_form: false,
         label: None,
     },
@@ -209,12 +210,12 @@ impl Setting {
         match self.name {
             "budget" => "every episode".into(),
             "method" => d.method.name().into(),
-            "reg" => "sgr".into(),
+            "reg" => d.reg.kind.name().into(),
             "p" => d.reg.p.to_string(),
             "alpha" => d.reg.alpha.to_string(),
             "lr" => d.lr.to_string(),
             "gamma" => d.gamma.to_string(),
-            "optimizer" => "sgd".into(),
+            "optimizer" => d.optimizer.name().into(),
             "clip" => d.max_grad_norm.unwrap_or(0.0).to_string(),
             "query" => "first; uncertain with --budget".into(),
             "self_label" => {
@@ -399,7 +400,6 @@ impl LearnerSettings {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learn::config::Optimizer;
 
     #[test]
     fn a_fail_weight_of_one_is_the_paper_and_out_of_range_weights_are_refused() {
@@ -494,8 +494,5 @@ mod tests {
             s.set("lrr", "1"),
             Err(LearnError::UnknownSetting(_))
         ));
-        assert_eq!(METHODS.len(), Method::ALL.len());
-        assert_eq!(REGS.len(), RegKind::ALL.len());
-        let _ = Optimizer::Sgd;
     }
 }

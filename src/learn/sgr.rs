@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::LearnError;
+use super::names::{by_name, name_of, names};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -28,20 +29,17 @@ impl RegKind {
         (RegKind::None, "none"),
     ];
 
-    /// The names, comma-separated, for help and errors.
-    pub fn names() -> String {
-        RegKind::ALL.map(|(_, n)| n).join(", ")
+    pub const NAMES: [&'static str; 4] = names(&RegKind::ALL);
+
+    pub fn name(self) -> &'static str {
+        name_of(&RegKind::ALL, self)
     }
 }
 
 impl std::str::FromStr for RegKind {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        RegKind::ALL
-            .iter()
-            .find(|(_, n)| *n == s)
-            .map(|(r, _)| *r)
-            .ok_or_else(|| LearnError::UnknownReg(s.to_string()))
+        by_name(&RegKind::ALL, s).ok_or_else(|| LearnError::UnknownReg(s.to_string()))
     }
 }
 

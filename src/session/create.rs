@@ -91,7 +91,11 @@ impl Session {
         };
         // The lock first, then the check: of two creators of one name, exactly one gets on,
         // and the other touches nothing (the directory may be the winner's by now).
-        let lock = match store::lock(dir) {
+        // A second handle on the lock keeps it held through the clean-up below (the first
+        // goes into the store, and with it on an error).
+        let locked =
+            store::lock(dir).and_then(|lock| Ok((lock.try_clone().map_err(store::io(dir))?, lock)));
+        let (guard, lock) = match locked {
             Ok(l) => l,
             // Another creator holds it: the directory is theirs now, leave it alone.
             Err(e @ SessionError::Locked { .. }) => return Err(e),
@@ -107,30 +111,8 @@ impl Session {
         if dir.join(CONFIG_FILE).exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
-        // A second handle on the lock keeps it held through the clean-up below (the first
-        // goes into the store, and with it on an error).
-        let guard = match lock.try_clone() {
-            Ok(g) => g,
-            Err(e) => {
-                if fresh {
-                    let _ = std::fs::remove_dir_all(dir);
-                }
-                return Err(store::io(dir)(e));
-            }
-        };
         let written = Session::write_new(
-            dir,
-            new,
-            name,
-            lock,
-            world,
-            learner,
-            model,
-            params,
-            meta,
-            external,
-            episodes,
-            settle_limit,
+            dir, new, name, lock, world, learner, model, params, meta, external, episodes,
         );
         if written.is_err() {
             // A failed create leaves nothing behind (a full disk, say): the directory if
@@ -152,7 +134,17 @@ impl Session {
             }
         }
         drop(guard);
-        written
+        let mut session = written?;
+        session.set_settle_limit(settle_limit);
+        session.advance();
+        // The first episodes are always asked (the asker's warm-up), but the rule is the
+        // session's to apply, not this function's to assume.
+        if let Err(e) = session.settle() {
+            session
+                .warnings
+                .push(format!("the predictor's answer to the first episode: {e}"));
+        }
+        Ok(session)
     }
 
     /// The files of a new session, written under its lock: the policy copy, the results
@@ -171,7 +163,6 @@ impl Session {
         meta: checkpoint::CheckpointMeta,
         external: Option<(Vec<u8>, Vec<ResultEntry>)>,
         episodes: usize,
-        settle_limit: Option<usize>,
     ) -> Result<Session, SessionError> {
         let copy = dir.join(store::POLICY_FILE);
         checkpoint::save(&copy, &model, &params, &meta)?;
@@ -221,17 +212,14 @@ impl Session {
         let store = store::Store::open(dir, lock, &log)?;
         store::write_config(dir, &config)?;
         let entries = external.map(|(_, e)| e);
-        let mut session =
-            Session::assemble(dir, config, world, model, params, entries, Some(store));
-        session.set_settle_limit(settle_limit);
-        session.advance();
-        // The first episodes are always asked (the asker's warm-up), but the rule is the
-        // session's to apply, not this function's to assume.
-        if let Err(e) = session.settle() {
-            session
-                .warnings
-                .push(format!("the predictor's answer to the first episode: {e}"));
-        }
-        Ok(session)
+        Ok(Session::assemble(
+            dir,
+            config,
+            world,
+            model,
+            params,
+            entries,
+            Some(store),
+        ))
     }
 }

@@ -84,27 +84,25 @@ pub enum SessionError {
     Trajectories(#[from] EvalError),
 }
 
-/// Where a file of a session is, as a client may be told: `` `NAME` `` for the session's
-/// folder, `` `NAME`: events.jsonl `` or `` `NAME`: checkpoints/00000004.safetensors `` for a
-/// file in it; never the folder the sessions live in.
-fn in_session(path: &std::path::Path) -> String {
-    let name = |p: &std::path::Path| {
-        p.file_name()
-            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
-    };
-    let parent = path.parent().unwrap_or(path);
-    let is_session = |p: &std::path::Path| p.join(super::CONFIG_FILE).exists();
-    if is_session(path) {
-        return format!("`{}`", name(path));
-    }
-    if is_session(parent) {
-        return format!("`{}`: {}", name(parent), name(path));
-    }
-    match parent.parent() {
-        Some(grand) if is_session(grand) => {
-            format!("`{}`: {}/{}", name(grand), name(parent), name(path))
-        }
-        _ => format!("`{}`", name(parent)),
+/// A path's last part: a session's name for its folder, a file's name for a file.
+fn base_name(dir: &std::path::Path) -> String {
+    dir.file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+}
+
+/// Where a file of a session is, as a client may be told: `` `NAME`: events.jsonl `` or
+/// `` `NAME`: checkpoints/00000004.safetensors ``; never the folder the sessions live in.
+/// Read off the path alone: a session's files are `DIR/FILE` and `DIR/checkpoints/FILE`.
+fn in_session(file: &std::path::Path) -> String {
+    let name = base_name(file);
+    let parent = file.parent().unwrap_or(file);
+    match parent.file_name().and_then(|n| n.to_str()) {
+        Some(super::store::CHECKPOINT_DIR) => format!(
+            "`{}`: {}/{name}",
+            base_name(parent.parent().unwrap_or(parent)),
+            super::store::CHECKPOINT_DIR
+        ),
+        _ => format!("`{}`: {name}", base_name(parent)),
     }
 }
 
@@ -114,11 +112,11 @@ impl SessionError {
     pub fn public(&self) -> String {
         match self {
             SessionError::Locked { path, .. } => format!(
-                "session {} is open in another process; close it there first",
-                in_session(path.parent().unwrap_or(path))
+                "session `{}` is open in another process; close it there first",
+                base_name(path.parent().unwrap_or(path))
             ),
-            SessionError::Exists(p) => format!("session {} already exists", in_session(p)),
-            SessionError::NotFound(p) => format!("no session {}", in_session(p)),
+            SessionError::Exists(p) => format!("session `{}` already exists", base_name(p)),
+            SessionError::NotFound(p) => format!("no session `{}`", base_name(p)),
             SessionError::Corrupt { path, line, reason } => {
                 format!("session {}:{line}: {reason}", in_session(path))
             }

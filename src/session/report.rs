@@ -166,17 +166,16 @@ impl Summary {
         };
         let mut curves = SessionCurves::default();
         let mut tally = CurveTally::default();
-        // The person's labels (counted in `tally` too) and the predictor's.
-        let (mut people, mut predictor) = (LabelShare::default(), LabelShare::default());
+        // The predictor's own labels (a person's are the tally's feedback curve).
+        let mut predictor = LabelShare::default();
         // The predictor learns from a person's labels only; a guess counts once it has one.
         let mut guesses: Vec<(f32, bool)> = Vec::new();
         for &(r, auto) in &records {
-            if let (Some(g), Some(t), true) = (r.success_estimate, &r.truth, people.labels() > 0) {
+            if let (Some(g), Some(t), true) = (r.success_estimate, &r.truth, tally.labels() > 0) {
                 guesses.push((g, t.success));
             }
-            match auto {
-                true => predictor.add(r.feedback),
-                false => people.add(r.feedback),
+            if auto {
+                predictor.add(r.feedback);
             }
             curves.cumulative_predictor_sr.push(predictor.percent());
             tally.push(

@@ -140,14 +140,6 @@ impl Worker {
             .spawn(move || {
                 let publish = publisher;
                 let mut version = publish.borrow().version;
-                // What the front ends see: published after every change and every refusal.
-                let republish = |session: &Session, version: &mut u64| {
-                    *version += 1;
-                    publish.send_replace(Snapshot {
-                        version: *version,
-                        view: Arc::new(View::of(session)),
-                    });
-                };
                 // Owed predictor answers are given a slice at a time between requests, so
                 // no request waits for all of them; after a failure (a full disk) they wait
                 // for the next request.
@@ -167,47 +159,43 @@ impl Worker {
                         }
                     };
                     let before = session.events().len();
-                    let Some((request, reply)) = next else {
-                        if session.settle_some(super::SETTLE_CHUNK).is_err() {
-                            stalled = true;
+                    let handled = match next {
+                        Some((request, reply)) => {
+                            stalled = false;
+                            Some((apply(&mut session, request), reply))
                         }
-                        if let Some(o) = observer.as_mut() {
-                            for event in &session.events()[before..] {
-                                let _ = o(&session, event);
-                            }
+                        None => {
+                            stalled = session.settle_some(super::SETTLE_CHUNK).is_err();
+                            None
                         }
-                        republish(&session, &mut version);
-                        continue;
                     };
-                    stalled = false;
-                    let mut outcome = apply(&mut session, request);
-                    let refused = outcome.is_err();
-                    if let Ok(applied) = &mut outcome
-                        && !applied.repeated
-                    {
-                        applied.warnings.extend(session.take_warnings());
-                        // The command's event and the predictor's answers logged after it.
-                        if let Some(o) = observer.as_mut() {
-                            for event in &session.events()[before..] {
-                                if let Some(w) = o(&session, event) {
-                                    applied.warnings.push(w);
-                                }
-                            }
+                    // What was logged (the command's event, the predictor's answers, or a
+                    // refused command's owed answers, once the disk has room again) goes to
+                    // the observer, and every view shows the session as it is.
+                    let mut noted = Vec::new();
+                    if let Some(o) = observer.as_mut() {
+                        for event in &session.events()[before..] {
+                            noted.extend(o(&session, event));
                         }
-                        republish(&session, &mut version);
-                    } else if refused {
-                        // A refused command may still have logged what was owed before it
-                        // (the predictor's answers, once the disk has room again): every
-                        // view shows the session as it is, not as it was.
-                        if let Some(o) = observer.as_mut() {
-                            for event in &session.events()[before..] {
-                                let _ = o(&session, event);
-                            }
-                        }
-                        republish(&session, &mut version);
                     }
-                    // A client that went away does not undo what was applied.
-                    reply(outcome);
+                    // Published after every change and every refusal; a retry changed nothing.
+                    if !matches!(&handled, Some((Ok(a), _)) if a.repeated) {
+                        version += 1;
+                        publish.send_replace(Snapshot {
+                            version,
+                            view: Arc::new(View::of(&session)),
+                        });
+                    }
+                    if let Some((mut outcome, reply)) = handled {
+                        if let Ok(applied) = &mut outcome
+                            && !applied.repeated
+                        {
+                            applied.warnings.extend(session.take_warnings());
+                            applied.warnings.extend(noted);
+                        }
+                        // A client that went away does not undo what was applied.
+                        reply(outcome);
+                    }
                 }
                 session
             })?;

@@ -42,7 +42,17 @@ pub struct CreateRequest {
     pub seed: Option<String>,
     /// The learner settings given, by their names in [`crate::learn::LEARNER_SETTINGS`].
     #[serde(flatten)]
-    pub learner: std::collections::BTreeMap<String, serde_json::Value>,
+    pub learner: std::collections::BTreeMap<String, Text>,
+}
+
+/// A value read as [`text_or_number`] reads one.
+#[derive(Debug)]
+pub struct Text(pub Option<String>);
+
+impl<'de> Deserialize<'de> for Text {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Text, D::Error> {
+        text_or_number(d).map(Text)
+    }
 }
 
 fn field<T: std::str::FromStr>(v: &Option<String>, name: &str) -> Result<Option<T>, ApiError>
@@ -68,12 +78,7 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
     };
     let mut learner = LearnerSettings::default();
     for (name, value) in &req.learner {
-        let given = match value {
-            serde_json::Value::Null => None,
-            serde_json::Value::String(s) => Some(s.trim().to_string()),
-            other => Some(other.to_string()),
-        };
-        let Some(text) = given.filter(|t| !t.is_empty()) else {
+        let Some(text) = text(&value.0) else {
             continue;
         };
         learner

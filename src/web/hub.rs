@@ -109,7 +109,26 @@ impl Hub {
         }))
     }
 
-    /// Puts `session` on a worker in `slot` (whose lock the caller holds).
+    /// Opens a session with `open` (given the most predictor answers it may give at once)
+    /// and puts it on a worker in `slot` (whose lock the caller holds), holding one of the
+    /// open-session places: taken before any file is opened, given back if anything fails.
+    fn open_into(
+        &self,
+        slot: &Slot,
+        worker: &mut Option<Arc<Worker>>,
+        open: impl FnOnce(Option<usize>) -> Result<Session, SessionError>,
+    ) -> Result<Arc<Worker>, HubError> {
+        self.reserve()?;
+        let opened = open(Some(crate::session::SETTLE_CHUNK))
+            .map_err(HubError::from)
+            .and_then(|session| self.spawn(slot, worker, session));
+        if opened.is_err() {
+            self.release();
+        }
+        opened
+    }
+
+    /// Puts `session` on a worker in `slot`.
     fn spawn(
         &self,
         slot: &Slot,
@@ -121,13 +140,7 @@ impl Hub {
             Arc::new(tokio::sync::watch::channel(Snapshot { version: 0, view }).0)
         });
         let observer = self.observer.as_ref().and_then(|f| f(&session));
-        let w = match Worker::spawn_into(session, observer, Arc::clone(publish)) {
-            Ok(w) => Arc::new(w),
-            Err(e) => {
-                self.release();
-                return Err(e.into());
-            }
-        };
+        let w = Arc::new(Worker::spawn_into(session, observer, Arc::clone(publish))?);
         *worker = Some(Arc::clone(&w));
         slot.touch();
         Ok(w)
@@ -146,19 +159,14 @@ impl Hub {
             slot.touch();
             return Ok(Arc::clone(w));
         }
-        self.reserve()?;
-        let session = match Session::open_bounded(&dir, Some(crate::session::SETTLE_CHUNK)) {
-            Ok(s) => s,
-            Err(e) => {
-                self.release();
-                return Err(e.into());
+        self.open_into(&slot, &mut worker, |limit| {
+            let session = Session::open_bounded(&dir, limit)?;
+            // As `session open` does: a torn tail set aside is said where the operator looks.
+            for w in &session.resume_info().warnings {
+                eprintln!("session {name}: {w}");
             }
-        };
-        // As `session open` does: a torn tail set aside is said where the operator looks.
-        for w in &session.resume_info().warnings {
-            eprintln!("session {name}: {w}");
-        }
-        self.spawn(&slot, &mut worker, session)
+            Ok(session)
+        })
     }
 
     /// The session `name` if it is open now, without waiting (a session being opened or
@@ -185,15 +193,9 @@ impl Hub {
         let dir = self.dir_of(name)?;
         let slot = self.slot(name);
         let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
-        self.reserve()?;
-        let session = match Session::create_bounded(&dir, new, Some(crate::session::SETTLE_CHUNK)) {
-            Ok(s) => s,
-            Err(e) => {
-                self.release();
-                return Err(e.into());
-            }
-        };
-        self.spawn(&slot, &mut worker, session)
+        self.open_into(&slot, &mut worker, |limit| {
+            Session::create_bounded(&dir, new, limit)
+        })
     }
 
     /// A receiver of `name`'s snapshots that does not keep it open (live refresh). Opens

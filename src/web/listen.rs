@@ -18,7 +18,9 @@ use std::collections::VecDeque;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, Weak};
-use std::task::{Context, Poll, Waker, ready};
+use std::task::{Context, Poll, ready};
+
+use futures_util::task::AtomicWaker;
 use std::time::Duration;
 
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
@@ -55,16 +57,15 @@ impl Limits {
 struct Conn {
     proven: AtomicBool,
     evicted: AtomicBool,
-    /// Woken when the connection is evicted, so a read waiting for bytes ends.
-    waker: Mutex<Option<Waker>>,
+    /// Woken when the connection is evicted, so a read waiting for bytes ends (registered
+    /// on every pending read: lock-free).
+    waker: AtomicWaker,
 }
 
 impl Conn {
     fn evict(&self) {
         self.evicted.store(true, Ordering::SeqCst);
-        if let Some(w) = self.waker.lock().unwrap_or_else(|p| p.into_inner()).take() {
-            w.wake();
-        }
+        self.waker.wake();
     }
 }
 
@@ -298,6 +299,21 @@ impl TimedIo {
         }
     }
 
+    /// A write, refused once evicted, and followed by [`TimedIo::wrote`] when bytes went.
+    fn write_with(
+        &mut self,
+        write: impl FnOnce(Pin<&mut TcpStream>) -> Poll<std::io::Result<usize>>,
+    ) -> Poll<std::io::Result<usize>> {
+        if let Some(e) = self.evicted() {
+            return Poll::Ready(Err(e));
+        }
+        let r = write(Pin::new(&mut self.inner));
+        if matches!(r, Poll::Ready(Ok(n)) if n > 0) {
+            self.wrote();
+        }
+        r
+    }
+
     fn evicted(&self) -> Option<std::io::Error> {
         self.conn.evicted.load(Ordering::SeqCst).then(|| {
             std::io::Error::new(
@@ -326,8 +342,7 @@ impl AsyncRead for TimedIo {
             }
             Poll::Ready(Err(e)) => Poll::Ready(Err(e)),
             Poll::Pending => {
-                *this.conn.waker.lock().unwrap_or_else(|p| p.into_inner()) =
-                    Some(cx.waker().clone());
+                this.conn.waker.register(cx.waker());
                 // Evicted between the check above and the waker being stored.
                 if let Some(e) = this.evicted() {
                     return Poll::Ready(Err(e));
@@ -352,35 +367,20 @@ impl AsyncRead for TimedIo {
 
 impl AsyncWrite for TimedIo {
     fn poll_write(
-        mut self: Pin<&mut Self>,
+        self: Pin<&mut Self>,
         cx: &mut Context<'_>,
         buf: &[u8],
     ) -> Poll<std::io::Result<usize>> {
-        let this = &mut *self;
-        if let Some(e) = this.evicted() {
-            return Poll::Ready(Err(e));
-        }
-        let r = Pin::new(&mut this.inner).poll_write(cx, buf);
-        if matches!(r, Poll::Ready(Ok(n)) if n > 0) {
-            this.wrote();
-        }
-        r
+        self.get_mut().write_with(|io| io.poll_write(cx, buf))
     }
 
     fn poll_write_vectored(
-        mut self: Pin<&mut Self>,
+        self: Pin<&mut Self>,
         cx: &mut Context<'_>,
         bufs: &[std::io::IoSlice<'_>],
     ) -> Poll<std::io::Result<usize>> {
-        let this = &mut *self;
-        if let Some(e) = this.evicted() {
-            return Poll::Ready(Err(e));
-        }
-        let r = Pin::new(&mut this.inner).poll_write_vectored(cx, bufs);
-        if matches!(r, Poll::Ready(Ok(n)) if n > 0) {
-            this.wrote();
-        }
-        r
+        self.get_mut()
+            .write_with(|io| io.poll_write_vectored(cx, bufs))
     }
 
     fn is_write_vectored(&self) -> bool {

@@ -57,6 +57,12 @@ pub enum Unresolved {
     Busy(String),
 }
 
+impl From<crate::learn::base::TrainingRefused> for Unresolved {
+    fn from(r: crate::learn::base::TrainingRefused) -> Unresolved {
+        Unresolved::Busy(r.to_string())
+    }
+}
+
 impl From<Unresolved> for ApiError {
     fn from(u: Unresolved) -> ApiError {
         match u {
@@ -314,24 +320,17 @@ async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Resp
         .extensions()
         .get::<axum::extract::ConnectInfo<listen::Peer>>()
         .map(|c| c.0.clone());
-    let response = check_token(&state, request, next).await;
-    match response.status() {
+    let mut response = check_token(&state, request, next).await;
+    if response.status() == StatusCode::UNAUTHORIZED {
         // A client without the token gets one answer per connection: it cannot hold a
         // connection open by asking again.
-        StatusCode::UNAUTHORIZED => {
-            let mut response = response;
-            response
-                .headers_mut()
-                .insert(header::CONNECTION, HeaderValue::from_static("close"));
-            response
-        }
-        _ => {
-            if let Some(p) = peer {
-                p.prove();
-            }
-            response
-        }
+        response
+            .headers_mut()
+            .insert(header::CONNECTION, HeaderValue::from_static("close"));
+    } else if let Some(p) = peer {
+        p.prove();
     }
+    response
 }
 
 async fn check_token(state: &Shared, request: Request, next: Next) -> Response {

@@ -65,34 +65,36 @@ pub(super) struct FormField {
 impl Default for CreateForm {
     fn default() -> Self {
         use crate::learn::SettingKind;
-        // The split a session gets when none is chosen comes first.
-        let mut splits: Vec<&'static str> = crate::world::Split::ALL
+        // val-unseen (what a session gets when none is chosen) first, then val-seen, train.
+        let splits = crate::world::Split::ALL
             .iter()
             .rev()
             .map(|s| s.name())
             .collect();
-        splits.sort_by_key(|s| *s != crate::world::Split::ValUnseen.name());
         let learner = crate::learn::LEARNER_SETTINGS
             .iter()
             .filter(|s| s.on_form)
-            .map(|s| FormField {
-                name: s.name,
-                label: s.label.unwrap_or(s.name),
-                help: s.describe(),
-                options: match s.kind {
-                    SettingKind::Choice(list) => list.to_vec(),
-                    _ => Vec::new(),
-                },
-                value: s.form_value().unwrap_or_default(),
-                placeholder: match s.form_value() {
-                    Some(_) => String::new(),
-                    None => format!("({})", s.default_text()),
-                },
-                inputmode: match s.kind {
-                    SettingKind::Number => "decimal",
-                    SettingKind::Count => "numeric",
-                    _ => "",
-                },
+            .map(|s| {
+                let value = s.form_value();
+                FormField {
+                    name: s.name,
+                    label: s.label.unwrap_or(s.name),
+                    help: s.describe(),
+                    options: match s.kind {
+                        SettingKind::Choice(list) => list.to_vec(),
+                        _ => Vec::new(),
+                    },
+                    placeholder: match value {
+                        Some(_) => String::new(),
+                        None => format!("({})", s.default_text()),
+                    },
+                    value: value.unwrap_or_default(),
+                    inputmode: match s.kind {
+                        SettingKind::Number => "decimal",
+                        SettingKind::Count => "numeric",
+                        _ => "",
+                    },
+                }
             })
             .collect();
         CreateForm { splits, learner }

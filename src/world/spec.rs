@@ -40,15 +40,12 @@ pub const PATH_FIELDS: [PathField; 3] = [
     },
 ];
 
-/// The named domain shifts of a synthetic world's unseen houses.
-const SHIFTS: [&str; 3] = ["appearance", "language", "layout"];
-
 /// A parsed world spec.
 #[derive(Debug, Clone, PartialEq)]
 pub enum WorldSpec {
     Synth {
         seed: u64,
-        /// Which of [`SHIFTS`] are on.
+        /// Which of [`synth::SHIFT_NAMES`] are on.
         shifts: [bool; 3],
     },
     Scans {
@@ -77,7 +74,7 @@ impl WorldSpec {
                     Some(list) => {
                         let mut on = [false; 3];
                         for name in list.split('+') {
-                            let i = SHIFTS.iter().position(|s| *s == name).ok_or_else(|| {
+                            let i = synth::SHIFT_NAMES.iter().position(|s| *s == name).ok_or_else(|| {
                                 WorldError::InvalidConfig(format!(
                                     "unknown shift list `{list}` in `{spec}` (expected all, none, or appearance+language+layout)"
                                 ))
@@ -92,12 +89,11 @@ impl WorldSpec {
                 }
                 Ok(WorldSpec::Synth { seed, shifts })
             }
-            "r2r" | "reverie" => {
-                let dataset = if kind == "r2r" {
-                    Dataset::R2r
-                } else {
-                    Dataset::Reverie
-                };
+            _ => {
+                let dataset = [Dataset::R2r, Dataset::Reverie]
+                    .into_iter()
+                    .find(|d| d.kind() == kind)
+                    .ok_or_else(|| WorldError::UnknownWorld(spec.to_string()))?;
                 let (dir, paths) = super::matterport::parse_location(spec, rest)?;
                 Ok(WorldSpec::Scans {
                     dataset,
@@ -105,7 +101,6 @@ impl WorldSpec {
                     paths,
                 })
             }
-            _ => Err(WorldError::UnknownWorld(spec.to_string())),
         }
     }
 
@@ -148,12 +143,7 @@ impl WorldSpec {
     pub fn build(&self, name: &str) -> Result<super::World, WorldError> {
         match self {
             WorldSpec::Synth { seed, shifts } => {
-                let mut config = synth::SynthConfig::default();
-                if let Some(list) = shift_list(shifts) {
-                    config = config.with_shifts(&list).ok_or_else(|| {
-                        WorldError::InvalidConfig(format!("unknown shift list `{list}`"))
-                    })?;
-                }
+                let config = synth::SynthConfig::default().with_shifts(*shifts);
                 synth::generate(name, *seed, &config)
             }
             WorldSpec::Scans {
@@ -166,13 +156,13 @@ impl WorldSpec {
 }
 
 /// The shifts as a spec writes them: `None` for all of them (the default, left out), `none`,
-/// or the ones on joined by `+` in [`SHIFTS`]'s order.
+/// or the ones on joined by `+` in [`synth::SHIFT_NAMES`]' order.
 fn shift_list(shifts: &[bool; 3]) -> Option<String> {
     match shifts {
         [true, true, true] => None,
         [false, false, false] => Some("none".to_string()),
         on => Some(
-            SHIFTS
+            synth::SHIFT_NAMES
                 .iter()
                 .zip(on)
                 .filter(|(_, on)| **on)

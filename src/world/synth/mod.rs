@@ -49,6 +49,10 @@ use super::{
 
 /// The seed `--world synth` uses.
 pub const DEFAULT_SEED: u64 = 0;
+
+/// The named domain shifts of the unseen houses, in the order
+/// [`SynthConfig::with_shifts`] takes them.
+pub const SHIFT_NAMES: [&str; 3] = ["appearance", "language", "layout"];
 /// Objects farther than this from a viewpoint are not listed as seen from it (REVERIE lists
 /// objects within 3 m of each viewpoint); walls hide objects in other regions.
 pub const VISIBILITY_RANGE_M: f64 = 3.0;
@@ -163,24 +167,9 @@ impl SynthConfig {
         }
     }
 
-    /// Keeps only the named shifts (`all`, `none`, or a `+`-joined subset of `appearance`,
-    /// `language`, `layout`); `None` for an unknown name.
-    pub fn with_shifts(mut self, list: &str) -> Option<Self> {
-        let (mut appearance, mut language, mut layout) = (false, false, false);
-        match list {
-            "all" => return Some(self),
-            "none" => {}
-            _ => {
-                for name in list.split('+') {
-                    match name {
-                        "appearance" => appearance = true,
-                        "language" => language = true,
-                        "layout" => layout = true,
-                        _ => return None,
-                    }
-                }
-            }
-        }
+    /// Keeps only the shifts that are on, in [`SHIFT_NAMES`]' order (a world spec names
+    /// them: `synth:7:appearance+layout`).
+    pub fn with_shifts(mut self, [appearance, language, layout]: [bool; 3]) -> Self {
         if !appearance {
             self.shift.appearance = AppearanceShift {
                 lighting: 0.0,
@@ -195,7 +184,7 @@ impl SynthConfig {
         if !layout {
             self.shift.unseen_layout = self.train_layout.clone();
         }
-        Some(self)
+        self
     }
 
     /// Rejects configurations that cannot produce a valid world.

@@ -96,21 +96,22 @@ enum Limit {
     OpenFiles(u64),
 }
 
+/// `serve` on a free port with the token, on `sessions`, with `extra` flags, its errors
+/// discarded; for the caller to add to and [`Server::launch`].
+fn serve_cmd(sessions: &Path, extra: &[&str]) -> std::process::Command {
+    let mut cmd = feedtta();
+    cmd.args(["serve", "--addr", "127.0.0.1:0", "--token", TOKEN])
+        .arg("--sessions")
+        .arg(sessions)
+        .args(extra)
+        .stderr(Stdio::null());
+    cmd
+}
+
 /// `serve --no-train` on `root` with `extra` flags, under `limit`.
 fn start_limited(root: &Path, extra: &[&str], limit: Limit) -> Server {
-    let mut cmd = feedtta();
-    cmd.args([
-        "serve",
-        "--addr",
-        "127.0.0.1:0",
-        "--token",
-        TOKEN,
-        "--no-train",
-    ])
-    .arg("--sessions")
-    .arg(root)
-    .args(extra)
-    .stderr(Stdio::null());
+    let mut cmd = serve_cmd(root, extra);
+    cmd.arg("--no-train");
     // SAFETY: only async-signal-safe calls (setrlimit, signal) between fork and exec.
     unsafe {
         cmd.pre_exec(move || {
@@ -132,15 +133,20 @@ fn start_limited(root: &Path, extra: &[&str], limit: Limit) -> Server {
     Server::launch(cmd)
 }
 
-/// The shipped policy copied into `root` as `base.safetensors`, where a request may name it.
-fn copy_policy(root: &Path) {
+/// The shipped policy (and its metadata) copied into `dir` as `name`.
+fn copy_policy_as(dir: &Path, name: &str) {
     let policy = shipped_policy();
-    std::fs::copy(&policy, root.join("base.safetensors")).unwrap();
+    std::fs::copy(&policy, dir.join(name)).unwrap();
     std::fs::copy(
         policy.with_extension("safetensors.json"),
-        root.join("base.safetensors.json"),
+        dir.join(format!("{name}.json")),
     )
     .unwrap();
+}
+
+/// The shipped policy copied into `root` as `base.safetensors`, where a request may name it.
+fn copy_policy(root: &Path) {
+    copy_policy_as(root, "base.safetensors");
 }
 
 /// Item 3: the answer was applied, the reply lost to a kill -9; the same request sent to the
@@ -556,19 +562,8 @@ fn a_create_that_cannot_even_lock_leaves_nothing_behind() {
 fn start_training_server(root: &Path, extra: &[&str]) -> Server {
     let cache = root.join("cache");
     std::fs::create_dir_all(&cache).unwrap();
-    let mut cmd = feedtta();
-    cmd.args([
-        "serve",
-        "--addr",
-        "127.0.0.1:0",
-        "--token",
-        TOKEN,
-        "--sessions",
-    ])
-    .arg(root.join("sessions"))
-    .args(extra)
-    .env("FEEDTTA_CACHE", &cache)
-    .stderr(Stdio::null());
+    let mut cmd = serve_cmd(&root.join("sessions"), extra);
+    cmd.env("FEEDTTA_CACHE", &cache);
     Server::launch(cmd)
 }
 
@@ -706,26 +701,9 @@ fn aliases_of_a_world_find_its_cached_base_policy() {
     let root = scratch("serve", "aliases");
     let cache = root.join("cache");
     std::fs::create_dir_all(&cache).unwrap();
-    let policy = shipped_policy();
-    std::fs::copy(&policy, cache.join("base-synth-7.safetensors")).unwrap();
-    std::fs::copy(
-        policy.with_extension("safetensors.json"),
-        cache.join("base-synth-7.safetensors.json"),
-    )
-    .unwrap();
-    let mut cmd = feedtta();
-    cmd.args([
-        "serve",
-        "--addr",
-        "127.0.0.1:0",
-        "--token",
-        TOKEN,
-        "--no-train",
-    ])
-    .arg("--sessions")
-    .arg(root.join("sessions"))
-    .env("FEEDTTA_CACHE", &cache)
-    .stderr(Stdio::null());
+    copy_policy_as(&cache, "base-synth-7.safetensors");
+    let mut cmd = serve_cmd(&root.join("sessions"), &["--no-train"]);
+    cmd.env("FEEDTTA_CACHE", &cache);
     let server = Server::launch(cmd);
     for (name, world) in [("a", "synth:07"), ("b", "synth:+7"), ("c", "synth:7:all")] {
         let (s, v) = call(

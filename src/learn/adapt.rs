@@ -455,10 +455,9 @@ pub fn run_adapt_observed(
             progress(index, total);
         }
         // Held-out: the adapted policy frozen, greedy, beside the greedy base policy.
-        let (agent, params, base) = online.parts();
-        let held: Vec<Scored> = evaluate(
-            agent,
-            params,
+        // Its memory is read, never written.
+        let held: Vec<Scored> = online.evaluate(
+            true,
             world,
             split,
             heldout,
@@ -466,9 +465,8 @@ pub fn run_adapt_observed(
             &mut eval_rng,
         );
         held_scores.extend(held.into_iter().map(|s| s.score));
-        let held_base = evaluate(
-            agent,
-            base,
+        let held_base = online.evaluate(
+            false,
             world,
             split,
             heldout,
@@ -476,7 +474,7 @@ pub fn run_adapt_observed(
             &mut eval_rng,
         );
         held_base_scores.extend(held_base.into_iter().map(|s| s.score));
-        last_params = params.to_vec();
+        last_params = online.params().to_vec();
     }
     // Forgetting: the last segment's adapted weights on the training houses' new episodes.
     let (mut seen_metrics, mut seen_base_metrics) = (None, None);

@@ -122,6 +122,16 @@ pub struct LearnerConfig {
     /// their bytes.
     #[serde(default, skip_serializing_if = "LabelConfig::is_default")]
     pub labels: LabelConfig,
+    /// Beyond the paper: the memory of labelled episodes ([`super::memory`]) with the
+    /// weight of its evidence in logits; `None` is off, and is left out of the record, so
+    /// runs without memory keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory: Option<f32>,
+    /// Place inputs: per-place and per-appearance biases on STOP and on each option,
+    /// parameters the learner adapts ([`crate::policy::model::PLACE_TABLES`]); off (and
+    /// left out of the record) by default.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub places: bool,
 }
 
 /// The largest learning rate accepted. The paper's are 1e-5 to 1e-4 (Adam) and this
@@ -134,6 +144,12 @@ pub const MAX_CLIP: f32 = 1e4;
 
 /// The largest |alpha| accepted: the paper's SGR values lie in [-0.5, -0.1], GS's above 0.
 pub const MAX_ABS_ALPHA: f32 = 10.0;
+
+/// The memory's weight when `--memory on` gives none (logits per unit of relevance).
+pub const DEFAULT_MEMORY_WEIGHT: f32 = 3.0;
+
+/// The largest memory weight accepted.
+pub const MAX_MEMORY_WEIGHT: f32 = 20.0;
 
 /// The defaults of `feedtta adapt`: FeedTTA with SGR (p 0.05, alpha −0.2, the paper's REVERIE
 /// val-unseen setting), plain gradient ascent at lr 0.003, gamma 0.9, each episode's gradient
@@ -155,6 +171,8 @@ impl Default for LearnerConfig {
             fail_weight: None,
             fstta: FsttaConfig::default(),
             labels: LabelConfig::default(),
+            memory: None,
+            places: false,
         }
     }
 }
@@ -168,9 +186,16 @@ impl LearnerConfig {
                 .unwrap_or_default()
         };
         let mut out = name(serde_json::to_value(self.method));
+        let mut memory = String::new();
+        if self.places {
+            memory += ", places";
+        }
+        if let Some(w) = self.memory {
+            memory += &format!(", memory (weight {w})");
+        }
         if self.method == Method::None {
             // Nothing is updated, so the update's settings would only mislead.
-            return out + " (no updates)";
+            return out + " (no updates)" + &memory;
         }
         if self.reg.kind != RegKind::None {
             out += &format!(
@@ -195,7 +220,7 @@ impl LearnerConfig {
             out += ", ";
             out += &labels;
         }
-        out
+        out + &memory
     }
 
     /// Validates once, every field whatever the method (a field a method ignores is still
@@ -222,6 +247,15 @@ impl LearnerConfig {
             && !(0.0..=1.0).contains(&w)
         {
             return Err(LearnError::BadFailWeight(w));
+        }
+        if let Some(w) = self.memory
+            && !(w >= 0.0 && w <= MAX_MEMORY_WEIGHT)
+        {
+            return Err(LearnError::BadSetting {
+                name: "memory_weight".into(),
+                value: w.to_string(),
+                reason: format!("must lie in [0, {MAX_MEMORY_WEIGHT}]"),
+            });
         }
         self.reg = self.reg.check()?;
         self.labels = self.labels.check()?;

@@ -12,6 +12,7 @@ pub mod experiment;
 mod feedtta;
 mod fstta;
 pub mod learner;
+pub mod memory;
 pub mod names;
 pub mod online;
 pub mod optim;

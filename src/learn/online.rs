@@ -20,6 +20,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::learner::{tempered_chosen, tempered_ground};
+use super::memory::Memory;
 use super::predictor::{FEATURES, Predictor, features};
 use super::query::{Asker, Query};
 use super::reuse::{Buffer, Entry};
@@ -114,16 +115,27 @@ pub struct Online {
     predictor: Predictor,
     asker: Asker,
     buffer: Buffer,
+    /// `--memory on`: the labelled episodes remembered ([`super::memory`]).
+    memory: Option<Memory>,
 }
 
 impl Online {
+    /// With `--places on` the agent's model gets its place tables ([`Model`]'s
+    /// `with_places`), zero in `base`, so the policy starts exactly as given.
     pub fn new(
-        agent: Agent,
-        base: Vec<f32>,
+        mut agent: Agent,
+        mut base: Vec<f32>,
         config: &LearnerConfig,
         mode: RolloutMode,
         seed: u64,
     ) -> Self {
+        if config.places
+            && !agent.model.has_places()
+            && let Ok(model) = Model::new(agent.model.config.with_places())
+        {
+            base.resize(model.num_params(), 0.0);
+            agent.model = model;
+        }
         let model = agent.model.clone();
         let learner = build(config, &model);
         Online {
@@ -140,7 +152,27 @@ impl Online {
             predictor: Predictor::default(),
             asker: Asker::default(),
             buffer: Buffer::default(),
+            memory: config.memory.map(|_| Memory::default()),
         }
+    }
+
+    /// The memory of labelled episodes, with `--memory on`.
+    pub fn memory(&self) -> Option<&Memory> {
+        self.memory.as_ref()
+    }
+
+    /// What the memory says about `task` (its weight applied), for the adapted policy's
+    /// rollouts; `None` without memory. Reads the memory, writes nothing.
+    fn recall(
+        agent: &mut Agent,
+        memory: Option<&Memory>,
+        weight: Option<f32>,
+        world: &World,
+        split: Split,
+        task: TaskRef,
+    ) -> Option<crate::policy::recall::Recall> {
+        let (memory, weight) = (memory?, weight?);
+        Some(memory.recall(world, split, task, &mut agent.encoders, weight))
     }
 
     /// Labels the success predictor has learned from.
@@ -219,6 +251,9 @@ impl Online {
         self.params.clone_from(&self.base);
         self.learner = build(&self.config, &self.model);
         self.buffer = Buffer::default();
+        if let Some(m) = &mut self.memory {
+            *m = Memory::default();
+        }
     }
 
     fn roll(
@@ -232,7 +267,19 @@ impl Online {
     ) -> Played {
         let (ep, scene) = world.episode(split, task);
         let params = if adapted { &self.params } else { &self.base };
-        let rollout = self.agent.rollout(
+        let recall = if adapted {
+            Self::recall(
+                &mut self.agent,
+                self.memory.as_ref(),
+                self.config.memory,
+                world,
+                split,
+                task,
+            )
+        } else {
+            None
+        };
+        let rollout = self.agent.rollout_recalling(
             params,
             scene,
             ep,
@@ -240,6 +287,7 @@ impl Online {
             mode,
             &mut episode_rng(self.seed, index),
             None,
+            recall.as_ref(),
         );
         let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
         Played { rollout, score }
@@ -311,6 +359,10 @@ impl Online {
         if let Some(f) = answered {
             self.predictor
                 .train(&judged.features, f == Feedback::Success);
+            if let Some(m) = &mut self.memory {
+                m.fill_words(world, split);
+                m.record(world, split, task, index, f, &rollout.path);
+            }
         }
         if let Some(entry) = entry {
             // Taken out while its entries are replayed (each replay needs `self` mutably).
@@ -367,7 +419,16 @@ impl Online {
         let mut forced = |d: &Decision<'_>| actions.get(d.step).copied();
         // Greedy draws nothing; the generator is only the signature's.
         let mut unused = rng(self.seed, 0);
-        let mut rollout = self.agent.rollout(
+        // The policy as it is now, memory included (the correction is for its change).
+        let recall = Self::recall(
+            &mut self.agent,
+            self.memory.as_ref(),
+            self.config.memory,
+            world,
+            split,
+            e.task,
+        );
+        let mut rollout = self.agent.rollout_recalling(
             &self.params,
             scene,
             ep,
@@ -375,6 +436,7 @@ impl Online {
             RolloutMode::Greedy,
             &mut unused,
             Some(&mut forced),
+            recall.as_ref(),
         );
         if rollout.actions != e.actions {
             // Cannot happen with a deterministic simulator; a mismatched replay would
@@ -403,12 +465,54 @@ impl Online {
         (&mut self.agent, &self.params, &self.base)
     }
 
+    /// The adapted policy, frozen, on `tasks` (its memory read, never written), or the base
+    /// policy (no memory), each scored against the ground truth.
+    pub fn evaluate(
+        &mut self,
+        adapted: bool,
+        world: &World,
+        split: Split,
+        tasks: &[TaskRef],
+        mode: RolloutMode,
+        rng: &mut impl rand::Rng,
+    ) -> Vec<super::Scored> {
+        let memory = self.memory.as_ref().filter(|_| adapted);
+        let params = if adapted { &self.params } else { &self.base };
+        let weight = self.config.memory;
+        tasks
+            .iter()
+            .map(|&task| {
+                let (ep, scene) = world.episode(split, task);
+                let recall = Self::recall(&mut self.agent, memory, weight, world, split, task);
+                let rollout = self.agent.rollout_recalling(
+                    params,
+                    scene,
+                    ep,
+                    task.instruction,
+                    mode,
+                    rng,
+                    None,
+                    recall.as_ref(),
+                );
+                let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
+                super::Scored {
+                    task,
+                    rollout,
+                    score,
+                }
+            })
+            .collect()
+    }
+
     pub fn snapshot(&self) -> OnlineState {
         let mut learner = self.learner.state();
         self.predictor.state(&mut learner);
         self.asker.state(&mut learner);
         if self.config.labels.replay > 0 {
             self.buffer.state(&mut learner);
+        }
+        if let Some(m) = &self.memory {
+            m.state(&mut learner);
         }
         OnlineState {
             params: self.params.clone(),
@@ -434,10 +538,19 @@ impl Online {
         asker.restore(&state.learner)?;
         let mut buffer = Buffer::default();
         buffer.restore(&state.learner)?;
+        let memory = match &self.memory {
+            Some(old) => {
+                let mut m = old.clone();
+                m.restore(&state.learner)?;
+                Some(m)
+            }
+            None => None,
+        };
         self.learner = learner;
         self.predictor = predictor;
         self.asker = asker;
         self.buffer = buffer;
+        self.memory = memory;
         self.params.clone_from(&state.params);
         self.learn_rng = rng(self.seed, LEARN_PURPOSE);
         self.learn_rng.set_word_pos(state.rng_word_pos);

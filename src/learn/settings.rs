@@ -6,8 +6,8 @@
 
 use super::LearnError;
 use super::config::{
-    BUDGET_BASELINE_DECAY, BUDGET_SELF_LABEL_CONFIDENCE, LearnerConfig, MAX_ABS_ALPHA, MAX_CLIP,
-    MAX_LR, Method, Optimizer, parse_baseline,
+    BUDGET_BASELINE_DECAY, BUDGET_SELF_LABEL_CONFIDENCE, DEFAULT_MEMORY_WEIGHT, LearnerConfig,
+    MAX_ABS_ALPHA, MAX_CLIP, MAX_LR, MAX_MEMORY_WEIGHT, Method, Optimizer, parse_baseline,
 };
 use super::query::{LabelConfig, Query, SelfLabel};
 use super::sgr::RegKind;
@@ -45,7 +45,7 @@ pub struct Setting {
 
 /// Every learner setting, in the order flags are spelled back ([`LearnerSettings::flags`])
 /// and listed in `--help`.
-pub const LEARNER_SETTINGS: [Setting; 14] = [
+pub const LEARNER_SETTINGS: [Setting; 17] = [
     Setting {
         name: "budget",
         flag: "budget",
@@ -179,7 +179,40 @@ pub const LEARNER_SETTINGS: [Setting; 14] = [
         on_form: false,
         label: None,
     },
+    Setting {
+        name: "memory",
+        flag: "memory",
+        help: "Beyond the paper: remember labelled episodes per house (where the agent \
+               stopped, what was said, the instruction's words, the path it walked) and let \
+               later episodes in the house read them",
+        kind: Kind::Choice(&ON_OFF),
+        value_name: "ON|OFF",
+        on_form: true,
+        label: None,
+    },
+    Setting {
+        name: "memory_weight",
+        flag: "memory-weight",
+        help: "How many logits a fully relevant remembered label is worth (with --memory on)",
+        kind: Kind::Number,
+        value_name: "W",
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "places",
+        flag: "places",
+        help: "Place inputs: per-viewpoint and per-appearance biases on STOP and on each \
+               option, neutral at the start, adapted by the learner",
+        kind: Kind::Choice(&ON_OFF),
+        value_name: "ON|OFF",
+        on_form: true,
+        label: None,
+    },
 ];
+
+/// The values of an on/off setting.
+pub const ON_OFF: [&str; 2] = ["off", "on"];
 
 impl Setting {
     /// Where a value must lie, in words, from the bounds [`LearnerConfig::check`] applies
@@ -192,6 +225,7 @@ impl Setting {
             "gamma" => "in (0, 1]".into(),
             "clip" => format!("at most {MAX_CLIP}"),
             "fail_weight" => "in [0, 1]".into(),
+            "memory_weight" => format!("in [0, {MAX_MEMORY_WEIGHT}]"),
             _ => return None,
         })
     }
@@ -224,6 +258,8 @@ impl Setting {
             "baseline" => format!("none; ema:{BUDGET_BASELINE_DECAY} with --budget"),
             "replay" => "0".into(),
             "fail_weight" => "1".into(),
+            "memory" | "places" => "off".into(),
+            "memory_weight" => DEFAULT_MEMORY_WEIGHT.to_string(),
             _ => String::new(),
         }
     }
@@ -266,6 +302,11 @@ pub struct LearnerSettings {
     pub replay: Option<usize>,
     /// A fail label's weight relative to a success's, in [0, 1] (1: the paper).
     pub fail_weight: Option<f32>,
+    /// on or off.
+    pub memory: Option<String>,
+    pub memory_weight: Option<f32>,
+    /// on or off.
+    pub places: Option<String>,
 }
 
 impl LearnerSettings {
@@ -316,6 +357,9 @@ impl LearnerSettings {
             "self_label" => self.self_label = word(),
             "replay" => self.replay = Some(count()?),
             "fail_weight" => self.fail_weight = Some(number()?),
+            "memory" => self.memory = word(),
+            "memory_weight" => self.memory_weight = Some(number()?),
+            "places" => self.places = word(),
             _ => return Err(LearnError::UnknownSetting(name.to_string())),
         }
         Ok(())
@@ -339,6 +383,9 @@ impl LearnerSettings {
             "self_label" => self.self_label.clone(),
             "replay" => self.replay.map(|r| r.to_string()),
             "fail_weight" => num(self.fail_weight),
+            "memory" => self.memory.clone(),
+            "memory_weight" => num(self.memory_weight),
+            "places" => self.places.clone(),
             _ => None,
         }
     }
@@ -367,6 +414,10 @@ impl LearnerSettings {
             learner.max_grad_norm = Some(c).filter(|&c| c != 0.0);
         }
         learner.fail_weight = self.fail_weight.filter(|&w| w != 1.0);
+        let on = |v: &Option<String>| v.as_deref() == Some("on");
+        learner.memory =
+            on(&self.memory).then(|| self.memory_weight.unwrap_or(DEFAULT_MEMORY_WEIGHT));
+        learner.places = on(&self.places);
         // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
         // are the defaults: ask where the predictor is least sure, learn from its confident
         // guesses elsewhere, against a reward baseline (FeedTTA's; no other learner reads
@@ -479,15 +530,18 @@ mod tests {
             ("baseline", "ema:0.5"),
             ("replay", "2"),
             ("fail_weight", "0.5"),
+            ("memory", "on"),
+            ("memory_weight", "2.5"),
+            ("places", "on"),
         ] {
             s.set(name, text).unwrap();
             assert_eq!(s.get(name).as_deref(), Some(text), "{name}");
         }
-        assert_eq!(LEARNER_SETTINGS.len(), 14);
+        assert_eq!(LEARNER_SETTINGS.len(), 17);
         let mut names: Vec<&str> = LEARNER_SETTINGS.iter().map(|s| s.name).collect();
         names.sort();
         names.dedup();
-        assert_eq!(names.len(), 14, "each setting once");
+        assert_eq!(names.len(), 17, "each setting once");
         assert!(s.set("method", "nope").is_err());
         assert!(s.set("lr", "fast").is_err());
         assert!(matches!(

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::features::{Encoders, StepObs};
 use super::graph::TopoMap;
 use super::model::{Model, PolicyKind, Tape};
+use super::recall::{Recall, Shaped};
 use crate::sim::{Action, Sim, Trajectory, observe};
 use crate::world::{Episode, InstructionStyle, Lexicon, Scene, Vp};
 
@@ -81,6 +82,11 @@ pub struct Rollout {
     pub predicted_object: Option<usize>,
     /// Grounding option chosen (row among the objects at the final viewpoint).
     pub ground_action: Option<usize>,
+    /// The graph policy's options at each decision, STOP excluded (its map's frontier, then
+    /// any place memory recalled); empty for the local policy.
+    pub options: Vec<Vec<Vp>>,
+    /// The decisions memory shaped ([`crate::policy::recall`]); empty without memory.
+    pub shaped: Vec<Shaped>,
 }
 
 /// What a [`Chooser`] is shown at each decision.
@@ -112,6 +118,8 @@ pub struct Agent {
     /// The graph policy's panorama observation, before the map turns it into options.
     local: StepObs,
     map: TopoMap,
+    /// Memory's recalled places, as observed when the agent stood there.
+    views: Vec<(Vp, StepObs)>,
     tokens: Vec<f32>,
     scratch: Vec<f32>,
     pub tape: Tape<f32>,
@@ -159,6 +167,7 @@ impl Agent {
             obs: StepObs::default(),
             local: StepObs::default(),
             map: TopoMap::default(),
+            views: Vec::new(),
             tokens: Vec::new(),
             scratch: Vec::new(),
             tape: Tape::default(),
@@ -178,10 +187,29 @@ impl Agent {
         rng: &mut impl rand::Rng,
         chooser: Option<&mut Chooser<'_>>,
     ) -> Rollout {
+        self.rollout_recalling(params, scene, episode, k, mode, rng, chooser, None)
+    }
+
+    /// [`Agent::rollout`] reading memory's `recall` for this instruction (its evidence
+    /// offsets the option scores, its walked edges extend the known routes, see
+    /// [`super::recall`]); `None` or an empty recall is the rollout without memory.
+    #[allow(clippy::too_many_arguments)]
+    pub fn rollout_recalling(
+        &mut self,
+        params: &[f32],
+        scene: &Scene,
+        episode: &Episode,
+        k: usize,
+        mode: RolloutMode,
+        rng: &mut impl rand::Rng,
+        chooser: Option<&mut Chooser<'_>>,
+        recall: Option<&Recall>,
+    ) -> Rollout {
+        let recall = recall.filter(|r| !r.is_empty() || !r.walked.is_empty());
         if self.model.kind() == PolicyKind::Graph {
-            return self.rollout_graph(params, scene, episode, k, mode, rng, chooser);
+            return self.rollout_graph(params, scene, episode, k, mode, rng, chooser, recall);
         }
-        self.rollout_local(params, scene, episode, k, mode, rng, chooser)
+        self.rollout_local(params, scene, episode, k, mode, rng, chooser, recall)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -194,11 +222,17 @@ impl Agent {
         mode: RolloutMode,
         rng: &mut impl rand::Rng,
         mut chooser: Option<&mut Chooser<'_>>,
+        recall: Option<&Recall>,
     ) -> Rollout {
         let mut sim = self.begin(params, scene, episode, k, self.step_cap);
         let model = &self.model;
         let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
+        // Memory's route: walked distances to the strongest remembered success.
+        let toward = recall.and_then(|r| {
+            let best = r.best_success()?;
+            Some((best, r.distances_to(best.viewpoint)))
+        });
         while !sim.is_done() {
             let pano = sim.observe();
             self.encoders
@@ -206,6 +240,34 @@ impl Agent {
             cand_vps.clear();
             cand_vps.extend(pano.candidates.iter().map(|c| c.viewpoint));
             let here = sim.state().viewpoint;
+            let mut via = None;
+            if let Some(r) = recall {
+                // The neighbour that is the next hop of the shortest walked route.
+                if let Some((best, dist)) = &toward
+                    && let Some(&d_here) = dist.get(&here)
+                {
+                    via = pano
+                        .candidates
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(j, c)| {
+                            let d = *dist.get(&c.viewpoint)?;
+                            (d < d_here).then_some((j, d + c.distance))
+                        })
+                        .min_by(|a, b| a.1.total_cmp(&b.1))
+                        .map(|(j, _)| (j, *best));
+                }
+                let n = cand_vps.len() + 1;
+                self.obs.bias.clear();
+                self.obs.bias.resize(n, 0.0);
+                if let Some((j, best)) = via {
+                    self.obs.bias[j] = r.weight * best.success;
+                }
+                self.obs.bias[n - 1] = r.stop_bias(here);
+            }
+            if model.has_places() {
+                super::features::place_inputs(scene, here, &cand_vps, &mut self.obs);
+            }
             let (a, _) = decide(
                 Scored {
                     model,
@@ -223,6 +285,19 @@ impl Agent {
                 &mut trace,
             );
             let n = self.obs.num_options();
+            if let Some(r) = recall {
+                let decision = trace.actions.len() - 1;
+                let shaped = match via {
+                    Some((j, best)) if a == j => Some(Shaped {
+                        decision,
+                        viewpoint: best.viewpoint,
+                        here: false,
+                        source: best.source.clone(),
+                    }),
+                    _ => stop_shaped(r, here, decision, a == n - 1),
+                };
+                trace.shaped.extend(shaped);
+            }
             let action = if a == n - 1 {
                 Action::Stop
             } else {
@@ -297,6 +372,8 @@ impl Agent {
             chosen_probs: trace.chosen_probs,
             predicted_object,
             ground_action,
+            options: trace.options,
+            shaped: trace.shaped,
         }
     }
 
@@ -313,12 +390,17 @@ impl Agent {
         mode: RolloutMode,
         rng: &mut impl rand::Rng,
         mut chooser: Option<&mut Chooser<'_>>,
+        recall: Option<&Recall>,
     ) -> Rollout {
         // The simulator's own cap never binds: decisions are capped here, and a walk is
         // at most one hop per viewpoint of the scene.
         let walk_cap = (self.step_cap + 1) * scene.viewpoints.len().max(1);
         let mut sim = self.begin(params, scene, episode, k, walk_cap);
         self.map.clear();
+        if let Some(r) = recall {
+            self.recall_views(scene, r);
+            self.map.remember(r, &self.views);
+        }
         let model = &self.model;
         let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
@@ -332,7 +414,7 @@ impl Agent {
             self.encoders
                 .observe_as(PolicyKind::Graph, scene, &pano, sim.path(), &mut self.local);
             self.map.arrive(scene, here, &cand_vps, &self.local);
-            self.map.options(
+            self.map.observe_options(
                 scene,
                 here,
                 sim.state().heading,
@@ -340,12 +422,23 @@ impl Agent {
                 &self.local,
                 &mut self.obs,
             );
+            if let Some(r) = recall {
+                self.obs.bias.clear();
+                self.obs
+                    .bias
+                    .extend(self.map.options.iter().map(|&v| r.go_bias(v)));
+                self.obs.bias.push(r.stop_bias(here));
+            }
+            if model.has_places() {
+                super::features::place_inputs(scene, here, &self.map.options, &mut self.obs);
+            }
+            trace.options.push(self.map.options.clone());
             let scored = Scored {
                 model,
                 params,
                 obs: &self.obs,
                 here,
-                options: &self.map.frontier,
+                options: &self.map.options,
                 map: Some(&self.map),
             };
             let (a, stop) = decide(
@@ -358,10 +451,23 @@ impl Agent {
                 &mut trace,
             );
             let n = self.obs.num_options();
+            if let Some(r) = recall {
+                let decision = trace.actions.len() - 1;
+                let shaped = match self.map.options.get(a) {
+                    Some(&v) if r.go_bias(v) != 0.0 => r.cue(v).map(|c| Shaped {
+                        decision,
+                        viewpoint: v,
+                        here: false,
+                        source: c.source.clone(),
+                    }),
+                    _ => stop_shaped(r, here, decision, a + 1 == n),
+                };
+                trace.shaped.extend(shaped);
+            }
             stop_scores.push((here, stop));
             trace.decisions.push(sim.path().len() - 1);
             if a + 1 < n {
-                let route = self.map.route(self.map.frontier[a]).map(|(p, _)| p);
+                let route = self.map.route(self.map.options[a]).map(|(p, _)| p);
                 walk(&mut sim, route.as_deref().unwrap_or(&[]));
                 if trace.actions.len() < self.step_cap {
                     continue;
@@ -386,6 +492,28 @@ impl Agent {
         self.finish(params, scene, episode, k, mode, rng, sim, trace)
     }
 
+    /// The graph observations at the strongest remembered successes (at most
+    /// [`crate::learn::memory::RECALLED_OPTIONS`]) into `self.views`: what the agent saw
+    /// when it stood there, word matches read against the current instruction. (The
+    /// simulator is deterministic, so looking again is remembering what it saw.)
+    fn recall_views(&mut self, scene: &Scene, recall: &Recall) {
+        let mut best: Vec<&super::recall::Cue> =
+            recall.cues.iter().filter(|c| c.success > 0.0).collect();
+        best.sort_by(|a, b| {
+            b.success
+                .total_cmp(&a.success)
+                .then(a.viewpoint.cmp(&b.viewpoint))
+        });
+        best.truncate(crate::learn::memory::RECALLED_OPTIONS);
+        self.views.resize_with(best.len(), Default::default);
+        for (slot, cue) in self.views.iter_mut().zip(best) {
+            let pano = observe(scene, cue.viewpoint, 0.0);
+            slot.0 = cue.viewpoint;
+            self.encoders
+                .observe_as(PolicyKind::Graph, scene, &pano, &[], &mut slot.1);
+        }
+    }
+
     /// Object rows seen at the final viewpoint of the last rollout (for grounding labels).
     pub fn final_objects(&self) -> &[usize] {
         &self.obs.object_ids
@@ -399,6 +527,24 @@ struct Trace {
     decisions: Vec<usize>,
     entropies: Vec<f32>,
     chosen_probs: Vec<f32>,
+    options: Vec<Vec<Vp>>,
+    shaped: Vec<Shaped>,
+}
+
+/// Memory shaped a decision at `here` through STOP: STOP was chosen with a remembered
+/// success here, or declined with a remembered fail here.
+fn stop_shaped(recall: &Recall, here: Vp, decision: usize, stopped: bool) -> Option<Shaped> {
+    let bias = recall.stop_bias(here);
+    let counts = if stopped { bias > 0.0 } else { bias < 0.0 };
+    if !counts {
+        return None;
+    }
+    Some(Shaped {
+        decision,
+        viewpoint: here,
+        here: true,
+        source: recall.cue(here)?.source.clone(),
+    })
 }
 
 /// A decision about to be made: the model, what it scores, and what a chooser is shown.

@@ -83,6 +83,12 @@ pub struct StepObs {
     pub cand_objects: Vec<u16>,
     /// Scene object index of each object row (for grounding predictions).
     pub object_ids: Vec<usize>,
+    /// Offsets added to the options' scores (memory's evidence, [`super::recall`]); empty
+    /// for none.
+    pub bias: Vec<f32>,
+    /// Each option's place and appearance buckets (place inputs, see
+    /// [`super::model::PLACE_TABLES`]); empty for a policy without them.
+    pub place: Vec<[u32; 2]>,
 }
 
 impl Clone for StepObs {
@@ -99,6 +105,8 @@ impl Clone for StepObs {
         self.cand_ranges.clone_from(&source.cand_ranges);
         self.cand_objects.clone_from(&source.cand_objects);
         self.object_ids.clone_from(&source.object_ids);
+        self.bias.clone_from(&source.bias);
+        self.place.clone_from(&source.place);
     }
 }
 
@@ -116,6 +124,8 @@ impl StepObs {
         self.cand_ranges.clear();
         self.cand_objects.clear();
         self.object_ids.clear();
+        self.bias.clear();
+        self.place.clear();
     }
 }
 
@@ -211,6 +221,23 @@ impl Encoders {
         self.instr_words = instr;
         self.name_match.insert(name.to_string(), best);
         best
+    }
+
+    /// [`Lexicon::relatedness`] of two words, cached.
+    pub fn relatedness(&mut self, a: &str, b: &str) -> f32 {
+        self.related(a, b)
+    }
+
+    /// The words of `text` that may name an object (as the word matches read them), each
+    /// once, in order.
+    pub fn object_words(text: &str) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for w in tokenize(text) {
+            if w.len() >= 3 && !NOT_OBJECT_WORDS.contains(&w.as_str()) && !out.contains(&w) {
+                out.push(w);
+            }
+        }
+        out
     }
 
     fn related(&mut self, a: &str, b: &str) -> f32 {
@@ -407,6 +434,67 @@ impl Encoders {
                 .extend_from_slice(&match_features(&self.matches, rows, 0));
         }
         out.cand_ranges.push((start, out.cand_objects.len() as u32));
+    }
+}
+
+/// The bucket of viewpoint `viewpoint` of scan `scan` (place inputs): the id the
+/// simulator reports, hashed (FNV-1a, so the same on every machine).
+pub fn place_bucket(scan: &str, viewpoint: &str) -> u32 {
+    let mut h = Fnv::default();
+    h.write(scan.as_bytes());
+    h.write(&[0]);
+    h.write(viewpoint.as_bytes());
+    h.finish()
+}
+
+/// The bucket of an appearance: the set of object instances seen in a view of `scan`.
+pub fn appearance_bucket(scan: &str, objects: impl Iterator<Item = usize>) -> u32 {
+    let mut ids: Vec<usize> = objects.collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut h = Fnv::default();
+    h.write(scan.as_bytes());
+    h.write(&[1]);
+    for id in ids {
+        h.write(&(id as u64).to_le_bytes());
+    }
+    h.finish()
+}
+
+/// Both buckets of every option of `obs` (options' viewpoints `options`, then STOP at
+/// `here`) into `obs.place`.
+pub fn place_inputs(scene: &Scene, here: usize, options: &[usize], obs: &mut StepObs) {
+    obs.place.clear();
+    for j in 0..obs.num_options() {
+        let vp = options.get(j).copied().unwrap_or(here);
+        let (a, b) = obs.cand_ranges[j];
+        let look = appearance_bucket(
+            &scene.id,
+            obs.cand_objects[a as usize..b as usize]
+                .iter()
+                .map(|&o| obs.object_ids[o as usize]),
+        );
+        obs.place
+            .push([place_bucket(&scene.id, &scene.viewpoints[vp].id), look]);
+    }
+}
+
+#[derive(Debug)]
+struct Fnv(u64);
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+}
+impl Fnv {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    fn finish(&self) -> u32 {
+        (self.0 ^ (self.0 >> 32)) as u32
     }
 }
 

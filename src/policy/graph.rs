@@ -22,9 +22,10 @@
 //! viewpoint whose STOP probability was highest when the agent stood there, walking back if
 //! it is not here, as DUET does: so going one node too far costs nothing.
 
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::{BTreeMap, BinaryHeap, HashMap};
 
 use super::features::{CAND_FIXED, GRAPH_CAND_EXTRA, StepObs};
+use super::recall::{Queued, Recall};
 use crate::world::lexicon::EMBED_DIM;
 use crate::world::{Scene, Vp, elevation_between, heading_between, wrap_angle};
 
@@ -34,6 +35,7 @@ const SIN_HEADING: usize = EMBED_DIM + 3;
 const COS_HEADING: usize = EMBED_DIM + 4;
 const SIN_ELEVATION: usize = EMBED_DIM + 5;
 const DISTANCE: usize = EMBED_DIM + 6;
+const IS_STOP: usize = EMBED_DIM + 7;
 const HOPS: usize = CAND_FIXED + GRAPH_CAND_EXTRA - 1;
 
 /// What a frontier node remembers.
@@ -56,6 +58,14 @@ pub struct TopoMap {
     nodes: HashMap<Vp, Node>,
     /// Shortest known routes from the current viewpoint, per viewpoint.
     routes: HashMap<Vp, Leg>,
+    /// With memory ([`Recall`]): the edges walked in earlier episodes of this house, which
+    /// routes may follow; and the remembered successes offered as options beyond the
+    /// frontier, each with its view as the agent saw it when it stood there.
+    walked: BTreeMap<Vp, Vec<(Vp, f64)>>,
+    recalled: Vec<(Vp, Node)>,
+    /// The options of the last decision, STOP excluded: the frontier, then the recalled
+    /// places reachable now.
+    pub options: Vec<Vp>,
 }
 
 /// The last leg of a shortest known route: its length, hops, and the viewpoint before.
@@ -66,30 +76,43 @@ struct Leg {
     prev: Vp,
 }
 
-#[derive(PartialEq)]
-struct Queued(f64, Vp);
-impl Eq for Queued {}
-impl PartialOrd for Queued {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Queued {
-    /// A min-heap on length, ties by viewpoint index (so routes never depend on hashing).
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        other
-            .0
-            .total_cmp(&self.0)
-            .then_with(|| other.1.cmp(&self.1))
-    }
-}
-
 impl TopoMap {
     pub fn clear(&mut self) {
         self.visited.clear();
         self.frontier.clear();
         self.nodes.clear();
         self.routes.clear();
+        self.walked.clear();
+        self.recalled.clear();
+        self.options.clear();
+    }
+
+    /// Starts an episode with memory's read of this house: its walked edges join the known
+    /// routes, and each remembered success (`views[i]`: the graph observation at
+    /// `recall.cues`' successes, in order, taken when the agent stood there) may become an
+    /// option. Call after [`TopoMap::clear`].
+    pub fn remember(&mut self, recall: &Recall, views: &[(Vp, StepObs)]) {
+        self.walked.clone_from(&recall.walked);
+        self.recalled.clear();
+        for (vp, obs) in views {
+            let width = obs.cand_fixed.len() / obs.num_options().max(1);
+            let obj_in = obs.objects.len() / obs.num_objects().max(1);
+            let stop = obs.num_options() - 1;
+            let mut fixed = obs.cand_fixed[stop * width..(stop + 1) * width].to_vec();
+            fixed[IS_STOP] = 0.0;
+            let (a, b) = obs.cand_ranges[stop];
+            let mut node = Node {
+                fixed,
+                ..Node::default()
+            };
+            for &o in &obs.cand_objects[a as usize..b as usize] {
+                let o = o as usize;
+                node.objects
+                    .extend_from_slice(&obs.objects[o * obj_in..(o + 1) * obj_in]);
+                node.ids.push(obs.object_ids[o]);
+            }
+            self.recalled.push((*vp, node));
+        }
     }
 
     /// The frontier at each decision of a graph rollout, from its path and the path index of
@@ -188,11 +211,18 @@ impl TopoMap {
                 Some(leg) if d <= leg.len => leg.hops,
                 _ => continue,
             };
-            if !self.is_visited(v) {
-                continue; // a frontier node ends a route
-            }
-            for &(nb, w) in scene.graph.neighbours(v) {
-                if !self.is_visited(nb) && !self.nodes.contains_key(&nb) {
+            // A frontier node ends a route, unless the agent walked on from it before.
+            let seen = if self.is_visited(v) {
+                scene.graph.neighbours(v)
+            } else {
+                &[]
+            };
+            let walked = self.walked.get(&v).map_or(&[][..], Vec::as_slice);
+            for &(nb, w) in seen.iter().chain(walked) {
+                if !self.is_visited(nb)
+                    && !self.nodes.contains_key(&nb)
+                    && !self.walked.contains_key(&nb)
+                {
                     continue;
                 }
                 let len = d + w;
@@ -228,11 +258,12 @@ impl TopoMap {
         Some((path, len))
     }
 
-    /// The graph decision's observation into `out`: every frontier node, then STOP (the
-    /// local observation's STOP option). Objects are the local rows (for the neighbours and
-    /// STOP) followed by each remembered far node's rows.
-    pub fn options(
-        &self,
+    /// The graph decision's observation into `out`: every frontier node, then the recalled
+    /// places reachable now ([`TopoMap::remember`]), then STOP (the local observation's STOP
+    /// option); [`TopoMap::options`] lists them. Objects are the local rows (for the
+    /// neighbours and STOP) followed by each remembered far node's rows.
+    pub fn observe_options(
+        &mut self,
         scene: &Scene,
         here: Vp,
         heading: f64,
@@ -245,13 +276,10 @@ impl TopoMap {
         out.object_ids.extend_from_slice(&local.object_ids);
         let width = local.cand_fixed.len() / local.num_options().max(1);
         let pos = scene.graph.position(here);
+        self.options.clear();
         for &f in &self.frontier {
-            let (len, hops) = self
-                .routes
-                .get(&f)
-                .map_or((0.0, 1), |leg| (leg.len, leg.hops));
+            self.options.push(f);
             let start = out.cand_objects.len() as u32;
-            let fixed_at = out.cand_fixed.len();
             match cands.iter().position(|&c| c == f) {
                 Some(j) => {
                     // A neighbour: this panorama's own view of it.
@@ -261,25 +289,19 @@ impl TopoMap {
                     out.cand_objects
                         .extend_from_slice(&local.cand_objects[a as usize..b as usize]);
                 }
-                None => {
-                    let node = &self.nodes[&f];
-                    out.cand_fixed.extend_from_slice(&node.fixed);
-                    let first = out.object_ids.len();
-                    out.objects.extend_from_slice(&node.objects);
-                    out.object_ids.extend_from_slice(&node.ids);
-                    let n = node.ids.len();
-                    out.cand_objects
-                        .extend((first..first + n).map(|o| o as u16));
-                    let there = scene.graph.position(f);
-                    let h = wrap_angle(heading_between(pos, there) - heading);
-                    let fixed = &mut out.cand_fixed[fixed_at..];
-                    fixed[SIN_HEADING] = h.sin() as f32;
-                    fixed[COS_HEADING] = h.cos() as f32;
-                    fixed[SIN_ELEVATION] = elevation_between(pos, there).sin() as f32;
-                    fixed[DISTANCE] = (len / 3.0) as f32;
-                    fixed[HOPS] = hops.saturating_sub(1) as f32 / 4.0;
-                }
+                None => self.far(scene, pos, heading, f, &self.nodes[&f], out),
             }
+            out.cand_ranges.push((start, out.cand_objects.len() as u32));
+        }
+        for (vp, node) in &self.recalled {
+            let vp = *vp;
+            if self.is_visited(vp) || self.frontier.contains(&vp) || !self.routes.contains_key(&vp)
+            {
+                continue;
+            }
+            self.options.push(vp);
+            let start = out.cand_objects.len() as u32;
+            self.far(scene, pos, heading, vp, node, out);
             out.cand_ranges.push((start, out.cand_objects.len() as u32));
         }
         let stop = local.num_options() - 1;
@@ -290,6 +312,39 @@ impl TopoMap {
         out.cand_objects
             .extend_from_slice(&local.cand_objects[a as usize..b as usize]);
         out.cand_ranges.push((start, out.cand_objects.len() as u32));
+    }
+
+    /// A node not next to the agent as an option of `out`: what it remembers, with the
+    /// direction and distance recomputed from `pos` along the known route.
+    fn far(
+        &self,
+        scene: &Scene,
+        pos: [f64; 3],
+        heading: f64,
+        f: Vp,
+        node: &Node,
+        out: &mut StepObs,
+    ) {
+        let (len, hops) = self
+            .routes
+            .get(&f)
+            .map_or((0.0, 1), |leg| (leg.len, leg.hops));
+        let fixed_at = out.cand_fixed.len();
+        out.cand_fixed.extend_from_slice(&node.fixed);
+        let first = out.object_ids.len();
+        out.objects.extend_from_slice(&node.objects);
+        out.object_ids.extend_from_slice(&node.ids);
+        let n = node.ids.len();
+        out.cand_objects
+            .extend((first..first + n).map(|o| o as u16));
+        let there = scene.graph.position(f);
+        let h = wrap_angle(heading_between(pos, there) - heading);
+        let fixed = &mut out.cand_fixed[fixed_at..];
+        fixed[SIN_HEADING] = h.sin() as f32;
+        fixed[COS_HEADING] = h.cos() as f32;
+        fixed[SIN_ELEVATION] = elevation_between(pos, there).sin() as f32;
+        fixed[DISTANCE] = (len / 3.0) as f32;
+        fixed[HOPS] = hops.saturating_sub(1) as f32 / 4.0;
     }
 }
 

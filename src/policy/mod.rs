@@ -7,6 +7,7 @@ pub mod features;
 pub mod graph;
 pub mod model;
 pub mod ops;
+pub mod recall;
 
 pub use features::{Encoders, StepObs};
 pub use model::{Model, ModelConfig, PolicyKind, Tape};

@@ -8,7 +8,9 @@
 //!
 //! - attention of the state over the instruction: `q = W_attn h + b`,
 //!   `α = softmax(t · q / √H)`, `c = Σ α_i t_i`;
-//! - option scores `s_j = v_act · tanh(W_act [v_j; c; h] + b_act)`, policy `softmax(s)`;
+//! - option scores `s_j = v_act · tanh(W_act [v_j; c; h] + b_act) + m_j`, policy
+//!   `softmax(s)`, where `m_j` is memory's fixed evidence for option `j` (0 without memory,
+//!   see [`super::recall`]);
 //! - after moving to option `a`, the history `h' = tanh(W_hist [h; v_a; c] + b)`.
 //!
 //! For object goals, grounding at the final viewpoint scores each object seen there:
@@ -103,6 +105,46 @@ pub struct ModelConfig {
     pub kind: PolicyKind,
     /// Names of the parameter tensors a learner may change at test time.
     pub adaptable: Vec<String>,
+    /// Buckets of each place table ([`PLACE_TABLES`]); 0 (and absent from the JSON) for a
+    /// policy without place inputs, which every pretrained base is.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub places: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// Place inputs (`--places on`): four tables of per-place biases, appended after the
+/// network's tensors. An option's score gets `PLACE_SCALE · (place.go[h(v)] + look.go[a])`,
+/// with `h(v)` the bucket of the viewpoint id the simulator reports for where it leads and
+/// `a` the bucket of its appearance fingerprint (the object instances in that view); STOP
+/// gets the same from `place.stop` and `look.stop` for where the agent stands and all it
+/// sees there. Zero at the start (a pretrained policy is unchanged), adapted by the
+/// learners like any parameter: so "success here" can become a preference for this place.
+pub const PLACE_TABLES: [&str; 4] = ["place.go", "place.stop", "look.go", "look.stop"];
+
+/// Buckets per place table: the houses of a split hold a few thousand viewpoints, and a
+/// collision only shares a bias between two places.
+pub const PLACE_BUCKETS: usize = 4096;
+
+/// How much one unit of a place parameter moves a score. Biases learn from one label at a
+/// time at the network's learning rate; the scale makes one success move a place's score by
+/// about `PLACE_SCALE² · lr` (0.3 at the default rate) instead of `lr`.
+pub const PLACE_SCALE: f32 = 10.0;
+
+impl ModelConfig {
+    /// This config with place inputs: the tables appended and adaptable.
+    pub fn with_places(&self) -> ModelConfig {
+        let mut config = self.clone();
+        config.places = PLACE_BUCKETS;
+        for t in PLACE_TABLES {
+            if !config.adaptable.iter().any(|a| a == t) {
+                config.adaptable.push(t.to_string());
+            }
+        }
+        config
+    }
 }
 
 /// The cross-modal part, as the paper adapts it.
@@ -117,6 +159,7 @@ impl Default for ModelConfig {
             hidden: 32,
             kind: PolicyKind::Local,
             adaptable: DEFAULT_ADAPTABLE.iter().map(|s| s.to_string()).collect(),
+            places: 0,
         }
     }
 }
@@ -168,6 +211,8 @@ struct Slots {
     ground_q: Range<usize>,
     ground_w: Range<usize>,
     ground_b: Range<usize>,
+    /// Where [`PLACE_TABLES`] start, in order (empty without place inputs).
+    places: Vec<usize>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -221,7 +266,9 @@ impl Model {
         ];
         let mut entries = Vec::new();
         let mut offset = 0;
-        for (name, shape) in shapes {
+        let places = PLACE_TABLES.map(|t| (t, [config.places, 1]));
+        let places = if config.places > 0 { &places[..] } else { &[] };
+        for &(name, shape) in shapes.iter().chain(places) {
             entries.push(ParamEntry {
                 name: name.to_string(),
                 offset,
@@ -253,6 +300,7 @@ impl Model {
             ground_q: r("ground.q"),
             ground_w: r("ground.w"),
             ground_b: r("ground.b"),
+            places: places.iter().map(|(t, _)| r(t).start).collect(),
         };
         let mut adaptable_mask = vec![false; layout.total];
         for name in &config.adaptable {
@@ -485,12 +533,37 @@ impl Model {
                 *x = x.tanh();
             }
             tape.probs[row] = dot(&p[s.act_v.clone()], a);
+            if let Some(&b) = obs.bias.get(j) {
+                tape.probs[row] += T::from_f64(b as f64);
+            }
+            if let Some([go, look]) = self.place_slots(obs, j) {
+                tape.probs[row] += T::from_f64(PLACE_SCALE as f64) * (p[go] + p[look]);
+            }
         }
         tape.logits
             .extend_from_slice(&tape.probs[rec.opt_off..rec.opt_off + m]);
         softmax_inplace(&mut tape.probs[rec.opt_off..rec.opt_off + m]);
         tape.steps.push(rec);
         &tape.probs[rec.opt_off..rec.opt_off + m]
+    }
+
+    /// The parameters of option `j`'s place biases, for a model with place inputs and an
+    /// observation that carries its places.
+    fn place_slots(&self, obs: &StepObs, j: usize) -> Option<[usize; 2]> {
+        let [go, stop, look_go, look_stop] = <[usize; 4]>::try_from(&self.slots.places[..]).ok()?;
+        let &[at, look] = obs.place.get(j)?;
+        let n = self.config.places;
+        let is_stop = j + 1 == obs.num_options();
+        let (a, b) = if is_stop {
+            (stop, look_stop)
+        } else {
+            (go, look_go)
+        };
+        Some([a + at as usize % n, b + look as usize % n])
+    }
+
+    pub fn has_places(&self) -> bool {
+        self.config.places > 0
     }
 
     /// Records the action taken at the last step; a move updates the history state.
@@ -688,6 +761,11 @@ impl Model {
                 let ds = dl[j];
                 if ds == zero {
                     continue;
+                }
+                if let Some(slots) = self.place_slots(&tape.obs[step], j) {
+                    for slot in slots {
+                        grads[slot] += T::from_f64(PLACE_SCALE as f64) * ds;
+                    }
                 }
                 let row = rec.opt_off + j;
                 let a = &tape.a[row * h..(row + 1) * h];
@@ -1115,20 +1193,45 @@ mod tests {
         gradient_check(PolicyKind::Graph);
     }
 
+    /// Place inputs and memory's offsets: the place tables get their gradient, and a fixed
+    /// offset changes the softmax the other parameters' gradients go through.
+    #[test]
+    fn place_inputs_and_memory_offsets_backward_match_finite_differences() {
+        gradient_check_with(PolicyKind::Graph, true);
+        gradient_check_with(PolicyKind::Local, true);
+    }
+
     fn gradient_check(kind: PolicyKind) {
+        gradient_check_with(kind, false);
+    }
+
+    fn gradient_check_with(kind: PolicyKind, places: bool) {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let model = Model::new(ModelConfig {
+        let mut config = ModelConfig {
             hidden: 6,
             kind,
             ..ModelConfig::default()
-        })
-        .unwrap();
+        };
+        if places {
+            config = config.with_places();
+            config.places = 5;
+        }
+        let model = Model::new(config).unwrap();
         let p: Vec<f64> = model
             .init_params(&mut rng)
             .iter()
             .map(|&x| x as f64 + 0.05 * (rng.random::<f64>() - 0.5))
             .collect();
-        let ep = episode_of(kind, &mut rng);
+        let mut ep = episode_of(kind, &mut rng);
+        if places {
+            for (obs, _) in &mut ep.steps {
+                let n = obs.num_options();
+                obs.place = (0..n)
+                    .map(|_| [rng.random_range(0..50), rng.random_range(0..50)])
+                    .collect();
+                obs.bias = (0..n).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+            }
+        }
         let mut tape = Tape::default();
         loss(&model, &p, &ep, &mut tape);
         tape.zero_loss_grads();

@@ -287,6 +287,8 @@ impl Session {
             chosen_probs: Vec::new(),
             predicted_object: predicted,
             ground_action: None,
+            options: Vec::new(),
+            shaped: Vec::new(),
         };
         let score = score_episode(scene, ep, &rollout.path, predicted);
         Some(Played { rollout, score })

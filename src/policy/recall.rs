@@ -1,0 +1,247 @@
+//! What the memory of labelled episodes ([`crate::learn::memory`]) tells one rollout, and
+//! how a rollout uses it. The memory is the learner's; this is the policy's read of it for
+//! one instruction in one house:
+//!
+//! - **cues**: places where an earlier episode in this house stopped, with how strongly its
+//!   instruction names the same things as this one ([`Cue::success`] for episodes a person
+//!   called a success there, [`Cue::fail`] for fails);
+//! - **walked**: the viewpoints and edges the agent itself walked in those episodes, with the
+//!   lengths it walked (never the simulator's graph beyond them).
+//!
+//! A rollout adds the evidence to the option scores, as fixed offsets the policy's softmax
+//! sees (so every learner's gradient accounts for them; nothing about memory is a
+//! parameter):
+//!
+//! - graph policy: a remembered success becomes an option (reached along known routes,
+//!   which may pass through walked places), scored `+ weight · success`; STOP where the agent
+//!   stands gets `+ weight · (success − fail)` of the cue there, so a remembered fail for
+//!   the same words counts against stopping there;
+//! - local policy: the neighbour that is the next hop of the shortest walked route toward
+//!   the strongest remembered success gets `+ weight · success`, and STOP as above.
+//!
+//! The goal is never read: cues come from the labels people gave, the instruction's words,
+//! and where the agent itself went.
+
+use std::collections::{BTreeMap, BinaryHeap};
+
+use crate::world::Vp;
+
+/// Evidence about one remembered place for the current instruction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cue {
+    pub viewpoint: Vp,
+    /// Relevance (0..=1) of the best remembered success that stopped here; 0 if none.
+    pub success: f32,
+    /// The same for remembered fails.
+    pub fail: f32,
+    /// The remembered episode behind the stronger of the two, as a person saw it.
+    pub source: Source,
+}
+
+/// Which remembered episode a cue comes from, for front ends to name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Source {
+    /// Stream position (0-based) of the remembered episode.
+    pub index: usize,
+    pub success: bool,
+    /// The instruction word both instructions share most strongly.
+    pub word: String,
+}
+
+/// The memory's read for one rollout.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Recall {
+    /// Sorted by viewpoint, at most one per viewpoint.
+    pub cues: Vec<Cue>,
+    /// Walked edges of this house, both directions, each viewpoint's list sorted.
+    pub walked: BTreeMap<Vp, Vec<(Vp, f64)>>,
+    /// How many logits one unit of relevance is worth.
+    pub weight: f32,
+}
+
+/// A decision the memory shaped: the option chosen (or STOP, declined) carried memory's
+/// evidence. Front ends say so in words ([`Shaped::describe`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shaped {
+    /// Decision index in the rollout.
+    pub decision: usize,
+    /// The place the evidence is about.
+    pub viewpoint: Vp,
+    /// Whether the agent stood there when it decided.
+    pub here: bool,
+    pub source: Source,
+}
+
+impl Shaped {
+    /// `remembered: success here for 'pillow', episode 412`: episodes are numbered from 1,
+    /// as both front ends number them; `place` names a viewpoint that is not here.
+    pub fn describe(&self, place: &str) -> String {
+        let said = if self.source.success {
+            "success"
+        } else {
+            "fail"
+        };
+        let at = if self.here {
+            "here".to_string()
+        } else {
+            format!("at {place}")
+        };
+        format!(
+            "remembered: {said} {at} for '{}', episode {}",
+            self.source.word,
+            self.source.index + 1
+        )
+    }
+}
+
+impl Recall {
+    pub fn is_empty(&self) -> bool {
+        self.cues.is_empty()
+    }
+
+    pub fn cue(&self, vp: Vp) -> Option<&Cue> {
+        self.cues
+            .binary_search_by_key(&vp, |c| c.viewpoint)
+            .ok()
+            .map(|i| &self.cues[i])
+    }
+
+    /// The offset memory adds to STOP's score at `vp`.
+    pub fn stop_bias(&self, vp: Vp) -> f32 {
+        self.cue(vp)
+            .map_or(0.0, |c| self.weight * (c.success - c.fail))
+    }
+
+    /// The offset memory adds to going to `vp` as a destination (graph policy).
+    pub fn go_bias(&self, vp: Vp) -> f32 {
+        self.cue(vp).map_or(0.0, |c| self.weight * c.success)
+    }
+
+    pub fn walked_from(&self, vp: Vp) -> &[(Vp, f64)] {
+        self.walked.get(&vp).map_or(&[], Vec::as_slice)
+    }
+
+    /// The strongest remembered success, ties to the lowest viewpoint.
+    pub fn best_success(&self) -> Option<&Cue> {
+        self.cues
+            .iter()
+            .filter(|c| c.success > 0.0)
+            .fold(None::<&Cue>, |best, c| match best {
+                Some(b) if b.success >= c.success => Some(b),
+                _ => Some(c),
+            })
+    }
+
+    /// Walked distances to `target` from every walked viewpoint that reaches it (Dijkstra
+    /// over the walked edges only).
+    pub fn distances_to(&self, target: Vp) -> BTreeMap<Vp, f64> {
+        let mut dist = BTreeMap::new();
+        dist.insert(target, 0.0);
+        let mut heap = BinaryHeap::new();
+        heap.push(Queued(0.0, target));
+        while let Some(Queued(d, v)) = heap.pop() {
+            if dist.get(&v).is_some_and(|&best| d > best) {
+                continue;
+            }
+            for &(nb, w) in self.walked_from(v) {
+                let len = d + w;
+                if dist.get(&nb).is_none_or(|&best| len < best) {
+                    dist.insert(nb, len);
+                    heap.push(Queued(len, nb));
+                }
+            }
+        }
+        dist
+    }
+}
+
+/// A min-heap entry on length, ties by viewpoint (so routes never depend on hashing).
+#[derive(PartialEq)]
+pub(crate) struct Queued(pub f64, pub Vp);
+impl Eq for Queued {}
+impl PartialOrd for Queued {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Queued {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other
+            .0
+            .total_cmp(&self.0)
+            .then_with(|| other.1.cmp(&self.1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn recall() -> Recall {
+        let mut walked: BTreeMap<Vp, Vec<(Vp, f64)>> = BTreeMap::new();
+        for (a, b, w) in [(0, 1, 1.0), (1, 2, 1.0), (2, 3, 1.0), (0, 3, 5.0)] {
+            walked.entry(a).or_default().push((b, w));
+            walked.entry(b).or_default().push((a, w));
+        }
+        let src = |success| Source {
+            index: 4,
+            success,
+            word: "sink".into(),
+        };
+        Recall {
+            cues: vec![
+                Cue {
+                    viewpoint: 2,
+                    success: 0.8,
+                    fail: 0.0,
+                    source: src(true),
+                },
+                Cue {
+                    viewpoint: 3,
+                    success: 0.0,
+                    fail: 0.6,
+                    source: src(false),
+                },
+            ],
+            walked,
+            weight: 2.0,
+        }
+    }
+
+    #[test]
+    fn biases_follow_the_evidence() {
+        let r = recall();
+        assert_eq!(r.go_bias(2), 1.6);
+        assert_eq!(r.stop_bias(2), 1.6);
+        assert_eq!(r.stop_bias(3), -1.2);
+        assert_eq!(r.go_bias(3), 0.0);
+        assert_eq!(r.stop_bias(7), 0.0);
+        assert_eq!(r.best_success().map(|c| c.viewpoint), Some(2));
+    }
+
+    #[test]
+    fn walked_distances_use_walked_edges_only() {
+        let d = recall().distances_to(2);
+        assert_eq!(d[&0], 2.0);
+        assert_eq!(d[&3], 1.0);
+        assert!(!d.contains_key(&9));
+    }
+
+    #[test]
+    fn a_shaped_decision_reads_as_words() {
+        let s = Shaped {
+            decision: 1,
+            viewpoint: 2,
+            here: true,
+            source: Source {
+                index: 411,
+                success: true,
+                word: "pillow".into(),
+            },
+        };
+        assert_eq!(
+            s.describe("x"),
+            "remembered: success here for 'pillow', episode 412"
+        );
+    }
+}

@@ -40,7 +40,7 @@ use crate::world::{Split, TaskRef, Vp, World};
 pub const PER_HOUSE: usize = 256;
 
 /// Relevance from which a remembered episode is evidence for or against its stop.
-pub const RELEVANT: f32 = 0.5;
+pub const RELEVANT: f32 = 0.2;
 
 /// Remembered successes offered as options beyond the graph policy's frontier, at most
 /// (the strongest).

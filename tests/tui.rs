@@ -539,3 +539,47 @@ fn the_predictor_at_work_is_shown() {
     assert!(app.on_key(key('s')).is_none());
     assert!(screen(&app, 120, 40).contains("the predictor is still answering"));
 }
+
+/// Issue 23: when memory shaped a decision of the episode on screen, the screen says so in
+/// words, under the instruction (which remembered episode, what was said, for which word).
+#[test]
+fn a_decision_shaped_by_memory_is_shown() {
+    let learner = feedtta::learn::LearnerSettings {
+        memory: Some("on".into()),
+        ..Default::default()
+    }
+    .config()
+    .unwrap();
+    let mut s = Session::create(
+        &tmp("remembering"),
+        &NewSession {
+            world: "synth:7".into(),
+            split: Split::ValUnseen,
+            policy: policy(),
+            learner,
+            rollout: AdaptConfig::default().rollout,
+            seed: 1,
+            episodes: Some(80),
+            checkpoint_every: 25,
+            trajectories: None,
+        },
+    )
+    .unwrap();
+    let mut app = app_for(&s);
+    let mut shaped = None;
+    for _ in 0..80 {
+        let v = view_of(&s);
+        let Some(p) = &v.pending else { break };
+        if !p.memory.is_empty() {
+            shaped = Some(p.memory.clone());
+            break;
+        }
+        press(&mut app, &mut s, 's');
+    }
+    let lines = shaped.expect("memory shaped some episode within 80");
+    assert!(lines[0].starts_with("remembered: success"), "{lines:?}");
+    let app = app_for(&s);
+    let shown = screen(&app, 120, 40);
+    assert!(shown.contains("remembered: success"), "{shown}");
+    insta::assert_snapshot!("memory_shaped_120x40", shown);
+}

@@ -35,6 +35,9 @@ pub struct PendingView {
     /// signals (never the goal). Front ends show it before the answer only when asked, so
     /// it does not sway the person; `None` for another agent's episodes.
     pub guess: Option<f32>,
+    /// What memory did in this episode, in words, once per remembered episode
+    /// ([`crate::policy::recall::Shaped::describe`]; empty without memory).
+    pub memory: Vec<String>,
 }
 
 /// A person's last answer in effect, with what the predictor guessed for it and did after.
@@ -165,6 +168,7 @@ impl View {
                     .collect(),
                 steps: p.steps.clone(),
                 frontiers: match p.steps.first().and_then(|s| s.at) {
+                    Some(_) if !p.rollout.options.is_empty() => p.rollout.options.clone(),
                     Some(_) => {
                         let at: Vec<usize> = p.steps.iter().filter_map(|s| s.at).collect();
                         crate::policy::graph::TopoMap::frontiers(scene, &p.rollout.path, &at)
@@ -182,6 +186,7 @@ impl View {
                     Goal::Viewpoint => None,
                 },
                 guess: (!session.is_external()).then_some(p.judged.guess),
+                memory: memory_lines(scene, &p.rollout.shaped),
             }
         });
         let answers: Vec<&super::Event> = session.answers().collect();
@@ -239,4 +244,21 @@ impl View {
             last_event,
         }
     }
+}
+
+/// Each remembered episode that shaped a decision, once, in words; a place not here is
+/// named by the first 8 characters of its viewpoint id.
+pub fn memory_lines(
+    scene: &crate::world::Scene,
+    shaped: &[crate::policy::recall::Shaped],
+) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for s in shaped {
+        let id = &scene.viewpoints[s.viewpoint].id;
+        let line = s.describe(id.get(..8).unwrap_or(id));
+        if !out.contains(&line) {
+            out.push(line);
+        }
+    }
+    out
 }

@@ -48,10 +48,13 @@ pub fn draw(frame: &mut Frame, app: &App) {
         return;
     };
     let curves_h = if area.height >= 40 { 11 } else { 6 };
+    // Memory's lines go under the instruction, one row each (at most two).
+    let memory = view.pending.as_ref().map_or(&[][..], |p| &p.memory[..]);
+    let memory_h = memory.len().min(2) as u16;
     let [header, gauge, instr, main, steps, curves, status] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(1),
-        Constraint::Length(3),
+        Constraint::Length(3 + memory_h),
         Constraint::Min(8),
         Constraint::Length(3),
         Constraint::Length(curves_h),
@@ -75,7 +78,15 @@ pub fn draw(frame: &mut Frame, app: &App) {
                 });
             }
             let text = Line::from(text);
+            let [instr, remembered] =
+                Layout::vertical([Constraint::Min(1), Constraint::Length(memory_h)]).areas(instr);
             frame.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), instr);
+            let lines: Vec<Line> = memory
+                .iter()
+                .take(2)
+                .map(|m| Line::styled(m.clone(), Style::new().fg(Color::Magenta)))
+                .collect();
+            frame.render_widget(Paragraph::new(lines), remembered);
             let [map, pano] =
                 Layout::horizontal([Constraint::Percentage(38), Constraint::Percentage(62)])
                     .areas(main);

@@ -58,6 +58,7 @@ fn state_json(view: &View) -> serde_json::Value {
             "scan": p.scan,
             "instruction": p.instruction,
             "steps": p.path.len(),
+            "memory": p.memory,
         })
     });
     json!({

@@ -169,6 +169,8 @@ struct SessionPage {
     /// The predictor's guess for the pending episode, in words (shown on request).
     guess: Option<String>,
     labels: String,
+    /// What memory did in this episode, in words.
+    memory: Vec<String>,
 }
 
 fn charts(c: &SessionCurves) -> (String, String) {
@@ -265,6 +267,7 @@ pub async fn session_show(
             0 => view.labelled.to_string(),
             n => format!("{} (+{n} by the predictor)", view.labelled),
         },
+        memory: Vec::new(),
     };
     if let Some(p) = &view.pending {
         let scene = &world.scenes[p.scene];
@@ -273,6 +276,7 @@ pub async fn session_show(
         page.instruction = p.instruction.clone();
         page.last_step = p.path.len().saturating_sub(1);
         page.guess = p.guess.map(|g| format!("{:.0} % success", 100.0 * g));
+        page.memory.clone_from(&p.memory);
         let frontiers: Vec<svg::Frontier<'_>> = (0..p.path.len())
             .filter_map(|t| p.frontier_at(t).map(|(f, q)| (t, f, q)))
             .collect();

@@ -161,3 +161,94 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
     assert!(shot.exists());
     assert!(started.elapsed() < Duration::from_secs(300));
 }
+
+/// Issue 23: a decision memory shaped is said in words on the page, in Chromium.
+#[test]
+fn a_decision_shaped_by_memory_is_shown_in_chromium() {
+    use feedtta::oracle::Feedback;
+    use feedtta::session::{Command as SessionCommand, Session};
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let bin = env!("CARGO_BIN_EXE_feedtta");
+    let root = std::env::temp_dir().join(format!("feedtta-browser-mem-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let policy = manifest().join("sessions/synth7-feedtta-sgr/policy.safetensors");
+    let out = Command::new(bin)
+        .args([
+            "session",
+            "new",
+            "mem",
+            "--world",
+            "synth:7",
+            "--episodes",
+            "80",
+        ])
+        .args(["--seed", "1", "--memory", "on"])
+        .arg("--policy")
+        .arg(&policy)
+        .arg("--sessions")
+        .arg(&root)
+        .output()
+        .unwrap();
+    succeeded(&out);
+    // Answer "success" until memory shapes the pending episode (the session's own lock is
+    // released before the server opens it).
+    let expected = {
+        let mut s = Session::open(&root.join("mem")).unwrap();
+        loop {
+            let v = feedtta::session::View::of(&s);
+            let p = v.pending.expect("memory shaped some episode within 80");
+            if !p.memory.is_empty() {
+                break p.memory;
+            }
+            s.apply(SessionCommand::Feedback {
+                episode: p.episode.clone(),
+                feedback: Feedback::Success,
+                annotator: Some("test".into()),
+                revealed_goal: false,
+            })
+            .unwrap();
+        }
+    };
+    let Server {
+        child: mut server,
+        base,
+        lines,
+    } = Server::start(&[
+        "--token".as_ref(),
+        TOKEN.as_ref(),
+        "--sessions".as_ref(),
+        root.as_os_str(),
+    ]);
+    let node = Command::new("node")
+        .arg(manifest().join("tests/browser/memory.mjs"))
+        .args([&base, TOKEN, "mem"])
+        .env("CHROMIUM", &chromium)
+        .output()
+        .unwrap();
+    // SAFETY: kill(2) on a child we spawned and still own.
+    unsafe {
+        libc::kill(server.id() as i32, libc::SIGINT);
+    }
+    let _rest: Vec<String> = lines.map_while(Result::ok).collect();
+    server.wait().unwrap();
+    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
+    assert!(
+        node.status.success(),
+        "browser script failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&node.stderr)
+    );
+    let seen: serde_json::Value =
+        serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    assert_eq!(seen["errors"], serde_json::json!([]));
+    assert_eq!(seen["visible"], true);
+    assert_eq!(seen["memory"], serde_json::json!(expected));
+    assert!(
+        expected[0].starts_with("remembered: success"),
+        "{expected:?}"
+    );
+    std::fs::remove_dir_all(&root).ok();
+}

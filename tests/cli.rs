@@ -228,6 +228,8 @@ fn default_label_settings_reproduce_the_earlier_report() {
     let map = now.as_object_mut().unwrap();
     map.remove("labels_used");
     map.remove("predictor");
+    // Issue 23's per-house curve is new since the fixture; everything it had is unchanged.
+    assert!(map.remove("house_curve").is_some());
     for e in map["per_episode"].as_array_mut().unwrap() {
         let e = e.as_object_mut().unwrap();
         assert_eq!(e.remove("asked"), Some(serde_json::Value::Bool(true)));

@@ -525,3 +525,111 @@ fn external_trajectories_are_labelled_with_the_learner_off_and_replay_exactly() 
     let e = Session::open(&sdir).unwrap_err();
     assert!(e.to_string().contains("trajectories.json"), "{e}");
 }
+
+/// Issue 23: a session with memory and place inputs on a real-scan fixture (several paths
+/// in one scan, so later episodes read what earlier labels left): undo takes back exactly
+/// what a label added (the next rollout is the same again), reopening in parts comes back to
+/// the same state, and replay re-executes the log bit for bit.
+#[test]
+fn a_session_with_memory_on_a_real_scan_undoes_reopens_and_replays_exactly() {
+    use feedtta::learn::LearnerSettings;
+    use feedtta::session::{Decision, NewSession, Session, replay};
+    let (dir, _) = fixture_in("r2r", "memory");
+    let paths = [
+        ["a", "b", "c"],
+        ["e", "b", "c"],
+        ["c", "b", "a"],
+        ["a", "b", "e"],
+        ["d", "c", "b"],
+        ["b", "c", "d"],
+    ];
+    let episodes: Vec<Value> = paths
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            json!({"distance": 4.0, "scan": "fix", "path_id": 10 + i, "path": p, "heading": 1.57,
+                   "instructions": [format!("Walk past the chair and stop by the lamp {i}."),
+                                    "Go down the hall to the lamp and wait there."]})
+        })
+        .collect();
+    std::fs::write(
+        dir.join("R2R_val_unseen.json"),
+        Value::from(episodes).to_string(),
+    )
+    .unwrap();
+    let learner = LearnerSettings {
+        memory: Some("on".into()),
+        places: Some("on".into()),
+        ..LearnerSettings::default()
+    }
+    .config()
+    .unwrap();
+    let new = NewSession {
+        world: format!("r2r:{}", dir.display()),
+        split: Split::ValUnseen,
+        policy: Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("sessions/synth7-feedtta-sgr/policy.safetensors"),
+        learner,
+        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
+        seed: 5,
+        episodes: None,
+        checkpoint_every: 3,
+        trajectories: None,
+    };
+    let script = [
+        Decision::Success,
+        Decision::Success,
+        Decision::Fail,
+        Decision::Undo,
+        Decision::Success,
+        Decision::Success,
+        Decision::Undo,
+        Decision::Undo,
+        Decision::Fail,
+        Decision::Success,
+        Decision::Success,
+    ];
+    let apply = |s: &mut Session, d: Decision| {
+        let c = s.command_for(d, Some("tester".into())).unwrap();
+        s.apply(c).unwrap();
+    };
+    let whole = dir.join("sessions/whole");
+    let mut a = Session::create(&whole, &new).unwrap();
+    assert_eq!(a.progress(), (0, 12));
+    let mut shaped = 0;
+    for d in script {
+        // Undo gives back the episode exactly as it was before its answer (memory included).
+        let before = a.pending().map(|p| p.rollout.clone());
+        shaped += before.as_ref().map_or(0, |r| r.shaped.len());
+        apply(&mut a, d);
+        if d != Decision::Undo {
+            apply(&mut a, Decision::Undo);
+            assert_eq!(a.pending().map(|p| p.rollout.clone()), before);
+            apply(&mut a, d);
+        }
+    }
+    assert!(shaped > 0, "memory shaped some decision of the stream");
+    let parts = dir.join("sessions/parts");
+    let mut b = Session::create(&parts, &new).unwrap();
+    for (i, d) in script.into_iter().enumerate() {
+        apply(&mut b, d);
+        if i % 2 == 0 {
+            drop(b);
+            b = Session::open(&parts).unwrap();
+        }
+    }
+    assert_eq!(a.params_digest(), b.params_digest());
+    assert_eq!(
+        a.pending().map(|p| p.rollout.clone()),
+        b.pending().map(|p| p.rollout.clone())
+    );
+    assert!(
+        a.config().learner.memory.is_some(),
+        "memory is recorded in the session"
+    );
+    drop(a);
+    drop(b);
+    let r = replay(&parts, &mut |_, _| {}, None).unwrap();
+    let again = Session::open(&parts).unwrap();
+    assert_eq!(r.final_params_digest, again.params_digest());
+}

@@ -40,6 +40,9 @@ pub struct AdaptArgs {
     /// After the stream, score the adapted policy on val-seen beside the base (forgetting).
     #[arg(long)]
     pub eval_seen: bool,
+    /// Draw the per-house learning curve (SR of the k-th episode in its house) as SVG here.
+    #[arg(long, value_name = "FILE.svg")]
+    pub house_curve: Option<PathBuf>,
     #[command(flatten)]
     pub rerun: super::rerun::RerunArgs,
 }
@@ -185,6 +188,15 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             serde_json::to_value(config.learner.labels)?,
         );
     }
+    if let Some(map) = record.as_object_mut() {
+        // The same for memory and place inputs (absent: off).
+        if let Some(w) = config.learner.memory {
+            map.insert("memory".into(), serde_json::json!({ "weight": w }));
+        }
+        if config.learner.places {
+            map.insert("places".into(), true.into());
+        }
+    }
     let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
@@ -276,6 +288,33 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         report.predictor.judged,
         report.predictor.describe()
     );
+    let bins: Vec<String> = report
+        .house_curve
+        .bins
+        .iter()
+        .map(|b| {
+            let sr = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.0}"));
+            format!("{} {}/{}", b.label(), sr(b.sr), sr(b.base_sr))
+        })
+        .collect();
+    println!(
+        "  SR of the k-th episode in its house (adapted/base): {}",
+        bins.join(" · ")
+    );
+    if let Some(m) = &report.memory {
+        println!(
+            "  memory: {} episodes in {} houses, {} viewpoints walked, {} state values",
+            m.episodes, m.houses, m.viewpoints, m.state_values
+        );
+    }
+    if let Some(path) = &args.house_curve {
+        let title = format!(
+            "{} {split}: SR of the k-th episode in its house",
+            args.source.world.spec
+        );
+        std::fs::write(path, report.house_curve.svg(&title))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     let t = &report.timing;
     println!(
         "  timing: rollout {} us, update {} us (medians)",

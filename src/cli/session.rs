@@ -310,6 +310,10 @@ fn print_summary(sm: &Summary, dir: &Path) {
         let indent = if what == "reliability" { "    " } else { "  " };
         println!("{indent}{what:<width$}{text}", width = 16 - indent.len());
     }
+    for (i, line) in sm.house_lines().iter().enumerate() {
+        let what = if i == 0 { "k-th in house" } else { "" };
+        println!("  {what:<14}{line}");
+    }
     if let Some(u) = sm.update_us_median {
         println!(
             "  updates         {u:.0} us median, last {} us",

@@ -145,8 +145,8 @@ pub struct StreamEpisode {
     pub self_label: Option<Feedback>,
 }
 
-pub use super::curves::Curves;
-use super::curves::{CurvePoint, CurveTally};
+use super::curves::{CurvePoint, CurveTally, HouseTally};
+pub use super::curves::{Curves, HouseCurve};
 
 /// Wall-clock medians. They differ run to run, so they are written only when asked for
 /// (`--timing`), keeping the report byte-identical for identical runs.
@@ -169,6 +169,11 @@ pub struct AdaptReport {
     pub seen_metrics: Option<TableRow>,
     pub seen_base_metrics: Option<TableRow>,
     pub curves: Curves,
+    /// SR of the k-th stream episode in its house (what a memory of houses moves).
+    pub house_curve: HouseCurve,
+    /// With `--memory on`: what the memory held after the stream.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub memory: Option<MemorySize>,
     pub per_episode: Vec<StreamEpisode>,
     pub timing: Timing,
     /// The oracle's feedback against the ground truth (the form of Table 4).
@@ -178,6 +183,16 @@ pub struct AdaptReport {
     /// The success predictor's guesses against the ground truth, over the stream episodes
     /// played after its first label.
     pub predictor: PredictorQuality,
+}
+
+/// The memory's size after a stream.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MemorySize {
+    pub episodes: usize,
+    pub viewpoints: usize,
+    pub houses: usize,
+    /// Values its learner state holds (`memory.*` keys, f32 each).
+    pub state_values: usize,
 }
 
 /// How good the feedback was: accuracy, precision and recall of its success judgments over
@@ -363,6 +378,7 @@ pub fn run_adapt_observed(
     let mut held_base_scores: Vec<EpisodeScore> = Vec::new();
     let mut curves = Curves::default();
     let mut tally = CurveTally::default();
+    let mut houses = HouseTally::default();
     let (mut rollout_us, mut update_us) = (Vec::new(), Vec::new());
 
     let mut guesses: Vec<(f32, bool)> = Vec::new();
@@ -421,6 +437,11 @@ pub fn run_adapt_observed(
                     feedback,
                     weight_l1: online.weight_l1(),
                 },
+            );
+            houses.push(
+                &ep.scan,
+                feedback,
+                Some((score.success, base.score.success)),
             );
             observe(&AdaptStep {
                 index: index - 1,
@@ -515,6 +536,17 @@ pub fn run_adapt_observed(
         seen_metrics,
         seen_base_metrics,
         curves,
+        house_curve: houses.curve(),
+        memory: online.memory().map(|m| {
+            let mut state = super::LearnerState::new();
+            m.state(&mut state);
+            MemorySize {
+                episodes: m.len(),
+                viewpoints: m.viewpoints(),
+                houses: m.houses(),
+                state_values: state.values().map(Vec::len).sum(),
+            }
+        }),
         oracle_quality: OracleQuality {
             oracle: oracle.name(),
             agreement: crate::metrics::Agreement::of(

@@ -127,6 +127,9 @@ pub struct Summary {
     pub update_us_median: Option<f64>,
     pub last_update_us: Option<f64>,
     pub curves: SessionCurves,
+    /// How the k-th episode in a house fared: a person's labels there, and the ground truth
+    /// where it is known.
+    pub house_curve: crate::learn::curves::HouseCurve,
 }
 
 impl Summary {
@@ -166,6 +169,7 @@ impl Summary {
         };
         let mut curves = SessionCurves::default();
         let mut tally = CurveTally::default();
+        let mut houses = crate::learn::curves::HouseTally::default();
         // The predictor's own labels (a person's are the tally's feedback curve).
         let mut predictor = LabelShare::default();
         // The predictor learns from a person's labels only; a guess counts once it has one.
@@ -178,6 +182,11 @@ impl Summary {
                 predictor.add(r.feedback);
             }
             curves.cumulative_predictor_sr.push(predictor.percent());
+            houses.push(
+                &r.scan,
+                r.feedback.filter(|_| !auto),
+                r.truth.as_ref().map(|t| (t.score.success, t.base.success)),
+            );
             tally.push(
                 &mut curves.curves,
                 CurvePoint {
@@ -222,7 +231,30 @@ impl Summary {
             update_us_median: (!micros.is_empty()).then(|| micros[micros.len() / 2]),
             last_update_us,
             curves,
+            house_curve: houses.curve(),
         }
+    }
+
+    /// The per-house learning curve in words, one line per bin: `3–4: 12 episodes, labels
+    /// 33 % success, SR 25 % (base 20 %)`.
+    pub fn house_lines(&self) -> Vec<String> {
+        let pc = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.0} %"));
+        self.house_curve
+            .bins
+            .iter()
+            .map(|b| {
+                let mut line = format!(
+                    "{}: {} episodes, labels {} success",
+                    b.label(),
+                    b.episodes,
+                    pc(b.feedback_sr)
+                );
+                if b.sr.is_some() {
+                    line += &format!(", SR {} (base {})", pc(b.sr), pc(b.base_sr));
+                }
+                line
+            })
+            .collect()
     }
 }
 

@@ -373,6 +373,9 @@ struct SummaryPage {
     lines: Vec<(String, String)>,
     sr_chart: String,
     l1_chart: String,
+    /// The per-house learning curve, in words and drawn.
+    houses: Vec<String>,
+    house_chart: String,
 }
 
 pub async fn summary_show(
@@ -440,11 +443,19 @@ pub async fn summary_show(
             .map(|(k, v)| (k.to_string(), v)),
     );
     let (sr_chart, l1_chart) = charts(&s.curves);
+    let house_chart = match s.house_curve.bins.len() {
+        0 => String::new(),
+        _ => s
+            .house_curve
+            .svg("success of the k-th episode in its house"),
+    };
     Ok(render(&SummaryPage {
         name: s.name.clone(),
         lines,
         sr_chart,
         l1_chart,
+        houses: s.house_lines(),
+        house_chart,
     })?
     .into_response())
 }

@@ -5,7 +5,9 @@
 //! policy; so that the episode has a realistic length, the actions follow the expert path of
 //! the first val-unseen episode (through the same chooser hook pretraining uses), which makes
 //! every step's forward pass and the whole backward pass the size a real episode has.
-//! `graph_benches` does the same for the graph policy.
+//! `graph_benches` does the same for the graph policy, and `memory_benches` times what
+//! `adapt` does per episode with `--memory on --places on`: recall, rollout, update and
+//! remembering, with the house's memory full.
 
 use std::hint::black_box;
 
@@ -148,5 +150,69 @@ fn bench_update(
     });
 }
 
-criterion_group!(learn, benches, graph_benches);
+/// One stream episode as `adapt --places on --memory on` plays it (recall from the house's
+/// memory, rollout, judging, FeedTTA update, remembering), after 1,200 labelled episodes
+/// of the same stream, so the houses' memories are at their cap of 256. On REVERIE
+/// val_unseen with `FEEDTTA_DATA`, else synth:7.
+fn memory_benches(c: &mut Criterion) {
+    use feedtta::learn::LearnerSettings;
+    use feedtta::learn::online::{Label, Online};
+    use feedtta::oracle::Verdict;
+    let spec = std::env::var("FEEDTTA_DATA")
+        .map(|d| format!("reverie:{d}/reverie"))
+        .unwrap_or_else(|_| "synth:7".into());
+    let world = World::from_spec(&spec).unwrap();
+    let model = Model::new(ModelConfig {
+        kind: PolicyKind::Graph,
+        ..ModelConfig::default()
+    })
+    .unwrap();
+    let params = model.init_params(&mut ChaCha8Rng::seed_from_u64(0));
+    let agent = Agent::new(model, world.lexicon.clone(), DEFAULT_STEP_CAP);
+    let config = LearnerSettings {
+        memory: Some("on".into()),
+        places: Some("on".into()),
+        ..LearnerSettings::default()
+    }
+    .config()
+    .unwrap();
+    let mode = RolloutMode::Sample { temperature: 0.5 };
+    let mut online = Online::new(agent, params, &config, mode, 1);
+    let split = Split::ValUnseen;
+    let tasks = world.tasks(split);
+    let mut i = 0;
+    let mut step = |online: &mut Online| {
+        let task = tasks[i % tasks.len()];
+        let played = online.play(&world, split, task, i);
+        let judged = online.judge(&world, split, task, &played.rollout, 1);
+        let truth = Verdict::of(&played.score);
+        let f = if truth.success {
+            Feedback::Success
+        } else {
+            Feedback::Fail
+        };
+        let label = Label::Asked(Some(f));
+        online.learn(
+            &world,
+            split,
+            task,
+            i,
+            &played.rollout,
+            &judged,
+            label,
+            truth,
+        );
+        i += 1;
+    };
+    for _ in 0..1200 {
+        step(&mut online);
+    }
+    let size = online.memory().map_or(0, |m| m.len());
+    c.bench_function(
+        &format!("learn/memory: recall + rollout + update + remember ({size} remembered, {spec})"),
+        |b| b.iter(|| step(black_box(&mut online))),
+    );
+}
+
+criterion_group!(learn, benches, graph_benches, memory_benches);
 criterion_main!(learn);

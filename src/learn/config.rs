@@ -249,7 +249,7 @@ impl LearnerConfig {
             return Err(LearnError::BadFailWeight(w));
         }
         if let Some(w) = self.memory
-            && !(w >= 0.0 && w <= MAX_MEMORY_WEIGHT)
+            && !(0.0..=MAX_MEMORY_WEIGHT).contains(&w)
         {
             return Err(LearnError::BadSetting {
                 name: "memory_weight".into(),

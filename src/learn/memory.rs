@@ -19,7 +19,10 @@
 //! synonyms and kinds on real scans), and the relevance is the soft overlap
 //! `(Σ_{a∈A} max_b r(a,b) + Σ_{b∈B} max_a r(a,b)) / (|A| + |B|)`: 1 for the same words,
 //! about the share of words they have in common otherwise. A remembered episode counts
-//! from [`RELEVANT`] up; below it, it only contributes its walked edges.
+//! from [`RELEVANT`] up (below it, it only contributes its walked edges), and a success only
+//! within [`MARGIN`] of the best-matching one. Both were chosen on REVERIE val_seen streams
+//! (relevance 0.2 against 0.1–0.5; an inverse-document-frequency weighting of the words and
+//! matching only the instructions' last thirds were tried there and did worse).
 //!
 //! The memory is learner state: [`Memory::state`] writes it into the learner map (keys
 //! `memory.*`), so undo, checkpoints, reopen and replay restore it exactly, and a learner
@@ -41,6 +44,10 @@ pub const PER_HOUSE: usize = 256;
 
 /// Relevance from which a remembered episode is evidence for or against its stop.
 pub const RELEVANT: f32 = 0.2;
+
+/// A remembered success counts only within this much relevance of the best one for the
+/// instruction (chosen on REVERIE val_seen streams: 0.15 against 0.05 and none).
+pub const MARGIN: f32 = 0.15;
 
 /// Remembered successes offered as options beyond the graph policy's frontier, at most
 /// (the strongest).
@@ -214,8 +221,17 @@ impl Memory {
             }
         }
         for list in walked.values_mut() {
-            list.sort_by(|a, b| a.0.cmp(&b.0));
+            list.sort_by_key(|e| e.0);
         }
+        // Only the best-matching successes speak for a place: in a house remembered often,
+        // many instructions share a word or two with this one.
+        let best = cues.values().map(|c| c.success).fold(0f32, f32::max);
+        for c in cues.values_mut() {
+            if c.success < best - MARGIN {
+                c.success = 0.0;
+            }
+        }
+        cues.retain(|_, c| c.success > 0.0 || c.fail > 0.0);
         Recall {
             cues: cues.into_values().collect(),
             walked,
@@ -227,13 +243,10 @@ impl Memory {
     /// memory's state is unchanged.
     pub fn fill_words(&mut self, world: &World, split: Split) {
         for r in self.houses.values().flatten() {
-            if !self.words.contains_key(&r.task) {
+            self.words.entry(r.task).or_insert_with(|| {
                 let (ep, _) = world.episode(split, r.task);
-                self.words.insert(
-                    r.task,
-                    Encoders::object_words(&ep.instructions[r.task.instruction]),
-                );
-            }
+                Encoders::object_words(&ep.instructions[r.task.instruction])
+            });
         }
     }
 

@@ -244,9 +244,10 @@ impl Summary {
             .iter()
             .map(|b| {
                 let mut line = format!(
-                    "{}: {} episodes, labels {} success",
+                    "{}: {} episode{}, labels {} success",
                     b.label(),
                     b.episodes,
+                    if b.episodes == 1 { "" } else { "s" },
                     pc(b.feedback_sr)
                 );
                 if b.sr.is_some() {

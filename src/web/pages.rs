@@ -443,8 +443,9 @@ pub async fn summary_show(
             .map(|(k, v)| (k.to_string(), v)),
     );
     let (sr_chart, l1_chart) = charts(&s.curves);
+    // A line needs two points: one bin is said in words only.
     let house_chart = match s.house_curve.bins.len() {
-        0 => String::new(),
+        0 | 1 => String::new(),
         _ => s
             .house_curve
             .svg("success of the k-th episode in its house"),

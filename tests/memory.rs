@@ -80,19 +80,18 @@ fn memory_never_crosses_houses() {
         vec![s, next]
     };
     m.record(w, split, a, 0, Feedback::Success, &path);
-    let mut enc = agent(PolicyKind::Graph).encoders;
-    let here = m.recall(w, split, a, &mut enc, 3.0);
+    let here = m.recall(w, split, a, 3.0);
     assert_eq!(here.cues.len(), 1, "the same instruction recalls its stop");
     assert_eq!(here.cues[0].viewpoint, path[1]);
     assert_eq!(here.cues[0].success, 1.0);
     assert!(!here.walked.is_empty());
-    let other = m.recall(w, split, b, &mut enc, 3.0);
+    let other = m.recall(w, split, b, 3.0);
     assert!(
         other.cues.is_empty() && other.walked.is_empty(),
         "{other:?}"
     );
     // Another instruction in the same house still gets the walked edges.
-    let same_house = m.recall(w, split, c, &mut enc, 3.0);
+    let same_house = m.recall(w, split, c, 3.0);
     assert!(!same_house.walked.is_empty());
     assert_eq!(m.houses(), 1);
 }
@@ -125,7 +124,7 @@ fn memory_state_round_trips_and_each_house_is_bounded() {
     m.state(&mut state);
     let mut back = Memory::default();
     back.restore(&state).unwrap();
-    back.fill_words(w, split);
+    back.prepare(w, split);
     assert_eq!(back, m);
     // A damaged state is refused and changes nothing.
     state.get_mut("memory.paths").unwrap().pop();
@@ -166,7 +165,7 @@ fn a_remembered_success_shapes_the_next_rollout() {
             .unwrap();
         let mut m = Memory::default();
         m.record(w, split, task, 41, Feedback::Success, &first.path);
-        let recall = m.recall(w, split, task, &mut agent.encoders, 20.0);
+        let recall = m.recall(w, split, task, 20.0);
         let (ep, scene) = w.episode(split, task);
         let again = agent.rollout_recalling(
             &params,

@@ -15,8 +15,9 @@
 //! or an oracle's), not the predictor's guesses for episodes nobody was asked about.
 //!
 //! How an instruction is matched to a remembered one: their object words
-//! ([`Encoders::object_words`]) are compared with [`Encoders::relatedness`] (WordNet's
-//! synonyms and kinds on real scans), and the relevance is the soft overlap
+//! ([`Encoders::object_words`]) are compared with [`Lexicon::relatedness`] (WordNet's
+//! synonyms and kinds on real scans; the memory keeps each word's [`Concept`], so a recall
+//! looks nothing up twice), and the relevance is the soft overlap
 //! `(Σ_{a∈A} max_b r(a,b) + Σ_{b∈B} max_a r(a,b)) / (|A| + |B|)`: 1 for the same words,
 //! about the share of words they have in common otherwise. A remembered episode counts
 //! from [`RELEVANT`] up (below it, it only contributes its walked edges), and a success only
@@ -30,14 +31,15 @@
 //! keeps at most [`PER_HOUSE`] episodes, the oldest going first. Reading it
 //! ([`Memory::recall`]) changes nothing, which is what held-out scoring relies on.
 
-use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::sync::Arc;
 
 use super::{LearnError, LearnerState, take};
 use crate::oracle::Feedback;
 use crate::policy::Encoders;
 use crate::policy::recall::{Cue, Recall, Source};
-use crate::world::{Split, TaskRef, Vp, World};
+use crate::world::lexicon::Concept;
+use crate::world::{Lexicon, Scene, Split, TaskRef, Vp, World};
 
 /// Episodes kept per house.
 pub const PER_HOUSE: usize = 256;
@@ -74,17 +76,131 @@ impl Remembered {
     }
 }
 
-#[derive(Debug, Clone, Default, PartialEq)]
+/// What is derived from a house's episodes and the world, kept so that a recall costs no
+/// more than reading it: the instructions' words as ids into the house's vocabulary, and
+/// the walked edges with how many remembered episodes walked each. Not state: rebuilt from
+/// the episodes after a restore ([`Memory::prepare`]).
+#[derive(Debug, Clone, Default)]
+struct Derived {
+    vocab: Vec<String>,
+    /// Each vocabulary word as the world's lexicon relates it.
+    concepts: Vec<Concept>,
+    ids: HashMap<String, u32>,
+    /// One list per episode, in the episodes' order.
+    words: VecDeque<Vec<u32>>,
+    edges: HashMap<(Vp, Vp), u32>,
+    walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct House {
+    episodes: VecDeque<Remembered>,
+    /// `None` until [`Memory::prepare`] after a restore.
+    derived: Option<Derived>,
+}
+
+impl Derived {
+    fn of(world: &World, split: Split, scene: &Scene, episodes: &VecDeque<Remembered>) -> Derived {
+        let mut d = Derived::default();
+        for r in episodes {
+            d.add(world, split, scene, r);
+        }
+        d
+    }
+
+    fn add(&mut self, world: &World, split: Split, scene: &Scene, r: &Remembered) {
+        let (ep, _) = world.episode(split, r.task);
+        let words = Encoders::object_words(&ep.instructions[r.task.instruction]);
+        let ids = words
+            .into_iter()
+            .map(|w| match self.ids.get(&w) {
+                Some(&id) => id,
+                None => {
+                    let id = self.vocab.len() as u32;
+                    self.ids.insert(w.clone(), id);
+                    self.concepts.push(world.lexicon.concept(&w));
+                    self.vocab.push(w);
+                    id
+                }
+            })
+            .collect();
+        self.words.push_back(ids);
+        let walked = Arc::make_mut(&mut self.walked);
+        for (a, b) in edges_of(&r.path) {
+            let count = self.edges.entry((a, b)).or_default();
+            *count += 1;
+            if *count > 1 {
+                continue;
+            }
+            let Some(&(_, w)) = scene.graph.neighbours(a).iter().find(|e| e.0 == b) else {
+                continue;
+            };
+            for (x, y) in [(a, b), (b, a)] {
+                let list = walked.entry(x).or_default();
+                let at = list.partition_point(|e| e.0 < y);
+                list.insert(at, (y, w));
+            }
+        }
+    }
+
+    /// Forgets the oldest episode, `r`.
+    fn pop_front(&mut self, r: &Remembered) {
+        self.words.pop_front();
+        let walked = Arc::make_mut(&mut self.walked);
+        for (a, b) in edges_of(&r.path) {
+            let Some(count) = self.edges.get_mut(&(a, b)) else {
+                continue;
+            };
+            *count -= 1;
+            if *count > 0 {
+                continue;
+            }
+            self.edges.remove(&(a, b));
+            for (x, y) in [(a, b), (b, a)] {
+                if let Some(list) = walked.get_mut(&x) {
+                    list.retain(|e| e.0 != y);
+                    if list.is_empty() {
+                        walked.remove(&x);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The undirected edges a path walked, each once per path, as (lower, higher) viewpoint.
+fn edges_of(path: &[Vp]) -> Vec<(Vp, Vp)> {
+    let mut out: Vec<(Vp, Vp)> = path
+        .windows(2)
+        .filter(|p| p[0] != p[1])
+        .map(|p| (p[0].min(p[1]), p[0].max(p[1])))
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+#[derive(Debug, Clone, Default)]
 pub struct Memory {
-    houses: BTreeMap<usize, VecDeque<Remembered>>,
-    /// Object words of each remembered instruction (derived from the world, not state).
-    words: HashMap<TaskRef, Vec<String>>,
+    houses: BTreeMap<usize, House>,
+}
+
+/// Two memories are equal when they remember the same episodes (what is derived follows).
+impl PartialEq for Memory {
+    fn eq(&self, other: &Memory) -> bool {
+        self.houses.len() == other.houses.len()
+            && self
+                .houses
+                .iter()
+                .zip(&other.houses)
+                .all(|((a, x), (b, y))| a == b && x.episodes == y.episodes)
+    }
 }
 
 impl Memory {
     /// Episodes remembered, over every house.
     pub fn len(&self) -> usize {
-        self.houses.values().map(VecDeque::len).sum()
+        self.houses.values().map(|h| h.episodes.len()).sum()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -98,12 +214,19 @@ impl Memory {
 
     /// The episodes remembered in house `scene`, oldest first.
     pub fn house(&self, scene: usize) -> impl Iterator<Item = &Remembered> + '_ {
-        self.houses.get(&scene).into_iter().flatten()
+        self.houses
+            .get(&scene)
+            .into_iter()
+            .flat_map(|h| h.episodes.iter())
     }
 
     /// Viewpoints remembered (path entries), over every house: what its size grows with.
     pub fn viewpoints(&self) -> usize {
-        self.houses.values().flatten().map(|r| r.path.len()).sum()
+        self.houses
+            .values()
+            .flat_map(|h| h.episodes.iter())
+            .map(|r| r.path.len())
+            .sum()
     }
 
     /// Remembers a labelled episode of `split` that walked `path`.
@@ -116,38 +239,42 @@ impl Memory {
         feedback: Feedback,
         path: &[Vp],
     ) {
-        let (ep, _) = world.episode(split, task);
+        self.prepare(world, split);
+        let (ep, scene) = world.episode(split, task);
         let house = self.houses.entry(ep.scene).or_default();
-        if house.len() == PER_HOUSE
-            && let Some(old) = house.pop_front()
-            && !house.iter().any(|r| r.task == old.task)
+        let derived = house.derived.get_or_insert_with(Derived::default);
+        if house.episodes.len() == PER_HOUSE
+            && let Some(old) = house.episodes.pop_front()
         {
-            self.words.remove(&old.task);
+            derived.pop_front(&old);
         }
-        house.push_back(Remembered {
+        let r = Remembered {
             scene: ep.scene,
             task,
             index,
             feedback,
             path: path.to_vec(),
-        });
-        self.words
-            .entry(task)
-            .or_insert_with(|| Encoders::object_words(&ep.instructions[task.instruction]));
+        };
+        derived.add(world, split, scene, &r);
+        house.episodes.push_back(r);
     }
 
-    /// What the memory says about instruction `task` of `split`, read through `enc`'s
-    /// relatedness: the remembered stops in its house with their evidence, and the edges
-    /// walked there. Reads the instruction and the memory, never the goal; changes nothing
-    /// the memory's state holds (the encoders' word cache only).
-    pub fn recall(
-        &self,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-        enc: &mut Encoders,
-        weight: f32,
-    ) -> Recall {
+    /// Builds what is derived for every house that lacks it (after a restore); the memory's
+    /// state is unchanged.
+    pub fn prepare(&mut self, world: &World, split: Split) {
+        for (&scene, house) in &mut self.houses {
+            if house.derived.is_none() {
+                let s = &world.scenes[scene];
+                house.derived = Some(Derived::of(world, split, s, &house.episodes));
+            }
+        }
+    }
+
+    /// What the memory says about instruction `task` of `split`, its words related through
+    /// the world's lexicon: the remembered stops in its house with their evidence, and the
+    /// edges walked there. Reads the instruction and the memory, never the goal, and
+    /// changes nothing. A house not yet [`Memory::prepare`]d is derived on the spot.
+    pub fn recall(&self, world: &World, split: Split, task: TaskRef, weight: f32) -> Recall {
         let (ep, scene) = world.episode(split, task);
         let Some(house) = self.houses.get(&ep.scene) else {
             return Recall {
@@ -155,39 +282,34 @@ impl Memory {
                 ..Recall::default()
             };
         };
-        let words = Encoders::object_words(&ep.instructions[task.instruction]);
-        let mut walked: BTreeMap<Vp, Vec<(Vp, f64)>> = BTreeMap::new();
+        let fresh;
+        let derived = match &house.derived {
+            Some(d) => d,
+            None => {
+                fresh = Derived::of(world, split, scene, &house.episodes);
+                &fresh
+            }
+        };
+        let words: Vec<Concept> = Encoders::object_words(&ep.instructions[task.instruction])
+            .iter()
+            .map(|w| world.lexicon.concept(w))
+            .collect();
+        // Relatedness of each vocabulary word to each of this instruction's words, as met.
+        let mut rows: Vec<Option<Vec<f32>>> = vec![None; derived.vocab.len()];
         let mut cues: BTreeMap<Vp, Cue> = BTreeMap::new();
-        // Relatedness of a remembered word to each of this instruction's words.
-        let mut rows: HashMap<String, Vec<f32>> = HashMap::new();
-        for r in house {
-            for pair in r.path.windows(2) {
-                let (a, b) = (pair[0], pair[1]);
-                if a == b {
-                    continue;
-                }
-                if let Some(&(_, w)) = scene.graph.neighbours(a).iter().find(|e| e.0 == b) {
-                    for (x, y) in [(a, b), (b, a)] {
-                        let list = walked.entry(x).or_default();
-                        if !list.iter().any(|e| e.0 == y) {
-                            list.push((y, w));
-                        }
-                    }
+        for (r, theirs) in house.episodes.iter().zip(&derived.words) {
+            for &id in theirs {
+                let slot = &mut rows[id as usize];
+                if slot.is_none() {
+                    let t = &derived.concepts[id as usize];
+                    *slot = Some(words.iter().map(|m| Lexicon::related(m, t)).collect());
                 }
             }
-            let theirs: Cow<'_, [String]> = match self.words.get(&r.task) {
-                Some(w) => Cow::Borrowed(w),
-                None => {
-                    let (old, _) = world.episode(split, r.task);
-                    Cow::Owned(Encoders::object_words(
-                        &old.instructions[r.task.instruction],
-                    ))
-                }
-            };
-            let (rho, word) = relevance(&words, &theirs, &mut rows, enc);
+            let (rho, word) = relevance(words.len(), theirs, &rows);
             if rho < RELEVANT {
                 continue;
             }
+            let word = derived.vocab[word as usize].clone();
             let success = r.feedback == Feedback::Success;
             let cue = cues.entry(r.stop()).or_insert_with(|| Cue {
                 viewpoint: r.stop(),
@@ -220,9 +342,6 @@ impl Memory {
                 }
             }
         }
-        for list in walked.values_mut() {
-            list.sort_by_key(|e| e.0);
-        }
         // Only the best-matching successes speak for a place: in a house remembered often,
         // many instructions share a word or two with this one.
         let best = cues.values().map(|c| c.success).fold(0f32, f32::max);
@@ -234,19 +353,8 @@ impl Memory {
         cues.retain(|_, c| c.success > 0.0 || c.fail > 0.0);
         Recall {
             cues: cues.into_values().collect(),
-            walked,
+            walked: Arc::clone(&derived.walked),
             weight,
-        }
-    }
-
-    /// Object words of every remembered instruction not yet known (after a restore); the
-    /// memory's state is unchanged.
-    pub fn fill_words(&mut self, world: &World, split: Split) {
-        for r in self.houses.values().flatten() {
-            self.words.entry(r.task).or_insert_with(|| {
-                let (ep, _) = world.episode(split, r.task);
-                Encoders::object_words(&ep.instructions[r.task.instruction])
-            });
         }
     }
 
@@ -255,7 +363,7 @@ impl Memory {
     /// paths concatenated in `memory.paths` (indices as f32 are exact below 2^24).
     pub fn state(&self, out: &mut LearnerState) {
         let (mut meta, mut paths) = (Vec::new(), Vec::new());
-        for r in self.houses.values().flatten() {
+        for r in self.houses.values().flat_map(|h| h.episodes.iter()) {
             meta.extend([
                 r.scene as f32,
                 r.task.episode as f32,
@@ -284,7 +392,7 @@ impl Memory {
             return Err(bad("malformed episode table"));
         }
         let index = |x: f32| (x >= 0.0 && x.fract() == 0.0).then_some(x as usize);
-        let mut houses: BTreeMap<usize, VecDeque<Remembered>> = BTreeMap::new();
+        let mut houses: BTreeMap<usize, House> = BTreeMap::new();
         let mut at = 0;
         for m in meta.chunks(META) {
             let n = index(m[5])
@@ -299,7 +407,7 @@ impl Memory {
                 _ => return Err(bad("label is neither +1 nor -1")),
             };
             let scene = index(m[0]).ok_or_else(|| bad("bad house"))?;
-            let house = houses.entry(scene).or_default();
+            let house = &mut houses.entry(scene).or_default().episodes;
             if house.len() == PER_HOUSE {
                 return Err(bad("more episodes in a house than it keeps"));
             }
@@ -321,41 +429,34 @@ impl Memory {
         if at != paths.len() {
             return Err(bad("more viewpoints than the episodes say"));
         }
-        self.words
-            .retain(|t, _| houses.values().flatten().any(|r| r.task == *t));
         self.houses = houses;
         Ok(())
     }
 }
 
-/// The soft overlap of two word lists (see the module doc) and the remembered word that
-/// matches best (ties: the first). `rows` caches each remembered word's relatedness to
-/// `mine`, for one recall.
-fn relevance(
-    mine: &[String],
-    theirs: &[String],
-    rows: &mut HashMap<String, Vec<f32>>,
-    enc: &mut Encoders,
-) -> (f32, String) {
-    if mine.is_empty() || theirs.is_empty() {
-        return (0.0, String::new());
+/// The soft overlap of this instruction's `mine` words with a remembered one's word ids
+/// (see the module doc), from `rows` (each id's relatedness to each of `mine`, filled for
+/// every id of `theirs`), and the remembered word that matches best (ties: the first).
+fn relevance(mine: usize, theirs: &[u32], rows: &[Option<Vec<f32>>]) -> (f32, u32) {
+    if mine == 0 || theirs.is_empty() {
+        return (0.0, 0);
     }
-    let mut best_mine = vec![0f32; mine.len()];
-    let (mut sum_theirs, mut top, mut word) = (0f32, -1f32, String::new());
-    for t in theirs {
-        let row = rows
-            .entry(t.clone())
-            .or_insert_with(|| mine.iter().map(|m| enc.relatedness(m, t)).collect());
+    let mut best_mine = vec![0f32; mine];
+    let (mut sum_theirs, mut top, mut word) = (0f32, -1f32, theirs[0]);
+    for &id in theirs {
+        let Some(row) = &rows[id as usize] else {
+            continue;
+        };
         let best = row.iter().copied().fold(0f32, f32::max);
-        for (b, &r) in best_mine.iter_mut().zip(row.iter()) {
+        for (b, &r) in best_mine.iter_mut().zip(row) {
             *b = b.max(r);
         }
         sum_theirs += best;
         if best > top {
             top = best;
-            word.clone_from(t);
+            word = id;
         }
     }
-    let rho = (sum_theirs + best_mine.iter().sum::<f32>()) / (mine.len() + theirs.len()) as f32;
+    let rho = (sum_theirs + best_mine.iter().sum::<f32>()) / (mine + theirs.len()) as f32;
     (rho, word)
 }

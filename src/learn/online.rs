@@ -164,15 +164,13 @@ impl Online {
     /// What the memory says about `task` (its weight applied), for the adapted policy's
     /// rollouts; `None` without memory. Reads the memory, writes nothing.
     fn recall(
-        agent: &mut Agent,
         memory: Option<&Memory>,
         weight: Option<f32>,
         world: &World,
         split: Split,
         task: TaskRef,
     ) -> Option<crate::policy::recall::Recall> {
-        let (memory, weight) = (memory?, weight?);
-        Some(memory.recall(world, split, task, &mut agent.encoders, weight))
+        Some(memory?.recall(world, split, task, weight?))
     }
 
     /// Labels the success predictor has learned from.
@@ -268,14 +266,7 @@ impl Online {
         let (ep, scene) = world.episode(split, task);
         let params = if adapted { &self.params } else { &self.base };
         let recall = if adapted {
-            Self::recall(
-                &mut self.agent,
-                self.memory.as_ref(),
-                self.config.memory,
-                world,
-                split,
-                task,
-            )
+            Self::recall(self.memory.as_ref(), self.config.memory, world, split, task)
         } else {
             None
         };
@@ -360,7 +351,6 @@ impl Online {
             self.predictor
                 .train(&judged.features, f == Feedback::Success);
             if let Some(m) = &mut self.memory {
-                m.fill_words(world, split);
                 m.record(world, split, task, index, f, &rollout.path);
             }
         }
@@ -421,7 +411,6 @@ impl Online {
         let mut unused = rng(self.seed, 0);
         // The policy as it is now, memory included (the correction is for its change).
         let recall = Self::recall(
-            &mut self.agent,
             self.memory.as_ref(),
             self.config.memory,
             world,
@@ -483,7 +472,7 @@ impl Online {
             .iter()
             .map(|&task| {
                 let (ep, scene) = world.episode(split, task);
-                let recall = Self::recall(&mut self.agent, memory, weight, world, split, task);
+                let recall = Self::recall(memory, weight, world, split, task);
                 let rollout = self.agent.rollout_recalling(
                     params,
                     scene,

@@ -447,17 +447,21 @@ pub fn place_bucket(scan: &str, viewpoint: &str) -> u32 {
     h.finish()
 }
 
-/// The bucket of an appearance: the set of object instances seen in a view of `scan`.
+/// The bucket of an appearance: the set of object instances seen in a view of `scan`. A
+/// sum of one hash per instance, so the same set gives the same bucket in any order (and no
+/// sorting: this runs for every option of every decision).
 pub fn appearance_bucket(scan: &str, objects: impl Iterator<Item = usize>) -> u32 {
-    let mut ids: Vec<usize> = objects.collect();
-    ids.sort_unstable();
-    ids.dedup();
     let mut h = Fnv::default();
     h.write(scan.as_bytes());
-    h.write(&[1]);
-    for id in ids {
-        h.write(&(id as u64).to_le_bytes());
+    let base = h.0;
+    let mut sum = 0u64;
+    for id in objects {
+        let mut o = Fnv(base);
+        o.write(&(id as u64).to_le_bytes());
+        sum = sum.wrapping_add(o.0);
     }
+    let mut h = Fnv(base);
+    h.write(&sum.to_le_bytes());
     h.finish()
 }
 

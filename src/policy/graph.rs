@@ -23,6 +23,7 @@
 //! it is not here, as DUET does: so going one node too far costs nothing.
 
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
+use std::sync::Arc;
 
 use super::features::{CAND_FIXED, GRAPH_CAND_EXTRA, StepObs};
 use super::recall::{Queued, Recall};
@@ -61,7 +62,7 @@ pub struct TopoMap {
     /// With memory ([`Recall`]): the edges walked in earlier episodes of this house, which
     /// routes may follow; and the remembered successes offered as options beyond the
     /// frontier, each with its view as the agent saw it when it stood there.
-    walked: BTreeMap<Vp, Vec<(Vp, f64)>>,
+    walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
     recalled: Vec<(Vp, Node)>,
     /// The options of the last decision, STOP excluded: the frontier, then the recalled
     /// places reachable now.
@@ -82,7 +83,7 @@ impl TopoMap {
         self.frontier.clear();
         self.nodes.clear();
         self.routes.clear();
-        self.walked.clear();
+        self.walked = Arc::default();
         self.recalled.clear();
         self.options.clear();
     }
@@ -92,7 +93,7 @@ impl TopoMap {
     /// `recall.cues`' successes, in order, taken when the agent stood there) may become an
     /// option. Call after [`TopoMap::clear`].
     pub fn remember(&mut self, recall: &Recall, views: &[(Vp, StepObs)]) {
-        self.walked.clone_from(&recall.walked);
+        self.walked = Arc::clone(&recall.walked);
         self.recalled.clear();
         for (vp, obs) in views {
             let width = obs.cand_fixed.len() / obs.num_options().max(1);

@@ -23,6 +23,7 @@
 //! and where the agent itself went.
 
 use std::collections::{BTreeMap, BinaryHeap};
+use std::sync::Arc;
 
 use crate::world::Vp;
 
@@ -53,8 +54,9 @@ pub struct Source {
 pub struct Recall {
     /// Sorted by viewpoint, at most one per viewpoint.
     pub cues: Vec<Cue>,
-    /// Walked edges of this house, both directions, each viewpoint's list sorted.
-    pub walked: BTreeMap<Vp, Vec<(Vp, f64)>>,
+    /// Walked edges of this house, both directions, each viewpoint's list sorted (shared
+    /// with the memory, which keeps it up to date).
+    pub walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
     /// How many logits one unit of relevance is worth.
     pub weight: f32,
 }
@@ -203,7 +205,7 @@ mod tests {
                     source: src(false),
                 },
             ],
-            walked,
+            walked: Arc::new(walked),
             weight: 2.0,
         }
     }

@@ -74,6 +74,13 @@ pub const SHIFT_SYNONYMS: &[(&str, &[&str])] = &[
 /// Real scans also carry WordNet (when its files are found), which the graph policy's
 /// word-to-object matches read through [`Lexicon::relatedness`]; the word vectors themselves
 /// stay the hash table above, so the local policy reads exactly what it always has.
+/// A word as a [`Lexicon`] relates it ([`Lexicon::concept`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Concept {
+    WordNet(super::wordnet::Concept),
+    Vector(String, [f32; EMBED_DIM]),
+}
+
 #[derive(Debug, Clone)]
 pub struct Lexicon {
     synonym_distance: f32,
@@ -150,6 +157,30 @@ impl Lexicon {
         match &self.wordnet {
             Some(wn) => wn.relatedness(a, b),
             None => (2.0 * cosine(&self.embed(a), &self.embed(b)) - 1.0).max(0.0),
+        }
+    }
+
+    /// `word` worked out once for [`Lexicon::related`]: what [`Lexicon::relatedness`] reads
+    /// of it, so that comparing many pairs looks nothing up twice.
+    pub fn concept(&self, word: &str) -> Concept {
+        match &self.wordnet {
+            Some(wn) => Concept::WordNet(wn.concept(word)),
+            None => Concept::Vector(word.to_string(), self.embed(word)),
+        }
+    }
+
+    /// [`Lexicon::relatedness`] of two concepts of this lexicon (the same number).
+    pub fn related(a: &Concept, b: &Concept) -> f32 {
+        match (a, b) {
+            (Concept::WordNet(x), Concept::WordNet(y)) => WordNet::concept_relatedness(x, y),
+            (Concept::Vector(x, u), Concept::Vector(y, v)) => {
+                if x == y {
+                    1.0
+                } else {
+                    (2.0 * cosine(u, v) - 1.0).max(0.0)
+                }
+            }
+            _ => 0.0,
         }
     }
 

@@ -42,6 +42,16 @@ pub enum WordNetError {
     },
 }
 
+/// A word as WordNet relates it ([`WordNet::concept`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Concept {
+    word: String,
+    lemma: Option<String>,
+    senses: Vec<u32>,
+    /// Sorted.
+    ancestors: Vec<u32>,
+}
+
 /// The noun part of WordNet: lemmas to synsets, synsets to their hypernyms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WordNet {
@@ -180,6 +190,52 @@ impl WordNet {
             .unwrap_or(&[])
     }
 
+    /// `word` as [`WordNet::relatedness`] reads it, worked out once: its lemma, its first
+    /// senses, and every synset those reach within [`HYPERNYM_DEPTH`] hypernym links.
+    pub fn concept(&self, word: &str) -> Concept {
+        let lemma = self.lemma(word);
+        let senses = self.senses(word).to_vec();
+        let mut ancestors = Vec::new();
+        let mut frontier = senses.clone();
+        for _ in 0..HYPERNYM_DEPTH {
+            let mut next = Vec::new();
+            for s in frontier {
+                next.extend_from_slice(&self.hypernyms[s as usize]);
+            }
+            ancestors.extend_from_slice(&next);
+            frontier = next;
+        }
+        ancestors.sort_unstable();
+        ancestors.dedup();
+        Concept {
+            word: word.to_string(),
+            lemma,
+            senses,
+            ancestors,
+        }
+    }
+
+    /// [`WordNet::relatedness`] of two concepts: the same number, without looking anything
+    /// up again.
+    pub fn concept_relatedness(a: &Concept, b: &Concept) -> f32 {
+        match (&a.lemma, &b.lemma) {
+            (Some(x), Some(y)) if x == y => return 1.0,
+            (None, _) | (_, None) => return if a.word == b.word { 1.0 } else { 0.0 },
+            _ => {}
+        }
+        if a.senses.iter().any(|s| b.senses.contains(s)) {
+            return 0.9;
+        }
+        let kind = a
+            .senses
+            .iter()
+            .any(|s| b.ancestors.binary_search(s).is_ok())
+            || b.senses
+                .iter()
+                .any(|s| a.ancestors.binary_search(s).is_ok());
+        if kind { 0.7 } else { 0.0 }
+    }
+
     /// Whether `sub` reaches `sup` within [`HYPERNYM_DEPTH`] hypernym links.
     fn is_kind_of(&self, sub: u32, sup: u32) -> bool {
         let mut frontier = vec![sub];
@@ -257,6 +313,19 @@ armchair n 1 1 @ 1 0 00000400\n";
         assert_eq!(wn.relatedness("chairs", "chair"), 1.0);
         assert_eq!(wn.relatedness("xyzzy", "xyzzy"), 1.0);
         assert_eq!(wn.relatedness("xyzzy", "chair"), 0.0);
+        let words = [
+            "couch", "couches", "sofa", "armchair", "chair", "chairs", "seat", "xyzzy",
+        ];
+        for a in words {
+            for b in words {
+                let (x, y) = (wn.concept(a), wn.concept(b));
+                assert_eq!(
+                    WordNet::concept_relatedness(&x, &y),
+                    wn.relatedness(a, b),
+                    "{a} {b}"
+                );
+            }
+        }
         std::fs::remove_dir_all(&dir).ok();
     }
 

@@ -257,6 +257,17 @@ impl LearnerConfig {
                 reason: format!("must lie in [0, {MAX_MEMORY_WEIGHT}]"),
             });
         }
+        if self.memory.is_some() && self.labels.replay > 0 {
+            // Reuse rolls stored action indices out again; memory's recalled options change
+            // which option an index names, so a replayed label could credit other decisions.
+            return Err(LearnError::BadSetting {
+                name: "replay".into(),
+                value: self.labels.replay.to_string(),
+                reason: "label reuse cannot be combined with --memory on (memory's recalled \
+                         options change what a stored action names)"
+                    .into(),
+            });
+        }
         self.reg = self.reg.check()?;
         self.labels = self.labels.check()?;
         Ok(self)

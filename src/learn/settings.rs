@@ -510,6 +510,26 @@ mod tests {
         assert!(parse_baseline("ema:1.5").is_err());
     }
 
+    /// Issue 23: memory and label reuse are refused together, by name; memory's weight is
+    /// bounded.
+    #[test]
+    fn memory_with_label_reuse_is_refused_and_its_weight_is_bounded() {
+        let with = |replay: usize, weight: f32| {
+            LearnerSettings {
+                memory: Some("on".into()),
+                memory_weight: Some(weight),
+                replay: Some(replay),
+                ..LearnerSettings::default()
+            }
+            .config()
+        };
+        assert_eq!(with(0, 3.0).unwrap().memory, Some(3.0));
+        let e = with(2, 3.0).unwrap_err().to_string();
+        assert!(e.contains("replay") && e.contains("--memory on"), "{e}");
+        assert!(with(0, 25.0).is_err());
+        assert!(with(0, -1.0).is_err());
+    }
+
     /// Issue 25: every setting of the table can be set from text and read back, and the
     /// table names each field of [`LearnerSettings`] once.
     #[test]

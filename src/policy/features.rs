@@ -223,11 +223,6 @@ impl Encoders {
         best
     }
 
-    /// [`Lexicon::relatedness`] of two words, cached.
-    pub fn relatedness(&mut self, a: &str, b: &str) -> f32 {
-        self.related(a, b)
-    }
-
     /// The words of `text` that may name an object (as the word matches read them), each
     /// once, in order.
     pub fn object_words(text: &str) -> Vec<String> {

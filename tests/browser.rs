@@ -34,29 +34,16 @@ fn ready() -> Option<PathBuf> {
     ok.then_some(chromium)
 }
 
-#[test]
-fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
-    let Some(chromium) = ready() else {
-        eprintln!("no chromium or playwright-core here: the browser test is skipped");
-        return;
-    };
-    let bin = env!("CARGO_BIN_EXE_feedtta");
-    let root = std::env::temp_dir().join(format!("feedtta-browser-{}", std::process::id()));
+/// A fresh sessions folder `feedtta-SCRATCH-PID` holding session `name` on synth:7 (seed 1,
+/// the shipped policy) with `flags` added, made by the binary as a person would.
+fn new_session(scratch: &str, name: &str, flags: &[&str]) -> PathBuf {
+    let root = std::env::temp_dir().join(format!("feedtta-{scratch}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&root).unwrap();
     let policy = manifest().join("sessions/synth7-feedtta-sgr/policy.safetensors");
-    let out = Command::new(bin)
-        .args([
-            "session",
-            "new",
-            "web1",
-            "--world",
-            "synth:7",
-            "--episodes",
-            "10",
-            "--seed",
-            "1",
-        ])
+    let out = Command::new(env!("CARGO_BIN_EXE_feedtta"))
+        .args(["session", "new", name, "--world", "synth:7", "--seed", "1"])
+        .args(flags)
         .arg("--policy")
         .arg(&policy)
         .arg("--sessions")
@@ -64,6 +51,16 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
         .output()
         .unwrap();
     succeeded(&out);
+    root
+}
+
+#[test]
+fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let root = new_session("browser", "web1", &["--episodes", "10"]);
     // What the first episode's final step shows, computed from the session itself.
     let final_step = {
         let s = feedtta::session::Session::open(&root.join("web1")).unwrap();
@@ -171,29 +168,11 @@ fn a_decision_shaped_by_memory_is_shown_in_chromium() {
         eprintln!("no chromium or playwright-core here: the browser test is skipped");
         return;
     };
-    let bin = env!("CARGO_BIN_EXE_feedtta");
-    let root = std::env::temp_dir().join(format!("feedtta-browser-mem-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
-    let policy = manifest().join("sessions/synth7-feedtta-sgr/policy.safetensors");
-    let out = Command::new(bin)
-        .args([
-            "session",
-            "new",
-            "mem",
-            "--world",
-            "synth:7",
-            "--episodes",
-            "80",
-        ])
-        .args(["--seed", "1", "--memory", "on"])
-        .arg("--policy")
-        .arg(&policy)
-        .arg("--sessions")
-        .arg(&root)
-        .output()
-        .unwrap();
-    succeeded(&out);
+    let root = new_session(
+        "browser-mem",
+        "mem",
+        &["--episodes", "80", "--memory", "on"],
+    );
     // Answer "success" until memory shapes the pending episode (the session's own lock is
     // released before the server opens it).
     let expected = {

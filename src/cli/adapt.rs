@@ -308,10 +308,10 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(path) = &args.house_curve {
-        let title = format!(
-            "{} {split}: SR of the k-th episode in its house",
-            args.source.world.spec
-        );
+        // Named without the data's path: the SVG goes into documents people share.
+        let world = feedtta::world::spec::WorldSpec::parse(&args.source.world.spec)
+            .map_or_else(|_| "world".to_string(), |w| w.label());
+        let title = format!("{world} {split}: SR of the k-th episode in its house");
         std::fs::write(path, report.house_curve.svg(&title))
             .with_context(|| format!("writing {}", path.display()))?;
     }

@@ -122,6 +122,15 @@ impl WorldSpec {
         }
     }
 
+    /// The world named without machine paths, for titles of files people share: the
+    /// canonical spelling of a synthetic world, the dataset of real scans (`reverie`).
+    pub fn label(&self) -> String {
+        match self {
+            WorldSpec::Synth { .. } => self.canonical(),
+            WorldSpec::Scans { dataset, .. } => dataset.kind().to_string(),
+        }
+    }
+
     /// Every path the spec names, with its field (`dir` for the episode folder): what a
     /// server checks against its `--data-dir`.
     pub fn paths(&self) -> Vec<(&'static str, &Path)> {
@@ -214,5 +223,8 @@ mod tests {
         let s = WorldSpec::parse("reverie:/d|connectivity=/c|bbox=/b|wordnet=/w").unwrap();
         let names: Vec<&str> = s.paths().iter().map(|(f, _)| *f).collect();
         assert_eq!(names, ["dir", "connectivity", "bbox", "wordnet"]);
+        // Titles name the world without its paths.
+        assert_eq!(s.label(), "reverie");
+        assert_eq!(WorldSpec::parse("synth:07").unwrap().label(), "synth:7");
     }
 }

@@ -73,16 +73,7 @@ fn benches(c: &mut Criterion) {
 /// `FEEDTTA_DATA` is set (real scans see many more objects per view), else on synth:7; the
 /// decisions follow the graph expert re-planned from the map, as pretraining does.
 fn graph_benches(c: &mut Criterion) {
-    let spec = std::env::var("FEEDTTA_DATA")
-        .map(|d| format!("reverie:{d}/reverie"))
-        .unwrap_or_else(|_| "synth:7".into());
-    let world = World::from_spec(&spec).unwrap();
-    let model = Model::new(ModelConfig {
-        kind: PolicyKind::Graph,
-        ..ModelConfig::default()
-    })
-    .unwrap();
-    let params = model.init_params(&mut ChaCha8Rng::seed_from_u64(0));
+    let (spec, world, model, params) = graph_policy();
     let mut agent = Agent::new(model.clone(), world.lexicon.clone(), DEFAULT_STEP_CAP);
     let ep = &world.episodes(Split::ValUnseen)[0];
     let scene = &world.scenes[ep.scene];
@@ -115,6 +106,22 @@ fn graph_benches(c: &mut Criterion) {
         &mut rng,
         &mut expert,
     );
+}
+
+/// The graph benches' world (REVERIE with `FEEDTTA_DATA`, else synth:7) and a freshly
+/// initialised graph policy (seeded).
+fn graph_policy() -> (String, World, Model, Vec<f32>) {
+    let spec = std::env::var("FEEDTTA_DATA")
+        .map(|d| format!("reverie:{d}/reverie"))
+        .unwrap_or_else(|_| "synth:7".into());
+    let world = World::from_spec(&spec).unwrap();
+    let model = Model::new(ModelConfig {
+        kind: PolicyKind::Graph,
+        ..ModelConfig::default()
+    })
+    .unwrap();
+    let params = model.init_params(&mut ChaCha8Rng::seed_from_u64(0));
+    (spec, world, model, params)
 }
 
 /// One rollout and the default FeedTTA+SGR update from its tape, per iteration: what
@@ -158,16 +165,7 @@ fn memory_benches(c: &mut Criterion) {
     use feedtta::learn::LearnerSettings;
     use feedtta::learn::online::{Label, Online};
     use feedtta::oracle::Verdict;
-    let spec = std::env::var("FEEDTTA_DATA")
-        .map(|d| format!("reverie:{d}/reverie"))
-        .unwrap_or_else(|_| "synth:7".into());
-    let world = World::from_spec(&spec).unwrap();
-    let model = Model::new(ModelConfig {
-        kind: PolicyKind::Graph,
-        ..ModelConfig::default()
-    })
-    .unwrap();
-    let params = model.init_params(&mut ChaCha8Rng::seed_from_u64(0));
+    let (spec, world, model, params) = graph_policy();
     let agent = Agent::new(model, world.lexicon.clone(), DEFAULT_STEP_CAP);
     let config = LearnerSettings {
         memory: Some("on".into()),

@@ -54,6 +54,53 @@ fn new_session(scratch: &str, name: &str, flags: &[&str]) -> PathBuf {
     root
 }
 
+/// What [`drive`] saw.
+struct Driven {
+    node: std::process::Output,
+    /// How long the script ran.
+    elapsed: Duration,
+    /// The server's lines after it started.
+    rest: Vec<String>,
+    status: std::process::ExitStatus,
+}
+
+/// Serves the sessions under `root` with the token, runs `node tests/browser/SCRIPT BASE
+/// TOKEN ARGS...` against it in `chromium`, then stops the server with Ctrl-C.
+fn drive(chromium: &Path, root: &Path, script: &str, args: &[&std::ffi::OsStr]) -> Driven {
+    let Server {
+        child: mut server,
+        base,
+        lines,
+    } = Server::start(&[
+        "--token".as_ref(),
+        TOKEN.as_ref(),
+        "--sessions".as_ref(),
+        root.as_os_str(),
+    ]);
+    let started = Instant::now();
+    let node = Command::new("node")
+        .arg(manifest().join("tests/browser").join(script))
+        .args([&base, TOKEN])
+        .args(args)
+        .env("CHROMIUM", chromium)
+        .output()
+        .unwrap();
+    let elapsed = started.elapsed();
+    // Ctrl-C: the server finishes what is in flight and says every label is on disk.
+    // SAFETY: kill(2) on a child we spawned and still own.
+    unsafe {
+        libc::kill(server.id() as i32, libc::SIGINT);
+    }
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = server.wait().unwrap();
+    Driven {
+        node,
+        elapsed,
+        rest,
+        status,
+    }
+}
+
 #[test]
 fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
     let Some(chromium) = ready() else {
@@ -76,38 +123,22 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
         (p.rollout.path.len(), names)
     };
 
-    let Server {
-        child: mut server,
-        base,
-        lines,
-    } = Server::start(&[
-        "--token".as_ref(),
-        TOKEN.as_ref(),
-        "--sessions".as_ref(),
-        root.as_os_str(),
-    ]);
-
     let shot = manifest().join("target/browser-annotate.png");
-    let started = Instant::now();
-    let node = Command::new("node")
-        .arg(manifest().join("tests/browser/annotate.mjs"))
-        .args([&base, TOKEN, "web1"])
-        .arg(&shot)
-        .env("CHROMIUM", &chromium)
-        .output()
-        .unwrap();
+    let Driven {
+        node,
+        elapsed,
+        rest,
+        status,
+    } = drive(
+        &chromium,
+        &root,
+        "annotate.mjs",
+        &["web1".as_ref(), shot.as_os_str()],
+    );
     let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
-    // Ctrl-C: the server finishes what is in flight and says every label is on disk.
-    // SAFETY: kill(2) on a child we spawned and still own.
-    unsafe {
-        libc::kill(server.id() as i32, libc::SIGINT);
-    }
-    let rest: Vec<String> = lines.map_while(Result::ok).collect();
-    let status = server.wait().unwrap();
     assert!(
         node.status.success(),
-        "browser script failed after {:?}:\n{stdout}\n{}",
-        started.elapsed(),
+        "browser script failed after {elapsed:?}:\n{stdout}\n{}",
         String::from_utf8_lossy(&node.stderr)
     );
     assert!(status.success(), "server exit {status}: {rest:?}");
@@ -156,7 +187,7 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
         .collect();
     assert_eq!(actions, ["fail", "success", "undo", "skip"]);
     assert!(shot.exists());
-    assert!(started.elapsed() < Duration::from_secs(300));
+    assert!(elapsed < Duration::from_secs(300));
 }
 
 /// Issue 23: a decision memory shaped is said in words on the page, in Chromium.
@@ -192,28 +223,7 @@ fn a_decision_shaped_by_memory_is_shown_in_chromium() {
             .unwrap();
         }
     };
-    let Server {
-        child: mut server,
-        base,
-        lines,
-    } = Server::start(&[
-        "--token".as_ref(),
-        TOKEN.as_ref(),
-        "--sessions".as_ref(),
-        root.as_os_str(),
-    ]);
-    let node = Command::new("node")
-        .arg(manifest().join("tests/browser/memory.mjs"))
-        .args([&base, TOKEN, "mem"])
-        .env("CHROMIUM", &chromium)
-        .output()
-        .unwrap();
-    // SAFETY: kill(2) on a child we spawned and still own.
-    unsafe {
-        libc::kill(server.id() as i32, libc::SIGINT);
-    }
-    let _rest: Vec<String> = lines.map_while(Result::ok).collect();
-    server.wait().unwrap();
+    let node = drive(&chromium, &root, "memory.mjs", &["mem".as_ref()]).node;
     let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
     assert!(
         node.status.success(),

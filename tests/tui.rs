@@ -18,22 +18,23 @@ use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
+/// A session on synth:7 with the shipped policy, seed 1, as most screens here use.
+fn settings(episodes: usize, learner: LearnerConfig) -> NewSession {
+    NewSession {
+        world: "synth:7".into(),
+        split: Split::ValUnseen,
+        policy: policy(),
+        learner,
+        rollout: AdaptConfig::default().rollout,
+        seed: 1,
+        episodes: Some(episodes),
+        checkpoint_every: 25,
+        trajectories: None,
+    }
+}
+
 fn session(name: &str, episodes: usize) -> Session {
-    Session::create(
-        &tmp(name),
-        &NewSession {
-            world: "synth:7".into(),
-            split: Split::ValUnseen,
-            policy: policy(),
-            learner: LearnerConfig::default(),
-            rollout: AdaptConfig::default().rollout,
-            seed: 1,
-            episodes: Some(episodes),
-            checkpoint_every: 25,
-            trajectories: None,
-        },
-    )
-    .unwrap()
+    Session::create(&tmp(name), &settings(episodes, LearnerConfig::default())).unwrap()
 }
 
 /// The view with its one wall-clock figure fixed, so snapshots are stable.
@@ -343,21 +344,7 @@ fn the_guess_shows_on_request_and_after_the_answer() {
         budget: Some(3),
         ..Default::default()
     };
-    let mut s = Session::create(
-        &tmp("guess"),
-        &NewSession {
-            world: "synth:7".into(),
-            split: Split::ValUnseen,
-            policy: policy(),
-            learner: learner.config().unwrap(),
-            rollout: AdaptConfig::default().rollout,
-            seed: 1,
-            episodes: Some(12),
-            checkpoint_every: 25,
-            trajectories: None,
-        },
-    )
-    .unwrap();
+    let mut s = Session::create(&tmp("guess"), &settings(12, learner.config().unwrap())).unwrap();
     let mut app = app_for(&s);
     let guess = s.pending().unwrap().judged.guess;
     let line = format!("predictor's guess: {:.0} % success", 100.0 * guess);
@@ -485,15 +472,8 @@ fn a_graph_policy_shows_its_frontier() {
     let s = Session::create(
         &dir.join("session"),
         &NewSession {
-            world: "synth:7".into(),
-            split: Split::ValUnseen,
             policy: checkpoint,
-            learner: LearnerConfig::default(),
-            rollout: AdaptConfig::default().rollout,
-            seed: 1,
-            episodes: Some(5),
-            checkpoint_every: 25,
-            trajectories: None,
+            ..settings(5, LearnerConfig::default())
         },
     )
     .unwrap();
@@ -514,22 +494,7 @@ fn the_predictor_at_work_is_shown() {
     }
     .config()
     .unwrap();
-    let s = Session::create_bounded(
-        &tmp("predicting"),
-        &NewSession {
-            world: "synth:7".into(),
-            split: Split::ValUnseen,
-            policy: policy(),
-            learner,
-            rollout: AdaptConfig::default().rollout,
-            seed: 1,
-            episodes: Some(40),
-            checkpoint_every: 25,
-            trajectories: None,
-        },
-        Some(4),
-    )
-    .unwrap();
+    let s = Session::create_bounded(&tmp("predicting"), &settings(40, learner), Some(4)).unwrap();
     assert!(s.owes());
     let mut app = app_for(&s);
     let shown = screen(&app, 120, 40);
@@ -550,21 +515,7 @@ fn a_decision_shaped_by_memory_is_shown() {
     }
     .config()
     .unwrap();
-    let mut s = Session::create(
-        &tmp("remembering"),
-        &NewSession {
-            world: "synth:7".into(),
-            split: Split::ValUnseen,
-            policy: policy(),
-            learner,
-            rollout: AdaptConfig::default().rollout,
-            seed: 1,
-            episodes: Some(80),
-            checkpoint_every: 25,
-            trajectories: None,
-        },
-    )
-    .unwrap();
+    let mut s = Session::create(&tmp("remembering"), &settings(80, learner)).unwrap();
     let mut app = app_for(&s);
     let mut shaped = None;
     for _ in 0..80 {

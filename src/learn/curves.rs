@@ -134,7 +134,10 @@ impl HouseTally {
     /// One episode in house `house`, with the label counted (a person's or an oracle's) and
     /// the ground truth (adapted, base) when known.
     pub fn push(&mut self, house: &str, feedback: Option<Feedback>, truth: Option<(bool, bool)>) {
-        let k = self.seen.entry(house.to_string()).or_default();
+        let k = match self.seen.get_mut(house) {
+            Some(k) => k,
+            None => self.seen.entry(house.to_string()).or_default(),
+        };
         *k += 1;
         let b = bin_of(*k);
         if self.bins.len() <= b {

@@ -161,18 +161,6 @@ impl Online {
         self.memory.as_ref()
     }
 
-    /// What the memory says about `task` (its weight applied), for the adapted policy's
-    /// rollouts; `None` without memory. Reads the memory, writes nothing.
-    fn recall(
-        memory: Option<&Memory>,
-        weight: Option<f32>,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-    ) -> Option<crate::policy::recall::Recall> {
-        Some(memory?.recall(world, split, task, weight?))
-    }
-
     /// Labels the success predictor has learned from.
     pub fn predictor_labels(&self) -> usize {
         self.predictor.labels()
@@ -263,20 +251,44 @@ impl Online {
         index: usize,
         mode: RolloutMode,
     ) -> Played {
+        self.roll_with(
+            adapted,
+            world,
+            split,
+            task,
+            mode,
+            &mut episode_rng(self.seed, index),
+        )
+    }
+
+    /// The adapted policy (reading its memory) or the base policy (no memory) on `task`,
+    /// scored against the ground truth: the one rollout behind the stream and held-out
+    /// scoring. Changes nothing but the agent's tape and the memory's derived indexes.
+    fn roll_with(
+        &mut self,
+        adapted: bool,
+        world: &World,
+        split: Split,
+        task: TaskRef,
+        mode: RolloutMode,
+        rng: &mut impl rand::Rng,
+    ) -> Played {
         let (ep, scene) = world.episode(split, task);
-        let params = if adapted { &self.params } else { &self.base };
-        let recall = if adapted {
-            Self::recall(self.memory.as_ref(), self.config.memory, world, split, task)
-        } else {
-            None
+        let recall = match (&mut self.memory, self.config.memory) {
+            (Some(m), Some(weight)) if adapted => {
+                m.prepare(world, split);
+                Some(m.recall(world, split, task, weight))
+            }
+            _ => None,
         };
+        let params = if adapted { &self.params } else { &self.base };
         let rollout = self.agent.rollout_recalling(
             params,
             scene,
             ep,
             task.instruction,
             mode,
-            &mut episode_rng(self.seed, index),
+            rng,
             None,
             recall.as_ref(),
         );
@@ -409,15 +421,8 @@ impl Online {
         let mut forced = |d: &Decision<'_>| actions.get(d.step).copied();
         // Greedy draws nothing; the generator is only the signature's.
         let mut unused = rng(self.seed, 0);
-        // The policy as it is now, memory included (the correction is for its change).
-        let recall = Self::recall(
-            self.memory.as_ref(),
-            self.config.memory,
-            world,
-            split,
-            e.task,
-        );
-        let mut rollout = self.agent.rollout_recalling(
+        // Without memory: `LearnerConfig::check` refuses reuse with it.
+        let mut rollout = self.agent.rollout(
             &self.params,
             scene,
             ep,
@@ -425,7 +430,6 @@ impl Online {
             RolloutMode::Greedy,
             &mut unused,
             Some(&mut forced),
-            recall.as_ref(),
         );
         if rollout.actions != e.actions {
             // Cannot happen with a deterministic simulator; a mismatched replay would
@@ -465,25 +469,11 @@ impl Online {
         mode: RolloutMode,
         rng: &mut impl rand::Rng,
     ) -> Vec<super::Scored> {
-        let memory = self.memory.as_ref().filter(|_| adapted);
-        let params = if adapted { &self.params } else { &self.base };
-        let weight = self.config.memory;
         tasks
             .iter()
             .map(|&task| {
-                let (ep, scene) = world.episode(split, task);
-                let recall = Self::recall(memory, weight, world, split, task);
-                let rollout = self.agent.rollout_recalling(
-                    params,
-                    scene,
-                    ep,
-                    task.instruction,
-                    mode,
-                    rng,
-                    None,
-                    recall.as_ref(),
-                );
-                let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
+                let Played { rollout, score } =
+                    self.roll_with(adapted, world, split, task, mode, rng);
                 super::Scored {
                     task,
                     rollout,

@@ -228,11 +228,7 @@ impl Agent {
         let model = &self.model;
         let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
-        // Memory's route: walked distances to the strongest remembered success.
-        let toward = recall.and_then(|r| {
-            let best = r.best_success()?;
-            Some((best, r.distances_to(best.viewpoint)))
-        });
+        let toward = recall.and_then(Recall::toward);
         while !sim.is_done() {
             let pano = sim.observe();
             self.encoders
@@ -240,23 +236,11 @@ impl Agent {
             cand_vps.clear();
             cand_vps.extend(pano.candidates.iter().map(|c| c.viewpoint));
             let here = sim.state().viewpoint;
-            let mut via = None;
+            let via = toward.as_ref().and_then(|t| {
+                let hops = pano.candidates.iter().map(|c| (c.viewpoint, c.distance));
+                Some((t.next_hop(here, hops)?, t.cue))
+            });
             if let Some(r) = recall {
-                // The neighbour that is the next hop of the shortest walked route.
-                if let Some((best, dist)) = &toward
-                    && let Some(&d_here) = dist.get(&here)
-                {
-                    via = pano
-                        .candidates
-                        .iter()
-                        .enumerate()
-                        .filter_map(|(j, c)| {
-                            let d = *dist.get(&c.viewpoint)?;
-                            (d < d_here).then_some((j, d + c.distance))
-                        })
-                        .min_by(|a, b| a.1.total_cmp(&b.1))
-                        .map(|(j, _)| (j, *best));
-                }
                 let n = cand_vps.len() + 1;
                 self.obs.bias.clear();
                 self.obs.bias.resize(n, 0.0);

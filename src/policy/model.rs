@@ -211,8 +211,8 @@ struct Slots {
     ground_q: Range<usize>,
     ground_w: Range<usize>,
     ground_b: Range<usize>,
-    /// Where [`PLACE_TABLES`] start, in order (empty without place inputs).
-    places: Vec<usize>,
+    /// Where [`PLACE_TABLES`] start, in order (`None` without place inputs).
+    places: Option<[usize; 4]>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -300,7 +300,7 @@ impl Model {
             ground_q: r("ground.q"),
             ground_w: r("ground.w"),
             ground_b: r("ground.b"),
-            places: places.iter().map(|(t, _)| r(t).start).collect(),
+            places: (config.places > 0).then(|| PLACE_TABLES.map(|t| r(t).start)),
         };
         let mut adaptable_mask = vec![false; layout.total];
         for name in &config.adaptable {
@@ -550,7 +550,7 @@ impl Model {
     /// The parameters of option `j`'s place biases, for a model with place inputs and an
     /// observation that carries its places.
     fn place_slots(&self, obs: &StepObs, j: usize) -> Option<[usize; 2]> {
-        let [go, stop, look_go, look_stop] = <[usize; 4]>::try_from(&self.slots.places[..]).ok()?;
+        let [go, stop, look_go, look_stop] = self.slots.places?;
         let &[at, look] = obs.place.get(j)?;
         let n = self.config.places;
         let is_stop = j + 1 == obs.num_options();

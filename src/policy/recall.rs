@@ -134,6 +134,16 @@ impl Recall {
             })
     }
 
+    /// The local policy's way to the strongest remembered success: the walked distances to
+    /// it (none without a remembered success).
+    pub fn toward(&self) -> Option<Toward<'_>> {
+        let cue = self.best_success()?;
+        Some(Toward {
+            cue,
+            distances: self.distances_to(cue.viewpoint),
+        })
+    }
+
     /// Walked distances to `target` from every walked viewpoint that reaches it (Dijkstra
     /// over the walked edges only).
     pub fn distances_to(&self, target: Vp) -> BTreeMap<Vp, f64> {
@@ -154,6 +164,29 @@ impl Recall {
             }
         }
         dist
+    }
+}
+
+/// The walked way to a remembered success ([`Recall::toward`]).
+#[derive(Debug, Clone)]
+pub struct Toward<'a> {
+    pub cue: &'a Cue,
+    distances: BTreeMap<Vp, f64>,
+}
+
+impl Toward<'_> {
+    /// Which of the `hops` (neighbour, length; in the panorama's order) from `here` is the
+    /// next one of the shortest walked route: a neighbour walked closer to the cue, the
+    /// shortest total first. `None` off the walked routes.
+    pub fn next_hop(&self, here: Vp, hops: impl Iterator<Item = (Vp, f64)>) -> Option<usize> {
+        let d_here = *self.distances.get(&here)?;
+        hops.enumerate()
+            .filter_map(|(j, (v, len))| {
+                let d = *self.distances.get(&v)?;
+                (d < d_here).then_some((j, d + len))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(j, _)| j)
     }
 }
 
@@ -223,10 +256,15 @@ mod tests {
 
     #[test]
     fn walked_distances_use_walked_edges_only() {
-        let d = recall().distances_to(2);
+        let r = recall();
+        let d = r.distances_to(2);
         assert_eq!(d[&0], 2.0);
         assert_eq!(d[&3], 1.0);
         assert!(!d.contains_key(&9));
+        // From 0 the way to the success at 2 goes by 1, not by 3 (walked 5 m away).
+        let t = r.toward().unwrap();
+        assert_eq!(t.next_hop(0, [(3, 5.0), (1, 1.0)].into_iter()), Some(1));
+        assert_eq!(t.next_hop(9, [(1, 1.0)].into_iter()), None);
     }
 
     #[test]

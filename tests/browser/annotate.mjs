@@ -2,29 +2,11 @@
 // keyboard shortcuts, click Undo, and watch a second tab refresh itself over SSE.
 // Usage: node annotate.mjs BASE_URL TOKEN SESSION SCREENSHOT.png
 // Prints one JSON line with what the pages showed; tests/browser.rs checks it and the log.
-import { chromium } from "playwright-core";
-import { mkdtempSync } from "node:fs";
-import { tmpdir } from "node:os";
-import { join } from "node:path";
+import { launch } from "./launch.mjs";
 
 const [base, token, session, shot] = process.argv.slice(2);
-const executablePath = process.env.CHROMIUM || "/usr/bin/chromium";
-const profile = mkdtempSync(join(tmpdir(), "feedtta-chromium-"));
-// The machine has no outside network: keep chromium from trying to reach it.
-const context = await chromium.launchPersistentContext(profile, {
-  executablePath,
-  headless: true,
-  viewport: { width: 1500, height: 1000 },
-  args: [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-  ],
-});
-const seen = { progress: [], errors: [] };
-const page = context.pages()[0] || (await context.newPage());
-page.on("pageerror", (e) => seen.errors.push(String(e)));
-page.on("console", (m) => { if (m.type() === "error") seen.errors.push(m.text()); });
-page.on("response", (r) => { if (r.status() >= 400) seen.errors.push(`${r.status()} ${r.url()}`); });
+const { context, page, errors } = await launch();
+const seen = { progress: [], errors };
 const progress = async (p) => (await p.locator("#progress").textContent()).trim();
 const waitFor = async (p, text) => {
   await p.waitForFunction(

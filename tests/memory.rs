@@ -3,7 +3,7 @@
 //! a later rollout (and says so), and a run with it is deterministic.
 
 use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
-use feedtta::learn::memory::{Memory, PER_HOUSE};
+use feedtta::learn::memory::{MARGIN, Memory, PER_HOUSE, SAME_START, STOP_GAIN};
 use feedtta::learn::online::{Label, Online};
 use feedtta::learn::pretrain::{PretrainConfig, pretrain};
 use feedtta::learn::{LearnerConfig, LearnerSettings, LearnerState};
@@ -12,7 +12,7 @@ use feedtta::policy::agent::{Agent, RolloutMode};
 use feedtta::policy::{Model, ModelConfig, PolicyKind};
 use feedtta::sim::DEFAULT_STEP_CAP;
 use feedtta::world::synth::{SynthConfig, generate};
-use feedtta::world::{Split, TaskRef, World};
+use feedtta::world::{InstructionStyle, Split, TaskRef, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::OnceLock;
@@ -83,7 +83,11 @@ fn memory_never_crosses_houses() {
     let here = m.recall(w, split, a, 3.0);
     assert_eq!(here.cues.len(), 1, "the same instruction recalls its stop");
     assert_eq!(here.cues[0].viewpoint, path[1]);
-    assert_eq!(here.cues[0].success, 1.0);
+    // Same words; the same start counts for route instructions only.
+    let route = ep.style == InstructionStyle::StepByStep;
+    let expected = if route { 1.0 + SAME_START } else { 1.0 };
+    assert_eq!(here.cues[0].success, expected);
+    assert_eq!(here.cues[0].source.same_start, route);
     assert!(!here.walked.is_empty());
     let other = m.recall(w, split, b, 3.0);
     assert!(
@@ -94,6 +98,75 @@ fn memory_never_crosses_houses() {
     let same_house = m.recall(w, split, c, 3.0);
     assert!(!same_house.walked.is_empty());
     assert_eq!(m.houses(), 1);
+}
+
+/// For a route instruction, of two remembered successes for the same words, the one that
+/// started where this episode starts is the route: the other's stop does not count (route
+/// words alone pick no stop), while a fail from this start counts fully against its own
+/// stop. For an instruction naming its goal, the start adds nothing.
+#[test]
+fn a_remembered_route_from_the_same_start_outranks_the_same_words() {
+    let w = world();
+    let split = Split::ValUnseen;
+    let style = |t: &TaskRef| w.episode(split, *t).0.style;
+    let tasks = w.tasks(split);
+    let a = *tasks
+        .iter()
+        .find(|t| style(t) == InstructionStyle::StepByStep)
+        .expect("synthetic worlds have route instructions");
+    let (ep, scene) = w.episode(split, a);
+    let s = ep.start();
+    let elsewhere = scene
+        .graph
+        .neighbours(s)
+        .iter()
+        .map(|e| e.0)
+        .find(|&v| v != s)
+        .unwrap();
+    let far = scene
+        .graph
+        .neighbours(elsewhere)
+        .iter()
+        .map(|e| e.0)
+        .find(|&v| v != s && v != elsewhere)
+        .unwrap();
+    let mut m = Memory::default();
+    // The same instruction from another start stopped at `far`; from this start, a fail at
+    // `s` itself and a success at `elsewhere`.
+    m.record(w, split, a, 0, Feedback::Success, &[elsewhere, far]);
+    m.record(w, split, a, 1, Feedback::Fail, &[s]);
+    m.record(w, split, a, 2, Feedback::Success, &[s, elsewhere]);
+    let r = m.recall(w, split, a, 3.0);
+    assert!(1.0 < 1.0 + SAME_START - MARGIN);
+    let cue = |v| r.cues.iter().find(|c| c.viewpoint == v);
+    assert_eq!(cue(elsewhere).map(|c| c.success), Some(1.0 + SAME_START));
+    assert!(cue(elsewhere).unwrap().source.same_start);
+    assert!(cue(far).is_none(), "{:?}", r.cues);
+    assert_eq!(
+        cue(s).map(|c| (c.success, c.fail)),
+        Some((0.0, 1.0 + SAME_START))
+    );
+    assert_eq!(
+        cue(s).map(|c| c.stop),
+        Some(-STOP_GAIN * (1.0 + SAME_START))
+    );
+    assert!(r.stop_bias(s) < 0.0 && r.stop_bias(elsewhere) > r.go_bias(elsewhere));
+
+    // The same memory for an instruction that names its goal: words alone, no start.
+    let g = *tasks
+        .iter()
+        .find(|t| {
+            style(t) == InstructionStyle::GoalOriented && w.episode(split, **t).0.scene == ep.scene
+        })
+        .expect("and goal instructions in the same house");
+    let (gep, _) = w.episode(split, g);
+    let mut m = Memory::default();
+    m.record(w, split, g, 0, Feedback::Success, &[gep.start(), elsewhere]);
+    let r = m.recall(w, split, g, 3.0);
+    assert_eq!(r.cues.len(), 1);
+    assert_eq!(r.cues[0].success, 1.0);
+    assert_eq!(r.cues[0].stop, 1.0);
+    assert!(!r.cues[0].source.same_start);
 }
 
 #[test]

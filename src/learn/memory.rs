@@ -19,9 +19,12 @@
 //! synonyms and kinds on real scans; the memory keeps each word's [`Concept`], so a recall
 //! looks nothing up twice), and the relevance is the soft overlap
 //! `(Σ_{a∈A} max_b r(a,b) + Σ_{b∈B} max_a r(a,b)) / (|A| + |B|)`: 1 for the same words,
-//! about the share of words they have in common otherwise. A remembered episode counts
-//! from [`RELEVANT`] up (below it, it only contributes its walked edges), and a success only
-//! within [`MARGIN`] of the best-matching one. Both were chosen on REVERIE val_seen streams
+//! about the share of words they have in common otherwise. That is all for instructions
+//! that name their goal (REVERIE's). Route instructions (R2R's) name the rooms on the way,
+//! so only a remembered episode from the same start counts for them, with [`SAME_START`]
+//! added, and its evidence about stopping weighs [`STOP_GAIN`] times. A remembered episode
+//! counts from [`RELEVANT`] up (below it, it only contributes its walked edges), and a
+//! success only within [`MARGIN`] of the best-matching one. Both were chosen on REVERIE val_seen streams
 //! (relevance 0.2 against 0.1–0.5; an inverse-document-frequency weighting of the words and
 //! matching only the instructions' last thirds were tried there and did worse).
 //!
@@ -39,7 +42,7 @@ use crate::oracle::Feedback;
 use crate::policy::Encoders;
 use crate::policy::recall::{Cue, Recall, Source};
 use crate::world::lexicon::Concept;
-use crate::world::{Lexicon, Scene, Split, TaskRef, Vp, World};
+use crate::world::{InstructionStyle, Lexicon, Scene, Split, TaskRef, Vp, World};
 
 /// Episodes kept per house.
 pub const PER_HOUSE: usize = 256;
@@ -50,6 +53,30 @@ pub const RELEVANT: f32 = 0.2;
 /// A remembered success counts only within this much relevance of the best one for the
 /// instruction (chosen on REVERIE val_seen streams: 0.15 against 0.05 and none).
 pub const MARGIN: f32 = 0.15;
+
+/// Relevance a remembered episode gains, for a route instruction, when it started where
+/// this one starts. The start is what the agent itself observes first (the viewpoint id the
+/// simulator reports), and R2R gives each path three instructions from one start. Route
+/// instructions name the rooms on the way, not the goal, so their words alone pick no
+/// remembered stop (a house's other routes pass the same rooms: R2R val_seen held-out Δ SR
+/// −7.17 with word matching alone); the start is the agent's evidence that it is asked
+/// this route again. With it, a remembered success from here outranks any word match (by
+/// more than [`MARGIN`]). Instructions that name their goal (REVERIE's) keep words alone:
+/// another path from the same start asks for another object, and on synth:7 seeds 1–3 the
+/// start there cost held-out SR (−1.46 against +6.60 with route instructions only). Not a
+/// path identity: on R2R val_unseen 510 of 783 paths share their start with another.
+/// Chosen on R2R val_seen streams: 1.0 against none and 0.5 (stream Δ SR with memory
+/// −1.76, +12.70 and +14.70, with [`STOP_GAIN`] 5).
+pub const SAME_START: f32 = 1.0;
+
+/// How much more a remembered route from this start says about stopping at its stop than
+/// about going there. A policy's own STOP score early in an episode is far below its
+/// scores for moving on (few first decisions are the end), so evidence weighed like a
+/// destination's brought the agent to the remembered success and walked it on: on R2R
+/// val_seen, given the same start's success, a greedy graph rollout stopped within 3 m in
+/// 14 of 60 episodes at 1, 39 at 3 and 50 at 5 (23 without memory). Chosen on R2R val_seen
+/// streams (5 against 1 and 3). Word evidence keeps a gain of 1 (REVERIE's choice).
+pub const STOP_GAIN: f32 = 5.0;
 
 /// Remembered successes offered as options beyond the graph policy's frontier, at most
 /// (the strongest).
@@ -297,6 +324,13 @@ impl Memory {
         // Relatedness of each vocabulary word to each of this instruction's words, as met.
         let mut rows: Vec<Option<Vec<f32>>> = vec![None; derived.vocab.len()];
         let mut cues: BTreeMap<Vp, Cue> = BTreeMap::new();
+        // Per cue: whether its success and its fail evidence came from this start.
+        let mut from_start: BTreeMap<Vp, [bool; 2]> = BTreeMap::new();
+        let start = ep.start();
+        // Route instructions name the rooms on the way, which many routes in a house share,
+        // not the goal: their words alone do not pick a remembered stop, but the start does
+        // (see SAME_START).
+        let words_pick_stops = ep.style == InstructionStyle::GoalOriented;
         for (r, theirs) in house.episodes.iter().zip(&derived.words) {
             for &id in theirs {
                 let slot = &mut rows[id as usize];
@@ -305,20 +339,28 @@ impl Memory {
                     *slot = Some(words.iter().map(|m| Lexicon::related(m, t)).collect());
                 }
             }
-            let (rho, word) = relevance(words.len(), theirs, &rows);
+            let (mut rho, word) = relevance(words.len(), theirs, &rows);
+            let same_start = !words_pick_stops && r.path.first() == Some(&start);
+            if same_start {
+                rho += SAME_START;
+            } else if !words_pick_stops {
+                continue;
+            }
             if rho < RELEVANT {
                 continue;
             }
-            let word = derived.vocab[word as usize].clone();
+            let word = word.map_or_else(String::new, |w| derived.vocab[w as usize].clone());
             let success = r.feedback == Feedback::Success;
             let cue = cues.entry(r.stop()).or_insert_with(|| Cue {
                 viewpoint: r.stop(),
                 success: 0.0,
                 fail: 0.0,
+                stop: 0.0,
                 source: Source {
                     index: r.index,
                     success,
                     word: word.clone(),
+                    same_start,
                 },
             });
             let (mine, other) = if success {
@@ -333,6 +375,7 @@ impl Memory {
                         index: r.index,
                         success,
                         word,
+                        same_start,
                     };
                 }
                 if success {
@@ -340,6 +383,7 @@ impl Memory {
                 } else {
                     cue.fail = rho;
                 }
+                from_start.entry(r.stop()).or_default()[usize::from(!success)] = same_start;
             }
         }
         // Only the best-matching successes speak for a place: in a house remembered often,
@@ -351,6 +395,15 @@ impl Memory {
             }
         }
         cues.retain(|_, c| c.success > 0.0 || c.fail > 0.0);
+        for c in cues.values_mut() {
+            let gain = |here| if here { STOP_GAIN } else { 1.0 };
+            let [s, f] = from_start
+                .get(&c.viewpoint)
+                .copied()
+                .unwrap_or_default()
+                .map(gain);
+            c.stop = s * c.success - f * c.fail;
+        }
         Recall {
             cues: cues.into_values().collect(),
             walked: Arc::clone(&derived.walked),
@@ -436,10 +489,11 @@ impl Memory {
 
 /// The soft overlap of this instruction's `mine` words with a remembered one's word ids
 /// (see the module doc), from `rows` (each id's relatedness to each of `mine`, filled for
-/// every id of `theirs`), and the remembered word that matches best (ties: the first).
-fn relevance(mine: usize, theirs: &[u32], rows: &[Option<Vec<f32>>]) -> (f32, u32) {
+/// every id of `theirs`), and the remembered word that matches best (ties: the first; none
+/// when either has no words).
+fn relevance(mine: usize, theirs: &[u32], rows: &[Option<Vec<f32>>]) -> (f32, Option<u32>) {
     if mine == 0 || theirs.is_empty() {
-        return (0.0, 0);
+        return (0.0, None);
     }
     let mut best_mine = vec![0f32; mine];
     let (mut sum_theirs, mut top, mut word) = (0f32, -1f32, theirs[0]);
@@ -458,5 +512,5 @@ fn relevance(mine: usize, theirs: &[u32], rows: &[Option<Vec<f32>>]) -> (f32, u3
         }
     }
     let rho = (sum_theirs + best_mine.iter().sum::<f32>()) / (mine + theirs.len()) as f32;
-    (rho, word)
+    (rho, Some(word))
 }

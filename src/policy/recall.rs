@@ -14,7 +14,8 @@
 //!
 //! - graph policy: a remembered success becomes an option (reached along known routes,
 //!   which may pass through walked places), scored `+ weight · success`; STOP where the agent
-//!   stands gets `+ weight · (success − fail)` of the cue there, so a remembered fail for
+//!   stands gets `+ weight · stop` of the cue there (success minus fail, the evidence from
+//!   this start weighed [`crate::learn::memory::STOP_GAIN`] times), so a remembered fail for
 //!   the same words counts against stopping there;
 //! - local policy: the neighbour that is the next hop of the shortest walked route toward
 //!   the strongest remembered success gets `+ weight · success`, and STOP as above.
@@ -31,10 +32,14 @@ use crate::world::Vp;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cue {
     pub viewpoint: Vp,
-    /// Relevance (0..=1) of the best remembered success that stopped here; 0 if none.
+    /// Relevance (0..=1, up to 1 + [`crate::learn::memory::SAME_START`] from the same
+    /// start) of the best remembered success that stopped here; 0 if none.
     pub success: f32,
     /// The same for remembered fails.
     pub fail: f32,
+    /// The evidence about stopping here: `success − fail`, each weighed
+    /// [`crate::learn::memory::STOP_GAIN`] times when it came from this episode's start.
+    pub stop: f32,
     /// The remembered episode behind the stronger of the two, as a person saw it.
     pub source: Source,
 }
@@ -45,8 +50,12 @@ pub struct Source {
     /// Stream position (0-based) of the remembered episode.
     pub index: usize,
     pub success: bool,
-    /// The instruction word both instructions share most strongly.
+    /// The instruction word both instructions share most strongly (empty when they share
+    /// none and the start brought it back).
     pub word: String,
+    /// Whether the remembered episode started where this one starts (route instructions
+    /// only; [`crate::learn::memory::SAME_START`]).
+    pub same_start: bool,
 }
 
 /// The memory's read for one rollout.
@@ -75,8 +84,9 @@ pub struct Shaped {
 }
 
 impl Shaped {
-    /// `remembered: success here for 'pillow', episode 412`: episodes are numbered from 1,
-    /// as both front ends number them; `place` names a viewpoint that is not here.
+    /// `remembered: success here for 'pillow', episode 412`, or `… for 'pillow' from this
+    /// start, …` when the remembered episode started here too: episodes are numbered from
+    /// 1, as both front ends number them; `place` names a viewpoint that is not here.
     pub fn describe(&self, place: &str) -> String {
         let said = if self.source.success {
             "success"
@@ -88,9 +98,15 @@ impl Shaped {
         } else {
             format!("at {place}")
         };
+        let mut why = String::new();
+        if !self.source.word.is_empty() {
+            why += &format!(" for '{}'", self.source.word);
+        }
+        if self.source.same_start {
+            why += " from this start";
+        }
         format!(
-            "remembered: {said} {at} for '{}', episode {}",
-            self.source.word,
+            "remembered: {said} {at}{why}, episode {}",
             self.source.index + 1
         )
     }
@@ -110,8 +126,7 @@ impl Recall {
 
     /// The offset memory adds to STOP's score at `vp`.
     pub fn stop_bias(&self, vp: Vp) -> f32 {
-        self.cue(vp)
-            .map_or(0.0, |c| self.weight * (c.success - c.fail))
+        self.cue(vp).map_or(0.0, |c| self.weight * c.stop)
     }
 
     /// The offset memory adds to going to `vp` as a destination (graph policy).
@@ -222,6 +237,7 @@ mod tests {
             index: 4,
             success,
             word: "sink".into(),
+            same_start: false,
         };
         Recall {
             cues: vec![
@@ -229,12 +245,14 @@ mod tests {
                     viewpoint: 2,
                     success: 0.8,
                     fail: 0.0,
+                    stop: 0.8,
                     source: src(true),
                 },
                 Cue {
                     viewpoint: 3,
                     success: 0.0,
                     fail: 0.6,
+                    stop: -0.6,
                     source: src(false),
                 },
             ],
@@ -269,7 +287,7 @@ mod tests {
 
     #[test]
     fn a_shaped_decision_reads_as_words() {
-        let s = Shaped {
+        let mut s = Shaped {
             decision: 1,
             viewpoint: 2,
             here: true,
@@ -277,11 +295,23 @@ mod tests {
                 index: 411,
                 success: true,
                 word: "pillow".into(),
+                same_start: false,
             },
         };
         assert_eq!(
             s.describe("x"),
             "remembered: success here for 'pillow', episode 412"
+        );
+        s.source.same_start = true;
+        s.here = false;
+        assert_eq!(
+            s.describe("the hall"),
+            "remembered: success at the hall for 'pillow' from this start, episode 412"
+        );
+        s.source.word.clear();
+        assert_eq!(
+            s.describe("the hall"),
+            "remembered: success at the hall from this start, episode 412"
         );
     }
 }

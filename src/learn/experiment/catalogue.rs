@@ -185,7 +185,24 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
                 ),
                 (
                     "default with --budget (+ baseline ema:0.9)",
-                    rule("uncertain", confident, "ema:0.9", 0),
+                    rule("uncertain", confident.clone(), "ema:0.9", 0),
+                ),
+                // The memory of labelled episodes (issue 23) on the budgeted default: it
+                // keeps only the labels a person gave, so a budget bounds it too.
+                (
+                    "default with --budget, memory",
+                    LearnerSettings {
+                        memory: Some("on".into()),
+                        ..rule("uncertain", confident.clone(), "ema:0.9", 0)
+                    },
+                ),
+                (
+                    "default with --budget, places + memory",
+                    LearnerSettings {
+                        memory: Some("on".into()),
+                        places: Some("on".into()),
+                        ..rule("uncertain", confident, "ema:0.9", 0)
+                    },
                 ),
                 (
                     "atena",

@@ -24,9 +24,10 @@
 //! so only a remembered episode from the same start counts for them, with [`SAME_START`]
 //! added, and its evidence about stopping weighs [`STOP_GAIN`] times. A remembered episode
 //! counts from [`RELEVANT`] up (below it, it only contributes its walked edges), and a
-//! success only within [`MARGIN`] of the best-matching one. Both were chosen on REVERIE val_seen streams
-//! (relevance 0.2 against 0.1–0.5; an inverse-document-frequency weighting of the words and
-//! matching only the instructions' last thirds were tried there and did worse).
+//! success only within [`MARGIN`] of the best-matching one. Both were chosen on REVERIE
+//! val_seen streams (relevance 0.2 against 0.1–0.5; an inverse-document-frequency
+//! weighting of the words and matching only the instructions' last thirds were tried there
+//! and did worse).
 //!
 //! The memory is learner state: [`Memory::state`] writes it into the learner map (keys
 //! `memory.*`), so undo, checkpoints, reopen and replay restore it exactly, and a learner

@@ -21,8 +21,9 @@
 //! `(Σ_{a∈A} max_b r(a,b) + Σ_{b∈B} max_a r(a,b)) / (|A| + |B|)`: 1 for the same words,
 //! about the share of words they have in common otherwise. That is all for instructions
 //! that name their goal (REVERIE's). Route instructions (R2R's) name the rooms on the way,
-//! so only a remembered episode from the same start counts for them, with [`SAME_START`]
-//! added, and its evidence about stopping weighs [`STOP_GAIN`] times. A remembered episode
+//! so only a remembered episode from the same start counts for them, matched by their last
+//! words ([`ROUTE_TAIL`], from [`ROUTE_RELEVANT`]), with [`SAME_START`] added, and its
+//! evidence about stopping weighs [`STOP_GAIN`] times. A remembered episode
 //! counts from [`RELEVANT`] up (below it, it only contributes its walked edges), and a
 //! success only within [`MARGIN`] of the best-matching one. Both were chosen on REVERIE
 //! val_seen streams (relevance 0.2 against 0.1–0.5; an inverse-document-frequency
@@ -61,14 +62,31 @@ pub const MARGIN: f32 = 0.15;
 /// instructions name the rooms on the way, not the goal, so their words alone pick no
 /// remembered stop (a house's other routes pass the same rooms: R2R val_seen held-out Δ SR
 /// −7.17 with word matching alone); the start is the agent's evidence that it is asked
-/// this route again. With it, a remembered success from here outranks any word match (by
-/// more than [`MARGIN`]). Instructions that name their goal (REVERIE's) keep words alone:
+/// this route again. Instructions that name their goal (REVERIE's) keep words alone:
 /// another path from the same start asks for another object, and on synth:7 seeds 1–3 the
 /// start there cost held-out SR (−1.46 against +6.60 with route instructions only). Not a
 /// path identity: on R2R val_unseen 510 of 783 paths share their start with another.
 /// Chosen on R2R val_seen streams: 1.0 against none and 0.5 (stream Δ SR with memory
 /// −1.76, +12.70 and +14.70, with [`STOP_GAIN`] 5).
 pub const SAME_START: f32 = 1.0;
+
+/// The share of a route instruction's object words it is matched by: the last, where it
+/// says where the route ends ("… stop at the bottom of the stairs"). Routes from one start
+/// begin alike and part later.
+pub const ROUTE_TAIL: f32 = 1.0 / 3.0;
+
+/// Relevance of the last words ([`ROUTE_TAIL`]) from which a remembered route from this
+/// start counts: below it, the same start more likely began another route. Chosen with
+/// [`ROUTE_TAIL`] on R2R *train* streams (seed 1, memory without updates, the graph
+/// policy): a start is shared by another path there as on val_unseen (2,560 of 4,675
+/// paths; 510 of 783 on val_unseen, 16 of 340 on val_seen, which cannot tell), so a start
+/// alone pulled held-out episodes to other routes' stops. The rule: the largest stream
+/// gain that loses at most 2 points of held-out SR. All words, any relevance: stream
+/// +7.25, held-out −6.99; all words from 0.3: +6.46 / −3.10; the last third from 0.3:
+/// +5.75 / −1.43 (seed 2: +5.88 / −1.85); the last 34 % from 0.4: +5.02 / −1.46 and from
+/// 0.5: +3.47 / −0.53 (stream gains below the last third's). On synth:7 seeds 1–3 (FeedTTA
+/// with memory) the last third from 0.3 also lifted held-out SR from +6.60 to +11.67.
+pub const ROUTE_RELEVANT: f32 = 0.3;
 
 /// How much more a remembered route from this start says about stopping at its stop than
 /// about going there. A policy's own STOP score early in an episode is far below its
@@ -138,7 +156,7 @@ impl Derived {
 
     fn add(&mut self, world: &World, split: Split, scene: &Scene, r: &Remembered) {
         let (ep, _) = world.episode(split, r.task);
-        let words = Encoders::object_words(&ep.instructions[r.task.instruction]);
+        let words = matched_words(ep, r.task.instruction);
         let ids = words
             .into_iter()
             .map(|w| match self.ids.get(&w) {
@@ -318,7 +336,7 @@ impl Memory {
                 &fresh
             }
         };
-        let words: Vec<Concept> = Encoders::object_words(&ep.instructions[task.instruction])
+        let words: Vec<Concept> = matched_words(ep, task.instruction)
             .iter()
             .map(|w| world.lexicon.concept(w))
             .collect();
@@ -342,10 +360,11 @@ impl Memory {
             }
             let (mut rho, word) = relevance(words.len(), theirs, &rows);
             let same_start = !words_pick_stops && r.path.first() == Some(&start);
+            if !words_pick_stops && (!same_start || rho < ROUTE_RELEVANT) {
+                continue;
+            }
             if same_start {
                 rho += SAME_START;
-            } else if !words_pick_stops {
-                continue;
             }
             if rho < RELEVANT {
                 continue;
@@ -488,6 +507,17 @@ impl Memory {
     }
 }
 
+/// The object words instruction `k` of `ep` is matched by: all of them for an instruction
+/// that names its goal, the last [`ROUTE_TAIL`] of a route's.
+fn matched_words(ep: &crate::world::Episode, k: usize) -> Vec<String> {
+    let mut words = Encoders::object_words(&ep.instructions[k]);
+    if ep.style == InstructionStyle::StepByStep {
+        let keep = (words.len() as f32 * ROUTE_TAIL).ceil() as usize;
+        words.drain(..words.len() - keep.min(words.len()));
+    }
+    words
+}
+
 /// The soft overlap of this instruction's `mine` words with a remembered one's word ids
 /// (see the module doc), from `rows` (each id's relatedness to each of `mine`, filled for
 /// every id of `theirs`), and the remembered word that matches best (ties: the first; none
@@ -514,4 +544,37 @@ fn relevance(mine: usize, theirs: &[u32], rows: &[Option<Vec<f32>>]) -> (f32, Op
     }
     let rho = (sum_theirs + best_mine.iter().sum::<f32>()) / (mine + theirs.len()) as f32;
     (rho, Some(word))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::{Episode, Goal};
+
+    fn episode(style: InstructionStyle, text: &str) -> Episode {
+        Episode {
+            id: "1".into(),
+            path_id: "1".into(),
+            scene: 0,
+            scan: "s".into(),
+            path: vec![0, 1],
+            heading: 0.0,
+            instructions: vec![text.into()],
+            style,
+            goal: Goal::Viewpoint,
+        }
+    }
+
+    #[test]
+    fn a_route_is_matched_by_its_last_words_and_a_goal_by_all() {
+        let text = "Walk past the sofa and the table, through the kitchen, stop at the sink.";
+        let all = Encoders::object_words(text);
+        assert!(all.len() >= 4, "{all:?}");
+        let goal = matched_words(&episode(InstructionStyle::GoalOriented, text), 0);
+        assert_eq!(goal, all);
+        let route = matched_words(&episode(InstructionStyle::StepByStep, text), 0);
+        let keep = (all.len() as f32 / 3.0).ceil() as usize;
+        assert_eq!(route, all[all.len() - keep..]);
+        assert_eq!(route.last().map(String::as_str), Some("sink"));
+    }
 }

@@ -203,9 +203,32 @@ pub fn fmt_axis(v: f64, decimals: usize) -> String {
     }
 }
 
+/// The labels of an axis from `lo` to `hi` drawn evenly spaced (as ratatui spaces them):
+/// each one the value at its place, the middle one with a decimal more when the midpoint
+/// needs it (0.01 to 0.02 reads 0.01, 0.015, 0.02, never a rounded 0.02 at mid-height).
+pub fn even_labels(lo: f64, hi: f64, decimals: usize) -> [String; 3] {
+    let mid = (lo + hi) / 2.0;
+    let scale = 10f64.powi(decimals as i32);
+    let exact = ((mid * scale).round() - mid * scale).abs() < 1e-6;
+    let mid_decimals = if exact { decimals } else { decimals + 1 };
+    [
+        fmt_axis(lo, decimals),
+        fmt_axis(mid, mid_decimals),
+        fmt_axis(hi, decimals),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn even_labels_read_the_value_at_their_place() {
+        // The case: 0.035 at the top and −0.022 at the bottom put +0.0065 at mid-height.
+        assert_eq!(even_labels(-0.022, 0.035, 3), ["-0.022", "0.0065", "0.035"]);
+        assert_eq!(even_labels(0.0, 100.0, 0), ["0", "50", "100"]);
+        assert_eq!(even_labels(-0.01, 0.01, 2), ["-0.01", "0.00", "0.01"]);
+    }
 
     #[test]
     fn axis_labels_have_the_digits_the_span_needs() {

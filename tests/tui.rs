@@ -238,9 +238,19 @@ fn wait_for(socket: &str, what: &str) -> String {
     }
 }
 
-fn start(socket: &str, dir: &Path) {
+/// The annotator in tmux; without `annotator`, with no login name in the environment.
+fn start(socket: &str, dir: &Path, annotator: Option<&str>) {
+    let who = match annotator {
+        Some(name) => format!("--annotator {name}"),
+        None => String::new(),
+    };
     let cmd = format!(
-        "{} annotate --session e2e --sessions {} --world synth:7 --episodes 20 --seed 1 --annotator e2e --policy {}; sleep 60",
+        "{}{} annotate --session e2e --sessions {} --world synth:7 --episodes 20 --seed 1 {who} --policy {}; sleep 60",
+        if annotator.is_none() {
+            "env -u USER -u LOGNAME "
+        } else {
+            ""
+        },
         env!("CARGO_BIN_EXE_feedtta"),
         dir.display(),
         policy().display()
@@ -291,7 +301,7 @@ fn the_binary_in_tmux_labels_undoes_quits_and_resumes() {
     }
     let socket = format!("feedtta-test-{}", std::process::id());
     let dir = tmp("e2e");
-    start(&socket, &dir);
+    start(&socket, &dir, Some("e2e"));
     wait_for(&socket, "episode 1/20");
     tmux(&socket, &["send-keys", "-t", "t", "f"]);
     wait_for(&socket, "episode 2/20");
@@ -310,14 +320,20 @@ fn the_binary_in_tmux_labels_undoes_quits_and_resumes() {
     let undone = f.events[1].episode_id.clone();
     // Reopened (on a fresh tmux server: the old one may still be shutting down, and a
     // client that reaches it gets "server exited unexpectedly"): the undone episode is
-    // pending again.
+    // pending again. Without --annotator and without a login name, the label is still
+    // someone's: `annotator`, never null.
     let socket = format!("{socket}-reopened");
-    start(&socket, &dir);
+    start(&socket, &dir, None);
     let p = wait_for(&socket, "episode 2/20");
     assert!(p.contains(&undone), "{p}");
+    tmux(&socket, &["send-keys", "-t", "t", "s"]);
+    wait_for(&socket, "episode 3/20");
     tmux(&socket, &["send-keys", "-t", "t", "q"]);
     wait_for(&socket, "continues");
     tmux(&socket, &["kill-server"]);
+    let f = SessionFiles::read(&dir.join("e2e")).unwrap();
+    assert_eq!(f.events.len(), 4);
+    assert_eq!(f.events[3].annotator.as_deref(), Some("annotator"));
 }
 
 #[test]

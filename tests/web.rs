@@ -424,6 +424,11 @@ async fn pages_metrics_export_and_live_events() {
             .unwrap()
             .starts_with("text/csv")
     );
+    assert_eq!(
+        h[header::CONTENT_DISPOSITION],
+        "attachment; filename=\"f1-labels.csv\"",
+        "the export downloads as a file"
+    );
     assert_eq!(csv.lines().count(), 2);
     let (s, _, _) = send(&app, get("/api/sessions/f1/export?format=xml")).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);

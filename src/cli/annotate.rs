@@ -25,7 +25,7 @@ pub struct AnnotateArgs {
     pub dir: SessionsDir,
     #[command(flatten)]
     pub new: NewSessionArgs,
-    /// Name recorded with each label [default: $USER].
+    /// Name recorded with each label [default: $USER, else $LOGNAME, else `annotator`].
     #[arg(long)]
     pub annotator: Option<String>,
     #[command(flatten)]
@@ -85,14 +85,20 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     for w in &session.resume_info().warnings {
         eprintln!("warning: {w}");
     }
-    let annotator = a
-        .annotator
-        .clone()
-        .or_else(|| std::env::var("USER").ok())
-        .filter(|s| !s.is_empty());
-    if let Some(name) = &annotator {
-        session::validate_label("--annotator", name).map_err(|e| UsageError(e.to_string()))?;
-    }
+    // Every event names who answered: `--annotator`, else the login name, else
+    // `annotator` (never none, which reads as null in the log).
+    let annotator = match &a.annotator {
+        Some(name) => {
+            session::validate_label("--annotator", name).map_err(|e| UsageError(e.to_string()))?;
+            name.clone()
+        }
+        None => ["USER", "LOGNAME"]
+            .iter()
+            .filter_map(|v| std::env::var(v).ok())
+            .find(|n| !n.is_empty() && session::validate_label("--annotator", n).is_ok())
+            .unwrap_or_else(|| "annotator".to_string()),
+    };
+    let annotator = Some(annotator);
     let truecolor =
         std::env::var("COLORTERM").is_ok_and(|c| c.contains("truecolor") || c.contains("24bit"));
     let mut app = App::new(session.world().clone(), keys, annotator, truecolor);

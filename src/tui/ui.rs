@@ -701,7 +701,6 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
         .map(|(i, &y)| ((i + 1) as f64, y))
         .collect();
     let (lo, hi) = change.axis;
-    let axis = |v: f64| crate::plot::fmt_axis(v, change.decimals);
     let l1_chart = Chart::new(vec![
         Dataset::default()
             .marker(Marker::Braille)
@@ -718,7 +717,9 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     .y_axis(
         Axis::default()
             .bounds([lo, hi])
-            .labels([axis(lo), axis(0.0), axis(hi)]),
+            // The middle label is the midpoint's value, not 0, which can lie anywhere (or
+            // outside) between the bounds.
+            .labels(crate::plot::even_labels(lo, hi, change.decimals)),
     );
     frame.render_widget(l1_chart, l1);
     let text = vec![

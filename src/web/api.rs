@@ -260,9 +260,28 @@ pub async fn api_export_show(
     let mut out = Vec::new();
     export(&f, format, &mut out)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
-    let kind = match format {
-        ExportFormat::Csv => "text/csv; charset=utf-8",
-        _ => "application/x-ndjson",
+    let (kind, ext) = match format {
+        ExportFormat::Csv => ("text/csv; charset=utf-8", "csv"),
+        _ => ("application/x-ndjson", "jsonl"),
     };
-    Ok(([(header::CONTENT_TYPE, kind)], out).into_response())
+    // A download, named after the session in characters every browser keeps in a header.
+    let file: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let disposition = format!("attachment; filename=\"{file}-labels.{ext}\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, kind.to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        out,
+    )
+        .into_response())
 }

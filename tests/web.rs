@@ -373,7 +373,9 @@ async fn pages_metrics_export_and_live_events() {
     // Issue 17: the final step is shown first, its objects named in words, and the keys
     // that move the scrubber are listed.
     assert!(page.contains("class=\"current\">seen here: "), "{page}");
-    assert!(page.contains("the agent stopped here"));
+    // This episode ran out of steps, and the page says so (issue 26), as the terminal does.
+    assert!(page.contains("end of the trajectory (step limit)"));
+    assert!(!page.contains("the agent stopped here"));
     assert!(page.contains("<kbd>Home</kbd>/<kbd>End</kbd>"));
     let (_, revealed, _) = send(&app, get("/s/f1?reveal=1")).await;
     assert!(revealed.contains("class=\"expert\""));

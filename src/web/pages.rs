@@ -357,7 +357,16 @@ pub async fn session_show(
                     seen += &format!(" — in the {place}");
                 }
                 if t + 1 == p.path.len() {
-                    seen += " — the agent stopped here";
+                    // How the episode ended, in the terminal's words.
+                    let stopped = p.decision_at(t).map(|d| &p.steps[d]);
+                    seen += match stopped {
+                        _ if !p.frontiers.is_empty() => {
+                            " — the episode ended here: the visited viewpoint it scored best for STOP"
+                        }
+                        Some(s) if s.action + 1 == s.probs.len() => " — the agent stopped here",
+                        _ if p.steps.is_empty() => " — where the agent stopped",
+                        _ => " — end of the trajectory (step limit)",
+                    };
                 }
                 StepRow { label, seen }
             })

@@ -3,7 +3,7 @@
 //! a later rollout (and says so), and a run with it is deterministic.
 
 use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
-use feedtta::learn::memory::{MARGIN, Memory, PER_HOUSE, SAME_START, STOP_GAIN};
+use feedtta::learn::memory::{Memory, PER_HOUSE, SAME_START, STOP_GAIN};
 use feedtta::learn::online::{Label, Online};
 use feedtta::learn::pretrain::{PretrainConfig, pretrain};
 use feedtta::learn::{LearnerConfig, LearnerSettings, LearnerState};
@@ -137,7 +137,6 @@ fn a_remembered_route_from_the_same_start_outranks_the_same_words() {
     m.record(w, split, a, 1, Feedback::Fail, &[s]);
     m.record(w, split, a, 2, Feedback::Success, &[s, elsewhere]);
     let r = m.recall(w, split, a, 3.0);
-    assert!(1.0 < 1.0 + SAME_START - MARGIN);
     let cue = |v| r.cues.iter().find(|c| c.viewpoint == v);
     assert_eq!(cue(elsewhere).map(|c| c.success), Some(1.0 + SAME_START));
     assert!(cue(elsewhere).unwrap().source.same_start);

@@ -164,7 +164,13 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
     let steps = final_step.0;
     assert_eq!(seen["opened_on"], format!("step {steps} / {steps}"));
     let words = seen["seen_final"].as_str().unwrap();
-    assert!(words.contains("the agent stopped here"), "{words}");
+    // How the episode ended, in the terminal's words (tests/web.rs checks which is which).
+    let endings = [
+        "the agent stopped here",
+        "end of the trajectory (step limit)",
+        "the episode ended here",
+    ];
+    assert!(endings.iter().any(|e| words.contains(e)), "{words}");
     for name in &final_step.1 {
         assert!(words.contains(name.as_str()), "{name} in {words}");
     }

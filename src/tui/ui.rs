@@ -12,7 +12,7 @@ use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Line as CLine, Rectangle};
 use ratatui::widgets::{
-    Axis, Block, Borders, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Wrap,
+    Axis, Block, Borders, Chart, Clear, Dataset, Gauge, GraphType, LegendPosition, Paragraph, Wrap,
 };
 
 use super::app::{App, Mode, Reveal, pano_options};
@@ -611,6 +611,7 @@ fn draw_finished(frame: &mut Frame, app: &App, view: &View, area: Rect) {
 enum Series {
     Labels,
     Truth,
+    Base,
     Predictor,
     Weights,
 }
@@ -619,6 +620,7 @@ fn colour(s: Series, truecolor: bool) -> Color {
     let (rgb, indexed) = match s {
         Series::Labels => ([0xe6, 0x9f, 0x00], 214),
         Series::Truth => ([0x56, 0xb4, 0xe9], 74),
+        Series::Base => ([0x99, 0x99, 0x99], 246),
         Series::Predictor => ([0xd5, 0x5e, 0x00], 166),
         Series::Weights => ([0xcc, 0x79, 0xa7], 175),
     };
@@ -646,6 +648,7 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     };
     let fb = points(&mut c.curves.cumulative_feedback_sr.iter().copied());
     let truth = points(&mut c.curves.cumulative_sr.iter().map(|&y| Some(y)));
+    let base = points(&mut c.curves.cumulative_base_sr.iter().map(|&y| Some(y)));
     let by_predictor = points(&mut c.cumulative_predictor_sr.iter().copied());
     let x_max = (n.max(2)) as f64;
     let x_axis = Axis::default()
@@ -656,31 +659,46 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
         Some((_, y)) => format!("{what} {y:.1}"),
         None => what.to_string(),
     };
+    // One point draws no line: a series with one answer shows as a dot, never blank.
+    let kind = |d: &[(f64, f64)]| match d.len() {
+        1 => GraphType::Scatter,
+        _ => GraphType::Line,
+    };
+    // Labels, truth and base share braille cells where they agree; the legend tells them
+    // apart, and each name carries its latest value.
     let mut series = vec![
         Dataset::default()
             .name(named("SR by feedback", &fb))
             .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
+            .graph_type(kind(&fb))
             .style(Style::new().fg(colour(Series::Labels, tc)))
             .data(&fb),
         Dataset::default()
             .name(named("SR by ground truth", &truth))
             .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
+            .graph_type(kind(&truth))
             .style(Style::new().fg(colour(Series::Truth, tc)))
             .data(&truth),
+        Dataset::default()
+            .name(named("base SR (gt)", &base))
+            .marker(Marker::Braille)
+            .graph_type(kind(&base))
+            .style(Style::new().fg(colour(Series::Base, tc)))
+            .data(&base),
     ];
     if !by_predictor.is_empty() {
         series.push(
             Dataset::default()
                 .name(named("SR by predictor", &by_predictor))
                 .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
+                .graph_type(kind(&by_predictor))
                 .style(Style::new().fg(colour(Series::Predictor, tc)))
                 .data(&by_predictor),
         );
     }
     let chart = Chart::new(series)
+        .legend_position(Some(LegendPosition::TopLeft))
+        .hidden_legend_constraints((Constraint::Percentage(100), Constraint::Percentage(100)))
         .block(
             Block::default()
                 .borders(Borders::ALL)
@@ -704,7 +722,7 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let l1_chart = Chart::new(vec![
         Dataset::default()
             .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
+            .graph_type(kind(&delta))
             .style(Style::new().fg(colour(Series::Weights, tc)))
             .data(&delta),
     ])

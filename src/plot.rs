@@ -166,11 +166,16 @@ pub fn inline(
         t = escape(title),
     );
     for (k, (class, label, vals)) in series.iter().enumerate() {
-        let pts: Vec<String> = vals
+        let mut pts: Vec<String> = vals
             .iter()
             .enumerate()
             .filter_map(|(i, v)| v.map(|v| format!("{:.1},{:.1}", x(i), y(v))))
             .collect();
+        // One point is no line: drawn twice, the round cap shows it as a dot (never blank
+        // after one answer).
+        if let [p] = pts.as_slice() {
+            pts.push(p.clone());
+        }
         let _ = write!(
             out,
             r#"<polyline class="{class}" points="{}"/><text class="legend {class}" x="{:.1}" y="{:.1}">{}</text>"#,
@@ -221,6 +226,21 @@ pub fn even_labels(lo: f64, hi: f64, decimals: usize) -> [String; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_point_is_drawn_as_a_dot() {
+        let svg = inline("t", &[("s-fb", "fb", vec![Some(50.0)])], Some((0.0, 100.0)));
+        let pts = svg
+            .split("points=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
+        let p: Vec<&str> = pts.split(' ').collect();
+        assert_eq!(p.len(), 2, "{svg}");
+        assert_eq!(p[0], p[1]);
+    }
 
     #[test]
     fn even_labels_read_the_value_at_their_place() {

@@ -308,7 +308,8 @@ fn the_binary_in_tmux_labels_undoes_quits_and_resumes() {
     tmux(&socket, &["send-keys", "-t", "t", "s"]);
     wait_for(&socket, "episode 3/20");
     tmux(&socket, &["send-keys", "-t", "t", "u"]);
-    wait_for(&socket, "event 3: undo");
+    // The undo names what it removed.
+    wait_for(&socket, "event 3: undo — removed e2e's success on");
     tmux(&socket, &["send-keys", "-t", "t", "q"]);
     let after = wait_for(&socket, "continues");
     assert!(after.contains("1 / 20 answered, 3 events"), "{after}");

@@ -211,16 +211,28 @@ impl View {
                     .count(),
             }
         });
+        let name = |a: super::Action| {
+            serde_json::to_value(a)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default()
+        };
         let last_event = session.events().last().map(|e| {
-            format!(
-                "event {}: {} {}",
-                e.seq,
-                serde_json::to_value(e.action)
-                    .ok()
-                    .and_then(|v| v.as_str().map(str::to_string))
-                    .unwrap_or_default(),
-                e.episode_id
-            )
+            // An undo names what it removed: whose answer, which, to what, and when.
+            let reverted = e
+                .undone
+                .and_then(|k| session.events().iter().find(|x| x.seq == k));
+            match reverted {
+                Some(r) => format!(
+                    "event {}: undo — removed {}'s {} on {} (event {})",
+                    e.seq,
+                    r.annotator.as_deref().unwrap_or("someone"),
+                    name(r.action),
+                    r.episode_id,
+                    r.seq
+                ),
+                None => format!("event {}: {} {}", e.seq, name(e.action), e.episode_id),
+            }
         });
         View {
             session: config.name.clone(),

@@ -605,6 +605,28 @@ fn draw_finished(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     );
 }
 
+/// One point draws no line: a series with one answer shows as a dot, never blank.
+fn graph_type(d: &[(f64, f64)]) -> GraphType {
+    match d.len() {
+        1 => GraphType::Scatter,
+        _ => GraphType::Line,
+    }
+}
+
+/// A curve of the SR chart, named with its latest value.
+fn curve<'d>(what: &str, colour: Color, d: &'d [(f64, f64)]) -> Dataset<'d> {
+    let name = match d.last() {
+        Some((_, y)) => format!("{what} {y:.1}"),
+        None => what.to_string(),
+    };
+    Dataset::default()
+        .name(name)
+        .marker(Marker::Braille)
+        .graph_type(graph_type(d))
+        .style(Style::new().fg(colour))
+        .data(d)
+}
+
 /// Okabe–Ito colours, readable with the common colour-vision deficiencies (the 256-colour
 /// palette's nearest where the terminal has no 24-bit colour).
 #[derive(Clone, Copy)]
@@ -654,47 +676,16 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let x_axis = Axis::default()
         .bounds([1.0, x_max])
         .labels(["1".to_string(), format!("{}", n.max(2))]);
-    // Each name carries the latest value: the curve's reading in words.
-    let named = |what: &str, d: &[(f64, f64)]| match d.last() {
-        Some((_, y)) => format!("{what} {y:.1}"),
-        None => what.to_string(),
-    };
-    // One point draws no line: a series with one answer shows as a dot, never blank.
-    let kind = |d: &[(f64, f64)]| match d.len() {
-        1 => GraphType::Scatter,
-        _ => GraphType::Line,
-    };
     // Labels, truth and base share braille cells where they agree; the legend tells them
-    // apart, and each name carries its latest value.
+    // apart, and each name carries its latest value (the curve's reading in words).
+    let line = |what: &str, which: Series, d| curve(what, colour(which, tc), d);
     let mut series = vec![
-        Dataset::default()
-            .name(named("SR by feedback", &fb))
-            .marker(Marker::Braille)
-            .graph_type(kind(&fb))
-            .style(Style::new().fg(colour(Series::Labels, tc)))
-            .data(&fb),
-        Dataset::default()
-            .name(named("SR by ground truth", &truth))
-            .marker(Marker::Braille)
-            .graph_type(kind(&truth))
-            .style(Style::new().fg(colour(Series::Truth, tc)))
-            .data(&truth),
-        Dataset::default()
-            .name(named("base SR (gt)", &base))
-            .marker(Marker::Braille)
-            .graph_type(kind(&base))
-            .style(Style::new().fg(colour(Series::Base, tc)))
-            .data(&base),
+        line("SR by feedback", Series::Labels, &fb),
+        line("SR by ground truth", Series::Truth, &truth),
+        line("base SR (gt)", Series::Base, &base),
     ];
     if !by_predictor.is_empty() {
-        series.push(
-            Dataset::default()
-                .name(named("SR by predictor", &by_predictor))
-                .marker(Marker::Braille)
-                .graph_type(kind(&by_predictor))
-                .style(Style::new().fg(colour(Series::Predictor, tc)))
-                .data(&by_predictor),
-        );
+        series.push(line("SR by predictor", Series::Predictor, &by_predictor));
     }
     let chart = Chart::new(series)
         .legend_position(Some(LegendPosition::TopLeft))
@@ -722,7 +713,7 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let l1_chart = Chart::new(vec![
         Dataset::default()
             .marker(Marker::Braille)
-            .graph_type(kind(&delta))
+            .graph_type(graph_type(&delta))
             .style(Style::new().fg(colour(Series::Weights, tc)))
             .data(&delta),
     ])

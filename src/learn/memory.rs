@@ -343,14 +343,17 @@ impl Memory {
         // Relatedness of each vocabulary word to each of this instruction's words, as met.
         let mut rows: Vec<Option<Vec<f32>>> = vec![None; derived.vocab.len()];
         let mut cues: BTreeMap<Vp, Cue> = BTreeMap::new();
-        // Per cue: whether its success and its fail evidence came from this start.
-        let mut from_start: BTreeMap<Vp, [bool; 2]> = BTreeMap::new();
         let start = ep.start();
         // Route instructions name the rooms on the way, which many routes in a house share,
         // not the goal: their words alone do not pick a remembered stop, but the start does
-        // (see SAME_START).
+        // (see SAME_START). So a route's evidence all comes from its start, and a goal's
+        // never does.
         let words_pick_stops = ep.style == InstructionStyle::GoalOriented;
+        let same_start = !words_pick_stops;
         for (r, theirs) in house.episodes.iter().zip(&derived.words) {
+            if same_start && r.path.first() != Some(&start) {
+                continue;
+            }
             for &id in theirs {
                 let slot = &mut rows[id as usize];
                 if slot.is_none() {
@@ -359,11 +362,10 @@ impl Memory {
                 }
             }
             let (mut rho, word) = relevance(words.len(), theirs, &rows);
-            let same_start = !words_pick_stops && r.path.first() == Some(&start);
-            if !words_pick_stops && (!same_start || rho < ROUTE_RELEVANT) {
-                continue;
-            }
             if same_start {
+                if rho < ROUTE_RELEVANT {
+                    continue;
+                }
                 rho += SAME_START;
             }
             if rho < RELEVANT {
@@ -403,7 +405,6 @@ impl Memory {
                 } else {
                     cue.fail = rho;
                 }
-                from_start.entry(r.stop()).or_default()[usize::from(!success)] = same_start;
             }
         }
         // Only the best-matching successes speak for a place: in a house remembered often,
@@ -415,14 +416,11 @@ impl Memory {
             }
         }
         cues.retain(|_, c| c.success > 0.0 || c.fail > 0.0);
+        let gain = if same_start { STOP_GAIN } else { 1.0 };
         for c in cues.values_mut() {
-            let gain = |here| if here { STOP_GAIN } else { 1.0 };
-            let [s, f] = from_start
-                .get(&c.viewpoint)
-                .copied()
-                .unwrap_or_default()
-                .map(gain);
-            c.stop = s * c.success - f * c.fail;
+            // Each side weighed, then the difference: the tables in docs/results.md are
+            // this rounding's.
+            c.stop = gain * c.success - gain * c.fail;
         }
         Recall {
             cues: cues.into_values().collect(),

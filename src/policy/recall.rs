@@ -37,8 +37,9 @@ pub struct Cue {
     pub success: f32,
     /// The same for remembered fails.
     pub fail: f32,
-    /// The evidence about stopping here: `success − fail`, each weighed
-    /// [`crate::learn::memory::STOP_GAIN`] times when it came from this episode's start.
+    /// The evidence about stopping here: `success − fail`, weighed
+    /// [`crate::learn::memory::STOP_GAIN`] times for a route instruction (whose evidence
+    /// all comes from this episode's start).
     pub stop: f32,
     /// The remembered episode behind the stronger of the two, as a person saw it.
     pub source: Source,

@@ -75,7 +75,33 @@ impl LastAnswer {
     }
 }
 
+/// How an episode ended, at its last path step: the rule both front ends put in words.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// The graph policy: the visited viewpoint it scored best for STOP.
+    BestStop,
+    /// The policy chose STOP there.
+    Stopped,
+    /// Another agent's trajectory, without the policy's decisions.
+    External,
+    /// Out of steps before choosing STOP.
+    StepLimit,
+}
+
 impl PendingView {
+    /// How the episode ended ([`Ending`]).
+    pub fn ending(&self) -> Ending {
+        if !self.frontiers.is_empty() {
+            return Ending::BestStop;
+        }
+        let last = self.path.len().saturating_sub(1);
+        match self.decision_at(last).map(|d| &self.steps[d]) {
+            Some(s) if s.action + 1 == s.probs.len() => Ending::Stopped,
+            _ if self.steps.is_empty() => Ending::External,
+            _ => Ending::StepLimit,
+        }
+    }
+
     /// The path step of highest entropy: the paper's "uncertainty zone" (appendix E).
     pub fn uncertain_step(&self) -> Option<usize> {
         self.steps
@@ -219,9 +245,15 @@ impl View {
         };
         let last_event = session.events().last().map(|e| {
             // An undo names what it removed: whose answer, which, to what, and when.
+            // Event `seq` is line `seq` of the log, so the reverted one is found by index.
             let reverted = e
                 .undone
-                .and_then(|k| session.events().iter().find(|x| x.seq == k));
+                .and_then(|k| {
+                    session
+                        .events()
+                        .get(usize::try_from(k).ok()?.checked_sub(1)?)
+                })
+                .filter(|r| Some(r.seq) == e.undone);
             match reverted {
                 Some(r) => format!(
                     "event {}: undo — removed {}'s {} on {} (event {})",

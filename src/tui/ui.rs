@@ -18,7 +18,7 @@ use ratatui::widgets::{
 use super::app::{App, Mode, Reveal, pano_options};
 use super::keys::Intent;
 use super::pano::{HalfBlocks, terminal_colour};
-use crate::session::{PendingView, View};
+use crate::session::{Ending, PendingView, View};
 
 /// Below this the screen says so instead of drawing a cramped one.
 pub const MIN_WIDTH: u16 = 80;
@@ -392,26 +392,28 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         below,
     );
     let scene = &app.world.scenes[p.scene];
-    let text = match (p.steps.get(step), step + 1 == p.path.len()) {
+    let text = match p.steps.get(step) {
+        _ if step + 1 == p.path.len() => match p.ending() {
+            Ending::BestStop => {
+                "the episode ended here: the visited viewpoint it scored best for STOP"
+            }
+            Ending::Stopped => "the agent stopped here (red frame: where it faces)",
+            Ending::External => "end of the trajectory: where the agent stopped",
+            Ending::StepLimit => "end of the trajectory (step limit)",
+        }
+        .to_string(),
         _ if !p.frontiers.is_empty() => match p.taken(scene, step) {
             None => {
                 "the episode ended here: the visited viewpoint it scored best for STOP".to_string()
             }
             Some(k) => format!("ringed marker {}: the next hop of its route", k + 1),
         },
-        (Some(s), _) if s.action + 1 == s.probs.len() => {
-            "the agent stopped here (red frame: where it faces)".to_string()
-        }
-        (Some(s), _) => format!(
+        Some(s) => format!(
             "ringed marker {}: the direction it took (p {:.2})",
             s.action + 1,
             s.probs.get(s.action).copied().unwrap_or(0.0)
         ),
-        (None, true) if p.steps.is_empty() => {
-            "end of the trajectory: where the agent stopped".to_string()
-        }
-        (None, true) => "end of the trajectory (step limit)".to_string(),
-        (None, false) => String::new(),
+        None => String::new(),
     };
     let mut spans = vec![Span::raw(text)];
     if step + 1 == p.path.len()

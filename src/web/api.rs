@@ -264,18 +264,9 @@ pub async fn api_export_show(
         ExportFormat::Csv => ("text/csv; charset=utf-8", "csv"),
         _ => ("application/x-ndjson", "jsonl"),
     };
-    // A download, named after the session in characters every browser keeps in a header.
-    let file: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    let disposition = format!("attachment; filename=\"{file}-labels.{ext}\"");
+    // A download named after the session: `files` found it, so its name passed
+    // `validate_name` (ASCII letters, digits, `-_.`), which a header keeps as it is.
+    let disposition = format!("attachment; filename=\"{name}-labels.{ext}\"");
     Ok((
         [
             (header::CONTENT_TYPE, kind.to_string()),

@@ -19,7 +19,7 @@ use super::pct;
 use super::{ApiError, Shared, blocking, live, svg};
 use crate::render::describe::{InView, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
-use crate::session::SessionCurves;
+use crate::session::{Ending, SessionCurves};
 use crate::sim::observe;
 
 pub(super) fn render(t: &impl Template) -> Result<Html<String>, ApiError> {
@@ -357,15 +357,13 @@ pub async fn session_show(
                     seen += &format!(" — in the {place}");
                 }
                 if t + 1 == p.path.len() {
-                    // How the episode ended, in the terminal's words.
-                    let stopped = p.decision_at(t).map(|d| &p.steps[d]);
-                    seen += match stopped {
-                        _ if !p.frontiers.is_empty() => {
+                    seen += match p.ending() {
+                        Ending::BestStop => {
                             " — the episode ended here: the visited viewpoint it scored best for STOP"
                         }
-                        Some(s) if s.action + 1 == s.probs.len() => " — the agent stopped here",
-                        _ if p.steps.is_empty() => " — where the agent stopped",
-                        _ => " — end of the trajectory (step limit)",
+                        Ending::Stopped => " — the agent stopped here",
+                        Ending::External => " — where the agent stopped",
+                        Ending::StepLimit => " — end of the trajectory (step limit)",
                     };
                 }
                 StepRow { label, seen }

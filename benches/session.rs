@@ -33,6 +33,7 @@ fn session(c: &mut Criterion) {
             // are every K events, timed apart.
             checkpoint_every: feedtta::session::MAX_CHECKPOINT_EVERY,
             trajectories: None,
+            show_truth: true,
         },
     )
     .unwrap();

@@ -32,6 +32,7 @@ fn frame(c: &mut Criterion) {
             episodes: Some(400),
             checkpoint_every: 1000,
             trajectories: None,
+            show_truth: true,
         },
     )
     .unwrap();

@@ -10,6 +10,7 @@
   const seq = Number(root.dataset.seq);
   const lastStep = Number(root.dataset.lastStep);
   const revealed = root.dataset.revealed === "1";
+  const shown = root.dataset.shown === "1";
   const finished = root.dataset.finished === "1";
   // One id per tab: a retried request (lost response) is recognised, another tab is not.
   let client = sessionStorage.getItem("feedtta-client");
@@ -19,6 +20,28 @@
   }
   const msg = document.getElementById("msg");
   let busy = false;
+
+  // Who is labelling: asked once, kept in a cookie (a year), written into every event.
+  const who = document.getElementById("annotator");
+  const cookie = document.cookie.split("; ").find((c) => c.startsWith("feedtta_annotator="));
+  if (who && cookie) who.value = decodeURIComponent(cookie.slice("feedtta_annotator=".length));
+  if (who) {
+    who.addEventListener("change", () => {
+      document.cookie = "feedtta_annotator=" + encodeURIComponent(who.value.trim()) +
+        "; path=/; max-age=31536000; SameSite=Strict";
+    });
+    who.addEventListener("keydown", (e) => {
+      if (e.key === "Enter") { who.blur(); e.preventDefault(); }
+    });
+  }
+  // The name to send, or null after asking for it.
+  function annotator() {
+    const n = who ? who.value.trim() : "";
+    if (n) return n;
+    if (who) who.focus();
+    say("who is labelling? type your name first (kept for the next pages)", true);
+    return null;
+  }
 
   function say(text, bad) {
     if (!msg) return;
@@ -74,14 +97,20 @@
 
   function answer(feedback) {
     if (finished) return;
-    post("feedback", { episode_id: episode, seq: seq, feedback: feedback, client: client, revealed_goal: revealed });
+    const a = annotator();
+    if (a === null) return;
+    post("feedback", { episode_id: episode, seq: seq, feedback: feedback, client: client, revealed_goal: revealed, annotator: a });
   }
   function skip() {
     if (finished) return;
-    post("skip", { episode_id: episode, seq: seq, client: client });
+    const a = annotator();
+    if (a === null) return;
+    post("skip", { episode_id: episode, seq: seq, client: client, annotator: a });
   }
   function undo() {
-    post("undo", { seq: seq, client: client });
+    const a = annotator();
+    if (a === null) return;
+    post("undo", { seq: seq, client: client, annotator: a });
   }
 
   // The step scrubber: the panorama, the map marker and the step's policy line follow.
@@ -141,7 +170,7 @@
       case "k": skip(); break;
       case "u": undo(); break;
       case "g":
-        if (!revealed && !finished) window.location.assign("/s/" + encodeURIComponent(name) + "?reveal=1");
+        if (!finished) window.location.assign("/s/" + encodeURIComponent(name) + (shown ? "?reveal=2" : "?reveal=1"));
         break;
       case "p": {
         const guess = document.getElementById("guess");

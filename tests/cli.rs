@@ -163,7 +163,10 @@ fn session_commands_replay_show_export_and_name_what_is_wrong() {
     assert!(out.status.success());
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(j["events"], 63);
-    assert!(j["annotator"]["last_50"]["accuracy"].is_number());
+    // Recorded without --show-truth and not finished: the truth is withheld (issue 26).
+    assert_eq!(j["truth_hidden"], true);
+    assert!(j["annotator"].is_null() && j["metrics"].is_null(), "{j}");
+    assert!(j["curves"]["cumulative_sr"].as_array().unwrap().is_empty());
     assert!(
         j["curves"]["weight_l1"].as_array().unwrap().len()
             == j["answered"].as_u64().unwrap() as usize

@@ -483,6 +483,7 @@ fn external_trajectories_are_labelled_with_the_learner_off_and_replay_exactly() 
         episodes: None,
         checkpoint_every: 1,
         trajectories: Some(results.clone()),
+        show_truth: true,
     };
     let sdir = dir.join("sessions/agent");
     let mut s = Session::create(&sdir, &new).unwrap();
@@ -575,6 +576,7 @@ fn a_session_with_memory_on_a_real_scan_undoes_reopens_and_replays_exactly() {
         episodes: None,
         checkpoint_every: 3,
         trajectories: None,
+        show_truth: true,
     };
     let script = [
         Decision::Success,

@@ -29,6 +29,7 @@ fn settings(episodes: usize, checkpoint_every: usize, seed: u64) -> NewSession {
         episodes: Some(episodes),
         checkpoint_every,
         trajectories: None,
+        show_truth: true,
     }
 }
 
@@ -858,4 +859,55 @@ fn a_session_with_a_query_rule_replays_from_its_script() {
     assert!(auto > 0, "entropy queries left episodes to the predictor");
     let r = replay(&root.join("sessions").join("two"), &mut |_, _| {}, None).unwrap();
     assert_eq!(format!("parameters {}", r.final_params_digest), one);
+}
+
+/// Issue 26: ground truth is withheld while a person labels (SR by truth, the base's, the
+/// truth and base curves, the person's accuracy, the per-house SR), unless the session was
+/// created with `show_truth`, and shows once every episode is answered. The setting is in
+/// session.json only when on, so sessions without it keep their bytes.
+#[test]
+fn ground_truth_is_withheld_until_the_session_ends_unless_shown() {
+    let hidden_dir = tmp("truth-hidden");
+    let mut hidden = Session::create(
+        &hidden_dir,
+        &NewSession {
+            show_truth: false,
+            ..settings(3, 5, 2)
+        },
+    )
+    .unwrap();
+    let shown_dir = tmp("truth-shown");
+    let mut shown = Session::create(&shown_dir, &settings(3, 5, 2)).unwrap();
+    let config = |d: &Path| std::fs::read_to_string(d.join("session.json")).unwrap();
+    assert!(!config(&hidden_dir).contains("show_truth"));
+    assert!(config(&shown_dir).contains("\"show_truth\": true"));
+    run(&mut hidden, "gt\nfail\n");
+    run(&mut shown, "gt\nfail\n");
+    let (h, s) = (hidden.summary(), shown.summary());
+    assert!(h.truth_hidden && !s.truth_hidden);
+    assert!(h.metrics.is_none() && h.base_metrics.is_none() && h.annotator.is_none());
+    assert!(h.curves.curves.cumulative_sr.is_empty());
+    assert!(h.curves.curves.cumulative_base_sr.is_empty());
+    assert!(h.house_curve.bins.iter().all(|b| b.sr.is_none()));
+    assert!(s.metrics.is_some() && s.annotator.is_some());
+    assert_eq!(s.curves.curves.cumulative_sr.len(), 2);
+    // What the person labelled stays, the same in both.
+    assert_eq!(h.feedback_sr, s.feedback_sr);
+    assert_eq!(
+        h.curves.curves.cumulative_feedback_sr,
+        s.curves.curves.cumulative_feedback_sr
+    );
+    let view = feedtta::session::View::of(&hidden);
+    assert!(view.truth_hidden && view.ground_truth_sr.is_none() && view.base_sr.is_none());
+    // The files alone say the same (the web's summary and `session show` read them).
+    assert!(
+        SessionFiles::read(&hidden_dir)
+            .unwrap()
+            .summary()
+            .truth_hidden
+    );
+    run(&mut hidden, "skip\n");
+    let end = hidden.summary();
+    assert!(!end.truth_hidden && end.metrics.is_some(), "{end:?}");
+    assert_eq!(end.curves.curves.cumulative_sr.len(), 3);
 }

@@ -30,6 +30,7 @@ fn settings(episodes: usize, learner: LearnerConfig) -> NewSession {
         episodes: Some(episodes),
         checkpoint_every: 25,
         trajectories: None,
+        show_truth: true,
     }
 }
 

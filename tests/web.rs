@@ -55,6 +55,7 @@ fn new_session(
         episodes: Some(episodes),
         checkpoint_every,
         trajectories: None,
+        show_truth: true,
     }
 }
 
@@ -763,7 +764,16 @@ async fn a_budgeted_session_asks_the_browser_only_its_chosen_episodes() {
         st["pending"].is_null(),
         "the predictor answered the rest: {st}"
     );
+    // The answers came from the API without a name ("web"): the page says "you" only to
+    // the browser whose cookie names them.
     let (_, page, _) = send(&app, get("/s/b")).await;
+    assert!(page.contains("web said fail to"), "{page}");
+    let mut mine = get("/s/b");
+    mine.headers_mut().insert(
+        header::COOKIE,
+        "theme=dark; feedtta_annotator=web".parse().unwrap(),
+    );
+    let (_, page, _) = send(&app, mine).await;
     assert!(page.contains("you said fail to"), "{page}");
     assert!(page.contains("(+8 by the predictor)"), "{page}");
     let (_, summary, _) = send(&app, get("/s/b/summary")).await;

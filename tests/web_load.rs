@@ -253,6 +253,7 @@ fn annotators_at_human_pace_get_answers_fast() {
                 episodes: Some(60),
                 checkpoint_every: 25,
                 trajectories: None,
+                show_truth: true,
             },
         )
         .unwrap();

@@ -154,6 +154,11 @@ pub struct NewSessionArgs {
     /// Stream length (default: every instruction of the split once).
     #[arg(long)]
     pub episodes: Option<usize>,
+    /// Show ground truth while labelling: SR by ground truth, the truth and base curves and
+    /// your own accuracy. By default they show once every episode is answered, so a chart
+    /// never tells you an answer was wrong. Recorded in the session.
+    #[arg(long)]
+    pub show_truth: bool,
 }
 
 impl NewSessionArgs {
@@ -167,6 +172,7 @@ impl NewSessionArgs {
             episodes: self.episodes,
             checkpoint_every: None,
             trajectories: None,
+            show_truth: self.show_truth,
         }
     }
 }

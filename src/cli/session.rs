@@ -279,6 +279,11 @@ fn print_summary(sm: &Summary, dir: &Path) {
         sm.undos
     );
     println!("  feedback SR     {} %", pct(sm.feedback_sr));
+    if sm.truth_hidden {
+        println!(
+            "  ground truth    shown once every episode is answered (the session was created without --show-truth)"
+        );
+    }
     if let (Some(m), Some(b)) = (&sm.metrics, &sm.base_metrics) {
         println!(
             "  ground truth    SR {:.1} (base {:.1}), SPL {:.1} (base {:.1}), NE {:.2} m, TL {:.2} m",

@@ -12,6 +12,14 @@ pub fn seen_from(scene: &Scene, vp: Vp, heading: f64) -> Vec<(String, Vec<String
     seen(scene, vp, heading, false)
 }
 
+/// How far `object` is from viewpoint `vp` across the floor, in metres, when the world knows
+/// where it is (synthetic objects; REVERIE's boxes give no position).
+pub fn distance_to(scene: &Scene, vp: Vp, object: usize) -> Option<f64> {
+    let o = scene.objects[object].position?;
+    let p = scene.viewpoints[vp].position;
+    Some((o[0] - p[0]).hypot(o[1] - p[1]))
+}
+
 /// What a person judging the episode is shown under the panorama at one step: the room
 /// (when the world knows it) and the objects by direction with their size and colour, in
 /// words. Nothing about the goal.
@@ -23,6 +31,9 @@ pub struct InView {
     /// The words that name something in view (object categories, the room's kind),
     /// lower-case: what [`mark_words`] highlights in the instruction.
     pub words: BTreeSet<String>,
+    /// Every object's name ends in its distance from here (`yellow cabinet 2.1 m`): the
+    /// person can tell whether a stop is within the success radius of the thing named.
+    pub distances: bool,
 }
 
 impl InView {
@@ -36,6 +47,9 @@ impl InView {
         InView {
             place: region.map(|r| r.kind.clone()),
             by_direction: seen(scene, vp, heading, true),
+            distances: scene.sightings[vp]
+                .iter()
+                .all(|s| distance_to(scene, vp, s.object).is_some()),
             words,
         }
     }
@@ -123,6 +137,11 @@ fn seen(scene: &Scene, vp: Vp, heading: f64, size: bool) -> Vec<(String, Vec<Str
         };
         let name = match (&o.attributes.size, size) {
             (Some(z), true) => format!("{z} {name}"),
+            _ => name,
+        };
+        // What a person sees (not a text judge's prompt) says how far it is.
+        let name = match (size, distance_to(scene, vp, s.object)) {
+            (true, Some(d)) => format!("{name} {d:.1} m"),
             _ => name,
         };
         by_dir.entry(rel.rem_euclid(360)).or_default().push(name);

@@ -33,6 +33,13 @@ pub struct SessionConfig {
     /// Another agent's trajectories, labelled instead of the policy's own rollouts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub external: Option<ExternalRecord>,
+    /// Ground truth (SR by truth, the truth and base curves, a person's accuracy) is shown
+    /// while labelling. Off by default, as Prodigy and Label Studio never show gold answers
+    /// while one labels: a falling truth curve after an answer tells the person they were
+    /// wrong. Without it, truth shows once every episode is answered. Written only when on,
+    /// so older sessions keep their bytes.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub show_truth: bool,
 }
 
 /// The results file an external session shows: where it came from, the copy in the session
@@ -73,6 +80,8 @@ pub struct NewSession {
     /// Label another agent's episodes from this results file (R2R submission format) instead
     /// of the policy's own; the learner is then off.
     pub trajectories: Option<PathBuf>,
+    /// Show ground truth while labelling ([`SessionConfig::show_truth`]).
+    pub show_truth: bool,
 }
 
 /// Whether `c` reorders or hides text: the bidirectional controls (a name that reads one
@@ -171,6 +180,8 @@ pub struct NewSessionSettings {
     pub checkpoint_every: Option<usize>,
     /// Another agent's results file, labelled with the learner off.
     pub trajectories: Option<PathBuf>,
+    /// Show ground truth while labelling ([`SessionConfig::show_truth`]).
+    pub show_truth: bool,
 }
 
 impl NewSessionSettings {
@@ -208,6 +219,7 @@ impl NewSessionSettings {
                 .checkpoint_every
                 .unwrap_or(super::DEFAULT_CHECKPOINT_EVERY),
             trajectories: self.trajectories.clone(),
+            show_truth: self.show_truth,
         })
     }
 }

@@ -202,6 +202,7 @@ impl Session {
             created_ms,
             created: iso8601(created_ms),
             external: external_record,
+            show_truth: new.show_truth,
         };
         // The log exists before session.json names the directory a session.
         let log = store::Log {

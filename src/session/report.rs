@@ -130,6 +130,9 @@ pub struct Summary {
     /// How the k-th episode in a house fared: a person's labels there, and the ground truth
     /// where it is known.
     pub house_curve: crate::learn::curves::HouseCurve,
+    /// Ground truth is withheld: the session is being labelled, without `--show-truth`
+    /// ([`Summary::hide_truth`]).
+    pub truth_hidden: bool,
 }
 
 impl Summary {
@@ -205,7 +208,7 @@ impl Summary {
         let last_update_us = micros.last().copied();
         micros.sort_by(f64::total_cmp);
         let succ = |v: &[EpisodeScore]| v.iter().map(|s| s.success).collect::<Vec<bool>>();
-        Summary {
+        let mut summary = Summary {
             name: config.name.clone(),
             world: config.world.clone(),
             split: config.split,
@@ -232,7 +235,33 @@ impl Summary {
             last_update_us,
             curves,
             house_curve: houses.curve(),
+            truth_hidden: false,
+        };
+        if !config.show_truth && summary.answered < config.episodes {
+            summary.hide_truth();
         }
+        summary
+    }
+
+    /// Withholds everything the ground truth says while a person labels: SR by truth and the
+    /// base policy's (when the adapted policy walks the base's path, a change in base SR
+    /// tells the answer too), the truth and base curves, the person's and the predictor's
+    /// accuracy, and the per-house SR. The labels' own share and curve stay, as does the
+    /// predictor's guess (it never reads the truth).
+    pub fn hide_truth(&mut self) {
+        self.metrics = None;
+        self.base_metrics = None;
+        self.rates = None;
+        self.annotator = None;
+        self.self_labels = None;
+        self.predictor = None;
+        self.curves.curves.cumulative_sr.clear();
+        self.curves.curves.cumulative_base_sr.clear();
+        for b in &mut self.house_curve.bins {
+            b.sr = None;
+            b.base_sr = None;
+        }
+        self.truth_hidden = true;
     }
 
     /// The per-house learning curve in words, one line per bin: `3–4: 12 episodes, labels

@@ -38,30 +38,64 @@ pub struct PendingView {
     /// What memory did in this episode, in words, once per remembered episode
     /// ([`crate::policy::recall::Shaped::describe`]; empty without memory).
     pub memory: Vec<String>,
+    /// The success rule in words ([`Goal::rule`]).
+    pub rule: &'static str,
+    /// The episode's viewpoints numbered for people, in order of first appearance: the
+    /// path, then the graph policy's frontiers. `places[k]` is place `k + 1` on the map, the
+    /// panorama and the policy line alike (a Matterport id is 32 hex digits no one reads).
+    pub places: Vec<Vp>,
+    /// The house's rooms have names (synthetic houses; Matterport scans as loaded here do
+    /// not), so a place can be told by its room.
+    pub rooms_known: bool,
 }
+
+/// What the screens say where a house's rooms have no names.
+pub const ROOMS_UNKNOWN: &str = "rooms are not known in this scan: judge by the objects";
 
 /// A person's last answer in effect, with what the predictor guessed for it and did after.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LastAnswer {
     pub episode_id: String,
+    /// Who gave it, as logged.
+    pub annotator: Option<String>,
     /// `None`: skipped.
     pub feedback: Option<Feedback>,
     pub guess: Option<f32>,
     /// Episodes the predictor answered since (not asked), and of them those it labelled.
     pub predicted_after: usize,
     pub labelled_after: usize,
+    /// What the learner did with it: `Some(change)` in the weights' L1 magnitude when it
+    /// updated, `None` when it did not (a skip, or a learner that changes nothing).
+    pub weight_change: Option<f64>,
+    /// The update's gradient norm, when it updated.
+    pub grad_norm: Option<f32>,
 }
 
 impl LastAnswer {
+    /// What the learner did with the answer: `weights L1 +0.0012 (gradient 0.123)` or `no
+    /// update`.
+    pub fn effect(&self) -> String {
+        match (self.weight_change, self.grad_norm) {
+            (Some(d), Some(g)) => format!("weights L1 {d:+.4} (gradient {g:.3})"),
+            _ => "no update".to_string(),
+        }
+    }
+
     /// `you said fail to 3233_0 · predictor: 72 % success · then it answered 3 itself (2
-    /// labelled)`: the line both front ends show after an answer.
-    pub fn describe(&self) -> String {
+    /// labelled)`: the line both front ends show after an answer. "you" when `me` gave it,
+    /// else their name: a fresh page never shows another person's answer as yours.
+    pub fn describe(&self, me: Option<&str>) -> String {
         let said = match self.feedback {
             Some(Feedback::Success) => "said success to",
             Some(Feedback::Fail) => "said fail to",
             None => "skipped",
         };
-        let mut out = format!("you {said} {}", self.episode_id);
+        let who = match self.annotator.as_deref() {
+            Some(a) if Some(a) != me => a,
+            _ if me.is_some() => "you",
+            _ => "someone",
+        };
+        let mut out = format!("{who} {said} {}", self.episode_id);
         if let Some(g) = self.guess {
             out += &format!(" · predictor: {:.0} % success", 100.0 * g);
         }
@@ -89,6 +123,19 @@ pub enum Ending {
 }
 
 impl PendingView {
+    /// The number people know viewpoint `vp` by in this episode ([`PendingView::places`]).
+    pub fn place(&self, vp: Vp) -> Option<usize> {
+        self.places.iter().position(|&v| v == vp).map(|k| k + 1)
+    }
+
+    /// `place 4`, or what a viewpoint off this episode is called.
+    pub fn place_name(&self, vp: Vp) -> String {
+        match self.place(vp) {
+            Some(k) => format!("place {k}"),
+            None => "a place not on this episode".to_string(),
+        }
+    }
+
     /// How the episode ended ([`Ending`]).
     pub fn ending(&self) -> Ending {
         if !self.frontiers.is_empty() {
@@ -161,6 +208,8 @@ pub struct View {
     pub feedback_sr: Option<f64>,
     pub ground_truth_sr: Option<f64>,
     pub base_sr: Option<f64>,
+    /// Ground truth is withheld until the session ends ([`super::Summary::hide_truth`]).
+    pub truth_hidden: bool,
     pub labelled: usize,
     /// Episodes the predictor answered (not asked) so far.
     pub predicted: usize,
@@ -178,7 +227,7 @@ impl View {
         let predictor_busy = session.owes();
         let pending = session.pending().filter(|_| !predictor_busy).map(|p| {
             let (ep, scene) = world.episode(config.split, p.task);
-            PendingView {
+            let mut view = PendingView {
                 episode: p.episode.clone(),
                 index: p.index,
                 scene: ep.scene,
@@ -212,8 +261,20 @@ impl View {
                     Goal::Viewpoint => None,
                 },
                 guess: (!session.is_external()).then_some(p.judged.guess),
-                memory: memory_lines(scene, &p.rollout.shaped),
+                memory: Vec::new(),
+                rule: ep.goal.rule(),
+                rooms_known: !scene.regions.is_empty(),
+                places: Vec::new(),
+            };
+            let mut places: Vec<Vp> = Vec::new();
+            for &v in view.path.iter().chain(view.frontiers.iter().flatten()) {
+                if !places.contains(&v) {
+                    places.push(v);
+                }
             }
+            view.memory = memory_lines(scene, &p.rollout.shaped, &places);
+            view.places = places;
+            view
         });
         let answers: Vec<&super::Event> = session.answers().collect();
         let person = answers.iter().rposition(|e| !e.is_auto());
@@ -226,7 +287,17 @@ impl View {
             let e = answers[i];
             let after = &answers[i + 1..];
             let record = e.record.as_deref();
+            // The weights before it: the answer before's, else the initial policy's.
+            let before = i
+                .checked_sub(1)
+                .and_then(|j| answers[j].record.as_deref())
+                .map(|r| r.weight_l1)
+                .or(summary.curves.weight_l1_start);
+            let updated = record.filter(|r| r.update.updated);
             LastAnswer {
+                annotator: e.annotator.clone(),
+                weight_change: updated.zip(before).map(|(r, b)| r.weight_l1 - b),
+                grad_norm: updated.map(|r| r.update.grad_norm),
                 episode_id: e.episode_id.clone(),
                 feedback: record.and_then(|r| r.feedback),
                 guess: record.and_then(|r| r.success_estimate),
@@ -280,6 +351,7 @@ impl View {
             feedback_sr: summary.feedback_sr,
             ground_truth_sr: summary.metrics.as_ref().map(|m| m.sr),
             base_sr: summary.base_metrics.as_ref().map(|m| m.sr),
+            truth_hidden: summary.truth_hidden,
             labelled: summary.labelled,
             predicted: summary.predicted,
             last_answer,
@@ -290,16 +362,24 @@ impl View {
     }
 }
 
-/// Each remembered episode that shaped a decision, once, in words; a place not here is
-/// named by the first 8 characters of its viewpoint id.
+/// Each remembered episode that shaped a decision, once, in words; a place is named by its
+/// number in this episode (`places`, [`PendingView::places`]), else by its room, else as
+/// one the agent walked before.
 pub fn memory_lines(
     scene: &crate::world::Scene,
     shaped: &[crate::policy::recall::Shaped],
+    places: &[Vp],
 ) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     for s in shaped {
-        let id = &scene.viewpoints[s.viewpoint].id;
-        let line = s.describe(id.get(..8).unwrap_or(id));
+        let name = match places.iter().position(|&v| v == s.viewpoint) {
+            Some(k) => format!("place {}", k + 1),
+            None => match scene.region_of(s.viewpoint) {
+                Some(r) => format!("a {} walked before", r.kind),
+                None => "a place walked before".to_string(),
+            },
+        };
+        let line = s.describe(&name);
         if !out.contains(&line) {
             out.push(line);
         }

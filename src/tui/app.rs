@@ -101,6 +101,9 @@ pub struct App {
     /// Whether the predictor's guess for this episode is shown before the answer: off at
     /// every new episode, so the person judges first unless they ask.
     pub show_guess: bool,
+    /// The panorama's full 360° even where the forward half would fit larger (what lies
+    /// behind can decide a label).
+    pub all_around: bool,
     pub message: Option<String>,
     /// The panorama at (episode seq, step), rendered once per position.
     pub pano: Option<(u64, usize, RgbImage)>,
@@ -126,6 +129,7 @@ impl App {
             step: 0,
             reveal: Reveal::Hidden,
             show_guess: false,
+            all_around: false,
             message: None,
             pano: None,
             pano_labels: Vec::new(),
@@ -216,6 +220,7 @@ impl App {
                 };
             }
             Intent::Guess => self.show_guess = !self.show_guess,
+            Intent::Around => self.all_around = !self.all_around,
             Intent::Success | Intent::Fail | Intent::Skip => return self.answer(intent),
             Intent::Undo => {
                 let view = self.view.as_ref()?;

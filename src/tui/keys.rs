@@ -23,6 +23,7 @@ pub enum Intent {
     Undo,
     Reveal,
     Guess,
+    Around,
     Prev,
     Next,
     Play,
@@ -33,13 +34,14 @@ pub enum Intent {
 }
 
 impl Intent {
-    pub const ALL: [Intent; 13] = [
+    pub const ALL: [Intent; 14] = [
         Intent::Success,
         Intent::Fail,
         Intent::Skip,
         Intent::Undo,
         Intent::Reveal,
         Intent::Guess,
+        Intent::Around,
         Intent::Prev,
         Intent::Next,
         Intent::Play,
@@ -57,6 +59,7 @@ impl Intent {
             Intent::Undo => "undo",
             Intent::Reveal => "reveal",
             Intent::Guess => "guess",
+            Intent::Around => "around",
             Intent::Prev => "prev",
             Intent::Next => "next",
             Intent::Play => "play",
@@ -75,6 +78,7 @@ impl Intent {
             Intent::Undo => "undo the last answer and its update",
             Intent::Reveal => "reveal the expert path and the goal (recorded)",
             Intent::Guess => "show / hide the success predictor's guess before answering",
+            Intent::Around => "the panorama's full 360° / the forward half, larger",
             Intent::Prev => "previous step",
             Intent::Next => "next step",
             Intent::Play => "play / pause the trajectory",
@@ -94,6 +98,7 @@ impl Intent {
             Intent::Undo => &[Char('u')],
             Intent::Reveal => &[Char('g')],
             Intent::Guess => &[Char('p')],
+            Intent::Around => &[Char('v')],
             Intent::Prev => &[Left, Char('h')],
             Intent::Next => &[Right, Char('l')],
             Intent::Play => &[Char(' ')],

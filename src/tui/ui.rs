@@ -54,7 +54,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
     let [header, gauge, instr, main, steps, curves, status] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(1),
-        Constraint::Length(3 + memory_h),
+        Constraint::Length(4 + memory_h),
         Constraint::Min(8),
         Constraint::Length(3),
         Constraint::Length(curves_h),
@@ -78,9 +78,22 @@ pub fn draw(frame: &mut Frame, app: &App) {
                 });
             }
             let text = Line::from(text);
-            let [instr, remembered] =
-                Layout::vertical([Constraint::Min(1), Constraint::Length(memory_h)]).areas(instr);
+            let [instr, rule, remembered] = Layout::vertical([
+                Constraint::Min(1),
+                Constraint::Length(1),
+                Constraint::Length(memory_h),
+            ])
+            .areas(instr);
             frame.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), instr);
+            // The rule a label answers, always in view: without it a label is a guess.
+            let mut rule_text = p.rule.to_string();
+            if !p.rooms_known {
+                rule_text = format!("{rule_text} · {}", crate::session::ROOMS_UNKNOWN);
+            }
+            frame.render_widget(
+                Paragraph::new(Line::styled(rule_text, Style::new().fg(Color::Gray))),
+                rule,
+            );
             let lines: Vec<Line> = memory
                 .iter()
                 .take(2)
@@ -158,7 +171,11 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let step = app.step.min(p.path.len().saturating_sub(1));
     let here = p.path[step];
     let floor = scene.viewpoints[here].floor;
-    let title = format!(" map · floor {} ", floor + 1);
+    // Revealing changes what the map means: its title says so, even where G sits under @.
+    let title = match app.reveal {
+        Reveal::Shown => format!(" map · floor {} · goal shown: G, cyan path ", floor + 1),
+        _ => format!(" map · floor {} ", floor + 1),
+    };
     let block = Block::default().borders(Borders::ALL).title(title);
     let inner = block.inner(area);
     frame.render_widget(block, area);
@@ -228,24 +245,51 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                         ctx.print(x, y, Span::styled(s, Style::new().fg(c).bold()));
                     }
                 };
-            // The graph policy's options at this step: its frontier, the likelier brighter.
+            // The graph policy's options at this step: its frontier, the likelier brighter and
+            // numbered as the policy line names them. A label that would overlap one
+            // already written (likelier first) shrinks to its ring.
             if let Some((nodes, probs)) = p.frontier_at(step) {
-                for (i, &v) in nodes.iter().enumerate() {
-                    if on_floor(v) {
-                        let q = probs.get(i).copied().unwrap_or(0.0);
-                        let (x, y) = pos(v);
-                        let s = if q >= 0.1 {
-                            format!("○{:.0}", q * 100.0)
-                        } else {
-                            "○".to_string()
-                        };
-                        let c = if q >= 0.1 {
-                            Color::LightCyan
-                        } else {
-                            Color::Cyan
-                        };
-                        ctx.print(x, y, Span::styled(s, Style::new().fg(c)));
+                let cell = |x: f64, y: f64| {
+                    let col = ((x - b[0]) / (b[2] - b[0]) * inner.width as f64) as i64;
+                    let row = ((b[3] - y) / (b[3] - b[1]) * inner.height as f64) as i64;
+                    (col, row)
+                };
+                let mut order: Vec<usize> = (0..nodes.len()).collect();
+                order.sort_by(|&i, &j| {
+                    let q = |k: usize| probs.get(k).copied().unwrap_or(0.0);
+                    q(j).total_cmp(&q(i))
+                });
+                let mut taken: Vec<(i64, i64, i64)> = Vec::new();
+                for i in order {
+                    let v = nodes[i];
+                    if !on_floor(v) {
+                        continue;
                     }
+                    let q = probs.get(i).copied().unwrap_or(0.0);
+                    let (x, y) = pos(v);
+                    let (col, row) = cell(x, y);
+                    let mut s = match (q >= 0.1, p.place(v)) {
+                        (true, Some(k)) => format!("○{k}"),
+                        _ => "○".to_string(),
+                    };
+                    let free = |len: i64| {
+                        !taken
+                            .iter()
+                            .any(|&(c, r, l)| r == row && col < c + l + 1 && c < col + len + 1)
+                    };
+                    if !free(s.chars().count() as i64) {
+                        s = "○".to_string();
+                        if !free(1) {
+                            continue;
+                        }
+                    }
+                    taken.push((col, row, s.chars().count() as i64));
+                    let c = if q >= 0.1 {
+                        Color::LightCyan
+                    } else {
+                        Color::Cyan
+                    };
+                    ctx.print(x, y, Span::styled(s, Style::new().fg(c)));
                 }
             }
             if let Some(v) = uncertain {
@@ -259,8 +303,31 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 mark(ctx, p.goal, "G", Color::Magenta);
             }
             mark(ctx, here, "@", Color::Red);
+            // The scale bar, bottom left: a round length near a fifth of the width.
+            let (len, label) = scale_bar(inner.width as f64 / 5.0 / cells_per_m);
+            let row = (b[3] - b[1]) / inner.height.max(1) as f64;
+            let (x0, y0) = (b[0] + 0.5 / cells_per_m, b[1] + 0.25 * row);
+            ctx.draw(&CLine::new(x0, y0, x0 + len, y0, Color::White));
+            ctx.print(
+                x0 + len + 1.0 / cells_per_m,
+                b[1],
+                Span::styled(label, Style::new().fg(Color::White)),
+            );
         });
     frame.render_widget(canvas, inner);
+}
+
+/// The map's scale bar for about `metres` across: the nearest lower round length (1, 2 or 5
+/// times a power of ten) and its label.
+fn scale_bar(metres: f64) -> (f64, String) {
+    let m = metres.max(0.1);
+    let p = 10f64.powf(m.log10().floor());
+    let len = [5.0, 2.0, 1.0]
+        .into_iter()
+        .map(|k| k * p)
+        .find(|&l| l <= m)
+        .unwrap_or(p);
+    (len, format!("{len} m"))
 }
 
 /// The picture's letters are a few pixels across, far below a cell: the heading marks (when a
@@ -324,15 +391,8 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let step = app.step.min(p.path.len().saturating_sub(1));
     let vp = p.path[step];
     let place = scene.region_of(vp).map_or("", |r| r.kind.as_str());
-    let title = format!(
-        " panorama · step {}/{} · {} · {place} ",
-        step + 1,
-        p.path.len(),
-        scene.viewpoints[vp].id
-    );
-    let block = Block::default().borders(Borders::ALL).title(title);
+    let block = Block::default().borders(Borders::ALL);
     let inner = block.inner(area);
-    frame.render_widget(block, area);
     let [img, caption] = Layout::vertical([Constraint::Min(1), Constraint::Length(1)]).areas(inner);
     // The picture keeps its aspect. When the panel is tall enough for twice the height,
     // only the half facing forward (90° either side) is drawn, twice as large.
@@ -343,8 +403,28 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let full_rows = (img.width as u32 * ih) / (iw * 2).max(1);
     // One line stays for the objects in words; the half view may be squashed by a fifth.
     let room = img.height.saturating_sub(1) as u32;
-    let half = full_rows > 0 && 8 * full_rows <= 5 * room;
+    // The direction taken from here, when it lies behind (outside the forward half), turns
+    // the full 360° on: the step's choice is never out of the picture.
+    let behind = p.taken(scene, step).is_some_and(|k| {
+        crate::sim::candidates_at(scene, vp, p.headings[step])
+            .get(k)
+            .is_some_and(|c| c.rel_heading.abs() > std::f64::consts::FRAC_PI_2)
+    });
+    let half = !app.all_around && !behind && full_rows > 0 && 8 * full_rows <= 5 * room;
     let rows = if half { 2 * full_rows } else { full_rows }.clamp(1, room.max(1)) as u16;
+    let title = format!(
+        " panorama · step {}/{} · {}{}{} · {} ",
+        step + 1,
+        p.path.len(),
+        p.place_name(vp),
+        if place.is_empty() { "" } else { " · " },
+        place,
+        match half {
+            true => format!("forward half ({}: 360°)", app.keys.label(Intent::Around)),
+            false => "360°".to_string(),
+        }
+    );
+    frame.render_widget(block.title(title), area);
     let img_rect = Rect {
         height: rows.min(img.height),
         ..img
@@ -479,9 +559,13 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 s.entropy
             ))];
             for &i in order.iter().take(4) {
-                let name = match nodes.get(i) {
-                    Some(&v) => scene.viewpoints[v].id.chars().take(8).collect::<String>(),
-                    None => "STOP".to_string(),
+                // The ring and number the map draws it with, and its room when known.
+                let name = match (nodes.get(i), nodes.get(i).and_then(|&v| p.place(v))) {
+                    (Some(&v), Some(k)) => match scene.region_of(v) {
+                        Some(r) => format!("○{k} {}", r.kind),
+                        None => format!("○{k}"),
+                    },
+                    _ => "STOP".to_string(),
                 };
                 let style = if i == s.action {
                     Style::new().fg(Color::Yellow).add_modifier(Modifier::BOLD)
@@ -681,11 +765,11 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     // Labels, truth and base share braille cells where they agree; the legend tells them
     // apart, and each name carries its latest value (the curve's reading in words).
     let line = |what: &str, which: Series, d| curve(what, colour(which, tc), d);
-    let mut series = vec![
-        line("SR by feedback", Series::Labels, &fb),
-        line("SR by ground truth", Series::Truth, &truth),
-        line("base SR (gt)", Series::Base, &base),
-    ];
+    let mut series = vec![line("SR by feedback", Series::Labels, &fb)];
+    if !view.truth_hidden {
+        series.push(line("SR by ground truth", Series::Truth, &truth));
+        series.push(line("base SR (gt)", Series::Base, &base));
+    }
     if !by_predictor.is_empty() {
         series.push(line("SR by predictor", Series::Predictor, &by_predictor));
     }
@@ -739,17 +823,24 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
             n => format!("labels    {} (+{n} by predictor)", view.labelled),
         }),
         Line::from(format!("SR (fb)   {}", pct(view.feedback_sr))),
-        Line::from(format!("SR (gt)   {}", pct(view.ground_truth_sr))),
-        Line::from(format!("base SR   {}", pct(view.base_sr))),
+        Line::from(match view.truth_hidden {
+            true => "SR (gt)   at the end".to_string(),
+            false => format!("SR (gt)   {}", pct(view.ground_truth_sr)),
+        }),
+        Line::from(match view.truth_hidden {
+            true => "base SR   at the end".to_string(),
+            false => format!("base SR   {}", pct(view.base_sr)),
+        }),
         Line::from(format!(
             "update    {}",
             view.last_update_us
                 .map_or("-".into(), |u| format!("{u:.0} µs"))
         )),
-        Line::from(format!(
-            "L1 change {:+.5}",
-            change.values.last().copied().unwrap_or(0.0)
-        )),
+        // What the learner did with the last answer (the chart has the change since the start).
+        Line::from(match &view.last_answer {
+            Some(a) => format!("learner   {}", a.effect().replace("weights L1 ", "")),
+            None => "learner   -".to_string(),
+        }),
     ];
     frame.render_widget(
         Paragraph::new(text).block(Block::default().borders(Borders::ALL).title(" so far ")),
@@ -781,7 +872,7 @@ fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
     } else if let Some(view) = &app.view {
         // After an answer, what the predictor had guessed (never before, unless asked).
         let text = match (&view.last_answer, &view.last_event) {
-            (Some(a), _) => Some(a.describe()),
+            (Some(a), _) => Some(a.describe(app.annotator.as_deref())),
             (None, e) => e.clone(),
         };
         if let Some(t) = text {

@@ -74,6 +74,7 @@ fn state_json(view: &View) -> serde_json::Value {
         "feedback_sr": view.feedback_sr,
         "sr": view.ground_truth_sr,
         "base_sr": view.base_sr,
+        "truth_hidden": view.truth_hidden,
     })
 }
 

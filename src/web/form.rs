@@ -40,6 +40,9 @@ pub struct CreateRequest {
     pub episodes: Option<String>,
     #[serde(default, deserialize_with = "text_or_number")]
     pub seed: Option<String>,
+    /// Ground truth shown while labelling: the form's checkbox sends `on`, the API `true`.
+    #[serde(default, deserialize_with = "text_or_number")]
+    pub show_truth: Option<String>,
     /// The learner settings given, by their names in [`crate::learn::LEARNER_SETTINGS`].
     #[serde(flatten)]
     pub learner: std::collections::BTreeMap<String, Text>,
@@ -94,6 +97,16 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
         episodes: field(&req.episodes, "episodes")?,
         checkpoint_every: None,
         trajectories: None,
+        show_truth: match text(&req.show_truth).as_deref() {
+            None | Some("false" | "off" | "0") => false,
+            Some("true" | "on" | "1") => true,
+            Some(other) => {
+                return Err(ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    format!("show_truth `{other}`: expected true or false"),
+                ));
+            }
+        },
     })
 }
 

@@ -18,6 +18,7 @@ pub(super) struct Row {
     pub(super) episodes: usize,
     pub(super) feedback_sr: Option<f64>,
     pub(super) sr: Option<f64>,
+    pub(super) truth_hidden: bool,
 }
 
 impl Row {
@@ -25,7 +26,7 @@ impl Row {
         pct(self.feedback_sr)
     }
     pub(super) fn sr_text(&self) -> String {
-        pct(self.sr)
+        super::pages::truth_text(self.truth_hidden, self.sr)
     }
 }
 
@@ -40,6 +41,7 @@ pub(super) fn listing(
                 let s = files.summary();
                 Row {
                     sr: s.metrics.as_ref().map(|m| m.sr),
+                    truth_hidden: s.truth_hidden,
                     name: s.name,
                     world: s.world,
                     split: s.split,

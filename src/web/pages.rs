@@ -154,6 +154,8 @@ struct SessionPage {
     steps: Vec<StepRow>,
     last_step: usize,
     reveal: bool,
+    /// The goal was shown on this page, now or before it was hidden again.
+    revealed: bool,
     goal_text: String,
     maps: String,
     sr_chart: String,
@@ -171,20 +173,36 @@ struct SessionPage {
     labels: String,
     /// What memory did in this episode, in words.
     memory: Vec<String>,
+    /// The success rule in words (and what the scan does not know).
+    rule: String,
 }
 
-fn charts(c: &SessionCurves) -> (String, String) {
+/// What a page says where ground truth is withheld.
+pub(super) const TRUTH_LATER: &str = "shown once every episode is answered (the session was \
+     created without show-truth, so no chart tells an answer was wrong)";
+
+/// A ground-truth figure, or when it shows while it is withheld.
+pub(super) fn truth_text(hidden: bool, v: Option<f64>) -> String {
+    match hidden {
+        true => "at the end".to_string(),
+        false => pct(v),
+    }
+}
+
+/// The charts; without the truth and base series while ground truth is withheld.
+fn charts(c: &SessionCurves, truth_hidden: bool) -> (String, String) {
     // Each legend entry carries the latest value, so the chart's reading is in words too.
     let named = |what: &str, v: &[Option<f64>]| match v.iter().rev().flatten().next() {
         Some(x) => format!("{what} {x:.1}"),
         None => what.to_string(),
     };
     let some = |v: &[f64]| v.iter().map(|&x| Some(x)).collect::<Vec<_>>();
-    let mut raw: Vec<(&str, &str, Vec<Option<f64>>)> = vec![
-        ("s-fb", "labels", c.curves.cumulative_feedback_sr.clone()),
-        ("s-gt", "truth", some(&c.curves.cumulative_sr)),
-        ("s-base", "base", some(&c.curves.cumulative_base_sr)),
-    ];
+    let mut raw: Vec<(&str, &str, Vec<Option<f64>>)> =
+        vec![("s-fb", "labels", c.curves.cumulative_feedback_sr.clone())];
+    if !truth_hidden {
+        raw.push(("s-gt", "truth", some(&c.curves.cumulative_sr)));
+        raw.push(("s-base", "base", some(&c.curves.cumulative_base_sr)));
+    }
     if c.cumulative_predictor_sr.iter().any(Option::is_some) {
         raw.push(("s-pred", "predictor", c.cumulative_predictor_sr.clone()));
     }
@@ -211,11 +229,29 @@ pub struct PageQuery {
     reveal: Option<u8>,
 }
 
+/// The annotator name the page's script keeps in the `feedtta_annotator` cookie.
+pub(super) fn cookie_annotator(headers: &axum::http::HeaderMap) -> Option<String> {
+    headers
+        .get_all(axum::http::header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .find_map(|c| c.trim().strip_prefix("feedtta_annotator="))
+        .and_then(|v| {
+            form_urlencoded::parse(format!("n={v}").as_bytes())
+                .next()
+                .map(|(_, n)| n.trim().to_string())
+        })
+        .filter(|n| !n.is_empty() && crate::session::validate_label("annotator", n).is_ok())
+}
+
 pub async fn session_show(
     State(state): State<Shared>,
     Path(name): Path<String>,
     Query(q): Query<PageQuery>,
+    headers: axum::http::HeaderMap,
 ) -> Result<Response, ApiError> {
+    let me = cookie_annotator(&headers);
     let live = match live(&state, &name).await {
         Ok(l) => l,
         // A person opened this page: a line of text, not the API's JSON.
@@ -225,9 +261,11 @@ pub async fn session_show(
         }
     };
     let view = live.snapshot().view;
+    // 1: the goal shown; 2: hidden again after showing (the answer still records it).
     let reveal = q.reveal == Some(1);
+    let revealed = matches!(q.reveal, Some(1 | 2));
     let world = Arc::clone(live.world());
-    let (sr_chart, l1_chart) = charts(&view.curves);
+    let (sr_chart, l1_chart) = charts(&view.curves, view.truth_hidden);
     let (answered, episodes) = view.progress;
     let mut page = SessionPage {
         name: view.session.clone(),
@@ -245,13 +283,14 @@ pub async fn session_show(
         steps: Vec::new(),
         last_step: 0,
         reveal,
+        revealed,
         goal_text: String::new(),
         maps: String::new(),
         sr_chart,
         l1_chart,
         feedback_sr: pct(view.feedback_sr),
-        sr: pct(view.ground_truth_sr),
-        base_sr: pct(view.base_sr),
+        sr: truth_text(view.truth_hidden, view.ground_truth_sr),
+        base_sr: truth_text(view.truth_hidden, view.base_sr),
         last_update: view
             .last_update_us
             .map_or("–".into(), |u| format!("{:.2} ms", u / 1e3)),
@@ -259,7 +298,7 @@ pub async fn session_show(
         busy: view.predictor_busy,
         // After an answer, what the predictor had guessed for it.
         last_event: match &view.last_answer {
-            Some(a) => a.describe(),
+            Some(a) => format!("{} · learner: {}", a.describe(me.as_deref()), a.effect()),
             None => view.last_event.clone().unwrap_or_default(),
         },
         guess: None,
@@ -268,6 +307,7 @@ pub async fn session_show(
             n => format!("{} (+{n} by the predictor)", view.labelled),
         },
         memory: Vec::new(),
+        rule: String::new(),
     };
     if let Some(p) = &view.pending {
         let scene = &world.scenes[p.scene];
@@ -281,10 +321,18 @@ pub async fn session_show(
             .filter_map(|t| p.frontier_at(t).map(|(f, q)| (t, f, q)))
             .collect();
         page.maps = svg::episode_maps(scene, &p.path, &p.expert, p.goal, reveal, &frontiers);
-        page.goal_text = match &p.goal_object {
-            Some(o) => format!("goal: the {o}, seen from {}", scene.viewpoints[p.goal].id),
-            None => format!("goal: viewpoint {}", scene.viewpoints[p.goal].id),
+        let goal_at = match p.place(p.goal) {
+            Some(k) => format!("place {k} (G on the map)"),
+            None => "G on the map".to_string(),
         };
+        page.goal_text = match &p.goal_object {
+            Some(o) => format!("goal: the {o}, seen from {goal_at}"),
+            None => format!("goal: {goal_at}"),
+        };
+        page.rule = p.rule.to_string();
+        if !p.rooms_known {
+            page.rule += &format!(" · {}", crate::session::ROOMS_UNKNOWN);
+        }
         let uncertain = p.uncertain_step();
         let in_view: Vec<InView> = (0..p.path.len())
             .map(|t| InView::at(scene, p.path[t], p.headings.get(t).copied().unwrap_or(0.0)))
@@ -311,7 +359,7 @@ pub async fn session_show(
             .collect();
         page.steps = (0..p.path.len())
             .map(|t| {
-                let here = &scene.viewpoints[p.path[t]].id;
+                let here = p.place_name(p.path[t]);
                 let label = match p.decision_at(t).map(|d| (d, &p.steps[d])) {
                     Some((d, s)) => {
                         let chosen = match p.frontiers.get(d) {
@@ -320,7 +368,7 @@ pub async fn session_show(
                                 "frontier {} of {} ({})",
                                 s.action + 1,
                                 f.len(),
-                                f.get(s.action).map_or("?", |&v| scene.viewpoints[v].id.as_str())
+                                f.get(s.action).map_or("?".to_string(), |&v| p.place_name(v))
                             ),
                             None => format!("direction {}", s.action + 1),
                         };
@@ -422,13 +470,23 @@ pub async fn summary_show(
             ),
         ),
         ("feedback SR".to_string(), pct(s.feedback_sr)),
-        ("adapted (ground truth)".to_string(), metric(&s.metrics)),
-        ("base policy".to_string(), metric(&s.base_metrics)),
     ];
+    if s.truth_hidden {
+        lines.push(("ground truth".to_string(), TRUTH_LATER.to_string()));
+    } else {
+        lines.push(("adapted (ground truth)".to_string(), metric(&s.metrics)));
+        lines.push(("base policy".to_string(), metric(&s.base_metrics)));
+    }
     if let Some(r) = &s.rates {
         lines.push((
             "adaptation".to_string(),
-            format!("ASR {}  PSR {}  CSR {}", pct(r.asr), pct(r.psr), pct(r.csr)),
+            format!(
+                "ASR {}  PSR {}  CSR {} (PSR: the base policy's failures the adapted one \
+                 turned into successes; CSR: its successes kept; ASR: their mean)",
+                pct(r.asr),
+                pct(r.psr),
+                pct(r.csr)
+            ),
         ));
     }
     if let Some(a) = &s.annotator {
@@ -449,7 +507,7 @@ pub async fn summary_show(
             .into_iter()
             .map(|(k, v)| (k.to_string(), v)),
     );
-    let (sr_chart, l1_chart) = charts(&s.curves);
+    let (sr_chart, l1_chart) = charts(&s.curves, s.truth_hidden);
     // A line needs two points: one bin is said in words only.
     let house_chart = match s.house_curve.bins.len() {
         0 | 1 => String::new(),
@@ -567,6 +625,7 @@ mod tests {
                     episodes: 2,
                     feedback_sr: None,
                     sr: None,
+                    truth_hidden: false,
                 }),
                 Err(evil.into()),
             ],

@@ -272,6 +272,21 @@ pub enum Goal {
     Object { object: usize, obj_id: String },
 }
 
+impl Goal {
+    /// The success rule in words, as the person labelling is told it
+    /// ([`crate::metrics::score_episode`] is the rule itself).
+    pub fn rule(&self) -> &'static str {
+        match self {
+            Goal::Viewpoint => {
+                "success = the agent stops within 3 m (walking) of where the instruction ends"
+            }
+            Goal::Object { .. } => {
+                "success = the agent stops where the object the instruction names is in view"
+            }
+        }
+    }
+}
+
 /// How an instruction is phrased.
 #[derive(Debug, Copy, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

@@ -42,6 +42,13 @@ fn session(name: &str, episodes: usize) -> Session {
 fn view_of(s: &Session) -> View {
     let mut v = View::of(s);
     v.last_update_us = v.last_update_us.map(|_| 123.0);
+    // The pace is wall-clock time: fixed, as the update time is.
+    v.pace.elapsed_ms = 90_000 * (v.pace.labels + v.pace.skips) as u64;
+    v.pace.per_hour = v.pace.per_hour.map(|_| 40.0);
+    v.pace.eta_ms = v
+        .pace
+        .per_hour
+        .map(|r| (v.pace.to_ask as f64 / r * 3.6e6) as u64);
     v
 }
 

@@ -187,6 +187,98 @@ impl PendingView {
     }
 }
 
+/// How the labelling goes: a person's answers (labels and skips apart), the time spent on
+/// them, the recent pace and when the asking ends at that pace.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pace {
+    pub labels: usize,
+    pub skips: usize,
+    /// Time on the answers in effect: each from shown to answered, at most
+    /// [`Pace::AWAY_MS`] (a break is not labelling).
+    pub elapsed_ms: u64,
+    /// A person's answers per hour over the last [`Pace::RECENT`].
+    pub per_hour: Option<f64>,
+    /// Episodes still to be asked: the budget's rest, or the stream's.
+    pub to_ask: usize,
+    /// `to_ask` at `per_hour`.
+    pub eta_ms: Option<u64>,
+}
+
+impl Pace {
+    /// Longer on one episode than this counts as a break.
+    pub const AWAY_MS: u64 = 5 * 60 * 1000;
+    /// Answers the pace is measured over.
+    pub const RECENT: usize = 20;
+
+    /// `13 labels, 2 skips · 14 min · 55 an hour · about 2 h 10 min for the 120 left`.
+    pub fn describe(&self) -> String {
+        let plural =
+            |n: usize, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
+        let mut out = format!(
+            "{}, {}",
+            plural(self.labels, "label", "labels"),
+            plural(self.skips, "skip", "skips")
+        );
+        if self.labels + self.skips > 0 {
+            out += &format!(" · {}", duration(self.elapsed_ms));
+        }
+        if let Some(r) = self.per_hour {
+            out += &format!(" · {r:.0} an hour");
+        }
+        match self.eta_ms {
+            Some(ms) if self.to_ask > 0 => {
+                out += &format!(" · about {} for the {} left", duration(ms), self.to_ask)
+            }
+            _ => {}
+        }
+        out
+    }
+}
+
+/// `45 s`, `14 min`, `2 h 10 min`.
+pub fn duration(ms: u64) -> String {
+    let s = ms / 1000;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min", s / 60),
+        _ => format!("{} h {} min", s / 3600, s % 3600 / 60),
+    }
+}
+
+impl Pace {
+    fn of(session: &Session) -> Pace {
+        let person: Vec<(&super::Event, &super::EpisodeRecord)> = session
+            .answers()
+            .filter(|e| !e.is_auto())
+            .filter_map(|e| Some((e, e.record.as_deref()?)))
+            .collect();
+        let times: Vec<u64> = person
+            .iter()
+            .map(|(e, r)| e.time_ms.saturating_sub(r.shown_ms).min(Pace::AWAY_MS))
+            .collect();
+        let labels = person.iter().filter(|(_, r)| r.feedback.is_some()).count();
+        let skips = person.len() - labels;
+        let recent = &times[times.len().saturating_sub(Pace::RECENT)..];
+        let recent_ms: u64 = recent.iter().sum();
+        let per_hour = (recent.len() >= 2 && recent_ms > 0)
+            .then(|| recent.len() as f64 * 3_600_000.0 / recent_ms as f64);
+        let (answered, total) = session.progress();
+        let left = total - answered.min(total);
+        let to_ask = match session.config().learner.labels.budget {
+            Some(b) => b.saturating_sub(person.len()).min(left),
+            None => left,
+        };
+        Pace {
+            labels,
+            skips,
+            elapsed_ms: times.iter().sum(),
+            per_hour,
+            to_ask,
+            eta_ms: per_hour.map(|r| (to_ask as f64 / r * 3_600_000.0) as u64),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct View {
     pub session: String,
@@ -195,6 +287,7 @@ pub struct View {
     pub learner: String,
     /// (answered, stream length).
     pub progress: (usize, usize),
+    pub pace: Pace,
     /// The sequence number the next event gets (an undo names it).
     pub next_seq: u64,
     pub can_undo: bool,
@@ -343,6 +436,7 @@ impl View {
             split: config.split,
             learner: config.learner.describe(),
             progress: session.progress(),
+            pace: Pace::of(session),
             next_seq: session.next_seq(),
             // Undo reverts a person's answer (the predictor's go with it).
             can_undo: person.is_some(),
@@ -385,4 +479,29 @@ pub fn memory_lines(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pace_says_labels_and_skips_apart_and_when_the_asking_ends() {
+        let mut p = Pace {
+            labels: 13,
+            skips: 1,
+            elapsed_ms: 14 * 60_000 + 5_000,
+            per_hour: Some(55.0),
+            to_ask: 120,
+            eta_ms: Some(120 * 3_600_000 / 55),
+        };
+        assert_eq!(
+            p.describe(),
+            "13 labels, 1 skip · 14 min · 55 an hour · about 2 h 10 min for the 120 left"
+        );
+        p.to_ask = 0;
+        assert_eq!(p.describe(), "13 labels, 1 skip · 14 min · 55 an hour");
+        assert_eq!(duration(59_999), "59 s");
+        assert_eq!(duration(3_600_000), "1 h 0 min");
+    }
 }

@@ -150,7 +150,10 @@ fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: R
         Gauge::default()
             .gauge_style(Style::new().fg(Color::Cyan).bg(Color::Black))
             .ratio(ratio.clamp(0.0, 1.0))
-            .label(format!("{done} / {total} answered")),
+            .label(format!(
+                "{done} / {total} answered · {}",
+                view.pace.describe()
+            )),
         gauge,
     );
 }

@@ -175,6 +175,8 @@ struct SessionPage {
     memory: Vec<String>,
     /// The success rule in words (and what the scan does not know).
     rule: String,
+    /// Labels and skips, time, pace and what is left ([`crate::session::Pace`]).
+    pace: String,
 }
 
 /// What a page says where ground truth is withheld.
@@ -308,6 +310,7 @@ pub async fn session_show(
         },
         memory: Vec::new(),
         rule: String::new(),
+        pace: view.pace.describe(),
     };
     if let Some(p) = &view.pending {
         let scene = &world.scenes[p.scene];

@@ -911,3 +911,89 @@ fn ground_truth_is_withheld_until_the_session_ends_unless_shown() {
     assert!(!end.truth_hidden && end.metrics.is_some(), "{end:?}");
     assert_eq!(end.curves.curves.cumulative_sr.len(), 3);
 }
+
+/// Issue 26: changing an earlier label is one logged event; the learner is rebuilt from the
+/// state before it, and the session is digest-equal to one that had the new answer from the
+/// start (parameters, the pending episode, the curves), also after reopening and replay.
+#[test]
+fn changing_an_earlier_label_equals_having_given_it_from_the_start() {
+    let changed_dir = tmp("relabel-changed");
+    let mut changed = Session::create(&changed_dir, &settings(8, 2, 5)).unwrap();
+    run(&mut changed, "success\nfail\nskip\nfail\nsuccess\n");
+    let direct_dir = tmp("relabel-direct");
+    let mut direct = Session::create(&direct_dir, &settings(8, 2, 5)).unwrap();
+    run(&mut direct, "success\nsuccess\nskip\nfail\nsuccess\n");
+    assert_ne!(changed.params_digest(), direct.params_digest());
+    let lines = |d: &Path| {
+        std::fs::read_to_string(d.join(EVENTS_FILE))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    let before = lines(&changed_dir);
+    let relabel = |s: &mut Session, target: u64, feedback| {
+        let seq = s.next_seq();
+        s.apply(Command::Relabel {
+            seq,
+            target,
+            feedback,
+            annotator: Some("test".into()),
+        })
+        .cloned()
+    };
+    let e = relabel(&mut changed, 2, Some(Feedback::Success)).unwrap();
+    assert_eq!(e.action, Action::Relabel);
+    assert_eq!(e.redo.len(), 4, "the changed answer and the 3 after it");
+    assert_eq!(lines(&changed_dir), before + 1, "one logged event");
+    assert_eq!(changed.params_digest(), direct.params_digest());
+    let pending = |s: &Session| s.pending().map(|p| p.trajectory_digest.clone());
+    assert_eq!(pending(&changed), pending(&direct));
+    let feedback = |s: &Session| s.summary().curves.curves.cumulative_feedback_sr;
+    assert_eq!(feedback(&changed), feedback(&direct));
+    let weights = |s: &Session| s.summary().curves.curves.weight_l1;
+    assert_eq!(weights(&changed), weights(&direct));
+    let view = feedtta::session::View::of(&changed);
+    let said = view.last_event.unwrap();
+    assert!(
+        said.contains("changed test's fail on") && said.contains("to success"),
+        "{said}"
+    );
+    assert!(said.contains("3 later answers applied again"), "{said}");
+    // Only a person's answer in effect can be changed, and only at the event shown.
+    assert!(matches!(
+        relabel(&mut changed, 99, None),
+        Err(SessionError::NotAnAnswer(99))
+    ));
+    let stale = changed.apply(Command::Relabel {
+        seq: 3,
+        target: 1,
+        feedback: None,
+        annotator: None,
+    });
+    assert!(matches!(stale, Err(SessionError::StaleUndo { .. })));
+    // It reopens, replays and undoes like any other event.
+    let digest = changed.params_digest();
+    drop(changed);
+    let mut reopened = Session::open(&changed_dir).unwrap();
+    assert_eq!(reopened.params_digest(), digest);
+    let r = replay(&changed_dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(
+        (r.final_params_digest.as_str(), r.relabels),
+        (digest.as_str(), 1)
+    );
+    run(&mut reopened, "fail\nundo\n");
+    run(&mut direct, "fail\nundo\n");
+    assert_eq!(reopened.params_digest(), direct.params_digest());
+    run(&mut reopened, "undo\n");
+    run(&mut direct, "undo\n");
+    assert_eq!(reopened.params_digest(), direct.params_digest());
+    // A second change, of an answer a relabel made again.
+    let e = relabel(&mut reopened, 3, Some(Feedback::Fail)).unwrap();
+    assert_eq!(e.redo.len(), 2);
+    let other_dir = tmp("relabel-other");
+    let mut other = Session::create(&other_dir, &settings(8, 2, 5)).unwrap();
+    run(&mut other, "success\nsuccess\nfail\nfail\n");
+    assert_eq!(reopened.params_digest(), other.params_digest());
+    let r = replay(&changed_dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, other.params_digest());
+}

@@ -21,6 +21,8 @@ pub enum SessionError {
     ChosenToAsk(EpisodeRef),
     #[error("nothing to undo")]
     NothingToUndo,
+    #[error("event {0} is not a person's answer in effect: only those can be changed")]
+    NotAnAnswer(u64),
     #[error(
         "the predictor is still answering the episodes it was not asked about ({answered} of {total} answered); the next one for a person comes when it is done"
     )]

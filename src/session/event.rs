@@ -47,6 +47,18 @@ pub enum Command {
     /// after it; its episode is pending again. `seq` is the sequence number the issuer saw as
     /// next ([`Session::next_seq`]).
     Undo { seq: u64, annotator: Option<String> },
+    /// Change a person's earlier answer (event `target`, still in effect) to `feedback`
+    /// (`None`: a skip). The learner is rebuilt from the state before it: that episode is
+    /// answered anew, then every later answer is applied again as it was given (a person's
+    /// label stays theirs, the predictor answers its own again), all in one logged event.
+    /// The result equals a session that had the new answer from the start. `seq` is the
+    /// sequence number the issuer saw as next.
+    Relabel {
+        seq: u64,
+        target: u64,
+        feedback: Option<Feedback>,
+        annotator: Option<String>,
+    },
     /// An episode the session chose not to ask about (`--budget`, `--query`): the learner
     /// labels it itself (`--self-label`) or passes it, logged with annotator [`PREDICTOR`].
     /// The session issues these itself right after the episode is rolled out; one for an
@@ -61,7 +73,12 @@ pub const PREDICTOR: &str = "predictor";
 impl Event {
     /// Whether the session logged this for an episode it did not ask about.
     pub fn is_auto(&self) -> bool {
-        self.action != Action::Undo && self.annotator.as_deref() == Some(PREDICTOR)
+        self.is_answer() && self.annotator.as_deref() == Some(PREDICTOR)
+    }
+
+    /// Whether this answers an episode (not an undo or a relabel, which change answers).
+    pub fn is_answer(&self) -> bool {
+        !matches!(self.action, Action::Undo | Action::Relabel)
     }
 
     /// Whether every number the event carries is finite (JSON can hold no other).
@@ -92,7 +109,7 @@ impl Command {
             Command::Feedback { episode, .. }
             | Command::Skip { episode, .. }
             | Command::Auto { episode } => episode.seq,
-            Command::Undo { seq, .. } => *seq,
+            Command::Undo { seq, .. } | Command::Relabel { seq, .. } => *seq,
         }
     }
 
@@ -101,7 +118,8 @@ impl Command {
         match self {
             Command::Feedback { annotator, .. }
             | Command::Skip { annotator, .. }
-            | Command::Undo { annotator, .. } => annotator.as_deref(),
+            | Command::Undo { annotator, .. }
+            | Command::Relabel { annotator, .. } => annotator.as_deref(),
             Command::Auto { .. } => Some(PREDICTOR),
         }
     }
@@ -121,6 +139,13 @@ impl Command {
             // The learner chose the action: any answer from the predictor.
             Command::Auto { episode } => (event.episode_id == episode.id, event.is_auto()),
             Command::Undo { .. } => (true, event.action == Action::Undo),
+            Command::Relabel {
+                target, feedback, ..
+            } => (
+                event.undone == Some(*target),
+                event.action == Action::Relabel
+                    && event.redo.first().map(|e| e.action.feedback()) == Some(*feedback),
+            ),
         };
         event.seq == self.seq() && same_action && same_episode
     }
@@ -132,6 +157,14 @@ impl Command {
         if event.action == Action::Undo {
             return Some(Command::Undo {
                 seq: event.seq,
+                annotator,
+            });
+        }
+        if event.action == Action::Relabel {
+            return Some(Command::Relabel {
+                seq: event.seq,
+                target: event.undone?,
+                feedback: event.redo.first()?.action.feedback(),
                 annotator,
             });
         }
@@ -158,6 +191,8 @@ pub enum Action {
     Fail,
     Skip,
     Undo,
+    /// A person's earlier answer changed ([`Command::Relabel`]).
+    Relabel,
 }
 
 impl Action {
@@ -172,7 +207,7 @@ impl Action {
         match self {
             Action::Success => Some(Feedback::Success),
             Action::Fail => Some(Feedback::Fail),
-            Action::Skip | Action::Undo => None,
+            Action::Skip | Action::Undo | Action::Relabel => None,
         }
     }
 }
@@ -192,7 +227,7 @@ pub struct Event {
     pub episode_id: String,
     /// Digest of the parameters after the event.
     pub params_digest: String,
-    /// For an undo: the event it reverted.
+    /// For an undo: the event it reverted; for a relabel, the answer it changed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub undone: Option<u64>,
     /// For an answer: the episode as it was shown and answered.
@@ -202,6 +237,28 @@ pub struct Event {
     /// gets this event back, also after a restart. Not part of any digest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub client: Option<String>,
+    /// For a relabel: the answers it made anew, the changed one first, then each later one
+    /// applied again (each keeps its own `seq`, annotator and time). They replace the answers
+    /// in effect from the changed one on ([`Slot`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub redo: Vec<Event>,
+}
+
+/// Where an answer in effect is: a logged answer event (`redo: None`), or answer `k` a
+/// relabel event re-made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Slot {
+    pub event: usize,
+    pub redo: Option<usize>,
+}
+
+impl Slot {
+    pub fn of(self, events: &[Event]) -> &Event {
+        match self.redo {
+            None => &events[self.event],
+            Some(k) => &events[self.event].redo[k],
+        }
+    }
 }
 
 /// One step of a rollout as the policy saw it.
@@ -300,27 +357,25 @@ pub fn iso8601(ms: u64) -> String {
 /// The events in effect: indices (into `events`) of the answers not undone, in order. Checks
 /// the log's structure: each answer is for the next stream position, each undo reverts the
 /// last answer in effect.
-pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionError> {
-    let mut stack: Vec<usize> = Vec::new();
+pub fn effective(events: &[Event], path: &Path) -> Result<Vec<Slot>, SessionError> {
+    let mut stack: Vec<Slot> = Vec::new();
     for (i, e) in events.iter().enumerate() {
         let corrupt = |reason: String| SessionError::Corrupt {
             path: path.to_path_buf(),
             line: i + 1,
             reason,
         };
+        let at = |d: usize| stack[d].of(events);
         match e.action {
             Action::Undo => {
                 // An undo reverts a person's answer and the predictor's answers after it.
                 let mut depth = stack.len();
-                while depth > 0
-                    && events[stack[depth - 1]].is_auto()
-                    && Some(events[stack[depth - 1]].seq) != e.undone
-                {
+                while depth > 0 && at(depth - 1).is_auto() && Some(at(depth - 1).seq) != e.undone {
                     depth -= 1;
                 }
                 let top = depth
                     .checked_sub(1)
-                    .map(|d| events[stack[d]].seq)
+                    .map(|d| at(d).seq)
                     .ok_or_else(|| corrupt("undo with no answer in effect".into()))?;
                 if e.undone != Some(top) {
                     return Err(corrupt(format!(
@@ -329,6 +384,46 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionErr
                     )));
                 }
                 stack.truncate(depth - 1);
+            }
+            Action::Relabel => {
+                let d = (0..stack.len())
+                    .find(|&d| Some(at(d).seq) == e.undone && !at(d).is_auto())
+                    .ok_or_else(|| {
+                        corrupt(format!(
+                            "relabel changes event {:?}, which is no person's answer in effect",
+                            e.undone
+                        ))
+                    })?;
+                if e.redo.len() != stack.len() - d {
+                    return Err(corrupt(format!(
+                        "relabel re-makes {} answers, but {} were in effect from event {:?} on",
+                        e.redo.len(),
+                        stack.len() - d,
+                        e.undone
+                    )));
+                }
+                for (k, r) in e.redo.iter().enumerate() {
+                    let old = at(d + k);
+                    let ok = r.seq == old.seq
+                        && r.index == old.index
+                        && r.is_answer()
+                        && r.is_auto() == old.is_auto()
+                        && r.record
+                            .as_ref()
+                            .is_some_and(|x| x.feedback == r.action.feedback());
+                    if !ok {
+                        return Err(corrupt(format!(
+                            "relabel's answer {} does not stand for event {}",
+                            k + 1,
+                            old.seq
+                        )));
+                    }
+                }
+                stack.truncate(d);
+                stack.extend((0..e.redo.len()).map(|k| Slot {
+                    event: i,
+                    redo: Some(k),
+                }));
             }
             action => {
                 let Some(r) = &e.record else {
@@ -344,7 +439,10 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<usize>, SessionErr
                 if r.feedback != action.feedback() {
                     return Err(corrupt("action and recorded feedback disagree".into()));
                 }
-                stack.push(i);
+                stack.push(Slot {
+                    event: i,
+                    redo: None,
+                });
             }
         }
     }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use super::{
-    CONFIG_FILE, EVENTS_FILE, Event, SessionConfig, SessionError, Summary, effective, store,
+    CONFIG_FILE, EVENTS_FILE, Event, SessionConfig, SessionError, Slot, Summary, effective, store,
 };
 use crate::eval::{ResultEntry, parse_results};
 use crate::policy::Model;
@@ -19,7 +19,7 @@ pub struct SessionFiles {
     pub dir: PathBuf,
     pub config: SessionConfig,
     pub events: Vec<Event>,
-    pub stack: Vec<usize>,
+    pub stack: Vec<Slot>,
     /// Bytes of a torn (or still being written) final line.
     pub torn: Option<usize>,
 }
@@ -43,7 +43,7 @@ impl SessionFiles {
     }
 
     pub fn answers(&self) -> impl Iterator<Item = &Event> + '_ {
-        self.stack.iter().map(|&i| &self.events[i])
+        self.stack.iter().map(|s| s.of(&self.events))
     }
 }
 

@@ -50,7 +50,7 @@ pub use config::{
 };
 pub use error::SessionError;
 pub use event::{
-    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, StepRecord, TruthRecord,
+    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, Slot, StepRecord, TruthRecord,
     UpdateRecord, effective, iso8601, now_ms,
 };
 pub use files::{SessionFiles, list};
@@ -60,7 +60,7 @@ pub use report::{
 };
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
-pub use view::{Ending, LastAnswer, Pace, PendingView, ROOMS_UNKNOWN, View};
+pub use view::{Ending, HistoryEntry, LastAnswer, Pace, PendingView, ROOMS_UNKNOWN, View};
 pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapshot, Worker};
 
 use crate::eval::ResultEntry;
@@ -142,7 +142,7 @@ pub struct Session {
     initial: OnlineState,
     events: Vec<Event>,
     /// Indices into `events` of the answers in effect.
-    stack: Vec<usize>,
+    stack: Vec<Slot>,
     pending: Option<Pending>,
     /// (depth, top, state): the state with `depth` answers in effect, the last being event
     /// `top`, taken just before the next answer was applied.
@@ -340,7 +340,11 @@ impl Session {
     }
 
     fn top_at(&self, depth: usize) -> Option<u64> {
-        depth.checked_sub(1).map(|d| self.events[self.stack[d]].seq)
+        // The logged event holding the top answer: a relabel's re-made answers keep their own
+        // seqs, so the relabel's seq is what tells the states after it from those before.
+        depth
+            .checked_sub(1)
+            .map(|d| self.events[self.stack[d].event].seq)
     }
 
     /// Rolls out stream position `index` as the pending episode (none past the end).
@@ -456,6 +460,12 @@ impl Session {
                 client,
             ),
             Command::Undo { seq, annotator } => self.undo(seq, annotator, client),
+            Command::Relabel {
+                seq,
+                target,
+                feedback,
+                annotator,
+            } => self.relabel(seq, target, feedback, annotator, client),
         }
     }
 
@@ -528,6 +538,58 @@ impl Session {
             });
         }
         let before = self.online.snapshot();
+        let event = self.learned(&p, label, annotator, revealed_goal, client);
+        let depth = self.stack.len();
+        let top = self.top_at(depth);
+        // JSON has no NaN or infinity (serde writes `null`), so a non-finite number in the
+        // log would make it unreadable: such an update is refused and undone. The next
+        // episode, rolled out with the updated parameters, counts too (parameters near f32's
+        // limit are finite themselves but overflow the next logits).
+        let finite = event.is_finite() && self.online.params().iter().all(|x| x.is_finite());
+        self.events.push(event);
+        self.stack.push(Slot {
+            event: self.events.len() - 1,
+            redo: None,
+        });
+        let stored = if finite {
+            self.advance();
+            match (&self.pending, self.store.as_mut()) {
+                (Some(next), _) if !next.steps.iter().all(StepRecord::is_finite) => {
+                    Err(non_finite(&p, &self.config))
+                }
+                (_, Some(store)) => store.append(self.events.last().expect("just pushed")),
+                (_, None) => Ok(()),
+            }
+        } else {
+            Err(non_finite(&p, &self.config))
+        };
+        if let Err(e) = stored {
+            // Not acknowledged: back to the state before, the same episode pending (rolled
+            // out again so the tape holds its forward pass).
+            self.events.pop();
+            self.stack.pop();
+            self.online.restore(&before)?;
+            self.advance();
+            return Err(e);
+        }
+        self.recent.push_back((depth, top, before));
+        if self.recent.len() > RECENT_SNAPSHOTS {
+            self.recent.pop_front();
+        }
+        self.after_event();
+        Ok(self.events.len() - 1)
+    }
+
+    /// Applies `label` to pending episode `p` (the learner updates) and returns the event
+    /// that records it, not yet logged: `answer` logs it, `relabel` gathers many.
+    fn learned(
+        &mut self,
+        p: &Pending,
+        label: Label,
+        annotator: Option<String>,
+        revealed_goal: bool,
+        client: Option<String>,
+    ) -> Event {
         let world = Arc::clone(&self.world);
         let (ep, scene) = world.episode(self.config.split, p.task);
         let truth = Verdict::of(&p.score);
@@ -580,7 +642,7 @@ impl Session {
             weight_l1: self.online.weight_l1(),
             trajectory_digest: p.trajectory_digest.clone(),
         };
-        let event = Event {
+        Event {
             seq: self.next_seq(),
             time_ms: now_ms(),
             action,
@@ -591,43 +653,139 @@ impl Session {
             undone: None,
             record: Some(Box::new(record)),
             client,
-        };
-        let depth = self.stack.len();
-        let top = self.top_at(depth);
-        // JSON has no NaN or infinity (serde writes `null`), so a non-finite number in the
-        // log would make it unreadable: such an update is refused and undone. The next
-        // episode, rolled out with the updated parameters, counts too (parameters near f32's
-        // limit are finite themselves but overflow the next logits).
-        let finite = event.is_finite() && self.online.params().iter().all(|x| x.is_finite());
-        self.events.push(event);
-        self.stack.push(self.events.len() - 1);
-        let stored = if finite {
-            self.advance();
-            match (&self.pending, self.store.as_mut()) {
-                (Some(next), _) if !next.steps.iter().all(StepRecord::is_finite) => {
-                    Err(non_finite(&p, &self.config))
-                }
-                (_, Some(store)) => store.append(self.events.last().expect("just pushed")),
-                (_, None) => Ok(()),
-            }
-        } else {
-            Err(non_finite(&p, &self.config))
+            redo: Vec::new(),
+        }
+    }
+
+    /// [`Command::Relabel`]: answer `target` anew with `feedback`, then every later answer
+    /// again as given, from the state before `target`; one logged event holds them all.
+    ///
+    /// Later episodes are rolled out again with the rebuilt learner, so one may walk
+    /// differently from what its answerer saw; their labels are kept (what the paper's
+    /// learner would have been given had the answer been right from the start). Who answered
+    /// each stays: a person's label is applied to its episode even if the query rule would
+    /// now not ask, and the predictor answers its own again.
+    fn relabel(
+        &mut self,
+        seq: u64,
+        target: u64,
+        feedback: Option<Feedback>,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<usize, SessionError> {
+        if seq != self.next_seq() {
+            return Err(SessionError::StaleUndo {
+                next: self.next_seq(),
+                got: seq,
+            });
+        }
+        let depth = (0..self.stack.len())
+            .find(|&d| {
+                let e = self.stack[d].of(&self.events);
+                e.seq == target && !e.is_auto()
+            })
+            .ok_or(SessionError::NotAnAnswer(target))?;
+        let originals: Vec<Event> = self.stack[depth..]
+            .iter()
+            .map(|s| s.of(&self.events).clone())
+            .collect();
+        let (stack, current) = (self.stack.clone(), self.online.snapshot());
+        let at = self.events.len();
+        let done = self.redo_from(depth, seq, &originals, feedback, annotator, client);
+        let stored = match (done, self.store.as_mut()) {
+            (Err(e), _) => Err(e),
+            (Ok(()), Some(store)) => store.append(&self.events[at]),
+            (Ok(()), None) => Ok(()),
         };
         if let Err(e) = stored {
-            // Not acknowledged: back to the state before, the same episode pending (rolled
-            // out again so the tape holds its forward pass).
-            self.events.pop();
-            self.stack.pop();
-            self.online.restore(&before)?;
+            self.events.truncate(at);
+            self.stack = stack;
+            self.online.restore(&current)?;
             self.advance();
             return Err(e);
         }
-        self.recent.push_back((depth, top, before));
-        if self.recent.len() > RECENT_SNAPSHOTS {
-            self.recent.pop_front();
-        }
+        // Snapshots after the changed answer are of states no longer in effect.
+        self.recent.retain(|(d, _, _)| *d <= depth);
         self.after_event();
-        Ok(self.events.len() - 1)
+        self.advance();
+        Ok(at)
+    }
+
+    /// The work of [`Session::relabel`]: pushes the relabel event (its `redo` filled as each
+    /// answer is made again) with the stack re-pointed at it.
+    fn redo_from(
+        &mut self,
+        depth: usize,
+        seq: u64,
+        originals: &[Event],
+        feedback: Option<Feedback>,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<(), SessionError> {
+        self.rebuild(depth)?;
+        let first = &originals[0];
+        let at = self.events.len();
+        self.events.push(Event {
+            seq,
+            time_ms: now_ms(),
+            action: Action::Relabel,
+            annotator: annotator.clone(),
+            index: first.index,
+            episode_id: first.episode_id.clone(),
+            params_digest: String::new(),
+            undone: Some(first.seq),
+            record: None,
+            client: client.clone(),
+            redo: Vec::new(),
+        });
+        self.stack.truncate(depth);
+        for (k, o) in originals.iter().enumerate() {
+            self.advance();
+            let p = self
+                .pending
+                .take()
+                .ok_or(SessionError::NotAnAnswer(o.seq))?;
+            let given = o.record.as_ref().and_then(|r| r.feedback);
+            let revealed = o.record.as_ref().is_some_and(|r| r.revealed_goal);
+            let mut e = match (k, o.is_auto()) {
+                (0, _) => self.learned(
+                    &p,
+                    Label::Asked(feedback),
+                    annotator.clone(),
+                    revealed,
+                    client.clone(),
+                ),
+                (_, true) => self.learned(
+                    &p,
+                    Label::NotAsked,
+                    o.annotator.clone(),
+                    false,
+                    o.client.clone(),
+                ),
+                (_, false) => self.learned(
+                    &p,
+                    Label::Asked(given),
+                    o.annotator.clone(),
+                    revealed,
+                    o.client.clone(),
+                ),
+            };
+            if !e.is_finite() || !self.online.params().iter().all(|x| x.is_finite()) {
+                return Err(non_finite(&p, &self.config));
+            }
+            // Each answer keeps its place: its seq (undo names it), and a later one its time.
+            e.seq = o.seq;
+            if k > 0 {
+                e.time_ms = o.time_ms;
+            }
+            self.events[at].redo.push(e);
+            self.stack.push(Slot {
+                event: at,
+                redo: Some(k),
+            });
+        }
+        self.events[at].params_digest = digest(self.online.params());
+        Ok(())
     }
 
     fn undo(
@@ -644,7 +802,11 @@ impl Session {
         }
         // The person's last answer, under the predictor's answers after it (which were
         // made from the state it left, so they go with it).
-        let Some(depth) = self.stack.iter().rposition(|&i| !self.events[i].is_auto()) else {
+        let Some(depth) = self
+            .stack
+            .iter()
+            .rposition(|s| !s.of(&self.events).is_auto())
+        else {
             return Err(SessionError::NothingToUndo);
         };
         let top = self.stack[depth];
@@ -656,7 +818,7 @@ impl Session {
             self.advance();
             return Err(e);
         }
-        let undone = &self.events[top];
+        let undone = top.of(&self.events);
         let event = Event {
             seq,
             time_ms: now_ms(),
@@ -668,6 +830,7 @@ impl Session {
             undone: Some(undone.seq),
             record: None,
             client,
+            redo: Vec::new(),
         };
         if let Some(store) = self.store.as_mut()
             && let Err(e) = store.append(&event)
@@ -736,10 +899,15 @@ impl Session {
 
     /// The answers in effect, in stream order.
     pub fn answers(&self) -> impl Iterator<Item = &Event> + '_ {
-        self.stack.iter().map(|&i| &self.events[i])
+        self.stack.iter().map(|s| s.of(&self.events))
     }
 
     /// (answered, stream length).
+    /// Where each answer in effect is, oldest first.
+    pub fn slots(&self) -> &[Slot] {
+        &self.stack
+    }
+
     pub fn progress(&self) -> (usize, usize) {
         (self.stack.len(), self.stream.len())
     }

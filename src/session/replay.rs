@@ -24,6 +24,8 @@ pub struct ReplayReport {
     pub events: usize,
     pub answers: usize,
     pub undos: usize,
+    /// Earlier answers changed ([`Command::Relabel`]).
+    pub relabels: usize,
     pub final_params_digest: String,
     pub seconds: f64,
     pub warnings: Vec<String>,
@@ -49,7 +51,7 @@ pub fn replay(
     s.check_episodes(&log.events)?;
     s.advance();
     let total = log.events.len();
-    let (mut answers, mut undos) = (0, 0);
+    let (mut answers, mut undos, mut relabels) = (0, 0, 0);
     for (i, logged) in log.events.iter().enumerate() {
         let divergence = |what: String| SessionError::Divergence {
             path: path.clone(),
@@ -59,6 +61,8 @@ pub fn replay(
         };
         if logged.action == Action::Undo {
             undos += 1;
+        } else if logged.action == Action::Relabel {
+            relabels += 1;
         } else {
             answers += 1;
             let p = s
@@ -89,6 +93,22 @@ pub fn replay(
                 event.params_digest, logged.params_digest
             )));
         }
+        // A relabel's answers, each as the log has them.
+        for (k, (made, had)) in event.redo.iter().zip(&logged.redo).enumerate() {
+            let digests = |e: &Event| {
+                (
+                    e.record.as_ref().map(|r| r.trajectory_digest.clone()),
+                    e.params_digest.clone(),
+                )
+            };
+            if digests(made) != digests(had) {
+                return Err(divergence(format!(
+                    "the relabel's answer {} (event {}) came out differently from the log's",
+                    k + 1,
+                    had.seq
+                )));
+            }
+        }
         if let Some(f) = on_event.as_mut() {
             // The logged event: it carries the original times and annotator.
             f(&s.world, logged);
@@ -109,6 +129,7 @@ pub fn replay(
         events: total,
         answers,
         undos,
+        relabels,
         final_params_digest: s.params_digest(),
         seconds: t0.elapsed().as_secs_f64(),
         warnings,
@@ -178,12 +199,12 @@ impl Session {
         Ok((used, depth - from))
     }
 
-    /// Applies logged answer `events[i]` again, checking its trajectory and parameters.
-    fn reexecute(&mut self, i: usize) -> Result<(), SessionError> {
-        let e = &self.events[i];
+    /// Applies the logged answer at `slot` again, checking its trajectory and parameters.
+    fn reexecute(&mut self, slot: super::Slot) -> Result<(), SessionError> {
+        let e = slot.of(&self.events);
         let divergence = |what: String| SessionError::Divergence {
             path: self.dir.join(EVENTS_FILE),
-            line: i + 1,
+            line: slot.event + 1,
             seq: e.seq,
             what,
         };

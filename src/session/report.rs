@@ -136,8 +136,8 @@ pub struct Summary {
 }
 
 impl Summary {
-    pub fn new(config: &SessionConfig, events: &[Event], stack: &[usize]) -> Summary {
-        let answers: Vec<&Event> = stack.iter().map(|&i| &events[i]).collect();
+    pub fn new(config: &SessionConfig, events: &[Event], stack: &[super::Slot]) -> Summary {
+        let answers: Vec<&Event> = stack.iter().map(|s| s.of(events)).collect();
         // (record, whether the predictor answered it)
         let records: Vec<(&super::EpisodeRecord, bool)> = answers
             .iter()

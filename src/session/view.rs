@@ -279,6 +279,42 @@ impl Pace {
     }
 }
 
+/// One answer in effect, as the history lists it: a person's can be changed
+/// ([`super::Command::Relabel`] names it by `seq`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HistoryEntry {
+    pub seq: u64,
+    /// Stream position (0-based).
+    pub index: usize,
+    pub episode_id: String,
+    /// `None`: skipped (or passed, by the predictor).
+    pub feedback: Option<Feedback>,
+    pub annotator: Option<String>,
+    /// The predictor's (not changeable: change the person's answer before it instead).
+    pub auto: bool,
+    /// Made anew by a relabel (the changed answer and those after it).
+    pub redone: bool,
+}
+
+impl HistoryEntry {
+    /// `12 · 3183_1 · success · alice`.
+    pub fn describe(&self) -> String {
+        let said = match self.feedback {
+            Some(Feedback::Success) => "success",
+            Some(Feedback::Fail) => "fail",
+            None if self.auto => "passed",
+            None => "skip",
+        };
+        format!(
+            "{} · {} · {said} · {}{}",
+            self.index + 1,
+            self.episode_id,
+            self.annotator.as_deref().unwrap_or("someone"),
+            if self.redone { " (applied again)" } else { "" }
+        )
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct View {
     pub session: String,
@@ -310,6 +346,8 @@ pub struct View {
     pub last_update_us: Option<f64>,
     /// What the last event was, for the status line.
     pub last_event: Option<String>,
+    /// The answers in effect, oldest first.
+    pub history: Vec<HistoryEntry>,
 }
 
 impl View {
@@ -370,11 +408,27 @@ impl View {
             view
         });
         let answers: Vec<&super::Event> = session.answers().collect();
+        let history = session
+            .slots()
+            .iter()
+            .map(|slot| {
+                let e = slot.of(session.events());
+                HistoryEntry {
+                    seq: e.seq,
+                    index: e.index,
+                    episode_id: e.episode_id.clone(),
+                    feedback: e.record.as_ref().and_then(|r| r.feedback),
+                    annotator: e.annotator.clone(),
+                    auto: e.is_auto(),
+                    redone: slot.redo.is_some(),
+                }
+            })
+            .collect();
         let person = answers.iter().rposition(|e| !e.is_auto());
         let undone = session
             .events()
             .last()
-            .is_some_and(|e| e.action == super::Action::Undo);
+            .is_some_and(|e| matches!(e.action, super::Action::Undo | super::Action::Relabel));
         // Echoed only right after it was given (after an undo the status says so instead).
         let last_answer = person.filter(|_| !undone).map(|i| {
             let e = answers[i];
@@ -407,27 +461,66 @@ impl View {
                 .and_then(|v| v.as_str().map(str::to_string))
                 .unwrap_or_default()
         };
-        let last_event = session.events().last().map(|e| {
-            // An undo names what it removed: whose answer, which, to what, and when.
-            // Event `seq` is line `seq` of the log, so the reverted one is found by index.
-            let reverted = e
+        let events = session.events();
+        let said = |e: &super::Event| match e.record.as_ref().and_then(|r| r.feedback) {
+            Some(Feedback::Success) => "success",
+            Some(Feedback::Fail) => "fail",
+            None => "skip",
+        };
+        let last_event = events.last().map(|e| {
+            let who = |r: &super::Event| r.annotator.clone().unwrap_or("someone".into());
+            // What an undo or a relabel changed: whose answer, which, on which episode.
+            let before = e
                 .undone
-                .and_then(|k| {
-                    session
-                        .events()
-                        .get(usize::try_from(k).ok()?.checked_sub(1)?)
-                })
-                .filter(|r| Some(r.seq) == e.undone);
-            match reverted {
-                Some(r) => format!(
+                .and_then(|k| latest_answer(&events[..events.len() - 1], k));
+            match (e.action, before) {
+                (super::Action::Undo, Some(r)) => format!(
                     "event {}: undo — removed {}'s {} on {} (event {})",
                     e.seq,
-                    r.annotator.as_deref().unwrap_or("someone"),
+                    who(r),
                     name(r.action),
                     r.episode_id,
                     r.seq
                 ),
-                None => format!("event {}: {} {}", e.seq, name(e.action), e.episode_id),
+                (super::Action::Relabel, Some(r)) => {
+                    let later = e.redo.len().saturating_sub(1);
+                    // Against what each answerer saw: the episode as first logged.
+                    let moved = e.redo[1.min(e.redo.len())..]
+                        .iter()
+                        .filter(|x| {
+                            let first = usize::try_from(x.seq)
+                                .ok()
+                                .and_then(|k| events.get(k.checked_sub(1)?));
+                            let digest = |y: &super::Event| {
+                                y.record.as_ref().map(|r| r.trajectory_digest.clone())
+                            };
+                            first.is_some_and(|f| digest(f) != digest(x))
+                        })
+                        .count();
+                    let mut out = format!(
+                        "event {}: changed {}'s {} on {} (event {}) to {}",
+                        e.seq,
+                        who(r),
+                        said(r),
+                        r.episode_id,
+                        r.seq,
+                        e.redo.first().map_or("?", said)
+                    );
+                    if later > 0 {
+                        out += &format!(
+                            " · {later} later answer{} applied again",
+                            if later == 1 { "" } else { "s" }
+                        );
+                    }
+                    if moved > 0 {
+                        out += &format!(
+                            ", {moved} of their episodes now walk{} differently",
+                            if moved == 1 { "s" } else { "" }
+                        );
+                    }
+                    out
+                }
+                _ => format!("event {}: {} {}", e.seq, name(e.action), e.episode_id),
             }
         });
         View {
@@ -452,8 +545,21 @@ impl View {
             last_update_us: summary.last_update_us,
             curves: summary.curves,
             last_event,
+            history,
         }
     }
+}
+
+/// The latest version of answer `seq` in `events`: a relabel's re-made one, else its own
+/// line (event `seq` is line `seq` of the log).
+fn latest_answer(events: &[super::Event], seq: u64) -> Option<&super::Event> {
+    for e in events.iter().rev() {
+        if let Some(r) = e.redo.iter().find(|r| r.seq == seq) {
+            return Some(r);
+        }
+    }
+    let e = events.get(usize::try_from(seq).ok()?.checked_sub(1)?)?;
+    (e.seq == seq && e.is_answer()).then_some(e)
 }
 
 /// Each remembered episode that shaped a decision, once, in words; a place is named by its

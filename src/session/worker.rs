@@ -65,6 +65,9 @@ pub enum Refusal {
     Finished(String),
     #[error("nothing to undo")]
     NothingToUndo,
+    /// A relabel naming no person's answer in effect.
+    #[error("{0}")]
+    NotAnAnswer(String),
     #[error("{0}")]
     Failed(String),
     /// The disk is full: nothing was written, the answer can be sent again later.
@@ -299,6 +302,7 @@ fn apply(session: &mut Session, request: Request) -> Outcome {
                     next_seq: session.next_seq(),
                 },
                 SessionError::NothingToUndo => Refusal::NothingToUndo,
+                SessionError::NotAnAnswer(_) => Refusal::NotAnAnswer(e.to_string()),
                 other if other.is_disk_full() => Refusal::NoSpace(other.to_string()),
                 other => Refusal::Failed(other.to_string()),
             })

@@ -492,7 +492,7 @@ impl From<Refusal> for ApiError {
                     "next_seq": next_seq,
                 }),
             },
-            Refusal::Finished(_) | Refusal::NothingToUndo => {
+            Refusal::Finished(_) | Refusal::NothingToUndo | Refusal::NotAnAnswer(_) => {
                 ApiError::new(StatusCode::CONFLICT, &r)
             }
             Refusal::NoSpace(_) => ApiError::new(StatusCode::INSUFFICIENT_STORAGE, &r),

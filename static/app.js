@@ -2,6 +2,30 @@
 // and live refresh over Server-Sent Events. No inline script (the server's CSP forbids it).
 "use strict";
 
+// Who is labelling: asked once, kept in a cookie (a year), written into every event.
+function annotatorField(say) {
+  const who = document.getElementById("annotator");
+  const cookie = document.cookie.split("; ").find((c) => c.startsWith("feedtta_annotator="));
+  if (who && cookie) who.value = decodeURIComponent(cookie.slice("feedtta_annotator=".length));
+  if (who) {
+    who.addEventListener("change", () => {
+      document.cookie = "feedtta_annotator=" + encodeURIComponent(who.value.trim()) +
+        "; path=/; max-age=31536000; SameSite=Strict";
+    });
+    who.addEventListener("keydown", (e) => {
+      if (e.key === "Enter") { who.blur(); e.preventDefault(); }
+    });
+  }
+  // The name to send, or null after asking for it.
+  return function () {
+    const n = who ? who.value.trim() : "";
+    if (n) return n;
+    if (who) who.focus();
+    say("who is labelling? type your name first (kept for the next pages)", true);
+    return null;
+  };
+}
+
 (function () {
   const root = document.getElementById("annotate");
   if (!root) return;
@@ -21,33 +45,13 @@
   const msg = document.getElementById("msg");
   let busy = false;
 
-  // Who is labelling: asked once, kept in a cookie (a year), written into every event.
-  const who = document.getElementById("annotator");
-  const cookie = document.cookie.split("; ").find((c) => c.startsWith("feedtta_annotator="));
-  if (who && cookie) who.value = decodeURIComponent(cookie.slice("feedtta_annotator=".length));
-  if (who) {
-    who.addEventListener("change", () => {
-      document.cookie = "feedtta_annotator=" + encodeURIComponent(who.value.trim()) +
-        "; path=/; max-age=31536000; SameSite=Strict";
-    });
-    who.addEventListener("keydown", (e) => {
-      if (e.key === "Enter") { who.blur(); e.preventDefault(); }
-    });
-  }
-  // The name to send, or null after asking for it.
-  function annotator() {
-    const n = who ? who.value.trim() : "";
-    if (n) return n;
-    if (who) who.focus();
-    say("who is labelling? type your name first (kept for the next pages)", true);
-    return null;
-  }
-
   function say(text, bad) {
     if (!msg) return;
     msg.textContent = text;
     msg.className = bad ? "error" : "";
   }
+
+  const annotator = annotatorField(say);
 
   function reload() {
     window.location.assign("/s/" + encodeURIComponent(name));
@@ -207,5 +211,52 @@
     } catch (err) {
       /* a malformed event is ignored */
     }
+  });
+})();
+
+// The history page: change an earlier answer (one logged event; the learner is rebuilt).
+(function () {
+  const root = document.getElementById("history");
+  if (!root) return;
+  const name = root.dataset.session;
+  const seq = Number(root.dataset.seq);
+  const msg = document.getElementById("msg");
+  function say(text, bad) {
+    if (!msg) return;
+    msg.textContent = text;
+    msg.className = bad ? "error" : "";
+  }
+  const annotator = annotatorField(say);
+  let busy = false;
+  document.querySelectorAll("button.relabel").forEach((b) => {
+    b.addEventListener("click", async () => {
+      if (busy) return;
+      const a = annotator();
+      if (a === null) return;
+      busy = true;
+      say("rebuilding the learner from that answer…");
+      let response;
+      try {
+        response = await fetch("/api/sessions/" + encodeURIComponent(name) + "/relabel", {
+          method: "POST",
+          headers: { "Content-Type": "application/json" },
+          credentials: "same-origin",
+          body: JSON.stringify({ seq: seq, target: Number(b.dataset.target), feedback: b.dataset.feedback, annotator: a }),
+        });
+      } catch (e) {
+        say("the server is unreachable; nothing changed, try again", true);
+        busy = false;
+        return;
+      }
+      if (response.ok) {
+        window.location.reload();
+        return;
+      }
+      let detail = response.statusText;
+      try { detail = (await response.json()).error || detail; } catch (e) { /* not JSON */ }
+      say(detail + (response.status === 409 ? " — refreshing" : ""), true);
+      if (response.status === 409) setTimeout(() => window.location.reload(), 900);
+      busy = false;
+    });
   });
 })();

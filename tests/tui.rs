@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use feedtta::learn::LearnerConfig;
 use feedtta::learn::adapt::AdaptConfig;
+use feedtta::oracle::Feedback;
 use feedtta::session::{Action, Command, NewSession, Session, SessionFiles, View, Worker};
 use feedtta::tui::{App, KeyMap, Mode, Outgoing, Reply, ui};
 use feedtta::world::Split;
@@ -558,4 +559,32 @@ fn a_decision_shaped_by_memory_is_shown() {
     let shown = screen(&app, 120, 40);
     assert!(shown.contains("remembered: success"), "{shown}");
     insta::assert_snapshot!("memory_shaped_120x40", shown);
+}
+
+/// Issue 26: `r` lists the answers so far; ↑ chooses an earlier one and a label key changes
+/// it, through the worker's one command path, and the status says what changed.
+#[test]
+fn an_earlier_label_is_changed_from_the_history() {
+    let mut s = session("history", 6);
+    let mut app = app_for(&s);
+    for c in ['s', 'f', 'k'] {
+        press(&mut app, &mut s, c);
+    }
+    assert_eq!(press(&mut app, &mut s, 'r'), None);
+    insta::assert_snapshot!("history_120x40", screen(&app, 120, 40));
+    app.on_key(KeyEvent::new(KeyCode::Up, KeyModifiers::NONE));
+    // The second answer (fail) becomes a success.
+    let out = press(&mut app, &mut s, 's');
+    match out {
+        Some(Outgoing::Command(Command::Relabel {
+            target, feedback, ..
+        })) => assert_eq!((target, feedback), (2, Some(Feedback::Success))),
+        other => panic!("{other:?}"),
+    }
+    let last = s.events().last().unwrap();
+    assert_eq!(last.action, Action::Relabel);
+    assert_eq!(last.redo.len(), 2);
+    let shown = screen(&app, 120, 40);
+    assert!(shown.contains("changed tester's fail on"), "{shown}");
+    assert!(!shown.contains("history: "), "the history closed: {shown}");
 }

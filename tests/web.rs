@@ -1071,3 +1071,66 @@ async fn the_api_takes_every_learner_setting_and_refuses_unknown_ones() {
     let config = std::fs::read_to_string(root.join("g3/session.json")).unwrap();
     assert!(config.contains("atena"), "{config}");
 }
+
+/// Issue 26: the history page lists the answers, and the API changes an earlier one (one
+/// logged event); a stale page's change is refused, a predictor's answer is not a target.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_earlier_answer_is_changed_from_the_history() {
+    let (app, _state, _root) = app("relabel");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "h", "world": "synth:7", "episodes": 5, "seed": 1}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    for feedback in ["fail", "fail"] {
+        let (_, st) = json_of(&app, get("/api/sessions/h")).await;
+        let (ep, seq) = (&st["pending"]["episode_id"], &st["pending"]["seq"]);
+        let body = json!({"episode_id": ep, "seq": seq, "feedback": feedback, "annotator": "ann"});
+        let (s, a) = json_of(&app, post("/api/sessions/h/feedback", body)).await;
+        assert_eq!(s, StatusCode::OK, "{a}");
+    }
+    let (s, page, _) = send(&app, get("/s/h/history")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(
+        page.contains(r#"data-target="1" data-feedback="success""#),
+        "{page}"
+    );
+    let (s, r) = json_of(
+        &app,
+        post(
+            "/api/sessions/h/relabel",
+            json!({"seq": 3, "target": 1, "feedback": "success", "annotator": "ann"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert_eq!(r["event"]["action"], "relabel");
+    let (s, r) = json_of(
+        &app,
+        post(
+            "/api/sessions/h/relabel",
+            json!({"seq": 3, "target": 2, "feedback": "success"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT, "a stale page: {r}");
+    let (s, r) = json_of(
+        &app,
+        post(
+            "/api/sessions/h/relabel",
+            json!({"seq": 4, "target": 9, "feedback": "maybe"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{r}");
+    let (_, page, _) = send(&app, get("/s/h/history")).await;
+    assert!(
+        page.contains("changed ann&#39;s fail on") || page.contains("changed ann's fail on"),
+        "{page}"
+    );
+    assert!(page.contains("(applied again)"), "{page}");
+}

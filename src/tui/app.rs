@@ -58,6 +58,9 @@ pub enum Mode {
     Playing,
     /// The help screen over either; `playing` says which resumes.
     Help { playing: bool },
+    /// The answers so far over either, `selected` (an index into [`View::history`]) to be
+    /// changed by a label key.
+    History { selected: usize, playing: bool },
 }
 
 /// Whether the expert path and goal are drawn.
@@ -143,7 +146,10 @@ impl App {
     }
 
     pub fn playing(&self) -> bool {
-        matches!(self.mode, Mode::Playing | Mode::Help { playing: true })
+        matches!(
+            self.mode,
+            Mode::Playing | Mode::Help { playing: true } | Mode::History { playing: true, .. }
+        )
     }
 
     /// Whether the goal was shown at all for this episode (recorded with the answer).
@@ -176,6 +182,9 @@ impl App {
                 Mode::Watching
             };
             return (intent == Some(Intent::Quit)).then_some(Outgoing::Quit);
+        }
+        if let Mode::History { selected, playing } = self.mode {
+            return self.on_history_key(key, intent, selected, playing);
         }
         let intent = intent?;
         self.message = None;
@@ -221,6 +230,17 @@ impl App {
             }
             Intent::Guess => self.show_guess = !self.show_guess,
             Intent::Around => self.all_around = !self.all_around,
+            Intent::History => {
+                let n = self.view.as_ref().map_or(0, |v| v.history.len());
+                if n == 0 {
+                    self.message = Some("no answers yet".into());
+                    return None;
+                }
+                self.mode = Mode::History {
+                    selected: n - 1,
+                    playing: self.playing(),
+                };
+            }
             Intent::Success | Intent::Fail | Intent::Skip => return self.answer(intent),
             Intent::Undo => {
                 let view = self.view.as_ref()?;
@@ -240,6 +260,69 @@ impl App {
         }
         self.refresh();
         None
+    }
+
+    /// Keys over the history: move the choice, change the chosen answer, or close.
+    fn on_history_key(
+        &mut self,
+        key: KeyEvent,
+        intent: Option<Intent>,
+        selected: usize,
+        playing: bool,
+    ) -> Option<Outgoing> {
+        use ratatui::crossterm::event::KeyCode;
+        let n = self.view.as_ref().map_or(0, |v| v.history.len());
+        let close = |app: &mut App| {
+            app.mode = if playing {
+                Mode::Playing
+            } else {
+                Mode::Watching
+            };
+        };
+        let moved = match key.code {
+            KeyCode::Up => Some(selected.saturating_sub(1)),
+            KeyCode::Down => Some((selected + 1).min(n.saturating_sub(1))),
+            KeyCode::PageUp => Some(selected.saturating_sub(10)),
+            KeyCode::PageDown => Some((selected + 10).min(n.saturating_sub(1))),
+            _ => None,
+        };
+        if let Some(selected) = moved {
+            self.mode = Mode::History { selected, playing };
+            return None;
+        }
+        let feedback = match intent {
+            Some(Intent::Quit) => return Some(Outgoing::Quit),
+            Some(Intent::Success) => Some(Feedback::Success),
+            Some(Intent::Fail) => Some(Feedback::Fail),
+            Some(Intent::Skip) => None,
+            _ => {
+                close(self);
+                return None;
+            }
+        };
+        let view = self.view.as_ref()?;
+        let entry = view.history.get(selected)?;
+        if self.busy() {
+            self.message = Some("updating… wait for the last answer".into());
+            return None;
+        }
+        if entry.auto {
+            self.message =
+                Some("the predictor's answer: change the person's answer before it instead".into());
+            return None;
+        }
+        if entry.feedback == feedback {
+            self.message = Some("that is already its answer".into());
+            return None;
+        }
+        let command = Command::Relabel {
+            seq: view.next_seq,
+            target: entry.seq,
+            feedback,
+            annotator: self.annotator.clone(),
+        };
+        close(self);
+        self.send(command)
     }
 
     fn answer(&mut self, intent: Intent) -> Option<Outgoing> {

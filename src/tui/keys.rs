@@ -24,6 +24,7 @@ pub enum Intent {
     Reveal,
     Guess,
     Around,
+    History,
     Prev,
     Next,
     Play,
@@ -34,7 +35,7 @@ pub enum Intent {
 }
 
 impl Intent {
-    pub const ALL: [Intent; 14] = [
+    pub const ALL: [Intent; 15] = [
         Intent::Success,
         Intent::Fail,
         Intent::Skip,
@@ -42,6 +43,7 @@ impl Intent {
         Intent::Reveal,
         Intent::Guess,
         Intent::Around,
+        Intent::History,
         Intent::Prev,
         Intent::Next,
         Intent::Play,
@@ -60,6 +62,7 @@ impl Intent {
             Intent::Reveal => "reveal",
             Intent::Guess => "guess",
             Intent::Around => "around",
+            Intent::History => "history",
             Intent::Prev => "prev",
             Intent::Next => "next",
             Intent::Play => "play",
@@ -79,6 +82,9 @@ impl Intent {
             Intent::Reveal => "reveal the expert path and the goal (recorded)",
             Intent::Guess => "show / hide the success predictor's guess before answering",
             Intent::Around => "the panorama's full 360° / the forward half, larger",
+            Intent::History => {
+                "the answers so far: ↑/↓ choose one, s/f/k change it (the learner is rebuilt)"
+            }
             Intent::Prev => "previous step",
             Intent::Next => "next step",
             Intent::Play => "play / pause the trajectory",
@@ -99,6 +105,7 @@ impl Intent {
             Intent::Reveal => &[Char('g')],
             Intent::Guess => &[Char('p')],
             Intent::Around => &[Char('v')],
+            Intent::History => &[Char('r')],
             Intent::Prev => &[Left, Char('h')],
             Intent::Next => &[Right, Char('l')],
             Intent::Play => &[Char(' ')],

@@ -112,8 +112,10 @@ pub fn draw(frame: &mut Frame, app: &App) {
     }
     draw_curves(frame, app, view, curves);
     draw_status(frame, app, status);
-    if matches!(app.mode, Mode::Help { .. }) {
-        draw_help(frame, app, view, area);
+    match app.mode {
+        Mode::Help { .. } => draw_help(frame, app, view, area),
+        Mode::History { selected, .. } => draw_history(frame, app, view, selected, area),
+        _ => {}
     }
 }
 
@@ -888,9 +890,58 @@ fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
     frame.render_widget(Paragraph::new(Line::from(spans)), area);
 }
 
+/// The answers so far, the chosen one highlighted, scrolled to keep it in view.
+fn draw_history(frame: &mut Frame, app: &App, view: &View, selected: usize, area: Rect) {
+    let w = 76.min(area.width);
+    // The answers, a blank line and the two lines of keys, in the frame.
+    let h = (view.history.len() as u16 + 5).clamp(8, 20).min(area.height);
+    let r = Rect::new(
+        area.x + (area.width - w) / 2,
+        area.y + (area.height - h) / 2,
+        w,
+        h,
+    );
+    let rows = h.saturating_sub(4) as usize;
+    let first = (selected + 1).saturating_sub(rows);
+    let mut lines: Vec<Line> = view
+        .history
+        .iter()
+        .enumerate()
+        .skip(first)
+        .take(rows)
+        .map(|(i, e)| {
+            let style = match (i == selected, e.auto) {
+                (true, _) => Style::new().black().on_cyan(),
+                (false, true) => Style::new().fg(Color::DarkGray),
+                (false, false) => Style::new(),
+            };
+            Line::styled(format!(" {} ", e.describe()), style)
+        })
+        .collect();
+    lines.push(Line::from(""));
+    lines.push(Line::styled(
+        format!(
+            "↑/↓ choose · {} success · {} fail · {} skip: change it (later answers are applied again) · any other key closes",
+            app.keys.label(Intent::Success),
+            app.keys.label(Intent::Fail),
+            app.keys.label(Intent::Skip)
+        ),
+        Style::new().fg(Color::Gray),
+    ));
+    frame.render_widget(Clear, r);
+    frame.render_widget(
+        Paragraph::new(lines).wrap(Wrap { trim: false }).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(format!(" history: {} answers ", view.history.len())),
+        ),
+        r,
+    );
+}
+
 fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let w = 76.min(area.width);
-    let h = 23.min(area.height);
+    let h = 25.min(area.height);
     let r = Rect::new(
         area.x + (area.width - w) / 2,
         area.y + (area.height - h) / 2,

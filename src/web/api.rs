@@ -112,6 +112,21 @@ pub struct UndoBody {
     pub annotator: Option<String>,
 }
 
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RelabelBody {
+    /// The sequence number the page saw as next.
+    pub seq: u64,
+    /// The event whose answer changes.
+    pub target: u64,
+    /// `success`, `fail` or `skip`.
+    pub feedback: String,
+    #[serde(default)]
+    pub client: Option<String>,
+    #[serde(default)]
+    pub annotator: Option<String>,
+}
+
 fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError> {
     match v {
         Some(s) => crate::session::validate_label(what, s)
@@ -214,6 +229,34 @@ pub async fn api_undo_create(
     check_text("annotator", &b.annotator)?;
     let command = Command::Undo {
         seq: b.seq,
+        annotator: annotator(b.annotator),
+    };
+    submit(&state, &name, command, b.client).await
+}
+
+pub async fn api_relabel_create(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+    body: Result<Json<RelabelBody>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let b = json_body(body)?;
+    check_text("client", &b.client)?;
+    check_text("annotator", &b.annotator)?;
+    let feedback = match b.feedback.as_str() {
+        "success" => Some(Feedback::Success),
+        "fail" => Some(Feedback::Fail),
+        "skip" => None,
+        other => {
+            return Err(ApiError::new(
+                StatusCode::BAD_REQUEST,
+                format!("feedback `{other}`: expected success, fail or skip"),
+            ));
+        }
+    };
+    let command = Command::Relabel {
+        seq: b.seq,
+        target: b.target,
+        feedback,
         annotator: annotator(b.annotator),
     };
     submit(&state, &name, command, b.client).await

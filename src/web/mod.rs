@@ -13,6 +13,7 @@
 
 mod api;
 mod form;
+mod history;
 pub mod hub;
 pub mod listen;
 mod listing;
@@ -570,6 +571,7 @@ pub fn router(state: Shared) -> Router {
         .route("/sessions", post(form::sessions_create_form))
         .route("/s/{name}", get(pages::session_show))
         .route("/s/{name}/summary", get(pages::summary_show))
+        .route("/s/{name}/history", get(history::history_show))
         .route("/s/{name}/pano/{seq}/{step}", get(pages::panorama_show))
         .route("/s/{name}/events", get(pages::events_stream))
         .route("/static/{file}", get(static_show))
@@ -584,6 +586,10 @@ pub fn router(state: Shared) -> Router {
         )
         .route("/api/sessions/{name}/skip", post(api::api_skip_create))
         .route("/api/sessions/{name}/undo", post(api::api_undo_create))
+        .route(
+            "/api/sessions/{name}/relabel",
+            post(api::api_relabel_create),
+        )
         .route("/api/sessions/{name}/metrics", get(api::api_metrics_show))
         .route("/api/sessions/{name}/curves", get(api::api_curves_show))
         .route("/api/sessions/{name}/export", get(api::api_export_show))

@@ -419,6 +419,7 @@ impl Logger {
             centre_on_heading: true,
             highlight,
             text_scale: 1,
+            words: true,
         };
         for (t, &vp) in e.path.iter().enumerate() {
             self.rec.set_time_sequence("step", t as i64);

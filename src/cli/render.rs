@@ -76,6 +76,7 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         highlight: None,
         // Legible at the picture's own size: letters 2 px per font pixel from 128 px tiles.
         text_scale: (args.tile_width / 64).max(1),
+        words: true,
     };
     let img = render_panorama(scene, &pano, &opts);
     let png = img.encode_png()?;

@@ -26,6 +26,9 @@ pub struct PanoramaOptions {
     /// their size or smaller (the terminal's cells), 2 for a page that shows the picture
     /// about as wide as it is, where 5×7 letters would be too small to read.
     pub text_scale: u32,
+    /// Objects' names and the heading marks drawn in the picture. Off where the caller
+    /// writes them over it as text (the terminal), so no letters show twice.
+    pub words: bool,
 }
 
 impl Default for PanoramaOptions {
@@ -36,6 +39,7 @@ impl Default for PanoramaOptions {
             centre_on_heading: true,
             highlight: None,
             text_scale: 1,
+            words: true,
         }
     }
 }
@@ -51,6 +55,7 @@ impl PanoramaOptions {
             centre_on_heading: true,
             highlight,
             text_scale: 2,
+            words: true,
         }
     }
 }
@@ -94,13 +99,33 @@ pub struct TileLabel {
     pub colour: [u8; 3],
 }
 
-/// Every object label of the panorama, largest box first within each tile (the order the
-/// picture draws them).
+/// The view each object seen is named in: the one where its box is largest (an object spans
+/// several views; one name is what a person reads, not one per tile).
+fn naming_views(pano: &Panorama) -> std::collections::BTreeMap<usize, u8> {
+    let mut best: std::collections::BTreeMap<usize, (u8, f32)> = Default::default();
+    for (view, v) in pano.views.iter().enumerate() {
+        for &(o, bb) in &v.objects {
+            let area = bb[2] * bb[3];
+            let e = best.entry(o).or_insert((view as u8, area));
+            if area > e.1 {
+                *e = (view as u8, area);
+            }
+        }
+    }
+    best.into_iter().map(|(o, (v, _))| (o, v)).collect()
+}
+
+/// Every object's label, once, in the view it is largest in ([`naming_views`]), largest
+/// box first within each tile (the order the picture draws them).
 pub fn tile_labels(scene: &Scene, pano: &Panorama, centre_on_heading: bool) -> Vec<TileLabel> {
     let agent = agent_bin(pano, centre_on_heading);
+    let naming = naming_views(pano);
     let mut out = Vec::new();
     for view in 0..36u8 {
-        for (name, bb, colour) in view_objects(scene, pano, view) {
+        for (o, name, bb, colour) in view_objects(scene, pano, view) {
+            if naming.get(&o) != Some(&view) {
+                continue;
+            }
             out.push(TileLabel {
                 col: column_of((view % 12) as i64, agent) as u32,
                 row: 2 - (view / 12) as u32,
@@ -116,8 +141,12 @@ pub fn tile_labels(scene: &Scene, pano: &Panorama, centre_on_heading: bool) -> V
 
 /// The objects of one of the 36 views with the colour the camera records, largest box
 /// first (so small ones are drawn on top).
-fn view_objects<'a>(scene: &'a Scene, pano: &Panorama, view: u8) -> Vec<(&'a str, BBox, [u8; 3])> {
-    let mut objects: Vec<(&str, BBox, [u8; 3])> = pano.views[view as usize]
+fn view_objects<'a>(
+    scene: &'a Scene,
+    pano: &Panorama,
+    view: u8,
+) -> Vec<(usize, &'a str, BBox, [u8; 3])> {
+    let mut objects: Vec<(usize, &str, BBox, [u8; 3])> = pano.views[view as usize]
         .objects
         .iter()
         .map(|&(o, bb)| {
@@ -126,10 +155,10 @@ fn view_objects<'a>(scene: &'a Scene, pano: &Panorama, view: u8) -> Vec<(&'a str
                 .attributes
                 .rgb
                 .unwrap_or_else(|| name_colour(&obj.category));
-            (obj.category.as_str(), bb, scene.lighting.apply(rgb))
+            (o, obj.category.as_str(), bb, scene.lighting.apply(rgb))
         })
         .collect();
-    objects.sort_by(|a, b| (b.1[2] * b.1[3]).total_cmp(&(a.1[2] * a.1[3])));
+    objects.sort_by(|a, b| (b.2[2] * b.2[3]).total_cmp(&(a.2[2] * a.2[3])));
     objects
 }
 
@@ -191,7 +220,7 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     let focal = (VIEW_HEIGHT as f64 / 2.0) / (VIEW_VFOV_DEG.to_radians() / 2.0).tan();
 
     // Header: heading of each column relative to the agent.
-    for col in 0..12i64 {
+    for col in (0..12i64).filter(|_| opts.words) {
         let rel = (col - 6) * 30;
         let label = heading_mark(col);
         let x = col * tw + (tw - super::font::text_width(&label, scale) as i64) / 2;
@@ -216,7 +245,7 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             _ => img.fill_rect(x0, y0, tw, th, floor),
         }
         let objects = view_objects(scene, pano, view);
-        for &(_, bb, c) in &objects {
+        for &(_, _, bb, c) in &objects {
             let bx = x0 + (bb[0] * sx) as i64;
             let by = y0 + (bb[1] * sy) as i64;
             let bw = ((bb[2] * sx) as i64).max(2 * k);
@@ -224,17 +253,38 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             img.fill_rect(bx, by, bw, bh, c);
             img.stroke_rect(bx, by, bw, bh, shade(c, 0.45));
         }
-        // Labels after all boxes so none is painted over.
-        for &(name, bb, c) in &objects {
+        img.stroke_rect(x0, y0, tw, th, GRID);
+    }
+    // Names after every tile, so none is painted over: each object once, where it is
+    // largest, and a name that would overlap one already written is left out (the words
+    // under the picture list every object).
+    let mut written: Vec<[i64; 4]> = Vec::new();
+    let naming = naming_views(pano);
+    for view in (0..36u8).filter(|_| opts.words) {
+        let (x0, y0) = (
+            column_of_bin((view % 12) as i64) * tw,
+            header + (2 - (view / 12) as i64) * th,
+        );
+        for (o, name, bb, c) in view_objects(scene, pano, view) {
+            if naming.get(&o) != Some(&view) {
+                continue;
+            }
             let label = truncate_to(name, opts.tile_width.saturating_sub(4), scale);
             let bx = (x0 + (bb[0] * sx) as i64).clamp(x0 + 2, x0 + tw - 2);
             let by = (y0 + (bb[1] * sy) as i64 + 2).clamp(y0 + 2, y0 + th - glyph_h - 3);
             let lw = super::font::text_width(&label, scale) as i64;
             let lx = bx.min(x0 + tw - lw - 2);
+            let rect = [lx - k, by - k, lx + lw + k, by + glyph_h + k];
+            if written
+                .iter()
+                .any(|r| rect[0] < r[2] && r[0] < rect[2] && rect[1] < r[3] && r[1] < rect[3])
+            {
+                continue;
+            }
+            written.push(rect);
             let bg = shade(c, 0.6);
             img.draw_label(lx, by, &label, scale, contrast(bg), bg);
         }
-        img.stroke_rect(x0, y0, tw, th, GRID);
     }
     // The agent's heading: a red frame around the level view it faces.
     let ax = column_of_bin(agent_bin) * tw;
@@ -290,10 +340,10 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     }
     // Footer: where this is.
     let vp = &scene.viewpoints[pano.viewpoint];
+    // No viewpoint id: Matterport's are 32 hex digits no one reads.
     let footer = format!(
-        "{}  {}  FLOOR {}  HEADING {:.0}",
+        "{}  FLOOR {}  HEADING {:.0}",
         scene.id,
-        vp.id,
         vp.floor + 1,
         pano.heading.to_degrees().rem_euclid(360.0)
     );

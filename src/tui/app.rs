@@ -83,6 +83,8 @@ pub fn pano_options() -> PanoramaOptions {
         centre_on_heading: true,
         highlight: None,
         text_scale: 1,
+        // The names and heading marks are written over the picture as text.
+        words: false,
     }
 }
 

@@ -894,7 +894,9 @@ fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
 fn draw_history(frame: &mut Frame, app: &App, view: &View, selected: usize, area: Rect) {
     let w = 76.min(area.width);
     // The answers, a blank line and the two lines of keys, in the frame.
-    let h = (view.history.len() as u16 + 5).clamp(8, 20).min(area.height);
+    let h = (view.history.len() as u16 + 5)
+        .clamp(8, 20)
+        .min(area.height);
     let r = Rect::new(
         area.x + (area.width - w) / 2,
         area.y + (area.height - h) / 2,

@@ -103,6 +103,8 @@ fn screens_snapshot() {
     }
     insta::assert_snapshot!("annotating_120x40", screen(&app, 120, 40));
     insta::assert_snapshot!("annotating_80x24", screen(&app, 80, 24));
+    insta::assert_snapshot!("annotating_100x30", screen(&app, 100, 30));
+    insta::assert_snapshot!("annotating_200x55", screen(&app, 200, 55));
     app.on_key(key('g'));
     insta::assert_snapshot!("revealed_goal_120x40", screen(&app, 120, 40));
     app.on_key(key('?'));
@@ -507,6 +509,9 @@ fn a_graph_policy_shows_its_frontier() {
     let shown = screen(&app, 120, 40);
     assert!(shown.contains("frontier nodes + STOP"), "{shown}");
     insta::assert_snapshot!("graph_policy_120x40", shown);
+    insta::assert_snapshot!("graph_policy_80x24", screen(&app, 80, 24));
+    insta::assert_snapshot!("graph_policy_100x30", screen(&app, 100, 30));
+    insta::assert_snapshot!("graph_policy_200x55", screen(&app, 200, 55));
 }
 
 /// Issue 25: while the predictor gives its owed answers in the background (`budget: 0`, a

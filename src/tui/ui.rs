@@ -20,6 +20,9 @@ use super::keys::Intent;
 use super::pano::{HalfBlocks, terminal_colour};
 use crate::session::{Ending, PendingView, View};
 
+/// Below this height the charts give way to a line of figures.
+pub const COMPACT_BELOW: u16 = 32;
+
 /// Below this the screen says so instead of drawing a cramped one.
 pub const MIN_WIDTH: u16 = 80;
 pub const MIN_HEIGHT: u16 = 24;
@@ -47,18 +50,32 @@ pub fn draw(frame: &mut Frame, app: &App) {
         );
         return;
     };
-    let curves_h = if area.height >= 40 { 11 } else { 6 };
+    // Below 32 rows (80×24, 100×30) the charts give way to one line of figures, so the map
+    // and the panorama keep room to be read; the status takes two lines where the keys
+    // and the last answer do not fit on one.
+    let compact = area.height < COMPACT_BELOW;
+    let curves_h = match area.height {
+        40.. => 11,
+        _ if !compact => 6,
+        _ => 1,
+    };
+    let status_h = if area.width < 150 { 2 } else { 1 };
     // Memory's lines go under the instruction, one row each (at most two).
     let memory = view.pending.as_ref().map_or(&[][..], |p| &p.memory[..]);
-    let memory_h = memory.len().min(2) as u16;
+    let memory_h = memory.len().min(if compact { 1 } else { 2 }) as u16;
+    // The instruction's rows: as many as it wraps to, at most three.
+    let instr_h = view.pending.as_ref().map_or(3, |p| {
+        let chars = "Instruction: ".len() + p.instruction.chars().count();
+        (chars as u16).div_ceil(area.width.max(1)).clamp(1, 3)
+    });
     let [header, gauge, instr, main, steps, curves, status] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(1),
-        Constraint::Length(4 + memory_h),
+        Constraint::Length(instr_h + 1 + memory_h),
         Constraint::Min(8),
         Constraint::Length(3),
         Constraint::Length(curves_h),
-        Constraint::Length(1),
+        Constraint::Length(status_h),
     ])
     .areas(area);
     draw_header(frame, app, view, header, gauge);
@@ -110,7 +127,10 @@ pub fn draw(frame: &mut Frame, app: &App) {
         None if view.predictor_busy => draw_predicting(frame, view, instr.union(main).union(steps)),
         None => draw_finished(frame, app, view, instr.union(main).union(steps)),
     }
-    draw_curves(frame, app, view, curves);
+    match compact {
+        true => draw_figures(frame, view, curves),
+        false => draw_curves(frame, app, view, curves),
+    }
     draw_status(frame, app, status);
     match app.mode {
         Mode::Help { .. } => draw_help(frame, app, view, area),
@@ -197,6 +217,41 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     };
     let on_floor = |v: usize| scene.viewpoints[v].floor == floor;
     let uncertain = p.uncertain_step().map(|t| p.path[t.min(p.path.len() - 1)]);
+    // The terminal cell a map point falls in, for keeping labels apart.
+    let cell = |x: f64, y: f64| {
+        let col = ((x - b[0]) / (b[2] - b[0]) * inner.width as f64) as i64;
+        let row = ((b[3] - y) / (b[3] - b[1]) * inner.height as f64) as i64;
+        (col, row)
+    };
+    // Cells the markers take (start, end, here, the goal when shown, the frontier): no room
+    // name covers them. (col, row, width)
+    let mut marked: Vec<(i64, i64, i64)> = Vec::new();
+    let mut mark_at = |v: usize, width: i64| {
+        if on_floor(v) {
+            let (x, y) = pos(v);
+            let (c, r) = cell(x, y);
+            marked.push((c, r, width));
+        }
+    };
+    for v in [
+        Some(p.path[0]),
+        p.path.last().copied(),
+        Some(here),
+        uncertain,
+    ]
+    .into_iter()
+    .flatten()
+    {
+        mark_at(v, 1);
+    }
+    if app.reveal == Reveal::Shown {
+        mark_at(p.goal, 1);
+    }
+    if let Some((nodes, _)) = p.frontier_at(step) {
+        for &v in nodes {
+            mark_at(v, 3);
+        }
+    }
     let canvas = Canvas::default()
         .marker(Marker::Braille)
         .x_bounds([b[0], b[2]])
@@ -228,8 +283,10 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 segment(ctx, &p.expert, Color::Cyan);
             }
             segment(ctx, &p.path[..=step], Color::Yellow);
-            // Room names only where they fit inside the room.
+            // Room names only where they fit inside the room, and never over a marker or
+            // another name (a mangled "bedr⠤lau" reads as nothing).
             let cells_per_m = inner.width as f64 / (b[2] - b[0]).max(1e-6);
+            let mut used: Vec<(i64, i64, i64)> = marked.clone();
             for room in &fm.rooms {
                 let r = room.rect;
                 let fits = ((r[2] - r[0]) * cells_per_m).floor() as usize;
@@ -237,6 +294,15 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                     continue;
                 }
                 let label: String = room.label.chars().take(fits - 1).collect();
+                let (col, row) = cell(r[0] + 0.2, r[3] - 0.4);
+                let len = label.chars().count() as i64;
+                if used
+                    .iter()
+                    .any(|&(c, w, l)| w == row && col <= c + l && c <= col + len)
+                {
+                    continue;
+                }
+                used.push((col, row, len));
                 ctx.print(
                     r[0] + 0.2,
                     r[3] - 0.4,
@@ -254,11 +320,6 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             // numbered as the policy line names them. A label that would overlap one
             // already written (likelier first) shrinks to its ring.
             if let Some((nodes, probs)) = p.frontier_at(step) {
-                let cell = |x: f64, y: f64| {
-                    let col = ((x - b[0]) / (b[2] - b[0]) * inner.width as f64) as i64;
-                    let row = ((b[3] - y) / (b[3] - b[1]) * inner.height as f64) as i64;
-                    (col, row)
-                };
                 let mut order: Vec<usize> = (0..nodes.len()).collect();
                 order.sort_by(|&i, &j| {
                     let q = |k: usize| probs.get(k).copied().unwrap_or(0.0);
@@ -417,18 +478,22 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     });
     let half = !app.all_around && !behind && full_rows > 0 && 8 * full_rows <= 5 * room;
     let rows = if half { 2 * full_rows } else { full_rows }.clamp(1, room.max(1)) as u16;
-    let title = format!(
-        " panorama · step {}/{} · {}{}{} · {} ",
+    let mut title = format!(
+        " panorama · step {}/{} · {}{}{} ",
         step + 1,
         p.path.len(),
         p.place_name(vp),
         if place.is_empty() { "" } else { " · " },
         place,
-        match half {
-            true => format!("forward half ({}: 360°)", app.keys.label(Intent::Around)),
-            false => "360°".to_string(),
-        }
     );
+    let shows = match half {
+        true => format!("forward half ({}: 360°) ", app.keys.label(Intent::Around)),
+        false => "360° ".to_string(),
+    };
+    // What the picture covers, where the frame has room for it.
+    if title.chars().count() + shows.chars().count() + 2 <= area.width as usize {
+        title = format!("{title}· {shows}");
+    }
     frame.render_widget(block.title(title), area);
     let img_rect = Rect {
         height: rows.min(img.height),
@@ -743,6 +808,34 @@ fn colour(s: Series, truecolor: bool) -> Color {
     }
 }
 
+/// The compact screen's figures in one line, where the charts do not fit.
+fn draw_figures(frame: &mut Frame, view: &View, area: Rect) {
+    let mut parts = vec![
+        format!("labels {}", view.labelled),
+        format!("SR by your labels {}", pct(view.feedback_sr)),
+    ];
+    parts.push(match view.truth_hidden {
+        true => "SR by ground truth at the end".to_string(),
+        false => format!(
+            "SR (gt) {} (base {})",
+            pct(view.ground_truth_sr),
+            pct(view.base_sr)
+        ),
+    });
+    let change = view.curves.weight_change();
+    parts.push(format!("weights {}", change.latest()));
+    if let Some(a) = &view.last_answer {
+        parts.push(format!("learner: {}", a.effect()));
+    }
+    frame.render_widget(
+        Paragraph::new(Line::styled(
+            parts.join(" · "),
+            Style::new().fg(Color::Gray),
+        )),
+        area,
+    );
+}
+
 fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let tc = app.truecolor;
     let [sr, l1, stats] = Layout::horizontal([
@@ -853,6 +946,9 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     );
 }
 
+/// The status line's key spans (six keys, each a key and its name).
+const KEY_SPANS: usize = 12;
+
 fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
     let k = |i: Intent| app.keys.label(i);
     let mut spans = vec![
@@ -887,7 +983,19 @@ fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
             ));
         }
     }
-    frame.render_widget(Paragraph::new(Line::from(spans)), area);
+    // Two rows: the keys, then what happened (never cut mid-sentence by the keys).
+    let lines = match (area.height >= 2, spans.len() > KEY_SPANS) {
+        (true, true) => {
+            let said = spans.split_off(KEY_SPANS);
+            let said: Vec<Span> = said
+                .into_iter()
+                .map(|s| Span::styled(s.content.trim_start().to_string(), s.style))
+                .collect();
+            vec![Line::from(spans), Line::from(said)]
+        }
+        _ => vec![Line::from(spans)],
+    };
+    frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), area);
 }
 
 /// The answers so far, the chosen one highlighted, scrolled to keep it in view.

@@ -136,7 +136,8 @@ pub fn inline(
     series: &[(&str, &str, Vec<Option<f64>>)],
     range: Option<(f64, f64)>,
 ) -> String {
-    let (w, h, pad) = (360.0, 140.0, 34.0);
+    // The left pad holds the longest y tick (`-0.00010`) right-aligned against the axis.
+    let (w, h, pad) = (360.0, 140.0, 48.0);
     let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
     let values = series.iter().flat_map(|s| s.2.iter().flatten().copied());
     let (lo, hi) = range.unwrap_or_else(|| {
@@ -153,16 +154,20 @@ pub fn inline(
     let x = |i: usize| pad + (w - pad - 6.0) * (i as f64) / ((n.max(2) - 1) as f64);
     let y = |v: f64| h - pad + (pad - h + 8.0) * (v - lo) / (hi - lo);
     let mut out = format!(
-        r#"<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-label="{t}"><title>{t}</title><line class="axis" x1="{pad}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><line class="axis" x1="{pad}" y1="8" x2="{pad}" y2="{:.1}"/><text class="tick" x="2" y="{:.1}">{}</text><text class="tick" x="2" y="14">{}</text><text class="tick" x="{:.1}" y="{:.1}">{n}</text>"#,
+        r#"<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-label="{t}"><title>{t}</title><line class="axis" x1="{pad}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><line class="axis" x1="{pad}" y1="8" x2="{pad}" y2="{:.1}"/><text class="tick" x="{:.1}" y="{:.1}" text-anchor="end">{}</text><text class="tick" x="{:.1}" y="14" text-anchor="end">{}</text><text class="tick" x="{:.1}" y="{:.1}" text-anchor="end">{n}</text>"#,
         h - pad,
         w - 6.0,
         h - pad,
         h - pad,
+        // The y ticks end left of the axis (a long one never crosses it), the x tick
+        // under its end.
+        pad - 3.0,
         h - pad,
         fmt_axis(lo, decimals),
+        pad - 3.0,
         fmt_axis(hi, decimals),
-        w - 24.0,
-        h - 10.0,
+        w - 6.0,
+        h - pad + 12.0,
         t = escape(title),
     );
     for (k, (class, label, vals)) in series.iter().enumerate() {

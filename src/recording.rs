@@ -420,6 +420,7 @@ impl Logger {
             highlight,
             text_scale: 1,
             words: true,
+            marker_labels: Vec::new(),
         };
         for (t, &vp) in e.path.iter().enumerate() {
             self.rec.set_time_sequence("step", t as i64);

@@ -183,6 +183,29 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
     );
     assert_eq!(seen["after_end"], format!("step {steps} / {steps}"));
     assert_eq!(seen["other_tab"], "2 / 10 answered");
+    // Issue 26: no ground truth on the page while labelling; a name asked once, kept.
+    assert_eq!(seen["truth_before"], "at the end");
+    assert_eq!(seen["truth_after"], "at the end");
+    assert_eq!(seen["truth_series"], 0);
+    assert!(
+        seen["asked_name"]
+            .as_str()
+            .unwrap()
+            .contains("who is labelling"),
+        "{seen}"
+    );
+    assert_eq!(seen["name_kept"], "ann-1");
+    assert_eq!(
+        seen["other_name"], "ann-1",
+        "the cookie names the second tab too"
+    );
+    assert!(
+        seen["relabelled"]
+            .as_str()
+            .unwrap()
+            .contains("changed ann-1's fail on"),
+        "{seen}"
+    );
     let log = std::fs::read_to_string(root.join("web1/events.jsonl")).unwrap();
     let actions: Vec<String> = log
         .lines()
@@ -191,7 +214,11 @@ fn annotate_in_chromium_with_keys_undo_and_a_second_tab() {
             v["action"].as_str().unwrap().to_string()
         })
         .collect();
-    assert_eq!(actions, ["fail", "success", "undo", "skip"]);
+    assert_eq!(actions, ["fail", "success", "undo", "skip", "relabel"]);
+    for l in log.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(v["annotator"], "ann-1", "{l}");
+    }
     assert!(shot.exists());
     assert!(elapsed < Duration::from_secs(300));
 }

@@ -45,7 +45,7 @@ fn view_of(s: &Session) -> View {
     v.last_update_us = v.last_update_us.map(|_| 123.0);
     // The pace is wall-clock time: fixed, as the update time is.
     v.pace.elapsed_ms = 90_000 * (v.pace.labels + v.pace.skips) as u64;
-    v.pace.per_hour = v.pace.per_hour.map(|_| 40.0);
+    v.pace.per_hour = (v.pace.labels + v.pace.skips >= 2).then_some(40.0);
     v.pace.eta_ms = v
         .pace
         .per_hour

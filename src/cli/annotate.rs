@@ -106,7 +106,8 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     let (tx, rx) = mpsc::channel::<AppEvent>();
     // The recording is fed from the learner thread, after each event is safe in the log.
     let mut rec = super::rerun::Rec::start(&a.rerun, session.world().clone())?;
-    let observer: feedtta::session::Observer = Box::new(move |s, e| rec.event(s.world(), e));
+    let observer: feedtta::session::Observer =
+        Box::new(move |s, e| rec.event(s.world(), e, s.truth_hidden()));
     let worker = Worker::spawn(session, Some(observer)).context("starting the learner thread")?;
     app.on_reply(Reply::View(Box::new((*worker.snapshot().view).clone())));
     // Blocking reads on their own thread, so the loop waits on one channel for everything.

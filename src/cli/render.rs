@@ -77,6 +77,7 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         // Legible at the picture's own size: letters 2 px per font pixel from 128 px tiles.
         text_scale: (args.tile_width / 64).max(1),
         words: true,
+        marker_labels: Vec::new(),
     };
     let img = render_panorama(scene, &pano, &opts);
     let png = img.encode_png()?;

@@ -87,9 +87,18 @@ mod imp {
         }
 
         /// Queues a session event without waiting (the annotator); returns a warning the first
-        /// time episodes are dropped.
-        pub fn event(&mut self, world: &World, event: &feedtta::session::Event) -> Option<String> {
-            let item = Item::of_event(world, event)?;
+        /// time episodes are dropped. While the session withholds ground truth
+        /// (`truth_hidden`), the live recording carries none either.
+        pub fn event(
+            &mut self,
+            world: &World,
+            event: &feedtta::session::Event,
+            truth_hidden: bool,
+        ) -> Option<String> {
+            let mut item = Item::of_event(world, event)?;
+            if let (Item::Episode(e), true) = (&mut item, truth_hidden) {
+                e.success = None;
+            }
             self.inner.as_mut()?.send(item)
         }
 
@@ -179,7 +188,7 @@ impl Rec {
         })
     }
 
-    pub fn event(&mut self, _: &World, _: &feedtta::session::Event) -> Option<String> {
+    pub fn event(&mut self, _: &World, _: &feedtta::session::Event, _: bool) -> Option<String> {
         None
     }
 

@@ -205,7 +205,7 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
                         println!("session {name}: recording to {}", p.display());
                     }
                     let observer: feedtta::session::Observer =
-                        Box::new(move |s, e| rec.event(s.world(), e));
+                        Box::new(move |s, e| rec.event(s.world(), e, s.truth_hidden()));
                     Some(observer)
                 }
                 Err(e) => {

@@ -29,6 +29,8 @@ pub struct PanoramaOptions {
     /// Objects' names and the heading marks drawn in the picture. Off where the caller
     /// writes them over it as text (the terminal), so no letters show twice.
     pub words: bool,
+    /// What each candidate's marker reads (the episode's place numbers); empty: 1, 2, ….
+    pub marker_labels: Vec<String>,
 }
 
 impl Default for PanoramaOptions {
@@ -40,6 +42,7 @@ impl Default for PanoramaOptions {
             highlight: None,
             text_scale: 1,
             words: true,
+            marker_labels: Vec::new(),
         }
     }
 }
@@ -56,6 +59,7 @@ impl PanoramaOptions {
             highlight,
             text_scale: 2,
             words: true,
+            marker_labels: Vec::new(),
         }
     }
 }
@@ -309,7 +313,11 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
         }
         img.fill_disc(x, y, 7 * k, [0, 0, 0]);
         img.fill_disc(x, y, 6 * k, MARKER);
-        let n = (i + 1).to_string();
+        let n = opts
+            .marker_labels
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| (i + 1).to_string());
         img.draw_text(
             x - super::font::text_width(&n, scale) as i64 / 2,
             y - 3 * k,
@@ -356,4 +364,32 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
         [230, 230, 230],
     );
     img
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 26: an object seen in several views is named once, in the view it is largest.
+    #[test]
+    fn each_object_is_named_once_where_it_is_largest() {
+        let world = crate::world::World::from_spec("synth:7").unwrap();
+        let mut checked = 0;
+        for scene in world.scenes.iter().take(3) {
+            for vp in 0..scene.viewpoints.len() {
+                let pano = crate::sim::observe(scene, vp, 0.0);
+                let labels = tile_labels(scene, &pano, true);
+                let seen: std::collections::BTreeSet<usize> = pano
+                    .views
+                    .iter()
+                    .flat_map(|v| v.objects.iter().map(|o| o.0))
+                    .collect();
+                assert_eq!(labels.len(), seen.len(), "{} {vp}", scene.id);
+                checked += usize::from(
+                    pano.views.iter().filter(|v| !v.objects.is_empty()).count() > seen.len(),
+                );
+            }
+        }
+        assert!(checked > 0, "some object spans several views");
+    }
 }

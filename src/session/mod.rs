@@ -903,6 +903,12 @@ impl Session {
     }
 
     /// (answered, stream length).
+    /// Ground truth is withheld from people now: the session was created without
+    /// `show_truth` and is not finished ([`Summary::hide_truth`]).
+    pub fn truth_hidden(&self) -> bool {
+        !self.config.show_truth && self.stack.len() < self.stream.len()
+    }
+
     /// Where each answer in effect is, oldest first.
     pub fn slots(&self) -> &[Slot] {
         &self.stack

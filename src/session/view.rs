@@ -41,8 +41,9 @@ pub struct PendingView {
     /// The success rule in words ([`Goal::rule`]).
     pub rule: &'static str,
     /// The episode's viewpoints numbered for people, in order of first appearance: the
-    /// path, then the graph policy's frontiers. `places[k]` is place `k + 1` on the map, the
-    /// panorama and the policy line alike (a Matterport id is 32 hex digits no one reads).
+    /// path, then the graph policy's frontiers, then the path's neighbours. `places[k]` is
+    /// place `k + 1` on the map, the panorama's markers and the policy line alike (a
+    /// Matterport id is 32 hex digits no one reads).
     pub places: Vec<Vp>,
     /// The house's rooms have names (synthetic houses; Matterport scans as loaded here do
     /// not), so a place can be told by its room.
@@ -126,6 +127,19 @@ impl PendingView {
     /// The number people know viewpoint `vp` by in this episode ([`PendingView::places`]).
     pub fn place(&self, vp: Vp) -> Option<usize> {
         self.places.iter().position(|&v| v == vp).map(|k| k + 1)
+    }
+
+    /// The panorama markers' numbers at path step `t`: each candidate's place number.
+    pub fn marker_labels(&self, scene: &crate::world::Scene, t: usize) -> Vec<String> {
+        let Some(&here) = self.path.get(t) else {
+            return Vec::new();
+        };
+        scene
+            .graph
+            .neighbours(here)
+            .iter()
+            .map(|&(v, _)| self.place(v).map_or("?".to_string(), |k| k.to_string()))
+            .collect()
     }
 
     /// `place 4`, or what a viewpoint off this episode is called.
@@ -260,7 +274,8 @@ impl Pace {
         let skips = person.len() - labels;
         let recent = &times[times.len().saturating_sub(Pace::RECENT)..];
         let recent_ms: u64 = recent.iter().sum();
-        let per_hour = (recent.len() >= 2 && recent_ms > 0)
+        // A pace needs a few answers and half a minute of them (a script's are instant).
+        let per_hour = (recent.len() >= 2 && recent_ms >= 30_000)
             .then(|| recent.len() as f64 * 3_600_000.0 / recent_ms as f64);
         let (answered, total) = session.progress();
         let left = total - answered.min(total);
@@ -397,8 +412,20 @@ impl View {
                 rooms_known: !scene.regions.is_empty(),
                 places: Vec::new(),
             };
+            // The path's viewpoints, the frontiers', then each path viewpoint's neighbours
+            // (the panorama's markers): every place a screen can point at has one number.
+            let neighbours = view
+                .path
+                .iter()
+                .flat_map(|&v| scene.graph.neighbours(v).iter().map(|n| n.0));
             let mut places: Vec<Vp> = Vec::new();
-            for &v in view.path.iter().chain(view.frontiers.iter().flatten()) {
+            for v in view
+                .path
+                .iter()
+                .chain(view.frontiers.iter().flatten())
+                .copied()
+                .chain(neighbours)
+            {
                 if !places.contains(&v) {
                     places.push(v);
                 }

@@ -85,6 +85,7 @@ pub fn pano_options() -> PanoramaOptions {
         text_scale: 1,
         // The names and heading marks are written over the picture as text.
         words: false,
+        marker_labels: Vec::new(),
     }
 }
 
@@ -432,6 +433,7 @@ impl App {
         let pano = observe(scene, vp, heading);
         let opts = PanoramaOptions {
             highlight: p.taken(scene, step).filter(|_| !p.steps.is_empty()),
+            marker_labels: p.marker_labels(scene, step),
             ..pano_options()
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));

@@ -542,6 +542,14 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
         below,
     );
     let scene = &app.world.scenes[p.scene];
+    // The markers read the places' numbers (the map's and the policy line's).
+    let labels = p.marker_labels(scene, step);
+    let marker = |k: usize| {
+        labels
+            .get(k)
+            .cloned()
+            .unwrap_or_else(|| (k + 1).to_string())
+    };
     let text = match p.steps.get(step) {
         _ if step + 1 == p.path.len() => match p.ending() {
             Ending::BestStop => {
@@ -556,11 +564,11 @@ fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             None => {
                 "the episode ended here: the visited viewpoint it scored best for STOP".to_string()
             }
-            Some(k) => format!("ringed marker {}: the next hop of its route", k + 1),
+            Some(k) => format!("ringed marker {}: the next hop of its route", marker(k)),
         },
         Some(s) => format!(
             "ringed marker {}: the direction it took (p {:.2})",
-            s.action + 1,
+            marker(s.action),
             s.probs.get(s.action).copied().unwrap_or(0.0)
         ),
         None => String::new(),
@@ -655,11 +663,12 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 let name = if i + 1 == s.probs.len() {
                     "STOP".to_string()
                 } else {
-                    let place = pano
-                        .get(i)
+                    let c = pano.get(i);
+                    let place = c
                         .and_then(|c| scene.region_of(c.viewpoint))
                         .map_or("?", |r| r.kind.as_str());
-                    format!("{} {place}", i + 1)
+                    let k = c.and_then(|c| p.place(c.viewpoint));
+                    format!("{} {place}", k.map_or("?".to_string(), |k| k.to_string()))
                 };
                 let bar = "█".repeat((q * 8.0).round() as usize);
                 let style = if i == s.action {

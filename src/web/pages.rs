@@ -323,7 +323,9 @@ pub async fn session_show(
         let frontiers: Vec<svg::Frontier<'_>> = (0..p.path.len())
             .filter_map(|t| p.frontier_at(t).map(|(f, q)| (t, f, q)))
             .collect();
-        page.maps = svg::episode_maps(scene, &p.path, &p.expert, p.goal, reveal, &frontiers);
+        page.maps = svg::episode_maps(
+            scene, &p.path, &p.expert, p.goal, reveal, &frontiers, &p.places,
+        );
         let goal_at = match p.place(p.goal) {
             Some(k) => format!("place {k} (G on the map)"),
             None => "G on the map".to_string(),
@@ -373,7 +375,13 @@ pub async fn session_show(
                                 f.len(),
                                 f.get(s.action).map_or("?".to_string(), |&v| p.place_name(v))
                             ),
-                            None => format!("direction {}", s.action + 1),
+                            None => {
+                                let nb = scene.graph.neighbours(p.path[t]);
+                                match nb.get(s.action) {
+                                    Some(&(v, _)) => format!("the way to {}", p.place_name(v)),
+                                    None => format!("direction {}", s.action + 1),
+                                }
+                            }
                         };
                         let probs: Vec<String> =
                             s.probs.iter().map(|q| format!("{q:.2}")).collect();
@@ -550,7 +558,10 @@ pub async fn panorama_show(
         };
         let scene = &world.scenes[p.scene];
         let pano = observe(scene, vp, heading);
-        let opts = PanoramaOptions::page(p.taken(scene, step).filter(|_| !p.steps.is_empty()));
+        let opts = PanoramaOptions {
+            marker_labels: p.marker_labels(scene, step),
+            ..PanoramaOptions::page(p.taken(scene, step).filter(|_| !p.steps.is_empty()))
+        };
         render_panorama(scene, &pano, &opts)
             .encode_png()
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))

@@ -17,7 +17,9 @@ pub type Frontier<'a> = (usize, &'a [Vp], &'a [f32]);
 /// One SVG per floor the agent's path (or, revealed, the expert's) touches: graph, rooms,
 /// the path with a marker per step (`data-step`, for the scrubber), start and end; the
 /// expert path and goal only when `reveal`. For the graph policy, each decision's frontier
-/// with its probabilities, shown with the step it was decided at.
+/// with its probabilities, shown with the step it was decided at, each labelled by its
+/// number in `places` ([`crate::session::PendingView::places`]) and never over another label.
+/// A scale bar at the bottom left.
 pub fn episode_maps(
     scene: &Scene,
     path: &[Vp],
@@ -25,6 +27,7 @@ pub fn episode_maps(
     goal: Vp,
     reveal: bool,
     frontiers: &[Frontier<'_>],
+    places: &[Vp],
 ) -> String {
     let map = TopDown::new(scene);
     let mut floors: Vec<u8> = path.iter().map(|&v| scene.viewpoints[v].floor).collect();
@@ -101,22 +104,46 @@ pub fn episode_maps(
         out.push_str(&polyline("path", path));
         for &(t, nodes, probs) in frontiers {
             let _ = write!(out, r#"<g class="frontier" data-step="{t}">"#);
-            for (i, &v) in nodes.iter().enumerate() {
+            // Likeliest first; a label that would overlap one written stays a bare circle.
+            let mut order: Vec<usize> = (0..nodes.len()).collect();
+            let q = |i: usize| probs.get(i).copied().unwrap_or(0.0);
+            order.sort_by(|&a, &b| q(b).total_cmp(&q(a)));
+            let mut written: Vec<[f64; 4]> = Vec::new();
+            for i in order {
+                let v = nodes[i];
                 if !on_floor(v) {
                     continue;
                 }
                 let (x, y) = pos(v);
-                let q = probs.get(i).copied().unwrap_or(0.0);
+                let name = places
+                    .iter()
+                    .position(|&p| p == v)
+                    .map_or("?".to_string(), |k| (k + 1).to_string());
+                let text = format!("{name}: {:.0} %", q(i) * 100.0);
                 let _ = write!(
                     out,
-                    r#"<circle class="frontier-node" cx="{x:.1}" cy="{y:.1}" r="{:.1}"><title>frontier {}: {:.0} %</title></circle><text class="frontier-score" x="{:.1}" y="{:.1}">{:.0}</text>"#,
-                    3.0 + 6.0 * q.sqrt(),
-                    escape(&scene.viewpoints[v].id),
-                    q * 100.0,
-                    x + 5.0,
-                    y - 5.0,
-                    q * 100.0
+                    r#"<circle class="frontier-node" cx="{x:.1}" cy="{y:.1}" r="{:.1}"><title>place {}</title></circle>"#,
+                    3.0 + 6.0 * q(i).sqrt(),
+                    text
                 );
+                let rect = [
+                    x + 5.0,
+                    y - 15.0,
+                    x + 5.0 + 6.5 * text.len() as f64,
+                    y - 3.0,
+                ];
+                let clear = !written
+                    .iter()
+                    .any(|r| rect[0] < r[2] && r[0] < rect[2] && rect[1] < r[3] && r[1] < rect[3]);
+                if clear && q(i) >= 0.1 {
+                    written.push(rect);
+                    let _ = write!(
+                        out,
+                        r#"<text class="frontier-score" x="{:.1}" y="{:.1}">{text}</text>"#,
+                        x + 5.0,
+                        y - 5.0
+                    );
+                }
             }
             if let Some(q) = probs.last() {
                 let (x, y) = pos(path[t.min(path.len() - 1)]);
@@ -152,6 +179,23 @@ pub fn episode_maps(
                 );
             }
         }
+        // The scale bar: a round length near a fifth of the width.
+        let target = WIDTH / 5.0 / k;
+        let p10 = 10f64.powf(target.max(0.1).log10().floor());
+        let len = [5.0, 2.0, 1.0]
+            .into_iter()
+            .map(|m| m * p10)
+            .find(|&l| l <= target)
+            .unwrap_or(p10);
+        let _ = write!(
+            out,
+            r#"<g class="scale"><line class="scale" x1="8" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><text class="scale" x="{:.1}" y="{:.1}">{len} m</text></g>"#,
+            height - 8.0,
+            8.0 + len * k,
+            height - 8.0,
+            12.0 + len * k,
+            height - 4.0
+        );
         out.push_str("</svg>");
     }
     out

@@ -29,8 +29,18 @@ await page.keyboard.press("ArrowRight");
 seen.step_label = await stepLabel();
 await page.keyboard.press("End");
 seen.after_end = await stepLabel();
+// No ground truth while labelling (the session was made without --show-truth).
+seen.truth_before = (await page.locator("dl.stats dd").nth(2).textContent()).trim();
+// Who is labelling: a key before a name asks for it; the name is kept in a cookie.
+await page.keyboard.press("f");
+seen.asked_name = (await page.locator("#msg").textContent()).trim();
+await page.fill("#annotator", "ann-1");
+await page.press("#annotator", "Enter");
 await page.keyboard.press("f");
 await waitFor(page, "1 / 10 answered");
+seen.truth_after = (await page.locator("dl.stats dd").nth(2).textContent()).trim();
+seen.truth_series = await page.locator(".s-gt, .s-base").count();
+seen.name_kept = await page.locator("#annotator").inputValue();
 await page.keyboard.press("s");
 await waitFor(page, "2 / 10 answered");
 await page.click("#undo");
@@ -44,6 +54,13 @@ await page.keyboard.press("k");
 await waitFor(page, "2 / 10 answered");
 await waitFor(other, "2 / 10 answered");
 seen.other_tab = await progress(other);
+seen.other_name = await other.locator("#annotator").inputValue();
+// Change the first answer from the history page: one logged event.
+await page.goto(`${base}/s/${session}/history`);
+await page.click('button.relabel[data-target="1"][data-feedback="success"]');
+await page.waitForFunction(() => document.querySelector("#msg")?.textContent.includes("changed"), null, { timeout: 30000 });
+seen.relabelled = (await page.locator("#msg").textContent()).trim();
+await page.goto(`${base}/s/${session}`);
 await page.waitForFunction(() => document.querySelector("#pano")?.complete);
 await page.screenshot({ path: shot, fullPage: true });
 await context.close();

@@ -112,7 +112,11 @@ fn answers_must_name_the_pending_episode_and_are_never_applied_twice() {
             seq: 1,
             annotator: None
         }),
-        Err(SessionError::StaleUndo { next: 2, got: 1 })
+        Err(SessionError::StaleUndo {
+            next: 2,
+            got: 1,
+            ..
+        })
     ));
     decide(&mut s, Decision::Skip).unwrap();
     decide(&mut s, Decision::Fail).unwrap();

@@ -15,8 +15,13 @@ pub enum SessionError {
         pending: Option<EpisodeRef>,
         got: EpisodeRef,
     },
-    #[error("undo issued at event {got}, but the session is at event {next}: refresh and retry")]
-    StaleUndo { next: u64, got: u64 },
+    /// An undo or a change of an earlier label issued against an older state.
+    #[error("{what} issued at event {got}, but the session is at event {next}: refresh and retry")]
+    StaleUndo {
+        what: &'static str,
+        next: u64,
+        got: u64,
+    },
     #[error("{0} was chosen to ask a person; the predictor answers only the others")]
     ChosenToAsk(EpisodeRef),
     #[error("nothing to undo")]

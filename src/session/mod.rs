@@ -141,7 +141,7 @@ pub struct Session {
     online: Online,
     initial: OnlineState,
     events: Vec<Event>,
-    /// Indices into `events` of the answers in effect.
+    /// Where the answers in effect are: logged answers, or a relabel's re-made ones.
     stack: Vec<Slot>,
     pending: Option<Pending>,
     /// (depth, top, state): the state with `depth` answers in effect, the last being event
@@ -673,12 +673,7 @@ impl Session {
         annotator: Option<String>,
         client: Option<String>,
     ) -> Result<usize, SessionError> {
-        if seq != self.next_seq() {
-            return Err(SessionError::StaleUndo {
-                next: self.next_seq(),
-                got: seq,
-            });
-        }
+        self.check_seq("a change of an earlier label", seq)?;
         let depth = (0..self.stack.len())
             .find(|&d| {
                 let e = self.stack[d].of(&self.events);
@@ -773,10 +768,12 @@ impl Session {
             if !e.is_finite() || !self.online.params().iter().all(|x| x.is_finite()) {
                 return Err(non_finite(&p, &self.config));
             }
-            // Each answer keeps its place: its seq (undo names it), and a later one its time.
+            // Each answer keeps its place: its seq (undo names it) and when it was shown and
+            // given (the relabel event has the time of the change).
             e.seq = o.seq;
-            if k > 0 {
-                e.time_ms = o.time_ms;
+            e.time_ms = o.time_ms;
+            if let (Some(r), Some(was)) = (e.record.as_mut(), o.record.as_ref()) {
+                r.shown_ms = was.shown_ms;
             }
             self.events[at].redo.push(e);
             self.stack.push(Slot {
@@ -788,18 +785,25 @@ impl Session {
         Ok(())
     }
 
+    /// An undo or a relabel names the state it was issued against by the next `seq`.
+    fn check_seq(&self, what: &'static str, seq: u64) -> Result<(), SessionError> {
+        match seq == self.next_seq() {
+            true => Ok(()),
+            false => Err(SessionError::StaleUndo {
+                what,
+                next: self.next_seq(),
+                got: seq,
+            }),
+        }
+    }
+
     fn undo(
         &mut self,
         seq: u64,
         annotator: Option<String>,
         client: Option<String>,
     ) -> Result<usize, SessionError> {
-        if seq != self.next_seq() {
-            return Err(SessionError::StaleUndo {
-                next: self.next_seq(),
-                got: seq,
-            });
-        }
+        self.check_seq("undo", seq)?;
         // The person's last answer, under the predictor's answers after it (which were
         // made from the state it left, so they go with it).
         let Some(depth) = self
@@ -902,7 +906,6 @@ impl Session {
         self.stack.iter().map(|s| s.of(&self.events))
     }
 
-    /// (answered, stream length).
     /// Ground truth is withheld from people now: the session was created without
     /// `show_truth` and is not finished ([`Summary::hide_truth`]).
     pub fn truth_hidden(&self) -> bool {
@@ -914,6 +917,7 @@ impl Session {
         &self.stack
     }
 
+    /// (answered, stream length).
     pub fn progress(&self) -> (usize, usize) {
         (self.stack.len(), self.stream.len())
     }

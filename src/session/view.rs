@@ -247,19 +247,6 @@ impl Pace {
         }
         out
     }
-}
-
-/// `45 s`, `14 min`, `2 h 10 min`.
-pub fn duration(ms: u64) -> String {
-    let s = ms / 1000;
-    match s {
-        0..60 => format!("{s} s"),
-        60..3600 => format!("{} min", s / 60),
-        _ => format!("{} h {} min", s / 3600, s % 3600 / 60),
-    }
-}
-
-impl Pace {
     fn of(session: &Session) -> Pace {
         let person: Vec<(&super::Event, &super::EpisodeRecord)> = session
             .answers()
@@ -294,6 +281,16 @@ impl Pace {
     }
 }
 
+/// `45 s`, `14 min`, `2 h 10 min`.
+pub fn duration(ms: u64) -> String {
+    let s = ms / 1000;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min", s / 60),
+        _ => format!("{} h {} min", s / 3600, s % 3600 / 60),
+    }
+}
+
 /// One answer in effect, as the history lists it: a person's can be changed
 /// ([`super::Command::Relabel`] names it by `seq`).
 #[derive(Debug, Clone, PartialEq)]
@@ -312,18 +309,23 @@ pub struct HistoryEntry {
 }
 
 impl HistoryEntry {
-    /// `12 · 3183_1 · success · alice`.
-    pub fn describe(&self) -> String {
-        let said = match self.feedback {
+    /// `success`, `fail`, `skip`, or `passed` (the predictor's skip).
+    pub fn answer(&self) -> &'static str {
+        match self.feedback {
             Some(Feedback::Success) => "success",
             Some(Feedback::Fail) => "fail",
             None if self.auto => "passed",
             None => "skip",
-        };
+        }
+    }
+
+    /// `12 · 3183_1 · success · alice`.
+    pub fn describe(&self) -> String {
         format!(
-            "{} · {} · {said} · {}{}",
+            "{} · {} · {} · {}{}",
             self.index + 1,
             self.episode_id,
+            self.answer(),
             self.annotator.as_deref().unwrap_or("someone"),
             if self.redone { " (applied again)" } else { "" }
         )

@@ -44,12 +44,7 @@ pub async fn history_show(
         .iter()
         .rev()
         .map(|e| {
-            let answer = match e.feedback {
-                Some(crate::oracle::Feedback::Success) => "success",
-                Some(crate::oracle::Feedback::Fail) => "fail",
-                None if e.auto => "passed",
-                None => "skip",
-            };
+            let answer = e.answer();
             Row {
                 seq: e.seq,
                 position: e.index + 1,

@@ -51,7 +51,7 @@ pub struct PendingView {
 }
 
 /// What the screens say where a house's rooms have no names.
-pub const ROOMS_UNKNOWN: &str = "rooms are not known in this scan: judge by the objects";
+pub const ROOMS_UNKNOWN: &str = "room names unknown in this scan";
 
 /// A person's last answer in effect, with what the predictor guessed for it and did after.
 #[derive(Debug, Clone, PartialEq)]

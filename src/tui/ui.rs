@@ -663,12 +663,15 @@ fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
                 let name = if i + 1 == s.probs.len() {
                     "STOP".to_string()
                 } else {
+                    // The place's number, and its room where the world names rooms.
                     let c = pano.get(i);
-                    let place = c
-                        .and_then(|c| scene.region_of(c.viewpoint))
-                        .map_or("?", |r| r.kind.as_str());
-                    let k = c.and_then(|c| p.place(c.viewpoint));
-                    format!("{} {place}", k.map_or("?".to_string(), |k| k.to_string()))
+                    let k = c
+                        .and_then(|c| p.place(c.viewpoint))
+                        .map_or("?".to_string(), |k| k.to_string());
+                    match c.and_then(|c| scene.region_of(c.viewpoint)) {
+                        Some(r) => format!("{k} {}", r.kind),
+                        None => k,
+                    }
                 };
                 let bar = "█".repeat((q * 8.0).round() as usize);
                 let style = if i == s.action {

@@ -1001,3 +1001,25 @@ fn changing_an_earlier_label_equals_having_given_it_from_the_start() {
     let r = replay(&changed_dir, &mut |_, _| {}, None).unwrap();
     assert_eq!(r.final_params_digest, other.params_digest());
 }
+
+/// Issue 26: after a person's label the session says what its update did to STOP where the
+/// agent ended (the same actions replayed under the new parameters); nothing after a skip
+/// or an undo. Saying it changes no digest (the replay agrees).
+#[test]
+fn a_label_reports_what_its_update_did_to_stop_there() {
+    let dir = tmp("last-stop");
+    let mut s = Session::create(&dir, &settings(6, 3, 4)).unwrap();
+    run(&mut s, "success\n");
+    let (before, after) = s.last_stop().expect("a label's effect");
+    let after = after.expect("the same actions walk the same path");
+    assert!((0.0..=1.0).contains(&before) && (0.0..=1.0).contains(&after));
+    assert_ne!(before, after, "the update moved STOP's probability");
+    let said = feedtta::session::View::of(&s).last_answer.unwrap().effect();
+    assert!(said.starts_with("P(STOP here) "), "{said}");
+    run(&mut s, "skip\n");
+    assert_eq!(s.last_stop(), None);
+    run(&mut s, "fail\nundo\n");
+    assert_eq!(s.last_stop(), None);
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, s.params_digest());
+}

@@ -261,6 +261,46 @@ impl Online {
         )
     }
 
+    /// STOP's probability at the last decision of `rollout` (an episode of `task` just
+    /// learned from) under the parameters and memory as they are now: the same actions
+    /// replayed through the policy, so "P(STOP here) 0.48 → 0.41" says what the update did
+    /// to the place that was judged. `None` when the replay no longer walks that path (the
+    /// graph policy's options moved with memory). Changes nothing but the agent's tape and
+    /// the memory's derived indexes; the caller rolls the next episode out after it.
+    pub fn stop_now(
+        &mut self,
+        world: &World,
+        split: Split,
+        task: TaskRef,
+        index: usize,
+        rollout: &Rollout,
+    ) -> Option<f32> {
+        let (ep, scene) = world.episode(split, task);
+        let recall = match (&mut self.memory, self.config.memory) {
+            (Some(m), Some(weight)) => {
+                m.prepare(world, split);
+                Some(m.recall(world, split, task, weight))
+            }
+            _ => None,
+        };
+        let actions = rollout.actions.clone();
+        let mut forced = |d: &crate::policy::agent::Decision<'_>| actions.get(d.step).copied();
+        let again = self.agent.rollout_recalling(
+            &self.params,
+            scene,
+            ep,
+            task.instruction,
+            self.mode,
+            &mut episode_rng(self.seed, index),
+            Some(&mut forced),
+            recall.as_ref(),
+        );
+        let last = again.actions.len().checked_sub(1)?;
+        (again.path == rollout.path)
+            .then(|| self.agent.tape.step_probs(last).last().copied())
+            .flatten()
+    }
+
     /// The adapted policy (reading its memory) or the base policy (no memory) on `task`,
     /// scored against the ground truth: the one rollout behind the stream and held-out
     /// scoring. Changes nothing but the agent's tape and the memory's derived indexes.

@@ -154,6 +154,10 @@ pub struct Session {
     /// Problems that lost nothing (a checkpoint that could not be written) for the front
     /// end to show.
     warnings: Vec<String>,
+    /// STOP's probability at the last decision of a person's last label, before its update
+    /// and after it (`None` after: the replay walks elsewhere): what the screens say the
+    /// learner did. Not logged: it is said once, right after the label.
+    last_stop: Option<(f32, Option<f32>)>,
     /// The results file's entries, for an external session.
     external: Option<Arc<Vec<ResultEntry>>>,
     /// At most this many of the predictor's answers per command (the rest are owed, for a
@@ -266,6 +270,7 @@ impl Session {
             use_checkpoints: true,
             resume: ResumeInfo::default(),
             warnings: Vec::new(),
+            last_stop: None,
             settle_limit: None,
             external: external.map(Arc::new),
         }
@@ -539,6 +544,18 @@ impl Session {
         }
         let before = self.online.snapshot();
         let event = self.learned(&p, label, annotator, revealed_goal, client);
+        // A person's label: what the update did to STOP where the agent ended.
+        let stop = match (label, p.steps.last()) {
+            (Label::Asked(Some(_)), Some(last)) => last.probs.last().map(|&b| {
+                let world = Arc::clone(&self.world);
+                let now =
+                    self.online
+                        .stop_now(&world, self.config.split, p.task, p.index, &p.rollout);
+                (b, now)
+            }),
+            (Label::NotAsked, _) => self.last_stop,
+            _ => None,
+        };
         let depth = self.stack.len();
         let top = self.top_at(depth);
         // JSON has no NaN or infinity (serde writes `null`), so a non-finite number in the
@@ -576,8 +593,16 @@ impl Session {
         if self.recent.len() > RECENT_SNAPSHOTS {
             self.recent.pop_front();
         }
+        self.last_stop = stop;
         self.after_event();
         Ok(self.events.len() - 1)
+    }
+
+    /// STOP's probability where a person's last label ended, before and after its update
+    /// (`None` after: replayed, the episode walks elsewhere); `None` after an undo, a
+    /// change, a skip or a reopen.
+    pub fn last_stop(&self) -> Option<(f32, Option<f32>)> {
+        self.last_stop
     }
 
     /// Applies `label` to pending episode `p` (the learner updates) and returns the event
@@ -701,6 +726,7 @@ impl Session {
         }
         // Snapshots after the changed answer are of states no longer in effect.
         self.recent.retain(|(d, _, _)| *d <= depth);
+        self.last_stop = None;
         self.after_event();
         self.advance();
         Ok(at)
@@ -845,6 +871,7 @@ impl Session {
         }
         self.stack.truncate(depth);
         self.recent.retain(|(d, _, _)| *d <= depth);
+        self.last_stop = None;
         self.events.push(event);
         self.after_event();
         self.advance();

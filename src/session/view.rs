@@ -70,15 +70,35 @@ pub struct LastAnswer {
     pub weight_change: Option<f64>,
     /// The update's gradient norm, when it updated.
     pub grad_norm: Option<f32>,
+    /// STOP's probability where the episode ended, before the update and after it
+    /// ([`Session::last_stop`]).
+    pub stop: Option<(f32, Option<f32>)>,
 }
 
 impl LastAnswer {
     /// What the learner did with the answer: `weights L1 +0.0012 (gradient 0.123)` or `no
     /// update`.
     pub fn effect(&self) -> String {
-        match (self.weight_change, self.grad_norm) {
+        let weights = match (self.weight_change, self.grad_norm) {
             (Some(d), Some(g)) => format!("weights L1 {d:+.4} (gradient {g:.3})"),
             _ => "no update".to_string(),
+        };
+        match self.stop {
+            Some((b, Some(a))) => format!("P(STOP here) {b:.2} → {a:.2}; {weights}"),
+            Some((b, None)) => {
+                format!("P(STOP here) was {b:.2}, now it walks elsewhere; {weights}")
+            }
+            None => weights,
+        }
+    }
+
+    /// [`LastAnswer::effect`] in a few characters: `STOP 0.48→0.41`, else the weights'
+    /// change (the chart's title has the change since the start).
+    pub fn effect_short(&self) -> String {
+        match (self.stop, self.weight_change) {
+            (Some((b, Some(a))), _) => format!("STOP {b:.2}→{a:.2}"),
+            (_, Some(d)) => format!("L1 {d:+.4}"),
+            (_, None) => "no update".to_string(),
         }
     }
 
@@ -471,6 +491,7 @@ impl View {
                 .or(summary.curves.weight_l1_start);
             let updated = record.filter(|r| r.update.updated);
             LastAnswer {
+                stop: session.last_stop(),
                 annotator: e.annotator.clone(),
                 weight_change: updated.zip(before).map(|(r, b)| r.weight_l1 - b),
                 grad_norm: updated.map(|r| r.update.grad_norm),

@@ -948,7 +948,7 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
         )),
         // What the learner did with the last answer (the chart has the change since the start).
         Line::from(match &view.last_answer {
-            Some(a) => format!("learner   {}", a.effect().replace("weights L1 ", "")),
+            Some(a) => format!("learner   {}", a.effect_short()),
             None => "learner   -".to_string(),
         }),
     ];

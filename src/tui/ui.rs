@@ -218,9 +218,12 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let on_floor = |v: usize| scene.viewpoints[v].floor == floor;
     let uncertain = p.uncertain_step().map(|t| p.path[t.min(p.path.len() - 1)]);
     // The terminal cell a map point falls in, for keeping labels apart.
+    // As ratatui's canvas places a printed label: over width − 1 columns, height − 1 rows.
     let cell = |x: f64, y: f64| {
-        let col = ((x - b[0]) / (b[2] - b[0]) * inner.width as f64) as i64;
-        let row = ((b[3] - y) / (b[3] - b[1]) * inner.height as f64) as i64;
+        let cols = inner.width.saturating_sub(1) as f64;
+        let rows = inner.height.saturating_sub(1) as f64;
+        let col = ((x - b[0]) * cols / (b[2] - b[0])) as i64;
+        let row = ((b[3] - y) * rows / (b[3] - b[1])) as i64;
         (col, row)
     };
     // Cells the markers take (start, end, here, the goal when shown, the frontier): no room

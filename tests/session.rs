@@ -1023,3 +1023,59 @@ fn a_label_reports_what_its_update_did_to_stop_there() {
     let r = replay(&dir, &mut |_, _| {}, None).unwrap();
     assert_eq!(r.final_params_digest, s.params_digest());
 }
+
+/// Issue 24 (rewind): `branch --at N` is a new session whose log is the source's first N
+/// lines byte for byte, digest-equal to replaying them; the source is untouched, and a
+/// point past the end or an existing name is refused, leaving nothing behind.
+#[test]
+fn a_branch_at_any_event_is_the_first_events_replayed() {
+    let src = tmp("branch-src");
+    let mut s = Session::create(&src, &settings(8, 2, 6)).unwrap();
+    run(&mut s, "success\nfail\nundo\nskip\nsuccess\n");
+    let log = std::fs::read_to_string(src.join(EVENTS_FILE)).unwrap();
+    let events: Vec<Event> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let initial = Session::create(&tmp("branch-fresh"), &settings(8, 2, 6))
+        .unwrap()
+        .params_digest();
+    let before = files(&src);
+    let mut branches = Vec::new();
+    for at in [0usize, 1, 3, 5] {
+        let dir = tmp(&format!("branch-at-{at}"));
+        let b = Session::branch(&src, at, &dir).unwrap();
+        let expected = match at {
+            0 => initial.clone(),
+            _ => events[at - 1].params_digest.clone(),
+        };
+        assert_eq!(b.params_digest(), expected, "at {at}");
+        let lines: String = log.lines().take(at).map(|l| format!("{l}\n")).collect();
+        assert_eq!(
+            std::fs::read_to_string(dir.join(EVENTS_FILE)).unwrap(),
+            lines
+        );
+        let from = b.config().branched_from.clone().unwrap();
+        assert_eq!((from.session.as_str(), from.at), ("branch-src", at));
+        drop(b);
+        let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+        assert_eq!(r.final_params_digest, expected);
+        branches.push(dir);
+    }
+    assert_eq!(files(&src), before, "the source is only read");
+    // At the end it continues exactly as the source does.
+    let mut end = Session::open(&branches[3]).unwrap();
+    run(&mut end, "fail\n");
+    run(&mut s, "fail\n");
+    assert_eq!(end.params_digest(), s.params_digest());
+    let past = tmp("branch-past");
+    assert!(matches!(
+        Session::branch(&src, 99, &past),
+        Err(SessionError::BadSetting(_))
+    ));
+    assert!(!past.exists());
+    assert!(matches!(
+        Session::branch(&src, 1, &branches[1]),
+        Err(SessionError::Exists(_))
+    ));
+}

@@ -40,6 +40,17 @@ pub struct SessionConfig {
     /// so older sessions keep their bytes.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub show_truth: bool,
+    /// Made by `session branch`: from which session, after how many of its events.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub branched_from: Option<BranchRecord>,
+}
+
+/// Where a branched session began ([`super::Session::branch`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BranchRecord {
+    pub session: String,
+    /// Its first `at` events are the source's first `at`.
+    pub at: usize,
 }
 
 /// The results file an external session shows: where it came from, the copy in the session

@@ -203,6 +203,7 @@ impl Session {
             created: iso8601(created_ms),
             external: external_record,
             show_truth: new.show_truth,
+            branched_from: None,
         };
         // The log exists before session.json names the directory a session.
         let log = store::Log {

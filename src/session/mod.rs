@@ -27,6 +27,7 @@
 //! `none`, nothing is rolled out and the parameters never change), and the labels export as
 //! any session's do.
 
+mod branch;
 mod config;
 mod create;
 mod error;
@@ -45,8 +46,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 pub use config::{
-    ExternalRecord, NewSession, NewSessionSettings, PolicyRecord, SessionConfig, TRAJECTORIES_FILE,
-    validate_label, validate_name,
+    BranchRecord, ExternalRecord, NewSession, NewSessionSettings, PolicyRecord, SessionConfig,
+    TRAJECTORIES_FILE, validate_label, validate_name,
 };
 pub use error::SessionError;
 pub use event::{

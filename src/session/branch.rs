@@ -1,0 +1,100 @@
+//! `session branch SRC --at EVENT NEW`: a new session from any point of another, exact.
+
+use std::io::Write;
+use std::path::Path;
+
+use super::config::{BranchRecord, validate_name};
+use super::{
+    EVENTS_FILE, Session, SessionError, SessionFiles, TRAJECTORIES_FILE, effective, iso8601,
+    now_ms, store,
+};
+use crate::policy::checkpoint;
+
+impl Session {
+    /// A new session at `dir` whose log is the first `at` events of the session at `src`,
+    /// byte for byte, with that session's own files (its policy copy, an external results
+    /// file): opened by re-executing them and checking every digest, so its state is the one
+    /// replaying those events gives. session.json records where it came from
+    /// ([`super::SessionConfig::branched_from`]). The source is only read (it may be open
+    /// elsewhere); a failure leaves nothing at `dir`.
+    pub fn branch(src: &Path, at: usize, dir: &Path) -> Result<Session, SessionError> {
+        let files = SessionFiles::read(src)?;
+        if at > files.events.len() {
+            return Err(SessionError::BadSetting(format!(
+                "--at {at}: {} has {} events",
+                src.display(),
+                files.events.len()
+            )));
+        }
+        // The prefix must stand on its own (an undo names an answer before it).
+        effective(&files.events[..at], &src.join(EVENTS_FILE))?;
+        let name = dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
+        validate_name(&name)?;
+        if dir.exists() {
+            return Err(SessionError::Exists(dir.to_path_buf()));
+        }
+        if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(store::io(parent))?;
+        }
+        std::fs::create_dir(dir).map_err(store::io(dir))?;
+        let written = write_branch(src, &files, at, dir, name);
+        if written.is_err() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+        written?;
+        Session::open(dir)
+    }
+}
+
+/// The branch's files: the source's copies, the log's first `at` lines, session.json last.
+fn write_branch(
+    src: &Path,
+    files: &SessionFiles,
+    at: usize,
+    dir: &Path,
+    name: String,
+) -> Result<(), SessionError> {
+    let _lock = store::lock(dir)?;
+    let policy = Path::new(store::POLICY_FILE);
+    let mut copies = vec![policy.to_path_buf(), checkpoint::meta_path(policy)];
+    if files.config.external.is_some() {
+        copies.push(TRAJECTORIES_FILE.into());
+    }
+    for f in copies {
+        let (from, to) = (src.join(&f), dir.join(&f));
+        if from.exists() {
+            let bytes = std::fs::read(&from).map_err(store::io(&from))?;
+            checkpoint::write_atomic(&to, &bytes)?;
+        }
+    }
+    let log = src.join(EVENTS_FILE);
+    let text = std::fs::read(&log).map_err(store::io(&log))?;
+    // The first `at` lines, newlines included (read above: they parse as events).
+    let end = text
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b == b'\n')
+        .take(at)
+        .last()
+        .map_or(0, |(i, _)| i + 1);
+    let path = dir.join(EVENTS_FILE);
+    let mut f = std::fs::File::create(&path).map_err(store::io(&path))?;
+    f.write_all(&text[..end]).map_err(store::io(&path))?;
+    f.sync_all().map_err(store::io(&path))?;
+    let created_ms = now_ms();
+    let config = super::SessionConfig {
+        name,
+        created_ms,
+        created: iso8601(created_ms),
+        branched_from: Some(BranchRecord {
+            session: files.config.name.clone(),
+            at,
+        }),
+        ..files.config.clone()
+    };
+    store::write_config(dir, &config)
+}

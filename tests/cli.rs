@@ -243,37 +243,3 @@ fn default_label_settings_reproduce_the_earlier_report() {
     map["config"]["policy"] = before["config"]["policy"].clone();
     assert_eq!(now, before);
 }
-
-/// Issue 24 (rewind): `session branch SRC --at EVENT NEW` makes a session from the recorded
-/// one's first events, and says what is wrong with a point past its end.
-#[test]
-fn session_branch_makes_a_session_from_the_first_events() {
-    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let recorded = repo.join("sessions/synth7-feedtta-sgr");
-    let root = tmp("branch-root");
-    let _ = std::fs::remove_dir_all(&root);
-    let out = feedtta()
-        .args(["session", "branch"])
-        .arg(&recorded)
-        .args(["--at", "10", "ten", "--sessions"])
-        .arg(&root)
-        .output()
-        .unwrap();
-    let said = succeeded(&out);
-    assert!(
-        said.contains("branched") && said.contains("at event 10"),
-        "{said}"
-    );
-    let log = std::fs::read_to_string(root.join("ten/events.jsonl")).unwrap();
-    assert_eq!(log.lines().count(), 10);
-    let out = feedtta()
-        .args(["session", "branch"])
-        .arg(&recorded)
-        .args(["--at", "100000", "far", "--sessions"])
-        .arg(&root)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--at 100000"));
-    assert!(!root.join("far").exists());
-}

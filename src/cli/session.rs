@@ -26,22 +26,6 @@ pub enum SessionCommand {
     List(ListArgs),
     /// Progress, metrics so far, the annotator's agreement and the curves of a session.
     Show(ShowArgs),
-    /// A new session from any point of another: its first EVENT events, re-executed and
-    /// checked (the source is only read).
-    Branch(BranchArgs),
-}
-
-#[derive(Debug, Args)]
-pub struct BranchArgs {
-    /// The session branched from (name or directory).
-    pub src: String,
-    /// How many of its events the branch starts with (0: none, the initial policy).
-    #[arg(long, value_name = "EVENT")]
-    pub at: usize,
-    /// The new session's name (or directory).
-    pub new: String,
-    #[command(flatten)]
-    pub dir: SessionsDir,
 }
 
 #[derive(Debug, Args)]
@@ -115,25 +99,6 @@ pub fn run(args: &SessionArgs) -> anyhow::Result<()> {
         }
         SessionCommand::List(a) => list(a),
         SessionCommand::Show(a) => show(a),
-        SessionCommand::Branch(a) => {
-            let src = a.dir.resolve(&a.src);
-            if !src.join(session::CONFIG_FILE).exists() {
-                return Err(classify(SessionError::NotFound(src)));
-            }
-            let dir = a.dir.resolve(&a.new);
-            let s = Session::branch(&src, a.at, &dir).map_err(|e| match e {
-                e @ SessionError::BadSetting(_) => UsageError(e.to_string()).into(),
-                e => classify(e),
-            })?;
-            println!(
-                "branched {} at event {} into {}: parameters {}",
-                a.src,
-                a.at,
-                dir.display(),
-                s.params_digest()
-            );
-            Ok(())
-        }
     }
 }
 

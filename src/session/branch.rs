@@ -1,4 +1,6 @@
-//! `session branch SRC --at EVENT NEW`: a new session from any point of another, exact.
+//! A new session from any point of another, exact: the engine of issue 24's `session branch
+//! SRC --at EVENT NEW`, whose command comes with `revert`, `retract` and `reapply` (the CLI
+//! and the web summary offer the four together).
 
 use std::io::Write;
 use std::path::Path;

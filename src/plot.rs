@@ -228,6 +228,23 @@ pub fn even_labels(lo: f64, hi: f64, decimals: usize) -> [String; 3] {
     ]
 }
 
+/// A map's scale bar for about `metres` across: the nearest lower round length (1, 2 or 5
+/// times a power of ten), in metres. Both front ends' maps draw it.
+pub fn scale_length(metres: f64) -> f64 {
+    let m = metres.max(0.1);
+    let p = 10f64.powf(m.log10().floor());
+    [5.0, 2.0, 1.0]
+        .into_iter()
+        .map(|k| k * p)
+        .find(|&l| l <= m)
+        .unwrap_or(p)
+}
+
+/// Whether boxes `[x0, y0, x1, y1]` `a` and `b` overlap: labels are placed where they do not.
+pub fn overlaps(a: [f64; 4], b: [f64; 4]) -> bool {
+    a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -276,13 +276,7 @@ impl Online {
         rollout: &Rollout,
     ) -> Option<f32> {
         let (ep, scene) = world.episode(split, task);
-        let recall = match (&mut self.memory, self.config.memory) {
-            (Some(m), Some(weight)) => {
-                m.prepare(world, split);
-                Some(m.recall(world, split, task, weight))
-            }
-            _ => None,
-        };
+        let recall = self.recall(world, split, task);
         let actions = rollout.actions.clone();
         let mut forced = |d: &crate::policy::agent::Decision<'_>| actions.get(d.step).copied();
         let again = self.agent.rollout_recalling(
@@ -301,6 +295,19 @@ impl Online {
             .flatten()
     }
 
+    /// What memory recalls for `task` (none without memory), its derived indexes brought up
+    /// to date first.
+    fn recall(
+        &mut self,
+        world: &World,
+        split: Split,
+        task: TaskRef,
+    ) -> Option<crate::policy::recall::Recall> {
+        let (m, weight) = (self.memory.as_mut()?, self.config.memory?);
+        m.prepare(world, split);
+        Some(m.recall(world, split, task, weight))
+    }
+
     /// The adapted policy (reading its memory) or the base policy (no memory) on `task`,
     /// scored against the ground truth: the one rollout behind the stream and held-out
     /// scoring. Changes nothing but the agent's tape and the memory's derived indexes.
@@ -314,13 +321,7 @@ impl Online {
         rng: &mut impl rand::Rng,
     ) -> Played {
         let (ep, scene) = world.episode(split, task);
-        let recall = match (&mut self.memory, self.config.memory) {
-            (Some(m), Some(weight)) if adapted => {
-                m.prepare(world, split);
-                Some(m.recall(world, split, task, weight))
-            }
-            _ => None,
-        };
+        let recall = adapted.then(|| self.recall(world, split, task)).flatten();
         let params = if adapted { &self.params } else { &self.base };
         let rollout = self.agent.rollout_recalling(
             params,

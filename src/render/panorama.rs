@@ -262,7 +262,7 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     // Names after every tile, so none is painted over: each object once, where it is
     // largest, and a name that would overlap one already written is left out (the words
     // under the picture list every object).
-    let mut written: Vec<[i64; 4]> = Vec::new();
+    let mut written: Vec<[f64; 4]> = Vec::new();
     let naming = naming_views(pano);
     for view in (0..36u8).filter(|_| opts.words) {
         let (x0, y0) = (
@@ -278,11 +278,8 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             let by = (y0 + (bb[1] * sy) as i64 + 2).clamp(y0 + 2, y0 + th - glyph_h - 3);
             let lw = super::font::text_width(&label, scale) as i64;
             let lx = bx.min(x0 + tw - lw - 2);
-            let rect = [lx - k, by - k, lx + lw + k, by + glyph_h + k];
-            if written
-                .iter()
-                .any(|r| rect[0] < r[2] && r[0] < rect[2] && rect[1] < r[3] && r[1] < rect[3])
-            {
+            let rect = [lx - k, by - k, lx + lw + k, by + glyph_h + k].map(|v| v as f64);
+            if written.iter().any(|r| crate::plot::overlaps(rect, *r)) {
                 continue;
             }
             written.push(rect);

@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use super::config::{BranchRecord, validate_name};
+use super::config::BranchRecord;
 use super::{
     EVENTS_FILE, Session, SessionError, SessionFiles, TRAJECTORIES_FILE, effective, iso8601,
     now_ms, store,
@@ -30,12 +30,7 @@ impl Session {
         }
         // The prefix must stand on its own (an undo names an answer before it).
         effective(&files.events[..at], &src.join(EVENTS_FILE))?;
-        let name = dir
-            .file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or_default()
-            .to_string();
-        validate_name(&name)?;
+        let name = super::config::name_of_dir(dir)?;
         if dir.exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }

@@ -157,6 +157,17 @@ pub fn validate_label(what: &str, name: &str) -> Result<(), SessionError> {
     Ok(())
 }
 
+/// The session name a directory gives (its last component), checked.
+pub fn name_of_dir(dir: &std::path::Path) -> Result<String, SessionError> {
+    let name = dir
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default()
+        .to_string();
+    validate_name(&name)?;
+    Ok(name)
+}
+
 /// Checks a session name: it becomes a directory name and a URL segment.
 pub fn validate_name(name: &str) -> Result<(), SessionError> {
     let ok = !name.is_empty()

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use super::{
     CONFIG_FILE, EVENTS_FILE, ExternalRecord, MAX_CHECKPOINT_EVERY, NewSession, PolicyRecord,
     SCHEMA_VERSION, Session, SessionConfig, SessionError, TRAJECTORIES_FILE, iso8601, now_ms,
-    store, validate_name,
+    store,
 };
 use crate::eval::{ResultEntry, parse_results};
 use crate::learn::{LearnerConfig, Method};
@@ -38,12 +38,7 @@ impl Session {
         new: &NewSession,
         settle_limit: Option<usize>,
     ) -> Result<Session, SessionError> {
-        let name = dir
-            .file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or_default()
-            .to_string();
-        validate_name(&name)?;
+        let name = super::config::name_of_dir(dir)?;
         if new.episodes == Some(0) {
             return Err(SessionError::BadSetting(
                 "episodes must be at least 1".into(),

@@ -373,7 +373,8 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             }
             mark(ctx, here, "@", Color::Red);
             // The scale bar, bottom left: a round length near a fifth of the width.
-            let (len, label) = scale_bar(inner.width as f64 / 5.0 / cells_per_m);
+            let len = crate::plot::scale_length(inner.width as f64 / 5.0 / cells_per_m);
+            let label = format!("{len} m");
             let row = (b[3] - b[1]) / inner.height.max(1) as f64;
             let (x0, y0) = (b[0] + 0.5 / cells_per_m, b[1] + 0.25 * row);
             ctx.draw(&CLine::new(x0, y0, x0 + len, y0, Color::White));
@@ -384,19 +385,6 @@ fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
             );
         });
     frame.render_widget(canvas, inner);
-}
-
-/// The map's scale bar for about `metres` across: the nearest lower round length (1, 2 or 5
-/// times a power of ten) and its label.
-fn scale_bar(metres: f64) -> (f64, String) {
-    let m = metres.max(0.1);
-    let p = 10f64.powf(m.log10().floor());
-    let len = [5.0, 2.0, 1.0]
-        .into_iter()
-        .map(|k| k * p)
-        .find(|&l| l <= m)
-        .unwrap_or(p);
-    (len, format!("{len} m"))
 }
 
 /// The picture's letters are a few pixels across, far below a cell: the heading marks (when a

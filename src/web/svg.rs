@@ -132,9 +132,7 @@ pub fn episode_maps(
                     x + 5.0 + 6.5 * text.len() as f64,
                     y - 3.0,
                 ];
-                let clear = !written
-                    .iter()
-                    .any(|r| rect[0] < r[2] && r[0] < rect[2] && rect[1] < r[3] && r[1] < rect[3]);
+                let clear = !written.iter().any(|r| crate::plot::overlaps(rect, *r));
                 if clear && q(i) >= 0.1 {
                     written.push(rect);
                     let _ = write!(
@@ -180,13 +178,7 @@ pub fn episode_maps(
             }
         }
         // The scale bar: a round length near a fifth of the width.
-        let target = WIDTH / 5.0 / k;
-        let p10 = 10f64.powf(target.max(0.1).log10().floor());
-        let len = [5.0, 2.0, 1.0]
-            .into_iter()
-            .map(|m| m * p10)
-            .find(|&l| l <= target)
-            .unwrap_or(p10);
+        let len = crate::plot::scale_length(WIDTH / 5.0 / k);
         let _ = write!(
             out,
             r#"<g class="scale"><line class="scale" x1="8" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><text class="scale" x="{:.1}" y="{:.1}">{len} m</text></g>"#,

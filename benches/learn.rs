@@ -151,6 +151,7 @@ fn bench_update(
                 feedback: Some(Feedback::Fail),
                 dense: None,
                 temperature: 1.0,
+                weight: 1.0,
             };
             black_box(learner.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut lrng))
         })
@@ -199,6 +200,7 @@ fn memory_benches(c: &mut Criterion) {
             &judged,
             label,
             truth,
+            None,
         );
         i += 1;
     };

@@ -114,7 +114,7 @@ pub trait Oracle: Send {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum OracleError {
     #[error(
-        "unknown oracle `{0}` (expected gt, noisy:ACCURACY, inverted, first-k:FRACTION, interval:K, llm or human)"
+        "unknown oracle `{0}` (expected gt, noisy:ACCURACY, inverted, first-k:FRACTION, interval:K, llm, human or team:A,B,...)"
     )]
     Unknown(String),
     #[error("--oracle llm: {0}")]
@@ -145,6 +145,11 @@ pub enum OracleSpec {
     Human,
     /// A language model judging from the instruction and the final view (section 5.3).
     Llm(llm::LlmConfig),
+    /// A simulated team (`team:gt,gt,inverted`): its members take the labels in turn, and
+    /// all of them answer a gold episode ([`crate::learn::team`]).
+    Team {
+        members: Vec<OracleSpec>,
+    },
 }
 
 impl std::str::FromStr for OracleSpec {
@@ -170,6 +175,22 @@ impl std::str::FromStr for OracleSpec {
             }
         };
         match (kind, arg) {
+            ("team", Some(list)) => {
+                let members = list
+                    .split(',')
+                    .map(|m| match m.trim().parse::<OracleSpec>() {
+                        Ok(OracleSpec::Team { .. }) => Err(bad("a team cannot hold a team")),
+                        Ok(OracleSpec::Human) => Err(bad(
+                            "a simulated team has no human (people label in feedtta serve)",
+                        )),
+                        other => other,
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                if members.len() < 2 {
+                    return Err(bad("a team needs at least two members (team:gt,noisy:0.7)"));
+                }
+                Ok(OracleSpec::Team { members })
+            }
             ("gt", None) => Ok(OracleSpec::Gt),
             ("inverted", None) => Ok(OracleSpec::Inverted),
             ("human", None) => Ok(OracleSpec::Human),
@@ -201,6 +222,10 @@ impl std::fmt::Display for OracleSpec {
             OracleSpec::Interval { every } => write!(f, "interval:{every}"),
             OracleSpec::Human => f.write_str("human"),
             OracleSpec::Llm(c) => write!(f, "llm:{}", c.model),
+            OracleSpec::Team { members: m } => {
+                let names: Vec<String> = m.iter().map(ToString::to_string).collect();
+                write!(f, "team:{}", names.join(","))
+            }
         }
     }
 }
@@ -221,9 +246,34 @@ impl OracleSpec {
             OracleSpec::Interval { every } => Box::new(Interval { every: *every }),
             OracleSpec::Human => return Err(OracleError::NeedsFrontEnd),
             OracleSpec::Llm(c) => Box::new(llm::LlmOracle::new(c.clone())?),
+            OracleSpec::Team { .. } => {
+                return Err(OracleError::BadValue {
+                    spec: self.to_string(),
+                    reason: "a team is built member by member (OracleSpec::members)".into(),
+                });
+            }
         })
     }
+
+    /// The annotators this oracle stands for, each built with its own seed: a team's members
+    /// named `gt#1`, `gt#2`, `inverted#3` in turn order; any other oracle alone, by its name.
+    pub fn members(&self, seed: u64) -> Result<Vec<Member>, OracleError> {
+        match self {
+            OracleSpec::Team { members: m } => m
+                .iter()
+                .enumerate()
+                .map(|(k, spec)| {
+                    let seed = seed ^ ((k as u64 + 1) << 40);
+                    Ok((format!("{spec}#{}", k + 1), spec.build(seed)?))
+                })
+                .collect(),
+            one => Ok(vec![(one.to_string(), one.build(seed)?)]),
+        }
+    }
 }
+
+/// One annotator of a simulated team: its name and its judge.
+pub type Member = (String, Box<dyn Oracle>);
 
 /// The truth, always.
 pub struct GroundTruth;
@@ -317,6 +367,19 @@ mod tests {
             OracleSpec::Human.build(0),
             Err(OracleError::NeedsFrontEnd)
         ));
+        let team: OracleSpec = "team:gt,noisy:0.7,inverted".parse().unwrap();
+        assert_eq!(team.to_string(), "team:gt,noisy:0.7,inverted");
+        let names: Vec<String> = team.members(1).unwrap().into_iter().map(|m| m.0).collect();
+        assert_eq!(names, ["gt#1", "noisy:0.7#2", "inverted#3"]);
+        for bad in [
+            "team:gt",
+            "team:gt,human",
+            "team:gt,team:gt",
+            "team:gt,psychic",
+            "team",
+        ] {
+            assert!(bad.parse::<OracleSpec>().is_err(), "{bad}");
+        }
     }
 
     #[test]

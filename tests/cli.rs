@@ -243,3 +243,108 @@ fn default_label_settings_reproduce_the_earlier_report() {
     map["config"]["policy"] = before["config"]["policy"].clone();
     assert_eq!(now, before);
 }
+/// Issue 24 (rewind): `session branch SRC --at EVENT NEW` makes a session from the recorded
+/// one's first events, and says what is wrong with a point past its end.
+#[test]
+fn session_branch_makes_a_session_from_the_first_events() {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let recorded = repo.join("sessions/synth7-feedtta-sgr");
+    let root = tmp("branch-root");
+    let _ = std::fs::remove_dir_all(&root);
+    let out = feedtta()
+        .args(["session", "branch"])
+        .arg(&recorded)
+        .args(["--at", "10", "ten", "--sessions"])
+        .arg(&root)
+        .output()
+        .unwrap();
+    let said = succeeded(&out);
+    assert!(
+        said.contains("branched") && said.contains("at event 10"),
+        "{said}"
+    );
+    let log = std::fs::read_to_string(root.join("ten/events.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 10);
+    let out = feedtta()
+        .args(["session", "branch"])
+        .arg(&recorded)
+        .args(["--at", "100000", "far", "--sessions"])
+        .arg(&root)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--at 100000"));
+    assert!(!root.join("far").exists());
+}
+
+/// Issue 24 (rewind): `session revert NAME --to EVENT`, `session retract NAME --annotator X`
+/// and `session reapply` each log one event and say what they did; bad input exits 2.
+#[test]
+fn session_revert_retract_and_reapply_log_one_event_each() {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let recorded = repo.join("sessions/synth7-feedtta-sgr");
+    let root = tmp("rewind-root");
+    let _ = std::fs::remove_dir_all(&root);
+    let out = feedtta()
+        .args(["session", "branch"])
+        .arg(&recorded)
+        .args(["--at", "12", "work", "--sessions"])
+        .arg(&root)
+        .output()
+        .unwrap();
+    succeeded(&out);
+    let events = || {
+        std::fs::read_to_string(root.join("work/events.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .collect::<Vec<_>>()
+    };
+    let who = events()[0]["annotator"].as_str().unwrap().to_string();
+    let run = |args: &[&str]| {
+        feedtta()
+            .args(["session"])
+            .args(args)
+            .args(["--sessions"])
+            .arg(&root)
+            .output()
+            .unwrap()
+    };
+    let said = succeeded(&run(&["revert", "work", "--to", "5"]));
+    assert!(
+        said.contains("reverted to the state after event 5"),
+        "{said}"
+    );
+    assert_eq!(events().last().unwrap()["action"], "revert");
+    assert_eq!(events()[12]["params_digest"], events()[4]["params_digest"]);
+    let said = succeeded(&run(&["retract", "work", "--annotator", &who]));
+    assert!(
+        said.contains("retracted") && said.contains("answers made again"),
+        "{said}"
+    );
+    assert_eq!(events().last().unwrap()["action"], "retract");
+    let said = succeeded(&run(&["reapply", "work", "--annotator", &who]));
+    assert!(said.contains("applied") && said.contains("again"), "{said}");
+    let last = events().last().unwrap().clone();
+    assert_eq!(
+        (last["action"].as_str(), last["subject"].as_str()),
+        (Some("reapply"), Some(who.as_str()))
+    );
+    // Reapplied: the state after the revert again.
+    assert_eq!(last["params_digest"], events()[4]["params_digest"]);
+    for bad in [
+        vec!["revert", "work", "--to", "999"],
+        vec!["retract", "work", "--annotator", "nobody"],
+    ] {
+        let out = run(&bad);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+    }
+    let n = events().len();
+    assert_eq!(n, 15, "refusals log nothing");
+    let out = feedtta()
+        .arg("replay")
+        .arg(root.join("work"))
+        .output()
+        .unwrap();
+    succeeded(&out);
+}

@@ -173,6 +173,7 @@ fn the_goal_never_reaches_the_policy_or_the_learner() {
             feedback: Some(Feedback::Fail),
             dense: None,
             temperature: 1.0,
+            weight: 1.0,
         };
         l.update(
             &a.model,
@@ -219,6 +220,7 @@ fn every_learner_changes_only_the_adaptable_dimensions() {
                 feedback: Some(Feedback::Fail),
                 dense: Some(&dense),
                 temperature: 1.0,
+                weight: 1.0,
             };
             l.update(&a.model, &mut p, &mut a.tape, &rollout, signal, &mut rng);
         }
@@ -332,6 +334,7 @@ fn atena_sharpens_after_success_and_flattens_after_failure() {
             feedback: Some(feedback),
             dense: None,
             temperature: 1.0,
+            weight: 1.0,
         };
         for _ in 0..5 {
             agent.rollout(&p, scene, ep, 0, RolloutMode::Greedy, &mut rng, None);
@@ -361,6 +364,7 @@ fn a_fail_weight_scales_only_the_fail_updates() {
             feedback: Some(feedback),
             dense: None,
             temperature: 1.0,
+            weight: 1.0,
         };
         l.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut rng);
         p.iter()
@@ -377,4 +381,70 @@ fn a_fail_weight_scales_only_the_fail_updates() {
         moved(Some(0.25), Feedback::Success, &mut agent),
         moved(None, Feedback::Success, &mut agent)
     );
+}
+
+/// A simulated team takes the asked episodes in turn; every member answers a gold episode;
+/// the inverted member's gold answers bring its weight to 0 and then quarantine it, after
+/// which its labels change nothing. An honest team with gold learns exactly as one gt
+/// oracle would (weight 1 throughout), and the run is bit-identical when repeated.
+#[test]
+fn a_team_is_weighed_on_gold_and_a_wrong_member_is_quarantined() {
+    let mut config = adapt_config(
+        Method::Feedtta,
+        "team:gt,gt,inverted".parse::<OracleSpec>().unwrap(),
+    );
+    config.episodes = Some(90);
+    config.learner.team.gold_rate = 0.2;
+    let r = adapt(&config);
+    assert_eq!(r.annotators.len(), 3);
+    let names: Vec<&str> = r.annotators.iter().map(|a| a.name.as_str()).collect();
+    assert_eq!(names, ["gt#1", "gt#2", "inverted#3"]);
+    let (gt, inv) = (&r.annotators[0], &r.annotators[2]);
+    assert_eq!(gt.gold_accuracy, Some(1.0));
+    assert_eq!(gt.weight, 1.0);
+    assert!(gt.quarantined_at.is_none());
+    assert_eq!(inv.gold_accuracy, Some(0.0));
+    assert_eq!(inv.weight, 0.0);
+    let q = inv
+        .quarantined_at
+        .expect("the inverted member is quarantined");
+    assert!(q <= 10, "quarantined at its label {q}");
+    // Turns: the non-gold asked episodes go round the team in order.
+    let turns: Vec<&str> = r
+        .per_episode
+        .iter()
+        .filter_map(|e| e.annotator.as_deref())
+        .take(3)
+        .collect();
+    assert_eq!(turns, ["gt#1", "gt#2", "inverted#3"]);
+    let gold = r.per_episode.iter().filter(|e| e.gold).count();
+    assert!((8..30).contains(&gold), "{gold} gold of 90");
+    // Once quarantined, an inverted label does not update.
+    let mut seen = 0;
+    for e in r
+        .per_episode
+        .iter()
+        .filter(|e| e.annotator.as_deref() == Some("inverted#3"))
+    {
+        seen += 1;
+        if seen > q {
+            assert!(!e.updated, "{e:?}");
+        }
+    }
+    let again = adapt(&config);
+    assert_eq!(
+        serde_json::to_string(&r).unwrap(),
+        serde_json::to_string(&again).unwrap()
+    );
+
+    // Honest members, weight 1: the same parameters as the plain oracle.
+    let mut honest = config.clone();
+    honest.oracle = "team:gt,gt".parse().unwrap();
+    let mut plain = config.clone();
+    plain.oracle = OracleSpec::Gt;
+    plain.learner.team = Default::default();
+    let (h, p) = (adapt(&honest), adapt(&plain));
+    assert_eq!(h.curves.weight_l1, p.curves.weight_l1);
+    assert!(h.annotators.iter().all(|a| a.weight == 1.0));
+    assert!(p.annotators.is_empty(), "no team, no annotators key");
 }

@@ -307,6 +307,7 @@ fn heldout_scoring_is_read_only() {
             &judged,
             Label::Asked(Some(f)),
             truth,
+            None,
         );
     }
     let memory = online.memory().unwrap();

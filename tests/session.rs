@@ -1079,3 +1079,176 @@ fn a_branch_at_any_event_is_the_first_events_replayed() {
         Err(SessionError::Exists(_))
     ));
 }
+
+fn by(s: &mut Session, who: &str, d: Decision) -> Event {
+    let c = s.command_for(d, Some(who.into())).expect("pending");
+    s.apply(c).unwrap().clone()
+}
+
+/// Issue 24 (rewind): a revert puts the state after an earlier event back exactly, as one
+/// logged event; an undo right after it takes it back; reopen and replay agree; a stale or
+/// out-of-range revert is refused and changes nothing.
+#[test]
+fn a_revert_is_the_earlier_state_and_undo_takes_it_back() {
+    let dir = tmp("revert");
+    let mut s = Session::create(&dir, &settings(10, 3, 4)).unwrap();
+    let initial = s.params_digest();
+    run(&mut s, "success\nfail\nsuccess\nundo\nfail\nsuccess\n");
+    let events = s.events().to_vec();
+    let state = |s: &Session| {
+        (
+            s.params_digest(),
+            s.pending().map(|p| p.trajectory_digest.clone()),
+            s.progress(),
+        )
+    };
+    let before = state(&s);
+    let e = s
+        .apply(Command::Revert {
+            seq: s.next_seq(),
+            to: 2,
+            annotator: Some("lead".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!((e.action, e.undone), (Action::Revert, Some(2)));
+    assert_eq!(s.params_digest(), events[1].params_digest);
+    // The same as a session given only the first two answers.
+    let mut two = Session::create(&tmp("revert-two"), &settings(10, 3, 4)).unwrap();
+    run(&mut two, "success\nfail\n");
+    assert_eq!(state(&s), state(&two));
+    // Refused, nothing changed: stale, and past the end.
+    let stale = Command::Revert {
+        seq: 3,
+        to: 1,
+        annotator: None,
+    };
+    assert!(matches!(
+        s.apply(stale),
+        Err(SessionError::StaleUndo { .. })
+    ));
+    let far = Command::Revert {
+        seq: s.next_seq(),
+        to: 99,
+        annotator: None,
+    };
+    assert!(matches!(s.apply(far), Err(SessionError::BadSetting(_))));
+    assert_eq!(state(&s), state(&two));
+    drop(s);
+    let mut s = Session::open(&dir).unwrap();
+    assert_eq!(state(&s), state(&two), "reopened");
+    // Undo takes the revert back.
+    let undo = s
+        .apply(Command::Undo {
+            seq: s.next_seq(),
+            annotator: Some("lead".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(undo.undone, Some(e.seq));
+    assert_eq!(state(&s), before);
+    // To the start, then onward from there.
+    s.apply(Command::Revert {
+        seq: s.next_seq(),
+        to: 0,
+        annotator: None,
+    })
+    .unwrap();
+    assert_eq!(s.params_digest(), initial);
+    run(&mut s, "fail\n");
+    let mut fresh = Session::create(&tmp("revert-fresh"), &settings(10, 3, 4)).unwrap();
+    run(&mut fresh, "fail\n");
+    assert_eq!(state(&s), state(&fresh));
+    let digest = s.params_digest();
+    drop(s);
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!((r.rewinds, r.final_params_digest.clone()), (2, digest));
+    assert_eq!(
+        Session::open(&dir).unwrap().params_digest(),
+        r.final_params_digest
+    );
+}
+
+/// Issue 24: retracting an annotator is digest-equal to a session in which they skipped every
+/// episode (their labels stay in the log), their later answers are withheld too, and
+/// reapplying them is digest-equal to never having retracted; reopen and replay are exact.
+#[test]
+fn retracting_an_annotator_equals_a_session_without_their_labels() {
+    use Decision::{Fail as F, Skip, Success as S};
+    let turns = [
+        ("ana", S),
+        ("bo", F),
+        ("ana", F),
+        ("bo", S),
+        ("ana", S),
+        ("bo", F),
+        ("ana", S),
+    ];
+    let dir = tmp("retract");
+    let mut s = Session::create(&dir, &settings(12, 4, 8)).unwrap();
+    let mut skips = Session::create(&tmp("retract-skips"), &settings(12, 4, 8)).unwrap();
+    let mut all = Session::create(&tmp("retract-all"), &settings(12, 4, 8)).unwrap();
+    for (who, d) in turns {
+        by(&mut s, who, d);
+        by(&mut all, who, d);
+        by(&mut skips, who, if who == "bo" { Skip } else { d });
+    }
+    assert_ne!(s.params_digest(), skips.params_digest());
+    let same = |a: &Session, b: &Session| {
+        assert_eq!(a.params_digest(), b.params_digest());
+        assert_eq!(
+            a.pending().map(|p| &p.trajectory_digest),
+            b.pending().map(|p| &p.trajectory_digest)
+        );
+    };
+    let e = s
+        .apply(Command::Retract {
+            seq: s.next_seq(),
+            subject: "bo".into(),
+            annotator: Some("lead".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!((e.action, e.redo.len()), (Action::Retract, 6));
+    assert_eq!(e.subject.as_deref(), Some("bo"));
+    same(&s, &skips);
+    assert!(s.is_retracted("bo") && !s.is_retracted("ana"));
+    // Their labels stay: every one of bo's answers in effect keeps its feedback, withheld.
+    let bo: Vec<&Event> = s
+        .answers()
+        .filter(|a| a.annotator.as_deref() == Some("bo"))
+        .collect();
+    assert_eq!(bo.len(), 3);
+    assert!(
+        bo.iter()
+            .all(|a| a.is_withheld() && a.action != Action::Skip)
+    );
+    // A later answer of theirs is withheld as well.
+    by(&mut s, "bo", S);
+    by(&mut skips, "bo", Skip);
+    by(&mut all, "bo", S);
+    same(&s, &skips);
+    drop(s);
+    let mut s = Session::open(&dir).unwrap();
+    same(&s, &skips);
+    assert!(matches!(
+        s.apply(Command::Reapply {
+            seq: s.next_seq(),
+            subject: "ana".into(),
+            annotator: None,
+        }),
+        Err(SessionError::BadSetting(_))
+    ));
+    s.apply(Command::Reapply {
+        seq: s.next_seq(),
+        subject: "bo".into(),
+        annotator: Some("lead".into()),
+    })
+    .unwrap();
+    same(&s, &all);
+    assert!(!s.is_retracted("bo"));
+    let digest = s.params_digest();
+    drop(s);
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!((r.rewinds, r.final_params_digest), (2, digest));
+}

@@ -127,10 +127,16 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         .oracle
         .parse()
         .map_err(|e: feedtta::oracle::OracleError| usage(e.to_string()))?;
-    if let OracleSpec::Llm(c) = &mut oracle {
-        *c = args.llm.config();
-        // Fail now on a missing URL, model or key, not after the policy is loaded.
-        feedtta::oracle::llm::LlmOracle::new(c.clone()).map_err(|e| usage(e.to_string()))?;
+    let specs: Vec<&mut OracleSpec> = match &mut oracle {
+        OracleSpec::Team { members } => members.iter_mut().collect(),
+        one => vec![one],
+    };
+    for spec in specs {
+        if let OracleSpec::Llm(c) = spec {
+            *c = args.llm.config();
+            // Fail now on a missing URL, model or key, not after the policy is loaded.
+            feedtta::oracle::llm::LlmOracle::new(c.clone()).map_err(|e| usage(e.to_string()))?;
+        }
     }
     let order: Order = args.order.parse().map_err(usage)?;
     let rollout = parse_rollout(args.rollout.as_deref(), defaults.rollout)?;
@@ -195,6 +201,9 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         }
         if config.learner.places {
             map.insert("places".into(), true.into());
+        }
+        if !config.learner.team.is_default() {
+            map.insert("team".into(), serde_json::to_value(config.learner.team)?);
         }
     }
     let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);
@@ -301,6 +310,21 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         "  SR of the k-th episode in its house (adapted/base): {}",
         bins.join(" · ")
     );
+    for a in &report.annotators {
+        let pc = |x: Option<f64>| x.map_or("-".into(), |v| format!("{:.0} %", v * 100.0));
+        println!(
+            "  annotator {:<14} {:>4} labels, gold {} right of {}, weight {:.2}{}; true accuracy {}",
+            a.name,
+            a.labels,
+            pc(a.gold_accuracy),
+            a.gold_answers,
+            a.weight,
+            a.quarantined_at
+                .map(|q| format!(", quarantined at their label {q}"))
+                .unwrap_or_default(),
+            pc(a.accuracy),
+        );
+    }
     if let Some(m) = &report.memory {
         println!(
             "  memory: {} episodes in {} houses, {} viewpoints walked, {} state values",

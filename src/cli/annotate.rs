@@ -47,7 +47,8 @@ impl AnnotateArgs {
 
 enum AppEvent {
     Input(Event),
-    Worker(Outcome),
+    /// Boxed: an outcome carries its event, far larger than a key.
+    Worker(Box<Outcome>),
 }
 
 /// How long a step shows while a trajectory plays.
@@ -168,7 +169,7 @@ fn run_loop(
             // The snapshot is published before the outcome is sent, so it is at least as new.
             Some(AppEvent::Worker(outcome)) => {
                 anyhow::ensure!(
-                    !matches!(outcome, Err(Refusal::Gone)),
+                    !matches!(*outcome, Err(Refusal::Gone)),
                     "the learner thread stopped"
                 );
                 app.on_reply(Reply::new(&outcome, (*worker.snapshot().view).clone()))
@@ -178,7 +179,7 @@ fn run_loop(
                 Some(Outgoing::Command(c)) => {
                     let tx = tx.clone();
                     worker.send(c.into(), move |outcome| {
-                        let _ = tx.send(AppEvent::Worker(outcome));
+                        let _ = tx.send(AppEvent::Worker(Box::new(outcome)));
                     });
                 }
                 None => {}

@@ -24,7 +24,7 @@ use super::args::{UsageError, load_policy, load_world};
 #[command(mut_arg("world", |a| a.default_value("synth:7")))]
 pub struct ExperimentArgs {
     /// One of: methods, regularizers, feedback-accuracy, first-k, interval, forgetting, dense,
-    /// order, grid, path-length, exploration, budget, or all.
+    /// order, grid, path-length, exploration, budget, annotators, or all.
     pub name: String,
     #[command(flatten)]
     pub world: super::args::WorldArgs,

@@ -26,6 +26,57 @@ pub enum SessionCommand {
     List(ListArgs),
     /// Progress, metrics so far, the annotator's agreement and the curves of a session.
     Show(ShowArgs),
+    /// A new session from any point of another: its first EVENT events, re-executed and
+    /// checked (the source is only read).
+    Branch(BranchArgs),
+    /// Back to the state after event EVENT, logged as an event (undo takes it back).
+    Revert(RevertArgs),
+    /// Withhold one annotator's answers from the learner: the learner is rebuilt as if they
+    /// had skipped, their answers stay in the log (and so do their later ones, until reapply).
+    Retract(RetractArgs),
+    /// Apply a retracted annotator's answers again (the learner rebuilt with them).
+    Reapply(RetractArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BranchArgs {
+    /// The session branched from (name or directory).
+    pub src: String,
+    /// How many of its events the branch starts with (0: none, the initial policy).
+    #[arg(long, value_name = "EVENT")]
+    pub at: usize,
+    /// The new session's name (or directory).
+    pub new: String,
+    #[command(flatten)]
+    pub dir: SessionsDir,
+}
+
+#[derive(Debug, Args)]
+pub struct RevertArgs {
+    /// Session name or directory.
+    pub name: String,
+    /// The event whose state the session goes back to (0: the start).
+    #[arg(long, value_name = "EVENT")]
+    pub to: u64,
+    /// Who reverts (recorded with the event).
+    #[arg(long, default_value = "cli")]
+    pub by: String,
+    #[command(flatten)]
+    pub dir: SessionsDir,
+}
+
+#[derive(Debug, Args)]
+pub struct RetractArgs {
+    /// Session name or directory.
+    pub name: String,
+    /// The annotator whose answers are withheld (retract) or applied again (reapply).
+    #[arg(long)]
+    pub annotator: String,
+    /// Who asks (recorded with the event).
+    #[arg(long, default_value = "cli")]
+    pub by: String,
+    #[command(flatten)]
+    pub dir: SessionsDir,
 }
 
 #[derive(Debug, Args)]
@@ -99,7 +150,95 @@ pub fn run(args: &SessionArgs) -> anyhow::Result<()> {
         }
         SessionCommand::List(a) => list(a),
         SessionCommand::Show(a) => show(a),
+        SessionCommand::Branch(a) => branch(a),
+        SessionCommand::Revert(a) => {
+            let mut s = open_for(&a.dir, &a.name, &a.by)?;
+            let command = session::Command::Revert {
+                seq: s.next_seq(),
+                to: a.to,
+                annotator: Some(a.by.clone()),
+            };
+            rewind(
+                &mut s,
+                command,
+                &format!("reverted to the state after event {}", a.to),
+            )
+        }
+        SessionCommand::Retract(a) | SessionCommand::Reapply(a) => {
+            let retract = matches!(args.command, SessionCommand::Retract(_));
+            let mut s = open_for(&a.dir, &a.name, &a.by)?;
+            session::validate_label("--annotator", &a.annotator)
+                .map_err(|e| UsageError(e.to_string()))?;
+            let (seq, subject, annotator) = (s.next_seq(), a.annotator.clone(), Some(a.by.clone()));
+            let (command, done) = match retract {
+                true => (
+                    session::Command::Retract {
+                        seq,
+                        subject,
+                        annotator,
+                    },
+                    format!("retracted {}'s answers", a.annotator),
+                ),
+                false => (
+                    session::Command::Reapply {
+                        seq,
+                        subject,
+                        annotator,
+                    },
+                    format!("applied {}'s answers again", a.annotator),
+                ),
+            };
+            rewind(&mut s, command, &done)
+        }
     }
+}
+
+/// Opens session `name` for a rewind issued by `by`.
+fn open_for(dir: &SessionsDir, name: &str, by: &str) -> anyhow::Result<Session> {
+    session::validate_label("--by", by).map_err(|e| UsageError(e.to_string()))?;
+    let s = Session::open(&dir.resolve(name)).map_err(classify)?;
+    report_open(&s);
+    Ok(s)
+}
+
+/// Applies a revert, retract or reapply and says what it did.
+fn rewind(s: &mut Session, command: session::Command, done: &str) -> anyhow::Result<()> {
+    let e = s.apply(command).map_err(|e| match e {
+        e @ SessionError::BadSetting(_) => UsageError(e.to_string()).into(),
+        e => classify(e),
+    })?;
+    let (seq, remade) = (e.seq, e.redo.len());
+    let (answered, total) = s.progress();
+    println!(
+        "event {seq}: {done}{}; {answered} of {total} episodes answered, parameters {}",
+        if remade > 0 {
+            format!(" ({remade} answers made again)")
+        } else {
+            String::new()
+        },
+        s.params_digest()
+    );
+    Ok(())
+}
+
+fn branch(a: &BranchArgs) -> anyhow::Result<()> {
+    let src = a.dir.resolve(&a.src);
+    if !src.join(session::CONFIG_FILE).exists() {
+        return Err(classify(SessionError::NotFound(src)));
+    }
+    let dir = a.dir.resolve(&a.new);
+    let s = Session::branch(&src, a.at, &dir).map_err(|e| match e {
+        e @ SessionError::BadSetting(_) => UsageError(e.to_string()).into(),
+        e => classify(e),
+    })?;
+    println!(
+        "branched {} at event {} into {}: parameters {}",
+        a.src,
+        a.at,
+        dir.display(),
+        s.params_digest()
+    );
+    Ok(())
 }
 
 fn new(a: &NewArgs) -> anyhow::Result<()> {

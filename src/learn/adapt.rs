@@ -143,6 +143,28 @@ pub struct StreamEpisode {
     pub guess: f32,
     /// The predictor's own label, for an episode not asked about (`--self-label`).
     pub self_label: Option<Feedback>,
+    /// Who answered, with a team oracle or gold episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub annotator: Option<String>,
+    /// A gold episode (its outcome known, every member of a team asked).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub gold: bool,
+}
+
+/// One annotator of a run, as the learner weighed them (`annotators` of the report).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AnnotatorReport {
+    pub name: String,
+    pub labels: usize,
+    pub gold_answers: usize,
+    /// Right answers among their gold ones (`None`: no gold answered).
+    pub gold_accuracy: Option<f64>,
+    /// Their labels' update scale at the end (0 when quarantined).
+    pub weight: f32,
+    /// Their label count when quarantined.
+    pub quarantined_at: Option<usize>,
+    /// Their labels against the ground truth, every one (what the learner could not see).
+    pub accuracy: Option<f64>,
 }
 
 use super::curves::{CurvePoint, CurveTally, HouseTally};
@@ -183,6 +205,9 @@ pub struct AdaptReport {
     /// The success predictor's guesses against the ground truth, over the stream episodes
     /// played after its first label.
     pub predictor: PredictorQuality,
+    /// With a team oracle or gold episodes: each annotator, in turn order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub annotators: Vec<AnnotatorReport>,
 }
 
 /// The memory's size after a stream.
@@ -316,6 +341,36 @@ pub struct AdaptStep<'a> {
     pub weight_l1: f64,
 }
 
+/// The team as the learner weighed it, with each member's true accuracy beside it.
+fn annotator_reports(
+    members: &[crate::oracle::Member],
+    team: &super::team::Team,
+    answers: &[(usize, Feedback, bool)],
+) -> Vec<AnnotatorReport> {
+    members
+        .iter()
+        .enumerate()
+        .map(|(k, (name, _))| {
+            let known = team.get(name).copied().unwrap_or_default();
+            let theirs: Vec<bool> = answers
+                .iter()
+                .filter(|a| a.0 == k)
+                .map(|&(_, f, truth)| bool::from(f) == truth)
+                .collect();
+            AnnotatorReport {
+                name: name.clone(),
+                labels: known.labels.max(theirs.len()),
+                gold_answers: known.gold_right + known.gold_wrong,
+                gold_accuracy: known.gold_accuracy(),
+                weight: known.weight(),
+                quarantined_at: known.quarantined_at,
+                accuracy: (!theirs.is_empty())
+                    .then(|| theirs.iter().filter(|&&r| r).count() as f64 / theirs.len() as f64),
+            }
+        })
+        .collect()
+}
+
 /// Runs the stream. `config_record` is copied into the report verbatim.
 pub fn run_adapt(
     world: &World,
@@ -360,7 +415,10 @@ pub fn run_adapt_observed(
         config.episodes,
     );
     let total: usize = plan.segments.iter().map(|(s, _)| s.len()).sum();
-    let mut oracle = config.oracle.build(config.seed ^ 0x04ac_1e00)?;
+    // One oracle keeps its seed of old; a team's members each get their own.
+    let mut members = config.oracle.members(config.seed ^ 0x04ac_1e00)?;
+    let team = matches!(config.oracle, OracleSpec::Team { .. }) || config.learner.team.active();
+    let mut turn = 0;
     let mut online = Online::new(
         agent.clone(),
         base_params.to_vec(),
@@ -382,6 +440,8 @@ pub fn run_adapt_observed(
     let (mut rollout_us, mut update_us) = (Vec::new(), Vec::new());
 
     let mut guesses: Vec<(f32, bool)> = Vec::new();
+    // Every answer a team member gave (member, answer, truth): their true accuracy.
+    let mut answers: Vec<(usize, Feedback, bool)> = Vec::new();
     let mut index = 0;
     let mut last_params = base_params.to_vec();
     for (segment, heldout) in &plan.segments {
@@ -405,8 +465,23 @@ pub fn run_adapt_observed(
                 heading: end.map_or(ep.heading, |p| p.1),
             };
             let judged = online.judge(world, split, task, &rollout, total - index);
+            // The asked episodes go round the team, passing a quarantined member by (as a
+            // team's queue stops giving them work); a gold one is put to everyone.
+            let n = members.len();
+            let quarantined = |k: usize| {
+                online
+                    .team()
+                    .get(&members[k].0)
+                    .is_some_and(|a| a.quarantined_at.is_some())
+            };
+            let by = (0..n)
+                .map(|k| (turn + k) % n)
+                .find(|&k| !quarantined(k))
+                .unwrap_or(turn % n);
+            let gold = judged.ask && online.is_gold(index);
             let feedback = if judged.ask {
-                oracle.judge_seen(index, total, truth, &seen)?
+                turn = by + 1;
+                members[by].1.judge_seen(index, total, truth, &seen)?
             } else {
                 None
             };
@@ -417,7 +492,31 @@ pub fn run_adapt_observed(
                 Label::NotAsked
             };
             let labelled = online.predictor_labels() > 0;
-            let learned = online.learn(world, split, task, index, &rollout, &judged, label, truth);
+            let name = team.then(|| members[by].0.clone());
+            let learned = online.learn(
+                world,
+                split,
+                task,
+                index,
+                &rollout,
+                &judged,
+                label,
+                truth,
+                name.as_deref(),
+            );
+            if gold {
+                for (k, (other, oracle)) in members.iter_mut().enumerate() {
+                    if k != by
+                        && let Some(f) = oracle.judge_seen(index, total, truth, &seen)?
+                    {
+                        online.score_gold(other, f, truth);
+                        answers.push((k, f, truth.success));
+                    }
+                }
+            }
+            if let (Some(f), true) = (feedback, team) {
+                answers.push((by, f, truth.success));
+            }
             let stats: UpdateStats = learned.stats;
             let t3 = std::time::Instant::now();
             if labelled {
@@ -470,6 +569,8 @@ pub fn run_adapt_observed(
                 asked: judged.ask,
                 guess: judged.guess,
                 self_label: (!judged.ask).then_some(learned.feedback).flatten(),
+                annotator: name.filter(|_| judged.ask),
+                gold,
             });
             scores.push(score);
             base_scores.push(base.score);
@@ -547,8 +648,17 @@ pub fn run_adapt_observed(
                 state_values: state.values().map(Vec::len).sum(),
             }
         }),
+        annotators: if team {
+            annotator_reports(&members, online.team(), &answers)
+        } else {
+            Vec::new()
+        },
         oracle_quality: OracleQuality {
-            oracle: oracle.name(),
+            oracle: if members.len() == 1 {
+                members[0].1.name()
+            } else {
+                config.oracle.to_string()
+            },
             agreement: crate::metrics::Agreement::of(
                 records
                     .iter()
@@ -556,7 +666,14 @@ pub fn run_adapt_observed(
             ),
             episodes: records.len(),
             no_feedback: records.iter().filter(|r| r.feedback.is_none()).count(),
-            stats: oracle.stats(),
+            stats: members
+                .iter()
+                .map(|(_, o)| o.stats())
+                .fold(OracleStats::default(), |a, b| OracleStats {
+                    calls: a.calls + b.calls,
+                    cached: a.cached + b.cached,
+                    invalid_answers: a.invalid_answers + b.invalid_answers,
+                }),
         },
         labels_used: online.labels_used(),
         predictor: PredictorQuality::of(&guesses),

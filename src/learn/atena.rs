@@ -44,6 +44,7 @@ impl Atena {
         tape: &mut Tape<f32>,
         rollout: &Rollout,
         feedback: Feedback,
+        weight: f32,
     ) -> UpdateStats {
         let t_len = rollout.actions.len();
         // Ascending −H sharpens (success); ascending +H flattens (failure).
@@ -52,7 +53,7 @@ impl Atena {
             params,
             tape,
             t_len,
-            feedback.sign() / t_len.max(1) as f32,
+            feedback.sign() * weight / t_len.max(1) as f32,
             self.max_grad_norm,
             &mut self.grads,
             &mut self.stepper,
@@ -71,7 +72,7 @@ impl Learner for Atena {
         _: &mut ChaCha8Rng,
     ) -> UpdateStats {
         match signal.feedback {
-            Some(f) => self.step(model, params, tape, rollout, f),
+            Some(f) => self.step(model, params, tape, rollout, f, signal.weight),
             None => UpdateStats::default(),
         }
     }
@@ -85,7 +86,7 @@ impl Learner for Atena {
         label: Replayed<'_>,
         _: &mut ChaCha8Rng,
     ) -> UpdateStats {
-        self.step(model, params, tape, rollout, label.feedback)
+        self.step(model, params, tape, rollout, label.feedback, 1.0)
     }
 
     fn state(&self) -> LearnerState {

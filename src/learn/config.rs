@@ -8,6 +8,7 @@ use super::LearnError;
 use super::names::{by_name, name_of, names};
 use super::query::LabelConfig;
 use super::sgr::{RegConfig, RegKind};
+use super::team::TeamConfig;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -132,6 +133,10 @@ pub struct LearnerConfig {
     /// left out of the record) by default.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub places: bool,
+    /// Beyond the paper: gold episodes, annotator weights and quarantine ([`super::team`]);
+    /// off (no gold) and left out of the record by default.
+    #[serde(default, skip_serializing_if = "TeamConfig::is_default")]
+    pub team: TeamConfig,
 }
 
 /// The largest learning rate accepted. The paper's are 1e-5 to 1e-4 (Adam) and this
@@ -173,6 +178,7 @@ impl Default for LearnerConfig {
             labels: LabelConfig::default(),
             memory: None,
             places: false,
+            team: TeamConfig::default(),
         }
     }
 }
@@ -192,6 +198,11 @@ impl LearnerConfig {
         }
         if let Some(w) = self.memory {
             memory += &format!(", memory (weight {w})");
+        }
+        let team = self.team.describe();
+        if !team.is_empty() {
+            memory += ", ";
+            memory += &team;
         }
         if self.method == Method::None {
             // Nothing is updated, so the update's settings would only mislead.
@@ -268,8 +279,20 @@ impl LearnerConfig {
                     .into(),
             });
         }
+        if self.team.active() && self.labels.replay > 0 {
+            // A reused label is applied again at full weight; its annotator's weight (and any
+            // later quarantine) is not stored with it.
+            return Err(LearnError::BadSetting {
+                name: "replay".into(),
+                value: self.labels.replay.to_string(),
+                reason: "label reuse cannot be combined with gold episodes (a reused label \
+                         would not carry its annotator's weight)"
+                    .into(),
+            });
+        }
         self.reg = self.reg.check()?;
         self.labels = self.labels.check()?;
+        self.team = self.team.check()?;
         Ok(self)
     }
 }

@@ -59,7 +59,7 @@ impl Learner for FeedTta {
         let Some(fb) = signal.feedback else {
             return UpdateStats::default();
         };
-        let mut f = self.weighted(fb.sign());
+        let mut f = self.weighted(fb.sign()) * signal.weight;
         if let Some(decay) = self.core.config.baseline_decay {
             let centred = f - self.baseline;
             self.baseline = decay * self.baseline + (1.0 - decay) * f;

@@ -85,6 +85,9 @@ pub struct Signal<'a> {
     pub dense: Option<&'a DenseReward>,
     /// Temperature the actions were drawn at (1 for greedy).
     pub temperature: f32,
+    /// How far the label's annotator is trusted ([`super::team`]): F is scaled by it. 1
+    /// without gold episodes, so the update is the paper's.
+    pub weight: f32,
 }
 
 /// An earlier label being reused, with what the policy did then.

@@ -22,6 +22,7 @@ pub mod query;
 pub mod reuse;
 pub mod settings;
 pub mod sgr;
+pub mod team;
 mod tent;
 
 pub use atena::Atena;

@@ -24,6 +24,7 @@ use super::memory::Memory;
 use super::predictor::{FEATURES, Predictor, features};
 use super::query::{Asker, Query};
 use super::reuse::{Buffer, Entry};
+use super::team::{Team, UNNAMED, is_gold};
 use super::{DenseReward, LearnError, Learner, LearnerConfig, LearnerState, Method, Signal};
 use super::{Replayed, UpdateStats, build};
 use crate::metrics::{EpisodeScore, score_episode};
@@ -80,14 +81,36 @@ pub enum Label {
     Asked(Option<Feedback>),
     /// Nobody was asked: the self-label rule decides.
     NotAsked,
+    /// Asked and answered, the answer kept but not applied (its annotator's answers are
+    /// retracted): learned from as a skip is.
+    Withheld(Option<Feedback>),
 }
 
 /// What [`Online::learn`] did.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Learned {
     pub stats: UpdateStats,
-    /// The feedback the learner used: the answer, or its own label for an episode not asked.
+    /// The label: the answer, or the learner's own label for an episode not asked.
     pub feedback: Option<Feedback>,
+    /// The scale its update had ([`super::team`]): 1 without gold; 0 when the answer was not
+    /// applied (its annotator is quarantined or untrusted, or a gold answer not learned from).
+    pub weight: f32,
+    /// Whether the episode was gold.
+    pub gold: bool,
+    /// This answer's gold check quarantined its annotator.
+    pub quarantined_now: bool,
+}
+
+impl Default for Learned {
+    fn default() -> Self {
+        Learned {
+            stats: UpdateStats::default(),
+            feedback: None,
+            weight: 1.0,
+            gold: false,
+            quarantined_now: false,
+        }
+    }
 }
 
 fn l1(params: &[f32], mask: &[bool]) -> f64 {
@@ -117,6 +140,8 @@ pub struct Online {
     buffer: Buffer,
     /// `--memory on`: the labelled episodes remembered ([`super::memory`]).
     memory: Option<Memory>,
+    /// The annotators, weighed on gold episodes (empty without gold).
+    team: Team,
 }
 
 impl Online {
@@ -153,7 +178,33 @@ impl Online {
             asker: Asker::default(),
             buffer: Buffer::default(),
             memory: config.memory.map(|_| Memory::default()),
+            team: Team::default(),
         }
+    }
+
+    /// The annotators as weighed so far (empty without gold episodes).
+    pub fn team(&self) -> &Team {
+        &self.team
+    }
+
+    /// Whether stream episode `index` is gold (its outcome known, to score its annotator).
+    pub fn is_gold(&self, index: usize) -> bool {
+        is_gold(self.seed, index, self.config.team.gold_rate)
+    }
+
+    /// Scores `by`'s answer to gold episode `index` without learning from it: a simulated
+    /// team's other members, who are all shown a gold episode. Returns whether it
+    /// quarantined them.
+    pub fn score_gold(&mut self, by: &str, feedback: Feedback, truth: Verdict) -> bool {
+        let correct = bool::from(feedback) == truth.success;
+        self.team
+            .answer(by, Some(correct), 0.5, &self.config.team)
+            .quarantined_now
+    }
+
+    /// Lifts `by`'s quarantine; whether there was one.
+    pub fn reapply(&mut self, by: &str) -> bool {
+        self.team.reapply(by)
     }
 
     /// The memory of labelled episodes, with `--memory on`.
@@ -361,6 +412,11 @@ impl Online {
     /// comparison), with the distances to the goal; every other learner sees the trajectory
     /// and the label alone. An answered label also trains the predictor and, with
     /// `--replay K`, joins the reuse buffer and is followed by K updates on labels from it.
+    ///
+    /// With gold episodes, an answer is first weighed ([`super::team`]): `by` (the annotator's
+    /// name) is scored on a gold episode against `truth`, and the update is scaled by their
+    /// weight; an answer of weight 0 is counted but not applied (no update, predictor or
+    /// memory).
     #[allow(clippy::too_many_arguments)]
     pub fn learn(
         &mut self,
@@ -372,18 +428,50 @@ impl Online {
         judged: &Judged,
         label: Label,
         truth: Verdict,
+        by: Option<&str>,
     ) -> Learned {
         let (ep, scene) = world.episode(split, task);
         let labels = self.config.labels;
         self.asker.record(
             &labels,
             judged.query_score,
-            matches!(label, Label::Asked(_)),
+            !matches!(label, Label::NotAsked),
         );
         let (feedback, answered) = match label {
             Label::Asked(f) => (f, f),
             Label::NotAsked => (labels.self_label.label(judged.guess), None),
+            Label::Withheld(_) => (None, None),
         };
+        let gold = self.is_gold(index);
+        let (mut weight, mut quarantined_now) = (1.0, false);
+        if let (Some(f), true) = (answered, self.config.team.active()) {
+            let correct = gold.then(|| bool::from(f) == truth.success);
+            let team = self.config.team;
+            // How likely the predictor finds this label right: the prior of the label's weight.
+            let agree = match f {
+                Feedback::Success => judged.guess,
+                Feedback::Fail => 1.0 - judged.guess,
+            };
+            let w = self
+                .team
+                .answer(by.unwrap_or(UNNAMED), correct, agree, &team);
+            weight = if gold && !team.gold_learn {
+                0.0
+            } else {
+                w.weight
+            };
+            quarantined_now = w.quarantined_now;
+        }
+        if weight <= 0.0 {
+            let stats = UpdateStats::default();
+            return Learned {
+                stats,
+                feedback,
+                weight: 0.0,
+                gold,
+                quarantined_now,
+            };
+        }
         let temperature = self.mode.temperature();
         // What the policy did, for reusing the answer later.
         let entry = answered
@@ -399,7 +487,7 @@ impl Online {
                     .ground_action
                     .and_then(|g| tempered_ground(&self.agent.tape, g, temperature)),
             });
-        let stats = self.update(scene, ep, rollout, feedback, truth);
+        let stats = self.update(scene, ep, rollout, feedback, truth, weight);
         if let Some(f) = answered {
             self.predictor
                 .train(&judged.features, f == Feedback::Success);
@@ -419,7 +507,13 @@ impl Online {
             }
             self.buffer = buffer;
         }
-        Learned { stats, feedback }
+        Learned {
+            stats,
+            feedback,
+            weight,
+            gold,
+            quarantined_now,
+        }
     }
 
     fn update(
@@ -429,6 +523,7 @@ impl Online {
         rollout: &Rollout,
         feedback: Option<Feedback>,
         truth: Verdict,
+        weight: f32,
     ) -> UpdateStats {
         let dense = (self.config.method == Method::Dense).then(|| DenseReward {
             distances: rollout
@@ -442,6 +537,7 @@ impl Online {
             feedback,
             dense: dense.as_ref(),
             temperature: self.mode.temperature(),
+            weight,
         };
         self.learner.update(
             &self.model,
@@ -534,6 +630,7 @@ impl Online {
         if let Some(m) = &self.memory {
             m.state(&mut learner);
         }
+        self.team.state(&mut learner);
         OnlineState {
             params: self.params.clone(),
             learner,
@@ -558,6 +655,8 @@ impl Online {
         asker.restore(&state.learner)?;
         let mut buffer = Buffer::default();
         buffer.restore(&state.learner)?;
+        let mut team = Team::default();
+        team.restore(&state.learner)?;
         let memory = match &self.memory {
             Some(old) => {
                 let mut m = old.clone();
@@ -571,6 +670,7 @@ impl Online {
         self.asker = asker;
         self.buffer = buffer;
         self.memory = memory;
+        self.team = team;
         self.params.clone_from(&state.params);
         self.learn_rng = rng(self.seed, LEARN_PURPOSE);
         self.learn_rng.set_word_pos(state.rng_word_pos);

@@ -11,6 +11,7 @@ use super::config::{
 };
 use super::query::{LabelConfig, Query, SelfLabel};
 use super::sgr::RegKind;
+use super::team::MAX_GOLD_RATE;
 
 /// The form of a setting's value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,7 +46,7 @@ pub struct Setting {
 
 /// Every learner setting, in the order flags are spelled back ([`LearnerSettings::flags`])
 /// and listed in `--help`.
-pub const LEARNER_SETTINGS: [Setting; 17] = [
+pub const LEARNER_SETTINGS: [Setting; 20] = [
     Setting {
         name: "budget",
         flag: "budget",
@@ -209,6 +210,36 @@ pub const LEARNER_SETTINGS: [Setting; 17] = [
         on_form: true,
         label: None,
     },
+    Setting {
+        name: "gold_rate",
+        flag: "gold-rate",
+        help: "Share of episodes whose outcome is known (gold), which score each annotator; \
+               a label's update is weighted by its annotator's score, and an annotator \
+               scoring below --quarantine is quarantined. 0: nobody is weighed",
+        kind: Kind::Number,
+        value_name: "R",
+        on_form: true,
+        label: Some("gold rate"),
+    },
+    Setting {
+        name: "gold_learn",
+        flag: "gold-learn",
+        help: "Whether the answer to a gold episode also updates the learner",
+        kind: Kind::Choice(&ON_OFF),
+        value_name: "ON|OFF",
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "quarantine",
+        flag: "quarantine",
+        help: "Quarantine an annotator whose estimated accuracy on gold, (right + 2) / \
+               (gold + 2), falls below this: their labels stay in the log, not applied",
+        kind: Kind::Number,
+        value_name: "ACCURACY",
+        on_form: false,
+        label: None,
+    },
 ];
 
 /// The values of an on/off setting.
@@ -226,6 +257,8 @@ impl Setting {
             "clip" => format!("at most {MAX_CLIP}"),
             "fail_weight" => "in [0, 1]".into(),
             "memory_weight" => format!("in [0, {MAX_MEMORY_WEIGHT}]"),
+            "gold_rate" => format!("in [0, {MAX_GOLD_RATE}]"),
+            "quarantine" => "in [0, 1)".into(),
             _ => return None,
         })
     }
@@ -260,6 +293,9 @@ impl Setting {
             "fail_weight" => "1".into(),
             "memory" | "places" => "off".into(),
             "memory_weight" => DEFAULT_MEMORY_WEIGHT.to_string(),
+            "gold_rate" => d.team.gold_rate.to_string(),
+            "gold_learn" => if d.team.gold_learn { "on" } else { "off" }.into(),
+            "quarantine" => d.team.quarantine_below.to_string(),
             _ => String::new(),
         }
     }
@@ -307,6 +343,12 @@ pub struct LearnerSettings {
     pub memory_weight: Option<f32>,
     /// on or off.
     pub places: Option<String>,
+    /// Share of gold episodes.
+    pub gold_rate: Option<f32>,
+    /// on or off.
+    pub gold_learn: Option<String>,
+    /// Quarantine bound on an annotator's estimated accuracy.
+    pub quarantine: Option<f32>,
 }
 
 impl LearnerSettings {
@@ -360,6 +402,9 @@ impl LearnerSettings {
             "memory" => self.memory = word(),
             "memory_weight" => self.memory_weight = Some(number()?),
             "places" => self.places = word(),
+            "gold_rate" => self.gold_rate = Some(number()?),
+            "gold_learn" => self.gold_learn = word(),
+            "quarantine" => self.quarantine = Some(number()?),
             _ => return Err(LearnError::UnknownSetting(name.to_string())),
         }
         Ok(())
@@ -386,6 +431,9 @@ impl LearnerSettings {
             "memory" => self.memory.clone(),
             "memory_weight" => num(self.memory_weight),
             "places" => self.places.clone(),
+            "gold_rate" => num(self.gold_rate),
+            "gold_learn" => self.gold_learn.clone(),
+            "quarantine" => num(self.quarantine),
             _ => None,
         }
     }
@@ -418,6 +466,11 @@ impl LearnerSettings {
         learner.memory =
             on(&self.memory).then(|| self.memory_weight.unwrap_or(DEFAULT_MEMORY_WEIGHT));
         learner.places = on(&self.places);
+        learner.team.gold_rate = self.gold_rate.unwrap_or(learner.team.gold_rate);
+        if let Some(g) = &self.gold_learn {
+            learner.team.gold_learn = g == "on";
+        }
+        learner.team.quarantine_below = self.quarantine.unwrap_or(learner.team.quarantine_below);
         // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
         // are the defaults: ask where the predictor is least sure, learn from its confident
         // guesses elsewhere, against a reward baseline (FeedTTA's; no other learner reads
@@ -553,15 +606,18 @@ mod tests {
             ("memory", "on"),
             ("memory_weight", "2.5"),
             ("places", "on"),
+            ("gold_rate", "0.05"),
+            ("gold_learn", "off"),
+            ("quarantine", "0.6"),
         ] {
             s.set(name, text).unwrap();
             assert_eq!(s.get(name).as_deref(), Some(text), "{name}");
         }
-        assert_eq!(LEARNER_SETTINGS.len(), 17);
+        assert_eq!(LEARNER_SETTINGS.len(), 20);
         let mut names: Vec<&str> = LEARNER_SETTINGS.iter().map(|s| s.name).collect();
         names.sort();
         names.dedup();
-        assert_eq!(names.len(), 17, "each setting once");
+        assert_eq!(names.len(), 20, "each setting once");
         assert!(s.set("method", "nope").is_err());
         assert!(s.set("lr", "fast").is_err());
         assert!(matches!(

@@ -59,6 +59,29 @@ pub enum Command {
         feedback: Option<Feedback>,
         annotator: Option<String>,
     },
+    /// Back to the state after event `to` (0: the start), as one logged event: the answers
+    /// in effect then are in effect again, the learner exactly as it was. An undo right after
+    /// it (only the predictor's answers between) undoes the revert. `seq` is the sequence
+    /// number the issuer saw as next.
+    Revert {
+        seq: u64,
+        to: u64,
+        annotator: Option<String>,
+    },
+    /// Withhold `subject`'s answers from the learner: from their first answer in effect on,
+    /// every answer is applied again with theirs kept in the log but not applied (as skips),
+    /// and so are their later answers, until a [`Command::Reapply`]. One logged event.
+    Retract {
+        seq: u64,
+        subject: String,
+        annotator: Option<String>,
+    },
+    /// Apply `subject`'s withheld answers again: the inverse of [`Command::Retract`].
+    Reapply {
+        seq: u64,
+        subject: String,
+        annotator: Option<String>,
+    },
     /// An episode the session chose not to ask about (`--budget`, `--query`): the learner
     /// labels it itself (`--self-label`) or passes it, logged with annotator [`PREDICTOR`].
     /// The session issues these itself right after the episode is rolled out; one for an
@@ -76,9 +99,18 @@ impl Event {
         self.is_answer() && self.annotator.as_deref() == Some(PREDICTOR)
     }
 
-    /// Whether this answers an episode (not an undo or a relabel, which change answers).
+    /// Whether this answers an episode (not an undo, a relabel, a revert, a retract or a
+    /// reapply, which change answers).
     pub fn is_answer(&self) -> bool {
-        !matches!(self.action, Action::Undo | Action::Relabel)
+        !matches!(
+            self.action,
+            Action::Undo | Action::Relabel | Action::Revert | Action::Retract | Action::Reapply
+        )
+    }
+
+    /// Whether this answer is kept in the log but not applied (its annotator retracted).
+    pub fn is_withheld(&self) -> bool {
+        self.record.as_ref().is_some_and(|r| r.withheld)
     }
 
     /// Whether every number the event carries is finite (JSON can hold no other).
@@ -109,7 +141,11 @@ impl Command {
             Command::Feedback { episode, .. }
             | Command::Skip { episode, .. }
             | Command::Auto { episode } => episode.seq,
-            Command::Undo { seq, .. } | Command::Relabel { seq, .. } => *seq,
+            Command::Undo { seq, .. }
+            | Command::Relabel { seq, .. }
+            | Command::Revert { seq, .. }
+            | Command::Retract { seq, .. }
+            | Command::Reapply { seq, .. } => *seq,
         }
     }
 
@@ -119,7 +155,10 @@ impl Command {
             Command::Feedback { annotator, .. }
             | Command::Skip { annotator, .. }
             | Command::Undo { annotator, .. }
-            | Command::Relabel { annotator, .. } => annotator.as_deref(),
+            | Command::Relabel { annotator, .. }
+            | Command::Revert { annotator, .. }
+            | Command::Retract { annotator, .. }
+            | Command::Reapply { annotator, .. } => annotator.as_deref(),
             Command::Auto { .. } => Some(PREDICTOR),
         }
     }
@@ -146,6 +185,17 @@ impl Command {
                 event.action == Action::Relabel
                     && event.redo.first().map(|e| e.action.feedback()) == Some(*feedback),
             ),
+            Command::Revert { to, .. } => {
+                (event.undone == Some(*to), event.action == Action::Revert)
+            }
+            Command::Retract { subject, .. } => (
+                event.subject.as_ref() == Some(subject),
+                event.action == Action::Retract,
+            ),
+            Command::Reapply { subject, .. } => (
+                event.subject.as_ref() == Some(subject),
+                event.action == Action::Reapply,
+            ),
         };
         event.seq == self.seq() && same_action && same_episode
     }
@@ -167,6 +217,31 @@ impl Command {
                 feedback: event.redo.first()?.action.feedback(),
                 annotator,
             });
+        }
+        match (event.action, event.subject.clone()) {
+            (Action::Revert, _) => {
+                return Some(Command::Revert {
+                    seq: event.seq,
+                    to: event.undone?,
+                    annotator,
+                });
+            }
+            (Action::Retract, Some(subject)) => {
+                return Some(Command::Retract {
+                    seq: event.seq,
+                    subject,
+                    annotator,
+                });
+            }
+            (Action::Reapply, Some(subject)) => {
+                return Some(Command::Reapply {
+                    seq: event.seq,
+                    subject,
+                    annotator,
+                });
+            }
+            (Action::Retract | Action::Reapply, None) => return None,
+            _ => {}
         }
         let episode = pending?.clone();
         if event.is_auto() {
@@ -193,6 +268,12 @@ pub enum Action {
     Undo,
     /// A person's earlier answer changed ([`Command::Relabel`]).
     Relabel,
+    /// The session back at the state after an earlier event ([`Command::Revert`]).
+    Revert,
+    /// An annotator's answers withheld from the learner ([`Command::Retract`]).
+    Retract,
+    /// An annotator's withheld answers applied again ([`Command::Reapply`]).
+    Reapply,
 }
 
 impl Action {
@@ -207,7 +288,12 @@ impl Action {
         match self {
             Action::Success => Some(Feedback::Success),
             Action::Fail => Some(Feedback::Fail),
-            Action::Skip | Action::Undo | Action::Relabel => None,
+            Action::Skip
+            | Action::Undo
+            | Action::Relabel
+            | Action::Revert
+            | Action::Retract
+            | Action::Reapply => None,
         }
     }
 }
@@ -227,9 +313,14 @@ pub struct Event {
     pub episode_id: String,
     /// Digest of the parameters after the event.
     pub params_digest: String,
-    /// For an undo: the event it reverted; for a relabel, the answer it changed.
+    /// For an undo: the event it reverted; for a relabel, the answer it changed; for a
+    /// revert, the event whose state it went back to; for a retract or a reapply, the first
+    /// answer it made again.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub undone: Option<u64>,
+    /// For a retract or a reapply: the annotator whose answers it withheld or applied.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subject: Option<String>,
     /// For an answer: the episode as it was shown and answered.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub record: Option<Box<EpisodeRecord>>,
@@ -238,8 +329,9 @@ pub struct Event {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub client: Option<String>,
     /// For a relabel: the answers it made anew, the changed one first, then each later one
-    /// applied again (each keeps its own `seq`, annotator and time). They replace the answers
-    /// in effect from the changed one on ([`Slot`]).
+    /// applied again (each keeps its own `seq`, annotator and time); for a retract or a
+    /// reapply, every answer from the subject's first on. They replace the answers in effect
+    /// from there on ([`Slot`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub redo: Vec<Event>,
 }
@@ -296,6 +388,10 @@ pub struct UpdateRecord {
     pub reversed_fraction: f32,
     /// Wall-clock time of the update in microseconds (not part of any digest).
     pub micros: f64,
+    /// The scale the annotator's weight gave the update ([`crate::learn::team`]), when it
+    /// was not 1 (0: not applied, the annotator quarantined or not trusted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight: Option<f32>,
 }
 
 /// An answered episode.
@@ -323,6 +419,12 @@ pub struct EpisodeRecord {
     /// L1 magnitude of the adaptable parameters after the update.
     pub weight_l1: f64,
     pub trajectory_digest: String,
+    /// Kept in the log, not applied: its annotator's answers are retracted.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub withheld: bool,
+    /// A gold episode: its outcome known, the answer scored against it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub gold: bool,
 }
 
 pub fn now_ms() -> u64 {
@@ -354,6 +456,14 @@ pub fn iso8601(ms: u64) -> String {
     )
 }
 
+/// Whether event `seq` (1-based) is a revert logged before line `before` (0-based).
+fn is_revert(events: &[Event], seq: u64, before: usize) -> bool {
+    (seq as usize)
+        .checked_sub(1)
+        .filter(|&k| k < before)
+        .is_some_and(|k| events[k].action == Action::Revert)
+}
+
 /// The events in effect: indices (into `events`) of the answers not undone, in order. Checks
 /// the log's structure: each answer is for the next stream position, each undo reverts the
 /// last answer in effect.
@@ -367,6 +477,26 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<Slot>, SessionErro
         };
         let at = |d: usize| stack[d].of(events);
         match e.action {
+            Action::Undo if e.undone.is_some_and(|u| is_revert(events, u, i)) => {
+                // An undo of a revert: the answers in effect just before it, again. Only the
+                // predictor's answers may come between.
+                let r = e.undone.unwrap_or(0) as usize;
+                if !events[r..i].iter().all(Event::is_auto) {
+                    return Err(corrupt(format!(
+                        "undo of the revert at event {r}, but people answered after it"
+                    )));
+                }
+                stack = effective(&events[..r - 1], path)?;
+            }
+            Action::Revert => {
+                let to = e.undone.unwrap_or(u64::MAX);
+                if to > i as u64 {
+                    return Err(corrupt(format!(
+                        "revert to event {to}, which is not before it"
+                    )));
+                }
+                stack = effective(&events[..to as usize], path)?;
+            }
             Action::Undo => {
                 // An undo reverts a person's answer and the predictor's answers after it.
                 let mut depth = stack.len();
@@ -385,7 +515,7 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<Slot>, SessionErro
                 }
                 stack.truncate(depth - 1);
             }
-            Action::Relabel => {
+            Action::Relabel | Action::Retract | Action::Reapply => {
                 let d = (0..stack.len())
                     .find(|&d| Some(at(d).seq) == e.undone && !at(d).is_auto())
                     .ok_or_else(|| {

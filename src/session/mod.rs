@@ -77,6 +77,14 @@ use crate::world::{Split, TaskRef, World};
 use event::{step_records, trajectory_digest};
 use files::load_parts;
 
+/// Whether event `seq` (1-based) of `events` is a revert.
+fn is_revert_seq(events: &[Event], seq: u64) -> bool {
+    (seq as usize)
+        .checked_sub(1)
+        .and_then(|k| events.get(k))
+        .is_some_and(|e| e.action == Action::Revert)
+}
+
 /// Version of session.json, events.jsonl and checkpoint files this build reads and writes.
 pub const SCHEMA_VERSION: u32 = 1;
 
@@ -130,6 +138,16 @@ fn non_finite(p: &Pending, config: &SessionConfig) -> SessionError {
 pub fn stream_of(world: &World, split: Split, seed: u64, episodes: Option<usize>) -> Vec<TaskRef> {
     let plan = plan_stream(world, split, Order::General, seed, 0.0, episodes);
     plan.segments.into_iter().next().map_or(Vec::new(), |s| s.0)
+}
+
+/// What [`Session::remake`] changes while making the answers in effect again.
+enum Change {
+    /// The first answer, to this.
+    Relabel(Option<Feedback>),
+    /// This annotator's answers, withheld.
+    Retract(String),
+    /// This annotator's answers, applied again.
+    Reapply(String),
 }
 
 pub struct Session {
@@ -309,6 +327,10 @@ impl Session {
     fn check_episodes(&self, events: &[Event]) -> Result<(), SessionError> {
         let path = self.dir.join(EVENTS_FILE);
         for (i, e) in events.iter().enumerate() {
+            // A revert (or its undo) names the episode pending after it, which may be none.
+            if e.action == Action::Revert || e.undone.is_some_and(|u| is_revert_seq(events, u)) {
+                continue;
+            }
             let expected = self.stream.get(e.index).map(|t| self.instr_id(*t));
             if expected.as_deref() != Some(e.episode_id.as_str()) {
                 let reason = match expected {
@@ -472,6 +494,17 @@ impl Session {
                 feedback,
                 annotator,
             } => self.relabel(seq, target, feedback, annotator, client),
+            Command::Revert { seq, to, annotator } => self.revert(seq, to, annotator, client),
+            Command::Retract {
+                seq,
+                subject,
+                annotator,
+            } => self.retract(seq, subject, true, annotator, client),
+            Command::Reapply {
+                seq,
+                subject,
+                annotator,
+            } => self.retract(seq, subject, false, annotator, client),
         }
     }
 
@@ -619,6 +652,11 @@ impl Session {
         let world = Arc::clone(&self.world);
         let (ep, scene) = world.episode(self.config.split, p.task);
         let truth = Verdict::of(&p.score);
+        // A retracted annotator's answer is logged as given and learned from as a skip.
+        let label = match (label, annotator.as_deref()) {
+            (Label::Asked(f), Some(a)) if self.is_retracted(a) => Label::Withheld(f),
+            (label, _) => label,
+        };
         let t0 = Instant::now();
         // An external session's learner is `none` (see `create`): it changes nothing.
         let learned = self.online.learn(
@@ -630,8 +668,13 @@ impl Session {
             &p.judged,
             label,
             truth,
+            annotator.as_deref(),
         );
-        let (stats, feedback) = (learned.stats, learned.feedback);
+        let stats = learned.stats;
+        let feedback = match label {
+            Label::Withheld(f) => f,
+            _ => learned.feedback,
+        };
         let micros = t0.elapsed().as_secs_f64() * 1e6;
         let action = match feedback {
             Some(Feedback::Success) => Action::Success,
@@ -664,9 +707,12 @@ impl Session {
                 grad_norm: stats.grad_norm,
                 reversed_fraction: stats.reversed_fraction,
                 micros,
+                weight: (learned.weight != 1.0).then_some(learned.weight),
             },
             weight_l1: self.online.weight_l1(),
             trajectory_digest: p.trajectory_digest.clone(),
+            withheld: matches!(label, Label::Withheld(_)),
+            gold: learned.gold,
         };
         Event {
             seq: self.next_seq(),
@@ -679,6 +725,7 @@ impl Session {
             undone: None,
             record: Some(Box::new(record)),
             client,
+            subject: None,
             redo: Vec::new(),
         }
     }
@@ -706,13 +753,67 @@ impl Session {
                 e.seq == target && !e.is_auto()
             })
             .ok_or(SessionError::NotAnAnswer(target))?;
+        self.remake(depth, seq, Change::Relabel(feedback), annotator, client)
+    }
+
+    /// [`Command::Retract`] (`withhold`) or [`Command::Reapply`]: every answer from
+    /// `subject`'s first one in effect (for a reapply, their first withheld one) made again,
+    /// with theirs withheld or applied, in one logged event.
+    fn retract(
+        &mut self,
+        seq: u64,
+        subject: String,
+        withhold: bool,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<usize, SessionError> {
+        let what = if withhold { "a retract" } else { "a reapply" };
+        self.check_seq(what, seq)?;
+        config::validate_label("--annotator", &subject)?;
+        let depth = (0..self.stack.len())
+            .find(|&d| {
+                let e = self.stack[d].of(&self.events);
+                e.annotator.as_deref() == Some(subject.as_str())
+                    && !e.is_auto()
+                    && (withhold || e.is_withheld())
+            })
+            .ok_or_else(|| {
+                SessionError::BadSetting(match withhold {
+                    true => format!("annotator `{subject}` has no answer in effect to retract"),
+                    false => format!("annotator `{subject}` has no retracted answer to reapply"),
+                })
+            })?;
+        let change = match withhold {
+            true => Change::Retract(subject),
+            false => Change::Reapply(subject),
+        };
+        self.remake(depth, seq, change, annotator, client)
+    }
+
+    /// Makes every answer in effect from `depth` on again under `change`, from the state
+    /// before it, as one logged event (what relabel, retract and reapply share). On any
+    /// failure nothing has changed.
+    ///
+    /// Later episodes are rolled out again with the rebuilt learner, so one may walk
+    /// differently from what its answerer saw; their labels are kept (what the paper's
+    /// learner would have been given had the change been there from the start). Who answered
+    /// each stays: a person's label is applied to its episode even if the query rule would
+    /// now not ask, and the predictor answers its own again.
+    fn remake(
+        &mut self,
+        depth: usize,
+        seq: u64,
+        change: Change,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<usize, SessionError> {
         let originals: Vec<Event> = self.stack[depth..]
             .iter()
             .map(|s| s.of(&self.events).clone())
             .collect();
         let (stack, current) = (self.stack.clone(), self.online.snapshot());
         let at = self.events.len();
-        let done = self.redo_from(depth, seq, &originals, feedback, annotator, client);
+        let done = self.redo_from(depth, seq, &originals, &change, annotator, client);
         let stored = match (done, self.store.as_mut()) {
             (Err(e), _) => Err(e),
             (Ok(()), Some(store)) => store.append(&self.events[at]),
@@ -725,7 +826,7 @@ impl Session {
             self.advance();
             return Err(e);
         }
-        // Snapshots after the changed answer are of states no longer in effect.
+        // Snapshots after the first changed answer are of states no longer in effect.
         self.recent.retain(|(d, _, _)| *d <= depth);
         self.last_stop = None;
         self.after_event();
@@ -733,29 +834,35 @@ impl Session {
         Ok(at)
     }
 
-    /// The work of [`Session::relabel`]: pushes the relabel event (its `redo` filled as each
-    /// answer is made again) with the stack re-pointed at it.
+    /// The work of [`Session::remake`]: pushes the event (its `redo` filled as each answer is
+    /// made again) with the stack re-pointed at it.
     fn redo_from(
         &mut self,
         depth: usize,
         seq: u64,
         originals: &[Event],
-        feedback: Option<Feedback>,
+        change: &Change,
         annotator: Option<String>,
         client: Option<String>,
     ) -> Result<(), SessionError> {
         self.rebuild(depth)?;
         let first = &originals[0];
         let at = self.events.len();
+        let (action, subject) = match change {
+            Change::Relabel(_) => (Action::Relabel, None),
+            Change::Retract(x) => (Action::Retract, Some(x.clone())),
+            Change::Reapply(x) => (Action::Reapply, Some(x.clone())),
+        };
         self.events.push(Event {
             seq,
             time_ms: now_ms(),
-            action: Action::Relabel,
+            action,
             annotator: annotator.clone(),
             index: first.index,
             episode_id: first.episode_id.clone(),
             params_digest: String::new(),
             undone: Some(first.seq),
+            subject,
             record: None,
             client: client.clone(),
             redo: Vec::new(),
@@ -769,24 +876,33 @@ impl Session {
                 .ok_or(SessionError::NotAnAnswer(o.seq))?;
             let given = o.record.as_ref().and_then(|r| r.feedback);
             let revealed = o.record.as_ref().is_some_and(|r| r.revealed_goal);
-            let mut e = match (k, o.is_auto()) {
-                (0, _) => self.learned(
+            let theirs = |x: &String| o.annotator.as_ref() == Some(x);
+            let withheld = match change {
+                Change::Retract(x) if theirs(x) => true,
+                Change::Reapply(x) if theirs(x) => false,
+                _ => o.is_withheld(),
+            };
+            let mut e = match (k, o.is_auto(), change) {
+                (0, _, Change::Relabel(feedback)) => self.learned(
                     &p,
-                    Label::Asked(feedback),
+                    Label::Asked(*feedback),
                     annotator.clone(),
                     revealed,
                     client.clone(),
                 ),
-                (_, true) => self.learned(
+                (_, true, _) => self.learned(
                     &p,
                     Label::NotAsked,
                     o.annotator.clone(),
                     false,
                     o.client.clone(),
                 ),
-                (_, false) => self.learned(
+                (_, false, _) => self.learned(
                     &p,
-                    Label::Asked(given),
+                    match withheld {
+                        true => Label::Withheld(given),
+                        false => Label::Asked(given),
+                    },
                     o.annotator.clone(),
                     revealed,
                     o.client.clone(),
@@ -796,7 +912,7 @@ impl Session {
                 return Err(non_finite(&p, &self.config));
             }
             // Each answer keeps its place: its seq (undo names it) and when it was shown and
-            // given (the relabel event has the time of the change).
+            // given (the event has the time of the change).
             e.seq = o.seq;
             e.time_ms = o.time_ms;
             if let (Some(r), Some(was)) = (e.record.as_mut(), o.record.as_ref()) {
@@ -810,6 +926,86 @@ impl Session {
         }
         self.events[at].params_digest = digest(self.online.params());
         Ok(())
+    }
+
+    /// [`Command::Revert`]: the answers in effect after event `to`, in effect again.
+    fn revert(
+        &mut self,
+        seq: u64,
+        to: u64,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<usize, SessionError> {
+        self.check_seq("a revert", seq)?;
+        if to > self.events.len() as u64 {
+            return Err(SessionError::BadSetting(format!(
+                "--to {to}: the session has {} events",
+                self.events.len()
+            )));
+        }
+        let target = effective(&self.events[..to as usize], &self.dir.join(EVENTS_FILE))?;
+        self.restack(target, |s| Event {
+            seq,
+            time_ms: now_ms(),
+            action: Action::Revert,
+            annotator,
+            index: s.stack.len(),
+            episode_id: s
+                .stream
+                .get(s.stack.len())
+                .map(|&t| s.instr_id(t))
+                .unwrap_or_default(),
+            params_digest: digest(s.online.params()),
+            undone: Some(to),
+            subject: None,
+            record: None,
+            client,
+            redo: Vec::new(),
+        })
+    }
+
+    /// Puts `target` in effect (the learner rebuilt for it) and logs the event `event` makes
+    /// of the new state: a revert, or the undo of one. On any failure nothing has changed.
+    fn restack(
+        &mut self,
+        target: Vec<Slot>,
+        event: impl FnOnce(&Self) -> Event,
+    ) -> Result<usize, SessionError> {
+        let (stack, current) = (
+            std::mem::replace(&mut self.stack, target),
+            self.online.snapshot(),
+        );
+        let built = self.rebuild(self.stack.len()).map(|_| event(self));
+        let stored = match (built, self.store.as_mut()) {
+            (Err(e), _) => Err(e),
+            (Ok(e), Some(store)) => store.append(&e).map(|()| e),
+            (Ok(e), None) => Ok(e),
+        };
+        match stored {
+            Ok(e) => self.events.push(e),
+            Err(e) => {
+                self.stack = stack;
+                self.online.restore(&current)?;
+                self.advance();
+                return Err(e);
+            }
+        }
+        // The snapshots are of other states' answers.
+        self.recent.clear();
+        self.last_stop = None;
+        self.after_event();
+        self.advance();
+        Ok(self.events.len() - 1)
+    }
+
+    /// Whether `annotator`'s answers are retracted now: their latest answer in effect is
+    /// withheld ([`Command::Retract`] withholds every one from their first on, and each
+    /// later one while it lasts).
+    pub fn is_retracted(&self, annotator: &str) -> bool {
+        self.answers()
+            .filter(|e| e.annotator.as_deref() == Some(annotator) && !e.is_auto())
+            .last()
+            .is_some_and(Event::is_withheld)
     }
 
     /// An undo or a relabel names the state it was issued against by the next `seq`.
@@ -831,6 +1027,28 @@ impl Session {
         client: Option<String>,
     ) -> Result<usize, SessionError> {
         self.check_seq("undo", seq)?;
+        // Right after a revert (the predictor's answers aside), undo takes the revert back.
+        if let Some(r) = self.events.iter().rev().find(|e| !e.is_auto())
+            && r.action == Action::Revert
+        {
+            let (r_seq, index, episode_id) = (r.seq, r.index, r.episode_id.clone());
+            let path = self.dir.join(EVENTS_FILE);
+            let target = effective(&self.events[..r_seq as usize - 1], &path)?;
+            return self.restack(target, |s| Event {
+                seq,
+                time_ms: now_ms(),
+                action: Action::Undo,
+                annotator,
+                index,
+                episode_id,
+                params_digest: digest(s.online.params()),
+                undone: Some(r_seq),
+                subject: None,
+                record: None,
+                client,
+                redo: Vec::new(),
+            });
+        }
         // The person's last answer, under the predictor's answers after it (which were
         // made from the state it left, so they go with it).
         let Some(depth) = self
@@ -861,6 +1079,7 @@ impl Session {
             undone: Some(undone.seq),
             record: None,
             client,
+            subject: None,
             redo: Vec::new(),
         };
         if let Some(store) = self.store.as_mut()

@@ -26,6 +26,9 @@ pub struct ReplayReport {
     pub undos: usize,
     /// Earlier answers changed ([`Command::Relabel`]).
     pub relabels: usize,
+    /// Reverts, retracts and reapplies ([`Command::Revert`], [`Command::Retract`],
+    /// [`Command::Reapply`]).
+    pub rewinds: usize,
     pub final_params_digest: String,
     pub seconds: f64,
     pub warnings: Vec<String>,
@@ -51,7 +54,7 @@ pub fn replay(
     s.check_episodes(&log.events)?;
     s.advance();
     let total = log.events.len();
-    let (mut answers, mut undos, mut relabels) = (0, 0, 0);
+    let (mut answers, mut undos, mut relabels, mut rewinds) = (0, 0, 0, 0);
     for (i, logged) in log.events.iter().enumerate() {
         let divergence = |what: String| SessionError::Divergence {
             path: path.clone(),
@@ -63,6 +66,8 @@ pub fn replay(
             undos += 1;
         } else if logged.action == Action::Relabel {
             relabels += 1;
+        } else if !logged.is_answer() {
+            rewinds += 1;
         } else {
             answers += 1;
             let p = s
@@ -103,7 +108,8 @@ pub fn replay(
             };
             if digests(made) != digests(had) {
                 return Err(divergence(format!(
-                    "the relabel's answer {} (event {}) came out differently from the log's",
+                    "the {:?} event's answer {} (event {}) came out differently from the log's",
+                    logged.action,
                     k + 1,
                     had.seq
                 )));
@@ -130,6 +136,7 @@ pub fn replay(
         answers,
         undos,
         relabels,
+        rewinds,
         final_params_digest: s.params_digest(),
         seconds: t0.elapsed().as_secs_f64(),
         warnings,
@@ -239,11 +246,13 @@ impl Session {
             r.index,
             &played.rollout,
             &judged,
-            match e.is_auto() {
-                true => Label::NotAsked,
-                false => Label::Asked(r.feedback),
+            match (e.is_auto(), r.withheld) {
+                (true, _) => Label::NotAsked,
+                (false, true) => Label::Withheld(r.feedback),
+                (false, false) => Label::Asked(r.feedback),
             },
             Verdict::of(&played.score),
+            e.annotator.as_deref(),
         );
         let d = digest(self.online.params());
         if d != e.params_digest {

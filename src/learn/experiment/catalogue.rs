@@ -27,7 +27,11 @@ pub const NAMES: &[&str] = &[
     "path-length",
     "exploration",
     "budget",
+    "annotators",
 ];
+
+/// The gold rate of `experiment annotators` (the 5 %).
+pub const ANNOTATORS_GOLD_RATE: f32 = 0.05;
 
 /// Label budgets of `experiment budget` (`None`: every episode).
 pub const BUDGETS: [Option<usize>; 5] = [Some(50), Some(100), Some(200), Some(400), None];
@@ -263,6 +267,57 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
                 base,
                 |_| {},
             )?);
+        }
+        "annotators" => {
+            // Each team with gold (weighed, quarantined) and without (every label at face
+            // value), every label and a budget of 200.
+            for budget in [None, Some(200)] {
+                for team in ["team:gt,gt", "team:gt,gt,inverted", "team:gt,gt,noisy:0.7"] {
+                    for gold in [ANNOTATORS_GOLD_RATE, 0.0] {
+                        let spec: OracleSpec =
+                            team.parse().map_err(|e: crate::oracle::OracleError| {
+                                ExperimentError::BadVariant {
+                                    label: team.to_string(),
+                                    source: LearnError::BadSetting {
+                                        name: "oracle".into(),
+                                        value: team.into(),
+                                        reason: e.to_string(),
+                                    },
+                                }
+                            })?;
+                        let mut settings = LearnerSettings {
+                            budget,
+                            ..LearnerSettings::default()
+                        };
+                        if gold > 0.0 {
+                            settings.gold_rate = Some(gold);
+                        }
+                        let learner =
+                            settings
+                                .config()
+                                .map_err(|source| ExperimentError::BadVariant {
+                                    label: team.to_string(),
+                                    source,
+                                })?;
+                        let label = format!(
+                            "{team}, {}, {}",
+                            if gold > 0.0 { "gold 5 %" } else { "no gold" },
+                            budget.map_or("all labels".to_string(), |b| format!("{b} labels"))
+                        );
+                        let mut flags = format!("--oracle {team}");
+                        if gold > 0.0 {
+                            flags += &format!(" --gold-rate {gold}");
+                        }
+                        if let Some(b) = budget {
+                            flags += &format!(" --budget {b}");
+                        }
+                        v.push(variant(&label, &flags, base, |c| {
+                            c.oracle = spec;
+                            c.learner = learner;
+                        })?);
+                    }
+                }
+            }
         }
         "feedback-accuracy" => {
             for a in [0.5, 0.6, 0.7, 0.8, 0.9, 1.0] {

@@ -254,6 +254,51 @@ pub fn table_for(name: &str, results: &[VariantResult]) -> String {
         "grid" => grid_table(results),
         "path-length" => path_length_table(results),
         "exploration" => exploration_table(results),
+        "annotators" => standard_table(results) + "\n" + &annotators_table(results),
         _ => standard_table(results),
     }
+}
+
+/// Each team member per variant: their labels, gold accuracy, final weight and where they
+/// were quarantined, per seed.
+pub fn annotators_table(results: &[VariantResult]) -> String {
+    let mut t = String::from(
+        "| variant | annotator | labels | gold answers | gold accuracy | weight at the end | quarantined at their label (per seed) |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    for v in results {
+        let Some((_, first)) = v.reports.first() else {
+            continue;
+        };
+        for (k, a) in first.annotators.iter().enumerate() {
+            let member = |f: &dyn Fn(&crate::learn::adapt::AnnotatorReport) -> f64| {
+                let s = v.stat(|r| r.annotators.get(k).map_or(f64::NAN, f));
+                match s.mean.is_nan() {
+                    true => "-".to_string(),
+                    false => s.to_string(),
+                }
+            };
+            let quarantined: Vec<String> = v
+                .reports
+                .iter()
+                .map(|(_, r)| {
+                    r.annotators
+                        .get(k)
+                        .and_then(|a| a.quarantined_at)
+                        .map_or("-".to_string(), |q| q.to_string())
+                })
+                .collect();
+            let _ = writeln!(
+                t,
+                "| {} | {} | {} | {} | {} | {} | {} |",
+                v.variant.label,
+                a.name,
+                member(&|a| a.labels as f64),
+                member(&|a| a.gold_answers as f64),
+                member(&|a| a.gold_accuracy.map_or(f64::NAN, |x| x * 100.0)),
+                member(&|a| a.weight as f64),
+                quarantined.join(", ")
+            );
+        }
+    }
+    t
 }

@@ -1,0 +1,347 @@
+//! A team's labels weighed before they are learned from: gold episodes (whose outcome the
+//! world knows) score each annotator, the score weights their labels' updates, and an
+//! annotator whose score falls below a bound is quarantined (their labels are kept, not
+//! applied).
+//!
+//! Choices the issue leaves open, made as a labelling team would expect:
+//! - **Which episodes are gold** is drawn per stream position from the run's seed
+//!   ([`is_gold`]), so a replay, an undo or a second tab sees the same ones, and nothing on
+//!   screen tells them apart.
+//! - **An annotator's accuracy** is the mean of a Beta posterior that starts from
+//!   [`TRUST_PRIOR`] right gold answers and no wrong ones: p̂ = (right + 2) / (gold + 2). A new
+//!   annotator is trusted fully, one wrong answer among few does not silence anyone, and three
+//!   wrong answers with none right bring p̂ to 0.4.
+//! - **The weight** of a label is 2·p̂ − 1 (clamped to [0, 1]): the expected agreement of the
+//!   label's sign with the truth's, so an update's expected direction is the truth's scaled
+//!   by how far the annotator can be trusted. A perfect annotator's weight stays 1, so with
+//!   honest people every update is the paper's.
+//! - **Quarantine** is p̂ < the bound ([`TeamConfig::quarantine_below`], 0.5: worse than a
+//!   coin). It lasts: a quarantined annotator's later answers are logged and scored on gold,
+//!   never applied, until a person reapplies them (`session reapply`).
+//!
+//! Everything here is learner state ([`Team::state`]): undo, checkpoints and replay restore
+//! it with the parameters.
+
+use std::collections::BTreeMap;
+
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::LearnerState;
+use super::online::rng;
+
+/// Right gold answers every annotator starts with (the weight's prior trust).
+pub const TRUST_PRIOR: f32 = 2.0;
+
+/// The generator purposes gold draws come from (one per stream position).
+const GOLD_PURPOSE: u64 = 3_000_000;
+
+/// How a team's labels are checked: the share of gold episodes, whether a gold answer also
+/// teaches the learner, and the quarantine bound. The default (no gold) weighs nobody and is
+/// left out of every record, so earlier runs keep their bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TeamConfig {
+    /// Share of episodes whose outcome is known, in [0, 0.5].
+    pub gold_rate: f32,
+    /// Whether the answer to a gold episode updates the learner like any other label.
+    pub gold_learn: bool,
+    /// An annotator whose estimated accuracy falls below this is quarantined, in [0, 1).
+    pub quarantine_below: f32,
+}
+
+impl Default for TeamConfig {
+    fn default() -> Self {
+        TeamConfig {
+            gold_rate: 0.0,
+            gold_learn: true,
+            quarantine_below: 0.5,
+        }
+    }
+}
+
+/// The largest gold rate accepted: beyond half, most of a person's work tests them.
+pub const MAX_GOLD_RATE: f32 = 0.5;
+
+impl TeamConfig {
+    pub fn is_default(&self) -> bool {
+        *self == TeamConfig::default()
+    }
+
+    /// Whether annotators are weighed at all (gold episodes exist).
+    pub fn active(&self) -> bool {
+        self.gold_rate > 0.0
+    }
+
+    /// Checked: the rate in [0, 0.5], the bound in [0, 1).
+    pub fn check(self) -> Result<TeamConfig, super::LearnError> {
+        let bad = |name: &str, value: f32, reason: &str| super::LearnError::BadSetting {
+            name: name.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        };
+        if !(0.0..=MAX_GOLD_RATE).contains(&self.gold_rate) {
+            return Err(bad(
+                "gold_rate",
+                self.gold_rate,
+                "must lie in [0, 0.5] (the share of episodes that are gold)",
+            ));
+        }
+        if !(0.0..1.0).contains(&self.quarantine_below) {
+            return Err(bad(
+                "quarantine",
+                self.quarantine_below,
+                "must lie in [0, 1) (an accuracy)",
+            ));
+        }
+        Ok(self)
+    }
+
+    /// One phrase for people (empty without gold).
+    pub fn describe(&self) -> String {
+        if !self.active() {
+            return String::new();
+        }
+        format!(
+            "gold {} % ({}), quarantine below {}",
+            self.gold_rate * 100.0,
+            if self.gold_learn {
+                "learned from"
+            } else {
+                "not learned from"
+            },
+            self.quarantine_below
+        )
+    }
+}
+
+/// Whether stream episode `index` of a run seeded `seed` is gold at `rate`.
+pub fn is_gold(seed: u64, index: usize, rate: f32) -> bool {
+    rate > 0.0 && rng(seed, GOLD_PURPOSE + index as u64).random::<f32>() < rate
+}
+
+/// What is known of one annotator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Annotator {
+    /// Answers given (gold and not).
+    pub labels: usize,
+    pub gold_right: usize,
+    pub gold_wrong: usize,
+    /// Their label count when quarantined.
+    pub quarantined_at: Option<usize>,
+}
+
+impl Annotator {
+    /// p̂ = (right + prior) / (gold + prior).
+    pub fn accuracy_estimate(&self) -> f32 {
+        let gold = (self.gold_right + self.gold_wrong) as f32;
+        (self.gold_right as f32 + TRUST_PRIOR) / (gold + TRUST_PRIOR)
+    }
+
+    /// Their answers' share right on gold, if they answered any.
+    pub fn gold_accuracy(&self) -> Option<f64> {
+        let gold = self.gold_right + self.gold_wrong;
+        (gold > 0).then(|| self.gold_right as f64 / gold as f64)
+    }
+
+    /// What their label's update is scaled by: 2·p̂ − 1 in [0, 1]; 0 once quarantined.
+    pub fn weight(&self) -> f32 {
+        self.label_weight(0.5)
+    }
+
+    /// The weight of one of their labels that the success predictor finds right with
+    /// probability `agree`: 2·P(label right | p̂, agree) − 1 in [0, 1], where
+    /// P = p̂·agree / (p̂·agree + (1 − p̂)(1 − agree)) (one E-step of Dawid–Skene with the
+    /// predictor as the prior on the truth). A perfect record keeps weight 1 whatever the
+    /// predictor says; an unsure predictor (0.5) leaves 2·p̂ − 1.
+    pub fn label_weight(&self, agree: f32) -> f32 {
+        if self.quarantined_at.is_some() {
+            return 0.0;
+        }
+        let p = self.accuracy_estimate();
+        let agree = agree.clamp(0.0, 1.0);
+        let right = p * agree;
+        let wrong = (1.0 - p) * (1.0 - agree);
+        if right + wrong <= 0.0 {
+            return 0.0;
+        }
+        (2.0 * right / (right + wrong) - 1.0).clamp(0.0, 1.0)
+    }
+}
+
+/// The team as the learner knows it, by annotator name.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Team {
+    members: BTreeMap<String, Annotator>,
+}
+
+/// What one answer did to its annotator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Weighed {
+    /// The update's scale (0: not applied).
+    pub weight: f32,
+    /// This answer's gold check brought the annotator into quarantine.
+    pub quarantined_now: bool,
+}
+
+/// The name an unnamed annotator is kept under.
+pub const UNNAMED: &str = "unnamed";
+
+impl Team {
+    pub fn get(&self, name: &str) -> Option<&Annotator> {
+        self.members.get(name)
+    }
+
+    pub fn members(&self) -> impl Iterator<Item = (&str, &Annotator)> {
+        self.members.iter().map(|(n, a)| (n.as_str(), a))
+    }
+
+    /// Counts one answer by `name`; on a gold episode, `correct` says whether it matched the
+    /// known outcome. Returns the weight the answer's update gets, after its gold check (so
+    /// the answer that reveals an annotator is already discounted).
+    pub fn answer(
+        &mut self,
+        name: &str,
+        correct: Option<bool>,
+        agree: f32,
+        config: &TeamConfig,
+    ) -> Weighed {
+        let a = self.members.entry(name.to_string()).or_default();
+        a.labels += 1;
+        let mut quarantined_now = false;
+        match correct {
+            Some(true) => a.gold_right += 1,
+            Some(false) => a.gold_wrong += 1,
+            None => {}
+        }
+        if a.quarantined_at.is_none() && a.accuracy_estimate() < config.quarantine_below {
+            a.quarantined_at = Some(a.labels);
+            quarantined_now = true;
+        }
+        Weighed {
+            weight: a.label_weight(agree),
+            quarantined_now,
+        }
+    }
+
+    /// Lifts `name`'s quarantine (their later answers apply again, weighted by their score).
+    pub fn reapply(&mut self, name: &str) -> bool {
+        match self.members.get_mut(name) {
+            Some(a) if a.quarantined_at.is_some() => {
+                a.quarantined_at = None;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Writes the team under `team.<name>` keys: [labels, right, wrong, quarantined at or −1].
+    /// Counts stay exact in f32 below 2^24.
+    pub fn state(&self, out: &mut LearnerState) {
+        for (name, a) in &self.members {
+            out.insert(
+                format!("team.{name}"),
+                vec![
+                    a.labels as f32,
+                    a.gold_right as f32,
+                    a.gold_wrong as f32,
+                    a.quarantined_at.map_or(-1.0, |q| q as f32),
+                ],
+            );
+        }
+    }
+
+    /// Reads back what [`Team::state`] wrote (no keys: an empty team).
+    pub fn restore(&mut self, state: &LearnerState) -> Result<(), super::LearnError> {
+        let mut members = BTreeMap::new();
+        for (key, v) in state.range("team.".to_string()..) {
+            let Some(name) = key.strip_prefix("team.") else {
+                break;
+            };
+            let [labels, right, wrong, q] = v[..] else {
+                return Err(super::LearnError::BadState(format!(
+                    "`{key}` has {} values, expected 4",
+                    v.len()
+                )));
+            };
+            let count = |x: f32| x as usize;
+            members.insert(
+                name.to_string(),
+                Annotator {
+                    labels: count(labels),
+                    gold_right: count(right),
+                    gold_wrong: count(wrong),
+                    quarantined_at: (q >= 0.0).then(|| count(q)),
+                },
+            );
+        }
+        self.members = members;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> TeamConfig {
+        TeamConfig {
+            gold_rate: 0.05,
+            ..TeamConfig::default()
+        }
+    }
+
+    #[test]
+    fn a_wrong_annotator_is_discounted_then_quarantined_and_an_honest_one_is_not() {
+        let mut team = Team::default();
+        let c = config();
+        assert_eq!(team.answer("ana", None, 0.5, &c).weight, 1.0);
+        for _ in 0..5 {
+            assert_eq!(team.answer("ana", Some(true), 0.5, &c).weight, 1.0);
+        }
+        let first = team.answer("bo", Some(false), 0.5, &c);
+        assert!((first.weight - 1.0 / 3.0).abs() < 1e-6, "{first:?}");
+        assert_eq!(team.answer("bo", Some(false), 0.5, &c).weight, 0.0);
+        assert!(team.get("bo").unwrap().quarantined_at.is_none());
+        let third = team.answer("bo", Some(false), 0.5, &c);
+        assert!(third.quarantined_now && third.weight == 0.0);
+        assert_eq!(team.get("bo").unwrap().quarantined_at, Some(3));
+        // Lasting: a right answer later does not lift it, reapply does.
+        assert_eq!(team.answer("bo", Some(true), 0.5, &c).weight, 0.0);
+        assert!(team.reapply("bo"));
+        assert!(!team.reapply("bo"));
+        assert!(
+            team.answer("bo", None, 0.5, &c).weight == 0.0,
+            "p̂ 3/6 → weight 0"
+        );
+        assert_eq!(team.get("ana").unwrap().gold_accuracy(), Some(1.0));
+    }
+
+    #[test]
+    fn the_team_round_trips_through_learner_state() {
+        let mut team = Team::default();
+        let c = config();
+        team.answer("ana", Some(true), 0.5, &c);
+        for _ in 0..3 {
+            team.answer("web tab", Some(false), 0.5, &c);
+        }
+        let mut state = LearnerState::new();
+        state.insert("predictor.w".into(), vec![0.5]);
+        team.state(&mut state);
+        let mut back = Team::default();
+        back.restore(&state).unwrap();
+        assert_eq!(back, team);
+        state.insert("team.x".into(), vec![1.0]);
+        assert!(back.restore(&state).is_err());
+    }
+
+    #[test]
+    fn gold_episodes_are_drawn_from_the_seed_at_about_the_rate() {
+        let gold = (0..4000).filter(|&i| is_gold(7, i, 0.05)).count();
+        assert!((150..250).contains(&gold), "{gold}");
+        assert_eq!(
+            (0..50).map(|i| is_gold(7, i, 0.1)).collect::<Vec<_>>(),
+            (0..50).map(|i| is_gold(7, i, 0.1)).collect::<Vec<_>>()
+        );
+        assert!((0..100).all(|i| !is_gold(7, i, 0.0)));
+    }
+}

@@ -1252,3 +1252,86 @@ fn retracting_an_annotator_equals_a_session_without_their_labels() {
     let r = replay(&dir, &mut |_, _| {}, None).unwrap();
     assert_eq!((r.rewinds, r.final_params_digest), (2, digest));
 }
+
+/// Issue 24: on gold episodes a wrong annotator's weight falls and they are quarantined; their
+/// later answers stay in the log, not applied; both the summary and their own view say so;
+/// the quarantine survives a restart and replay agrees.
+#[test]
+fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
+    use feedtta::oracle::Verdict;
+    let mut config = settings(40, 5, 3);
+    config.learner.team.gold_rate = 0.3;
+    let dir = tmp("quarantine");
+    let mut s = Session::create(&dir, &config).unwrap();
+    let answer = |s: &mut Session, who: &str| {
+        let truth = Verdict::of(&s.pending().unwrap().score).success;
+        let d = match (who, truth) {
+            ("ana", true) | ("bo", false) => Decision::Success,
+            _ => Decision::Fail,
+        };
+        by(s, who, d)
+    };
+    for i in 0..24 {
+        answer(&mut s, if i % 2 == 0 { "ana" } else { "bo" });
+    }
+    let sm = s.summary();
+    let member = |sm: &feedtta::session::Summary, n: &str| {
+        sm.annotators.iter().find(|m| m.name == n).unwrap().clone()
+    };
+    let (ana, bo) = (member(&sm, "ana"), member(&sm, "bo"));
+    assert_eq!(
+        (ana.gold_accuracy, ana.weight, ana.quarantined_at),
+        (Some(100.0), 1.0, None)
+    );
+    let q = bo.quarantined_at.expect("bo is quarantined");
+    assert_eq!((bo.gold_accuracy, bo.weight), (Some(0.0), 0.0));
+    // Past the quarantine, bo's answers are logged with their labels and change nothing.
+    let theirs: Vec<&Event> = s
+        .answers()
+        .filter(|e| e.annotator.as_deref() == Some("bo"))
+        .collect();
+    for e in &theirs[q..] {
+        let r = e.record.as_ref().unwrap();
+        assert!(r.feedback.is_some() && !r.update.updated, "{e:?}");
+        assert_eq!(r.update.weight, Some(0.0));
+    }
+    let view = feedtta::session::View::of(&s);
+    assert!(view.own_line(Some("bo")).unwrap().contains("quarantined"));
+    assert!(view.own_line(Some("ana")).unwrap().contains("weight 1.00"));
+    let before = s.params_digest();
+    drop(s);
+    let mut s = Session::open(&dir).unwrap();
+    assert_eq!(member(&s.summary(), "bo").quarantined_at, Some(q));
+    let e = answer(&mut s, "bo");
+    assert_eq!(
+        s.params_digest(),
+        before,
+        "still not applied after a restart"
+    );
+    assert_eq!(e.record.unwrap().update.weight, Some(0.0));
+    answer(&mut s, "ana");
+    let digest = s.params_digest();
+    drop(s);
+    assert_eq!(
+        replay(&dir, &mut |_, _| {}, None)
+            .unwrap()
+            .final_params_digest,
+        digest
+    );
+    // The export carries the gold flag and the weight.
+    let files = SessionFiles::read(&dir).unwrap();
+    let mut out = Vec::new();
+    feedtta::session::export(&files, feedtta::session::ExportFormat::Csv, &mut out).unwrap();
+    let csv = String::from_utf8(out).unwrap();
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .ends_with("gold,withheld,weight,annotator_gold_accuracy")
+    );
+    assert!(
+        csv.lines()
+            .any(|l| l.contains(",bo,") && l.ends_with(",0,0.0")),
+        "{csv}"
+    );
+}

@@ -1134,3 +1134,101 @@ async fn an_earlier_answer_is_changed_from_the_history() {
     );
     assert!(page.contains("(applied again)"), "{page}");
 }
+
+/// Issue 24 (rewind): the summary offers revert and branch; the API and the forms revert to
+/// an earlier event (a stale page is refused, a point past the end is a 400) and branch into
+/// a new session (an existing name is a 409); the summary lists the annotators.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_is_reverted_and_branched_from_the_summary() {
+    let (app, _state, _root) = app("rewind");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "r", "world": "synth:7", "episodes": 6, "seed": 2}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    for feedback in ["fail", "success", "fail"] {
+        let (_, st) = json_of(&app, get("/api/sessions/r")).await;
+        let (ep, seq) = (&st["pending"]["episode_id"], &st["pending"]["seq"]);
+        let body = json!({"episode_id": ep, "seq": seq, "feedback": feedback, "annotator": "ann"});
+        let (s, a) = json_of(&app, post("/api/sessions/r/feedback", body)).await;
+        assert_eq!(s, StatusCode::OK, "{a}");
+    }
+    let (s, page, _) = send(&app, get("/s/r/summary")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(page.contains(r#"action="/s/r/revert""#) && page.contains(r#"action="/s/r/branch""#));
+    assert!(page.contains(r#"name="seq" value="4""#), "{page}");
+    assert!(page.contains("ann: 3 labels"), "{page}");
+    let (s, r) = json_of(
+        &app,
+        post("/api/sessions/r/revert", json!({"seq": 4, "to": 1})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert_eq!(
+        (r["event"]["action"].as_str(), r["event"]["undone"].as_u64()),
+        (Some("revert"), Some(1))
+    );
+    let (_, st) = json_of(&app, get("/api/sessions/r")).await;
+    assert_eq!(st["answered"], 1);
+    let (s, r) = json_of(
+        &app,
+        post("/api/sessions/r/revert", json!({"seq": 4, "to": 0})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT, "stale: {r}");
+    let (s, r) = json_of(
+        &app,
+        post("/api/sessions/r/revert", json!({"seq": 5, "to": 9})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "past the end: {r}");
+    // The form: back to the state after event 3, when all three answers were in effect.
+    let (s, _, h) = send(
+        &app,
+        post_cookie(
+            "/s/r/revert",
+            "seq=5&to=3",
+            &[("sec-fetch-site", "same-origin")],
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::SEE_OTHER);
+    assert_eq!(h[header::LOCATION], "/s/r/summary");
+    let (_, st) = json_of(&app, get("/api/sessions/r")).await;
+    assert_eq!(st["answered"], 3);
+    let (s, r) = json_of(
+        &app,
+        post("/api/sessions/r/branch", json!({"at": 2, "name": "r2"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{r}");
+    let (_, st) = json_of(&app, get("/api/sessions/r2")).await;
+    assert_eq!(st["answered"], 2);
+    let (s, _) = json_of(
+        &app,
+        post("/api/sessions/r/branch", json!({"at": 1, "name": "r2"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT);
+    let (s, _) = json_of(
+        &app,
+        post("/api/sessions/r/branch", json!({"at": 99, "name": "r3"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    let (s, _, h) = send(
+        &app,
+        post_cookie(
+            "/s/r/branch",
+            "at=1&name=r4",
+            &[("sec-fetch-site", "same-origin")],
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::SEE_OTHER);
+    assert_eq!(h[header::LOCATION], "/s/r4/summary");
+}

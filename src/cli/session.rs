@@ -450,6 +450,10 @@ fn print_summary(sm: &Summary, dir: &Path) {
         println!("  annotator       {}", line(&a.overall));
         println!("    last 50       {}", line(&a.last_50));
     }
+    for (i, m) in sm.annotators.iter().enumerate() {
+        let what = if i == 0 { "annotators" } else { "" };
+        println!("  {what:<14}{}", m.line());
+    }
     for (what, text) in sm.predictor_lines() {
         let indent = if what == "reliability" { "    " } else { "  " };
         println!("{indent}{what:<width$}{text}", width = 16 - indent.len());

@@ -27,6 +27,7 @@
 //! `none`, nothing is rolled out and the parameters never change), and the labels export as
 //! any session's do.
 
+mod annotators;
 mod branch;
 mod config;
 mod create;
@@ -45,6 +46,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+pub use annotators::{TeamMember, team_of};
 pub use config::{
     BranchRecord, ExternalRecord, NewSession, NewSessionSettings, PolicyRecord, SessionConfig,
     TRAJECTORIES_FILE, validate_label, validate_name,

@@ -130,6 +130,8 @@ pub struct Summary {
     /// How the k-th episode in a house fared: a person's labels there, and the ground truth
     /// where it is known.
     pub house_curve: crate::learn::curves::HouseCurve,
+    /// Each person: labels, gold answers, weight, quarantine ([`super::annotators`]).
+    pub annotators: Vec<super::TeamMember>,
     /// Ground truth is withheld: the session is being labelled, without `--show-truth`
     /// ([`Summary::hide_truth`]).
     pub truth_hidden: bool,
@@ -235,6 +237,7 @@ impl Summary {
             last_update_us,
             curves,
             house_curve: houses.curve(),
+            annotators: super::annotators::team_of(config, &answers),
             truth_hidden: false,
         };
         if !config.show_truth && summary.answered < config.episodes {
@@ -260,6 +263,9 @@ impl Summary {
         for b in &mut self.house_curve.bins {
             b.sr = None;
             b.base_sr = None;
+        }
+        for m in &mut self.annotators {
+            m.accuracy = None;
         }
         self.truth_hidden = true;
     }
@@ -375,6 +381,12 @@ struct ExportRecord<'a> {
     shown_at: String,
     answered_at: String,
     ground_truth_success: Option<bool>,
+    /// A gold episode; kept in the log, not applied (retracted); the update's scale.
+    gold: bool,
+    withheld: bool,
+    weight: f32,
+    /// The annotator's share right on gold over the session, in percent.
+    annotator_gold_accuracy: Option<f64>,
 }
 
 /// The characters a spreadsheet starts a formula with (OWASP's list), and their fullwidth
@@ -410,9 +422,15 @@ pub fn export(
         writeln!(
             out,
             "session,seq,index,instr_id,scan,feedback,annotator,revealed_goal,shown_at,\
-             answered_at,ground_truth_success,predicted_object,path,instruction"
+             answered_at,ground_truth_success,predicted_object,path,instruction,gold,withheld,\
+             weight,annotator_gold_accuracy"
         )?;
     }
+    let team = files.summary().annotators;
+    let gold_of = |who: Option<&str>| {
+        let who = who.unwrap_or(crate::learn::team::UNNAMED);
+        team.iter().find(|m| m.name == who)?.gold_accuracy
+    };
     let mut n = 0;
     for e in files.answers() {
         let Some(r) = e.record.as_deref() else {
@@ -436,6 +454,10 @@ pub fn export(
             shown_at: iso8601(r.shown_ms),
             answered_at: iso8601(e.time_ms),
             ground_truth_success: r.truth.as_ref().map(|t| t.success),
+            gold: r.gold,
+            withheld: r.withheld,
+            weight: r.update.weight.unwrap_or(1.0),
+            annotator_gold_accuracy: gold_of(e.annotator.as_deref()),
         };
         match format {
             ExportFormat::Jsonl => {
@@ -464,6 +486,12 @@ pub fn export(
                     rec.pred_obj_id.unwrap_or_default().to_string(),
                     path.join(" "),
                     rec.instruction.to_string(),
+                    rec.gold.to_string(),
+                    rec.withheld.to_string(),
+                    rec.weight.to_string(),
+                    rec.annotator_gold_accuracy
+                        .map(|a| format!("{a:.1}"))
+                        .unwrap_or_default(),
                 ];
                 let line: Vec<String> = fields.iter().map(|f| csv_field(f)).collect();
                 writeln!(out, "{}", line.join(","))?;

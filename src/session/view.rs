@@ -385,6 +385,8 @@ pub struct View {
     pub last_event: Option<String>,
     /// The answers in effect, oldest first.
     pub history: Vec<HistoryEntry>,
+    /// Each person as the learner weighs them.
+    pub annotators: Vec<super::TeamMember>,
 }
 
 impl View {
@@ -581,8 +583,14 @@ impl View {
             progress: session.progress(),
             pace: Pace::of(session),
             next_seq: session.next_seq(),
-            // Undo reverts a person's answer (the predictor's go with it).
-            can_undo: person.is_some(),
+            // Undo reverts a person's answer (the predictor's go with it), or a revert.
+            can_undo: person.is_some()
+                || session
+                    .events()
+                    .iter()
+                    .rev()
+                    .find(|e| !e.is_auto())
+                    .is_some_and(|e| e.action == super::Action::Revert),
             pending,
             predictor_busy,
             feedback_sr: summary.feedback_sr,
@@ -596,7 +604,15 @@ impl View {
             curves: summary.curves,
             last_event,
             history,
+            annotators: summary.annotators,
         }
+    }
+
+    /// What `me` is told about themselves ([`super::TeamMember::own_line`]): their gold answers and
+    /// weight, or their quarantine.
+    pub fn own_line(&self, me: Option<&str>) -> Option<String> {
+        let me = me.unwrap_or(crate::learn::team::UNNAMED);
+        self.annotators.iter().find(|m| m.name == me)?.own_line()
     }
 }
 

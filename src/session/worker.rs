@@ -68,6 +68,9 @@ pub enum Refusal {
     /// A relabel naming no person's answer in effect.
     #[error("{0}")]
     NotAnAnswer(String),
+    /// A command that does not apply (a revert past the end, nothing to retract).
+    #[error("{0}")]
+    Bad(String),
     #[error("{0}")]
     Failed(String),
     /// The disk is full: nothing was written, the answer can be sent again later.
@@ -303,6 +306,7 @@ fn apply(session: &mut Session, request: Request) -> Outcome {
                 },
                 SessionError::NothingToUndo => Refusal::NothingToUndo,
                 SessionError::NotAnAnswer(_) => Refusal::NotAnAnswer(e.to_string()),
+                SessionError::BadSetting(_) => Refusal::Bad(e.to_string()),
                 other if other.is_disk_full() => Refusal::NoSpace(other.to_string()),
                 other => Refusal::Failed(other.to_string()),
             })

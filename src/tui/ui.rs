@@ -173,8 +173,11 @@ fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: R
             .gauge_style(Style::new().fg(Color::Cyan).bg(Color::Black))
             .ratio(ratio.clamp(0.0, 1.0))
             .label(format!(
-                "{done} / {total} answered · {}",
-                view.pace.describe()
+                "{done} / {total} answered · {}{}",
+                view.pace.describe(),
+                view.own_line(app.annotator.as_deref())
+                    .map(|l| format!(" · {l}"))
+                    .unwrap_or_default()
             )),
         gauge,
     );

@@ -19,6 +19,7 @@ pub mod listen;
 mod listing;
 mod pages;
 pub mod places;
+mod rewind;
 mod svg;
 
 use std::path::PathBuf;
@@ -496,6 +497,7 @@ impl From<Refusal> for ApiError {
             Refusal::Finished(_) | Refusal::NothingToUndo | Refusal::NotAnAnswer(_) => {
                 ApiError::new(StatusCode::CONFLICT, &r)
             }
+            Refusal::Bad(_) => ApiError::new(StatusCode::BAD_REQUEST, &r),
             Refusal::NoSpace(_) => ApiError::new(StatusCode::INSUFFICIENT_STORAGE, &r),
             Refusal::Failed(_) | Refusal::Gone => {
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, &r)
@@ -590,6 +592,16 @@ pub fn router(state: Shared) -> Router {
             "/api/sessions/{name}/relabel",
             post(api::api_relabel_create),
         )
+        .route(
+            "/api/sessions/{name}/revert",
+            post(rewind::api_revert_create),
+        )
+        .route(
+            "/api/sessions/{name}/branch",
+            post(rewind::api_branch_create),
+        )
+        .route("/s/{name}/revert", post(rewind::revert_form))
+        .route("/s/{name}/branch", post(rewind::branch_form))
         .route("/api/sessions/{name}/metrics", get(api::api_metrics_show))
         .route("/api/sessions/{name}/curves", get(api::api_curves_show))
         .route("/api/sessions/{name}/export", get(api::api_export_show))

@@ -177,6 +177,8 @@ struct SessionPage {
     rule: String,
     /// Labels and skips, time, pace and what is left ([`crate::session::Pace`]).
     pace: String,
+    /// The person's own gold record and weight, or their quarantine.
+    you: String,
 }
 
 /// What a page says where ground truth is withheld.
@@ -311,6 +313,7 @@ pub async fn session_show(
         memory: Vec::new(),
         rule: String::new(),
         pace: view.pace.describe(),
+        you: view.own_line(me.as_deref()).unwrap_or_default(),
     };
     if let Some(p) = &view.pending {
         let scene = &world.scenes[p.scene];
@@ -442,6 +445,11 @@ struct SummaryPage {
     /// The per-house learning curve, in words and drawn.
     houses: Vec<String>,
     house_chart: String,
+    /// Each person as the learner weighs them.
+    annotators: Vec<String>,
+    /// Events logged, and the seq the next gets (what the revert form names).
+    events: usize,
+    next_seq: usize,
 }
 
 pub async fn summary_show(
@@ -533,6 +541,9 @@ pub async fn summary_show(
         l1_chart,
         houses: s.house_lines(),
         house_chart,
+        annotators: s.annotators.iter().map(|m| m.line()).collect(),
+        events: s.events,
+        next_seq: s.events + 1,
     })?
     .into_response())
 }

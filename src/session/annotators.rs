@@ -1,0 +1,171 @@
+//! Each person of a session as the learner weighs them: their labels, their answers on gold
+//! episodes, the weight their next label gets and whether they are quarantined or retracted.
+//! Read from the answers in effect alone, in the order the learner took them, through the
+//! same [`Team`] the learner keeps ([`crate::learn::team`]), so a summary made from the files
+//! says what the open session's learner holds.
+
+use serde::Serialize;
+
+use super::{Event, SessionConfig};
+use crate::learn::team::Team;
+use crate::oracle::Feedback;
+
+/// One person of a session.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TeamMember {
+    pub name: String,
+    /// Labels in effect (success or fail), skips, and labels withheld (retracted).
+    pub labels: usize,
+    pub skips: usize,
+    pub withheld: usize,
+    pub gold_answers: usize,
+    /// Right answers among their gold ones (`None`: none answered, or no gold episodes).
+    pub gold_accuracy: Option<f64>,
+    /// The scale their next label's update gets before the predictor's prior (1 without
+    /// gold; 0 when quarantined).
+    pub weight: f32,
+    /// Their label count when the learner quarantined them.
+    pub quarantined_at: Option<usize>,
+    /// Their labels saying what the success predictor guessed (P > 0.5), in percent: needs
+    /// no ground truth.
+    pub predictor_agreement: Option<f64>,
+    /// Their labels against the ground truth, in percent (withheld with the truth).
+    pub accuracy: Option<f64>,
+}
+
+/// The people who answered among `answers` (in effect, in stream order), in order of their
+/// first answer. The predictor is not one of them.
+pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
+    let team_config = config.learner.team;
+    let mut team = Team::default();
+    let mut members: Vec<TeamMember> = Vec::new();
+    let mut tallies: Vec<[usize; 4]> = Vec::new(); // agree, guessed, right, known
+    for e in answers.iter().filter(|e| !e.is_auto()) {
+        let Some(r) = e.record.as_deref() else {
+            continue;
+        };
+        let name = e
+            .annotator
+            .as_deref()
+            .unwrap_or(crate::learn::team::UNNAMED);
+        let k = match members.iter().position(|m| m.name == name) {
+            Some(k) => k,
+            None => {
+                members.push(TeamMember {
+                    name: name.to_string(),
+                    labels: 0,
+                    skips: 0,
+                    withheld: 0,
+                    gold_answers: 0,
+                    gold_accuracy: None,
+                    weight: 1.0,
+                    quarantined_at: None,
+                    predictor_agreement: None,
+                    accuracy: None,
+                });
+                tallies.push([0; 4]);
+                members.len() - 1
+            }
+        };
+        let Some(f) = r.feedback else {
+            members[k].skips += 1;
+            continue;
+        };
+        if r.withheld {
+            members[k].withheld += 1;
+            continue;
+        }
+        members[k].labels += 1;
+        let said = f == Feedback::Success;
+        if let Some(g) = r.success_estimate {
+            tallies[k][0] += usize::from((g > 0.5) == said);
+            tallies[k][1] += 1;
+        }
+        if let Some(t) = &r.truth {
+            tallies[k][2] += usize::from(t.success == said);
+            tallies[k][3] += 1;
+        }
+        if team_config.active() {
+            // As the learner did: scored on gold, weighed with the predictor's guess.
+            let correct = r
+                .gold
+                .then(|| r.truth.as_ref().map(|t| t.success == said))
+                .flatten();
+            let guess = r.success_estimate.unwrap_or(0.5);
+            let agree = if said { guess } else { 1.0 - guess };
+            team.answer(name, correct, agree, &team_config);
+        }
+    }
+    let pc = |a: usize, n: usize| (n > 0).then(|| 100.0 * a as f64 / n as f64);
+    for (m, t) in members.iter_mut().zip(&tallies) {
+        m.predictor_agreement = pc(t[0], t[1]);
+        m.accuracy = pc(t[2], t[3]);
+        if let Some(a) = team.get(&m.name) {
+            m.gold_answers = a.gold_right + a.gold_wrong;
+            m.gold_accuracy = a.gold_accuracy().map(|x| x * 100.0);
+            m.weight = a.weight();
+            m.quarantined_at = a.quarantined_at;
+        }
+    }
+    members
+}
+
+impl TeamMember {
+    /// One line for the summary: `ana: 12 labels, 1 skip · gold 4 of 5 right · weight 0.80 ·
+    /// agrees with the predictor 70 % · accuracy 90 %`, and any quarantine or retraction.
+    pub fn line(&self) -> String {
+        let mut out = format!(
+            "{}: {} label{}",
+            self.name,
+            self.labels,
+            if self.labels == 1 { "" } else { "s" }
+        );
+        if self.skips > 0 {
+            out += &format!(
+                ", {} skip{}",
+                self.skips,
+                if self.skips == 1 { "" } else { "s" }
+            );
+        }
+        if self.withheld > 0 {
+            out += &format!(", {} withheld (retracted)", self.withheld);
+        }
+        if let Some(a) = self.gold_accuracy {
+            let right = (a / 100.0 * self.gold_answers as f64).round() as usize;
+            out += &format!(" · gold {right} of {} right", self.gold_answers);
+        }
+        out += &format!(" · weight {:.2}", self.weight);
+        if let Some(q) = self.quarantined_at {
+            out += &format!(" · quarantined at their label {q}");
+        }
+        if let Some(a) = self.predictor_agreement {
+            out += &format!(" · agrees with the predictor {a:.0} %");
+        }
+        if let Some(a) = self.accuracy {
+            out += &format!(" · accuracy {a:.0} %");
+        }
+        out
+    }
+
+    /// What the person is told about themselves: `gold 4 of 5 right · weight 0.80`, or the
+    /// quarantine. `None` without gold episodes answered and nothing withheld.
+    pub fn own_line(&self) -> Option<String> {
+        let gold = self.gold_accuracy.map(|a| {
+            let right = (a / 100.0 * self.gold_answers as f64).round() as usize;
+            format!("gold {right} of {} right", self.gold_answers)
+        });
+        if let Some(q) = self.quarantined_at {
+            return Some(format!(
+                "quarantined at your label {q}{}: your answers are kept, not learned from",
+                gold.map(|g| format!(" ({g})")).unwrap_or_default()
+            ));
+        }
+        if self.withheld > 0 {
+            return Some(format!(
+                "your answers are retracted ({} withheld): kept, not learned from",
+                self.withheld
+            ));
+        }
+        gold.map(|g| format!("{g} · weight {:.2}", self.weight))
+    }
+}

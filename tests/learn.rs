@@ -75,6 +75,7 @@ fn adapt_config(method: Method, oracle: OracleSpec) -> AdaptConfig {
         seed: 3,
         heldout_fraction: 0.2,
         eval_seen: false,
+        ..AdaptConfig::default()
     }
 }
 
@@ -447,4 +448,48 @@ fn a_team_is_weighed_on_gold_and_a_wrong_member_is_quarantined() {
     assert_eq!(h.curves.weight_l1, p.curves.weight_l1);
     assert!(h.annotators.iter().all(|a| a.weight == 1.0));
     assert!(p.annotators.is_empty(), "no team, no annotators key");
+}
+
+/// Issue 24: with `--overlap 2`, two members answer each asked episode in turn and the
+/// learner takes their merged label; Dawid–Skene finds the noisy member and follows the
+/// others where they disagree; the report gives each pair's κ and Fleiss' κ.
+#[test]
+fn overlapping_answers_are_merged_and_their_agreement_reported() {
+    use feedtta::learn::agreement::Merge;
+    let mut config = adapt_config(
+        Method::Feedtta,
+        "team:gt,gt,noisy:0.6".parse::<OracleSpec>().unwrap(),
+    );
+    config.episodes = Some(120);
+    config.overlap = 2;
+    config.merge = Merge::DawidSkene;
+    let r = adapt(&config);
+    let o = r.overlap.as_ref().expect("an overlap report");
+    assert_eq!((o.k, o.items, o.no_label), (2, r.per_episode.len(), 0));
+    assert!(o.merged_accuracy.unwrap() >= 95.0, "{o:?}");
+    assert_eq!(o.pairs.len(), 3, "every pair shares episodes in turn");
+    let honest = o.pairs.iter().find(|p| p.b == "gt#2").unwrap();
+    assert_eq!(honest.kappa, Some(1.0));
+    assert!(
+        o.pairs
+            .iter()
+            .all(|p| p.kappa.unwrap() < 1.0 || p.b == "gt#2")
+    );
+    assert!(o.estimated_accuracy[2] < o.estimated_accuracy[0], "{o:?}");
+    let e = &r.per_episode[0];
+    assert_eq!(e.votes.len(), 2);
+    assert_eq!(e.annotator.as_deref(), Some("gt#1+gt#2"));
+    assert_eq!(
+        r.per_episode[1].annotator.as_deref(),
+        Some("noisy:0.6#3+gt#1")
+    );
+    assert_eq!(
+        serde_json::to_string(&r).unwrap(),
+        serde_json::to_string(&adapt(&config)).unwrap()
+    );
+    // Majority: a disagreement of two equal weights gives no label.
+    config.merge = Merge::Majority;
+    let m = adapt(&config);
+    let o = m.overlap.unwrap();
+    assert!(o.no_label > 0 && o.merged_accuracy == Some(100.0), "{o:?}");
 }

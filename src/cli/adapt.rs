@@ -23,6 +23,14 @@ pub struct AdaptArgs {
     /// general, continual or per-scene.
     #[arg(long, default_value = "general")]
     pub order: String,
+    /// With a team oracle: ask K members about each episode and learn from their merged
+    /// answer (see --merge).
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    pub overlap: usize,
+    /// How K answers become one label: majority (ties by the members' weights) or
+    /// dawid-skene (EM over every episode answered so far).
+    #[arg(long, default_value = "majority")]
+    pub merge: String,
     /// greedy or sample:TEMPERATURE [default: sample:0.5].
     #[arg(long)]
     pub rollout: Option<String>,
@@ -139,6 +147,17 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         }
     }
     let order: Order = args.order.parse().map_err(usage)?;
+    let merge: feedtta::learn::agreement::Merge = args.merge.parse().map_err(usage)?;
+    let members = match &oracle {
+        OracleSpec::Team { members } => members.len(),
+        _ => 1,
+    };
+    if args.overlap == 0 || args.overlap > members {
+        return Err(usage(format!(
+            "--overlap {}: must lie in [1, {members}] (the team's size; give --oracle team:A,B,...)",
+            args.overlap
+        )));
+    }
     let rollout = parse_rollout(args.rollout.as_deref(), defaults.rollout)?;
     if oracle == OracleSpec::Human {
         return Err(usage(
@@ -160,6 +179,8 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         episodes: args.episodes,
         seed: args.seed,
         eval_seen: args.eval_seen,
+        overlap: args.overlap,
+        merge,
         ..defaults
     };
     let record = serde_json::json!({
@@ -204,6 +225,10 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         }
         if !config.learner.team.is_default() {
             map.insert("team".into(), serde_json::to_value(config.learner.team)?);
+        }
+        if config.overlap > 1 {
+            map.insert("overlap".into(), config.overlap.into());
+            map.insert("merge".into(), config.merge.to_string().into());
         }
     }
     let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);
@@ -324,6 +349,27 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
                 .unwrap_or_default(),
             pc(a.accuracy),
         );
+    }
+    if let Some(o) = &report.overlap {
+        let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
+        println!(
+            "  overlap {} ({}): {} episodes, merged labels {} % right, {} without a label; Fleiss' κ {}",
+            o.k,
+            o.merge,
+            o.items,
+            o.merged_accuracy.map_or("-".into(), |a| format!("{a:.1}")),
+            o.no_label,
+            f(o.fleiss_kappa)
+        );
+        for p in &o.pairs {
+            println!(
+                "    κ {} / {}: {} over {} episodes",
+                p.a,
+                p.b,
+                f(p.kappa),
+                p.items
+            );
+        }
     }
     if let Some(m) = &report.memory {
         println!(

@@ -14,6 +14,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::agreement::{Item, Merge, cohen_kappa, dawid_skene, fleiss_kappa, majority};
 use super::online::{Label, Online, Played, rng};
 use super::predictor::PredictorQuality;
 use super::{LearnerConfig, UpdateStats};
@@ -64,6 +65,20 @@ pub struct AdaptConfig {
     /// After the stream, also score the adapted policy (frozen, greedy) on val-seen beside the
     /// base policy: forgetting (Table 6).
     pub eval_seen: bool,
+    /// Members of a simulated team asked about each episode (`--overlap K`), their answers
+    /// merged by `merge` ([`super::agreement`]); 1: one answer each.
+    #[serde(default = "one")]
+    pub overlap: usize,
+    #[serde(default = "majority_rule")]
+    pub merge: Merge,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn majority_rule() -> Merge {
+    Merge::Majority
 }
 
 /// The defaults of `feedtta adapt`: the default learner on val-unseen in general order with
@@ -80,6 +95,8 @@ impl Default for AdaptConfig {
             seed: 0,
             heldout_fraction: 0.2,
             eval_seen: false,
+            overlap: 1,
+            merge: Merge::Majority,
         }
     }
 }
@@ -149,6 +166,9 @@ pub struct StreamEpisode {
     /// A gold episode (its outcome known, every member of a team asked).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub gold: bool,
+    /// With `--overlap K`: each member's answer, merged into `feedback`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub votes: Vec<(String, Feedback)>,
 }
 
 /// One annotator of a run, as the learner weighed them (`annotators` of the report).
@@ -208,6 +228,124 @@ pub struct AdaptReport {
     /// With a team oracle or gold episodes: each annotator, in turn order.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub annotators: Vec<AnnotatorReport>,
+    /// With `--overlap K`: how the answers agreed and what merging them gave.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overlap: Option<OverlapReport>,
+}
+
+/// The name the learner weighs merged labels under (`--overlap K`).
+pub const MERGED: &str = "merged";
+
+/// Agreement and the merged labels of an `--overlap K` run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OverlapReport {
+    pub k: usize,
+    pub merge: Merge,
+    /// Episodes asked of K members, and the merged label's accuracy against the truth, in
+    /// percent (`None`: no merged label).
+    pub items: usize,
+    pub merged_accuracy: Option<f64>,
+    /// Episodes whose answers gave no label (a tie of weights, or no answer).
+    pub no_label: usize,
+    /// Cohen's κ of each pair that shared episodes.
+    pub pairs: Vec<PairKappa>,
+    /// Fleiss' κ over the episodes answered by K members.
+    pub fleiss_kappa: Option<f64>,
+    /// Dawid–Skene's estimate of each member's accuracy at the end (`merge dawid-skene`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub estimated_accuracy: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairKappa {
+    pub a: String,
+    pub b: String,
+    pub items: usize,
+    pub kappa: Option<f64>,
+}
+
+/// What an `--overlap` run gathers as it goes.
+#[derive(Debug, Default)]
+struct OverlapTally {
+    items: Vec<Item>,
+    right: usize,
+    labelled: usize,
+    no_label: usize,
+    pairs: std::collections::BTreeMap<(usize, usize), Vec<(bool, bool)>>,
+}
+
+impl OverlapTally {
+    /// Merges one episode's votes (`item`, with the member weights now) and tallies them.
+    fn push(
+        &mut self,
+        item: Item,
+        votes: &[(usize, Feedback)],
+        truth: bool,
+        merge: Merge,
+        weights: &[f32],
+        members: usize,
+    ) -> Option<Feedback> {
+        for (i, &(a, fa)) in votes.iter().enumerate() {
+            for &(b, fb) in &votes[i + 1..] {
+                let (k, pair) = match a < b {
+                    true => ((a, b), (bool::from(fa), bool::from(fb))),
+                    false => ((b, a), (bool::from(fb), bool::from(fa))),
+                };
+                self.pairs.entry(k).or_default().push(pair);
+            }
+        }
+        self.items.push(item);
+        let item = &self.items[self.items.len() - 1];
+        let merged = match merge {
+            Merge::Majority => majority(&item.votes, weights),
+            Merge::DawidSkene => {
+                let (post, _) = dawid_skene(&self.items, members);
+                post.last()
+                    .and_then(|&q| (q != 0.5).then(|| Feedback::from_success(q > 0.5)))
+            }
+        };
+        match merged {
+            Some(f) => {
+                self.labelled += 1;
+                self.right += usize::from(bool::from(f) == truth);
+            }
+            None => self.no_label += 1,
+        }
+        merged
+    }
+
+    fn report(&self, config: &AdaptConfig, members: &[crate::oracle::Member]) -> OverlapReport {
+        let name = |k: usize| members.get(k).map_or(String::new(), |m| m.0.clone());
+        let full: Vec<Item> = self
+            .items
+            .iter()
+            .filter(|it| it.votes.len() == config.overlap)
+            .cloned()
+            .collect();
+        OverlapReport {
+            k: config.overlap,
+            merge: config.merge,
+            items: self.items.len(),
+            merged_accuracy: (self.labelled > 0)
+                .then(|| 100.0 * self.right as f64 / self.labelled as f64),
+            no_label: self.no_label,
+            pairs: self
+                .pairs
+                .iter()
+                .map(|(&(a, b), p)| PairKappa {
+                    a: name(a),
+                    b: name(b),
+                    items: p.len(),
+                    kappa: cohen_kappa(p),
+                })
+                .collect(),
+            fleiss_kappa: fleiss_kappa(&full),
+            estimated_accuracy: match config.merge {
+                Merge::DawidSkene => dawid_skene(&self.items, members.len()).1,
+                Merge::Majority => Vec::new(),
+            },
+        }
+    }
 }
 
 /// The memory's size after a stream.
@@ -442,6 +580,7 @@ pub fn run_adapt_observed(
     let mut guesses: Vec<(f32, bool)> = Vec::new();
     // Every answer a team member gave (member, answer, truth): their true accuracy.
     let mut answers: Vec<(usize, Feedback, bool)> = Vec::new();
+    let mut overlap = OverlapTally::default();
     let mut index = 0;
     let mut last_params = base_params.to_vec();
     for (segment, heldout) in &plan.segments {
@@ -466,7 +605,8 @@ pub fn run_adapt_observed(
             };
             let judged = online.judge(world, split, task, &rollout, total - index);
             // The asked episodes go round the team, passing a quarantined member by (as a
-            // team's queue stops giving them work); a gold one is put to everyone.
+            // team's queue stops giving them work), K members each with `--overlap K`; a gold
+            // one is put to everyone.
             let n = members.len();
             let quarantined = |k: usize| {
                 online
@@ -474,16 +614,39 @@ pub fn run_adapt_observed(
                     .get(&members[k].0)
                     .is_some_and(|a| a.quarantined_at.is_some())
             };
-            let by = (0..n)
+            let mut assigned: Vec<usize> = (0..n)
                 .map(|k| (turn + k) % n)
-                .find(|&k| !quarantined(k))
-                .unwrap_or(turn % n);
+                .filter(|&k| !quarantined(k))
+                .take(config.overlap.max(1))
+                .collect();
+            if assigned.is_empty() {
+                assigned.push(turn % n);
+            }
+            let by = assigned[0];
             let gold = judged.ask && online.is_gold(index);
-            let feedback = if judged.ask {
-                turn = by + 1;
-                members[by].1.judge_seen(index, total, truth, &seen)?
-            } else {
-                None
+            let mut votes: Vec<(usize, Feedback)> = Vec::new();
+            if judged.ask {
+                turn = assigned[assigned.len() - 1] + 1;
+                for &k in &assigned {
+                    if let Some(f) = members[k].1.judge_seen(index, total, truth, &seen)? {
+                        votes.push((k, f));
+                    }
+                }
+            }
+            let merged = assigned.len() > 1;
+            let feedback = match merged {
+                false => votes.first().map(|v| v.1),
+                true => {
+                    let weights: Vec<f32> = members
+                        .iter()
+                        .map(|(m, _)| online.team().get(m).map_or(1.0, |a| a.weight()))
+                        .collect();
+                    let item = Item {
+                        votes: votes.iter().map(|&(k, f)| (k, bool::from(f))).collect(),
+                        gold: gold.then_some(truth.success),
+                    };
+                    overlap.push(item, &votes, truth.success, config.merge, &weights, n)
+                }
             };
             let t2 = std::time::Instant::now();
             let label = if judged.ask {
@@ -492,7 +655,10 @@ pub fn run_adapt_observed(
                 Label::NotAsked
             };
             let labelled = online.predictor_labels() > 0;
-            let name = team.then(|| members[by].0.clone());
+            let name = match merged {
+                false => team.then(|| members[by].0.clone()),
+                true => Some(MERGED.to_string()),
+            };
             let learned = online.learn(
                 world,
                 split,
@@ -504,18 +670,23 @@ pub fn run_adapt_observed(
                 truth,
                 name.as_deref(),
             );
+            if merged {
+                for &(k, f) in &votes {
+                    online.count_answer(&members[k].0, f, gold.then_some(truth));
+                }
+            }
             if gold {
                 for (k, (other, oracle)) in members.iter_mut().enumerate() {
-                    if k != by
+                    if !assigned.contains(&k)
                         && let Some(f) = oracle.judge_seen(index, total, truth, &seen)?
                     {
-                        online.score_gold(other, f, truth);
+                        online.count_answer(other, f, Some(truth));
                         answers.push((k, f, truth.success));
                     }
                 }
             }
-            if let (Some(f), true) = (feedback, team) {
-                answers.push((by, f, truth.success));
+            if team {
+                answers.extend(votes.iter().map(|&(k, f)| (k, f, truth.success)));
             }
             let stats: UpdateStats = learned.stats;
             let t3 = std::time::Instant::now();
@@ -569,8 +740,24 @@ pub fn run_adapt_observed(
                 asked: judged.ask,
                 guess: judged.guess,
                 self_label: (!judged.ask).then_some(learned.feedback).flatten(),
-                annotator: name.filter(|_| judged.ask),
+                annotator: match merged {
+                    false => name.filter(|_| judged.ask),
+                    true => Some(
+                        votes
+                            .iter()
+                            .map(|&(k, _)| members[k].0.as_str())
+                            .collect::<Vec<_>>()
+                            .join("+"),
+                    ),
+                },
                 gold,
+                votes: match merged {
+                    false => Vec::new(),
+                    true => votes
+                        .iter()
+                        .map(|&(k, f)| (members[k].0.clone(), f))
+                        .collect(),
+                },
             });
             scores.push(score);
             base_scores.push(base.score);
@@ -648,6 +835,7 @@ pub fn run_adapt_observed(
                 state_values: state.values().map(Vec::len).sum(),
             }
         }),
+        overlap: (config.overlap > 1).then(|| overlap.report(config, &members)),
         annotators: if team {
             annotator_reports(&members, online.team(), &answers)
         } else {

@@ -3,6 +3,7 @@
 //! pretraining of the base policy, and the paper's experiments.
 
 pub mod adapt;
+pub mod agreement;
 mod atena;
 pub mod base;
 pub mod config;

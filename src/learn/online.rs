@@ -192,13 +192,17 @@ impl Online {
         is_gold(self.seed, index, self.config.team.gold_rate)
     }
 
-    /// Scores `by`'s answer to gold episode `index` without learning from it: a simulated
-    /// team's other members, who are all shown a gold episode. Returns whether it
-    /// quarantined them.
-    pub fn score_gold(&mut self, by: &str, feedback: Feedback, truth: Verdict) -> bool {
-        let correct = bool::from(feedback) == truth.success;
+    /// Counts `by`'s answer without learning from it (a simulated team's members other than
+    /// the one learned from: all are shown a gold episode, K answer with `--overlap K`),
+    /// scored against `gold`'s known outcome on a gold episode. Nothing without gold
+    /// episodes. Returns whether it quarantined them.
+    pub fn count_answer(&mut self, by: &str, feedback: Feedback, gold: Option<Verdict>) -> bool {
+        if !self.config.team.active() {
+            return false;
+        }
+        let correct = gold.map(|t| bool::from(feedback) == t.success);
         self.team
-            .answer(by, Some(correct), 0.5, &self.config.team)
+            .answer(by, correct, 0.5, &self.config.team)
             .quarantined_now
     }
 

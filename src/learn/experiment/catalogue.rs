@@ -3,6 +3,7 @@
 
 use super::Variant;
 use crate::learn::adapt::{AdaptConfig, Order};
+use crate::learn::agreement::Merge;
 use crate::learn::{LearnError, LearnerSettings, Method, RegKind};
 use crate::oracle::OracleSpec;
 
@@ -317,6 +318,30 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
                         })?);
                     }
                 }
+            }
+            // Two of the three asked about every episode, their answers merged.
+            for merge in [Merge::Majority, Merge::DawidSkene] {
+                let team = "team:gt,gt,noisy:0.7";
+                let spec: OracleSpec = team.parse().map_err(|e: crate::oracle::OracleError| {
+                    ExperimentError::BadVariant {
+                        label: team.to_string(),
+                        source: LearnError::BadSetting {
+                            name: "oracle".into(),
+                            value: team.into(),
+                            reason: e.to_string(),
+                        },
+                    }
+                })?;
+                let label = format!("{team}, gold 5 %, overlap 2 ({merge}), all labels");
+                let flags = format!(
+                    "--oracle {team} --gold-rate {ANNOTATORS_GOLD_RATE} --overlap 2 --merge {merge}"
+                );
+                v.push(variant(&label, &flags, base, |c| {
+                    c.oracle = spec;
+                    c.learner.team.gold_rate = ANNOTATORS_GOLD_RATE;
+                    c.overlap = 2;
+                    c.merge = merge;
+                })?);
             }
         }
         "feedback-accuracy" => {

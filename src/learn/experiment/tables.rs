@@ -254,7 +254,13 @@ pub fn table_for(name: &str, results: &[VariantResult]) -> String {
         "grid" => grid_table(results),
         "path-length" => path_length_table(results),
         "exploration" => exploration_table(results),
-        "annotators" => standard_table(results) + "\n" + &annotators_table(results),
+        "annotators" => {
+            standard_table(results)
+                + "\n"
+                + &annotators_table(results)
+                + "\n"
+                + &overlap_table(results)
+        }
         _ => standard_table(results),
     }
 }
@@ -299,6 +305,31 @@ pub fn annotators_table(results: &[VariantResult]) -> String {
                 quarantined.join(", ")
             );
         }
+    }
+    t
+}
+
+/// The `--overlap` variants: how often the merged label was right, how many episodes got
+/// none, and the members' agreement.
+pub fn overlap_table(results: &[VariantResult]) -> String {
+    let mut t = String::from(
+        "| variant | merged label accuracy (%) | episodes without a label | Fleiss' κ |\n| --- | --- | --- | --- |\n",
+    );
+    for v in results
+        .iter()
+        .filter(|v| v.reports.first().is_some_and(|(_, r)| r.overlap.is_some()))
+    {
+        let of = |f: &dyn Fn(&crate::learn::adapt::OverlapReport) -> f64| {
+            v.stat(|r| r.overlap.as_ref().map_or(f64::NAN, f))
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} |",
+            v.variant.label,
+            of(&|o| o.merged_accuracy.unwrap_or(f64::NAN)),
+            of(&|o| o.no_label as f64),
+            of(&|o| o.fleiss_kappa.unwrap_or(f64::NAN)),
+        );
     }
     t
 }

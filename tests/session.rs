@@ -1335,3 +1335,84 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
         "{csv}"
     );
 }
+
+/// Issue 24 (plasticity health): on gold episodes the alarm compares the adapted policy's SR
+/// with the base policy's; with `freeze_on_alarm` it stops updates (answers kept, not
+/// applied) until a person resumes them. The summary, the view and the curves say so;
+/// reopen and replay are exact across the freeze and the resume.
+#[test]
+fn the_plasticity_alarm_freezes_updates_until_a_person_resumes_them() {
+    use feedtta::oracle::Verdict;
+    let mut config = settings(60, 5, 2);
+    config.learner.lr = 0.05;
+    config.learner.team.gold_rate = 0.5;
+    config.learner.team.quarantine_below = 0.0;
+    config.learner.team.alarm_window = 2;
+    config.learner.team.alarm_margin = 0.0;
+    config.learner.team.freeze_on_alarm = true;
+    let dir = tmp("alarm");
+    let mut s = Session::create(&dir, &config).unwrap();
+    // Every label wrong: the policy learns to fail.
+    let wrong = |s: &mut Session| {
+        let truth = Verdict::of(&s.pending().unwrap().score).success;
+        by(
+            s,
+            "eve",
+            if truth {
+                Decision::Fail
+            } else {
+                Decision::Success
+            },
+        )
+    };
+    let mut n = 0;
+    while !s.frozen() {
+        wrong(&mut s);
+        n += 1;
+        assert!(n < 50, "the alarm never fired");
+    }
+    let at = s.alarm_at().unwrap();
+    let h = s.summary().health.unwrap();
+    assert!(h.frozen && h.alarm_at == Some(at), "{h:?}");
+    let view = feedtta::session::View::of(&s);
+    assert!(view.health.as_ref().unwrap().line().contains("frozen"));
+    assert!(s.summary().curves.gold_sr.iter().any(Option::is_some));
+    // Frozen: answers are logged, nothing moves.
+    let digest = s.params_digest();
+    for _ in 0..3 {
+        let e = wrong(&mut s);
+        assert_eq!(e.record.unwrap().update.weight, Some(0.0));
+    }
+    assert_eq!(s.params_digest(), digest);
+    drop(s);
+    let mut s = Session::open(&dir).unwrap();
+    assert!(s.frozen(), "still frozen after a restart");
+    // Not frozen: a resume is refused; frozen: it is logged and the next answer applies.
+    let e = s
+        .apply(Command::Resume {
+            seq: s.next_seq(),
+            annotator: Some("lead".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(e.action, Action::Resume);
+    assert!(!s.frozen());
+    assert!(matches!(
+        s.apply(Command::Resume {
+            seq: s.next_seq(),
+            annotator: None,
+        }),
+        Err(SessionError::BadSetting(_))
+    ));
+    drop(s);
+    let mut s = Session::open(&dir).unwrap();
+    assert!(!s.frozen(), "a pending resume survives a restart");
+    let e = by(&mut s, "ana", Decision::Success);
+    let r = e.record.unwrap();
+    assert!(r.resumed && r.update.updated, "{r:?}");
+    assert_ne!(s.params_digest(), digest);
+    let last = s.params_digest();
+    drop(s);
+    let report = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(report.final_params_digest, last);
+}

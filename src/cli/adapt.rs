@@ -350,6 +350,30 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
             pc(a.accuracy),
         );
     }
+    if let Some(h) = &report.health {
+        let last = h
+            .gold_sr
+            .iter()
+            .rev()
+            .find_map(|g| Some((g.adapted_sr?, g.base_sr?)));
+        println!(
+            "  plasticity alarm: {} over {} gold episodes{}{}",
+            match h.alarms.len() {
+                0 => "never fired".to_string(),
+                n => format!(
+                    "fired {n} time{} (first at episode {})",
+                    if n == 1 { "" } else { "s" },
+                    h.alarms[0]
+                ),
+            },
+            h.gold_sr.len(),
+            h.frozen_at
+                .map(|f| format!(", updates frozen from episode {f}"))
+                .unwrap_or_default(),
+            last.map(|(a, b)| format!("; last window: gold SR {a:.0} against the base's {b:.0}"))
+                .unwrap_or_default(),
+        );
+    }
     if let Some(o) = &report.overlap {
         let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
         println!(

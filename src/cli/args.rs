@@ -9,6 +9,7 @@ use clap::Args;
 
 use clap::builder::PossibleValuesParser;
 use feedtta::learn::base::{self, Training};
+use feedtta::learn::settings::ON_OFF;
 use feedtta::learn::{LEARNER_SETTINGS, LearnerSettings, SettingKind};
 use feedtta::session::SessionError;
 use feedtta::world::spec::PATH_FIELDS;
@@ -82,6 +83,11 @@ impl clap::Args for LearnerArgs {
                 .action(clap::ArgAction::Set)
                 .help(s.describe());
             arg = match s.kind {
+                // An on/off setting alone means on (`--freeze-on-alarm`).
+                SettingKind::Choice(list) if list == ON_OFF => arg
+                    .value_parser(PossibleValuesParser::new(list.iter().copied()))
+                    .num_args(0..=1)
+                    .default_missing_value("on"),
                 SettingKind::Choice(list) => {
                     arg.value_parser(PossibleValuesParser::new(list.iter().copied()))
                 }

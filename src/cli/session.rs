@@ -450,6 +450,9 @@ fn print_summary(sm: &Summary, dir: &Path) {
         println!("  annotator       {}", line(&a.overall));
         println!("    last 50       {}", line(&a.last_50));
     }
+    if let Some(h) = &sm.health {
+        println!("  plasticity      {}", h.line());
+    }
     for (i, m) in sm.annotators.iter().enumerate() {
         let what = if i == 0 { "annotators" } else { "" };
         println!("  {what:<14}{}", m.line());

@@ -231,6 +231,27 @@ pub struct AdaptReport {
     /// With `--overlap K`: how the answers agreed and what merging them gave.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub overlap: Option<OverlapReport>,
+    /// With gold episodes: the plasticity alarm ([`super::health`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub health: Option<HealthReport>,
+}
+
+/// The plasticity alarm over a run: the adapted and the base policy's SR over the alarm's
+/// window at each gold episode, and where the alarm fired (and froze updates).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct HealthReport {
+    pub gold_sr: Vec<GoldPoint>,
+    pub alarms: Vec<usize>,
+    pub frozen_at: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GoldPoint {
+    /// Stream position of the gold episode.
+    pub index: usize,
+    /// SR over the last window of gold episodes (`None` until it is full).
+    pub adapted_sr: Option<f64>,
+    pub base_sr: Option<f64>,
 }
 
 /// The name the learner weighs merged labels under (`--overlap K`).
@@ -581,6 +602,7 @@ pub fn run_adapt_observed(
     // Every answer a team member gave (member, answer, truth): their true accuracy.
     let mut answers: Vec<(usize, Feedback, bool)> = Vec::new();
     let mut overlap = OverlapTally::default();
+    let mut health = HealthReport::default();
     let mut index = 0;
     let mut last_params = base_params.to_vec();
     for (segment, heldout) in &plan.segments {
@@ -670,6 +692,22 @@ pub fn run_adapt_observed(
                 truth,
                 name.as_deref(),
             );
+            let observed =
+                online.observe_gold(index, truth.success, Verdict::of(&base.score).success);
+            if online.is_gold(index) && config.learner.team.active() {
+                let window = online.health().window_sr(&config.learner.team);
+                health.gold_sr.push(GoldPoint {
+                    index,
+                    adapted_sr: window.map(|w| w.0),
+                    base_sr: window.map(|w| w.1),
+                });
+                if observed.alarm {
+                    health.alarms.push(index);
+                }
+                if observed.frozen_now {
+                    health.frozen_at.get_or_insert(index);
+                }
+            }
             if merged {
                 for &(k, f) in &votes {
                     online.count_answer(&members[k].0, f, gold.then_some(truth));
@@ -836,6 +874,7 @@ pub fn run_adapt_observed(
             }
         }),
         overlap: (config.overlap > 1).then(|| overlap.report(config, &members)),
+        health: config.learner.team.active().then_some(health),
         annotators: if team {
             annotator_reports(&members, online.team(), &answers)
         } else {

@@ -12,6 +12,7 @@ mod dense;
 pub mod experiment;
 mod feedtta;
 mod fstta;
+pub mod health;
 pub mod learner;
 pub mod memory;
 pub mod names;

@@ -19,6 +19,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::health::{Health, Observed};
 use super::learner::{tempered_chosen, tempered_ground};
 use super::memory::Memory;
 use super::predictor::{FEATURES, Predictor, features};
@@ -142,6 +143,8 @@ pub struct Online {
     memory: Option<Memory>,
     /// The annotators, weighed on gold episodes (empty without gold).
     team: Team,
+    /// The plasticity alarm, from gold episodes ([`super::health`]).
+    health: Health,
 }
 
 impl Online {
@@ -179,7 +182,28 @@ impl Online {
             buffer: Buffer::default(),
             memory: config.memory.map(|_| Memory::default()),
             team: Team::default(),
+            health: Health::default(),
         }
+    }
+
+    /// The plasticity alarm's state.
+    pub fn health(&self) -> &Health {
+        &self.health
+    }
+
+    /// The outcome of gold episode `index` (the adapted policy's success and the base
+    /// policy's on it) for the plasticity alarm; call after [`Online::learn`]. Nothing for
+    /// an episode that is not gold.
+    pub fn observe_gold(&mut self, index: usize, adapted: bool, base: bool) -> Observed {
+        match self.is_gold(index) {
+            true => self.health.observe(index, adapted, base, &self.config.team),
+            false => Observed::default(),
+        }
+    }
+
+    /// A person resumes updates the alarm froze.
+    pub fn resume(&mut self) {
+        self.health.resume();
     }
 
     /// The annotators as weighed so far (empty without gold episodes).
@@ -466,6 +490,10 @@ impl Online {
             };
             quarantined_now = w.quarantined_now;
         }
+        if self.health.frozen() {
+            // Frozen by the alarm: every label kept, none applied, until a person resumes.
+            weight = 0.0;
+        }
         if weight <= 0.0 {
             let stats = UpdateStats::default();
             return Learned {
@@ -635,6 +663,7 @@ impl Online {
             m.state(&mut learner);
         }
         self.team.state(&mut learner);
+        self.health.state(&mut learner);
         OnlineState {
             params: self.params.clone(),
             learner,
@@ -661,6 +690,8 @@ impl Online {
         buffer.restore(&state.learner)?;
         let mut team = Team::default();
         team.restore(&state.learner)?;
+        let mut health = Health::default();
+        health.restore(&state.learner)?;
         let memory = match &self.memory {
             Some(old) => {
                 let mut m = old.clone();
@@ -675,6 +706,7 @@ impl Online {
         self.buffer = buffer;
         self.memory = memory;
         self.team = team;
+        self.health = health;
         self.params.clone_from(&state.params);
         self.learn_rng = rng(self.seed, LEARN_PURPOSE);
         self.learn_rng.set_word_pos(state.rng_word_pos);

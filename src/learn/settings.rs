@@ -46,7 +46,7 @@ pub struct Setting {
 
 /// Every learner setting, in the order flags are spelled back ([`LearnerSettings::flags`])
 /// and listed in `--help`.
-pub const LEARNER_SETTINGS: [Setting; 20] = [
+pub const LEARNER_SETTINGS: [Setting; 23] = [
     Setting {
         name: "budget",
         flag: "budget",
@@ -240,6 +240,34 @@ pub const LEARNER_SETTINGS: [Setting; 20] = [
         on_form: false,
         label: None,
     },
+    Setting {
+        name: "alarm_window",
+        flag: "alarm-window",
+        help: "Plasticity alarm (with gold): over the last N gold episodes, the adapted \
+               policy's SR against the base policy's on the same episodes",
+        kind: Kind::Count,
+        value_name: "N",
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "alarm_margin",
+        flag: "alarm-margin",
+        help: "The alarm fires when that SR is below the base's by more than this many points",
+        kind: Kind::Number,
+        value_name: "POINTS",
+        on_form: false,
+        label: None,
+    },
+    Setting {
+        name: "freeze_on_alarm",
+        flag: "freeze-on-alarm",
+        help: "Stop updates when the alarm fires, until a person resumes them",
+        kind: Kind::Choice(&ON_OFF),
+        value_name: "ON|OFF",
+        on_form: true,
+        label: Some("freeze on alarm"),
+    },
 ];
 
 /// The values of an on/off setting.
@@ -259,6 +287,8 @@ impl Setting {
             "memory_weight" => format!("in [0, {MAX_MEMORY_WEIGHT}]"),
             "gold_rate" => format!("in [0, {MAX_GOLD_RATE}]"),
             "quarantine" => "in [0, 1)".into(),
+            "alarm_window" => "in [1, 1000]".into(),
+            "alarm_margin" => "in [0, 100]".into(),
             _ => return None,
         })
     }
@@ -296,6 +326,9 @@ impl Setting {
             "gold_rate" => d.team.gold_rate.to_string(),
             "gold_learn" => if d.team.gold_learn { "on" } else { "off" }.into(),
             "quarantine" => d.team.quarantine_below.to_string(),
+            "alarm_window" => d.team.alarm_window.to_string(),
+            "alarm_margin" => d.team.alarm_margin.to_string(),
+            "freeze_on_alarm" => "off".into(),
             _ => String::new(),
         }
     }
@@ -349,6 +382,10 @@ pub struct LearnerSettings {
     pub gold_learn: Option<String>,
     /// Quarantine bound on an annotator's estimated accuracy.
     pub quarantine: Option<f32>,
+    pub alarm_window: Option<usize>,
+    pub alarm_margin: Option<f32>,
+    /// on or off.
+    pub freeze_on_alarm: Option<String>,
 }
 
 impl LearnerSettings {
@@ -405,6 +442,9 @@ impl LearnerSettings {
             "gold_rate" => self.gold_rate = Some(number()?),
             "gold_learn" => self.gold_learn = word(),
             "quarantine" => self.quarantine = Some(number()?),
+            "alarm_window" => self.alarm_window = Some(count()?),
+            "alarm_margin" => self.alarm_margin = Some(number()?),
+            "freeze_on_alarm" => self.freeze_on_alarm = word(),
             _ => return Err(LearnError::UnknownSetting(name.to_string())),
         }
         Ok(())
@@ -434,6 +474,9 @@ impl LearnerSettings {
             "gold_rate" => num(self.gold_rate),
             "gold_learn" => self.gold_learn.clone(),
             "quarantine" => num(self.quarantine),
+            "alarm_window" => self.alarm_window.map(|w| w.to_string()),
+            "alarm_margin" => num(self.alarm_margin),
+            "freeze_on_alarm" => self.freeze_on_alarm.clone(),
             _ => None,
         }
     }
@@ -471,6 +514,9 @@ impl LearnerSettings {
             learner.team.gold_learn = g == "on";
         }
         learner.team.quarantine_below = self.quarantine.unwrap_or(learner.team.quarantine_below);
+        learner.team.alarm_window = self.alarm_window.unwrap_or(learner.team.alarm_window);
+        learner.team.alarm_margin = self.alarm_margin.unwrap_or(learner.team.alarm_margin);
+        learner.team.freeze_on_alarm = on(&self.freeze_on_alarm);
         // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
         // are the defaults: ask where the predictor is least sure, learn from its confident
         // guesses elsewhere, against a reward baseline (FeedTTA's; no other learner reads
@@ -609,15 +655,18 @@ mod tests {
             ("gold_rate", "0.05"),
             ("gold_learn", "off"),
             ("quarantine", "0.6"),
+            ("alarm_window", "5"),
+            ("alarm_margin", "10"),
+            ("freeze_on_alarm", "on"),
         ] {
             s.set(name, text).unwrap();
             assert_eq!(s.get(name).as_deref(), Some(text), "{name}");
         }
-        assert_eq!(LEARNER_SETTINGS.len(), 20);
+        assert_eq!(LEARNER_SETTINGS.len(), 23);
         let mut names: Vec<&str> = LEARNER_SETTINGS.iter().map(|s| s.name).collect();
         names.sort();
         names.dedup();
-        assert_eq!(names.len(), 20, "each setting once");
+        assert_eq!(names.len(), 23, "each setting once");
         assert!(s.set("method", "nope").is_err());
         assert!(s.set("lr", "fast").is_err());
         assert!(matches!(

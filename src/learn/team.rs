@@ -47,6 +47,29 @@ pub struct TeamConfig {
     pub gold_learn: bool,
     /// An annotator whose estimated accuracy falls below this is quarantined, in [0, 1).
     pub quarantine_below: f32,
+    /// The plasticity alarm ([`super::health`]): over the last this many gold episodes...
+    #[serde(default = "default_alarm_window")]
+    pub alarm_window: usize,
+    /// ... the adapted policy's SR below the base policy's by more than this many points.
+    #[serde(default = "default_alarm_margin")]
+    pub alarm_margin: f32,
+    /// Whether the alarm stops updates until a person resumes them.
+    #[serde(default)]
+    pub freeze_on_alarm: bool,
+}
+
+/// The alarm's window by default: ten gold episodes (200 episodes at 5 % gold).
+pub const DEFAULT_ALARM_WINDOW: usize = 10;
+
+/// The alarm's margin by default, in SR points: two of ten gold episodes lost beyond the base.
+pub const DEFAULT_ALARM_MARGIN: f32 = 20.0;
+
+fn default_alarm_window() -> usize {
+    DEFAULT_ALARM_WINDOW
+}
+
+fn default_alarm_margin() -> f32 {
+    DEFAULT_ALARM_MARGIN
 }
 
 impl Default for TeamConfig {
@@ -55,6 +78,9 @@ impl Default for TeamConfig {
             gold_rate: 0.0,
             gold_learn: true,
             quarantine_below: 0.5,
+            alarm_window: DEFAULT_ALARM_WINDOW,
+            alarm_margin: DEFAULT_ALARM_MARGIN,
+            freeze_on_alarm: false,
         }
     }
 }
@@ -86,6 +112,20 @@ impl TeamConfig {
                 "must lie in [0, 0.5] (the share of episodes that are gold)",
             ));
         }
+        if !(1..=1000).contains(&self.alarm_window) {
+            return Err(bad(
+                "alarm_window",
+                self.alarm_window as f32,
+                "must lie in [1, 1000] (gold episodes)",
+            ));
+        }
+        if !(0.0..=100.0).contains(&self.alarm_margin) {
+            return Err(bad(
+                "alarm_margin",
+                self.alarm_margin,
+                "must lie in [0, 100] (SR points)",
+            ));
+        }
         if !(0.0..1.0).contains(&self.quarantine_below) {
             return Err(bad(
                 "quarantine",
@@ -102,14 +142,19 @@ impl TeamConfig {
             return String::new();
         }
         format!(
-            "gold {} % ({}), quarantine below {}",
+            "gold {} % ({}), quarantine below {}{}",
             self.gold_rate * 100.0,
             if self.gold_learn {
                 "learned from"
             } else {
                 "not learned from"
             },
-            self.quarantine_below
+            self.quarantine_below,
+            if self.freeze_on_alarm {
+                ", freeze on alarm"
+            } else {
+                ""
+            }
         )
     }
 }

@@ -82,6 +82,10 @@ pub enum Command {
         subject: String,
         annotator: Option<String>,
     },
+    /// Resume the updates the plasticity alarm froze (`--freeze-on-alarm`). Logged as an
+    /// event; the next answer records that it came after it (`resumed`), so every
+    /// re-execution resumes at the same point.
+    Resume { seq: u64, annotator: Option<String> },
     /// An episode the session chose not to ask about (`--budget`, `--query`): the learner
     /// labels it itself (`--self-label`) or passes it, logged with annotator [`PREDICTOR`].
     /// The session issues these itself right after the episode is rolled out; one for an
@@ -104,7 +108,12 @@ impl Event {
     pub fn is_answer(&self) -> bool {
         !matches!(
             self.action,
-            Action::Undo | Action::Relabel | Action::Revert | Action::Retract | Action::Reapply
+            Action::Undo
+                | Action::Relabel
+                | Action::Revert
+                | Action::Retract
+                | Action::Reapply
+                | Action::Resume
         )
     }
 
@@ -145,7 +154,8 @@ impl Command {
             | Command::Relabel { seq, .. }
             | Command::Revert { seq, .. }
             | Command::Retract { seq, .. }
-            | Command::Reapply { seq, .. } => *seq,
+            | Command::Reapply { seq, .. }
+            | Command::Resume { seq, .. } => *seq,
         }
     }
 
@@ -158,7 +168,8 @@ impl Command {
             | Command::Relabel { annotator, .. }
             | Command::Revert { annotator, .. }
             | Command::Retract { annotator, .. }
-            | Command::Reapply { annotator, .. } => annotator.as_deref(),
+            | Command::Reapply { annotator, .. }
+            | Command::Resume { annotator, .. } => annotator.as_deref(),
             Command::Auto { .. } => Some(PREDICTOR),
         }
     }
@@ -196,6 +207,7 @@ impl Command {
                 event.subject.as_ref() == Some(subject),
                 event.action == Action::Reapply,
             ),
+            Command::Resume { .. } => (true, event.action == Action::Resume),
         };
         event.seq == self.seq() && same_action && same_episode
     }
@@ -241,6 +253,12 @@ impl Command {
                 });
             }
             (Action::Retract | Action::Reapply, None) => return None,
+            (Action::Resume, _) => {
+                return Some(Command::Resume {
+                    seq: event.seq,
+                    annotator,
+                });
+            }
             _ => {}
         }
         let episode = pending?.clone();
@@ -274,6 +292,8 @@ pub enum Action {
     Retract,
     /// An annotator's withheld answers applied again ([`Command::Reapply`]).
     Reapply,
+    /// Updates the plasticity alarm froze resume ([`Command::Resume`]).
+    Resume,
 }
 
 impl Action {
@@ -293,7 +313,8 @@ impl Action {
             | Action::Relabel
             | Action::Revert
             | Action::Retract
-            | Action::Reapply => None,
+            | Action::Reapply
+            | Action::Resume => None,
         }
     }
 }
@@ -425,6 +446,9 @@ pub struct EpisodeRecord {
     /// A gold episode: its outcome known, the answer scored against it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub gold: bool,
+    /// The first answer after a resume ([`Command::Resume`]): the learner resumed before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub resumed: bool,
 }
 
 pub fn now_ms() -> u64 {
@@ -515,6 +539,8 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<Slot>, SessionErro
                 }
                 stack.truncate(depth - 1);
             }
+            // A resume changes no answer (the next answer records it).
+            Action::Resume => {}
             Action::Relabel | Action::Retract | Action::Reapply => {
                 let d = (0..stack.len())
                     .find(|&d| Some(at(d).seq) == e.undone && !at(d).is_auto())

@@ -59,7 +59,8 @@ pub use event::{
 pub use files::{SessionFiles, list};
 pub use replay::{EventObserver, ReplayReport, replay};
 pub use report::{
-    Agreement, AnnotatorStats, ExportFormat, SessionCurves, Summary, WeightChange, export, percent,
+    Agreement, AnnotatorStats, ExportFormat, HealthSummary, SessionCurves, Summary, WeightChange,
+    export, percent,
 };
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
@@ -225,6 +226,10 @@ impl Session {
         session.check_episodes(&log.events)?;
         session.events = log.events.clone();
         let (checkpoint, reexecuted) = session.rebuild(session.stack.len())?;
+        if session.resume_pending() {
+            // A resume no answer took up yet is in the log only.
+            session.online.resume();
+        }
         let mut warnings = Vec::new();
         if let Some(torn) = &log.torn {
             warnings.push(format!(
@@ -330,7 +335,9 @@ impl Session {
         let path = self.dir.join(EVENTS_FILE);
         for (i, e) in events.iter().enumerate() {
             // A revert (or its undo) names the episode pending after it, which may be none.
-            if e.action == Action::Revert || e.undone.is_some_and(|u| is_revert_seq(events, u)) {
+            if matches!(e.action, Action::Revert | Action::Resume)
+                || e.undone.is_some_and(|u| is_revert_seq(events, u))
+            {
                 continue;
             }
             let expected = self.stream.get(e.index).map(|t| self.instr_id(*t));
@@ -507,6 +514,7 @@ impl Session {
                 subject,
                 annotator,
             } => self.retract(seq, subject, false, annotator, client),
+            Command::Resume { seq, annotator } => self.resume(seq, annotator, client),
         }
     }
 
@@ -579,7 +587,8 @@ impl Session {
             });
         }
         let before = self.online.snapshot();
-        let event = self.learned(&p, label, annotator, revealed_goal, client);
+        let resumed = self.resume_pending();
+        let event = self.learned(&p, label, annotator, revealed_goal, client, resumed);
         // A person's label: what the update did to STOP where the agent ended.
         let stop = match (label, p.steps.last()) {
             (Label::Asked(Some(_)), Some(last)) => last.probs.last().map(|&b| {
@@ -650,6 +659,7 @@ impl Session {
         annotator: Option<String>,
         revealed_goal: bool,
         client: Option<String>,
+        resumed: bool,
     ) -> Event {
         let world = Arc::clone(&self.world);
         let (ep, scene) = world.episode(self.config.split, p.task);
@@ -660,6 +670,9 @@ impl Session {
             (label, _) => label,
         };
         let t0 = Instant::now();
+        if resumed {
+            self.online.resume();
+        }
         // An external session's learner is `none` (see `create`): it changes nothing.
         let learned = self.online.learn(
             &world,
@@ -672,6 +685,10 @@ impl Session {
             truth,
             annotator.as_deref(),
         );
+        // The plasticity alarm reads the gold episodes' outcomes (not logged: re-executing the
+        // answer observes them again).
+        self.online
+            .observe_gold(p.index, truth.success, Verdict::of(&p.base).success);
         let stats = learned.stats;
         let feedback = match label {
             Label::Withheld(f) => f,
@@ -715,6 +732,7 @@ impl Session {
             trajectory_digest: p.trajectory_digest.clone(),
             withheld: matches!(label, Label::Withheld(_)),
             gold: learned.gold,
+            resumed,
         };
         Event {
             seq: self.next_seq(),
@@ -878,6 +896,7 @@ impl Session {
                 .ok_or(SessionError::NotAnAnswer(o.seq))?;
             let given = o.record.as_ref().and_then(|r| r.feedback);
             let revealed = o.record.as_ref().is_some_and(|r| r.revealed_goal);
+            let resumed = o.record.as_ref().is_some_and(|r| r.resumed);
             let theirs = |x: &String| o.annotator.as_ref() == Some(x);
             let withheld = match change {
                 Change::Retract(x) if theirs(x) => true,
@@ -891,6 +910,7 @@ impl Session {
                     annotator.clone(),
                     revealed,
                     client.clone(),
+                    resumed,
                 ),
                 (_, true, _) => self.learned(
                     &p,
@@ -898,6 +918,7 @@ impl Session {
                     o.annotator.clone(),
                     false,
                     o.client.clone(),
+                    resumed,
                 ),
                 (_, false, _) => self.learned(
                     &p,
@@ -908,6 +929,7 @@ impl Session {
                     o.annotator.clone(),
                     revealed,
                     o.client.clone(),
+                    resumed,
                 ),
             };
             if !e.is_finite() || !self.online.params().iter().all(|x| x.is_finite()) {
@@ -998,6 +1020,64 @@ impl Session {
         self.after_event();
         self.advance();
         Ok(self.events.len() - 1)
+    }
+
+    /// [`Command::Resume`]: the updates the alarm froze go on, from the next answer (which
+    /// records it).
+    fn resume(
+        &mut self,
+        seq: u64,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<usize, SessionError> {
+        self.check_seq("a resume", seq)?;
+        if !self.online.health().frozen() || self.resume_pending() {
+            return Err(SessionError::BadSetting(
+                "updates are not frozen: there is nothing to resume".into(),
+            ));
+        }
+        let (index, episode_id) = match &self.pending {
+            Some(p) => (p.index, p.episode.id.clone()),
+            None => (self.stack.len(), String::new()),
+        };
+        let event = Event {
+            seq,
+            time_ms: now_ms(),
+            action: Action::Resume,
+            annotator,
+            index,
+            episode_id,
+            params_digest: digest(self.online.params()),
+            undone: None,
+            subject: None,
+            record: None,
+            client,
+            redo: Vec::new(),
+        };
+        if let Some(store) = self.store.as_mut() {
+            store.append(&event)?;
+        }
+        self.events.push(event);
+        self.online.resume();
+        self.after_event();
+        Ok(self.events.len() - 1)
+    }
+
+    /// Whether the last event is a resume no answer has taken up yet.
+    fn resume_pending(&self) -> bool {
+        self.events
+            .last()
+            .is_some_and(|e| e.action == Action::Resume)
+    }
+
+    /// Whether the plasticity alarm froze updates (and no resume is pending).
+    pub fn frozen(&self) -> bool {
+        self.online.health().frozen()
+    }
+
+    /// The stream position of the plasticity alarm's last firing.
+    pub fn alarm_at(&self) -> Option<usize> {
+        self.online.health().alarm_at()
     }
 
     /// Whether `annotator`'s answers are retracted now: their latest answer in effect is

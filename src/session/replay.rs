@@ -239,6 +239,9 @@ impl Session {
             &played.rollout,
             self.stream.len() - r.index,
         );
+        if r.resumed {
+            self.online.resume();
+        }
         self.online.learn(
             &world,
             split,
@@ -254,6 +257,13 @@ impl Session {
             Verdict::of(&played.score),
             e.annotator.as_deref(),
         );
+        // As the answer did: the gold outcome for the plasticity alarm (the base policy's
+        // from the log: it never depends on the learner).
+        if let Some(t) = &r.truth {
+            let base = Verdict::of(&t.base).success;
+            self.online
+                .observe_gold(r.index, Verdict::of(&played.score).success, base);
+        }
         let d = digest(self.online.params());
         if d != e.params_digest {
             return Err(divergence(format!(

@@ -33,6 +33,50 @@ pub struct SessionCurves {
     /// ... and before the first: the initial policy's (known to an open session; a summary
     /// from the files alone leaves it out and charts start from the first answer).
     pub weight_l1_start: Option<f64>,
+    /// With gold episodes, the plasticity signals at each answer ([`crate::learn::health`]):
+    /// the adapted and the base policy's SR over the alarm's window of gold episodes (`None`
+    /// until it is full), and the share of a person's labels so far that the success
+    /// predictor's guess disagreed with, in percent.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub gold_sr: Vec<Option<f64>>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub gold_base_sr: Vec<Option<f64>>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub predictor_disagreement: Vec<Option<f64>>,
+}
+
+/// The plasticity alarm as the answers in effect leave it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HealthSummary {
+    /// Stream position of its last firing.
+    pub alarm_at: Option<usize>,
+    /// Updates stopped until a person resumes them.
+    pub frozen: bool,
+    /// The adapted and the base policy's SR over the last window of gold episodes.
+    pub gold_sr: Option<f64>,
+    pub base_sr: Option<f64>,
+    pub window: usize,
+}
+
+impl HealthSummary {
+    /// One line: `gold SR 30 % against the base's 50 % over the last 10 gold episodes ·
+    /// alarm at episode 412 · updates frozen until resumed`.
+    pub fn line(&self) -> String {
+        let mut out = match (self.gold_sr, self.base_sr) {
+            (Some(a), Some(b)) => format!(
+                "gold SR {a:.0} % against the base's {b:.0} % over the last {} gold episodes",
+                self.window
+            ),
+            _ => format!("fewer than {} gold episodes so far", self.window),
+        };
+        if let Some(i) = self.alarm_at {
+            out += &format!(" · alarm at episode {}", i + 1);
+        }
+        if self.frozen {
+            out += " · updates frozen until a person resumes them";
+        }
+        out
+    }
 }
 
 impl SessionCurves {
@@ -132,6 +176,8 @@ pub struct Summary {
     pub house_curve: crate::learn::curves::HouseCurve,
     /// Each person: labels, gold answers, weight, quarantine ([`super::annotators`]).
     pub annotators: Vec<super::TeamMember>,
+    /// With gold episodes: the plasticity alarm.
+    pub health: Option<HealthSummary>,
     /// Ground truth is withheld: the session is being labelled, without `--show-truth`
     /// ([`Summary::hide_truth`]).
     pub truth_hidden: bool,
@@ -179,7 +225,30 @@ impl Summary {
         let mut predictor = LabelShare::default();
         // The predictor learns from a person's labels only; a guess counts once it has one.
         let mut guesses: Vec<(f32, bool)> = Vec::new();
+        // The plasticity alarm, as the learner kept it.
+        let team = config.learner.team;
+        let mut health = crate::learn::health::Health::default();
+        let (mut disagreed, mut judged) = (0usize, 0usize);
         for &(r, auto) in &records {
+            if team.active() {
+                if r.resumed {
+                    health.resume();
+                }
+                if let (true, Some(t)) = (r.gold, &r.truth) {
+                    let ok = |s: &EpisodeScore| crate::oracle::Verdict::of(s).success;
+                    health.observe(r.index, ok(&t.score), ok(&t.base), &team);
+                }
+                let window = health.window_sr(&team);
+                curves.gold_sr.push(window.map(|w| w.0));
+                curves.gold_base_sr.push(window.map(|w| w.1));
+                if let (false, Some(f), Some(g)) = (auto, r.feedback, r.success_estimate) {
+                    judged += 1;
+                    disagreed += usize::from((g > 0.5) != (f == Feedback::Success));
+                }
+                curves
+                    .predictor_disagreement
+                    .push((judged > 0).then(|| 100.0 * disagreed as f64 / judged as f64));
+            }
             if let (Some(g), Some(t), true) = (r.success_estimate, &r.truth, tally.labels() > 0) {
                 guesses.push((g, t.success));
             }
@@ -238,6 +307,19 @@ impl Summary {
             curves,
             house_curve: houses.curve(),
             annotators: super::annotators::team_of(config, &answers),
+            health: team.active().then(|| {
+                if events.last().is_some_and(|e| e.action == Action::Resume) {
+                    health.resume();
+                }
+                let window = health.window_sr(&team);
+                HealthSummary {
+                    alarm_at: health.alarm_at(),
+                    frozen: health.frozen(),
+                    gold_sr: window.map(|w| w.0),
+                    base_sr: window.map(|w| w.1),
+                    window: team.alarm_window,
+                }
+            }),
             truth_hidden: false,
         };
         if !config.show_truth && summary.answered < config.episodes {

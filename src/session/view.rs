@@ -387,6 +387,8 @@ pub struct View {
     pub history: Vec<HistoryEntry>,
     /// Each person as the learner weighs them.
     pub annotators: Vec<super::TeamMember>,
+    /// With gold episodes: the plasticity alarm.
+    pub health: Option<super::HealthSummary>,
 }
 
 impl View {
@@ -605,6 +607,7 @@ impl View {
             last_event,
             history,
             annotators: summary.annotators,
+            health: summary.health,
         }
     }
 

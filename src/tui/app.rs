@@ -245,6 +245,17 @@ impl App {
                 };
             }
             Intent::Success | Intent::Fail | Intent::Skip => return self.answer(intent),
+            Intent::Resume => {
+                let view = self.view.as_ref()?;
+                if !view.health.as_ref().is_some_and(|h| h.frozen) {
+                    self.message = Some("updates are not frozen".into());
+                    return None;
+                }
+                return self.send(Command::Resume {
+                    seq: view.next_seq,
+                    annotator: self.annotator.clone(),
+                });
+            }
             Intent::Undo => {
                 let view = self.view.as_ref()?;
                 if self.busy() {

@@ -25,6 +25,7 @@ pub enum Intent {
     Guess,
     Around,
     History,
+    Resume,
     Prev,
     Next,
     Play,
@@ -35,7 +36,7 @@ pub enum Intent {
 }
 
 impl Intent {
-    pub const ALL: [Intent; 15] = [
+    pub const ALL: [Intent; 16] = [
         Intent::Success,
         Intent::Fail,
         Intent::Skip,
@@ -44,6 +45,7 @@ impl Intent {
         Intent::Guess,
         Intent::Around,
         Intent::History,
+        Intent::Resume,
         Intent::Prev,
         Intent::Next,
         Intent::Play,
@@ -63,6 +65,7 @@ impl Intent {
             Intent::Guess => "guess",
             Intent::Around => "around",
             Intent::History => "history",
+            Intent::Resume => "resume",
             Intent::Prev => "prev",
             Intent::Next => "next",
             Intent::Play => "play",
@@ -85,6 +88,7 @@ impl Intent {
             Intent::History => {
                 "the answers so far: ↑/↓ choose one, s/f/k change it (the learner is rebuilt)"
             }
+            Intent::Resume => "resume the updates the plasticity alarm froze",
             Intent::Prev => "previous step",
             Intent::Next => "next step",
             Intent::Play => "play / pause the trajectory",
@@ -106,6 +110,7 @@ impl Intent {
             Intent::Guess => &[Char('p')],
             Intent::Around => &[Char('v')],
             Intent::History => &[Char('r')],
+            Intent::Resume => &[Char('R')],
             Intent::Prev => &[Left, Char('h')],
             Intent::Next => &[Right, Char('l')],
             Intent::Play => &[Char(' ')],

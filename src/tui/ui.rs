@@ -173,11 +173,22 @@ fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: R
             .gauge_style(Style::new().fg(Color::Cyan).bg(Color::Black))
             .ratio(ratio.clamp(0.0, 1.0))
             .label(format!(
-                "{done} / {total} answered · {}{}",
+                "{done} / {total} answered · {}{}{}",
                 view.pace.describe(),
                 view.own_line(app.annotator.as_deref())
                     .map(|l| format!(" · {l}"))
-                    .unwrap_or_default()
+                    .unwrap_or_default(),
+                match &view.health {
+                    Some(h) if h.frozen => format!(
+                        " · alarm: gold SR fell, updates frozen ({} resumes)",
+                        app.keys.label(Intent::Resume)
+                    ),
+                    Some(h) => h
+                        .alarm_at
+                        .map(|i| format!(" · alarm at episode {}", i + 1))
+                        .unwrap_or_default(),
+                    None => String::new(),
+                }
             )),
         gauge,
     );

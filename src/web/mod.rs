@@ -602,6 +602,11 @@ pub fn router(state: Shared) -> Router {
         )
         .route("/s/{name}/revert", post(rewind::revert_form))
         .route("/s/{name}/branch", post(rewind::branch_form))
+        .route(
+            "/api/sessions/{name}/resume",
+            post(rewind::api_resume_create),
+        )
+        .route("/s/{name}/resume", post(rewind::resume_form))
         .route("/api/sessions/{name}/metrics", get(api::api_metrics_show))
         .route("/api/sessions/{name}/curves", get(api::api_curves_show))
         .route("/api/sessions/{name}/export", get(api::api_export_show))

@@ -179,6 +179,9 @@ struct SessionPage {
     pace: String,
     /// The person's own gold record and weight, or their quarantine.
     you: String,
+    /// The plasticity alarm, once it fired; whether it froze the updates.
+    health: String,
+    frozen: bool,
 }
 
 /// What a page says where ground truth is withheld.
@@ -209,6 +212,19 @@ fn charts(c: &SessionCurves, truth_hidden: bool) -> (String, String) {
     }
     if c.cumulative_predictor_sr.iter().any(Option::is_some) {
         raw.push(("s-pred", "predictor", c.cumulative_predictor_sr.clone()));
+    }
+    // The plasticity signals (with gold episodes): gold SR over the alarm's window beside
+    // the base policy's on the same episodes, and how often the predictor disagreed.
+    if c.gold_sr.iter().any(Option::is_some) {
+        raw.push(("s-gold", "gold", c.gold_sr.clone()));
+        raw.push(("s-goldbase", "gold base", c.gold_base_sr.clone()));
+    }
+    if c.predictor_disagreement.iter().any(Option::is_some) {
+        raw.push((
+            "s-dis",
+            "predictor disagrees",
+            c.predictor_disagreement.clone(),
+        ));
     }
     let labels: Vec<String> = raw.iter().map(|(_, what, v)| named(what, v)).collect();
     let series: Vec<(&str, &str, Vec<Option<f64>>)> = raw
@@ -314,6 +330,13 @@ pub async fn session_show(
         rule: String::new(),
         pace: view.pace.describe(),
         you: view.own_line(me.as_deref()).unwrap_or_default(),
+        health: view
+            .health
+            .as_ref()
+            .filter(|h| h.alarm_at.is_some() || h.frozen)
+            .map(|h| h.line())
+            .unwrap_or_default(),
+        frozen: view.health.as_ref().is_some_and(|h| h.frozen),
     };
     if let Some(p) = &view.pending {
         let scene = &world.scenes[p.scene];
@@ -520,6 +543,9 @@ pub async fn summary_show(
         };
         lines.push(("annotator vs ground truth".to_string(), line(&a.overall)));
         lines.push(("  over the last 50".to_string(), line(&a.last_50)));
+    }
+    if let Some(h) = &s.health {
+        lines.push(("plasticity".to_string(), h.line()));
     }
     lines.extend(
         s.predictor_lines()

@@ -1,6 +1,7 @@
-//! Rewinding a session from the browser: a revert to an earlier event (one logged, undoable
-//! event, [`Command::Revert`]) and a branch into a new session from any event
-//! ([`Session::branch`]), from the summary page's forms or the JSON API.
+//! Steering a session's learner from the browser: a revert to an earlier event (one logged,
+//! undoable event, [`Command::Revert`]), a branch into a new session from any event
+//! ([`Session::branch`]), and resuming the updates the plasticity alarm froze
+//! ([`Command::Resume`]); from the pages' forms or the JSON API.
 
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
@@ -157,4 +158,63 @@ pub async fn branch_form(
     };
     let new = branch(&state, &name, body).await?;
     Ok(Redirect::to(&format!("/s/{new}/summary")).into_response())
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResumeBody {
+    /// The sequence number the page saw as next.
+    pub seq: u64,
+    #[serde(default)]
+    pub annotator: Option<String>,
+}
+
+async fn resume(state: &Shared, name: &str, b: ResumeBody) -> Result<Applied, ApiError> {
+    check_text("annotator", &b.annotator)?;
+    let command = Command::Resume {
+        seq: b.seq,
+        annotator: b.annotator.or(Some("web".into())),
+    };
+    let live = live(state, name).await?;
+    Ok(live
+        .submit(Request {
+            command,
+            client: None,
+        })
+        .await?)
+}
+
+pub async fn api_resume_create(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+    body: Result<Json<ResumeBody>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let b = body
+        .map(|Json(b)| b)
+        .map_err(|e| ApiError::new(e.status(), e.body_text()))?;
+    let a = resume(&state, &name, b).await?;
+    Ok(Json(json!({
+        "event": { "seq": a.event.seq, "action": a.event.action },
+        "repeated": a.repeated,
+    })))
+}
+
+#[derive(Debug, Deserialize)]
+pub struct ResumeForm {
+    seq: u64,
+}
+
+/// The session page's resume button: back to the page.
+pub async fn resume_form(
+    State(state): State<Shared>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+    Form(f): Form<ResumeForm>,
+) -> Result<Response, ApiError> {
+    let body = ResumeBody {
+        seq: f.seq,
+        annotator: cookie_annotator(&headers),
+    };
+    resume(&state, &name, body).await?;
+    Ok(Redirect::to(&format!("/s/{name}")).into_response())
 }

@@ -127,6 +127,13 @@ fn adapt_refuses_bad_learner_settings_before_any_work() {
         (vec!["--lr=-1"], "learning rate"),
         (vec!["--baseline", "ema:1.5"], "ema:1.5"),
         (vec!["--order", "backwards"], "backwards"),
+        (vec!["--oracle", "team:gt"], "at least two"),
+        (
+            vec!["--oracle", "team:gt,gt", "--overlap", "3"],
+            "--overlap 3",
+        ),
+        (vec!["--gold-rate", "0.9"], "gold_rate"),
+        (vec!["--merge", "vote"], "vote"),
     ] {
         let out = feedtta().arg("adapt").args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -347,4 +354,40 @@ fn session_revert_retract_and_reapply_log_one_event_each() {
         .output()
         .unwrap();
     succeeded(&out);
+}
+
+/// Issue 24: `adapt --oracle team:... --gold-rate R` reports each annotator, prints them,
+/// and `--freeze-on-alarm` alone means on (recorded in the report's config).
+#[test]
+fn adapt_with_a_team_reports_its_annotators() {
+    let json = tmp("team.json");
+    let out = feedtta()
+        .args(["adapt", "--world", "synth:7", "--policy"])
+        .arg(common::shipped_policy())
+        .args([
+            "--oracle",
+            "team:gt,gt,inverted",
+            "--gold-rate",
+            "0.2",
+            "--episodes",
+            "40",
+        ])
+        .args(["--freeze-on-alarm", "--seed", "1", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let said = succeeded(&out);
+    assert!(
+        said.contains("annotator inverted#3") && said.contains("quarantined"),
+        "{said}"
+    );
+    assert!(said.contains("plasticity alarm"), "{said}");
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let a = j["annotators"].as_array().unwrap();
+    assert_eq!(a.len(), 3);
+    assert_eq!(a[2]["gold_accuracy"], 0.0);
+    assert!(a[2]["quarantined_at"].is_u64());
+    assert_eq!(j["config"]["team"]["freeze_on_alarm"], true);
+    assert!(j["health"]["gold_sr"].is_array());
 }

@@ -15,7 +15,8 @@ pub struct AdaptArgs {
     pub source: SourceArgs,
     #[command(flatten)]
     pub learner: LearnerArgs,
-    /// gt, noisy:ACCURACY, inverted, first-k:FRACTION, interval:K or llm (see --llm-*).
+    /// gt, noisy:ACCURACY, inverted, first-k:FRACTION, interval:K, llm (see --llm-*), or a
+    /// simulated team taking turns: team:A,B,... of those (team:gt,gt,inverted).
     #[arg(long, default_value = "gt")]
     pub oracle: String,
     #[command(flatten)]
@@ -363,12 +364,12 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
                 n => format!(
                     "fired {n} time{} (first at episode {})",
                     if n == 1 { "" } else { "s" },
-                    h.alarms[0]
+                    h.alarms[0] + 1
                 ),
             },
             h.gold_sr.len(),
             h.frozen_at
-                .map(|f| format!(", updates frozen from episode {f}"))
+                .map(|f| format!(", updates frozen from episode {}", f + 1))
                 .unwrap_or_default(),
             last.map(|(a, b)| format!("; last window: gold SR {a:.0} against the base's {b:.0}"))
                 .unwrap_or_default(),

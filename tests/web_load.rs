@@ -302,8 +302,9 @@ fn annotators_at_human_pace_get_answers_fast() {
                         &agent,
                         "POST",
                         &format!("{base}/api/sessions"),
+                        // 5 % gold, so every label is weighed (issue 24).
                         Some(json!({"name": format!("pace-{i}"), "world": "synth:7",
-                                    "episodes": episodes, "seed": i})),
+                                    "episodes": episodes, "seed": i, "gold_rate": 0.05})),
                     );
                     assert_eq!(status, 201, "{v}");
                 }
@@ -349,7 +350,9 @@ fn annotators_at_human_pace_get_answers_fast() {
                         let p = &st["pending"];
                         let body = json!({"episode_id": p["episode_id"], "seq": p["seq"],
                                           "feedback": if lat.len() % 3 == 0 { "success" } else { "fail" },
-                                          "client": format!("pace-{i}")});
+                                          "client": format!("pace-{i}"),
+                                          // Two people take turns on each session.
+                                          "annotator": format!("ann-{}", lat.len() % 2)});
                         let t = Instant::now();
                         let (status, v) =
                             call(&agent, "POST", &format!("{url}/feedback"), Some(body));

@@ -444,7 +444,8 @@ impl Online {
     /// With gold episodes, an answer is first weighed ([`super::team`]): `by` (the annotator's
     /// name) is scored on a gold episode against `truth`, and the update is scaled by their
     /// weight; an answer of weight 0 is counted but not applied (no update, predictor or
-    /// memory).
+    /// memory). While the plasticity alarm has frozen updates ([`super::health`]), no label
+    /// is applied, a person's or the predictor's.
     #[allow(clippy::too_many_arguments)]
     pub fn learn(
         &mut self,

@@ -127,7 +127,8 @@ pub struct RelabelBody {
     pub annotator: Option<String>,
 }
 
-fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError> {
+/// A free-text field (a client id, an annotator's name), checked as every label is.
+pub(super) fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError> {
     match v {
         Some(s) => crate::session::validate_label(what, s)
             .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e)),

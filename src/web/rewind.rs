@@ -11,6 +11,7 @@ use axum::response::{IntoResponse, Redirect, Response};
 use serde::Deserialize;
 use serde_json::json;
 
+use super::api::check_text;
 use super::hub::HubError;
 use super::pages::cookie_annotator;
 use super::{ApiError, Shared, blocking, live};
@@ -36,14 +37,6 @@ pub struct BranchBody {
     pub at: usize,
     /// The new session's name.
     pub name: String,
-}
-
-fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError> {
-    match v {
-        Some(s) => crate::session::validate_label(what, s)
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e)),
-        None => Ok(()),
-    }
 }
 
 async fn revert(state: &Shared, name: &str, b: RevertBody) -> Result<Applied, ApiError> {

@@ -74,6 +74,20 @@ pub fn default_flags(config: &AdaptConfig) -> String {
     )
 }
 
+/// A team oracle of `experiment annotators`, parsed.
+fn team_spec(team: &str) -> Result<OracleSpec, ExperimentError> {
+    team.parse().map_err(
+        |e: crate::oracle::OracleError| ExperimentError::BadVariant {
+            label: team.to_string(),
+            source: LearnError::BadSetting {
+                name: "oracle".into(),
+                value: team.into(),
+                reason: e.to_string(),
+            },
+        },
+    )
+}
+
 fn variant(
     label: &str,
     flags: &str,
@@ -275,17 +289,7 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
             for budget in [None, Some(200)] {
                 for team in ["team:gt,gt", "team:gt,gt,inverted", "team:gt,gt,noisy:0.7"] {
                     for gold in [ANNOTATORS_GOLD_RATE, 0.0] {
-                        let spec: OracleSpec =
-                            team.parse().map_err(|e: crate::oracle::OracleError| {
-                                ExperimentError::BadVariant {
-                                    label: team.to_string(),
-                                    source: LearnError::BadSetting {
-                                        name: "oracle".into(),
-                                        value: team.into(),
-                                        reason: e.to_string(),
-                                    },
-                                }
-                            })?;
+                        let spec = team_spec(team)?;
                         let mut settings = LearnerSettings {
                             budget,
                             ..LearnerSettings::default()
@@ -322,16 +326,7 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
             // Two of the three asked about every episode, their answers merged.
             for merge in [Merge::Majority, Merge::DawidSkene] {
                 let team = "team:gt,gt,noisy:0.7";
-                let spec: OracleSpec = team.parse().map_err(|e: crate::oracle::OracleError| {
-                    ExperimentError::BadVariant {
-                        label: team.to_string(),
-                        source: LearnError::BadSetting {
-                            name: "oracle".into(),
-                            value: team.into(),
-                            reason: e.to_string(),
-                        },
-                    }
-                })?;
+                let spec = team_spec(team)?;
                 let label = format!("{team}, gold 5 %, overlap 2 ({merge}), all labels");
                 let flags = format!(
                     "--oracle {team} --gold-rate {ANNOTATORS_GOLD_RATE} --overlap 2 --merge {merge}"

@@ -274,3 +274,78 @@ fn a_decision_shaped_by_memory_is_shown_in_chromium() {
     );
     std::fs::remove_dir_all(&root).ok();
 }
+
+/// Issue 24: two annotators, each in their own browser, on a session that asks two people
+/// per episode: both see the same episode, the first answer is a vote that changes nothing,
+/// and the learner updates once, after both have answered.
+#[test]
+fn two_annotators_answer_one_episode_and_the_learner_updates_once_in_chromium() {
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let root = new_session(
+        "browser-overlap",
+        "two",
+        &["--episodes", "6", "--overlap", "2"],
+    );
+    let initial = {
+        let s = feedtta::session::Session::open(&root.join("two")).unwrap();
+        s.params_digest()
+    };
+    let node = drive(&chromium, &root, "overlap.mjs", &["two".as_ref()]).node;
+    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
+    assert!(
+        node.status.success(),
+        "browser script failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&node.stderr)
+    );
+    let seen: serde_json::Value =
+        serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
+    assert_eq!(seen["episode_a"], seen["episode_b"]);
+    assert_eq!(
+        seen["episode_b_after"], seen["episode_a"],
+        "the same episode waits"
+    );
+    assert!(
+        seen["waiting_a"]
+            .as_str()
+            .unwrap()
+            .contains("waiting for 1 more person"),
+        "{seen}"
+    );
+    assert!(
+        seen["waiting_b"]
+            .as_str()
+            .unwrap()
+            .contains("ann-a answered"),
+        "{seen}"
+    );
+    assert_eq!(seen["progress_after_a"], "0 / 6 answered");
+    assert_eq!(seen["progress_after_b"], "1 / 6 answered");
+    let log = std::fs::read_to_string(root.join("two/events.jsonl")).unwrap();
+    let events: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(events.len(), 2, "{log}");
+    assert_eq!(
+        (
+            events[0]["action"].as_str(),
+            events[0]["annotator"].as_str()
+        ),
+        (Some("vote"), Some("ann-a"))
+    );
+    assert_eq!(
+        events[0]["params_digest"], initial,
+        "a vote changes nothing"
+    );
+    assert_eq!(events[1]["action"], "success");
+    assert_eq!(events[1]["record"]["votes"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        events[1]["record"]["update"]["updated"], true,
+        "one update, after both"
+    );
+    std::fs::remove_dir_all(&root).ok();
+}

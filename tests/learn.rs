@@ -75,7 +75,6 @@ fn adapt_config(method: Method, oracle: OracleSpec) -> AdaptConfig {
         seed: 3,
         heldout_fraction: 0.2,
         eval_seen: false,
-        ..AdaptConfig::default()
     }
 }
 
@@ -461,8 +460,8 @@ fn overlapping_answers_are_merged_and_their_agreement_reported() {
         "team:gt,gt,noisy:0.6".parse::<OracleSpec>().unwrap(),
     );
     config.episodes = Some(120);
-    config.overlap = 2;
-    config.merge = Merge::DawidSkene;
+    config.learner.team.overlap = 2;
+    config.learner.team.merge = Merge::DawidSkene;
     let r = adapt(&config);
     let o = r.overlap.as_ref().expect("an overlap report");
     assert_eq!((o.k, o.items, o.no_label), (2, r.per_episode.len(), 0));
@@ -488,7 +487,7 @@ fn overlapping_answers_are_merged_and_their_agreement_reported() {
         serde_json::to_string(&adapt(&config)).unwrap()
     );
     // Majority: a disagreement of two equal weights gives no label.
-    config.merge = Merge::Majority;
+    config.learner.team.merge = Merge::Majority;
     let m = adapt(&config);
     let o = m.overlap.unwrap();
     assert!(o.no_label > 0 && o.merged_accuracy == Some(100.0), "{o:?}");

@@ -355,7 +355,6 @@ fn adapt(learner: LearnerConfig, kind: PolicyKind) -> feedtta::learn::adapt::Ada
         seed: 3,
         heldout_fraction: 0.2,
         eval_seen: false,
-        ..AdaptConfig::default()
     };
     run_adapt(
         world(),

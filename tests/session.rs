@@ -1416,3 +1416,90 @@ fn the_plasticity_alarm_freezes_updates_until_a_person_resumes_them() {
     let report = replay(&dir, &mut |_, _| {}, None).unwrap();
     assert_eq!(report.final_params_digest, last);
 }
+
+/// Issue 24 (overlap): with two people per episode, the first answer is a vote (nothing is
+/// learned, the same episode stays pending for the second), one person's second answer is
+/// refused, and the second person's answer merges both into one answer: digest-equal to a
+/// session given the merged labels by one person. Undo takes back one's own vote; reopen and
+/// replay are exact.
+#[test]
+fn two_people_answer_each_episode_and_the_learner_updates_once() {
+    use Decision::{Fail as F, Success as S};
+    let mut config = settings(10, 3, 5);
+    config.learner.team.overlap = 2;
+    let dir = tmp("overlap");
+    let mut s = Session::create(&dir, &config).unwrap();
+    let mut one = Session::create(&tmp("overlap-one"), &settings(10, 3, 5)).unwrap();
+    let digest = s.params_digest();
+    let first = s.pending().unwrap().episode.id.clone();
+    let v = by(&mut s, "ana", S);
+    assert_eq!(v.action, Action::Vote);
+    assert_eq!(s.params_digest(), digest, "a vote teaches nothing");
+    assert_eq!(
+        s.pending().unwrap().episode.id,
+        first,
+        "the same episode waits"
+    );
+    assert_eq!(s.pending_votes().len(), 1);
+    let c = s.command_for(S, Some("ana".into())).unwrap();
+    assert!(matches!(
+        s.apply(c),
+        Err(SessionError::AlreadyAnswered { .. })
+    ));
+    let view = feedtta::session::View::of(&s);
+    assert!(
+        view.waiting_line(Some("ana"))
+            .unwrap()
+            .starts_with("you answered")
+    );
+    let e = by(&mut s, "bo", S);
+    assert_eq!(
+        (e.action, e.annotator.as_deref()),
+        (Action::Success, Some("bo"))
+    );
+    assert_eq!(e.record.as_ref().unwrap().votes.len(), 2);
+    by(&mut one, "lead", S);
+    assert_eq!(s.params_digest(), one.params_digest());
+    // Disagreement with equal weights: no label (a skip).
+    by(&mut s, "ana", S);
+    let e = by(&mut s, "bo", F);
+    assert_eq!(e.action, Action::Skip);
+    by(&mut one, "lead", Decision::Skip);
+    // A vote undone, then given again; another person cannot undo past it.
+    by(&mut s, "bo", F);
+    assert!(matches!(
+        s.apply(Command::Undo {
+            seq: s.next_seq(),
+            annotator: Some("cy".into()),
+        }),
+        Err(SessionError::BadSetting(_))
+    ));
+    let undo = s
+        .apply(Command::Undo {
+            seq: s.next_seq(),
+            annotator: Some("bo".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(undo.action, Action::Undo);
+    assert!(s.pending_votes().is_empty());
+    by(&mut s, "bo", F);
+    by(&mut s, "ana", F);
+    by(&mut one, "lead", F);
+    assert_eq!(s.params_digest(), one.params_digest());
+    assert_eq!(
+        s.pending().map(|p| &p.trajectory_digest),
+        one.pending().map(|p| &p.trajectory_digest)
+    );
+    let sm = s.summary();
+    let ana = sm.annotators.iter().find(|m| m.name == "ana").unwrap();
+    assert_eq!(ana.labels, 3);
+    drop(s);
+    let s = Session::open(&dir).unwrap();
+    assert_eq!(s.params_digest(), one.params_digest());
+    let d = s.params_digest();
+    drop(s);
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!((r.final_params_digest, r.answers), (d, 3));
+    assert!(r.votes >= 4);
+}

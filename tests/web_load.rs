@@ -302,9 +302,11 @@ fn annotators_at_human_pace_get_answers_fast() {
                         &agent,
                         "POST",
                         &format!("{base}/api/sessions"),
-                        // 5 % gold, so every label is weighed (issue 24).
+                        // 5 % gold and two people per episode, so every label is weighed
+                        // and every second answer is a vote (issue 24).
                         Some(json!({"name": format!("pace-{i}"), "world": "synth:7",
-                                    "episodes": episodes, "seed": i, "gold_rate": 0.05})),
+                                    "episodes": episodes, "seed": i, "gold_rate": 0.05,
+                                    "overlap": 2})),
                     );
                     assert_eq!(status, 201, "{v}");
                 }
@@ -398,7 +400,11 @@ fn annotators_at_human_pace_get_answers_fast() {
         let dir = root.join(format!("pace-{i}"));
         let report = feedtta::session::replay(&dir, &mut |_, _| {}, None).unwrap();
         assert_eq!(report.answers as u64, run.1, "session pace-{i}");
-        assert_eq!(report.answers, run.0.len(), "session pace-{i}");
+        assert_eq!(
+            report.answers + report.votes,
+            run.0.len(),
+            "session pace-{i}"
+        );
     }
     if release {
         assert!(

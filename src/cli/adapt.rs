@@ -24,14 +24,6 @@ pub struct AdaptArgs {
     /// general, continual or per-scene.
     #[arg(long, default_value = "general")]
     pub order: String,
-    /// With a team oracle: ask K members about each episode and learn from their merged
-    /// answer (see --merge).
-    #[arg(long, default_value_t = 1, value_name = "K")]
-    pub overlap: usize,
-    /// How K answers become one label: majority (ties by the members' weights) or
-    /// dawid-skene (EM over every episode answered so far).
-    #[arg(long, default_value = "majority")]
-    pub merge: String,
     /// greedy or sample:TEMPERATURE [default: sample:0.5].
     #[arg(long)]
     pub rollout: Option<String>,
@@ -148,15 +140,14 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         }
     }
     let order: Order = args.order.parse().map_err(usage)?;
-    let merge: feedtta::learn::agreement::Merge = args.merge.parse().map_err(usage)?;
     let members = match &oracle {
         OracleSpec::Team { members } => members.len(),
         _ => 1,
     };
-    if args.overlap == 0 || args.overlap > members {
+    if learner.team.overlap > members {
         return Err(usage(format!(
             "--overlap {}: must lie in [1, {members}] (the team's size; give --oracle team:A,B,...)",
-            args.overlap
+            learner.team.overlap
         )));
     }
     let rollout = parse_rollout(args.rollout.as_deref(), defaults.rollout)?;
@@ -180,8 +171,6 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         episodes: args.episodes,
         seed: args.seed,
         eval_seen: args.eval_seen,
-        overlap: args.overlap,
-        merge,
         ..defaults
     };
     let record = serde_json::json!({
@@ -226,10 +215,6 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         }
         if !config.learner.team.is_default() {
             map.insert("team".into(), serde_json::to_value(config.learner.team)?);
-        }
-        if config.overlap > 1 {
-            map.insert("overlap".into(), config.overlap.into());
-            map.insert("merge".into(), config.merge.to_string().into());
         }
     }
     let mut agent = Agent::new(model, world.lexicon.clone(), feedtta::sim::DEFAULT_STEP_CAP);

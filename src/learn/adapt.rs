@@ -65,20 +65,6 @@ pub struct AdaptConfig {
     /// After the stream, also score the adapted policy (frozen, greedy) on val-seen beside the
     /// base policy: forgetting (Table 6).
     pub eval_seen: bool,
-    /// Members of a simulated team asked about each episode (`--overlap K`), their answers
-    /// merged by `merge` ([`super::agreement`]); 1: one answer each.
-    #[serde(default = "one")]
-    pub overlap: usize,
-    #[serde(default = "majority_rule")]
-    pub merge: Merge,
-}
-
-fn one() -> usize {
-    1
-}
-
-fn majority_rule() -> Merge {
-    Merge::Majority
 }
 
 /// The defaults of `feedtta adapt`: the default learner on val-unseen in general order with
@@ -95,8 +81,6 @@ impl Default for AdaptConfig {
             seed: 0,
             heldout_fraction: 0.2,
             eval_seen: false,
-            overlap: 1,
-            merge: Merge::Majority,
         }
     }
 }
@@ -340,12 +324,12 @@ impl OverlapTally {
         let full: Vec<Item> = self
             .items
             .iter()
-            .filter(|it| it.votes.len() == config.overlap)
+            .filter(|it| it.votes.len() == config.learner.team.overlap)
             .cloned()
             .collect();
         OverlapReport {
-            k: config.overlap,
-            merge: config.merge,
+            k: config.learner.team.overlap,
+            merge: config.learner.team.merge,
             items: self.items.len(),
             merged_accuracy: (self.labelled > 0)
                 .then(|| 100.0 * self.right as f64 / self.labelled as f64),
@@ -361,7 +345,7 @@ impl OverlapTally {
                 })
                 .collect(),
             fleiss_kappa: fleiss_kappa(&full),
-            estimated_accuracy: match config.merge {
+            estimated_accuracy: match config.learner.team.merge {
                 Merge::DawidSkene => dawid_skene(&self.items, members.len()).1,
                 Merge::Majority => Vec::new(),
             },
@@ -639,7 +623,7 @@ pub fn run_adapt_observed(
             let mut assigned: Vec<usize> = (0..n)
                 .map(|k| (turn + k) % n)
                 .filter(|&k| !quarantined(k))
-                .take(config.overlap.max(1))
+                .take(config.learner.team.overlap.max(1))
                 .collect();
             if assigned.is_empty() {
                 assigned.push(turn % n);
@@ -667,7 +651,8 @@ pub fn run_adapt_observed(
                         votes: votes.iter().map(|&(k, f)| (k, bool::from(f))).collect(),
                         gold: gold.then_some(truth.success),
                     };
-                    overlap.push(item, &votes, truth.success, config.merge, &weights, n)
+                    let merge = config.learner.team.merge;
+                    overlap.push(item, &votes, truth.success, merge, &weights, n)
                 }
             };
             let t2 = std::time::Instant::now();
@@ -873,7 +858,11 @@ pub fn run_adapt_observed(
                 state_values: state.values().map(Vec::len).sum(),
             }
         }),
-        overlap: (config.overlap > 1).then(|| overlap.report(config, &members)),
+        overlap: config
+            .learner
+            .team
+            .overlapping()
+            .then(|| overlap.report(config, &members)),
         health: config.learner.team.active().then_some(health),
         annotators: if team {
             annotator_reports(&members, online.team(), &answers)

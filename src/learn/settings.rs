@@ -46,7 +46,7 @@ pub struct Setting {
 
 /// Every learner setting, in the order flags are spelled back ([`LearnerSettings::flags`])
 /// and listed in `--help`.
-pub const LEARNER_SETTINGS: [Setting; 23] = [
+pub const LEARNER_SETTINGS: [Setting; 25] = [
     Setting {
         name: "budget",
         flag: "budget",
@@ -268,7 +268,30 @@ pub const LEARNER_SETTINGS: [Setting; 23] = [
         on_form: true,
         label: Some("freeze on alarm"),
     },
+    Setting {
+        name: "overlap",
+        flag: "overlap",
+        help: "People asked about each episode before it is learned from; their answers merge \
+               into one label (--merge). With adapt: that many members of a team oracle",
+        kind: Kind::Count,
+        value_name: "K",
+        on_form: true,
+        label: Some("people per episode"),
+    },
+    Setting {
+        name: "merge",
+        flag: "merge",
+        help: "How the answers to one episode become one label: majority (ties go to the side \
+               that weighs more) or dawid-skene (EM over every episode answered so far)",
+        kind: Kind::Choice(&MERGE_RULES),
+        value_name: "RULE",
+        on_form: false,
+        label: None,
+    },
 ];
+
+/// The values of `merge`.
+pub const MERGE_RULES: [&str; 2] = ["majority", "dawid-skene"];
 
 /// The values of an on/off setting.
 pub const ON_OFF: [&str; 2] = ["off", "on"];
@@ -289,6 +312,7 @@ impl Setting {
             "quarantine" => "in [0, 1)".into(),
             "alarm_window" => "in [1, 1000]".into(),
             "alarm_margin" => "in [0, 100]".into(),
+            "overlap" => "in [1, 10]".into(),
             _ => return None,
         })
     }
@@ -329,6 +353,8 @@ impl Setting {
             "alarm_window" => d.team.alarm_window.to_string(),
             "alarm_margin" => d.team.alarm_margin.to_string(),
             "freeze_on_alarm" => "off".into(),
+            "overlap" => "1".into(),
+            "merge" => "majority".into(),
             _ => String::new(),
         }
     }
@@ -386,6 +412,9 @@ pub struct LearnerSettings {
     pub alarm_margin: Option<f32>,
     /// on or off.
     pub freeze_on_alarm: Option<String>,
+    pub overlap: Option<usize>,
+    /// majority or dawid-skene.
+    pub merge: Option<String>,
 }
 
 impl LearnerSettings {
@@ -445,6 +474,8 @@ impl LearnerSettings {
             "alarm_window" => self.alarm_window = Some(count()?),
             "alarm_margin" => self.alarm_margin = Some(number()?),
             "freeze_on_alarm" => self.freeze_on_alarm = word(),
+            "overlap" => self.overlap = Some(count()?),
+            "merge" => self.merge = word(),
             _ => return Err(LearnError::UnknownSetting(name.to_string())),
         }
         Ok(())
@@ -477,6 +508,8 @@ impl LearnerSettings {
             "alarm_window" => self.alarm_window.map(|w| w.to_string()),
             "alarm_margin" => num(self.alarm_margin),
             "freeze_on_alarm" => self.freeze_on_alarm.clone(),
+            "overlap" => self.overlap.map(|k| k.to_string()),
+            "merge" => self.merge.clone(),
             _ => None,
         }
     }
@@ -517,6 +550,14 @@ impl LearnerSettings {
         learner.team.alarm_window = self.alarm_window.unwrap_or(learner.team.alarm_window);
         learner.team.alarm_margin = self.alarm_margin.unwrap_or(learner.team.alarm_margin);
         learner.team.freeze_on_alarm = on(&self.freeze_on_alarm);
+        learner.team.overlap = self.overlap.unwrap_or(learner.team.overlap);
+        if let Some(m) = &self.merge {
+            learner.team.merge = m.parse().map_err(|reason| LearnError::BadSetting {
+                name: "merge".into(),
+                value: m.clone(),
+                reason,
+            })?;
+        }
         // With a budget, the settings `experiment budget` chose (on seeds 1–3 of synth:7)
         // are the defaults: ask where the predictor is least sure, learn from its confident
         // guesses elsewhere, against a reward baseline (FeedTTA's; no other learner reads
@@ -658,15 +699,17 @@ mod tests {
             ("alarm_window", "5"),
             ("alarm_margin", "10"),
             ("freeze_on_alarm", "on"),
+            ("overlap", "2"),
+            ("merge", "dawid-skene"),
         ] {
             s.set(name, text).unwrap();
             assert_eq!(s.get(name).as_deref(), Some(text), "{name}");
         }
-        assert_eq!(LEARNER_SETTINGS.len(), 23);
+        assert_eq!(LEARNER_SETTINGS.len(), 25);
         let mut names: Vec<&str> = LEARNER_SETTINGS.iter().map(|s| s.name).collect();
         names.sort();
         names.dedup();
-        assert_eq!(names.len(), 23, "each setting once");
+        assert_eq!(names.len(), 25, "each setting once");
         assert!(s.set("method", "nope").is_err());
         assert!(s.set("lr", "fast").is_err());
         assert!(matches!(

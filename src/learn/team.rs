@@ -28,6 +28,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::LearnerState;
+use super::agreement::Merge;
 use super::online::rng;
 
 /// Right gold answers every annotator starts with (the weight's prior trust).
@@ -56,6 +57,31 @@ pub struct TeamConfig {
     /// Whether the alarm stops updates until a person resumes them.
     #[serde(default)]
     pub freeze_on_alarm: bool,
+    /// People asked about each episode before it is learned from (`--overlap K`), their
+    /// answers merged by `merge` ([`super::agreement`]); 1: one answer each.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub overlap: usize,
+    #[serde(default = "majority", skip_serializing_if = "is_majority")]
+    pub merge: Merge,
+}
+
+/// The most people asked about one episode.
+pub const MAX_OVERLAP: usize = 10;
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(k: &usize) -> bool {
+    *k == 1
+}
+
+fn majority() -> Merge {
+    Merge::Majority
+}
+
+fn is_majority(m: &Merge) -> bool {
+    *m == Merge::Majority
 }
 
 /// The alarm's window by default: ten gold episodes (200 episodes at 5 % gold).
@@ -81,6 +107,8 @@ impl Default for TeamConfig {
             alarm_window: DEFAULT_ALARM_WINDOW,
             alarm_margin: DEFAULT_ALARM_MARGIN,
             freeze_on_alarm: false,
+            overlap: 1,
+            merge: Merge::Majority,
         }
     }
 }
@@ -98,6 +126,11 @@ impl TeamConfig {
         self.gold_rate > 0.0
     }
 
+    /// Whether several people answer each episode.
+    pub fn overlapping(&self) -> bool {
+        self.overlap > 1
+    }
+
     /// Checked: the rate in [0, 0.5], the bound in [0, 1).
     pub fn check(self) -> Result<TeamConfig, super::LearnError> {
         let bad = |name: &str, value: f32, reason: &str| super::LearnError::BadSetting {
@@ -110,6 +143,13 @@ impl TeamConfig {
                 "gold_rate",
                 self.gold_rate,
                 "must lie in [0, 0.5] (the share of episodes that are gold)",
+            ));
+        }
+        if !(1..=MAX_OVERLAP).contains(&self.overlap) {
+            return Err(bad(
+                "overlap",
+                self.overlap as f32,
+                "must lie in [1, 10] (people per episode)",
             ));
         }
         if !(1..=1000).contains(&self.alarm_window) {
@@ -136,26 +176,33 @@ impl TeamConfig {
         Ok(self)
     }
 
-    /// One phrase for people (empty without gold).
+    /// One phrase for people (empty without gold or overlap).
     pub fn describe(&self) -> String {
+        let overlap = match self.overlapping() {
+            true => format!("{} people per episode ({})", self.overlap, self.merge),
+            false => String::new(),
+        };
         if !self.active() {
-            return String::new();
+            return overlap;
         }
-        format!(
-            "gold {} % ({}), quarantine below {}{}",
-            self.gold_rate * 100.0,
-            if self.gold_learn {
-                "learned from"
-            } else {
-                "not learned from"
-            },
-            self.quarantine_below,
-            if self.freeze_on_alarm {
-                ", freeze on alarm"
-            } else {
-                ""
-            }
-        )
+        let sep = if overlap.is_empty() { "" } else { ", " };
+        overlap
+            + sep
+            + &format!(
+                "gold {} % ({}), quarantine below {}{}",
+                self.gold_rate * 100.0,
+                if self.gold_learn {
+                    "learned from"
+                } else {
+                    "not learned from"
+                },
+                self.quarantine_below,
+                if self.freeze_on_alarm {
+                    ", freeze on alarm"
+                } else {
+                    ""
+                }
+            )
     }
 }
 

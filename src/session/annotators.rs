@@ -40,14 +40,31 @@ pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
     let mut team = Team::default();
     let mut members: Vec<TeamMember> = Vec::new();
     let mut tallies: Vec<[usize; 4]> = Vec::new(); // agree, guessed, right, known
+    // Each person's answers: their own, or their votes in a merged label (`--overlap K`).
+    let mut given: Vec<(&str, Option<Feedback>, &super::EpisodeRecord, bool)> = Vec::new();
     for e in answers.iter().filter(|e| !e.is_auto()) {
         let Some(r) = e.record.as_deref() else {
             continue;
         };
-        let name = e
-            .annotator
-            .as_deref()
-            .unwrap_or(crate::learn::team::UNNAMED);
+        let unnamed = crate::learn::team::UNNAMED;
+        match r.votes.is_empty() {
+            true => given.push((
+                e.annotator.as_deref().unwrap_or(unnamed),
+                r.feedback,
+                r,
+                false,
+            )),
+            false => given.extend(r.votes.iter().map(|v| {
+                (
+                    v.annotator.as_deref().unwrap_or(unnamed),
+                    v.feedback,
+                    r,
+                    true,
+                )
+            })),
+        }
+    }
+    for (name, answer, r, voted) in given {
         let k = match members.iter().position(|m| m.name == name) {
             Some(k) => k,
             None => {
@@ -67,7 +84,7 @@ pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
                 members.len() - 1
             }
         };
-        let Some(f) = r.feedback else {
+        let Some(f) = answer else {
             members[k].skips += 1;
             continue;
         };
@@ -86,13 +103,18 @@ pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
             tallies[k][3] += 1;
         }
         if team_config.active() {
-            // As the learner did: scored on gold, weighed with the predictor's guess.
+            // As the learner did: scored on gold, weighed with the predictor's guess (a
+            // vote is counted without it: the merged label is what the learner weighs).
             let correct = r
                 .gold
                 .then(|| r.truth.as_ref().map(|t| t.success == said))
                 .flatten();
             let guess = r.success_estimate.unwrap_or(0.5);
-            let agree = if said { guess } else { 1.0 - guess };
+            let agree = match (voted, said) {
+                (true, _) => 0.5,
+                (false, true) => guess,
+                (false, false) => 1.0 - guess,
+            };
             team.answer(name, correct, agree, &team_config);
         }
     }

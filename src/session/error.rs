@@ -26,6 +26,13 @@ pub enum SessionError {
     ChosenToAsk(EpisodeRef),
     #[error("nothing to undo")]
     NothingToUndo,
+    /// With `--overlap K`: this person already answered the pending episode.
+    #[error("{annotator} already answered episode {episode}; waiting for {waiting} more")]
+    AlreadyAnswered {
+        episode: String,
+        annotator: String,
+        waiting: usize,
+    },
     #[error("event {0} is not a person's answer in effect: only those can be changed")]
     NotAnAnswer(u64),
     #[error(

@@ -114,6 +114,7 @@ impl Event {
                 | Action::Retract
                 | Action::Reapply
                 | Action::Resume
+                | Action::Vote
         )
     }
 
@@ -265,7 +266,14 @@ impl Command {
         if event.is_auto() {
             return Some(Command::Auto { episode });
         }
-        Some(match event.action.feedback() {
+        // A vote, or the answer the last vote merged: what that person said.
+        let last_vote = event.record.as_ref().and_then(|r| r.votes.last());
+        let feedback = match (&event.vote, event.action, last_vote) {
+            (Some(v), Action::Vote, _) => v.feedback,
+            (_, _, Some(v)) => v.feedback,
+            _ => event.action.feedback(),
+        };
+        Some(match feedback {
             Some(feedback) => Command::Feedback {
                 episode,
                 feedback,
@@ -294,6 +302,9 @@ pub enum Action {
     Reapply,
     /// Updates the plasticity alarm froze resume ([`Command::Resume`]).
     Resume,
+    /// One person's answer to an episode several are asked about (`--overlap K`), before the
+    /// K-th answer merges them into one answer event.
+    Vote,
 }
 
 impl Action {
@@ -314,7 +325,8 @@ impl Action {
             | Action::Revert
             | Action::Retract
             | Action::Reapply
-            | Action::Resume => None,
+            | Action::Resume
+            | Action::Vote => None,
         }
     }
 }
@@ -342,6 +354,9 @@ pub struct Event {
     /// For a retract or a reapply: the annotator whose answers it withheld or applied.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub subject: Option<String>,
+    /// For a vote (`--overlap K`): what its annotator said.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vote: Option<Vote>,
     /// For an answer: the episode as it was shown and answered.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub record: Option<Box<EpisodeRecord>>,
@@ -355,6 +370,16 @@ pub struct Event {
     /// from there on ([`Slot`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub redo: Vec<Event>,
+}
+
+/// One person's answer to an episode several are asked about.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Vote {
+    /// `None`: a skip.
+    pub feedback: Option<Feedback>,
+    /// Who said it (in an answer's `votes`; a vote event has its own `annotator`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub annotator: Option<String>,
 }
 
 /// Where an answer in effect is: a logged answer event (`redo: None`), or answer `k` a
@@ -449,6 +474,9 @@ pub struct EpisodeRecord {
     /// The first answer after a resume ([`Command::Resume`]): the learner resumed before it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub resumed: bool,
+    /// With `--overlap K`: the K answers merged into `feedback`, in the order given.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub votes: Vec<Vote>,
 }
 
 pub fn now_ms() -> u64 {
@@ -480,6 +508,14 @@ pub fn iso8601(ms: u64) -> String {
     )
 }
 
+/// Whether event `seq` (1-based) is a vote logged before line `before` (0-based).
+pub(super) fn is_vote(events: &[Event], seq: u64, before: usize) -> bool {
+    (seq as usize)
+        .checked_sub(1)
+        .filter(|&k| k < before)
+        .is_some_and(|k| events[k].action == Action::Vote)
+}
+
 /// Whether event `seq` (1-based) is a revert logged before line `before` (0-based).
 fn is_revert(events: &[Event], seq: u64, before: usize) -> bool {
     (seq as usize)
@@ -501,6 +537,7 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<Slot>, SessionErro
         };
         let at = |d: usize| stack[d].of(events);
         match e.action {
+            Action::Undo if e.undone.is_some_and(|u| is_vote(events, u, i)) => {}
             Action::Undo if e.undone.is_some_and(|u| is_revert(events, u, i)) => {
                 // An undo of a revert: the answers in effect just before it, again. Only the
                 // predictor's answers may come between.
@@ -539,8 +576,9 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<Slot>, SessionErro
                 }
                 stack.truncate(depth - 1);
             }
-            // A resume changes no answer (the next answer records it).
-            Action::Resume => {}
+            // A resume changes no answer (the next answer records it), nor does a vote or the
+            // undo of one (the K-th vote's answer holds them all).
+            Action::Resume | Action::Vote => {}
             Action::Relabel | Action::Retract | Action::Reapply => {
                 let d = (0..stack.len())
                     .find(|&d| Some(at(d).seq) == e.undone && !at(d).is_auto())

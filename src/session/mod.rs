@@ -54,7 +54,7 @@ pub use config::{
 pub use error::SessionError;
 pub use event::{
     Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, Slot, StepRecord, TruthRecord,
-    UpdateRecord, effective, iso8601, now_ms,
+    UpdateRecord, Vote, effective, iso8601, now_ms,
 };
 pub use files::{SessionFiles, list};
 pub use replay::{EventObserver, ReplayReport, replay};
@@ -68,8 +68,10 @@ pub use view::{Ending, HistoryEntry, LastAnswer, Pace, PendingView, ROOMS_UNKNOW
 pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapshot, Worker};
 
 use crate::eval::ResultEntry;
+use crate::learn::adapt::MERGED;
 use crate::learn::adapt::{Order, plan_stream};
 use crate::learn::online::{Judged, Label, Online, OnlineState, Played};
+use crate::learn::team::UNNAMED;
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
@@ -79,6 +81,14 @@ use crate::sim::DEFAULT_STEP_CAP;
 use crate::world::{Split, TaskRef, World};
 use event::{step_records, trajectory_digest};
 use files::load_parts;
+
+/// Whether event `seq` (1-based) of `events` is a vote.
+fn is_vote_seq(events: &[Event], seq: u64) -> bool {
+    (seq as usize)
+        .checked_sub(1)
+        .and_then(|k| events.get(k))
+        .is_some_and(|e| e.action == Action::Vote)
+}
 
 /// Whether event `seq` (1-based) of `events` is a revert.
 fn is_revert_seq(events: &[Event], seq: u64) -> bool {
@@ -141,6 +151,17 @@ fn non_finite(p: &Pending, config: &SessionConfig) -> SessionError {
 pub fn stream_of(world: &World, split: Split, seed: u64, episodes: Option<usize>) -> Vec<TaskRef> {
     let plan = plan_stream(world, split, Order::General, seed, 0.0, episodes);
     plan.segments.into_iter().next().map_or(Vec::new(), |s| s.0)
+}
+
+/// Who gave an answer and how, as its event records it.
+struct Given {
+    annotator: Option<String>,
+    revealed_goal: bool,
+    client: Option<String>,
+    /// The first answer after a resume.
+    resumed: bool,
+    /// The votes a merged label came from (`--overlap K`).
+    votes: Vec<Vote>,
 }
 
 /// What [`Session::remake`] changes while making the answers in effect again.
@@ -445,6 +466,12 @@ impl Session {
         client: Option<String>,
     ) -> Result<&Event, SessionError> {
         if !matches!(command, Command::Auto { .. }) {
+            if command.annotator() == Some(MERGED) {
+                return Err(SessionError::BadSetting(format!(
+                    "annotator `{MERGED}` is the session's own, for the label several people's \
+                     answers merge into; choose another name"
+                )));
+            }
             if command.annotator().is_some_and(config::is_predictor_name) {
                 return Err(SessionError::BadSetting(format!(
                     "annotator `{PREDICTOR}` is the session's own, for the episodes it labels \
@@ -573,7 +600,14 @@ impl Session {
         // Who answers is decided by the episode: a person what was chosen to ask, the
         // predictor the rest.
         let asked = matches!(label, Label::Asked(_));
-        if p.episode != episode || asked != p.judged.ask {
+        // With several people per episode, others' answers move the seq on: the episode
+        // names what is answered, and each person answers it once.
+        let overlap = asked && self.config.learner.team.overlapping();
+        let same = match overlap {
+            true => p.episode.id == episode.id,
+            false => p.episode == episode,
+        };
+        if !same || asked != p.judged.ask {
             let pending = Some(p.episode.clone());
             let chosen = p.episode == episode && !asked;
             self.pending = Some(p);
@@ -586,9 +620,47 @@ impl Session {
                 }
             });
         }
+        let (mut label, mut votes) = (label, Vec::new());
+        if overlap {
+            let who = annotator.clone().unwrap_or_else(|| UNNAMED.to_string());
+            let given = self.pending_votes();
+            let k = self.config.learner.team.overlap;
+            if given
+                .iter()
+                .any(|v| v.annotator.as_deref() == Some(who.as_str()))
+            {
+                let waiting = k - given.len();
+                self.pending = Some(p);
+                return Err(SessionError::AlreadyAnswered {
+                    episode: episode.id,
+                    annotator: who,
+                    waiting,
+                });
+            }
+            let feedback = match label {
+                Label::Asked(f) => f,
+                _ => None,
+            };
+            if given.len() + 1 < k {
+                return self.vote(p, feedback, annotator, client);
+            }
+            votes = given;
+            votes.push(Vote {
+                feedback,
+                annotator: Some(who),
+            });
+            label = Label::Asked(self.merged(&p, &votes));
+        }
         let before = self.online.snapshot();
         let resumed = self.resume_pending();
-        let event = self.learned(&p, label, annotator, revealed_goal, client, resumed);
+        let given = Given {
+            annotator,
+            revealed_goal,
+            client,
+            resumed,
+            votes,
+        };
+        let event = self.learned(&p, label, given);
         // A person's label: what the update did to STOP where the agent ended.
         let stop = match (label, p.steps.last()) {
             (Label::Asked(Some(_)), Some(last)) => last.probs.last().map(|&b| {
@@ -652,15 +724,14 @@ impl Session {
 
     /// Applies `label` to pending episode `p` (the learner updates) and returns the event
     /// that records it, not yet logged: `answer` logs it, `relabel` gathers many.
-    fn learned(
-        &mut self,
-        p: &Pending,
-        label: Label,
-        annotator: Option<String>,
-        revealed_goal: bool,
-        client: Option<String>,
-        resumed: bool,
-    ) -> Event {
+    fn learned(&mut self, p: &Pending, label: Label, given: Given) -> Event {
+        let Given {
+            annotator,
+            revealed_goal,
+            client,
+            resumed,
+            votes,
+        } = given;
         let world = Arc::clone(&self.world);
         let (ep, scene) = world.episode(self.config.split, p.task);
         let truth = Verdict::of(&p.score);
@@ -673,6 +744,11 @@ impl Session {
         if resumed {
             self.online.resume();
         }
+        // A merged label is weighed as the merge's, not its last voter's.
+        let by = match votes.is_empty() {
+            true => annotator.as_deref(),
+            false => Some(MERGED),
+        };
         // An external session's learner is `none` (see `create`): it changes nothing.
         let learned = self.online.learn(
             &world,
@@ -683,8 +759,15 @@ impl Session {
             &p.judged,
             label,
             truth,
-            annotator.as_deref(),
+            by,
         );
+        // Each person whose vote went into a merged label is counted (and scored on gold).
+        for v in &votes {
+            if let (Some(f), Some(who)) = (v.feedback, &v.annotator) {
+                let gold = learned.gold.then_some(truth);
+                self.online.count_answer(who, f, gold);
+            }
+        }
         // The plasticity alarm reads the gold episodes' outcomes (not logged: re-executing the
         // answer observes them again).
         self.online
@@ -733,6 +816,7 @@ impl Session {
             withheld: matches!(label, Label::Withheld(_)),
             gold: learned.gold,
             resumed,
+            votes,
         };
         Event {
             seq: self.next_seq(),
@@ -746,6 +830,7 @@ impl Session {
             record: Some(Box::new(record)),
             client,
             subject: None,
+            vote: None,
             redo: Vec::new(),
         }
     }
@@ -789,6 +874,13 @@ impl Session {
     ) -> Result<usize, SessionError> {
         let what = if withhold { "a retract" } else { "a reapply" };
         self.check_seq(what, seq)?;
+        if self.config.learner.team.overlapping() {
+            return Err(SessionError::BadSetting(
+                "retract and reapply act on one person's answers; with several people per \
+                 episode each label is a merge (revert or relabel instead)"
+                    .into(),
+            ));
+        }
         config::validate_label("--annotator", &subject)?;
         let depth = (0..self.stack.len())
             .find(|&d| {
@@ -883,6 +975,7 @@ impl Session {
             params_digest: String::new(),
             undone: Some(first.seq),
             subject,
+            vote: None,
             record: None,
             client: client.clone(),
             redo: Vec::new(),
@@ -897,40 +990,45 @@ impl Session {
             let given = o.record.as_ref().and_then(|r| r.feedback);
             let revealed = o.record.as_ref().is_some_and(|r| r.revealed_goal);
             let resumed = o.record.as_ref().is_some_and(|r| r.resumed);
+            let votes = o.record.as_ref().map_or(Vec::new(), |r| r.votes.clone());
             let theirs = |x: &String| o.annotator.as_ref() == Some(x);
             let withheld = match change {
                 Change::Retract(x) if theirs(x) => true,
                 Change::Reapply(x) if theirs(x) => false,
                 _ => o.is_withheld(),
             };
+            let as_given = Given {
+                annotator: o.annotator.clone(),
+                revealed_goal: revealed,
+                client: o.client.clone(),
+                resumed,
+                votes,
+            };
             let mut e = match (k, o.is_auto(), change) {
-                (0, _, Change::Relabel(feedback)) => self.learned(
-                    &p,
-                    Label::Asked(*feedback),
-                    annotator.clone(),
-                    revealed,
-                    client.clone(),
-                    resumed,
-                ),
-                (_, true, _) => self.learned(
-                    &p,
-                    Label::NotAsked,
-                    o.annotator.clone(),
-                    false,
-                    o.client.clone(),
-                    resumed,
-                ),
-                (_, false, _) => self.learned(
-                    &p,
-                    match withheld {
+                (0, _, Change::Relabel(feedback)) => {
+                    let by = Given {
+                        annotator: annotator.clone(),
+                        client: client.clone(),
+                        votes: Vec::new(),
+                        ..as_given
+                    };
+                    self.learned(&p, Label::Asked(*feedback), by)
+                }
+                (_, true, _) => {
+                    let by = Given {
+                        revealed_goal: false,
+                        votes: Vec::new(),
+                        ..as_given
+                    };
+                    self.learned(&p, Label::NotAsked, by)
+                }
+                (_, false, _) => {
+                    let label = match withheld {
                         true => Label::Withheld(given),
                         false => Label::Asked(given),
-                    },
-                    o.annotator.clone(),
-                    revealed,
-                    o.client.clone(),
-                    resumed,
-                ),
+                    };
+                    self.learned(&p, label, as_given)
+                }
             };
             if !e.is_finite() || !self.online.params().iter().all(|x| x.is_finite()) {
                 return Err(non_finite(&p, &self.config));
@@ -982,6 +1080,7 @@ impl Session {
             params_digest: digest(s.online.params()),
             undone: Some(to),
             subject: None,
+            vote: None,
             record: None,
             client,
             redo: Vec::new(),
@@ -1022,6 +1121,125 @@ impl Session {
         Ok(self.events.len() - 1)
     }
 
+    /// One person's answer to pending episode `p` of an overlap session, logged as a vote;
+    /// the episode stays pending (its seq moved on) for the others.
+    fn vote(
+        &mut self,
+        mut p: Pending,
+        feedback: Option<Feedback>,
+        annotator: Option<String>,
+        client: Option<String>,
+    ) -> Result<usize, SessionError> {
+        let event = Event {
+            seq: self.next_seq(),
+            time_ms: now_ms(),
+            action: Action::Vote,
+            annotator,
+            index: p.index,
+            episode_id: p.episode.id.clone(),
+            params_digest: digest(self.online.params()),
+            undone: None,
+            subject: None,
+            vote: Some(Vote {
+                feedback,
+                annotator: None,
+            }),
+            record: None,
+            client,
+            redo: Vec::new(),
+        };
+        if let Some(store) = self.store.as_mut()
+            && let Err(e) = store.append(&event)
+        {
+            self.pending = Some(p);
+            return Err(e);
+        }
+        self.events.push(event);
+        p.episode.seq = self.next_seq();
+        self.pending = Some(p);
+        self.last_stop = None;
+        self.after_event();
+        Ok(self.events.len() - 1)
+    }
+
+    /// The votes given to the pending episode so far (the votes at the log's end, less any
+    /// undone), each with its annotator, oldest first.
+    pub fn pending_votes(&self) -> Vec<Vote> {
+        let mut undone = Vec::new();
+        let mut votes = Vec::new();
+        for e in self.events.iter().rev() {
+            match (e.action, e.undone) {
+                (Action::Vote, _) if !undone.contains(&e.seq) => votes.push(Vote {
+                    feedback: e.vote.as_ref().and_then(|v| v.feedback),
+                    annotator: e.annotator.clone(),
+                }),
+                (Action::Vote, _) => {}
+                (Action::Undo, Some(u)) if is_vote_seq(&self.events, u) => undone.push(u),
+                _ => break,
+            }
+        }
+        votes.reverse();
+        votes
+    }
+
+    /// The label `votes` on pending episode `p` merge into ([`crate::learn::agreement`]):
+    /// the majority, ties by the voters' weights; or Dawid–Skene over every merged answer in
+    /// effect and this one, gold episodes clamped to their outcome. Skips are no vote.
+    fn merged(&self, p: &Pending, votes: &[Vote]) -> Option<Feedback> {
+        use crate::learn::agreement::{Item, Merge, dawid_skene, majority};
+        let mut names: Vec<String> = Vec::new();
+        let mut index_of = |n: &str| match names.iter().position(|x| x == n) {
+            Some(k) => k,
+            None => {
+                names.push(n.to_string());
+                names.len() - 1
+            }
+        };
+        let mut item_of = |vs: &[Vote], gold: Option<bool>| Item {
+            votes: vs
+                .iter()
+                .filter_map(|v| Some((index_of(v.annotator.as_deref()?), v.feedback?.into())))
+                .collect(),
+            gold,
+        };
+        let gold = self
+            .online
+            .is_gold(p.index)
+            .then(|| Verdict::of(&p.score).success);
+        let team = self.online.team();
+        match self.config.learner.team.merge {
+            Merge::Majority => {
+                let item = item_of(votes, gold);
+                let weights: Vec<f32> = names
+                    .iter()
+                    .map(|n| team.get(n).map_or(1.0, |a| a.weight()))
+                    .collect();
+                majority(&item.votes, &weights)
+            }
+            Merge::DawidSkene => {
+                let mut items: Vec<Item> = self
+                    .answers()
+                    .filter_map(|e| {
+                        let r = e.record.as_deref()?;
+                        let known = r
+                            .gold
+                            .then(|| r.truth.as_ref().map(|t| t.success))
+                            .flatten();
+                        (!r.votes.is_empty()).then(|| item_of(&r.votes, known))
+                    })
+                    .collect();
+                items.push(item_of(votes, gold));
+                let n = names.len();
+                let (post, _) = dawid_skene(&items, n);
+                let q = post
+                    .last()
+                    .copied()
+                    .filter(|_| !items[items.len() - 1].votes.is_empty())?;
+                (q != 0.5).then(|| Feedback::from_success(q > 0.5))
+            }
+        }
+    }
+
     /// [`Command::Resume`]: the updates the alarm froze go on, from the next answer (which
     /// records it).
     fn resume(
@@ -1050,6 +1268,7 @@ impl Session {
             params_digest: digest(self.online.params()),
             undone: None,
             subject: None,
+            vote: None,
             record: None,
             client,
             redo: Vec::new(),
@@ -1109,6 +1328,48 @@ impl Session {
         client: Option<String>,
     ) -> Result<usize, SessionError> {
         self.check_seq("undo", seq)?;
+        // With several people per episode: undo takes back the issuer's own vote on the
+        // pending episode; while others' votes wait there, nothing earlier is undone.
+        let votes = self.pending_votes();
+        if !votes.is_empty() {
+            let who = annotator.clone().unwrap_or_else(|| UNNAMED.to_string());
+            let mine = self.events.iter().rev().find(|e| {
+                e.action == Action::Vote
+                    && e.annotator.as_deref() == Some(who.as_str())
+                    && !self.events.iter().any(|u| u.undone == Some(e.seq))
+            });
+            let Some(v) =
+                mine.filter(|_| votes.iter().any(|v| v.annotator.as_deref() == Some(&who)))
+            else {
+                return Err(SessionError::BadSetting(format!(
+                    "others have answered the pending episode; {who} can undo only their own answer"
+                )));
+            };
+            let event = Event {
+                seq,
+                time_ms: now_ms(),
+                action: Action::Undo,
+                annotator,
+                index: v.index,
+                episode_id: v.episode_id.clone(),
+                params_digest: digest(self.online.params()),
+                undone: Some(v.seq),
+                subject: None,
+                vote: None,
+                record: None,
+                client,
+                redo: Vec::new(),
+            };
+            if let Some(store) = self.store.as_mut() {
+                store.append(&event)?;
+            }
+            self.events.push(event);
+            if let Some(p) = self.pending.as_mut() {
+                p.episode.seq = self.events.len() as u64 + 1;
+            }
+            self.after_event();
+            return Ok(self.events.len() - 1);
+        }
         // Right after a revert (the predictor's answers aside), undo takes the revert back.
         if let Some(r) = self.events.iter().rev().find(|e| !e.is_auto())
             && r.action == Action::Revert
@@ -1126,6 +1387,7 @@ impl Session {
                 params_digest: digest(s.online.params()),
                 undone: Some(r_seq),
                 subject: None,
+                vote: None,
                 record: None,
                 client,
                 redo: Vec::new(),
@@ -1162,6 +1424,7 @@ impl Session {
             record: None,
             client,
             subject: None,
+            vote: None,
             redo: Vec::new(),
         };
         if let Some(store) = self.store.as_mut()

@@ -29,6 +29,8 @@ pub struct ReplayReport {
     /// Reverts, retracts and reapplies ([`Command::Revert`], [`Command::Retract`],
     /// [`Command::Reapply`]).
     pub rewinds: usize,
+    /// Votes on episodes several people answered (`--overlap K`).
+    pub votes: usize,
     pub final_params_digest: String,
     pub seconds: f64,
     pub warnings: Vec<String>,
@@ -54,7 +56,7 @@ pub fn replay(
     s.check_episodes(&log.events)?;
     s.advance();
     let total = log.events.len();
-    let (mut answers, mut undos, mut relabels, mut rewinds) = (0, 0, 0, 0);
+    let (mut answers, mut undos, mut relabels, mut rewinds, mut votes) = (0, 0, 0, 0, 0);
     for (i, logged) in log.events.iter().enumerate() {
         let divergence = |what: String| SessionError::Divergence {
             path: path.clone(),
@@ -66,6 +68,8 @@ pub fn replay(
             undos += 1;
         } else if logged.action == Action::Relabel {
             relabels += 1;
+        } else if logged.action == Action::Vote {
+            votes += 1;
         } else if !logged.is_answer() {
             rewinds += 1;
         } else {
@@ -137,6 +141,7 @@ pub fn replay(
         undos,
         relabels,
         rewinds,
+        votes,
         final_params_digest: s.params_digest(),
         seconds: t0.elapsed().as_secs_f64(),
         warnings,
@@ -255,8 +260,21 @@ impl Session {
                 (false, false) => Label::Asked(r.feedback),
             },
             Verdict::of(&played.score),
-            e.annotator.as_deref(),
+            match r.votes.is_empty() {
+                true => e.annotator.as_deref(),
+                false => Some(crate::learn::adapt::MERGED),
+            },
         );
+        // As the answer did: each voter of a merged label counted.
+        for v in &r.votes {
+            if let (Some(f), Some(who)) = (v.feedback, &v.annotator) {
+                let gold = self
+                    .online
+                    .is_gold(r.index)
+                    .then(|| Verdict::of(&played.score));
+                self.online.count_answer(who, f, gold);
+            }
+        }
         // As the answer did: the gold outcome for the plasticity alarm (the base policy's
         // from the log: it never depends on the learner).
         if let Some(t) = &r.truth {

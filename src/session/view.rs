@@ -38,6 +38,9 @@ pub struct PendingView {
     /// What memory did in this episode, in words, once per remembered episode
     /// ([`crate::policy::recall::Shaped::describe`]; empty without memory).
     pub memory: Vec<String>,
+    /// With several people per episode (`--overlap K`): who answered it so far, and K.
+    pub voted: Vec<String>,
+    pub overlap: usize,
     /// The success rule in words ([`Goal::rule`]).
     pub rule: &'static str,
     /// The episode's viewpoints numbered for people, in order of first appearance: the
@@ -437,6 +440,12 @@ impl View {
                 rule: ep.goal.rule(),
                 rooms_known: !scene.regions.is_empty(),
                 places: Vec::new(),
+                voted: session
+                    .pending_votes()
+                    .into_iter()
+                    .filter_map(|v| v.annotator)
+                    .collect(),
+                overlap: config.learner.team.overlap,
             };
             // The path's viewpoints, the frontiers', then each path viewpoint's neighbours
             // (the panorama's markers): every place a screen can point at has one number.
@@ -609,6 +618,35 @@ impl View {
             annotators: summary.annotators,
             health: summary.health,
         }
+    }
+
+    /// With several people per episode, what the pending one waits for: `you answered; waiting
+    /// for 1 more person (ana answered)`; `None` with one person per episode.
+    pub fn waiting_line(&self, me: Option<&str>) -> Option<String> {
+        let p = self.pending.as_ref().filter(|p| p.overlap > 1)?;
+        let me = me.unwrap_or(crate::learn::team::UNNAMED);
+        let left = p.overlap - p.voted.len();
+        let more = format!(
+            "{left} more {}",
+            if left == 1 { "person" } else { "people" }
+        );
+        let others: Vec<&str> = p
+            .voted
+            .iter()
+            .map(String::as_str)
+            .filter(|n| *n != me)
+            .collect();
+        let who = match others.is_empty() {
+            true => String::new(),
+            false => format!(" ({} answered)", others.join(", ")),
+        };
+        Some(match p.voted.iter().any(|n| n == me) {
+            true => format!("you answered; waiting for {more}{who}"),
+            false => format!(
+                "{} people answer each episode; {more} to go{who}",
+                p.overlap
+            ),
+        })
     }
 
     /// What `me` is told about themselves ([`super::TeamMember::own_line`]): their gold answers and

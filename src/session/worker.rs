@@ -289,13 +289,13 @@ fn apply(session: &mut Session, request: Request) -> Outcome {
                 });
             }
             Err(match e {
-                SessionError::StaleEpisode { .. } | SessionError::StaleUndo { .. } => {
-                    Refusal::Stale {
-                        message: e.to_string(),
-                        pending: session.pending().map(|p| p.episode.clone()),
-                        next_seq: session.next_seq(),
-                    }
-                }
+                SessionError::StaleEpisode { .. }
+                | SessionError::StaleUndo { .. }
+                | SessionError::AlreadyAnswered { .. } => Refusal::Stale {
+                    message: e.to_string(),
+                    pending: session.pending().map(|p| p.episode.clone()),
+                    next_seq: session.next_seq(),
+                },
                 SessionError::SessionFinished { .. } => Refusal::Finished(e.to_string()),
                 // Nothing is pending for a person yet: the client is shown the state as it
                 // is (the predictor at work) and answers when its next episode comes.

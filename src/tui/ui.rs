@@ -175,9 +175,14 @@ fn draw_header(frame: &mut Frame, app: &App, view: &View, header: Rect, gauge: R
             .label(format!(
                 "{done} / {total} answered · {}{}{}",
                 view.pace.describe(),
-                view.own_line(app.annotator.as_deref())
-                    .map(|l| format!(" · {l}"))
-                    .unwrap_or_default(),
+                [
+                    view.waiting_line(app.annotator.as_deref()),
+                    view.own_line(app.annotator.as_deref())
+                ]
+                .into_iter()
+                .flatten()
+                .map(|l| format!(" · {l}"))
+                .collect::<String>(),
                 match &view.health {
                     Some(h) if h.frozen => format!(
                         " · alarm: gold SR fell, updates frozen ({} resumes)",

@@ -329,7 +329,14 @@ pub async fn session_show(
         memory: Vec::new(),
         rule: String::new(),
         pace: view.pace.describe(),
-        you: view.own_line(me.as_deref()).unwrap_or_default(),
+        you: [
+            view.waiting_line(me.as_deref()),
+            view.own_line(me.as_deref()),
+        ]
+        .into_iter()
+        .flatten()
+        .collect::<Vec<_>>()
+        .join(" · "),
         health: view
             .health
             .as_ref()

@@ -334,8 +334,8 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
                 v.push(variant(&label, &flags, base, |c| {
                     c.oracle = spec;
                     c.learner.team.gold_rate = ANNOTATORS_GOLD_RATE;
-                    c.overlap = 2;
-                    c.merge = merge;
+                    c.learner.team.overlap = 2;
+                    c.learner.team.merge = merge;
                 })?);
             }
         }

@@ -1327,11 +1327,11 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
         csv.lines()
             .next()
             .unwrap()
-            .ends_with("gold,withheld,weight,annotator_gold_accuracy")
+            .ends_with("gold,withheld,weight,annotator_gold_accuracy,votes")
     );
     assert!(
         csv.lines()
-            .any(|l| l.contains(",bo,") && l.ends_with(",0,0.0")),
+            .any(|l| l.contains(",bo,") && l.ends_with(",0,0.0,")),
         "{csv}"
     );
 }
@@ -1494,6 +1494,15 @@ fn two_people_answer_each_episode_and_the_learner_updates_once() {
     let sm = s.summary();
     let ana = sm.annotators.iter().find(|m| m.name == "ana").unwrap();
     assert_eq!(ana.labels, 3);
+    // Agreement over the three episodes both answered: ana/bo agreed on two of three.
+    let a = sm.agreement.as_ref().unwrap();
+    assert_eq!((a.episodes, a.pairs.len(), a.pairs[0].items), (3, 1, 3));
+    assert!(a.pairs[0].kappa.unwrap() < 1.0);
+    let files = SessionFiles::read(&dir).unwrap();
+    let mut out = Vec::new();
+    feedtta::session::export(&files, feedtta::session::ExportFormat::Csv, &mut out).unwrap();
+    let csv = String::from_utf8(out).unwrap();
+    assert!(csv.contains("ana:success bo:success"), "{csv}");
     drop(s);
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.params_digest(), one.params_digest());

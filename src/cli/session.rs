@@ -453,6 +453,9 @@ fn print_summary(sm: &Summary, dir: &Path) {
     if let Some(h) = &sm.health {
         println!("  plasticity      {}", h.line());
     }
+    if let Some(a) = &sm.agreement {
+        println!("  agreement       {}", a.line());
+    }
     for (i, m) in sm.annotators.iter().enumerate() {
         let what = if i == 0 { "annotators" } else { "" };
         println!("  {what:<14}{}", m.line());

@@ -191,3 +191,91 @@ impl TeamMember {
         gold.map(|g| format!("{g} · weight {:.2}", self.weight))
     }
 }
+
+/// How far the people of an overlap session agree, over the episodes several answered.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TeamAgreement {
+    pub episodes: usize,
+    /// Cohen's κ of each pair that answered episodes in common.
+    pub pairs: Vec<crate::learn::adapt::PairKappa>,
+    /// Fleiss' κ over the episodes answered (not skipped) by the full K.
+    pub fleiss_kappa: Option<f64>,
+}
+
+/// The agreement among the votes of the merged answers in `answers`; `None` without any.
+pub fn agreement_of(config: &SessionConfig, answers: &[&Event]) -> Option<TeamAgreement> {
+    use crate::learn::agreement::{Item, cohen_kappa, fleiss_kappa};
+    let mut names: Vec<String> = Vec::new();
+    let mut pairs: std::collections::BTreeMap<(usize, usize), Vec<(bool, bool)>> =
+        Default::default();
+    let mut items = Vec::new();
+    for r in answers.iter().filter_map(|e| e.record.as_deref()) {
+        if r.votes.is_empty() {
+            continue;
+        }
+        let votes: Vec<(usize, bool)> = r
+            .votes
+            .iter()
+            .filter_map(|v| {
+                let name = v.annotator.clone()?;
+                let k = match names.iter().position(|n| *n == name) {
+                    Some(k) => k,
+                    None => {
+                        names.push(name);
+                        names.len() - 1
+                    }
+                };
+                Some((k, v.feedback? == Feedback::Success))
+            })
+            .collect();
+        for (i, &(a, x)) in votes.iter().enumerate() {
+            for &(b, y) in &votes[i + 1..] {
+                let (key, pair) = if a < b {
+                    ((a, b), (x, y))
+                } else {
+                    ((b, a), (y, x))
+                };
+                pairs.entry(key).or_default().push(pair);
+            }
+        }
+        items.push(Item { votes, gold: None });
+    }
+    if items.is_empty() {
+        return None;
+    }
+    let k = config.learner.team.overlap;
+    let full: Vec<Item> = items
+        .iter()
+        .filter(|it| it.votes.len() == k)
+        .cloned()
+        .collect();
+    Some(TeamAgreement {
+        episodes: items.len(),
+        pairs: pairs
+            .iter()
+            .map(|(&(a, b), p)| crate::learn::adapt::PairKappa {
+                a: names[a].clone(),
+                b: names[b].clone(),
+                items: p.len(),
+                kappa: cohen_kappa(p),
+            })
+            .collect(),
+        fleiss_kappa: fleiss_kappa(&full),
+    })
+}
+
+impl TeamAgreement {
+    /// One line: `12 episodes · Fleiss' κ 0.61 · κ ana/bo 0.58 (12)`.
+    pub fn line(&self) -> String {
+        let k = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
+        let mut out = format!(
+            "{} episodes · Fleiss' κ {}",
+            self.episodes,
+            k(self.fleiss_kappa)
+        );
+        for p in &self.pairs {
+            out += &format!(" · κ {}/{} {} ({})", p.a, p.b, k(p.kappa), p.items);
+        }
+        out
+    }
+}

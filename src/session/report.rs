@@ -178,6 +178,8 @@ pub struct Summary {
     pub annotators: Vec<super::TeamMember>,
     /// With gold episodes: the plasticity alarm.
     pub health: Option<HealthSummary>,
+    /// With several people per episode: how far they agree (Cohen's κ, Fleiss' κ).
+    pub agreement: Option<super::annotators::TeamAgreement>,
     /// Ground truth is withheld: the session is being labelled, without `--show-truth`
     /// ([`Summary::hide_truth`]).
     pub truth_hidden: bool,
@@ -307,6 +309,7 @@ impl Summary {
             curves,
             house_curve: houses.curve(),
             annotators: super::annotators::team_of(config, &answers),
+            agreement: super::annotators::agreement_of(config, &answers),
             health: team.active().then(|| {
                 if events.last().is_some_and(|e| e.action == Action::Resume) {
                     health.resume();
@@ -469,6 +472,9 @@ struct ExportRecord<'a> {
     weight: f32,
     /// The annotator's share right on gold over the session, in percent.
     annotator_gold_accuracy: Option<f64>,
+    /// With several people per episode: what each said, merged into `feedback`.
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    votes: &'a [super::Vote],
 }
 
 /// The characters a spreadsheet starts a formula with (OWASP's list), and their fullwidth
@@ -505,7 +511,7 @@ pub fn export(
             out,
             "session,seq,index,instr_id,scan,feedback,annotator,revealed_goal,shown_at,\
              answered_at,ground_truth_success,predicted_object,path,instruction,gold,withheld,\
-             weight,annotator_gold_accuracy"
+             weight,annotator_gold_accuracy,votes"
         )?;
     }
     let team = files.summary().annotators;
@@ -540,6 +546,7 @@ pub fn export(
             withheld: r.withheld,
             weight: r.update.weight.unwrap_or(1.0),
             annotator_gold_accuracy: gold_of(e.annotator.as_deref()),
+            votes: &r.votes,
         };
         match format {
             ExportFormat::Jsonl => {
@@ -574,6 +581,18 @@ pub fn export(
                     rec.annotator_gold_accuracy
                         .map(|a| format!("{a:.1}"))
                         .unwrap_or_default(),
+                    rec.votes
+                        .iter()
+                        .map(|v| {
+                            let said = match v.feedback {
+                                Some(Feedback::Success) => "success",
+                                Some(Feedback::Fail) => "fail",
+                                None => "skip",
+                            };
+                            format!("{}:{said}", v.annotator.as_deref().unwrap_or_default())
+                        })
+                        .collect::<Vec<_>>()
+                        .join(" "),
                 ];
                 let line: Vec<String> = fields.iter().map(|f| csv_field(f)).collect();
                 writeln!(out, "{}", line.join(","))?;

@@ -554,6 +554,9 @@ pub async fn summary_show(
     if let Some(h) = &s.health {
         lines.push(("plasticity".to_string(), h.line()));
     }
+    if let Some(a) = &s.agreement {
+        lines.push(("agreement".to_string(), a.line()));
+    }
     lines.extend(
         s.predictor_lines()
             .into_iter()

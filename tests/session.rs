@@ -1297,6 +1297,15 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
     }
     let view = feedtta::session::View::of(&s);
     assert!(view.own_line(Some("bo")).unwrap().contains("quarantined"));
+    // One's own gold record on screen lags, so it never says which episode was gold.
+    let shown = view.annotators.iter().find(|m| m.name == "ana").unwrap();
+    let answers: Vec<&Event> = s.answers().collect();
+    let lag = feedtta::session::GOLD_LAG;
+    let recent_gold = answers[answers.len() - lag..]
+        .iter()
+        .filter(|e| e.annotator.as_deref() == Some("ana") && e.record.as_ref().unwrap().gold)
+        .count();
+    assert_eq!(shown.gold_answers + recent_gold, ana.gold_answers);
     assert!(view.own_line(Some("ana")).unwrap().contains("weight 1.00"));
     let before = s.params_digest();
     drop(s);

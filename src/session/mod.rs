@@ -64,7 +64,9 @@ pub use report::{
 };
 pub use script::{Decision, ScriptLine, parse_script, read_script};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
-pub use view::{Ending, HistoryEntry, LastAnswer, Pace, PendingView, ROOMS_UNKNOWN, View};
+pub use view::{
+    Ending, GOLD_LAG, HistoryEntry, LastAnswer, Pace, PendingView, ROOMS_UNKNOWN, View,
+};
 pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapshot, Worker};
 
 use crate::eval::ResultEntry;

@@ -388,10 +388,34 @@ pub struct View {
     pub last_event: Option<String>,
     /// The answers in effect, oldest first.
     pub history: Vec<HistoryEntry>,
-    /// Each person as the learner weighs them.
+    /// Each person as they are told about themselves: their gold record as of
+    /// [`GOLD_LAG`] answers ago (so no change points at one episode), their quarantine now.
     pub annotators: Vec<super::TeamMember>,
     /// With gold episodes: the plasticity alarm.
     pub health: Option<super::HealthSummary>,
+}
+
+/// A person's own gold record on screen is as it was [`GOLD_LAG`] answers ago: told at
+/// once, a change would say which episode was gold. Their quarantine is told at once.
+pub const GOLD_LAG: usize = 10;
+
+/// Each person as [`View::own_line`] tells them: gold answers and weight as of
+/// [`GOLD_LAG`] answers ago, the rest (labels, quarantine) as now.
+fn own_records(session: &Session, now: Vec<super::TeamMember>) -> Vec<super::TeamMember> {
+    let answers: Vec<&super::Event> = session.answers().collect();
+    let before = &answers[..answers.len().saturating_sub(GOLD_LAG)];
+    let then = super::team_of(session.config(), before);
+    now.into_iter()
+        .map(|mut m| {
+            let old = then.iter().find(|t| t.name == m.name);
+            m.gold_answers = old.map_or(0, |t| t.gold_answers);
+            m.gold_accuracy = old.and_then(|t| t.gold_accuracy);
+            if m.quarantined_at.is_none() {
+                m.weight = old.map_or(1.0, |t| t.weight);
+            }
+            m
+        })
+        .collect()
 }
 
 impl View {
@@ -615,7 +639,7 @@ impl View {
             curves: summary.curves,
             last_event,
             history,
-            annotators: summary.annotators,
+            annotators: own_records(session, summary.annotators),
             health: summary.health,
         }
     }

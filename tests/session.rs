@@ -1319,6 +1319,24 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
     );
     assert_eq!(e.record.unwrap().update.weight, Some(0.0));
     answer(&mut s, "ana");
+    // A person vouches for bo: every answer of theirs is made again at full weight, and they
+    // are no longer weighed.
+    let frozen_out = s.params_digest();
+    let e = s
+        .apply(Command::Reapply {
+            seq: s.next_seq(),
+            subject: "bo".into(),
+            annotator: Some("lead".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(e.action, Action::Reapply);
+    assert_ne!(s.params_digest(), frozen_out);
+    assert!(s.is_trusted("bo"));
+    let bo = member(&s.summary(), "bo");
+    assert_eq!((bo.quarantined_at, bo.weight), (None, 1.0));
+    let e = answer(&mut s, "bo");
+    assert!(e.record.as_ref().unwrap().trusted && e.record.unwrap().update.updated);
     let digest = s.params_digest();
     drop(s);
     assert_eq!(
@@ -1327,6 +1345,12 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
             .final_params_digest,
         digest
     );
+    let s = Session::open(&dir).unwrap();
+    assert!(
+        s.is_trusted("bo") && s.params_digest() == digest,
+        "after a restart"
+    );
+    drop(s);
     // The export carries the gold flag and the weight.
     let files = SessionFiles::read(&dir).unwrap();
     let mut out = Vec::new();
@@ -1338,9 +1362,10 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
             .unwrap()
             .ends_with("gold,withheld,weight,annotator_gold_accuracy,votes")
     );
+    // bo's answers, made again at full weight after the reapply; gold ones flagged.
     assert!(
         csv.lines()
-            .any(|l| l.contains(",bo,") && l.ends_with(",0,0.0,")),
+            .any(|l| l.contains(",bo,") && l.ends_with(",true,false,1,,")),
         "{csv}"
     );
 }

@@ -85,6 +85,9 @@ pub enum Label {
     /// Asked and answered, the answer kept but not applied (its annotator's answers are
     /// retracted): learned from as a skip is.
     Withheld(Option<Feedback>),
+    /// Asked and answered by an annotator a person vouched for (`session reapply`): applied
+    /// at full weight, not weighed on gold, never quarantined.
+    Trusted(Option<Feedback>),
 }
 
 /// What [`Online::learn`] did.
@@ -467,13 +470,14 @@ impl Online {
             !matches!(label, Label::NotAsked),
         );
         let (feedback, answered) = match label {
-            Label::Asked(f) => (f, f),
+            Label::Asked(f) | Label::Trusted(f) => (f, f),
             Label::NotAsked => (labels.self_label.label(judged.guess), None),
             Label::Withheld(_) => (None, None),
         };
         let gold = self.is_gold(index);
         let (mut weight, mut quarantined_now) = (1.0, false);
-        if let (Some(f), true) = (answered, self.config.team.active()) {
+        let weighed = !matches!(label, Label::Trusted(_));
+        if let (Some(f), true, true) = (answered, self.config.team.active(), weighed) {
             let correct = gold.then(|| bool::from(f) == truth.success);
             let team = self.config.team;
             // How likely the predictor finds this label right: the prior of the label's weight.

@@ -17,7 +17,8 @@
 //!   honest people every update is the paper's.
 //! - **Quarantine** is p̂ < the bound ([`TeamConfig::quarantine_below`], 0.5: worse than a
 //!   coin). It lasts: a quarantined annotator's later answers are logged and scored on gold,
-//!   never applied, until a person reapplies them (`session reapply`).
+//!   never applied, until a person vouches for them (`session reapply`), which makes every
+//!   answer of theirs again at full weight and stops weighing them.
 //!
 //! Everything here is learner state ([`Team::state`]): undo, checkpoints and replay restore
 //! it with the parameters.

@@ -102,7 +102,7 @@ pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
             tallies[k][2] += usize::from(t.success == said);
             tallies[k][3] += 1;
         }
-        if team_config.active() {
+        if team_config.active() && !r.trusted {
             // As the learner did: scored on gold, weighed with the predictor's guess (a
             // vote is counted without it: the merged label is what the learner weighs).
             let correct = r

@@ -76,7 +76,9 @@ pub enum Command {
         subject: String,
         annotator: Option<String>,
     },
-    /// Apply `subject`'s withheld answers again: the inverse of [`Command::Retract`].
+    /// Apply `subject`'s answers again, from their first in effect, at full weight: the
+    /// inverse of [`Command::Retract`], and the way back from a quarantine. They are vouched
+    /// for from then on: not weighed on gold, never quarantined.
     Reapply {
         seq: u64,
         subject: String,
@@ -121,6 +123,11 @@ impl Event {
     /// Whether this answer is kept in the log but not applied (its annotator retracted).
     pub fn is_withheld(&self) -> bool {
         self.record.as_ref().is_some_and(|r| r.withheld)
+    }
+
+    /// Whether this answer's annotator was vouched for ([`Command::Reapply`]).
+    pub fn is_trusted(&self) -> bool {
+        self.record.as_ref().is_some_and(|r| r.trusted)
     }
 
     /// Whether every number the event carries is finite (JSON can hold no other).
@@ -468,6 +475,10 @@ pub struct EpisodeRecord {
     /// Kept in the log, not applied: its annotator's answers are retracted.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub withheld: bool,
+    /// Its annotator was vouched for (`session reapply`): applied at full weight, not weighed
+    /// on gold, never quarantined.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub trusted: bool,
     /// A gold episode: its outcome known, the answer scored against it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub gold: bool,

@@ -740,6 +740,7 @@ impl Session {
         // A retracted annotator's answer is logged as given and learned from as a skip.
         let label = match (label, annotator.as_deref()) {
             (Label::Asked(f), Some(a)) if self.is_retracted(a) => Label::Withheld(f),
+            (Label::Asked(f), Some(a)) if self.is_trusted(a) => Label::Trusted(f),
             (label, _) => label,
         };
         let t0 = Instant::now();
@@ -816,6 +817,7 @@ impl Session {
             weight_l1: self.online.weight_l1(),
             trajectory_digest: p.trajectory_digest.clone(),
             withheld: matches!(label, Label::Withheld(_)),
+            trusted: matches!(label, Label::Trusted(_)),
             gold: learned.gold,
             resumed,
             votes,
@@ -884,17 +886,26 @@ impl Session {
             ));
         }
         config::validate_label("--annotator", &subject)?;
+        // A reapply is for someone retracted or quarantined; either way their answers are made
+        // again from their first one in effect.
+        let held = self.is_retracted(&subject)
+            || self
+                .online
+                .team()
+                .get(&subject)
+                .is_some_and(|a| a.quarantined_at.is_some());
         let depth = (0..self.stack.len())
             .find(|&d| {
                 let e = self.stack[d].of(&self.events);
-                e.annotator.as_deref() == Some(subject.as_str())
-                    && !e.is_auto()
-                    && (withhold || e.is_withheld())
+                e.annotator.as_deref() == Some(subject.as_str()) && !e.is_auto()
             })
+            .filter(|_| withhold || held)
             .ok_or_else(|| {
                 SessionError::BadSetting(match withhold {
                     true => format!("annotator `{subject}` has no answer in effect to retract"),
-                    false => format!("annotator `{subject}` has no retracted answer to reapply"),
+                    false => format!(
+                        "annotator `{subject}` is neither retracted nor quarantined: nothing to reapply"
+                    ),
                 })
             })?;
         let change = match withhold {
@@ -994,10 +1005,10 @@ impl Session {
             let resumed = o.record.as_ref().is_some_and(|r| r.resumed);
             let votes = o.record.as_ref().map_or(Vec::new(), |r| r.votes.clone());
             let theirs = |x: &String| o.annotator.as_ref() == Some(x);
-            let withheld = match change {
-                Change::Retract(x) if theirs(x) => true,
-                Change::Reapply(x) if theirs(x) => false,
-                _ => o.is_withheld(),
+            let (withheld, trusted) = match change {
+                Change::Retract(x) if theirs(x) => (true, false),
+                Change::Reapply(x) if theirs(x) => (false, true),
+                _ => (o.is_withheld(), o.is_trusted()),
             };
             let as_given = Given {
                 annotator: o.annotator.clone(),
@@ -1025,9 +1036,10 @@ impl Session {
                     self.learned(&p, Label::NotAsked, by)
                 }
                 (_, false, _) => {
-                    let label = match withheld {
-                        true => Label::Withheld(given),
-                        false => Label::Asked(given),
+                    let label = match (withheld, trusted) {
+                        (true, _) => Label::Withheld(given),
+                        (false, true) => Label::Trusted(given),
+                        (false, false) => Label::Asked(given),
                     };
                     self.learned(&p, label, as_given)
                 }
@@ -1299,6 +1311,15 @@ impl Session {
     /// The stream position of the plasticity alarm's last firing.
     pub fn alarm_at(&self) -> Option<usize> {
         self.online.health().alarm_at()
+    }
+
+    /// Whether `annotator` was vouched for ([`Command::Reapply`]): their latest answer in
+    /// effect is trusted.
+    pub fn is_trusted(&self, annotator: &str) -> bool {
+        self.answers()
+            .filter(|e| e.annotator.as_deref() == Some(annotator) && !e.is_auto())
+            .last()
+            .is_some_and(Event::is_trusted)
     }
 
     /// Whether `annotator`'s answers are retracted now: their latest answer in effect is

@@ -254,10 +254,11 @@ impl Session {
             r.index,
             &played.rollout,
             &judged,
-            match (e.is_auto(), r.withheld) {
-                (true, _) => Label::NotAsked,
-                (false, true) => Label::Withheld(r.feedback),
-                (false, false) => Label::Asked(r.feedback),
+            match (e.is_auto(), r.withheld, r.trusted) {
+                (true, _, _) => Label::NotAsked,
+                (false, true, _) => Label::Withheld(r.feedback),
+                (false, false, true) => Label::Trusted(r.feedback),
+                (false, false, false) => Label::Asked(r.feedback),
             },
             Verdict::of(&played.score),
             match r.votes.is_empty() {

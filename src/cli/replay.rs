@@ -82,9 +82,19 @@ pub fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
+    // The kinds of event beyond answers and undos, named only when the log has them.
+    let more: String = [
+        (report.relabels, "relabels"),
+        (report.rewinds, "reverts, retracts, reapplies and resumes"),
+        (report.votes, "votes"),
+    ]
+    .iter()
+    .filter(|(n, _)| *n > 0)
+    .map(|(n, what)| format!(", {n} {what}"))
+    .collect();
     println!(
-        "replayed {}: {} events ({} answers, {} undos); every trajectory and parameter digest \
-         matches; final parameters {} ({:.2} s)",
+        "replayed {}: {} events ({} answers, {} undos{more}); every trajectory and parameter \
+         digest matches; final parameters {} ({:.2} s)",
         a.dir.display(),
         report.events,
         report.answers,

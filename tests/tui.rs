@@ -593,3 +593,22 @@ fn an_earlier_label_is_changed_from_the_history() {
     assert!(shown.contains("changed tester's fail on"), "{shown}");
     assert!(!shown.contains("history: "), "the history closed: {shown}");
 }
+
+/// Issue 24: with gold episodes the SR chart draws gold SR over the alarm's window (the
+/// plasticity signal), and the progress bar carries the person's own gold record.
+#[test]
+fn gold_sr_is_drawn_on_the_chart() {
+    let mut learner = LearnerConfig::default();
+    learner.team.gold_rate = 0.5;
+    learner.team.alarm_window = 2;
+    let mut s = Session::create(&tmp("tui-gold"), &settings(40, learner)).unwrap();
+    for _ in 0..16 {
+        let c = s.command_for(feedtta::session::Decision::Truth, Some("tester".into()));
+        s.apply(c.unwrap()).unwrap();
+    }
+    assert!(s.summary().curves.gold_sr.iter().any(Option::is_some));
+    let app = app_for(&s);
+    let text = screen(&app, 200, 55);
+    assert!(text.contains("gold SR (window)"), "{text}");
+    assert!(text.contains("weight 1.00"), "{text}");
+}

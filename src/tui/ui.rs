@@ -814,6 +814,7 @@ enum Series {
     Base,
     Predictor,
     Weights,
+    Gold,
 }
 
 fn colour(s: Series, truecolor: bool) -> Color {
@@ -823,6 +824,7 @@ fn colour(s: Series, truecolor: bool) -> Color {
         Series::Base => ([0x99, 0x99, 0x99], 246),
         Series::Predictor => ([0xd5, 0x5e, 0x00], 166),
         Series::Weights => ([0xcc, 0x79, 0xa7], 175),
+        Series::Gold => ([0xcc, 0x9a, 0x06], 178),
     };
     match truecolor {
         true => Color::Rgb(rgb[0], rgb[1], rgb[2]),
@@ -892,6 +894,11 @@ fn draw_curves(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     }
     if !by_predictor.is_empty() {
         series.push(line("SR by predictor", Series::Predictor, &by_predictor));
+    }
+    // The plasticity signal, with gold episodes: gold SR over the alarm's window.
+    let gold = points(&mut c.gold_sr.iter().copied());
+    if !gold.is_empty() {
+        series.push(line("gold SR (window)", Series::Gold, &gold));
     }
     let chart = Chart::new(series)
         .legend_position(Some(LegendPosition::TopLeft))

@@ -120,6 +120,33 @@ impl Event {
         )
     }
 
+    /// An event that answers no episode (an undo, a revert, a vote, a resume), at stream
+    /// position `index` (episode `episode_id`) with the parameters' digest after it; the
+    /// caller sets who gave it and what it names with struct update syntax.
+    pub(super) fn marker(
+        seq: u64,
+        action: Action,
+        index: usize,
+        episode_id: String,
+        params_digest: String,
+    ) -> Event {
+        Event {
+            seq,
+            time_ms: now_ms(),
+            action,
+            annotator: None,
+            index,
+            episode_id,
+            params_digest,
+            undone: None,
+            subject: None,
+            vote: None,
+            record: None,
+            client: None,
+            redo: Vec::new(),
+        }
+    }
+
     /// Whether this answer is kept in the log but not applied (its annotator retracted).
     pub fn is_withheld(&self) -> bool {
         self.record.as_ref().is_some_and(|r| r.withheld)
@@ -519,20 +546,12 @@ pub fn iso8601(ms: u64) -> String {
     )
 }
 
-/// Whether event `seq` (1-based) is a vote logged before line `before` (0-based).
-pub(super) fn is_vote(events: &[Event], seq: u64, before: usize) -> bool {
+/// Whether event `seq` (1-based) of `events` is a `what`.
+pub(super) fn is_action(events: &[Event], seq: u64, what: Action) -> bool {
     (seq as usize)
         .checked_sub(1)
-        .filter(|&k| k < before)
-        .is_some_and(|k| events[k].action == Action::Vote)
-}
-
-/// Whether event `seq` (1-based) is a revert logged before line `before` (0-based).
-fn is_revert(events: &[Event], seq: u64, before: usize) -> bool {
-    (seq as usize)
-        .checked_sub(1)
-        .filter(|&k| k < before)
-        .is_some_and(|k| events[k].action == Action::Revert)
+        .and_then(|k| events.get(k))
+        .is_some_and(|e| e.action == what)
 }
 
 /// The events in effect: indices (into `events`) of the answers not undone, in order. Checks
@@ -548,8 +567,13 @@ pub fn effective(events: &[Event], path: &Path) -> Result<Vec<Slot>, SessionErro
         };
         let at = |d: usize| stack[d].of(events);
         match e.action {
-            Action::Undo if e.undone.is_some_and(|u| is_vote(events, u, i)) => {}
-            Action::Undo if e.undone.is_some_and(|u| is_revert(events, u, i)) => {
+            Action::Undo
+                if e.undone
+                    .is_some_and(|u| is_action(&events[..i], u, Action::Vote)) => {}
+            Action::Undo
+                if e.undone
+                    .is_some_and(|u| is_action(&events[..i], u, Action::Revert)) =>
+            {
                 // An undo of a revert: the answers in effect just before it, again. Only the
                 // predictor's answers may come between.
                 let r = e.undone.unwrap_or(0) as usize;

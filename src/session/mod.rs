@@ -81,24 +81,8 @@ use crate::policy::agent::{Agent, Rollout};
 use crate::policy::checkpoint::digest;
 use crate::sim::DEFAULT_STEP_CAP;
 use crate::world::{Split, TaskRef, World};
-use event::{step_records, trajectory_digest};
+use event::{is_action, step_records, trajectory_digest};
 use files::load_parts;
-
-/// Whether event `seq` (1-based) of `events` is a vote.
-fn is_vote_seq(events: &[Event], seq: u64) -> bool {
-    (seq as usize)
-        .checked_sub(1)
-        .and_then(|k| events.get(k))
-        .is_some_and(|e| e.action == Action::Vote)
-}
-
-/// Whether event `seq` (1-based) of `events` is a revert.
-fn is_revert_seq(events: &[Event], seq: u64) -> bool {
-    (seq as usize)
-        .checked_sub(1)
-        .and_then(|k| events.get(k))
-        .is_some_and(|e| e.action == Action::Revert)
-}
 
 /// Version of session.json, events.jsonl and checkpoint files this build reads and writes.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -249,10 +233,6 @@ impl Session {
         session.check_episodes(&log.events)?;
         session.events = log.events.clone();
         let (checkpoint, reexecuted) = session.rebuild(session.stack.len())?;
-        if session.resume_pending() {
-            // A resume no answer took up yet is in the log only.
-            session.online.resume();
-        }
         let mut warnings = Vec::new();
         if let Some(torn) = &log.torn {
             warnings.push(format!(
@@ -359,7 +339,8 @@ impl Session {
         for (i, e) in events.iter().enumerate() {
             // A revert (or its undo) names the episode pending after it, which may be none.
             if matches!(e.action, Action::Revert | Action::Resume)
-                || e.undone.is_some_and(|u| is_revert_seq(events, u))
+                || e.undone
+                    .is_some_and(|u| is_action(events, u, Action::Revert))
             {
                 continue;
             }
@@ -978,20 +959,19 @@ impl Session {
             Change::Retract(x) => (Action::Retract, Some(x.clone())),
             Change::Reapply(x) => (Action::Reapply, Some(x.clone())),
         };
+        // Its digest is the last re-made answer's, set once they are all made.
         self.events.push(Event {
-            seq,
-            time_ms: now_ms(),
-            action,
             annotator: annotator.clone(),
-            index: first.index,
-            episode_id: first.episode_id.clone(),
-            params_digest: String::new(),
             undone: Some(first.seq),
             subject,
-            vote: None,
-            record: None,
             client: client.clone(),
-            redo: Vec::new(),
+            ..Event::marker(
+                seq,
+                action,
+                first.index,
+                first.episode_id.clone(),
+                String::new(),
+            )
         });
         self.stack.truncate(depth);
         for (k, o) in originals.iter().enumerate() {
@@ -1080,24 +1060,21 @@ impl Session {
             )));
         }
         let target = effective(&self.events[..to as usize], &self.dir.join(EVENTS_FILE))?;
-        self.restack(target, |s| Event {
-            seq,
-            time_ms: now_ms(),
-            action: Action::Revert,
-            annotator,
-            index: s.stack.len(),
-            episode_id: s
-                .stream
-                .get(s.stack.len())
-                .map(|&t| s.instr_id(t))
-                .unwrap_or_default(),
-            params_digest: digest(s.online.params()),
-            undone: Some(to),
-            subject: None,
-            vote: None,
-            record: None,
-            client,
-            redo: Vec::new(),
+        self.restack(target, |s| {
+            let index = s.stack.len();
+            let episode = s.stream.get(index).map(|&t| s.instr_id(t));
+            Event {
+                annotator,
+                undone: Some(to),
+                client,
+                ..Event::marker(
+                    seq,
+                    Action::Revert,
+                    index,
+                    episode.unwrap_or_default(),
+                    s.params_digest(),
+                )
+            }
         })
     }
 
@@ -1145,33 +1122,36 @@ impl Session {
         client: Option<String>,
     ) -> Result<usize, SessionError> {
         let event = Event {
-            seq: self.next_seq(),
-            time_ms: now_ms(),
-            action: Action::Vote,
             annotator,
-            index: p.index,
-            episode_id: p.episode.id.clone(),
-            params_digest: digest(self.online.params()),
-            undone: None,
-            subject: None,
             vote: Some(Vote {
                 feedback,
                 annotator: None,
             }),
-            record: None,
             client,
-            redo: Vec::new(),
+            ..Event::marker(
+                self.next_seq(),
+                Action::Vote,
+                p.index,
+                p.episode.id.clone(),
+                self.params_digest(),
+            )
         };
-        if let Some(store) = self.store.as_mut()
-            && let Err(e) = store.append(&event)
-        {
-            self.pending = Some(p);
-            return Err(e);
+        let logged = self.log(event);
+        if logged.is_ok() {
+            p.episode.seq = self.next_seq();
+            self.last_stop = None;
+        }
+        self.pending = Some(p);
+        logged
+    }
+
+    /// Logs `event`, which changes no answer in effect (a vote, the undo of one, a resume);
+    /// on error nothing has changed.
+    fn log(&mut self, event: Event) -> Result<usize, SessionError> {
+        if let Some(store) = self.store.as_mut() {
+            store.append(&event)?;
         }
         self.events.push(event);
-        p.episode.seq = self.next_seq();
-        self.pending = Some(p);
-        self.last_stop = None;
         self.after_event();
         Ok(self.events.len() - 1)
     }
@@ -1188,7 +1168,9 @@ impl Session {
                     annotator: e.annotator.clone(),
                 }),
                 (Action::Vote, _) => {}
-                (Action::Undo, Some(u)) if is_vote_seq(&self.events, u) => undone.push(u),
+                (Action::Undo, Some(u)) if is_action(&self.events, u, Action::Vote) => {
+                    undone.push(u)
+                }
                 _ => break,
             }
         }
@@ -1254,8 +1236,8 @@ impl Session {
         }
     }
 
-    /// [`Command::Resume`]: the updates the alarm froze go on, from the next answer (which
-    /// records it).
+    /// [`Command::Resume`]: the updates the alarm froze go on from the next answer, which
+    /// records it and resumes the learner before it is applied.
     fn resume(
         &mut self,
         seq: u64,
@@ -1273,27 +1255,14 @@ impl Session {
             None => (self.stack.len(), String::new()),
         };
         let event = Event {
-            seq,
-            time_ms: now_ms(),
-            action: Action::Resume,
             annotator,
-            index,
-            episode_id,
-            params_digest: digest(self.online.params()),
-            undone: None,
-            subject: None,
-            vote: None,
-            record: None,
             client,
-            redo: Vec::new(),
+            ..Event::marker(seq, Action::Resume, index, episode_id, self.params_digest())
         };
-        if let Some(store) = self.store.as_mut() {
-            store.append(&event)?;
-        }
-        self.events.push(event);
-        self.online.resume();
-        self.after_event();
-        Ok(self.events.len() - 1)
+        // The learner resumes with the answer that takes the resume up (`learned`), so the
+        // state before that answer (what an undo, a checkpoint or a snapshot holds) is the
+        // frozen one, as re-executing the log gives it.
+        self.log(event)
     }
 
     /// Whether the last event is a resume no answer has taken up yet.
@@ -1305,7 +1274,7 @@ impl Session {
 
     /// Whether the plasticity alarm froze updates (and no resume is pending).
     pub fn frozen(&self) -> bool {
-        self.online.health().frozen()
+        self.online.health().frozen() && !self.resume_pending()
     }
 
     /// The stream position of the plasticity alarm's last firing.
@@ -1316,19 +1285,22 @@ impl Session {
     /// Whether `annotator` was vouched for ([`Command::Reapply`]): their latest answer in
     /// effect is trusted.
     pub fn is_trusted(&self, annotator: &str) -> bool {
+        self.latest_answer_of(annotator)
+            .is_some_and(Event::is_trusted)
+    }
+
+    /// `annotator`'s latest answer in effect (a person's: the predictor's never count).
+    fn latest_answer_of(&self, annotator: &str) -> Option<&Event> {
         self.answers()
             .filter(|e| e.annotator.as_deref() == Some(annotator) && !e.is_auto())
             .last()
-            .is_some_and(Event::is_trusted)
     }
 
     /// Whether `annotator`'s answers are retracted now: their latest answer in effect is
     /// withheld ([`Command::Retract`] withholds every one from their first on, and each
     /// later one while it lasts).
     pub fn is_retracted(&self, annotator: &str) -> bool {
-        self.answers()
-            .filter(|e| e.annotator.as_deref() == Some(annotator) && !e.is_auto())
-            .last()
+        self.latest_answer_of(annotator)
             .is_some_and(Event::is_withheld)
     }
 
@@ -1369,29 +1341,23 @@ impl Session {
                 )));
             };
             let event = Event {
-                seq,
-                time_ms: now_ms(),
-                action: Action::Undo,
                 annotator,
-                index: v.index,
-                episode_id: v.episode_id.clone(),
-                params_digest: digest(self.online.params()),
                 undone: Some(v.seq),
-                subject: None,
-                vote: None,
-                record: None,
                 client,
-                redo: Vec::new(),
+                ..Event::marker(
+                    seq,
+                    Action::Undo,
+                    v.index,
+                    v.episode_id.clone(),
+                    self.params_digest(),
+                )
             };
-            if let Some(store) = self.store.as_mut() {
-                store.append(&event)?;
-            }
-            self.events.push(event);
+            let at = self.log(event)?;
+            let next = self.next_seq();
             if let Some(p) = self.pending.as_mut() {
-                p.episode.seq = self.events.len() as u64 + 1;
+                p.episode.seq = next;
             }
-            self.after_event();
-            return Ok(self.events.len() - 1);
+            return Ok(at);
         }
         // Right after a revert (the predictor's answers aside), undo takes the revert back.
         if let Some(r) = self.events.iter().rev().find(|e| !e.is_auto())
@@ -1401,19 +1367,10 @@ impl Session {
             let path = self.dir.join(EVENTS_FILE);
             let target = effective(&self.events[..r_seq as usize - 1], &path)?;
             return self.restack(target, |s| Event {
-                seq,
-                time_ms: now_ms(),
-                action: Action::Undo,
                 annotator,
-                index,
-                episode_id,
-                params_digest: digest(s.online.params()),
                 undone: Some(r_seq),
-                subject: None,
-                vote: None,
-                record: None,
                 client,
-                redo: Vec::new(),
+                ..Event::marker(seq, Action::Undo, index, episode_id, s.params_digest())
             });
         }
         // The person's last answer, under the predictor's answers after it (which were
@@ -1436,19 +1393,16 @@ impl Session {
         }
         let undone = top.of(&self.events);
         let event = Event {
-            seq,
-            time_ms: now_ms(),
-            action: Action::Undo,
             annotator,
-            index: undone.index,
-            episode_id: undone.episode_id.clone(),
-            params_digest: digest(self.online.params()),
             undone: Some(undone.seq),
-            record: None,
             client,
-            subject: None,
-            vote: None,
-            redo: Vec::new(),
+            ..Event::marker(
+                seq,
+                Action::Undo,
+                undone.index,
+                undone.episode_id.clone(),
+                self.params_digest(),
+            )
         };
         if let Some(store) = self.store.as_mut()
             && let Err(e) = store.append(&event)

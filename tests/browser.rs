@@ -54,6 +54,19 @@ fn new_session(scratch: &str, name: &str, flags: &[&str]) -> PathBuf {
     root
 }
 
+/// Runs browser script `script` on session `session` and returns the one JSON line it
+/// prints (what the pages showed); a failing script fails the test with its output.
+fn seen_by(chromium: &Path, root: &Path, script: &str, session: &str) -> serde_json::Value {
+    let node = drive(chromium, root, script, &[session.as_ref()]).node;
+    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
+    assert!(
+        node.status.success(),
+        "browser script failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&node.stderr)
+    );
+    serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap()
+}
+
 /// What [`drive`] saw.
 struct Driven {
     node: std::process::Output,
@@ -256,15 +269,7 @@ fn a_decision_shaped_by_memory_is_shown_in_chromium() {
             .unwrap();
         }
     };
-    let node = drive(&chromium, &root, "memory.mjs", &["mem".as_ref()]).node;
-    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
-    assert!(
-        node.status.success(),
-        "browser script failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&node.stderr)
-    );
-    let seen: serde_json::Value =
-        serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    let seen = seen_by(&chromium, &root, "memory.mjs", "mem");
     assert_eq!(seen["errors"], serde_json::json!([]));
     assert_eq!(seen["visible"], true);
     assert_eq!(seen["memory"], serde_json::json!(expected));
@@ -293,15 +298,7 @@ fn two_annotators_answer_one_episode_and_the_learner_updates_once_in_chromium() 
         let s = feedtta::session::Session::open(&root.join("two")).unwrap();
         s.params_digest()
     };
-    let node = drive(&chromium, &root, "overlap.mjs", &["two".as_ref()]).node;
-    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
-    assert!(
-        node.status.success(),
-        "browser script failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&node.stderr)
-    );
-    let seen: serde_json::Value =
-        serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    let seen = seen_by(&chromium, &root, "overlap.mjs", "two");
     assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
     assert_eq!(seen["episode_a"], seen["episode_b"]);
     assert_eq!(

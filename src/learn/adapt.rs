@@ -14,9 +14,11 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::agreement::{Item, Merge, cohen_kappa, dawid_skene, fleiss_kappa, majority};
+use super::agreement::{Item, Merge, PairKappa, dawid_skene, kappas, merge_last};
+use super::health::Observed;
 use super::online::{Label, Online, Played, rng};
 use super::predictor::PredictorQuality;
+use super::team::MERGED;
 use super::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
@@ -229,6 +231,23 @@ pub struct HealthReport {
     pub frozen_at: Option<usize>,
 }
 
+impl HealthReport {
+    /// Gold episode `index`: what the alarm made of it, and the window's SRs after it.
+    fn push(&mut self, index: usize, observed: Observed, window: Option<(f64, f64)>) {
+        self.gold_sr.push(GoldPoint {
+            index,
+            adapted_sr: window.map(|w| w.0),
+            base_sr: window.map(|w| w.1),
+        });
+        if observed.alarm {
+            self.alarms.push(index);
+        }
+        if observed.frozen_now {
+            self.frozen_at.get_or_insert(index);
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GoldPoint {
     /// Stream position of the gold episode.
@@ -237,9 +256,6 @@ pub struct GoldPoint {
     pub adapted_sr: Option<f64>,
     pub base_sr: Option<f64>,
 }
-
-/// The name the learner weighs merged labels under (`--overlap K`).
-pub const MERGED: &str = "merged";
 
 /// Agreement and the merged labels of an `--overlap K` run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -261,14 +277,6 @@ pub struct OverlapReport {
     pub estimated_accuracy: Vec<f64>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PairKappa {
-    pub a: String,
-    pub b: String,
-    pub items: usize,
-    pub kappa: Option<f64>,
-}
-
 /// What an `--overlap` run gathers as it goes.
 #[derive(Debug, Default)]
 struct OverlapTally {
@@ -276,7 +284,6 @@ struct OverlapTally {
     right: usize,
     labelled: usize,
     no_label: usize,
-    pairs: std::collections::BTreeMap<(usize, usize), Vec<(bool, bool)>>,
 }
 
 impl OverlapTally {
@@ -284,31 +291,13 @@ impl OverlapTally {
     fn push(
         &mut self,
         item: Item,
-        votes: &[(usize, Feedback)],
         truth: bool,
         merge: Merge,
         weights: &[f32],
         members: usize,
     ) -> Option<Feedback> {
-        for (i, &(a, fa)) in votes.iter().enumerate() {
-            for &(b, fb) in &votes[i + 1..] {
-                let (k, pair) = match a < b {
-                    true => ((a, b), (bool::from(fa), bool::from(fb))),
-                    false => ((b, a), (bool::from(fb), bool::from(fa))),
-                };
-                self.pairs.entry(k).or_default().push(pair);
-            }
-        }
         self.items.push(item);
-        let item = &self.items[self.items.len() - 1];
-        let merged = match merge {
-            Merge::Majority => majority(&item.votes, weights),
-            Merge::DawidSkene => {
-                let (post, _) = dawid_skene(&self.items, members);
-                post.last()
-                    .and_then(|&q| (q != 0.5).then(|| Feedback::from_success(q > 0.5)))
-            }
-        };
+        let merged = merge_last(&self.items, merge, weights, members);
         match merged {
             Some(f) => {
                 self.labelled += 1;
@@ -321,12 +310,7 @@ impl OverlapTally {
 
     fn report(&self, config: &AdaptConfig, members: &[crate::oracle::Member]) -> OverlapReport {
         let name = |k: usize| members.get(k).map_or(String::new(), |m| m.0.clone());
-        let full: Vec<Item> = self
-            .items
-            .iter()
-            .filter(|it| it.votes.len() == config.learner.team.overlap)
-            .cloned()
-            .collect();
+        let (pairs, fleiss_kappa) = kappas(&self.items, config.learner.team.overlap, name);
         OverlapReport {
             k: config.learner.team.overlap,
             merge: config.learner.team.merge,
@@ -334,17 +318,8 @@ impl OverlapTally {
             merged_accuracy: (self.labelled > 0)
                 .then(|| 100.0 * self.right as f64 / self.labelled as f64),
             no_label: self.no_label,
-            pairs: self
-                .pairs
-                .iter()
-                .map(|(&(a, b), p)| PairKappa {
-                    a: name(a),
-                    b: name(b),
-                    items: p.len(),
-                    kappa: cohen_kappa(p),
-                })
-                .collect(),
-            fleiss_kappa: fleiss_kappa(&full),
+            pairs,
+            fleiss_kappa,
             estimated_accuracy: match config.learner.team.merge {
                 Merge::DawidSkene => dawid_skene(&self.items, members.len()).1,
                 Merge::Majority => Vec::new(),
@@ -629,7 +604,10 @@ pub fn run_adapt_observed(
                 assigned.push(turn % n);
             }
             let by = assigned[0];
-            let gold = judged.ask && online.is_gold(index);
+            // Gold whether asked or not (the alarm reads every gold outcome); answered only
+            // when asked.
+            let gold_episode = online.is_gold(index);
+            let gold = judged.ask && gold_episode;
             let mut votes: Vec<(usize, Feedback)> = Vec::new();
             if judged.ask {
                 turn = assigned[assigned.len() - 1] + 1;
@@ -652,7 +630,7 @@ pub fn run_adapt_observed(
                         gold: gold.then_some(truth.success),
                     };
                     let merge = config.learner.team.merge;
-                    overlap.push(item, &votes, truth.success, merge, &weights, n)
+                    overlap.push(item, truth.success, merge, &weights, n)
                 }
             };
             let t2 = std::time::Instant::now();
@@ -679,19 +657,9 @@ pub fn run_adapt_observed(
             );
             let observed =
                 online.observe_gold(index, truth.success, Verdict::of(&base.score).success);
-            if online.is_gold(index) && config.learner.team.active() {
+            if gold_episode {
                 let window = online.health().window_sr(&config.learner.team);
-                health.gold_sr.push(GoldPoint {
-                    index,
-                    adapted_sr: window.map(|w| w.0),
-                    base_sr: window.map(|w| w.1),
-                });
-                if observed.alarm {
-                    health.alarms.push(index);
-                }
-                if observed.frozen_now {
-                    health.frozen_at.get_or_insert(index);
-                }
+                health.push(index, observed, window);
             }
             if merged {
                 for &(k, f) in &votes {

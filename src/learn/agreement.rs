@@ -131,6 +131,73 @@ pub fn dawid_skene(items: &[Item], annotators: usize) -> (Vec<f64>, Vec<f64>) {
     (post, acc)
 }
 
+/// The label the last of `items` merges into: its majority by `weights` (one per annotator
+/// index), or its Dawid–Skene posterior over every item (`annotators` of them). No label
+/// when it holds no vote, or on an exact tie.
+pub fn merge_last(
+    items: &[Item],
+    merge: Merge,
+    weights: &[f32],
+    annotators: usize,
+) -> Option<Feedback> {
+    let last = items.last().filter(|it| !it.votes.is_empty())?;
+    match merge {
+        Merge::Majority => majority(&last.votes, weights),
+        Merge::DawidSkene => {
+            let (post, _) = dawid_skene(items, annotators);
+            let q = *post.last()?;
+            (q != 0.5).then(|| Feedback::from_success(q > 0.5))
+        }
+    }
+}
+
+/// Cohen's κ of one pair of annotators, named.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairKappa {
+    pub a: String,
+    pub b: String,
+    pub items: usize,
+    pub kappa: Option<f64>,
+}
+
+/// Cohen's κ of every pair of annotators who answered items in common (in the order of
+/// their indices, named by `name`), and Fleiss' κ over the items with exactly `k` votes.
+pub fn kappas(
+    items: &[Item],
+    k: usize,
+    name: impl Fn(usize) -> String,
+) -> (Vec<PairKappa>, Option<f64>) {
+    let mut pairs: std::collections::BTreeMap<(usize, usize), Vec<(bool, bool)>> =
+        Default::default();
+    for it in items {
+        for (i, &(a, x)) in it.votes.iter().enumerate() {
+            for &(b, y) in &it.votes[i + 1..] {
+                let (key, pair) = if a < b {
+                    ((a, b), (x, y))
+                } else {
+                    ((b, a), (y, x))
+                };
+                pairs.entry(key).or_default().push(pair);
+            }
+        }
+    }
+    let full: Vec<Item> = items
+        .iter()
+        .filter(|it| it.votes.len() == k)
+        .cloned()
+        .collect();
+    let pairs = pairs
+        .iter()
+        .map(|(&(a, b), p)| PairKappa {
+            a: name(a),
+            b: name(b),
+            items: p.len(),
+            kappa: cohen_kappa(p),
+        })
+        .collect();
+    (pairs, fleiss_kappa(&full))
+}
+
 /// Cohen's κ of two annotators over the items both answered (their two answers to each);
 /// `None` when there is none or chance agreement is total.
 pub fn cohen_kappa(pairs: &[(bool, bool)]) -> Option<f64> {

@@ -101,8 +101,6 @@ pub struct Learned {
     pub weight: f32,
     /// Whether the episode was gold.
     pub gold: bool,
-    /// This answer's gold check quarantined its annotator.
-    pub quarantined_now: bool,
 }
 
 impl Default for Learned {
@@ -112,7 +110,6 @@ impl Default for Learned {
             feedback: None,
             weight: 1.0,
             gold: false,
-            quarantined_now: false,
         }
     }
 }
@@ -222,20 +219,12 @@ impl Online {
     /// Counts `by`'s answer without learning from it (a simulated team's members other than
     /// the one learned from: all are shown a gold episode, K answer with `--overlap K`),
     /// scored against `gold`'s known outcome on a gold episode. Nothing without gold
-    /// episodes. Returns whether it quarantined them.
-    pub fn count_answer(&mut self, by: &str, feedback: Feedback, gold: Option<Verdict>) -> bool {
-        if !self.config.team.active() {
-            return false;
+    /// episodes.
+    pub fn count_answer(&mut self, by: &str, feedback: Feedback, gold: Option<Verdict>) {
+        if self.config.team.active() {
+            let correct = gold.map(|t| bool::from(feedback) == t.success);
+            self.team.answer(by, correct, 0.5, &self.config.team);
         }
-        let correct = gold.map(|t| bool::from(feedback) == t.success);
-        self.team
-            .answer(by, correct, 0.5, &self.config.team)
-            .quarantined_now
-    }
-
-    /// Lifts `by`'s quarantine; whether there was one.
-    pub fn reapply(&mut self, by: &str) -> bool {
-        self.team.reapply(by)
     }
 
     /// The memory of labelled episodes, with `--memory on`.
@@ -475,7 +464,7 @@ impl Online {
             Label::Withheld(_) => (None, None),
         };
         let gold = self.is_gold(index);
-        let (mut weight, mut quarantined_now) = (1.0, false);
+        let mut weight = 1.0;
         let weighed = !matches!(label, Label::Trusted(_));
         if let (Some(f), true, true) = (answered, self.config.team.active(), weighed) {
             let correct = gold.then(|| bool::from(f) == truth.success);
@@ -493,20 +482,17 @@ impl Online {
             } else {
                 w.weight
             };
-            quarantined_now = w.quarantined_now;
         }
         if self.health.frozen() {
             // Frozen by the alarm: every label kept, none applied, until a person resumes.
             weight = 0.0;
         }
         if weight <= 0.0 {
-            let stats = UpdateStats::default();
             return Learned {
-                stats,
+                stats: UpdateStats::default(),
                 feedback,
                 weight: 0.0,
                 gold,
-                quarantined_now,
             };
         }
         let temperature = self.mode.temperature();
@@ -549,7 +535,6 @@ impl Online {
             feedback,
             weight,
             gold,
-            quarantined_now,
         }
     }
 

@@ -279,6 +279,9 @@ pub struct Weighed {
 /// The name an unnamed annotator is kept under.
 pub const UNNAMED: &str = "unnamed";
 
+/// The name the learner weighs merged labels under (`--overlap K`); no person may take it.
+pub const MERGED: &str = "merged";
+
 impl Team {
     pub fn get(&self, name: &str) -> Option<&Annotator> {
         self.members.get(name)

@@ -7,6 +7,7 @@
 use serde::Serialize;
 
 use super::{Event, SessionConfig};
+use crate::learn::agreement::{Item, PairKappa, kappas};
 use crate::learn::team::Team;
 use crate::oracle::Feedback;
 
@@ -197,71 +198,60 @@ impl TeamMember {
 pub struct TeamAgreement {
     pub episodes: usize,
     /// Cohen's κ of each pair that answered episodes in common.
-    pub pairs: Vec<crate::learn::adapt::PairKappa>,
+    pub pairs: Vec<PairKappa>,
     /// Fleiss' κ over the episodes answered (not skipped) by the full K.
     pub fleiss_kappa: Option<f64>,
 }
 
 /// The agreement among the votes of the merged answers in `answers`; `None` without any.
 pub fn agreement_of(config: &SessionConfig, answers: &[&Event]) -> Option<TeamAgreement> {
-    use crate::learn::agreement::{Item, cohen_kappa, fleiss_kappa};
-    let mut names: Vec<String> = Vec::new();
-    let mut pairs: std::collections::BTreeMap<(usize, usize), Vec<(bool, bool)>> =
-        Default::default();
-    let mut items = Vec::new();
-    for r in answers.iter().filter_map(|e| e.record.as_deref()) {
-        if r.votes.is_empty() {
-            continue;
-        }
-        let votes: Vec<(usize, bool)> = r
-            .votes
-            .iter()
-            .filter_map(|v| {
-                let name = v.annotator.clone()?;
-                let k = match names.iter().position(|n| *n == name) {
-                    Some(k) => k,
-                    None => {
-                        names.push(name);
-                        names.len() - 1
-                    }
-                };
-                Some((k, v.feedback? == Feedback::Success))
-            })
-            .collect();
-        for (i, &(a, x)) in votes.iter().enumerate() {
-            for &(b, y) in &votes[i + 1..] {
-                let (key, pair) = if a < b {
-                    ((a, b), (x, y))
-                } else {
-                    ((b, a), (y, x))
-                };
-                pairs.entry(key).or_default().push(pair);
-            }
-        }
-        items.push(Item { votes, gold: None });
-    }
+    let mut names = Names::default();
+    let items: Vec<Item> = answers
+        .iter()
+        .filter_map(|e| e.record.as_deref())
+        .filter(|r| !r.votes.is_empty())
+        .map(|r| names.item(&r.votes, None))
+        .collect();
     if items.is_empty() {
         return None;
     }
-    let k = config.learner.team.overlap;
-    let full: Vec<Item> = items
-        .iter()
-        .filter(|it| it.votes.len() == k)
-        .cloned()
-        .collect();
+    let (pairs, fleiss_kappa) = kappas(&items, config.learner.team.overlap, |k| names.0[k].clone());
     Some(TeamAgreement {
         episodes: items.len(),
-        pairs: pairs
-            .iter()
-            .map(|(&(a, b), p)| crate::learn::adapt::PairKappa {
-                a: names[a].clone(),
-                b: names[b].clone(),
-                items: p.len(),
-                kappa: cohen_kappa(p),
-            })
-            .collect(),
-        fleiss_kappa: fleiss_kappa(&full),
+        pairs,
+        fleiss_kappa,
     })
+}
+
+/// Annotators' names as the indices [`crate::learn::agreement`] counts in, in order of
+/// their first vote.
+#[derive(Debug, Default)]
+pub(super) struct Names(pub(super) Vec<String>);
+
+impl Names {
+    pub(super) fn index(&mut self, name: &str) -> usize {
+        match self.0.iter().position(|n| n == name) {
+            Some(k) => k,
+            None => {
+                self.0.push(name.to_string());
+                self.0.len() - 1
+            }
+        }
+    }
+
+    /// `votes` as one item (skips and unnamed votes are no vote), gold if `gold` is known.
+    pub(super) fn item(&mut self, votes: &[super::Vote], gold: Option<bool>) -> Item {
+        Item {
+            votes: votes
+                .iter()
+                .filter_map(|v| {
+                    let said = v.feedback? == Feedback::Success;
+                    Some((self.index(v.annotator.as_deref()?), said))
+                })
+                .collect(),
+            gold,
+        }
+    }
 }
 
 impl TeamAgreement {

@@ -70,10 +70,9 @@ pub use view::{
 pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapshot, Worker};
 
 use crate::eval::ResultEntry;
-use crate::learn::adapt::MERGED;
 use crate::learn::adapt::{Order, plan_stream};
 use crate::learn::online::{Judged, Label, Online, OnlineState, Played};
-use crate::learn::team::UNNAMED;
+use crate::learn::team::{MERGED, UNNAMED};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
@@ -1182,58 +1181,37 @@ impl Session {
     /// the majority, ties by the voters' weights; or Dawid–Skene over every merged answer in
     /// effect and this one, gold episodes clamped to their outcome. Skips are no vote.
     fn merged(&self, p: &Pending, votes: &[Vote]) -> Option<Feedback> {
-        use crate::learn::agreement::{Item, Merge, dawid_skene, majority};
-        let mut names: Vec<String> = Vec::new();
-        let mut index_of = |n: &str| match names.iter().position(|x| x == n) {
-            Some(k) => k,
-            None => {
-                names.push(n.to_string());
-                names.len() - 1
-            }
-        };
-        let mut item_of = |vs: &[Vote], gold: Option<bool>| Item {
-            votes: vs
-                .iter()
-                .filter_map(|v| Some((index_of(v.annotator.as_deref()?), v.feedback?.into())))
+        use crate::learn::agreement::{Merge, merge_last};
+        let merge = self.config.learner.team.merge;
+        let mut names = annotators::Names::default();
+        // Dawid–Skene reads every merged answer in effect; the majority only this one.
+        let mut items: Vec<_> = match merge {
+            Merge::DawidSkene => self
+                .answers()
+                .filter_map(|e| e.record.as_deref())
+                .filter(|r| !r.votes.is_empty())
+                .map(|r| {
+                    let known = r
+                        .gold
+                        .then(|| r.truth.as_ref().map(|t| t.success))
+                        .flatten();
+                    names.item(&r.votes, known)
+                })
                 .collect(),
-            gold,
+            Merge::Majority => Vec::new(),
         };
         let gold = self
             .online
             .is_gold(p.index)
             .then(|| Verdict::of(&p.score).success);
+        items.push(names.item(votes, gold));
         let team = self.online.team();
-        match self.config.learner.team.merge {
-            Merge::Majority => {
-                let item = item_of(votes, gold);
-                let weights: Vec<f32> = names
-                    .iter()
-                    .map(|n| team.get(n).map_or(1.0, |a| a.weight()))
-                    .collect();
-                majority(&item.votes, &weights)
-            }
-            Merge::DawidSkene => {
-                let mut items: Vec<Item> = self
-                    .answers()
-                    .filter_map(|e| {
-                        let r = e.record.as_deref()?;
-                        let known = r
-                            .gold
-                            .then(|| r.truth.as_ref().map(|t| t.success))
-                            .flatten();
-                        (!r.votes.is_empty()).then(|| item_of(&r.votes, known))
-                    })
-                    .collect();
-                items.push(item_of(votes, gold));
-                let n = names.len();
-                let (post, _) = dawid_skene(&items, n);
-                let q = post
-                    .last()
-                    .copied()
-                    .filter(|_| !items[items.len() - 1].votes.is_empty())?;
-                (q != 0.5).then(|| Feedback::from_success(q > 0.5))
-            }
-        }
+        let weights: Vec<f32> = names
+            .0
+            .iter()
+            .map(|n| team.get(n).map_or(1.0, |a| a.weight()))
+            .collect();
+        merge_last(&items, merge, &weights, names.0.len())
     }
 
     /// [`Command::Resume`]: the updates the alarm froze go on from the next answer, which

@@ -263,7 +263,7 @@ impl Session {
             Verdict::of(&played.score),
             match r.votes.is_empty() {
                 true => e.annotator.as_deref(),
-                false => Some(crate::learn::adapt::MERGED),
+                false => Some(crate::learn::team::MERGED),
             },
         );
         // As the answer did: each voter of a merged label counted.

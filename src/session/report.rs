@@ -514,7 +514,9 @@ pub fn export(
              weight,annotator_gold_accuracy,votes"
         )?;
     }
-    let team = files.summary().annotators;
+    // Each annotator's gold record, from the answers alone (not the whole summary).
+    let answers: Vec<&Event> = files.answers().collect();
+    let team = super::annotators::team_of(&files.config, &answers);
     let gold_of = |who: Option<&str>| {
         let who = who.unwrap_or(crate::learn::team::UNNAMED);
         team.iter().find(|m| m.name == who)?.gold_accuracy

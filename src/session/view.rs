@@ -402,6 +402,10 @@ pub const GOLD_LAG: usize = 10;
 /// Each person as [`View::own_line`] tells them: gold answers and weight as of
 /// [`GOLD_LAG`] answers ago, the rest (labels, quarantine) as now.
 fn own_records(session: &Session, now: Vec<super::TeamMember>) -> Vec<super::TeamMember> {
+    if !session.config().learner.team.active() {
+        // No gold episodes: nothing to lag, and no second pass over the answers.
+        return now;
+    }
     let answers: Vec<&super::Event> = session.answers().collect();
     let before = &answers[..answers.len().saturating_sub(GOLD_LAG)];
     let then = super::team_of(session.config(), before);

@@ -3,7 +3,9 @@
 //! a later rollout (and says so), and a run with it is deterministic.
 
 use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
-use feedtta::learn::memory::{Memory, PER_HOUSE, SAME_START, STOP_GAIN};
+use feedtta::learn::memory::{
+    Memory, PER_HOUSE, ROUTE_ELSEWHERE, SAME_START, STOP_GAIN, route_reach,
+};
 use feedtta::learn::online::{Label, Online};
 use feedtta::learn::pretrain::{PretrainConfig, pretrain};
 use feedtta::learn::{LearnerConfig, LearnerSettings, LearnerState};
@@ -166,6 +168,73 @@ fn a_remembered_route_from_the_same_start_outranks_the_same_words() {
     assert_eq!(r.cues[0].success, 1.0);
     assert_eq!(r.cues[0].stop, 1.0);
     assert!(!r.cues[0].source.same_start);
+}
+
+/// A held-out route is a new path, so nothing remembered started where it does and ended
+/// where it should; but another start's remembered route that ended at a walked distance
+/// from this start that a route can have (the training routes' reach) counts, by its last
+/// words: not when it ended nearer or farther, not off the walked places, and never above
+/// a route remembered from this start.
+#[test]
+fn a_remembered_route_from_another_start_counts_where_a_route_can_end() {
+    let w = world();
+    let split = Split::ValUnseen;
+    let (near, far) = route_reach(w).expect("the synthetic world has training routes");
+    assert!(0.0 < near && near < far, "{near} {far}");
+    // A route instruction whose start has a neighbour and a viewpoint within reach of it.
+    let found = w.tasks(split).into_iter().find_map(|t| {
+        let (ep, scene) = w.episode(split, t);
+        if ep.style != InstructionStyle::StepByStep {
+            return None;
+        }
+        let s = ep.start();
+        let other = scene.graph.neighbours(s).first()?.0;
+        let end = (0..scene.graph.len()).find(|&v| {
+            let d = scene.graph.distance(s, v);
+            d >= near
+                && d <= far
+                && scene
+                    .graph
+                    .shortest_path(s, v)
+                    .is_some_and(|p| !p.contains(&other))
+        })?;
+        Some((t, s, other, scene.graph.shortest_path(s, end)?))
+    });
+    let (a, s, other, route) = found.expect("a route with room for another start");
+    let end = *route.last().unwrap();
+    // Walked from `other` through this start to `end`: the walked length from `s` to `end`
+    // is the graph's shortest, within reach.
+    let walked: Vec<usize> = std::iter::once(other)
+        .chain(route.iter().copied())
+        .collect();
+    let mut m = Memory::default();
+    m.record(w, split, a, 0, Feedback::Success, &walked);
+    let r = m.recall(w, split, a, 3.0);
+    let cue = r.cues.iter().find(|c| c.viewpoint == end).expect("counts");
+    assert_eq!(cue.success, 1.0, "the same words, no start bonus");
+    assert!(cue.success >= ROUTE_ELSEWHERE);
+    assert_eq!(cue.stop, STOP_GAIN * 1.0);
+    assert!(!cue.source.same_start);
+
+    // Stopped at this start (nearer than any route ends): no evidence.
+    let mut m = Memory::default();
+    m.record(w, split, a, 0, Feedback::Success, &[other, s]);
+    assert!(m.recall(w, split, a, 3.0).cues.is_empty());
+
+    // Ended within reach of `s` as the graph goes, but the agent never walked from `s`:
+    // the simulator's graph beyond the walked edges is not read.
+    let mut m = Memory::default();
+    m.record(w, split, a, 0, Feedback::Success, &route[1..]);
+    assert!(m.recall(w, split, a, 3.0).cues.is_empty());
+
+    // A route remembered from this start outranks it: only this start's success speaks.
+    let mut m = Memory::default();
+    m.record(w, split, a, 0, Feedback::Success, &walked);
+    m.record(w, split, a, 1, Feedback::Success, &[s, other]);
+    let r = m.recall(w, split, a, 3.0);
+    assert_eq!(r.cues.len(), 1, "{:?}", r.cues);
+    assert_eq!(r.cues[0].viewpoint, other);
+    assert_eq!(r.cues[0].success, 1.0 + SAME_START);
 }
 
 #[test]

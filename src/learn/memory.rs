@@ -21,9 +21,12 @@
 //! `(Σ_{a∈A} max_b r(a,b) + Σ_{b∈B} max_a r(a,b)) / (|A| + |B|)`: 1 for the same words,
 //! about the share of words they have in common otherwise. That is all for instructions
 //! that name their goal (REVERIE's). Route instructions (R2R's) name the rooms on the way,
-//! so only a remembered episode from the same start counts for them, matched by their last
-//! words ([`ROUTE_TAIL`], from [`ROUTE_RELEVANT`]), with [`SAME_START`] added, and its
-//! evidence about stopping weighs [`STOP_GAIN`] times. A remembered episode
+//! so they are matched by their last words ([`ROUTE_TAIL`]), where they say where the route
+//! ends, and only two kinds of remembered episode count for them: one from the same start
+//! (from [`ROUTE_RELEVANT`], with [`SAME_START`] added), and one from another start that
+//! stopped where a route from this start can end, a walked length from it within the
+//! training routes' [`ROUTE_REACH`] (from [`ROUTE_ELSEWHERE`]); their evidence about
+//! stopping weighs [`STOP_GAIN`] times. A remembered episode
 //! counts from [`RELEVANT`] up (below it, it only contributes its walked edges), and a
 //! success only within [`MARGIN`] of the best-matching one. Both were chosen on REVERIE
 //! val_seen streams (relevance 0.2 against 0.1–0.5; an inverse-document-frequency
@@ -37,12 +40,12 @@
 //! ([`Memory::recall`]) changes nothing, which is what held-out scoring relies on.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use super::{LearnError, LearnerState, take};
 use crate::oracle::Feedback;
 use crate::policy::Encoders;
-use crate::policy::recall::{Cue, Recall, Source};
+use crate::policy::recall::{Cue, Recall, Source, walked_distances};
 use crate::world::lexicon::Concept;
 use crate::world::{InstructionStyle, Lexicon, Scene, Split, TaskRef, Vp, World};
 
@@ -96,6 +99,28 @@ pub const ROUTE_RELEVANT: f32 = 0.3;
 /// 14 of 60 episodes at 1, 39 at 3 and 50 at 5 (23 without memory). Chosen on R2R val_seen
 /// streams (5 against 1 and 3). Word evidence keeps a gain of 1 (REVERIE's choice).
 pub const STOP_GAIN: f32 = 5.0;
+
+/// Relevance of the last words ([`ROUTE_TAIL`]) from which a remembered route from *another*
+/// start counts, when it stopped within [`ROUTE_REACH`] of this start along walked edges.
+/// A held-out route is a new path, so no remembered episode started and ended where it
+/// does; but a house's routes end at a few places again and again (on R2R train, with 20 %
+/// of the paths held out, 92–94 % of held-out goals lie within 3 m of a stream path's end,
+/// counted from the data files), and a route's last words say which ("… wait by the
+/// bathroom door"). Weaker than the same start's evidence, which outranks it
+/// ([`SAME_START`]). Chosen as [`ROUTE_RELEVANT`] was,
+/// on R2R *train* streams (memory without updates, the graph policy, seeds 1 and 2), by its
+/// rule (the largest stream gain that loses at most 2 points of held-out SR): without it
+/// +5.75 / −1.43 and +5.88 / −1.85; from 0.5 +8.20 / −2.78 (seed 1); from 0.6 +8.09 / −0.71
+/// and +7.38 / −0.68; from 0.7 +7.10 / +0.25 and +6.62 / −1.03. On synth:7 seeds 1–3
+/// (FeedTTA with memory) held-out Δ SR was +11.67 without it and +15.00, +13.06 and +12.57
+/// from 0.5, 0.6 and 0.7. [`ROUTE_REACH`] was not varied.
+pub const ROUTE_ELSEWHERE: f32 = 0.6;
+
+/// The walked lengths from this start at which another start's remembered stop may be a
+/// route's end, as quantiles of the lengths of the world's *training* routes (the routes
+/// the policy learned from, never this split's): a route ends neither where it starts nor
+/// across the house. On R2R train the 10th and 95th percentiles are 6.1 m and 15.8 m.
+pub const ROUTE_REACH: (f64, f64) = (0.10, 0.95);
 
 /// Remembered successes offered as options beyond the graph policy's frontier, at most
 /// (the strongest).
@@ -229,6 +254,9 @@ fn edges_of(path: &[Vp]) -> Vec<(Vp, Vp)> {
 #[derive(Debug, Clone, Default)]
 pub struct Memory {
     houses: BTreeMap<usize, House>,
+    /// [`ROUTE_REACH`] in metres for the world read (`None` without training routes):
+    /// derived from the world once, not state.
+    reach: OnceLock<Option<(f64, f64)>>,
 }
 
 /// Two memories are equal when they remember the same episodes (what is derived follows).
@@ -349,10 +377,25 @@ impl Memory {
         // (see SAME_START). So a route's evidence all comes from its start, and a goal's
         // never does.
         let words_pick_stops = ep.style == InstructionStyle::GoalOriented;
-        let same_start = !words_pick_stops;
+        let route = !words_pick_stops;
+        // Where another start's remembered stops may end this route: walked lengths from
+        // this start, within the training routes' reach (none off the walked places).
+        let reach = self.reach.get_or_init(|| route_reach(world));
+        let from_start = match (route, reach) {
+            (true, Some((_, far))) => walked_distances(&derived.walked, start, *far),
+            _ => BTreeMap::new(),
+        };
         for (r, theirs) in house.episodes.iter().zip(&derived.words) {
-            if same_start && r.path.first() != Some(&start) {
-                continue;
+            let here = r.path.first() == Some(&start);
+            if route && !here {
+                let within = reach.is_some_and(|(near, far)| {
+                    from_start
+                        .get(&r.stop())
+                        .is_some_and(|&d| d >= near && d <= far)
+                });
+                if !within {
+                    continue;
+                }
             }
             for &id in theirs {
                 let slot = &mut rows[id as usize];
@@ -362,11 +405,13 @@ impl Memory {
                 }
             }
             let (mut rho, word) = relevance(words.len(), theirs, &rows);
-            if same_start {
+            if route && here {
                 if rho < ROUTE_RELEVANT {
                     continue;
                 }
                 rho += SAME_START;
+            } else if route && rho < ROUTE_ELSEWHERE {
+                continue;
             }
             if rho < RELEVANT {
                 continue;
@@ -382,7 +427,7 @@ impl Memory {
                     index: r.index,
                     success,
                     word: word.clone(),
-                    same_start,
+                    same_start: route && here,
                 },
             });
             let (mine, other) = if success {
@@ -397,7 +442,7 @@ impl Memory {
                         index: r.index,
                         success,
                         word,
-                        same_start,
+                        same_start: route && here,
                     };
                 }
                 if success {
@@ -416,7 +461,7 @@ impl Memory {
             }
         }
         cues.retain(|_, c| c.success > 0.0 || c.fail > 0.0);
-        let gain = if same_start { STOP_GAIN } else { 1.0 };
+        let gain = if route { STOP_GAIN } else { 1.0 };
         for c in cues.values_mut() {
             // Each side weighed, then the difference: the tables in docs/results.md are
             // this rounding's.
@@ -503,6 +548,24 @@ impl Memory {
         self.houses = houses;
         Ok(())
     }
+}
+
+/// [`ROUTE_REACH`] in metres: the quantiles of the walked lengths of the world's training
+/// route instructions' reference paths; `None` when it has none (then only a route's own
+/// start brings a remembered stop back).
+pub fn route_reach(world: &World) -> Option<(f64, f64)> {
+    let mut lengths: Vec<f64> = world
+        .episodes(Split::Train)
+        .iter()
+        .filter(|e| e.style == InstructionStyle::StepByStep)
+        .filter_map(|e| world.scenes[e.scene].graph.path_length(&e.path))
+        .collect();
+    if lengths.is_empty() {
+        return None;
+    }
+    lengths.sort_by(f64::total_cmp);
+    let at = |q: f64| lengths[((lengths.len() - 1) as f64 * q).round() as usize];
+    Some((at(ROUTE_REACH.0), at(ROUTE_REACH.1)))
 }
 
 /// The object words instruction `k` of `ep` is matched by: all of them for an instruction

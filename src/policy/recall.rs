@@ -39,7 +39,8 @@ pub struct Cue {
     pub fail: f32,
     /// The evidence about stopping here: `success − fail`, weighed
     /// [`crate::learn::memory::STOP_GAIN`] times for a route instruction (whose evidence
-    /// all comes from this episode's start).
+    /// comes from this episode's start, or from routes that ended within a route's reach
+    /// of it).
     pub stop: f32,
     /// The remembered episode behind the stronger of the two, as a person saw it.
     pub source: Source,
@@ -163,24 +164,35 @@ impl Recall {
     /// Walked distances to `target` from every walked viewpoint that reaches it (Dijkstra
     /// over the walked edges only).
     pub fn distances_to(&self, target: Vp) -> BTreeMap<Vp, f64> {
-        let mut dist = BTreeMap::new();
-        dist.insert(target, 0.0);
-        let mut heap = BinaryHeap::new();
-        heap.push(Queued(0.0, target));
-        while let Some(Queued(d, v)) = heap.pop() {
-            if dist.get(&v).is_some_and(|&best| d > best) {
-                continue;
-            }
-            for &(nb, w) in self.walked_from(v) {
-                let len = d + w;
-                if dist.get(&nb).is_none_or(|&best| len < best) {
-                    dist.insert(nb, len);
-                    heap.push(Queued(len, nb));
-                }
+        walked_distances(&self.walked, target, f64::INFINITY)
+    }
+}
+
+/// Walked distances from `from` to every walked viewpoint within `limit` of it (Dijkstra
+/// over the walked edges only; walked edges are undirected, so these are distances *to*
+/// `from` too).
+pub fn walked_distances(
+    walked: &BTreeMap<Vp, Vec<(Vp, f64)>>,
+    from: Vp,
+    limit: f64,
+) -> BTreeMap<Vp, f64> {
+    let mut dist = BTreeMap::new();
+    dist.insert(from, 0.0);
+    let mut heap = BinaryHeap::new();
+    heap.push(Queued(0.0, from));
+    while let Some(Queued(d, v)) = heap.pop() {
+        if dist.get(&v).is_some_and(|&best| d > best) {
+            continue;
+        }
+        for &(nb, w) in walked.get(&v).map_or(&[][..], Vec::as_slice) {
+            let len = d + w;
+            if len <= limit && dist.get(&nb).is_none_or(|&best| len < best) {
+                dist.insert(nb, len);
+                heap.push(Queued(len, nb));
             }
         }
-        dist
     }
+    dist
 }
 
 /// The walked way to a remembered success ([`Recall::toward`]).

@@ -161,12 +161,23 @@ fn bench_update(
 /// One stream episode as `adapt --places on --memory on` plays it (recall from the house's
 /// memory, rollout, judging, FeedTTA update, remembering), after 1,200 labelled episodes
 /// of the same stream, so the houses' memories are at their cap of 256. On REVERIE
-/// val_unseen with `FEEDTTA_DATA`, else synth:7.
+/// val_unseen (goal instructions) and R2R val_unseen (route instructions, whose recall also
+/// walks the house's walked graph from the start) with `FEEDTTA_DATA`, else synth:7 (both
+/// kinds).
 fn memory_benches(c: &mut Criterion) {
+    let (spec, world, model, params) = graph_policy();
+    memory_bench(c, &spec, &world, model.clone(), params.clone());
+    if let Ok(d) = std::env::var("FEEDTTA_DATA") {
+        let spec = format!("r2r:{d}/r2r");
+        let world = World::from_spec(&spec).unwrap();
+        memory_bench(c, &spec, &world, model, params);
+    }
+}
+
+fn memory_bench(c: &mut Criterion, spec: &str, world: &World, model: Model, params: Vec<f32>) {
     use feedtta::learn::LearnerSettings;
     use feedtta::learn::online::{Label, Online};
     use feedtta::oracle::Verdict;
-    let (spec, world, model, params) = graph_policy();
     let agent = Agent::new(model, world.lexicon.clone(), DEFAULT_STEP_CAP);
     let config = LearnerSettings {
         memory: Some("on".into()),
@@ -182,8 +193,8 @@ fn memory_benches(c: &mut Criterion) {
     let mut i = 0;
     let mut step = |online: &mut Online| {
         let task = tasks[i % tasks.len()];
-        let played = online.play(&world, split, task, i);
-        let judged = online.judge(&world, split, task, &played.rollout, 1);
+        let played = online.play(world, split, task, i);
+        let judged = online.judge(world, split, task, &played.rollout, 1);
         let truth = Verdict::of(&played.score);
         let f = if truth.success {
             Feedback::Success
@@ -192,7 +203,7 @@ fn memory_benches(c: &mut Criterion) {
         };
         let label = Label::Asked(Some(f));
         online.learn(
-            &world,
+            world,
             split,
             task,
             i,

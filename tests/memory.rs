@@ -173,8 +173,8 @@ fn a_remembered_route_from_the_same_start_outranks_the_same_words() {
 /// A held-out route is a new path, so nothing remembered started where it does and ended
 /// where it should; but another start's remembered route that ended at a walked distance
 /// from this start that a route can have (the training routes' reach) counts, by its last
-/// words: not when it ended nearer or farther, not off the walked places, and never above
-/// a route remembered from this start.
+/// words: not when it ended nearer than routes end, not off the walked places, and never
+/// above a route remembered from this start.
 #[test]
 fn a_remembered_route_from_another_start_counts_where_a_route_can_end() {
     let w = world();

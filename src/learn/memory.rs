@@ -107,9 +107,9 @@ pub const STOP_GAIN: f32 = 5.0;
 /// of the paths held out, 92–94 % of held-out goals lie within 3 m of a stream path's end,
 /// counted from the data files), and a route's last words say which ("… wait by the
 /// bathroom door"). Weaker than the same start's evidence, which outranks it
-/// ([`SAME_START`]). Chosen as [`ROUTE_RELEVANT`] was,
-/// on R2R *train* streams (memory without updates, the graph policy, seeds 1 and 2), by its
-/// rule (the largest stream gain that loses at most 2 points of held-out SR): without it
+/// ([`SAME_START`]). Chosen as [`ROUTE_RELEVANT`] was, on R2R *train* streams (memory
+/// without updates, the graph policy, seeds 1 and 2), by its rule (the largest stream gain
+/// that loses at most 2 points of held-out SR): without it
 /// +5.75 / −1.43 and +5.88 / −1.85; from 0.5 +8.20 / −2.78 (seed 1); from 0.6 +8.09 / −0.71
 /// and +7.38 / −0.68; from 0.7 +7.10 / +0.25 and +6.62 / −1.03. On synth:7 seeds 1–3
 /// (FeedTTA with memory) held-out Δ SR was +11.67 without it and +15.00, +13.06 and +12.57
@@ -373,9 +373,9 @@ impl Memory {
         let mut cues: BTreeMap<Vp, Cue> = BTreeMap::new();
         let start = ep.start();
         // Route instructions name the rooms on the way, which many routes in a house share,
-        // not the goal: their words alone do not pick a remembered stop, but the start does
-        // (see SAME_START). So a route's evidence all comes from its start, and a goal's
-        // never does.
+        // not the goal: their words alone do not pick a remembered stop. A route's evidence
+        // comes from its own start (SAME_START) or from a stop where a route from it can
+        // end (ROUTE_ELSEWHERE); a goal's never depends on the start.
         let words_pick_stops = ep.style == InstructionStyle::GoalOriented;
         let route = !words_pick_stops;
         // Where another start's remembered stops may end this route: walked lengths from

@@ -109,11 +109,11 @@ pub const STOP_GAIN: f32 = 5.0;
 /// bathroom door"). Weaker than the same start's evidence, which outranks it
 /// ([`SAME_START`]). Chosen as [`ROUTE_RELEVANT`] was, on R2R *train* streams (memory
 /// without updates, the graph policy, seeds 1 and 2), by its rule (the largest stream gain
-/// that loses at most 2 points of held-out SR): without it
-/// +5.75 / −1.43 and +5.88 / −1.85; from 0.5 +8.20 / −2.78 (seed 1); from 0.6 +8.09 / −0.71
-/// and +7.38 / −0.68; from 0.7 +7.10 / +0.25 and +6.62 / −1.03. On synth:7 seeds 1–3
-/// (FeedTTA with memory) held-out Δ SR was +11.67 without it and +15.00, +13.06 and +12.57
-/// from 0.5, 0.6 and 0.7. [`ROUTE_REACH`] was not varied.
+/// that loses at most 2 points of held-out SR): without it +5.75 / −1.43 and +5.88 /
+/// −1.85; from 0.5 +8.20 / −2.78 (seed 1); from 0.6 +8.09 / −0.71 and +7.38 / −0.68; from
+/// 0.7 +7.10 / +0.25 and +6.62 / −1.03. On synth:7 seeds 1–3 (FeedTTA with memory)
+/// held-out Δ SR was +11.67 without it and +15.00, +13.06 and +12.57 from 0.5, 0.6 and
+/// 0.7. [`ROUTE_REACH`] was not varied.
 pub const ROUTE_ELSEWHERE: f32 = 0.6;
 
 /// The walked lengths from this start at which another start's remembered stop may be a

@@ -1158,14 +1158,22 @@ impl Session {
     /// The votes given to the pending episode so far (the votes at the log's end, less any
     /// undone), each with its annotator, oldest first.
     pub fn pending_votes(&self) -> Vec<Vote> {
+        self.pending_vote_events()
+            .into_iter()
+            .map(|e| Vote {
+                feedback: e.vote.as_ref().and_then(|v| v.feedback),
+                annotator: e.annotator.clone(),
+            })
+            .collect()
+    }
+
+    /// The events of [`Session::pending_votes`].
+    fn pending_vote_events(&self) -> Vec<&Event> {
         let mut undone = Vec::new();
         let mut votes = Vec::new();
         for e in self.events.iter().rev() {
             match (e.action, e.undone) {
-                (Action::Vote, _) if !undone.contains(&e.seq) => votes.push(Vote {
-                    feedback: e.vote.as_ref().and_then(|v| v.feedback),
-                    annotator: e.annotator.clone(),
-                }),
+                (Action::Vote, _) if !undone.contains(&e.seq) => votes.push(e),
                 (Action::Vote, _) => {}
                 (Action::Undo, Some(u)) if is_action(&self.events, u, Action::Vote) => {
                     undone.push(u)
@@ -1268,10 +1276,12 @@ impl Session {
     }
 
     /// `annotator`'s latest answer in effect (a person's: the predictor's never count).
+    /// Searched from the newest: every answer asks this of its annotator, whose latest is
+    /// usually near the top.
     fn latest_answer_of(&self, annotator: &str) -> Option<&Event> {
         self.answers()
-            .filter(|e| e.annotator.as_deref() == Some(annotator) && !e.is_auto())
-            .last()
+            .rev()
+            .find(|e| e.annotator.as_deref() == Some(annotator) && !e.is_auto())
     }
 
     /// Whether `annotator`'s answers are retracted now: their latest answer in effect is
@@ -1303,16 +1313,13 @@ impl Session {
         self.check_seq("undo", seq)?;
         // With several people per episode: undo takes back the issuer's own vote on the
         // pending episode; while others' votes wait there, nothing earlier is undone.
-        let votes = self.pending_votes();
+        let votes = self.pending_vote_events();
         if !votes.is_empty() {
             let who = annotator.clone().unwrap_or_else(|| UNNAMED.to_string());
-            let mine = self.events.iter().rev().find(|e| {
-                e.action == Action::Vote
-                    && e.annotator.as_deref() == Some(who.as_str())
-                    && !self.events.iter().any(|u| u.undone == Some(e.seq))
-            });
-            let Some(v) =
-                mine.filter(|_| votes.iter().any(|v| v.annotator.as_deref() == Some(&who)))
+            // A person votes once per episode, so theirs is the one among the pending votes.
+            let Some(v) = votes
+                .iter()
+                .find(|e| e.annotator.as_deref() == Some(who.as_str()))
             else {
                 return Err(SessionError::BadSetting(format!(
                     "others have answered the pending episode; {who} can undo only their own answer"
@@ -1449,7 +1456,7 @@ impl Session {
     }
 
     /// The answers in effect, in stream order.
-    pub fn answers(&self) -> impl Iterator<Item = &Event> + '_ {
+    pub fn answers(&self) -> impl DoubleEndedIterator<Item = &Event> + '_ {
         self.stack.iter().map(|s| s.of(&self.events))
     }
 

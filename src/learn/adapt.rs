@@ -14,11 +14,11 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::agreement::{Item, Merge, PairKappa, dawid_skene, kappas, merge_last};
+use super::agreement::{Merge, PairKappa};
 use super::health::Observed;
 use super::online::{Label, Online, Played, rng};
 use super::predictor::PredictorQuality;
-use super::team::MERGED;
+use super::sim_team::SimTeam;
 use super::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
@@ -277,57 +277,6 @@ pub struct OverlapReport {
     pub estimated_accuracy: Vec<f64>,
 }
 
-/// What an `--overlap` run gathers as it goes.
-#[derive(Debug, Default)]
-struct OverlapTally {
-    items: Vec<Item>,
-    right: usize,
-    labelled: usize,
-    no_label: usize,
-}
-
-impl OverlapTally {
-    /// Merges one episode's votes (`item`, with the member weights now) and tallies them.
-    fn push(
-        &mut self,
-        item: Item,
-        truth: bool,
-        merge: Merge,
-        weights: &[f32],
-        members: usize,
-    ) -> Option<Feedback> {
-        self.items.push(item);
-        let merged = merge_last(&self.items, merge, weights, members);
-        match merged {
-            Some(f) => {
-                self.labelled += 1;
-                self.right += usize::from(bool::from(f) == truth);
-            }
-            None => self.no_label += 1,
-        }
-        merged
-    }
-
-    fn report(&self, config: &AdaptConfig, members: &[crate::oracle::Member]) -> OverlapReport {
-        let name = |k: usize| members.get(k).map_or(String::new(), |m| m.0.clone());
-        let (pairs, fleiss_kappa) = kappas(&self.items, config.learner.team.overlap, name);
-        OverlapReport {
-            k: config.learner.team.overlap,
-            merge: config.learner.team.merge,
-            items: self.items.len(),
-            merged_accuracy: (self.labelled > 0)
-                .then(|| 100.0 * self.right as f64 / self.labelled as f64),
-            no_label: self.no_label,
-            pairs,
-            fleiss_kappa,
-            estimated_accuracy: match config.learner.team.merge {
-                Merge::DawidSkene => dawid_skene(&self.items, members.len()).1,
-                Merge::Majority => Vec::new(),
-            },
-        }
-    }
-}
-
 /// The memory's size after a stream.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MemorySize {
@@ -459,36 +408,6 @@ pub struct AdaptStep<'a> {
     pub weight_l1: f64,
 }
 
-/// The team as the learner weighed it, with each member's true accuracy beside it.
-fn annotator_reports(
-    members: &[crate::oracle::Member],
-    team: &super::team::Team,
-    answers: &[(usize, Feedback, bool)],
-) -> Vec<AnnotatorReport> {
-    members
-        .iter()
-        .enumerate()
-        .map(|(k, (name, _))| {
-            let known = team.get(name).copied().unwrap_or_default();
-            let theirs: Vec<bool> = answers
-                .iter()
-                .filter(|a| a.0 == k)
-                .map(|&(_, f, truth)| bool::from(f) == truth)
-                .collect();
-            AnnotatorReport {
-                name: name.clone(),
-                labels: known.labels.max(theirs.len()),
-                gold_answers: known.gold_right + known.gold_wrong,
-                gold_accuracy: known.gold_accuracy(),
-                weight: known.weight(),
-                quarantined_at: known.quarantined_at,
-                accuracy: (!theirs.is_empty())
-                    .then(|| theirs.iter().filter(|&&r| r).count() as f64 / theirs.len() as f64),
-            }
-        })
-        .collect()
-}
-
 /// Runs the stream. `config_record` is copied into the report verbatim.
 pub fn run_adapt(
     world: &World,
@@ -533,10 +452,7 @@ pub fn run_adapt_observed(
         config.episodes,
     );
     let total: usize = plan.segments.iter().map(|(s, _)| s.len()).sum();
-    // One oracle keeps its seed of old; a team's members each get their own.
-    let mut members = config.oracle.members(config.seed ^ 0x04ac_1e00)?;
-    let team = matches!(config.oracle, OracleSpec::Team { .. }) || config.learner.team.active();
-    let mut turn = 0;
+    let mut team = SimTeam::new(config)?;
     let mut online = Online::new(
         agent.clone(),
         base_params.to_vec(),
@@ -558,9 +474,6 @@ pub fn run_adapt_observed(
     let (mut rollout_us, mut update_us) = (Vec::new(), Vec::new());
 
     let mut guesses: Vec<(f32, bool)> = Vec::new();
-    // Every answer a team member gave (member, answer, truth): their true accuracy.
-    let mut answers: Vec<(usize, Feedback, bool)> = Vec::new();
-    let mut overlap = OverlapTally::default();
     let mut health = HealthReport::default();
     let mut index = 0;
     let mut last_params = base_params.to_vec();
@@ -585,54 +498,20 @@ pub fn run_adapt_observed(
                 heading: end.map_or(ep.heading, |p| p.1),
             };
             let judged = online.judge(world, split, task, &rollout, total - index);
-            // The asked episodes go round the team, passing a quarantined member by (as a
-            // team's queue stops giving them work), K members each with `--overlap K`; a gold
-            // one is put to everyone.
-            let n = members.len();
-            let quarantined = |k: usize| {
-                online
-                    .team()
-                    .get(&members[k].0)
-                    .is_some_and(|a| a.quarantined_at.is_some())
-            };
-            let mut assigned: Vec<usize> = (0..n)
-                .map(|k| (turn + k) % n)
-                .filter(|&k| !quarantined(k))
-                .take(config.learner.team.overlap.max(1))
-                .collect();
-            if assigned.is_empty() {
-                assigned.push(turn % n);
-            }
-            let by = assigned[0];
             // Gold whether asked or not (the alarm reads every gold outcome); answered only
             // when asked.
             let gold_episode = online.is_gold(index);
-            let gold = judged.ask && gold_episode;
-            let mut votes: Vec<(usize, Feedback)> = Vec::new();
-            if judged.ask {
-                turn = assigned[assigned.len() - 1] + 1;
-                for &k in &assigned {
-                    if let Some(f) = members[k].1.judge_seen(index, total, truth, &seen)? {
-                        votes.push((k, f));
-                    }
-                }
-            }
-            let merged = assigned.len() > 1;
-            let feedback = match merged {
-                false => votes.first().map(|v| v.1),
-                true => {
-                    let weights: Vec<f32> = members
-                        .iter()
-                        .map(|(m, _)| online.team().get(m).map_or(1.0, |a| a.weight()))
-                        .collect();
-                    let item = Item {
-                        votes: votes.iter().map(|&(k, f)| (k, bool::from(f))).collect(),
-                        gold: gold.then_some(truth.success),
-                    };
-                    let merge = config.learner.team.merge;
-                    overlap.push(item, truth.success, merge, &weights, n)
-                }
-            };
+            let answers = team.ask(
+                &online,
+                &config.learner.team,
+                judged.ask,
+                judged.ask && gold_episode,
+                index,
+                total,
+                truth,
+                &seen,
+            )?;
+            let feedback = answers.feedback;
             let t2 = std::time::Instant::now();
             let label = if judged.ask {
                 Label::Asked(feedback)
@@ -640,10 +519,7 @@ pub fn run_adapt_observed(
                 Label::NotAsked
             };
             let labelled = online.predictor_labels() > 0;
-            let name = match merged {
-                false => team.then(|| members[by].0.clone()),
-                true => Some(MERGED.to_string()),
-            };
+            let name = team.learner_name(&answers);
             let learned = online.learn(
                 world,
                 split,
@@ -661,24 +537,7 @@ pub fn run_adapt_observed(
                 let window = online.health().window_sr(&config.learner.team);
                 health.push(index, observed, window);
             }
-            if merged {
-                for &(k, f) in &votes {
-                    online.count_answer(&members[k].0, f, gold.then_some(truth));
-                }
-            }
-            if gold {
-                for (k, (other, oracle)) in members.iter_mut().enumerate() {
-                    if !assigned.contains(&k)
-                        && let Some(f) = oracle.judge_seen(index, total, truth, &seen)?
-                    {
-                        online.count_answer(other, f, Some(truth));
-                        answers.push((k, f, truth.success));
-                    }
-                }
-            }
-            if team {
-                answers.extend(votes.iter().map(|&(k, f)| (k, f, truth.success)));
-            }
+            team.after_learning(&mut online, &answers, index, total, truth, &seen)?;
             let stats: UpdateStats = learned.stats;
             let t3 = std::time::Instant::now();
             if labelled {
@@ -731,24 +590,9 @@ pub fn run_adapt_observed(
                 asked: judged.ask,
                 guess: judged.guess,
                 self_label: (!judged.ask).then_some(learned.feedback).flatten(),
-                annotator: match merged {
-                    false => name.filter(|_| judged.ask),
-                    true => Some(
-                        votes
-                            .iter()
-                            .map(|&(k, _)| members[k].0.as_str())
-                            .collect::<Vec<_>>()
-                            .join("+"),
-                    ),
-                },
-                gold,
-                votes: match merged {
-                    false => Vec::new(),
-                    true => votes
-                        .iter()
-                        .map(|&(k, f)| (members[k].0.clone(), f))
-                        .collect(),
-                },
+                annotator: team.annotator(&answers, judged.ask),
+                gold: answers.gold,
+                votes: team.votes(&answers),
             });
             scores.push(score);
             base_scores.push(base.score);
@@ -826,23 +670,11 @@ pub fn run_adapt_observed(
                 state_values: state.values().map(Vec::len).sum(),
             }
         }),
-        overlap: config
-            .learner
-            .team
-            .overlapping()
-            .then(|| overlap.report(config, &members)),
+        overlap: team.overlap(&config.learner.team),
         health: config.learner.team.active().then_some(health),
-        annotators: if team {
-            annotator_reports(&members, online.team(), &answers)
-        } else {
-            Vec::new()
-        },
+        annotators: team.annotators(&online),
         oracle_quality: OracleQuality {
-            oracle: if members.len() == 1 {
-                members[0].1.name()
-            } else {
-                config.oracle.to_string()
-            },
+            oracle: team.oracle_name(&config.oracle),
             agreement: crate::metrics::Agreement::of(
                 records
                     .iter()
@@ -850,14 +682,7 @@ pub fn run_adapt_observed(
             ),
             episodes: records.len(),
             no_feedback: records.iter().filter(|r| r.feedback.is_none()).count(),
-            stats: members
-                .iter()
-                .map(|(_, o)| o.stats())
-                .fold(OracleStats::default(), |a, b| OracleStats {
-                    calls: a.calls + b.calls,
-                    cached: a.cached + b.cached,
-                    invalid_answers: a.invalid_answers + b.invalid_answers,
-                }),
+            stats: team.stats(),
         },
         labels_used: online.labels_used(),
         predictor: PredictorQuality::of(&guesses),

@@ -24,6 +24,7 @@ pub mod query;
 pub mod reuse;
 pub mod settings;
 pub mod sgr;
+mod sim_team;
 pub mod team;
 mod tent;
 

@@ -1,6 +1,8 @@
 //! The JSON API: sessions listed and created, a session's state, answers (feedback, skip,
 //! undo), metrics, curves and exports.
 
+use std::sync::Arc;
+
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, Query, State};
@@ -13,7 +15,7 @@ use super::form::{CreateRequest, create};
 use super::listing::{files, listing};
 use super::{ApiError, Shared, blocking, live};
 use crate::oracle::Feedback;
-use crate::session::{Applied, Request, View};
+use crate::session::{Applied, Request, View, Worker};
 use crate::session::{Command, EpisodeRef, ExportFormat, export};
 
 pub async fn api_sessions_list(
@@ -34,7 +36,7 @@ pub async fn api_sessions_list(
     Ok(Json(json!({ "sessions": sessions })))
 }
 
-fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
+pub(super) fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
     body.map(|Json(b)| b)
         .map_err(|e| ApiError::new(e.status(), e.body_text()))
 }
@@ -136,23 +138,36 @@ pub(super) fn check_text(what: &str, v: &Option<String>) -> Result<(), ApiError>
     }
 }
 
+/// Applies `command` to session `name`: what every request that changes a session goes
+/// through. Its warnings go to the server's console.
+pub(super) async fn apply(
+    state: &Shared,
+    name: &str,
+    command: Command,
+    client: Option<String>,
+) -> Result<(Arc<Worker>, Applied), ApiError> {
+    let live = live(state, name).await?;
+    let applied = live.submit(Request { command, client }).await?;
+    // Problems that lost nothing (a checkpoint not written): the server's console is where
+    // its operator looks.
+    for w in &applied.warnings {
+        eprintln!("session {name}: {w}");
+    }
+    Ok((live, applied))
+}
+
 async fn submit(
     state: &Shared,
     name: &str,
     command: Command,
     client: Option<String>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
-    let live = live(state, name).await?;
-    let Applied {
-        event,
-        repeated,
-        warnings,
-    } = live.submit(Request { command, client }).await?;
-    // Problems that lost nothing (a checkpoint not written): the server's console is where
-    // its operator looks.
-    for w in warnings {
-        eprintln!("session {name}: {w}");
-    }
+    let (
+        live,
+        Applied {
+            event, repeated, ..
+        },
+    ) = apply(state, name, command, client).await?;
     let view = live.snapshot().view;
     Ok(Json(json!({
         "event": { "seq": event.seq, "action": event.action, "episode_id": event.episode_id,

@@ -11,11 +11,11 @@ use axum::response::{IntoResponse, Redirect, Response};
 use serde::Deserialize;
 use serde_json::json;
 
-use super::api::check_text;
+use super::api::{apply, check_text, json_body};
 use super::hub::HubError;
 use super::pages::cookie_annotator;
-use super::{ApiError, Shared, blocking, live};
-use crate::session::{Applied, Command, Request, Session, SessionError};
+use super::{ApiError, Shared, blocking};
+use crate::session::{Applied, Command, Session, SessionError};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -47,13 +47,7 @@ async fn revert(state: &Shared, name: &str, b: RevertBody) -> Result<Applied, Ap
         to: b.to,
         annotator: b.annotator.or(Some("web".into())),
     };
-    let live = live(state, name).await?;
-    Ok(live
-        .submit(Request {
-            command,
-            client: b.client,
-        })
-        .await?)
+    Ok(apply(state, name, command, b.client).await?.1)
 }
 
 /// A new session from the first `at` events of `name`'s log; the source is only read.
@@ -82,9 +76,7 @@ pub async fn api_revert_create(
     Path(name): Path<String>,
     body: Result<Json<RevertBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
-    let b = body
-        .map(|Json(b)| b)
-        .map_err(|e| ApiError::new(e.status(), e.body_text()))?;
+    let b = json_body(body)?;
     let a = revert(&state, &name, b).await?;
     Ok(Json(json!({
         "event": { "seq": a.event.seq, "action": a.event.action, "undone": a.event.undone,
@@ -98,9 +90,7 @@ pub async fn api_branch_create(
     Path(name): Path<String>,
     body: Result<Json<BranchBody>, JsonRejection>,
 ) -> Result<Response, ApiError> {
-    let b = body
-        .map(|Json(b)| b)
-        .map_err(|e| ApiError::new(e.status(), e.body_text()))?;
+    let b = json_body(body)?;
     let at = b.at;
     let new = branch(&state, &name, b).await?;
     Ok((
@@ -168,13 +158,7 @@ async fn resume(state: &Shared, name: &str, b: ResumeBody) -> Result<Applied, Ap
         seq: b.seq,
         annotator: b.annotator.or(Some("web".into())),
     };
-    let live = live(state, name).await?;
-    Ok(live
-        .submit(Request {
-            command,
-            client: None,
-        })
-        .await?)
+    Ok(apply(state, name, command, None).await?.1)
 }
 
 pub async fn api_resume_create(
@@ -182,9 +166,7 @@ pub async fn api_resume_create(
     Path(name): Path<String>,
     body: Result<Json<ResumeBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
-    let b = body
-        .map(|Json(b)| b)
-        .map_err(|e| ApiError::new(e.status(), e.body_text()))?;
+    let b = json_body(body)?;
     let a = resume(&state, &name, b).await?;
     Ok(Json(json!({
         "event": { "seq": a.event.seq, "action": a.event.action },

@@ -26,6 +26,15 @@ impl From<Feedback> for bool {
 }
 
 impl Feedback {
+    /// How logs, exports and screens name an answer: `success`, `fail`, or `skip` for none.
+    pub fn word(answer: Option<Feedback>) -> &'static str {
+        match answer {
+            Some(Feedback::Success) => "success",
+            Some(Feedback::Fail) => "fail",
+            None => "skip",
+        }
+    }
+
     /// F of Eq. 1.
     pub fn sign(self) -> f32 {
         match self {

@@ -460,11 +460,7 @@ impl Logger {
         }
         let last = e.path.len().saturating_sub(1) as i64;
         self.rec.set_time_sequence("step", last);
-        let label = match e.feedback {
-            Some(Feedback::Success) => "success",
-            Some(Feedback::Fail) => "fail",
-            None => "skip",
-        };
+        let label = Feedback::word(e.feedback);
         let who = e.annotator.as_deref().unwrap_or("oracle");
         let truth = match e.success {
             Some(true) => ", ground truth: success",

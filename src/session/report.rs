@@ -563,10 +563,7 @@ pub fn export(
                     rec.index.to_string(),
                     rec.instr_id.to_string(),
                     rec.scan.to_string(),
-                    match feedback {
-                        Feedback::Success => "success".into(),
-                        Feedback::Fail => "fail".into(),
-                    },
+                    Feedback::word(Some(feedback)).into(),
                     rec.annotator.unwrap_or_default().to_string(),
                     rec.revealed_goal.to_string(),
                     rec.shown_at.clone(),
@@ -586,11 +583,7 @@ pub fn export(
                     rec.votes
                         .iter()
                         .map(|v| {
-                            let said = match v.feedback {
-                                Some(Feedback::Success) => "success",
-                                Some(Feedback::Fail) => "fail",
-                                None => "skip",
-                            };
+                            let said = Feedback::word(v.feedback);
                             format!("{}:{said}", v.annotator.as_deref().unwrap_or_default())
                         })
                         .collect::<Vec<_>>()

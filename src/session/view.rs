@@ -335,10 +335,8 @@ impl HistoryEntry {
     /// `success`, `fail`, `skip`, or `passed` (the predictor's skip).
     pub fn answer(&self) -> &'static str {
         match self.feedback {
-            Some(Feedback::Success) => "success",
-            Some(Feedback::Fail) => "fail",
             None if self.auto => "passed",
-            None => "skip",
+            answer => Feedback::word(answer),
         }
     }
 
@@ -553,11 +551,7 @@ impl View {
                 .unwrap_or_default()
         };
         let events = session.events();
-        let said = |e: &super::Event| match e.record.as_ref().and_then(|r| r.feedback) {
-            Some(Feedback::Success) => "success",
-            Some(Feedback::Fail) => "fail",
-            None => "skip",
-        };
+        let said = |e: &super::Event| Feedback::word(e.record.as_ref().and_then(|r| r.feedback));
         let last_event = events.last().map(|e| {
             let who = |r: &super::Event| r.annotator.clone().unwrap_or("someone".into());
             // What an undo or a relabel changed: whose answer, which, on which episode.

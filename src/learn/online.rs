@@ -477,11 +477,7 @@ impl Online {
             let w = self
                 .team
                 .answer(by.unwrap_or(UNNAMED), correct, agree, &team);
-            weight = if gold && !team.gold_learn {
-                0.0
-            } else {
-                w.weight
-            };
+            weight = if gold && !team.gold_learn { 0.0 } else { w };
         }
         if self.health.frozen() {
             // Frozen by the alarm: every label kept, none applied, until a person resumes.

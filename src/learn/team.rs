@@ -267,15 +267,6 @@ pub struct Team {
     members: BTreeMap<String, Annotator>,
 }
 
-/// What one answer did to its annotator.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Weighed {
-    /// The update's scale (0: not applied).
-    pub weight: f32,
-    /// This answer's gold check brought the annotator into quarantine.
-    pub quarantined_now: bool,
-}
-
 /// The name an unnamed annotator is kept under.
 pub const UNNAMED: &str = "unnamed";
 
@@ -287,10 +278,6 @@ impl Team {
         self.members.get(name)
     }
 
-    pub fn members(&self) -> impl Iterator<Item = (&str, &Annotator)> {
-        self.members.iter().map(|(n, a)| (n.as_str(), a))
-    }
-
     /// Counts one answer by `name`; on a gold episode, `correct` says whether it matched the
     /// known outcome. Returns the weight the answer's update gets, after its gold check (so
     /// the answer that reveals an annotator is already discounted).
@@ -300,10 +287,9 @@ impl Team {
         correct: Option<bool>,
         agree: f32,
         config: &TeamConfig,
-    ) -> Weighed {
+    ) -> f32 {
         let a = self.members.entry(name.to_string()).or_default();
         a.labels += 1;
-        let mut quarantined_now = false;
         match correct {
             Some(true) => a.gold_right += 1,
             Some(false) => a.gold_wrong += 1,
@@ -311,23 +297,8 @@ impl Team {
         }
         if a.quarantined_at.is_none() && a.accuracy_estimate() < config.quarantine_below {
             a.quarantined_at = Some(a.labels);
-            quarantined_now = true;
         }
-        Weighed {
-            weight: a.label_weight(agree),
-            quarantined_now,
-        }
-    }
-
-    /// Lifts `name`'s quarantine (their later answers apply again, weighted by their score).
-    pub fn reapply(&mut self, name: &str) -> bool {
-        match self.members.get_mut(name) {
-            Some(a) if a.quarantined_at.is_some() => {
-                a.quarantined_at = None;
-                true
-            }
-            _ => false,
-        }
+        a.label_weight(agree)
     }
 
     /// Writes the team under `team.<name>` keys: [labels, right, wrong, quarantined at or −1].
@@ -390,25 +361,19 @@ mod tests {
     fn a_wrong_annotator_is_discounted_then_quarantined_and_an_honest_one_is_not() {
         let mut team = Team::default();
         let c = config();
-        assert_eq!(team.answer("ana", None, 0.5, &c).weight, 1.0);
+        assert_eq!(team.answer("ana", None, 0.5, &c), 1.0);
         for _ in 0..5 {
-            assert_eq!(team.answer("ana", Some(true), 0.5, &c).weight, 1.0);
+            assert_eq!(team.answer("ana", Some(true), 0.5, &c), 1.0);
         }
         let first = team.answer("bo", Some(false), 0.5, &c);
-        assert!((first.weight - 1.0 / 3.0).abs() < 1e-6, "{first:?}");
-        assert_eq!(team.answer("bo", Some(false), 0.5, &c).weight, 0.0);
+        assert!((first - 1.0 / 3.0).abs() < 1e-6, "{first:?}");
+        assert_eq!(team.answer("bo", Some(false), 0.5, &c), 0.0);
         assert!(team.get("bo").unwrap().quarantined_at.is_none());
-        let third = team.answer("bo", Some(false), 0.5, &c);
-        assert!(third.quarantined_now && third.weight == 0.0);
+        assert_eq!(team.answer("bo", Some(false), 0.5, &c), 0.0);
         assert_eq!(team.get("bo").unwrap().quarantined_at, Some(3));
-        // Lasting: a right answer later does not lift it, reapply does.
-        assert_eq!(team.answer("bo", Some(true), 0.5, &c).weight, 0.0);
-        assert!(team.reapply("bo"));
-        assert!(!team.reapply("bo"));
-        assert!(
-            team.answer("bo", None, 0.5, &c).weight == 0.0,
-            "p̂ 3/6 → weight 0"
-        );
+        // Lasting: a right answer later does not lift it.
+        assert_eq!(team.answer("bo", Some(true), 0.5, &c), 0.0);
+        assert_eq!(team.get("bo").unwrap().quarantined_at, Some(3));
         assert_eq!(team.get("ana").unwrap().gold_accuracy(), Some(1.0));
     }
 

@@ -1251,6 +1251,16 @@ impl Session {
         self.log(event)
     }
 
+    /// The revert an undo now takes back: the last event, the predictor's answers aside, if
+    /// it is a revert.
+    pub fn undoable_revert(&self) -> Option<&Event> {
+        self.events
+            .iter()
+            .rev()
+            .find(|e| !e.is_auto())
+            .filter(|e| e.action == Action::Revert)
+    }
+
     /// Whether the last event is a resume no answer has taken up yet.
     fn resume_pending(&self) -> bool {
         self.events
@@ -1345,9 +1355,7 @@ impl Session {
             return Ok(at);
         }
         // Right after a revert (the predictor's answers aside), undo takes the revert back.
-        if let Some(r) = self.events.iter().rev().find(|e| !e.is_auto())
-            && r.action == Action::Revert
-        {
+        if let Some(r) = self.undoable_revert() {
             let (r_seq, index, episode_id) = (r.seq, r.index, r.episode_id.clone());
             let path = self.dir.join(EVENTS_FILE);
             let target = effective(&self.events[..r_seq as usize - 1], &path)?;

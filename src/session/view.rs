@@ -617,13 +617,7 @@ impl View {
             pace: Pace::of(session),
             next_seq: session.next_seq(),
             // Undo reverts a person's answer (the predictor's go with it), or a revert.
-            can_undo: person.is_some()
-                || session
-                    .events()
-                    .iter()
-                    .rev()
-                    .find(|e| !e.is_auto())
-                    .is_some_and(|e| e.action == super::Action::Revert),
+            can_undo: person.is_some() || session.undoable_revert().is_some(),
             pending,
             predictor_busy,
             feedback_sr: summary.feedback_sr,

@@ -71,7 +71,7 @@ pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapsh
 
 use crate::eval::ResultEntry;
 use crate::learn::adapt::{Order, plan_stream};
-use crate::learn::online::{Judged, Label, Online, OnlineState, Played};
+use crate::learn::online::{Judged, Label, Learned, Online, OnlineState, Played};
 use crate::learn::team::{MERGED, UNNAMED};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
@@ -147,6 +147,23 @@ struct Given {
     resumed: bool,
     /// The votes a merged label came from (`--overlap K`).
     votes: Vec<Vote>,
+}
+
+/// One answer for [`Session::teach`].
+struct Lesson<'a> {
+    task: TaskRef,
+    index: usize,
+    rollout: &'a Rollout,
+    judged: &'a Judged,
+    label: Label,
+    truth: Verdict,
+    /// The base policy's success on the episode, when known (the alarm compares with it).
+    base: Option<bool>,
+    annotator: Option<&'a str>,
+    /// The votes a merged label came from.
+    votes: &'a [Vote],
+    /// The first answer after a resume.
+    resumed: bool,
 }
 
 /// What [`Session::remake`] changes while making the answers in effect again.
@@ -704,6 +721,35 @@ impl Session {
         self.last_stop
     }
 
+    /// What an answer does to the learner, as [`Session::learned`] applies it and replaying
+    /// the log applies it again: a pending resume taken up, the label learned (a merged one
+    /// weighed as the merge's, not its last voter's), each voter of a merged label counted
+    /// (and scored on gold), and the gold outcome observed for the plasticity alarm (not
+    /// logged: re-executing the answer observes it again).
+    fn teach(online: &mut Online, world: &World, split: Split, l: Lesson<'_>) -> Learned {
+        if l.resumed {
+            online.resume();
+        }
+        let by = match l.votes.is_empty() {
+            true => l.annotator,
+            false => Some(MERGED),
+        };
+        // An external session's learner is `none` (see `create`): it changes nothing.
+        let learned = online.learn(
+            world, split, l.task, l.index, l.rollout, l.judged, l.label, l.truth, by,
+        );
+        for v in l.votes {
+            if let (Some(f), Some(who)) = (v.feedback, &v.annotator) {
+                let gold = learned.gold.then_some(l.truth);
+                online.count_answer(who, f, gold);
+            }
+        }
+        if let Some(base) = l.base {
+            online.observe_gold(l.index, l.truth.success, base);
+        }
+        learned
+    }
+
     /// Applies `label` to pending episode `p` (the learner updates) and returns the event
     /// that records it, not yet logged: `answer` logs it, `relabel` gathers many.
     fn learned(&mut self, p: &Pending, label: Label, given: Given) -> Event {
@@ -724,37 +770,23 @@ impl Session {
             (label, _) => label,
         };
         let t0 = Instant::now();
-        if resumed {
-            self.online.resume();
-        }
-        // A merged label is weighed as the merge's, not its last voter's.
-        let by = match votes.is_empty() {
-            true => annotator.as_deref(),
-            false => Some(MERGED),
-        };
-        // An external session's learner is `none` (see `create`): it changes nothing.
-        let learned = self.online.learn(
+        let learned = Self::teach(
+            &mut self.online,
             &world,
             self.config.split,
-            p.task,
-            p.index,
-            &p.rollout,
-            &p.judged,
-            label,
-            truth,
-            by,
+            Lesson {
+                task: p.task,
+                index: p.index,
+                rollout: &p.rollout,
+                judged: &p.judged,
+                label,
+                truth,
+                base: Some(Verdict::of(&p.base).success),
+                annotator: annotator.as_deref(),
+                votes: &votes,
+                resumed,
+            },
         );
-        // Each person whose vote went into a merged label is counted (and scored on gold).
-        for v in &votes {
-            if let (Some(f), Some(who)) = (v.feedback, &v.annotator) {
-                let gold = learned.gold.then_some(truth);
-                self.online.count_answer(who, f, gold);
-            }
-        }
-        // The plasticity alarm reads the gold episodes' outcomes (not logged: re-executing the
-        // answer observes them again).
-        self.online
-            .observe_gold(p.index, truth.success, Verdict::of(&p.base).success);
         let stats = learned.stats;
         let feedback = match label {
             Label::Withheld(f) => f,

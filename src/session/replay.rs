@@ -244,45 +244,31 @@ impl Session {
             &played.rollout,
             self.stream.len() - r.index,
         );
-        if r.resumed {
-            self.online.resume();
-        }
-        self.online.learn(
+        let label = match (e.is_auto(), r.withheld, r.trusted) {
+            (true, _, _) => Label::NotAsked,
+            (false, true, _) => Label::Withheld(r.feedback),
+            (false, false, true) => Label::Trusted(r.feedback),
+            (false, false, false) => Label::Asked(r.feedback),
+        };
+        // As the answer did; the base policy's outcome is the log's (it never depends on the
+        // learner).
+        Session::teach(
+            &mut self.online,
             &world,
             split,
-            task,
-            r.index,
-            &played.rollout,
-            &judged,
-            match (e.is_auto(), r.withheld, r.trusted) {
-                (true, _, _) => Label::NotAsked,
-                (false, true, _) => Label::Withheld(r.feedback),
-                (false, false, true) => Label::Trusted(r.feedback),
-                (false, false, false) => Label::Asked(r.feedback),
-            },
-            Verdict::of(&played.score),
-            match r.votes.is_empty() {
-                true => e.annotator.as_deref(),
-                false => Some(crate::learn::team::MERGED),
+            super::Lesson {
+                task,
+                index: r.index,
+                rollout: &played.rollout,
+                judged: &judged,
+                label,
+                truth: Verdict::of(&played.score),
+                base: r.truth.as_ref().map(|t| Verdict::of(&t.base).success),
+                annotator: e.annotator.as_deref(),
+                votes: &r.votes,
+                resumed: r.resumed,
             },
         );
-        // As the answer did: each voter of a merged label counted.
-        for v in &r.votes {
-            if let (Some(f), Some(who)) = (v.feedback, &v.annotator) {
-                let gold = self
-                    .online
-                    .is_gold(r.index)
-                    .then(|| Verdict::of(&played.score));
-                self.online.count_answer(who, f, gold);
-            }
-        }
-        // As the answer did: the gold outcome for the plasticity alarm (the base policy's
-        // from the log: it never depends on the learner).
-        if let Some(t) = &r.truth {
-            let base = Verdict::of(&t.base).success;
-            self.online
-                .observe_gold(r.index, Verdict::of(&played.score).success, base);
-        }
         let d = digest(self.online.params());
         if d != e.params_digest {
             return Err(divergence(format!(

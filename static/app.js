@@ -52,6 +52,11 @@ function annotatorField(say) {
   }
 
   const annotator = annotatorField(say);
+  const notice = sessionStorage.getItem("feedtta-notice");
+  if (notice) {
+    sessionStorage.removeItem("feedtta-notice");
+    say(notice, true);
+  }
 
   function reload() {
     window.location.assign("/s/" + encodeURIComponent(name));
@@ -81,12 +86,20 @@ function annotatorField(say) {
         return;
       }
       let detail = "";
+      let recovered = false;
       try {
-        detail = (await response.json()).error || "";
+        const body = await response.json();
+        detail = body.error || "";
+        recovered = body.recovered === true;
       } catch (e) {
         detail = response.statusText;
       }
-      if (response.status === 409) {
+      if (recovered) {
+        // The learner failed and the session was reopened from its log: the page reloads
+        // the session as it now is and keeps saying what happened.
+        sessionStorage.setItem("feedtta-notice", detail);
+        reload();
+      } else if (response.status === 409) {
         say("someone else answered first: " + detail + " — refreshing", true);
         setTimeout(reload, 900);
       } else {

@@ -31,7 +31,7 @@ use super::{Replayed, UpdateStats, build};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
-use crate::policy::agent::{Agent, Decision, Rollout, RolloutMode};
+use crate::policy::agent::{Agent, Decision, Rollout, RolloutMode, replaying};
 use crate::world::{Episode, Scene, Split, TaskRef, World};
 
 /// A generator for one purpose, derived from the run's seed.
@@ -348,8 +348,7 @@ impl Online {
     ) -> Option<f32> {
         let (ep, scene) = world.episode(split, task);
         let recall = self.recall(world, split, task);
-        let actions = rollout.actions.clone();
-        let mut forced = |d: &crate::policy::agent::Decision<'_>| actions.get(d.step).copied();
+        let mut forced = replaying(rollout);
         let again = self.agent.rollout_recalling(
             &self.params,
             scene,

@@ -108,6 +108,27 @@ pub struct Decision<'a> {
 /// reuse to replay recorded actions; `None` means the rollout mode.
 pub type Chooser<'a> = dyn FnMut(&Decision<'_>) -> Option<usize> + 'a;
 
+/// A [`Chooser`] that takes `rollout`'s decisions again, for asking what the policy thinks
+/// of a walk now. A decision is the option it chose, found by its viewpoint among the
+/// options as they are now, or STOP: the graph policy's options move when memory changes
+/// (a recalled place added or gone), so a stored index may name another place, or none
+/// at all. Where the recorded choice is no longer offered the chooser gives `None` (the
+/// rollout mode decides), and the caller sees a path that is not the recorded one.
+pub fn replaying(rollout: &Rollout) -> impl FnMut(&Decision<'_>) -> Option<usize> + '_ {
+    move |d: &Decision<'_>| {
+        let &a = rollout.actions.get(d.step)?;
+        let stop = d.scores.len().checked_sub(1)?;
+        let Some(then) = rollout.options.get(d.step) else {
+            // The local policy: its options are the panorama's, fixed by where it stands.
+            return (a <= stop).then_some(a);
+        };
+        match then.get(a) {
+            None => Some(stop),
+            Some(v) => d.options.iter().position(|o| o == v),
+        }
+    }
+}
+
 /// A model with its reusable buffers.
 #[derive(Debug, Clone)]
 pub struct Agent {
@@ -572,7 +593,12 @@ fn decide(
         scores: logits,
         map: d.map,
     };
-    let forced = chooser.as_mut().and_then(|c| c(&decision));
+    // A chooser's index past the options would credit the update to an action never
+    // offered; it is ignored, and the caller sees the walk it did not ask for.
+    let forced = chooser
+        .as_mut()
+        .and_then(|c| c(&decision))
+        .filter(|&a| a < n);
     let a = forced.unwrap_or_else(|| pick(logits, mode, rng, scratch));
     trace.chosen_probs.push(tape.step_probs(step)[a]);
     d.model.act(d.params, a, tape);

@@ -1465,6 +1465,12 @@ impl Session {
         }
     }
 
+    /// A problem that lost nothing, for the next command's reply (a worker that reopened
+    /// the session after a panic between requests, say).
+    pub fn warn(&mut self, warning: String) {
+        self.warnings.push(warning);
+    }
+
     /// Warnings since the last call (see [`Session::apply`]).
     pub fn take_warnings(&mut self) -> Vec<String> {
         std::mem::take(&mut self.warnings)

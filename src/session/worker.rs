@@ -12,7 +12,10 @@
 //! across restarts) and returns the original event again, marked `repeated`, instead of
 //! refusing it.
 
-use std::sync::{Arc, Mutex, mpsc};
+use std::cell::RefCell;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+use std::sync::{Arc, Mutex, Once, mpsc};
 use std::thread::JoinHandle;
 
 use tokio::sync::{oneshot, watch};
@@ -76,6 +79,11 @@ pub enum Refusal {
     /// The disk is full: nothing was written, the answer can be sent again later.
     #[error("{0}")]
     NoSpace(String),
+    /// The learner hit a bug (a panic) while applying the command. The session was reopened
+    /// from its log, so everything acknowledged is kept; the message says what happened and
+    /// whether this command's answer was recorded.
+    #[error("{0}")]
+    Recovered(String),
     #[error("the session's learner thread has stopped")]
     Gone,
 }
@@ -101,8 +109,92 @@ pub type Publisher = Arc<watch::Sender<Snapshot>>;
 pub struct Worker {
     tx: Mutex<Option<mpsc::Sender<(Request, Reply)>>>,
     publish: Publisher,
-    thread: Mutex<Option<JoinHandle<Session>>>,
+    /// Gives the session back when joined; `None` when it could not be reopened after a
+    /// panic (the thread then ended).
+    thread: Mutex<Option<JoinHandle<Option<Session>>>>,
     world: Arc<World>,
+}
+
+/// Learner threads are named this, then the session's name.
+const THREAD_PREFIX: &str = "feedtta-learner-";
+
+thread_local! {
+    /// The last panic on this learner thread, as the panic hook wrote it (message and place).
+    static PANICKED: RefCell<Option<String>> = const { RefCell::new(None) };
+}
+
+/// Installs (once per process) a panic hook that keeps a learner thread's panic for its
+/// worker to report, instead of printing it: printed, it would land over the terminal
+/// annotator's screen. Panics on every other thread go to the hook that was there before.
+fn keep_learner_panics() {
+    static HOOK: Once = Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let learner = std::thread::current()
+                .name()
+                .is_some_and(|n| n.starts_with(THREAD_PREFIX));
+            if learner {
+                let text = info.to_string().replace('\n', " ");
+                PANICKED.with(|p| *p.borrow_mut() = Some(text));
+            } else {
+                previous(info);
+            }
+        }));
+    });
+}
+
+/// What the panic that unwound to the worker said: the hook's text (with the place), else
+/// the payload's message.
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    PANICKED.with(|p| p.borrow_mut().take()).unwrap_or_else(|| {
+        payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic without a message".into())
+    })
+}
+
+/// After a panic while `session` applied a command: the session, in whatever state the
+/// panic left it, is dropped (which frees its lock) and opened again from its directory,
+/// so its state is exactly what its log says. `Err` says why it could not be reopened.
+fn reopen(session: Session, settle: Option<usize>) -> Result<Session, String> {
+    let dir = session.dir().to_path_buf();
+    // The session may be broken mid-update; dropping it only closes files.
+    if catch_unwind(AssertUnwindSafe(move || drop(session))).is_err() {
+        return Err("closing it panicked too".into());
+    }
+    let opened = catch_unwind(AssertUnwindSafe(|| open_at(&dir, settle)));
+    match opened {
+        Ok(Ok(s)) => Ok(s),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(payload) => Err(format!("reopening it panicked: {}", panic_text(&*payload))),
+    }
+}
+
+fn open_at(dir: &Path, settle: Option<usize>) -> Result<Session, SessionError> {
+    let mut s = Session::open_bounded(dir, settle)?;
+    s.set_settle_limit(Some(super::SETTLE_CHUNK));
+    Ok(s)
+}
+
+/// What the person is told after a panic: what broke, that the log was reread, and whether
+/// the answer that was being applied is in it (compared by the log's length: the panic came
+/// before or after its append).
+fn recovered(panic: &str, before: usize, session: &Session, answered: bool) -> String {
+    let now = session.events().len();
+    let kept = if !answered {
+        String::new()
+    } else if now > before {
+        format!(" Your answer was recorded (event {now}).")
+    } else {
+        " Your answer was not recorded: answer the episode again.".into()
+    };
+    format!(
+        "the learner stopped on an internal error ({panic}); the session was reopened from \
+         its log ({now} events, nothing acknowledged is lost).{kept} Please report this error."
+    )
 }
 
 impl Worker {
@@ -123,7 +215,7 @@ impl Worker {
     }
 
     fn start(
-        mut session: Session,
+        session: Session,
         mut observer: Option<Observer>,
         publish: Option<Publisher>,
     ) -> std::io::Result<Worker> {
@@ -141,9 +233,11 @@ impl Worker {
             None => Arc::new(watch::channel(Snapshot { version: 0, view }).0),
         };
         let publisher = Arc::clone(&publish);
+        keep_learner_panics();
         let thread = std::thread::Builder::new()
-            .name(format!("feedtta-learner-{}", session.config().name))
+            .name(format!("{THREAD_PREFIX}{}", session.config().name))
             .spawn(move || {
+                let mut session = session;
                 let publish = publisher;
                 let mut version = publish.borrow().version;
                 // Owed predictor answers are given a slice at a time between requests, so
@@ -165,25 +259,67 @@ impl Worker {
                         }
                     };
                     let before = session.events().len();
-                    let handled = match next {
-                        Some((request, reply)) => {
-                            stalled = false;
-                            Some((apply(&mut session, request), reply))
+                    let (request, reply) = next.map_or((None, None), |(q, r)| (Some(q), Some(r)));
+                    let answered = request.as_ref().is_some_and(|r| {
+                        matches!(r.command, Command::Feedback { .. } | Command::Skip { .. })
+                    });
+                    // The command, then what it logged (its event, the predictor's answers,
+                    // or a refused command's owed answers once the disk has room again) to
+                    // the observer. A panic in either is a bug; it must not take the session
+                    // with it.
+                    let ran = catch_unwind(AssertUnwindSafe(|| {
+                        let outcome = match request {
+                            Some(request) => {
+                                stalled = false;
+                                Some(apply(&mut session, request))
+                            }
+                            None => {
+                                stalled = session.settle_some(super::SETTLE_CHUNK).is_err();
+                                None
+                            }
+                        };
+                        let mut noted = Vec::new();
+                        if let Some(o) = observer.as_mut() {
+                            for event in session.events().get(before..).unwrap_or_default() {
+                                noted.extend(o(&session, event));
+                            }
                         }
-                        None => {
-                            stalled = session.settle_some(super::SETTLE_CHUNK).is_err();
-                            None
+                        (outcome, noted)
+                    }));
+                    let (handled, noted) = match ran {
+                        Ok((outcome, noted)) => (outcome.zip(reply), noted),
+                        Err(payload) => {
+                            let panic = panic_text(&*payload);
+                            match reopen(session, Some(super::SETTLE_CHUNK)) {
+                                Ok(s) => {
+                                    session = s;
+                                    let message = recovered(&panic, before, &session, answered);
+                                    let handled = match reply {
+                                        Some(reply) => {
+                                            Some((Err(Refusal::Recovered(message)), reply))
+                                        }
+                                        // Nobody asked (the predictor's answers between
+                                        // requests): the next command's reply says it.
+                                        None => {
+                                            session.warn(message);
+                                            None
+                                        }
+                                    };
+                                    (handled, Vec::new())
+                                }
+                                Err(why) => {
+                                    let message = format!(
+                                        "the learner stopped on an internal error ({panic}) and \
+                                         the session could not be reopened: {why}"
+                                    );
+                                    if let Some(reply) = reply {
+                                        reply(Err(Refusal::Failed(message)));
+                                    }
+                                    return None;
+                                }
+                            }
                         }
                     };
-                    // What was logged (the command's event, the predictor's answers, or a
-                    // refused command's owed answers, once the disk has room again) goes to
-                    // the observer, and every view shows the session as it is.
-                    let mut noted = Vec::new();
-                    if let Some(o) = observer.as_mut() {
-                        for event in &session.events()[before..] {
-                            noted.extend(o(&session, event));
-                        }
-                    }
                     // Published after every change and every refusal; a retry changed nothing.
                     if !matches!(&handled, Some((Ok(a), _)) if a.repeated) {
                         version += 1;
@@ -203,7 +339,7 @@ impl Worker {
                         reply(outcome);
                     }
                 }
-                session
+                Some(session)
             })?;
         Ok(Worker {
             tx: Mutex::new(Some(tx)),
@@ -260,7 +396,16 @@ impl Worker {
             tx.take();
         }
         let handle = self.thread.lock().ok().and_then(|mut t| t.take());
-        handle.and_then(|h| h.join().ok())
+        handle.and_then(|h| h.join().ok().flatten())
+    }
+
+    /// The learner thread has ended (its session could not be reopened after a panic):
+    /// every request is answered [`Refusal::Gone`], and a server opens the session again.
+    pub fn is_stopped(&self) -> bool {
+        self.thread
+            .lock()
+            .map(|t| t.as_ref().is_none_or(JoinHandle::is_finished))
+            .unwrap_or(true)
     }
 }
 

@@ -155,6 +155,14 @@ impl Hub {
         }
         let slot = self.slot(name);
         let mut worker = slot.worker.lock().unwrap_or_else(|p| p.into_inner());
+        // A learner thread that ended (it could not reopen its session after a panic) is
+        // replaced by opening the session again, which names what is wrong if it still is.
+        if worker.as_ref().is_some_and(|w| w.is_stopped())
+            && let Some(w) = worker.take()
+        {
+            w.shutdown();
+            self.release();
+        }
         if let Some(w) = worker.as_ref() {
             slot.touch();
             return Ok(Arc::clone(w));
@@ -179,7 +187,7 @@ impl Hub {
             .get(name)
             .cloned()?;
         let worker = slot.worker.try_lock().ok()?;
-        let w = Arc::clone(worker.as_ref()?);
+        let w = Arc::clone(worker.as_ref().filter(|w| !w.is_stopped())?);
         slot.touch();
         Some(w)
     }

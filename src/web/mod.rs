@@ -499,6 +499,15 @@ impl From<Refusal> for ApiError {
             }
             Refusal::Bad(_) => ApiError::new(StatusCode::BAD_REQUEST, &r),
             Refusal::NoSpace(_) => ApiError::new(StatusCode::INSUFFICIENT_STORAGE, &r),
+            // The session was reopened from its log: the page shows what happened and
+            // reloads the session as it now is.
+            Refusal::Recovered(message) => {
+                eprintln!("{message}");
+                ApiError {
+                    status: StatusCode::INTERNAL_SERVER_ERROR,
+                    body: json!({ "error": message, "recovered": true }),
+                }
+            }
             Refusal::Failed(_) | Refusal::Gone => {
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, &r)
             }

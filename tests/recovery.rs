@@ -344,8 +344,7 @@ fn a_panic_on_the_learner_thread_reopens_the_session_from_its_log_and_says_so() 
     assert!(
         message.contains("the observer's bug at event 3")
             && message.contains("tests/recovery.rs")
-            && message.contains("reopened from its log (3 events")
-            && message.contains("Your answer was recorded (event 3)"),
+            && message.contains("reopened from its log and your answer is in it"),
         "{message}"
     );
     // The session goes on: the next answers are applied and the log holds every one.

@@ -215,6 +215,45 @@ fn the_learner_thread_applies_commands_and_answers_with_views() {
     let _ = Arc::strong_count(s.world());
 }
 
+/// Issue 34: a panic on the learner thread (here its observer's) is said on the status line,
+/// and the annotator goes on with the session reopened from its log.
+#[test]
+fn a_failing_learner_is_said_and_the_session_goes_on() {
+    let s = session("panicking", 5);
+    let mut app = app_for(&s);
+    let mut seen = 0;
+    let observer: feedtta::session::Observer = Box::new(move |_, _| {
+        seen += 1;
+        assert!(seen != 1, "a bug on the learner thread");
+        None
+    });
+    let worker = Worker::spawn(s, Some(observer)).unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let press = |app: &mut App, c: char| {
+        let Some(Outgoing::Command(cmd)) = app.on_key(key(c)) else {
+            panic!("`{c}` sends a command");
+        };
+        let tx = tx.clone();
+        worker.send(cmd.into(), move |outcome| {
+            let _ = tx.send(outcome);
+        });
+        let outcome = rx.recv_timeout(Duration::from_secs(60)).unwrap();
+        app.on_reply(Reply::new(&outcome, (*worker.snapshot().view).clone()));
+    };
+    press(&mut app, 's');
+    let shown = screen(&app, 120, 40);
+    assert!(
+        shown.contains(
+            "Learner error: the session was reopened from its log and your answer is in it."
+        ),
+        "{shown}"
+    );
+    press(&mut app, 'f');
+    assert_eq!(app.message, None, "the next answer is applied as usual");
+    let s = worker.shutdown().unwrap();
+    assert_eq!(s.events().len(), 2);
+}
+
 fn tmux(socket: &str, args: &[&str]) -> std::process::Output {
     std::process::Command::new("tmux")
         .arg("-L")

@@ -170,7 +170,9 @@ fn run_loop(
             Some(AppEvent::Worker(outcome)) => {
                 anyhow::ensure!(
                     !matches!(*outcome, Err(Refusal::Gone)),
-                    "the learner thread stopped"
+                    "the learner thread stopped (its last message said why); every answer it \
+                     acknowledged is in the log, and `feedtta annotate --session {}` reopens it",
+                    worker.snapshot().view.session
                 );
                 app.on_reply(Reply::new(&outcome, (*worker.snapshot().view).clone()))
             }

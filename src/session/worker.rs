@@ -179,22 +179,19 @@ fn open_at(dir: &Path, settle: Option<usize>) -> Result<Session, SessionError> {
     Ok(s)
 }
 
-/// What the person is told after a panic: what broke, that the log was reread, and whether
-/// the answer that was being applied is in it (compared by the log's length: the panic came
-/// before or after its append).
+/// What the person is told after a panic, most important first (a terminal's status line
+/// may cut the end): that the session was reopened from its log, whether the answer being
+/// applied is in it (compared by the log's length: the panic came before or after its
+/// append), then the panic itself, for a bug report.
 fn recovered(panic: &str, before: usize, session: &Session, answered: bool) -> String {
-    let now = session.events().len();
     let kept = if !answered {
-        String::new()
-    } else if now > before {
-        format!(" Your answer was recorded (event {now}).")
+        ", nothing acknowledged is lost"
+    } else if session.events().len() > before {
+        " and your answer is in it"
     } else {
-        " Your answer was not recorded: answer the episode again.".into()
+        "; your answer was not recorded, answer again"
     };
-    format!(
-        "the learner stopped on an internal error ({panic}); the session was reopened from \
-         its log ({now} events, nothing acknowledged is lost).{kept} Please report this error."
-    )
+    format!("Learner error: the session was reopened from its log{kept}. Please report: {panic}")
 }
 
 impl Worker {
@@ -309,8 +306,9 @@ impl Worker {
                                 }
                                 Err(why) => {
                                     let message = format!(
-                                        "the learner stopped on an internal error ({panic}) and \
-                                         the session could not be reopened: {why}"
+                                        "Learner error, and the session could not be reopened \
+                                         ({why}); what its log holds is kept. Please report: \
+                                         {panic}"
                                     );
                                     if let Some(reply) = reply {
                                         reply(Err(Refusal::Failed(message)));

@@ -678,6 +678,17 @@ mod tests {
         );
     }
 
+    /// Issue 34: a learner that failed and was reopened is a 500 the page recognises (it
+    /// reloads and keeps the message on screen).
+    #[test]
+    fn a_recovered_learner_is_a_500_that_says_so() {
+        let said = "The learner failed and the session was reopened from its log (3 events).";
+        let e = ApiError::from(Refusal::Recovered(said.into()));
+        assert_eq!(e.status, StatusCode::INTERNAL_SERVER_ERROR);
+        assert_eq!(e.body["error"], said);
+        assert_eq!(e.body["recovered"], true);
+    }
+
     /// Issue 14, item 6.
     #[test]
     fn same_origin_needs_fetch_metadata_or_a_matching_origin() {

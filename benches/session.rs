@@ -20,9 +20,9 @@ fn session(c: &mut Criterion) {
     std::fs::create_dir_all(&root).unwrap();
     let policy = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("sessions/synth7-feedtta-sgr/policy.safetensors");
-    let settings = || NewSession {
+    let settings = |split| NewSession {
         world: "synth:7".into(),
-        split: Split::ValUnseen,
+        split,
         policy: policy.clone(),
         learner: LearnerConfig::default(),
         rollout: AdaptConfig::default().rollout,
@@ -34,7 +34,7 @@ fn session(c: &mut Criterion) {
         trajectories: None,
         show_truth: true,
     };
-    let mut s = Session::create(&root.join("bench"), &settings()).unwrap();
+    let mut s = Session::create(&root.join("bench"), &settings(Split::ValUnseen)).unwrap();
     let apply = |s: &mut Session, d: Decision| {
         let c = s.command_for(d, None).unwrap();
         black_box(s.apply(c).unwrap().seq);
@@ -47,10 +47,13 @@ fn session(c: &mut Criterion) {
     });
     drop(s);
     // One answer's cost at two lengths of the session, as a front end pays it (the answer
-    // applied, then the view the worker publishes); its undo, which puts the session back, is
-    // not timed. A cost that grows with the log shows as a gap between the two.
+    // applied, then the view the worker publishes); its undo and the view after it, which
+    // put the session back as a worker would, are not timed. A cost that grows with the log
+    // shows as a gap between the two.
     for answers in [100, 3000] {
-        let mut s = Session::create(&root.join(format!("long-{answers}")), &settings()).unwrap();
+        // The train split: val-unseen's 2,400 instructions are too few for 3,000 answers.
+        let at = root.join(format!("long-{answers}"));
+        let mut s = Session::create(&at, &settings(Split::Train)).unwrap();
         for i in 0..answers {
             apply(&mut s, [Decision::Success, Decision::Fail][i % 2]);
         }
@@ -66,9 +69,14 @@ fn session(c: &mut Criterion) {
                     black_box(View::of(&s));
                     spent += t.elapsed();
                     apply(&mut s, Decision::Undo);
+                    black_box(View::of(&s));
                 }
                 spent
             })
+        });
+        // The view alone, as every subscriber's refresh reads it.
+        c.bench_function(&format!("session: the view with {answers} answers"), |b| {
+            b.iter(|| black_box(View::of(&s)))
         });
     }
     let _ = std::fs::remove_dir_all(&root);

@@ -103,22 +103,75 @@ pub struct Metrics {
 }
 
 pub fn summarize(scores: &[EpisodeScore]) -> Metrics {
-    let n = scores.len().max(1) as f64;
-    let mean = |f: &dyn Fn(&EpisodeScore) -> f64| scores.iter().map(f).sum::<f64>() / n;
-    let grounded: Vec<&EpisodeScore> = scores.iter().filter(|s| s.rgs.is_some()).collect();
-    let gmean = |f: &dyn Fn(&EpisodeScore) -> f64| {
-        (!grounded.is_empty())
-            .then(|| 100.0 * grounded.iter().map(|s| f(s)).sum::<f64>() / grounded.len() as f64)
-    };
-    Metrics {
-        episodes: scores.len(),
-        tl: mean(&|s| s.tl),
-        ne: mean(&|s| s.ne),
-        sr: 100.0 * mean(&|s| f64::from(u8::from(s.success))),
-        osr: 100.0 * mean(&|s| f64::from(u8::from(s.oracle_success))),
-        spl: 100.0 * mean(&|s| s.spl),
-        rgs: gmean(&|s| f64::from(u8::from(s.rgs == Some(true)))),
-        rgspl: gmean(&|s| s.rgspl.unwrap_or(0.0)),
+    let mut sum = MetricsSum::default();
+    for s in scores {
+        sum.push(s);
+    }
+    sum.metrics()
+}
+
+/// [`summarize`] as scores come: running sums in stream order, so the means are those of
+/// the whole list (a session's summary adds one score per answer instead of summing again).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricsSum {
+    episodes: usize,
+    tl: f64,
+    ne: f64,
+    success: f64,
+    oracle_success: f64,
+    spl: f64,
+    grounded: usize,
+    rgs: f64,
+    rgspl: f64,
+}
+
+impl Default for MetricsSum {
+    /// Sums start where `Iterator::sum` starts for floats (−0.0), so an empty list's
+    /// means are what they were when summed at once.
+    fn default() -> Self {
+        MetricsSum {
+            episodes: 0,
+            tl: -0.0,
+            ne: -0.0,
+            success: -0.0,
+            oracle_success: -0.0,
+            spl: -0.0,
+            grounded: 0,
+            rgs: -0.0,
+            rgspl: -0.0,
+        }
+    }
+}
+
+impl MetricsSum {
+    pub fn push(&mut self, s: &EpisodeScore) {
+        self.episodes += 1;
+        self.tl += s.tl;
+        self.ne += s.ne;
+        self.success += f64::from(u8::from(s.success));
+        self.oracle_success += f64::from(u8::from(s.oracle_success));
+        self.spl += s.spl;
+        if s.rgs.is_some() {
+            self.grounded += 1;
+            self.rgs += f64::from(u8::from(s.rgs == Some(true)));
+            self.rgspl += s.rgspl.unwrap_or(0.0);
+        }
+    }
+
+    pub fn metrics(&self) -> Metrics {
+        let n = self.episodes.max(1) as f64;
+        let g = self.grounded;
+        let gmean = |sum: f64| (g > 0).then(|| 100.0 * sum / g as f64);
+        Metrics {
+            episodes: self.episodes,
+            tl: self.tl / n,
+            ne: self.ne / n,
+            sr: 100.0 * (self.success / n),
+            osr: 100.0 * (self.oracle_success / n),
+            spl: 100.0 * (self.spl / n),
+            rgs: gmean(self.rgs),
+            rgspl: gmean(self.rgspl),
+        }
     }
 }
 

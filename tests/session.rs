@@ -1546,3 +1546,63 @@ fn two_people_answer_each_episode_and_the_learner_updates_once() {
     assert_eq!((r.final_params_digest, r.answers), (d, 3));
     assert!(r.votes >= 4);
 }
+
+/// Issue 35, item 6: the summary an open session keeps (folded one answer at a time, again
+/// from the first after an undo, a relabel or a revert) equals the summary folded at once
+/// from its files, after every event, with gold episodes, a team and the predictor's guesses.
+#[test]
+fn the_summary_kept_per_answer_equals_the_summary_folded_from_the_files() {
+    let mut config = settings(30, 4, 6);
+    config.learner.team.gold_rate = 0.3;
+    let dir = tmp("tally");
+    let mut s = Session::create(&dir, &config).unwrap();
+    let same = |s: &Session| {
+        let mut kept = s.summary();
+        kept.curves.weight_l1_start = None;
+        let folded = SessionFiles::read(&dir).unwrap().summary();
+        assert_eq!(kept, folded, "after event {}", s.events().len());
+        let view = feedtta::session::View::of(s);
+        assert_eq!(view.history.len(), folded.answered);
+    };
+    let script = [
+        ("ana", Decision::Success),
+        ("bo", Decision::Fail),
+        ("ana", Decision::Skip),
+        ("bo", Decision::Undo),
+        ("ana", Decision::Truth),
+        ("bo", Decision::Truth),
+        ("ana", Decision::Fail),
+        ("ana", Decision::Undo),
+        ("ana", Decision::Undo),
+        ("bo", Decision::Success),
+        ("ana", Decision::Truth),
+        ("bo", Decision::Fail),
+    ];
+    for (who, d) in script {
+        by(&mut s, who, d);
+        same(&s);
+    }
+    let seq = s.next_seq();
+    s.apply(Command::Relabel {
+        seq,
+        target: 5,
+        feedback: Some(Feedback::Fail),
+        annotator: Some("ana".into()),
+    })
+    .unwrap();
+    same(&s);
+    by(&mut s, "bo", Decision::Success);
+    same(&s);
+    let seq = s.next_seq();
+    s.apply(Command::Revert {
+        seq,
+        to: 6,
+        annotator: Some("bo".into()),
+    })
+    .unwrap();
+    same(&s);
+    for _ in 0..5 {
+        by(&mut s, "ana", Decision::Truth);
+        same(&s);
+    }
+}

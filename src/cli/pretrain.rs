@@ -50,7 +50,7 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<()> {
         kind: args
             .policy_kind
             .parse()
-            .map_err(|e: feedtta::policy::model::ModelError| {
+            .map_err(|e: feedtta::policy::kind::UnknownKind| {
                 super::args::UsageError(e.to_string())
             })?,
     };

@@ -14,11 +14,11 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::agreement::{Merge, PairKappa};
 use super::health::Observed;
 use super::online::{Label, Online, Played, rng};
 use super::predictor::PredictorQuality;
 use super::sim_team::SimTeam;
+pub use super::sim_team::{AnnotatorReport, OverlapReport};
 use super::{LearnerConfig, UpdateStats};
 use super::{Scored, evaluate};
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
@@ -157,22 +157,6 @@ pub struct StreamEpisode {
     pub votes: Vec<(String, Feedback)>,
 }
 
-/// One annotator of a run, as the learner weighed them (`annotators` of the report).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct AnnotatorReport {
-    pub name: String,
-    pub labels: usize,
-    pub gold_answers: usize,
-    /// Right answers among their gold ones (`None`: no gold answered).
-    pub gold_accuracy: Option<f64>,
-    /// Their labels' update scale at the end (0 when quarantined).
-    pub weight: f32,
-    /// Their label count when quarantined.
-    pub quarantined_at: Option<usize>,
-    /// Their labels against the ground truth, every one (what the learner could not see).
-    pub accuracy: Option<f64>,
-}
-
 use super::curves::{CurvePoint, CurveTally, HouseTally};
 pub use super::curves::{Curves, HouseCurve};
 
@@ -255,26 +239,6 @@ pub struct GoldPoint {
     /// SR over the last window of gold episodes (`None` until it is full).
     pub adapted_sr: Option<f64>,
     pub base_sr: Option<f64>,
-}
-
-/// Agreement and the merged labels of an `--overlap K` run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct OverlapReport {
-    pub k: usize,
-    pub merge: Merge,
-    /// Episodes asked of K members, and the merged label's accuracy against the truth, in
-    /// percent (`None`: no merged label).
-    pub items: usize,
-    pub merged_accuracy: Option<f64>,
-    /// Episodes whose answers gave no label (a tie of weights, or no answer).
-    pub no_label: usize,
-    /// Cohen's κ of each pair that shared episodes.
-    pub pairs: Vec<PairKappa>,
-    /// Fleiss' κ over the episodes answered by K members.
-    pub fleiss_kappa: Option<f64>,
-    /// Dawid–Skene's estimate of each member's accuracy at the end (`merge dawid-skene`).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub estimated_accuracy: Vec<f64>,
 }
 
 /// The memory's size after a stream.
@@ -452,7 +416,7 @@ pub fn run_adapt_observed(
         config.episodes,
     );
     let total: usize = plan.segments.iter().map(|(s, _)| s.len()).sum();
-    let mut team = SimTeam::new(config)?;
+    let mut team = SimTeam::new(&config.oracle, config.seed, &config.learner.team)?;
     let mut online = Online::new(
         agent.clone(),
         base_params.to_vec(),

@@ -122,9 +122,7 @@ pub const ROUTE_ELSEWHERE: f32 = 0.6;
 /// across the house. On R2R train the 10th and 95th percentiles are 6.1 m and 15.8 m.
 pub const ROUTE_REACH: (f64, f64) = (0.10, 0.95);
 
-/// Remembered successes offered as options beyond the graph policy's frontier, at most
-/// (the strongest).
-pub const RECALLED_OPTIONS: usize = 4;
+pub use crate::policy::recall::RECALLED_OPTIONS;
 
 const PREFIX: &str = "memory.";
 const META: usize = 6;

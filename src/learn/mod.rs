@@ -22,6 +22,7 @@ pub mod predictor;
 pub mod pretrain;
 pub mod query;
 pub mod reuse;
+pub mod seeds;
 pub mod settings;
 pub mod sgr;
 mod sim_team;

@@ -16,7 +16,7 @@
 //! learner's stream), so with the default label settings every update is exactly the
 //! paper's.
 
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 use super::health::{Health, Observed};
@@ -34,15 +34,7 @@ use crate::policy::Model;
 use crate::policy::agent::{Agent, Decision, Rollout, RolloutMode, replaying};
 use crate::world::{Episode, Scene, Split, TaskRef, World};
 
-/// A generator for one purpose, derived from the run's seed.
-pub fn rng(seed: u64, purpose: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ purpose)
-}
-
-/// The generator episode `index` of a stream is rolled out with.
-pub fn episode_rng(seed: u64, index: usize) -> ChaCha8Rng {
-    rng(seed, 1_000_000 + index as u64)
-}
+pub use super::seeds::{episode_rng, rng};
 
 const LEARN_PURPOSE: u64 = 5;
 

@@ -255,6 +255,14 @@ impl PredictorQuality {
 
     /// Scores `(guess, truth)` pairs.
     pub fn of(pairs: &[(f32, bool)]) -> PredictorQuality {
+        let mut sorted = pairs.to_vec();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        PredictorQuality::of_sorted(pairs, &sorted)
+    }
+
+    /// [`PredictorQuality::of`] given the pairs sorted by guess too (a session keeps both as
+    /// answers come, so a summary sorts nothing).
+    pub fn of_sorted(pairs: &[(f32, bool)], sorted: &[(f32, bool)]) -> PredictorQuality {
         let n = pairs.len();
         if n == 0 {
             return PredictorQuality {
@@ -295,7 +303,7 @@ impl PredictorQuality {
             .sum();
         PredictorQuality {
             judged: n,
-            auroc: auroc(pairs),
+            auroc: auroc_sorted(sorted),
             brier: Some(brier),
             ece: Some(ece),
             accuracy: Some(accuracy),
@@ -308,6 +316,11 @@ impl PredictorQuality {
 pub fn auroc(pairs: &[(f32, bool)]) -> Option<f64> {
     let mut sorted: Vec<(f32, bool)> = pairs.to_vec();
     sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    auroc_sorted(&sorted)
+}
+
+/// [`auroc`] of pairs already sorted by guess.
+fn auroc_sorted(sorted: &[(f32, bool)]) -> Option<f64> {
     let pos = sorted.iter().filter(|p| p.1).count();
     let neg = sorted.len() - pos;
     if pos == 0 || neg == 0 {

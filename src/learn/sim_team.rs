@@ -3,11 +3,48 @@
 //! what the report says of them. Sessions do the same with people ([`crate::session`]);
 //! both weigh answers through the learner's own [`super::team::Team`].
 
-use super::adapt::{AdaptConfig, AnnotatorReport, OverlapReport};
-use super::agreement::{Item, Merge, dawid_skene, kappas, merge_last};
+use serde::Serialize;
+
+use super::agreement::{Item, Merge, PairKappa, dawid_skene, kappas, merge_last};
 use super::online::Online;
 use super::team::{MERGED, TeamConfig};
 use crate::oracle::{Feedback, Member, OracleError, OracleSpec, OracleStats, Seen, Verdict};
+
+/// One annotator of a run, as the learner weighed them (`annotators` of the report).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AnnotatorReport {
+    pub name: String,
+    pub labels: usize,
+    pub gold_answers: usize,
+    /// Right answers among their gold ones (`None`: no gold answered).
+    pub gold_accuracy: Option<f64>,
+    /// Their labels' update scale at the end (0 when quarantined).
+    pub weight: f32,
+    /// Their label count when quarantined.
+    pub quarantined_at: Option<usize>,
+    /// Their labels against the ground truth, every one (what the learner could not see).
+    pub accuracy: Option<f64>,
+}
+
+/// Agreement and the merged labels of an `--overlap K` run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OverlapReport {
+    pub k: usize,
+    pub merge: Merge,
+    /// Episodes asked of K members, and the merged label's accuracy against the truth, in
+    /// percent (`None`: no merged label).
+    pub items: usize,
+    pub merged_accuracy: Option<f64>,
+    /// Episodes whose answers gave no label (a tie of weights, or no answer).
+    pub no_label: usize,
+    /// Cohen's κ of each pair that shared episodes.
+    pub pairs: Vec<PairKappa>,
+    /// Fleiss' κ over the episodes answered by K members.
+    pub fleiss_kappa: Option<f64>,
+    /// Dawid–Skene's estimate of each member's accuracy at the end (`merge dawid-skene`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub estimated_accuracy: Vec<f64>,
+}
 
 pub(super) struct SimTeam {
     members: Vec<Member>,
@@ -39,11 +76,12 @@ impl Answers {
 }
 
 impl SimTeam {
-    pub fn new(config: &AdaptConfig) -> Result<SimTeam, OracleError> {
+    /// The team `oracle` makes for a run of `seed`, weighed as `team` says.
+    pub fn new(oracle: &OracleSpec, seed: u64, team: &TeamConfig) -> Result<SimTeam, OracleError> {
         Ok(SimTeam {
             // One oracle keeps its seed of old; a team's members each get their own.
-            members: config.oracle.members(config.seed ^ 0x04ac_1e00)?,
-            named: matches!(config.oracle, OracleSpec::Team { .. }) || config.learner.team.active(),
+            members: oracle.members(seed ^ 0x04ac_1e00)?,
+            named: matches!(oracle, OracleSpec::Team { .. }) || team.active(),
             turn: 0,
             overlap: OverlapTally::default(),
             answers: Vec::new(),

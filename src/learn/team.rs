@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use super::LearnerState;
 use super::agreement::Merge;
-use super::online::rng;
+use super::seeds::rng;
 
 /// Right gold answers every annotator starts with (the weight's prior trust).
 pub const TRUST_PRIOR: f32 = 2.0;

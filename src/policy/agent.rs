@@ -498,7 +498,7 @@ impl Agent {
     }
 
     /// The graph observations at the strongest remembered successes (at most
-    /// [`crate::learn::memory::RECALLED_OPTIONS`]) into `self.views`: what the agent saw
+    /// [`super::recall::RECALLED_OPTIONS`]) into `self.views`: what the agent saw
     /// when it stood there, word matches read against the current instruction. (The
     /// simulator is deterministic, so looking again is remembering what it saw.)
     fn recall_views(&mut self, scene: &Scene, recall: &Recall) {
@@ -509,7 +509,7 @@ impl Agent {
                 .total_cmp(&a.success)
                 .then(a.viewpoint.cmp(&b.viewpoint))
         });
-        best.truncate(crate::learn::memory::RECALLED_OPTIONS);
+        best.truncate(super::recall::RECALLED_OPTIONS);
         self.views.resize_with(best.len(), Default::default);
         for (slot, cue) in self.views.iter_mut().zip(best) {
             let pano = observe(scene, cue.viewpoint, 0.0);

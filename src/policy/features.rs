@@ -44,28 +44,15 @@ use std::collections::HashMap;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::model::PolicyKind;
+use super::kind::PolicyKind;
 use crate::sim::Panorama;
 use crate::world::lexicon::EMBED_DIM;
 use crate::world::{Lexicon, Lighting, Scene, VIEW_HEIGHT, VIEW_WIDTH, tokenize};
 
 /// Token input: word vector plus 4 position features.
 pub const LANG_IN: usize = EMBED_DIM + 4;
-/// Object input: visual embedding, recorded colour, box area fraction, view row.
-pub const OBJ_IN: usize = EMBED_DIM + 3 + 2;
-/// Candidate input before the pooled object encodings: place appearance, wall colour,
-/// sin/cos relative heading, sin elevation, distance / 3 m, is-stop flag, objects-seen count,
-/// whether the direction opens into another region (a doorway is visible), and whether the
-/// agent has already been there this episode (its own memory, not a map).
-pub const CAND_FIXED: usize = EMBED_DIM + 3 + 4 + 4;
-/// What the graph policy adds to an option's fixed input: the best word match between the
-/// instruction and an object in that direction's view, how many objects there match (/ 2),
-/// the best match to the instruction's last third (where the goal is usually named), and
-/// how far the option is in hops along the known map (/ 4; 0 for a neighbour).
-pub const GRAPH_CAND_EXTRA: usize = 4;
-/// What the graph policy adds to an object's input: its word match with the instruction,
-/// and with the instruction's last third.
-pub const GRAPH_OBJ_EXTRA: usize = 2;
+// The input widths that tell the two navigators apart live with them.
+pub use super::kind::{CAND_FIXED, GRAPH_CAND_EXTRA, GRAPH_OBJ_EXTRA, OBJ_IN};
 /// How far the light moves a visual embedding (see the module doc).
 pub const LIGHT_RESPONSE: f32 = 2.0;
 /// Instructions are cut at this many tokens.

@@ -5,6 +5,7 @@ pub mod agent;
 pub mod checkpoint;
 pub mod features;
 pub mod graph;
+pub mod kind;
 pub mod model;
 pub mod ops;
 pub mod recall;

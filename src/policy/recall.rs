@@ -28,6 +28,10 @@ use std::sync::Arc;
 
 use crate::world::Vp;
 
+/// Remembered successes offered as options beyond the graph policy's frontier, at most
+/// (the strongest). The policy's to bound, the memory's to fill: the agent reads it here.
+pub const RECALLED_OPTIONS: usize = 4;
+
 /// Evidence about one remembered place for the current instruction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cue {

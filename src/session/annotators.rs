@@ -37,35 +37,57 @@ pub struct TeamMember {
 /// The people who answered among `answers` (in effect, in stream order), in order of their
 /// first answer. The predictor is not one of them.
 pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
-    let team_config = config.learner.team;
-    let mut team = Team::default();
-    let mut members: Vec<TeamMember> = Vec::new();
-    let mut tallies: Vec<[usize; 4]> = Vec::new(); // agree, guessed, right, known
-    // Each person's answers: their own, or their votes in a merged label (`--overlap K`).
-    let mut given: Vec<(&str, Option<Feedback>, &super::EpisodeRecord, bool)> = Vec::new();
-    for e in answers.iter().filter(|e| !e.is_auto()) {
+    let mut t = TeamTally::default();
+    for e in answers {
+        t.push(config, e);
+    }
+    t.members()
+}
+
+/// [`team_of`] as answers come: the people so far, with what the learner's [`Team`] holds
+/// of them.
+#[derive(Debug, Clone, Default)]
+pub struct TeamTally {
+    team: Team,
+    members: Vec<TeamMember>,
+    /// Per member: agree, guessed, right, known.
+    tallies: Vec<[usize; 4]>,
+}
+
+impl TeamTally {
+    /// One answer in effect, the next in stream order: a person's own, or their votes in a
+    /// merged label (`--overlap K`); nothing for the predictor's.
+    pub fn push(&mut self, config: &SessionConfig, e: &Event) {
+        if e.is_auto() {
+            return;
+        }
         let Some(r) = e.record.as_deref() else {
-            continue;
+            return;
         };
         let unnamed = crate::learn::team::UNNAMED;
         match r.votes.is_empty() {
-            true => given.push((
-                e.annotator.as_deref().unwrap_or(unnamed),
-                r.feedback,
-                r,
-                false,
-            )),
-            false => given.extend(r.votes.iter().map(|v| {
-                (
-                    v.annotator.as_deref().unwrap_or(unnamed),
-                    v.feedback,
-                    r,
-                    true,
-                )
-            })),
+            true => {
+                let name = e.annotator.as_deref().unwrap_or(unnamed);
+                self.given(config, name, r.feedback, r, false);
+            }
+            false => {
+                for v in &r.votes {
+                    let name = v.annotator.as_deref().unwrap_or(unnamed);
+                    self.given(config, name, v.feedback, r, true);
+                }
+            }
         }
     }
-    for (name, answer, r, voted) in given {
+
+    fn given(
+        &mut self,
+        config: &SessionConfig,
+        name: &str,
+        answer: Option<Feedback>,
+        r: &super::EpisodeRecord,
+        voted: bool,
+    ) {
+        let members = &mut self.members;
         let k = match members.iter().position(|m| m.name == name) {
             Some(k) => k,
             None => {
@@ -81,28 +103,30 @@ pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
                     predictor_agreement: None,
                     accuracy: None,
                 });
-                tallies.push([0; 4]);
+                self.tallies.push([0; 4]);
                 members.len() - 1
             }
         };
         let Some(f) = answer else {
             members[k].skips += 1;
-            continue;
+            return;
         };
         if r.withheld {
             members[k].withheld += 1;
-            continue;
+            return;
         }
         members[k].labels += 1;
         let said = f == Feedback::Success;
+        let tally = &mut self.tallies[k];
         if let Some(g) = r.success_estimate {
-            tallies[k][0] += usize::from((g > 0.5) == said);
-            tallies[k][1] += 1;
+            tally[0] += usize::from((g > 0.5) == said);
+            tally[1] += 1;
         }
         if let Some(t) = &r.truth {
-            tallies[k][2] += usize::from(t.success == said);
-            tallies[k][3] += 1;
+            tally[2] += usize::from(t.success == said);
+            tally[3] += 1;
         }
+        let team_config = config.learner.team;
         if team_config.active() && !r.trusted {
             // As the learner did: scored on gold, weighed with the predictor's guess (a
             // vote is counted without it: the merged label is what the learner weighs).
@@ -116,21 +140,26 @@ pub fn team_of(config: &SessionConfig, answers: &[&Event]) -> Vec<TeamMember> {
                 (false, true) => guess,
                 (false, false) => 1.0 - guess,
             };
-            team.answer(name, correct, agree, &team_config);
+            self.team.answer(name, correct, agree, &team_config);
         }
     }
-    let pc = |a: usize, n: usize| (n > 0).then(|| 100.0 * a as f64 / n as f64);
-    for (m, t) in members.iter_mut().zip(&tallies) {
-        m.predictor_agreement = pc(t[0], t[1]);
-        m.accuracy = pc(t[2], t[3]);
-        if let Some(a) = team.get(&m.name) {
-            m.gold_answers = a.gold_right + a.gold_wrong;
-            m.gold_accuracy = a.gold_accuracy().map(|x| x * 100.0);
-            m.weight = a.weight();
-            m.quarantined_at = a.quarantined_at;
+
+    /// The people so far, in order of their first answer.
+    pub fn members(&self) -> Vec<TeamMember> {
+        let pc = |a: usize, n: usize| (n > 0).then(|| 100.0 * a as f64 / n as f64);
+        let mut members = self.members.clone();
+        for (m, t) in members.iter_mut().zip(&self.tallies) {
+            m.predictor_agreement = pc(t[0], t[1]);
+            m.accuracy = pc(t[2], t[3]);
+            if let Some(a) = self.team.get(&m.name) {
+                m.gold_answers = a.gold_right + a.gold_wrong;
+                m.gold_accuracy = a.gold_accuracy().map(|x| x * 100.0);
+                m.weight = a.weight();
+                m.quarantined_at = a.quarantined_at;
+            }
         }
+        members
     }
-    members
 }
 
 impl TeamMember {
@@ -203,29 +232,41 @@ pub struct TeamAgreement {
     pub fleiss_kappa: Option<f64>,
 }
 
-/// The agreement among the votes of the merged answers in `answers`; `None` without any.
-pub fn agreement_of(config: &SessionConfig, answers: &[&Event]) -> Option<TeamAgreement> {
-    let mut names = Names::default();
-    let items: Vec<Item> = answers
-        .iter()
-        .filter_map(|e| e.record.as_deref())
-        .filter(|r| !r.votes.is_empty())
-        .map(|r| names.item(&r.votes, None))
-        .collect();
-    if items.is_empty() {
-        return None;
+/// How far the people of an overlap session agree, as answers come: the merged answers'
+/// votes so far.
+#[derive(Debug, Clone, Default)]
+pub struct AgreementTally {
+    names: Names,
+    items: Vec<Item>,
+}
+
+impl AgreementTally {
+    pub fn push(&mut self, r: &super::EpisodeRecord) {
+        if !r.votes.is_empty() {
+            let item = self.names.item(&r.votes, None);
+            self.items.push(item);
+        }
     }
-    let (pairs, fleiss_kappa) = kappas(&items, config.learner.team.overlap, |k| names.0[k].clone());
-    Some(TeamAgreement {
-        episodes: items.len(),
-        pairs,
-        fleiss_kappa,
-    })
+
+    pub fn agreement(&self, config: &SessionConfig) -> Option<TeamAgreement> {
+        if self.items.is_empty() {
+            return None;
+        }
+        let names = &self.names;
+        let (pairs, fleiss_kappa) = kappas(&self.items, config.learner.team.overlap, |k| {
+            names.0[k].clone()
+        });
+        Some(TeamAgreement {
+            episodes: self.items.len(),
+            pairs,
+            fleiss_kappa,
+        })
+    }
 }
 
 /// Annotators' names as the indices [`crate::learn::agreement`] counts in, in order of
 /// their first vote.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 pub(super) struct Names(pub(super) Vec<String>);
 
 impl Names {

@@ -38,6 +38,7 @@ mod replay;
 mod report;
 mod script;
 mod store;
+mod tally;
 mod view;
 pub mod worker;
 
@@ -208,6 +209,9 @@ pub struct Session {
     /// At most this many of the predictor's answers per command (the rest are owed, for a
     /// [`Worker`] to give in the background); `None`: all of them at once.
     settle_limit: Option<usize>,
+    /// The summary's fold of the answers in effect, caught up when a summary is asked for
+    /// (behind a lock: asking reads the session, [`Session::summary`] takes `&self`).
+    tally: std::sync::Mutex<tally::Tally>,
 }
 
 /// How many of the predictor's answers a worker gives at a time: one command (a person's
@@ -318,6 +322,7 @@ impl Session {
             last_stop: None,
             settle_limit: None,
             external: external.map(Arc::new),
+            tally: Default::default(),
         }
     }
 
@@ -701,6 +706,7 @@ impl Session {
             // out again so the tape holds its forward pass).
             self.events.pop();
             self.stack.pop();
+            self.forget_tally();
             self.online.restore(&before)?;
             self.advance();
             return Err(e);
@@ -959,6 +965,7 @@ impl Session {
         if let Err(e) = stored {
             self.events.truncate(at);
             self.stack = stack;
+            self.forget_tally();
             self.online.restore(&current)?;
             self.advance();
             return Err(e);
@@ -1535,8 +1542,31 @@ impl Session {
     }
 
     pub fn summary(&self) -> Summary {
-        let mut s = Summary::new(&self.config, &self.events, &self.stack);
+        let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
+        tally.catch_up(&self.config, &self.events, &self.stack);
+        let mut s = tally.summary(&self.config, &self.events);
         s.curves.weight_l1_start = Some(self.online.base_weight_l1());
         s
+    }
+
+    /// A person's answers in effect: labels, skips, and how long each took (for the pace).
+    pub(crate) fn pace_inputs(&self) -> (usize, usize, Vec<u64>) {
+        let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
+        tally.catch_up(&self.config, &self.events, &self.stack);
+        let (labels, skips, times) = tally.pace();
+        (labels, skips, times.to_vec())
+    }
+
+    /// The answers in effect as the history lists them.
+    pub fn history(&self) -> Vec<HistoryEntry> {
+        let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
+        tally.catch_up(&self.config, &self.events, &self.stack);
+        tally.history().to_vec()
+    }
+
+    /// Events were taken back (a line that could not be stored): the next ones reuse their
+    /// places, so the fold starts again from the first answer.
+    fn forget_tally(&mut self) {
+        *self.tally.get_mut().unwrap_or_else(|p| p.into_inner()) = tally::Tally::default();
     }
 }

@@ -5,12 +5,12 @@ use std::io::Write;
 
 use serde::Serialize;
 
-use super::{Action, Event, SessionConfig, SessionFiles, iso8601};
+use super::{Event, SessionFiles, iso8601};
 use crate::learn::Method;
-use crate::learn::curves::{CurvePoint, CurveTally, Curves, LabelShare};
+use crate::learn::curves::Curves;
 use crate::learn::predictor::PredictorQuality;
 pub use crate::metrics::Agreement;
-use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
+use crate::metrics::{AdaptationRates, Metrics};
 use crate::oracle::Feedback;
 use crate::world::Split;
 
@@ -186,151 +186,6 @@ pub struct Summary {
 }
 
 impl Summary {
-    pub fn new(config: &SessionConfig, events: &[Event], stack: &[super::Slot]) -> Summary {
-        let answers: Vec<&Event> = stack.iter().map(|s| s.of(events)).collect();
-        // (record, whether the predictor answered it)
-        let records: Vec<(&super::EpisodeRecord, bool)> = answers
-            .iter()
-            .filter_map(|e| Some((e.record.as_deref()?, e.is_auto())))
-            .collect();
-        let by = |auto: bool| -> Vec<&super::EpisodeRecord> {
-            records
-                .iter()
-                .filter(|(_, a)| *a == auto)
-                .map(|(r, _)| *r)
-                .collect()
-        };
-        let (person, predicted) = (by(false), by(true));
-        let labelled: Vec<Feedback> = person.iter().filter_map(|r| r.feedback).collect();
-        let successes = labelled.iter().filter(|f| **f == Feedback::Success).count();
-        let truths: Vec<&super::TruthRecord> = records
-            .iter()
-            .filter_map(|(r, _)| r.truth.as_ref())
-            .collect();
-        let known = !truths.is_empty() && truths.len() == records.len();
-        let scores: Vec<EpisodeScore> = truths.iter().map(|t| t.score.clone()).collect();
-        let base: Vec<EpisodeScore> = truths.iter().map(|t| t.base.clone()).collect();
-        let agreement = |rs: &[&super::EpisodeRecord]| {
-            let pairs: Vec<(Feedback, bool)> = rs
-                .iter()
-                .filter_map(|r| Some((r.feedback?, r.truth.as_ref()?.success)))
-                .collect();
-            (!pairs.is_empty()).then(|| AnnotatorStats {
-                overall: Agreement::of(pairs.iter().copied()),
-                last_50: Agreement::of(pairs[pairs.len().saturating_sub(50)..].iter().copied()),
-            })
-        };
-        let mut curves = SessionCurves::default();
-        let mut tally = CurveTally::default();
-        let mut houses = crate::learn::curves::HouseTally::default();
-        // The predictor's own labels (a person's are the tally's feedback curve).
-        let mut predictor = LabelShare::default();
-        // The predictor learns from a person's labels only; a guess counts once it has one.
-        let mut guesses: Vec<(f32, bool)> = Vec::new();
-        // The plasticity alarm, as the learner kept it.
-        let team = config.learner.team;
-        let mut health = crate::learn::health::Health::default();
-        let (mut disagreed, mut judged) = (0usize, 0usize);
-        for &(r, auto) in &records {
-            if team.active() {
-                if r.resumed {
-                    health.resume();
-                }
-                if let (true, Some(t)) = (r.gold, &r.truth) {
-                    let ok = |s: &EpisodeScore| crate::oracle::Verdict::of(s).success;
-                    health.observe(r.index, ok(&t.score), ok(&t.base), &team);
-                }
-                let window = health.window_sr(&team);
-                curves.gold_sr.push(window.map(|w| w.0));
-                curves.gold_base_sr.push(window.map(|w| w.1));
-                if let (false, Some(f), Some(g)) = (auto, r.feedback, r.success_estimate) {
-                    judged += 1;
-                    disagreed += usize::from((g > 0.5) != (f == Feedback::Success));
-                }
-                curves
-                    .predictor_disagreement
-                    .push((judged > 0).then(|| 100.0 * disagreed as f64 / judged as f64));
-            }
-            if let (Some(g), Some(t), true) = (r.success_estimate, &r.truth, tally.labels() > 0) {
-                guesses.push((g, t.success));
-            }
-            if auto {
-                predictor.add(r.feedback);
-            }
-            curves.cumulative_predictor_sr.push(predictor.percent());
-            houses.push(
-                &r.scan,
-                r.feedback.filter(|_| !auto),
-                r.truth.as_ref().map(|t| (t.score.success, t.base.success)),
-            );
-            tally.push(
-                &mut curves.curves,
-                CurvePoint {
-                    truth: r.truth.as_ref().map(|t| (t.score.success, t.base.success)),
-                    feedback: r.feedback.filter(|_| !auto),
-                    weight_l1: r.weight_l1,
-                },
-            );
-        }
-        let mut micros: Vec<f64> = records
-            .iter()
-            .map(|(r, _)| r)
-            .filter(|r| r.update.updated)
-            .map(|r| r.update.micros)
-            .collect();
-        let last_update_us = micros.last().copied();
-        micros.sort_by(f64::total_cmp);
-        let succ = |v: &[EpisodeScore]| v.iter().map(|s| s.success).collect::<Vec<bool>>();
-        let mut summary = Summary {
-            name: config.name.clone(),
-            world: config.world.clone(),
-            split: config.split,
-            method: config.learner.method,
-            learner: config.learner.describe(),
-            episodes: config.episodes,
-            answered: records.len(),
-            labelled: labelled.len(),
-            labelled_success: successes,
-            skipped: person.len() - labelled.len(),
-            predicted: predicted.len(),
-            self_labelled: predicted.iter().filter(|r| r.feedback.is_some()).count(),
-            events: events.len(),
-            undos: events.iter().filter(|e| e.action == Action::Undo).count(),
-            feedback_sr: (!labelled.is_empty())
-                .then(|| 100.0 * successes as f64 / labelled.len() as f64),
-            metrics: known.then(|| summarize(&scores)),
-            base_metrics: known.then(|| summarize(&base)),
-            rates: known.then(|| adaptation_rates(&succ(&base), &succ(&scores))),
-            annotator: agreement(&person),
-            self_labels: agreement(&predicted),
-            predictor: (!guesses.is_empty()).then(|| PredictorQuality::of(&guesses)),
-            update_us_median: (!micros.is_empty()).then(|| micros[micros.len() / 2]),
-            last_update_us,
-            curves,
-            house_curve: houses.curve(),
-            annotators: super::annotators::team_of(config, &answers),
-            agreement: super::annotators::agreement_of(config, &answers),
-            health: team.active().then(|| {
-                if events.last().is_some_and(|e| e.action == Action::Resume) {
-                    health.resume();
-                }
-                let window = health.window_sr(&team);
-                HealthSummary {
-                    alarm_at: health.alarm_at(),
-                    frozen: health.frozen(),
-                    gold_sr: window.map(|w| w.0),
-                    base_sr: window.map(|w| w.1),
-                    window: team.alarm_window,
-                }
-            }),
-            truth_hidden: false,
-        };
-        if !config.show_truth && summary.answered < config.episodes {
-            summary.hide_truth();
-        }
-        summary
-    }
-
     /// Withholds everything the ground truth says while a person labels: SR by truth and the
     /// base policy's (when the adapted policy walks the base's path, a change in base SR
     /// tells the answer too), the truth and base curves, the person's and the predictor's

@@ -271,17 +271,8 @@ impl Pace {
         out
     }
     fn of(session: &Session) -> Pace {
-        let person: Vec<(&super::Event, &super::EpisodeRecord)> = session
-            .answers()
-            .filter(|e| !e.is_auto())
-            .filter_map(|e| Some((e, e.record.as_deref()?)))
-            .collect();
-        let times: Vec<u64> = person
-            .iter()
-            .map(|(e, r)| e.time_ms.saturating_sub(r.shown_ms).min(Pace::AWAY_MS))
-            .collect();
-        let labels = person.iter().filter(|(_, r)| r.feedback.is_some()).count();
-        let skips = person.len() - labels;
+        let (labels, skips, times) = session.pace_inputs();
+        let person = labels + skips;
         let recent = &times[times.len().saturating_sub(Pace::RECENT)..];
         let recent_ms: u64 = recent.iter().sum();
         // A pace needs a few answers and half a minute of them (a script's are instant).
@@ -290,7 +281,7 @@ impl Pace {
         let (answered, total) = session.progress();
         let left = total - answered.min(total);
         let to_ask = match session.config().learner.labels.budget {
-            Some(b) => b.saturating_sub(person.len()).min(left),
+            Some(b) => b.saturating_sub(person).min(left),
             None => left,
         };
         Pace {
@@ -321,10 +312,11 @@ pub struct HistoryEntry {
     pub seq: u64,
     /// Stream position (0-based).
     pub index: usize,
-    pub episode_id: String,
+    /// Shared, not copied: a view lists every answer, and is made after every event.
+    pub episode_id: Arc<str>,
     /// `None`: skipped (or passed, by the predictor).
     pub feedback: Option<Feedback>,
-    pub annotator: Option<String>,
+    pub annotator: Option<Arc<str>>,
     /// The predictor's (not changeable: change the person's answer before it instead).
     pub auto: bool,
     /// Made anew by a relabel (the changed answer and those after it).
@@ -495,37 +487,26 @@ impl View {
             view.places = places;
             view
         });
-        let answers: Vec<&super::Event> = session.answers().collect();
-        let history = session
-            .slots()
-            .iter()
-            .map(|slot| {
-                let e = slot.of(session.events());
-                HistoryEntry {
-                    seq: e.seq,
-                    index: e.index,
-                    episode_id: e.episode_id.clone(),
-                    feedback: e.record.as_ref().and_then(|r| r.feedback),
-                    annotator: e.annotator.clone(),
-                    auto: e.is_auto(),
-                    redone: slot.redo.is_some(),
-                }
-            })
-            .collect();
-        let person = answers.iter().rposition(|e| !e.is_auto());
+        // From the newest: the predictor's answers after a person's last, that answer, and
+        // the one before it (whose weights it started from).
+        let mut newest = session.answers().rev();
+        let after: Vec<&super::Event> = newest.by_ref().take_while(|e| e.is_auto()).collect();
+        let person = session
+            .answers()
+            .rev()
+            .nth(after.len())
+            .filter(|e| !e.is_auto());
+        let previous = person.and_then(|_| newest.next());
         let undone = session
             .events()
             .last()
             .is_some_and(|e| matches!(e.action, super::Action::Undo | super::Action::Relabel));
         // Echoed only right after it was given (after an undo the status says so instead).
-        let last_answer = person.filter(|_| !undone).map(|i| {
-            let e = answers[i];
-            let after = &answers[i + 1..];
+        let last_answer = person.filter(|_| !undone).map(|e| {
             let record = e.record.as_deref();
             // The weights before it: the answer before's, else the initial policy's.
-            let before = i
-                .checked_sub(1)
-                .and_then(|j| answers[j].record.as_deref())
+            let before = previous
+                .and_then(|p| p.record.as_deref())
                 .map(|r| r.weight_l1)
                 .or(summary.curves.weight_l1_start);
             let updated = record.filter(|r| r.update.updated);
@@ -630,7 +611,7 @@ impl View {
             last_update_us: summary.last_update_us,
             curves: summary.curves,
             last_event,
-            history,
+            history: session.history(),
             annotators: own_records(session, summary.annotators),
             health: summary.health,
         }

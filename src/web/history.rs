@@ -48,7 +48,7 @@ pub async fn history_show(
             Row {
                 seq: e.seq,
                 position: e.index + 1,
-                episode_id: e.episode_id.clone(),
+                episode_id: e.episode_id.to_string(),
                 answer,
                 annotator: match (e.annotator.as_deref(), me.as_deref()) {
                     (Some(a), Some(m)) if a == m => format!("{a} (you)"),

@@ -26,7 +26,7 @@ impl Row {
         pct(self.feedback_sr)
     }
     pub(super) fn sr_text(&self) -> String {
-        super::pages::truth_text(self.truth_hidden, self.sr)
+        super::truth_text(self.truth_hidden, self.sr)
     }
 }
 

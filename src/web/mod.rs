@@ -557,6 +557,14 @@ pub(super) fn pct(x: Option<f64>) -> String {
     crate::session::percent(x, "–", " %")
 }
 
+/// A ground-truth figure, or when it shows while it is withheld (a page and the listing).
+pub(super) fn truth_text(hidden: bool, v: Option<f64>) -> String {
+    match hidden {
+        true => "at the end".to_string(),
+        false => pct(v),
+    }
+}
+
 /// Serves [`router`] on `listener` under `state`'s connection limits (see [`listen`]) until
 /// `shutdown` resolves; then event streams end and connections in flight finish. The binary
 /// and the load tests both serve through this.

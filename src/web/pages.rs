@@ -15,8 +15,8 @@ use serde::Deserialize;
 use serde_json::json;
 
 use super::listing::{Row, files, rows};
-use super::pct;
 use super::{ApiError, Shared, blocking, live, svg};
+use super::{pct, truth_text};
 use crate::render::describe::{InView, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
 use crate::session::{Ending, SessionCurves};
@@ -187,14 +187,6 @@ struct SessionPage {
 /// What a page says where ground truth is withheld.
 pub(super) const TRUTH_LATER: &str = "shown once every episode is answered (the session was \
      created without show-truth, so no chart tells an answer was wrong)";
-
-/// A ground-truth figure, or when it shows while it is withheld.
-pub(super) fn truth_text(hidden: bool, v: Option<f64>) -> String {
-    match hidden {
-        true => "at the end".to_string(),
-        false => pct(v),
-    }
-}
 
 /// The charts; without the truth and base series while ground truth is withheld.
 fn charts(c: &SessionCurves, truth_hidden: bool) -> (String, String) {

@@ -1,7 +1,9 @@
 //! feedtta: teach a vision-language navigation agent with binary episodic feedback.
 //!
-//! The engine (world, sim, metrics, render, and later policy, learner and session) knows
-//! nothing about terminals, HTTP or Rerun; front ends drive it.
+//! The engine (world, sim, metrics, render, policy, learn, oracle and session) knows nothing
+//! about terminals, HTTP or Rerun. The front ends (tui, web, and the Rerun recording) turn
+//! input into the one `session::Command` enum and draw the `session::View` the engine
+//! publishes; neither imports the other. docs/architecture.md has the module map.
 
 pub mod eval;
 pub mod io;

@@ -53,9 +53,9 @@ fn route(a: usize, b: usize) -> Vec<usize> {
     prev[a] = a;
     let mut queue = std::collections::VecDeque::from([a]);
     while let Some(i) = queue.pop_front() {
-        for j in 0..n {
-            if open(i, j) && prev[j] == usize::MAX {
-                prev[j] = i;
+        for (j, p) in prev.iter_mut().enumerate() {
+            if open(i, j) && *p == usize::MAX {
+                *p = i;
                 queue.push_back(j);
             }
         }
@@ -111,7 +111,7 @@ fn write_world(dir: &Path) {
                 })
                 .collect();
             std::fs::write(
-                bbox.join(format!("{}.json", format!("{scan}_{}", vp(scan, i)))),
+                bbox.join(format!("{scan}_{}.json", vp(scan, i))),
                 json!({ vp(scan, i): seen }).to_string(),
             )
             .unwrap();

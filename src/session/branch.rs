@@ -1,6 +1,6 @@
 //! A new session from any point of another, exact: the engine of issue 24's `session branch
-//! SRC --at EVENT NEW`, whose command comes with `revert`, `retract` and `reapply` (the CLI
-//! and the web summary offer the four together).
+//! SRC --at EVENT NEW`, whose command comes with `revert`, `retract` and `reapply`. The CLI
+//! offers the four; the web summary offers branch and revert.
 
 use std::io::Write;
 use std::path::Path;

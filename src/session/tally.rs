@@ -16,7 +16,7 @@ use crate::oracle::{Feedback, Verdict};
 
 impl Summary {
     /// The summary of the answers in effect (`stack`) of a session with `events`, folded at
-    /// once (from a session's files; an open session keeps its [`Tally`]).
+    /// once (from a session's files; an open session keeps its tally).
     pub fn new(config: &SessionConfig, events: &[Event], stack: &[Slot]) -> Summary {
         Tally::of(config, events, stack).summary(config, events)
     }

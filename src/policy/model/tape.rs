@@ -10,7 +10,7 @@ pub struct StepRec {
     pub(super) n_obj: usize,
     pub(super) opt_off: usize,
     pub n_opt: usize,
-    /// `usize::MAX` until [`Model::act`]; `n_opt - 1` is STOP.
+    /// `usize::MAX` until [`super::Model::act`]; `n_opt - 1` is STOP.
     pub action: usize,
 }
 
@@ -40,7 +40,7 @@ pub struct Tape<T> {
     pub probs: Vec<T>,
     /// The raw scores, flattened like `probs`.
     pub logits: Vec<T>,
-    /// Loss gradient w.r.t. `logits`, set by the learner before [`Model::backward`].
+    /// Loss gradient w.r.t. `logits`, set by the learner before [`super::Model::backward`].
     pub dlogits: Vec<T>,
     pub(super) grounded: bool,
     pub(super) g_obj_in: Vec<T>,

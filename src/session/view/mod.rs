@@ -7,6 +7,9 @@ use super::{EpisodeRef, Session, SessionCurves, StepRecord};
 use crate::oracle::Feedback;
 use crate::world::{Goal, Split, Vp, World};
 
+mod words;
+pub use words::memory_lines;
+
 /// The pending episode as drawn.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PendingView {
@@ -78,61 +81,6 @@ pub struct LastAnswer {
     pub stop: Option<(f32, Option<f32>)>,
 }
 
-impl LastAnswer {
-    /// What the learner did with the answer: `weights L1 +0.0012 (gradient 0.123)` or `no
-    /// update`.
-    pub fn effect(&self) -> String {
-        let weights = match (self.weight_change, self.grad_norm) {
-            (Some(d), Some(g)) => format!("weights L1 {d:+.4} (gradient {g:.3})"),
-            _ => "no update".to_string(),
-        };
-        match self.stop {
-            Some((b, Some(a))) => format!("P(STOP here) {b:.2} → {a:.2}; {weights}"),
-            Some((b, None)) => {
-                format!("P(STOP here) was {b:.2}, now it walks elsewhere; {weights}")
-            }
-            None => weights,
-        }
-    }
-
-    /// [`LastAnswer::effect`] in a few characters: `STOP 0.48→0.41`, else the weights'
-    /// change (the chart's title has the change since the start).
-    pub fn effect_short(&self) -> String {
-        match (self.stop, self.weight_change) {
-            (Some((b, Some(a))), _) => format!("STOP {b:.2}→{a:.2}"),
-            (_, Some(d)) => format!("L1 {d:+.4}"),
-            (_, None) => "no update".to_string(),
-        }
-    }
-
-    /// `you said fail to 3233_0 · predictor: 72 % success · then it answered 3 itself (2
-    /// labelled)`: the line both front ends show after an answer. "you" when `me` gave it,
-    /// else their name: a fresh page never shows another person's answer as yours.
-    pub fn describe(&self, me: Option<&str>) -> String {
-        let said = match self.feedback {
-            Some(Feedback::Success) => "said success to",
-            Some(Feedback::Fail) => "said fail to",
-            None => "skipped",
-        };
-        let who = match self.annotator.as_deref() {
-            Some(a) if Some(a) != me => a,
-            _ if me.is_some() => "you",
-            _ => "someone",
-        };
-        let mut out = format!("{who} {said} {}", self.episode_id);
-        if let Some(g) = self.guess {
-            out += &format!(" · predictor: {:.0} % success", 100.0 * g);
-        }
-        if self.predicted_after > 0 {
-            out += &format!(
-                " · then it answered {} itself ({} labelled)",
-                self.predicted_after, self.labelled_after
-            );
-        }
-        out
-    }
-}
-
 /// How an episode ended, at its last path step: the rule both front ends put in words.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Ending {
@@ -144,84 +92,6 @@ pub enum Ending {
     External,
     /// Out of steps before choosing STOP.
     StepLimit,
-}
-
-impl PendingView {
-    /// The number people know viewpoint `vp` by in this episode ([`PendingView::places`]).
-    pub fn place(&self, vp: Vp) -> Option<usize> {
-        self.places.iter().position(|&v| v == vp).map(|k| k + 1)
-    }
-
-    /// The panorama markers' numbers at path step `t`: each candidate's place number.
-    pub fn marker_labels(&self, scene: &crate::world::Scene, t: usize) -> Vec<String> {
-        let Some(&here) = self.path.get(t) else {
-            return Vec::new();
-        };
-        scene
-            .graph
-            .neighbours(here)
-            .iter()
-            .map(|&(v, _)| self.place(v).map_or("?".to_string(), |k| k.to_string()))
-            .collect()
-    }
-
-    /// `place 4`, or what a viewpoint off this episode is called.
-    pub fn place_name(&self, vp: Vp) -> String {
-        match self.place(vp) {
-            Some(k) => format!("place {k}"),
-            None => "a place not on this episode".to_string(),
-        }
-    }
-
-    /// How the episode ended ([`Ending`]).
-    pub fn ending(&self) -> Ending {
-        if !self.frontiers.is_empty() {
-            return Ending::BestStop;
-        }
-        let last = self.path.len().saturating_sub(1);
-        match self.decision_at(last).map(|d| &self.steps[d]) {
-            Some(s) if s.action + 1 == s.probs.len() => Ending::Stopped,
-            _ if self.steps.is_empty() => Ending::External,
-            _ => Ending::StepLimit,
-        }
-    }
-
-    /// The path step of highest entropy: the paper's "uncertainty zone" (appendix E).
-    pub fn uncertain_step(&self) -> Option<usize> {
-        self.steps
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.entropy.total_cmp(&b.1.entropy))
-            .map(|(t, s)| s.at.unwrap_or(t))
-    }
-
-    /// The decision made at path step `t`, if one was (the graph policy walks some steps
-    /// without deciding).
-    pub fn decision_at(&self, t: usize) -> Option<usize> {
-        match self.steps.first().and_then(|s| s.at) {
-            None => (t < self.steps.len()).then_some(t),
-            Some(_) => self.steps.iter().position(|s| s.at == Some(t)),
-        }
-    }
-
-    /// The panorama candidate (neighbour index at `path[t]`) the path leaves by, if it moves:
-    /// the local policy's action there, or the graph policy's next hop on its route.
-    pub fn taken(&self, scene: &crate::world::Scene, t: usize) -> Option<usize> {
-        let (&here, &next) = (self.path.get(t)?, self.path.get(t + 1)?);
-        scene
-            .graph
-            .neighbours(here)
-            .iter()
-            .position(|&(nb, _)| nb == next)
-    }
-
-    /// The graph policy's options at path step `t` with their probabilities: the frontier
-    /// viewpoints, then STOP's probability. `None` where no graph decision was made.
-    pub fn frontier_at(&self, t: usize) -> Option<(&[Vp], &[f32])> {
-        let d = self.decision_at(t)?;
-        let f = self.frontiers.get(d)?;
-        Some((f, &self.steps[d].probs))
-    }
 }
 
 /// How the labelling goes: a person's answers (labels and skips apart), the time spent on
@@ -247,29 +117,6 @@ impl Pace {
     /// Answers the pace is measured over.
     pub const RECENT: usize = 20;
 
-    /// `13 labels, 2 skips · 14 min · 55 an hour · about 2 h 10 min for the 120 left`.
-    pub fn describe(&self) -> String {
-        let plural =
-            |n: usize, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
-        let mut out = format!(
-            "{}, {}",
-            plural(self.labels, "label", "labels"),
-            plural(self.skips, "skip", "skips")
-        );
-        if self.labels + self.skips > 0 {
-            out += &format!(" · {}", duration(self.elapsed_ms));
-        }
-        if let Some(r) = self.per_hour {
-            out += &format!(" · {r:.0} an hour");
-        }
-        match self.eta_ms {
-            Some(ms) if self.to_ask > 0 => {
-                out += &format!(" · about {} for the {} left", duration(ms), self.to_ask)
-            }
-            _ => {}
-        }
-        out
-    }
     fn of(session: &Session) -> Pace {
         let (labels, skips, times) = session.pace_inputs();
         let person = labels + skips;
@@ -295,16 +142,6 @@ impl Pace {
     }
 }
 
-/// `45 s`, `14 min`, `2 h 10 min`.
-pub fn duration(ms: u64) -> String {
-    let s = ms / 1000;
-    match s {
-        0..60 => format!("{s} s"),
-        60..3600 => format!("{} min", s / 60),
-        _ => format!("{} h {} min", s / 3600, s % 3600 / 60),
-    }
-}
-
 /// One answer in effect, as the history lists it: a person's can be changed
 /// ([`super::Command::Relabel`] names it by `seq`).
 #[derive(Debug, Clone, PartialEq)]
@@ -321,28 +158,6 @@ pub struct HistoryEntry {
     pub auto: bool,
     /// Made anew by a relabel (the changed answer and those after it).
     pub redone: bool,
-}
-
-impl HistoryEntry {
-    /// `success`, `fail`, `skip`, or `passed` (the predictor's skip).
-    pub fn answer(&self) -> &'static str {
-        match self.feedback {
-            None if self.auto => "passed",
-            answer => Feedback::word(answer),
-        }
-    }
-
-    /// `12 · 3183_1 · success · alice`.
-    pub fn describe(&self) -> String {
-        format!(
-            "{} · {} · {} · {}{}",
-            self.index + 1,
-            self.episode_id,
-            self.answer(),
-            self.annotator.as_deref().unwrap_or("someone"),
-            if self.redone { " (applied again)" } else { "" }
-        )
-    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -664,54 +479,4 @@ fn latest_answer(events: &[super::Event], seq: u64) -> Option<&super::Event> {
     }
     let e = events.get(usize::try_from(seq).ok()?.checked_sub(1)?)?;
     (e.seq == seq && e.is_answer()).then_some(e)
-}
-
-/// Each remembered episode that shaped a decision, once, in words; a place is named by its
-/// number in this episode (`places`, [`PendingView::places`]), else by its room, else as
-/// one the agent walked before.
-pub fn memory_lines(
-    scene: &crate::world::Scene,
-    shaped: &[crate::policy::recall::Shaped],
-    places: &[Vp],
-) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for s in shaped {
-        let name = match places.iter().position(|&v| v == s.viewpoint) {
-            Some(k) => format!("place {}", k + 1),
-            None => match scene.region_of(s.viewpoint) {
-                Some(r) => format!("a {} walked before", r.kind),
-                None => "a place walked before".to_string(),
-            },
-        };
-        let line = s.describe(&name);
-        if !out.contains(&line) {
-            out.push(line);
-        }
-    }
-    out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_pace_says_labels_and_skips_apart_and_when_the_asking_ends() {
-        let mut p = Pace {
-            labels: 13,
-            skips: 1,
-            elapsed_ms: 14 * 60_000 + 5_000,
-            per_hour: Some(55.0),
-            to_ask: 120,
-            eta_ms: Some(120 * 3_600_000 / 55),
-        };
-        assert_eq!(
-            p.describe(),
-            "13 labels, 1 skip · 14 min · 55 an hour · about 2 h 10 min for the 120 left"
-        );
-        p.to_ask = 0;
-        assert_eq!(p.describe(), "13 labels, 1 skip · 14 min · 55 an hour");
-        assert_eq!(duration(59_999), "59 s");
-        assert_eq!(duration(3_600_000), "1 h 0 min");
-    }
 }

@@ -51,6 +51,10 @@ pub struct PendingView {
     /// place `k + 1` on the map, the panorama's markers and the policy line alike (a
     /// Matterport id is 32 hex digits no one reads).
     pub places: Vec<Vp>,
+    /// The navigable directions at each step of the path, as the agent stood there (its
+    /// heading then): what a screen marks on the panorama and names in the policy's line,
+    /// so drawing asks the simulator nothing.
+    pub candidates: Vec<Vec<crate::sim::Candidate>>,
     /// The house's rooms have names (synthetic houses; Matterport scans as loaded here do
     /// not), so a place can be told by its room.
     pub rooms_known: bool,
@@ -273,6 +277,13 @@ impl View {
                 rule: ep.goal.rule(),
                 rooms_known: !scene.regions.is_empty(),
                 places: Vec::new(),
+                candidates: p
+                    .rollout
+                    .path
+                    .iter()
+                    .zip(&p.rollout.trajectory.trajectory)
+                    .map(|(&v, t)| crate::sim::candidates_at(scene, v, t.1))
+                    .collect(),
                 voted: session
                     .pending_votes()
                     .into_iter()

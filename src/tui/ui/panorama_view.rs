@@ -89,8 +89,9 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
     // The direction taken from here, when it lies behind (outside the forward half), turns
     // the full 360° on: the step's choice is never out of the picture.
     let behind = p.taken(scene, step).is_some_and(|k| {
-        crate::sim::candidates_at(scene, vp, p.headings[step])
-            .get(k)
+        p.candidates
+            .get(step)
+            .and_then(|c| c.get(k))
             .is_some_and(|c| c.rel_heading.abs() > std::f64::consts::FRAC_PI_2)
     });
     let half = !app.all_around && !behind && full_rows > 0 && 8 * full_rows <= 5 * room;

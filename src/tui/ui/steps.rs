@@ -71,8 +71,7 @@ pub(super) fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Re
         }
         Some(s) => {
             let scene = &app.world.scenes[p.scene];
-            let here = p.path[step];
-            let pano = crate::sim::candidates_at(scene, here, p.headings[step]);
+            let pano = p.candidates.get(step).map_or(&[][..], Vec::as_slice);
             let mut spans = vec![Span::raw(format!("policy (H {:.2} nats): ", s.entropy))];
             for (i, &q) in s.probs.iter().enumerate() {
                 let name = if i + 1 == s.probs.len() {

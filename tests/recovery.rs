@@ -338,9 +338,10 @@ fn a_panic_on_the_learner_thread_reopens_the_session_from_its_log_and_says_so() 
     answer(&w, Feedback::Success).unwrap();
     answer(&w, Feedback::Fail).unwrap();
     // The third event is in the log when the observer panics: it is kept, and said to be.
-    let Err(Refusal::Recovered(message)) = answer(&w, Feedback::Success) else {
+    let Err(refusal @ Refusal::Recovered { .. }) = answer(&w, Feedback::Success) else {
         panic!("the panic is reported as a recovery");
     };
+    let message = refusal.to_string();
     assert!(
         message.contains("the observer's bug at event 3")
             && message.contains("tests/recovery.rs")

@@ -80,10 +80,11 @@ pub enum Refusal {
     #[error("{0}")]
     NoSpace(String),
     /// The learner hit a bug (a panic) while applying the command. The session was reopened
-    /// from its log, so everything acknowledged is kept; the message says what happened and
-    /// whether this command's answer was recorded.
-    #[error("{0}")]
-    Recovered(String),
+    /// from its log, so everything acknowledged is kept: `said` tells the person so and
+    /// whether this command's answer was recorded; `panic` is what to report (its text and
+    /// place, which a server keeps to its console).
+    #[error("{said} Please report: {panic}")]
+    Recovered { said: String, panic: String },
     #[error("the session's learner thread has stopped")]
     Gone,
 }
@@ -183,7 +184,7 @@ fn open_at(dir: &Path, settle: Option<usize>) -> Result<Session, SessionError> {
 /// may cut the end): that the session was reopened from its log, whether the answer being
 /// applied is in it (compared by the log's length: the panic came before or after its
 /// append), then the panic itself, for a bug report.
-fn recovered(panic: &str, before: usize, session: &Session, answered: bool) -> String {
+fn recovered(panic: &str, before: usize, session: &Session, answered: bool) -> Refusal {
     let kept = if !answered {
         ", nothing acknowledged is lost"
     } else if session.events().len() > before {
@@ -191,7 +192,10 @@ fn recovered(panic: &str, before: usize, session: &Session, answered: bool) -> S
     } else {
         "; your answer was not recorded, answer again"
     };
-    format!("Learner error: the session was reopened from its log{kept}. Please report: {panic}")
+    Refusal::Recovered {
+        said: format!("Learner error: the session was reopened from its log{kept}."),
+        panic: panic.to_string(),
+    }
 }
 
 impl Worker {
@@ -290,15 +294,13 @@ impl Worker {
                             match reopen(session, Some(super::SETTLE_CHUNK)) {
                                 Ok(s) => {
                                     session = s;
-                                    let message = recovered(&panic, before, &session, answered);
+                                    let refusal = recovered(&panic, before, &session, answered);
                                     let handled = match reply {
-                                        Some(reply) => {
-                                            Some((Err(Refusal::Recovered(message)), reply))
-                                        }
+                                        Some(reply) => Some((Err(refusal), reply)),
                                         // Nobody asked (the predictor's answers between
                                         // requests): the next command's reply says it.
                                         None => {
-                                            session.warn(message);
+                                            session.warn(refusal.to_string());
                                             None
                                         }
                                     };

@@ -12,6 +12,7 @@
 //! run on blocking tasks.
 
 mod api;
+mod error;
 mod form;
 mod history;
 pub mod hub;
@@ -31,9 +32,9 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, Uri, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
-use serde_json::json;
 
-use crate::session::{Refusal, Worker};
+use crate::session::Worker;
+pub use error::{ApiError, DISK_FULL, SERVER_FAULT};
 pub use hub::{Hub, HubError, ObserverFactory};
 
 /// Largest request body accepted (a feedback is ~200 bytes; a creation form under 1 KB).
@@ -62,15 +63,6 @@ pub enum Unresolved {
 impl From<crate::learn::base::TrainingRefused> for Unresolved {
     fn from(r: crate::learn::base::TrainingRefused) -> Unresolved {
         Unresolved::Busy(r.to_string())
-    }
-}
-
-impl From<Unresolved> for ApiError {
-    fn from(u: Unresolved) -> ApiError {
-        match u {
-            Unresolved::Refused(m) => ApiError::new(StatusCode::BAD_REQUEST, m),
-            Unresolved::Busy(m) => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, m),
-        }
     }
 }
 
@@ -413,108 +405,6 @@ async fn security_headers(request: Request, next: Next) -> Response {
     response
 }
 
-/// An error as the API reports it: a status and `{"error": ...}` (plus the pending episode
-/// for a 409).
-#[derive(Debug)]
-pub struct ApiError {
-    pub status: StatusCode,
-    pub body: serde_json::Value,
-}
-
-/// What a client is told of a server fault: the detail (paths, OS errors) is for the
-/// operator's console, not for whoever sent the request.
-pub const SERVER_FAULT: &str = "something went wrong on the server; its console has the detail";
-
-/// What a client is told when the server's disk is full (507).
-pub const DISK_FULL: &str =
-    "the server's disk is full: nothing was stored; send it again once there is space";
-
-impl ApiError {
-    /// A client error carries its message; a server fault (5xx) is logged with its detail
-    /// and answered with [`SERVER_FAULT`].
-    pub fn new(status: StatusCode, message: impl std::fmt::Display) -> ApiError {
-        // 503 says which limit was reached (no path, no OS error): the client may wait.
-        if status.is_server_error() && status != StatusCode::SERVICE_UNAVAILABLE {
-            eprintln!("server error {}: {message}", status.as_u16());
-            let said = match status {
-                StatusCode::INSUFFICIENT_STORAGE => DISK_FULL,
-                _ => SERVER_FAULT,
-            };
-            return ApiError {
-                status,
-                body: json!({ "error": said }),
-            };
-        }
-        ApiError {
-            status,
-            body: json!({ "error": message.to_string() }),
-        }
-    }
-}
-
-impl IntoResponse for ApiError {
-    fn into_response(self) -> Response {
-        (self.status, axum::Json(self.body)).into_response()
-    }
-}
-
-impl From<HubError> for ApiError {
-    fn from(e: HubError) -> ApiError {
-        let status = match &e {
-            HubError::BadName(_) => StatusCode::BAD_REQUEST,
-            HubError::NotFound(_) => StatusCode::NOT_FOUND,
-            HubError::TooManyOpen(_) => StatusCode::SERVICE_UNAVAILABLE,
-            HubError::Session(crate::session::SessionError::Exists(_)) => StatusCode::CONFLICT,
-            HubError::Session(crate::session::SessionError::Locked { .. }) => StatusCode::CONFLICT,
-            HubError::Session(s) if s.is_disk_full() => StatusCode::INSUFFICIENT_STORAGE,
-            _ => StatusCode::INTERNAL_SERVER_ERROR,
-        };
-        match &e {
-            // Which session, not where it lives or what its lock holds (the console keeps
-            // the detail).
-            HubError::Session(s) if !status.is_server_error() => {
-                eprintln!("refused: {s}");
-                ApiError::new(status, s.public())
-            }
-            _ => ApiError::new(status, e),
-        }
-    }
-}
-
-impl From<Refusal> for ApiError {
-    fn from(r: Refusal) -> ApiError {
-        match &r {
-            Refusal::Stale {
-                pending, next_seq, ..
-            } => ApiError {
-                status: StatusCode::CONFLICT,
-                body: json!({
-                    "error": r.to_string(),
-                    "pending": pending,
-                    "next_seq": next_seq,
-                }),
-            },
-            Refusal::Finished(_) | Refusal::NothingToUndo | Refusal::NotAnAnswer(_) => {
-                ApiError::new(StatusCode::CONFLICT, &r)
-            }
-            Refusal::Bad(_) => ApiError::new(StatusCode::BAD_REQUEST, &r),
-            Refusal::NoSpace(_) => ApiError::new(StatusCode::INSUFFICIENT_STORAGE, &r),
-            // The session was reopened from its log: the page shows what happened and
-            // reloads the session as it now is.
-            Refusal::Recovered(message) => {
-                eprintln!("{message}");
-                ApiError {
-                    status: StatusCode::INTERNAL_SERVER_ERROR,
-                    body: json!({ "error": message, "recovered": true }),
-                }
-            }
-            Refusal::Failed(_) | Refusal::Gone => {
-                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, &r)
-            }
-        }
-    }
-}
-
 /// Runs blocking work (opening a session, rendering a picture) off the runtime.
 pub async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
@@ -636,6 +526,7 @@ pub fn router(state: Shared) -> Router {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::session::Refusal;
 
     #[test]
     fn token_comparison() {
@@ -687,13 +578,17 @@ mod tests {
     }
 
     /// Issue 34: a learner that failed and was reopened is a 500 the page recognises (it
-    /// reloads and keeps the message on screen).
+    /// reloads and keeps the message on screen); the panic stays on the console.
     #[test]
     fn a_recovered_learner_is_a_500_that_says_so() {
-        let said = "The learner failed and the session was reopened from its log (3 events).";
-        let e = ApiError::from(Refusal::Recovered(said.into()));
+        let said = "Learner error: the session was reopened from its log.";
+        let panic = "panicked at /srv/secret/file.rs:1:1: boom".to_string();
+        let e = ApiError::from(Refusal::Recovered {
+            said: said.into(),
+            panic,
+        });
         assert_eq!(e.status, StatusCode::INTERNAL_SERVER_ERROR);
-        assert_eq!(e.body["error"], said);
+        assert_eq!(e.body["error"], format!("{said} {SERVER_FAULT}"));
         assert_eq!(e.body["recovered"], true);
     }
 

@@ -46,6 +46,7 @@ mod replay;
 mod report;
 mod rewind;
 mod script;
+mod stack;
 mod store;
 mod tally;
 mod view;
@@ -64,8 +65,8 @@ pub use config::{
 };
 pub use error::SessionError;
 pub use event::{
-    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, Slot, StepRecord, TruthRecord,
-    UpdateRecord, Vote, effective, iso8601, now_ms,
+    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, StepRecord, TruthRecord,
+    UpdateRecord, Vote, iso8601, now_ms,
 };
 pub use files::{SessionFiles, list};
 pub use replay::{EventObserver, ReplayReport, replay};
@@ -92,8 +93,10 @@ use crate::policy::checkpoint::digest;
 use crate::sim::DEFAULT_STEP_CAP;
 use crate::world::{Split, TaskRef, World};
 use answer::{Given, Lesson};
-use event::{is_action, step_records, trajectory_digest};
+use event::{step_records, trajectory_digest};
 use files::load_parts;
+use stack::is_action;
+pub use stack::{Slot, effective};
 
 /// Version of session.json, events.jsonl and checkpoint files this build reads and writes.
 pub const SCHEMA_VERSION: u32 = 1;

@@ -144,6 +144,11 @@ impl Default for MetricsSum {
 }
 
 impl MetricsSum {
+    /// Scores summed so far.
+    pub fn episodes(&self) -> usize {
+        self.episodes
+    }
+
     pub fn push(&mut self, s: &EpisodeScore) {
         self.episodes += 1;
         self.tl += s.tl;

@@ -496,26 +496,21 @@ impl Session {
     }
 
     pub fn summary(&self) -> Summary {
-        let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
-        tally.catch_up(&self.config, &self.events, &self.stack);
-        let mut s = tally.summary(&self.config, &self.events);
+        let mut s = self.tallied(|t| t.summary(&self.config, &self.events));
         s.curves.weight_l1_start = Some(self.online.base_weight_l1());
         s
     }
 
-    /// A person's answers in effect: labels, skips, and how long each took (for the pace).
-    pub(crate) fn pace_inputs(&self) -> (usize, usize, Vec<u64>) {
-        let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
-        tally.catch_up(&self.config, &self.events, &self.stack);
-        let (labels, skips, times) = tally.pace();
-        (labels, skips, times.to_vec())
-    }
-
     /// The answers in effect as the history lists them.
     pub fn history(&self) -> Vec<HistoryEntry> {
+        self.tallied(|t| t.history().to_vec())
+    }
+
+    /// `f` of the summary's fold, caught up with the answers in effect first.
+    pub(super) fn tallied<R>(&self, f: impl FnOnce(&tally::Tally) -> R) -> R {
         let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
         tally.catch_up(&self.config, &self.events, &self.stack);
-        tally.history().to_vec()
+        f(&tally)
     }
 
     /// Events were taken back (a line that could not be stored): the next ones reuse their

@@ -35,8 +35,8 @@ pub struct Tally {
     successes: usize,
     predicted: usize,
     self_labelled: usize,
-    /// Records with ground truth: when every record has it, the metrics are known.
-    truths: usize,
+    /// The ground truth's scores, of the adapted and the base policy (when every record has
+    /// them, the metrics are known).
     scores: MetricsSum,
     base: MetricsSum,
     base_success: Vec<bool>,
@@ -195,7 +195,6 @@ impl Tally {
             if let Some(f) = r.feedback {
                 pairs.push((f, t.success));
             }
-            self.truths += 1;
             self.scores.push(&t.score);
             self.base.push(&t.base);
             self.success.push(t.score.success);
@@ -206,7 +205,8 @@ impl Tally {
     /// The summary of the answers folded, in a session with `events` (counted, not folded:
     /// the events and the undos among them).
     pub fn summary(&self, config: &SessionConfig, events: &[Event]) -> Summary {
-        let known = self.truths > 0 && self.truths == self.answered;
+        let truths = self.scores.episodes();
+        let known = truths > 0 && truths == self.answered;
         let agreement = |pairs: &[(Feedback, bool)]| {
             (!pairs.is_empty()).then(|| AnnotatorStats {
                 overall: Agreement::of(pairs.iter().copied()),

@@ -14,7 +14,6 @@
 
 use std::cell::RefCell;
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::Path;
 use std::sync::{Arc, Mutex, Once, mpsc};
 use std::thread::JoinHandle;
 
@@ -160,13 +159,15 @@ fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
 /// After a panic while `session` applied a command: the session, in whatever state the
 /// panic left it, is dropped (which frees its lock) and opened again from its directory,
 /// so its state is exactly what its log says. `Err` says why it could not be reopened.
-fn reopen(session: Session, settle: Option<usize>) -> Result<Session, String> {
+fn reopen(session: Session) -> Result<Session, String> {
     let dir = session.dir().to_path_buf();
     // The session may be broken mid-update; dropping it only closes files.
     if catch_unwind(AssertUnwindSafe(move || drop(session))).is_err() {
         return Err("closing it panicked too".into());
     }
-    let opened = catch_unwind(AssertUnwindSafe(|| open_at(&dir, settle)));
+    let opened = catch_unwind(AssertUnwindSafe(|| {
+        Session::open_bounded(&dir, Some(super::SETTLE_CHUNK))
+    }));
     match opened {
         Ok(Ok(s)) => Ok(s),
         Ok(Err(e)) => Err(e.to_string()),
@@ -174,10 +175,39 @@ fn reopen(session: Session, settle: Option<usize>) -> Result<Session, String> {
     }
 }
 
-fn open_at(dir: &Path, settle: Option<usize>) -> Result<Session, SessionError> {
-    let mut s = Session::open_bounded(dir, settle)?;
-    s.set_settle_limit(Some(super::SETTLE_CHUNK));
-    Ok(s)
+/// What a panic while applying a request (`reply`: its requester; none between requests)
+/// comes to: the session reopened, with the requester's refusal, or, when nobody asked, a
+/// warning for the next reply. `None` when it could not be reopened (the requester is told
+/// why, and the thread ends).
+fn recover(
+    session: Session,
+    panic: &str,
+    before: usize,
+    answered: bool,
+    reply: Option<Reply>,
+) -> Option<(Session, Option<(Outcome, Reply)>)> {
+    match reopen(session) {
+        Ok(mut s) => {
+            let refusal = recovered(panic, before, &s, answered);
+            let handled = match reply {
+                Some(reply) => Some((Err(refusal), reply)),
+                None => {
+                    s.warn(refusal.to_string());
+                    None
+                }
+            };
+            Some((s, handled))
+        }
+        Err(why) => {
+            if let Some(reply) = reply {
+                reply(Err(Refusal::Failed(format!(
+                    "Learner error, and the session could not be reopened ({why}); what its \
+                     log holds is kept. Please report: {panic}"
+                ))));
+            }
+            None
+        }
+    }
 }
 
 /// What the person is told after a panic, most important first (a terminal's status line
@@ -281,7 +311,7 @@ impl Worker {
                         };
                         let mut noted = Vec::new();
                         if let Some(o) = observer.as_mut() {
-                            for event in session.events().get(before..).unwrap_or_default() {
+                            for event in &session.events()[before..] {
                                 noted.extend(o(&session, event));
                             }
                         }
@@ -291,33 +321,9 @@ impl Worker {
                         Ok((outcome, noted)) => (outcome.zip(reply), noted),
                         Err(payload) => {
                             let panic = panic_text(&*payload);
-                            match reopen(session, Some(super::SETTLE_CHUNK)) {
-                                Ok(s) => {
-                                    session = s;
-                                    let refusal = recovered(&panic, before, &session, answered);
-                                    let handled = match reply {
-                                        Some(reply) => Some((Err(refusal), reply)),
-                                        // Nobody asked (the predictor's answers between
-                                        // requests): the next command's reply says it.
-                                        None => {
-                                            session.warn(refusal.to_string());
-                                            None
-                                        }
-                                    };
-                                    (handled, Vec::new())
-                                }
-                                Err(why) => {
-                                    let message = format!(
-                                        "Learner error, and the session could not be reopened \
-                                         ({why}); what its log holds is kept. Please report: \
-                                         {panic}"
-                                    );
-                                    if let Some(reply) = reply {
-                                        reply(Err(Refusal::Failed(message)));
-                                    }
-                                    return None;
-                                }
-                            }
+                            let (s, handled) = recover(session, &panic, before, answered, reply)?;
+                            session = s;
+                            (handled, Vec::new())
                         }
                     };
                     // Published after every change and every refusal; a retry changed nothing.

@@ -122,7 +122,11 @@ impl Pace {
     pub const RECENT: usize = 20;
 
     fn of(session: &Session) -> Pace {
-        let (labels, skips, times) = session.pace_inputs();
+        session.tallied(|t| Pace::from_times(session, t.pace()))
+    }
+
+    /// The pace of a person's `labels` and `skips`, each answer having taken `times`.
+    fn from_times(session: &Session, (labels, skips, times): (usize, usize, &[u64])) -> Pace {
         let person = labels + skips;
         let recent = &times[times.len().saturating_sub(Pace::RECENT)..];
         let recent_ms: u64 = recent.iter().sum();
@@ -316,12 +320,13 @@ impl View {
         // From the newest: the predictor's answers after a person's last, that answer, and
         // the one before it (whose weights it started from).
         let mut newest = session.answers().rev();
-        let after: Vec<&super::Event> = newest.by_ref().take_while(|e| e.is_auto()).collect();
-        let person = session
-            .answers()
-            .rev()
-            .nth(after.len())
-            .filter(|e| !e.is_auto());
+        let mut after: Vec<&super::Event> = Vec::new();
+        let person = loop {
+            match newest.next() {
+                Some(e) if e.is_auto() => after.push(e),
+                other => break other,
+            }
+        };
         let previous = person.and_then(|_| newest.next());
         let undone = session
             .events()

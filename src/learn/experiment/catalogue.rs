@@ -2,8 +2,8 @@
 //! experiment is made of (`feedtta experiment NAME`).
 
 use super::Variant;
-use crate::learn::adapt::{AdaptConfig, Order};
-use crate::learn::agreement::Merge;
+use crate::learn::labels::agreement::Merge;
+use crate::learn::run::adapt::{AdaptConfig, Order};
 use crate::learn::{LearnError, LearnerSettings, Method, RegKind};
 use crate::oracle::OracleSpec;
 
@@ -39,7 +39,7 @@ pub const BUDGETS: [Option<usize>; 5] = [Some(50), Some(100), Some(200), Some(40
 
 /// The confidence self-labels need in `experiment budget` (tuned on seeds 1–3 of synth:7
 /// among 0.6–0.9): the budgeted default.
-pub const SELF_LABEL_CONFIDENCE: f32 = crate::learn::config::BUDGET_SELF_LABEL_CONFIDENCE;
+pub const SELF_LABEL_CONFIDENCE: f32 = crate::learn::core::config::BUDGET_SELF_LABEL_CONFIDENCE;
 
 /// The `--replay` of `experiment budget`.
 pub const BUDGET_REPLAY: usize = 4;

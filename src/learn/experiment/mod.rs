@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde::Serialize;
 
-use super::adapt::{AdaptConfig, AdaptError, AdaptReport, run_adapt};
+use crate::learn::run::adapt::{AdaptConfig, AdaptError, AdaptReport, run_adapt};
 use crate::policy::agent::Agent;
 use crate::policy::model::Model;
 use crate::world::World;

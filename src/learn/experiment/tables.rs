@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 
 use super::VariantResult;
-use crate::learn::adapt::AdaptReport;
+use crate::learn::run::adapt::AdaptReport;
 
 /// Stream SR change over the base policy, in points.
 pub fn delta_sr(r: &AdaptReport) -> f64 {
@@ -276,7 +276,7 @@ pub fn annotators_table(results: &[VariantResult]) -> String {
             continue;
         };
         for (k, a) in first.annotators.iter().enumerate() {
-            let member = |f: &dyn Fn(&crate::learn::adapt::AnnotatorReport) -> f64| {
+            let member = |f: &dyn Fn(&crate::learn::run::adapt::AnnotatorReport) -> f64| {
                 let s = v.stat(|r| r.annotators.get(k).map_or(f64::NAN, f));
                 match s.mean.is_nan() {
                     true => "-".to_string(),
@@ -319,7 +319,7 @@ pub fn overlap_table(results: &[VariantResult]) -> String {
         .iter()
         .filter(|v| v.reports.first().is_some_and(|(_, r)| r.overlap.is_some()))
     {
-        let of = |f: &dyn Fn(&crate::learn::adapt::OverlapReport) -> f64| {
+        let of = |f: &dyn Fn(&crate::learn::run::adapt::OverlapReport) -> f64| {
             v.stat(|r| r.overlap.as_ref().map_or(f64::NAN, f))
         };
         let _ = writeln!(

@@ -28,9 +28,9 @@ use std::collections::BTreeMap;
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
-use super::LearnerState;
-use super::agreement::Merge;
-use super::seeds::rng;
+use crate::learn::core::LearnerState;
+use crate::learn::core::seeds::rng;
+use crate::learn::labels::agreement::Merge;
 
 /// Right gold answers every annotator starts with (the weight's prior trust).
 pub const TRUST_PRIOR: f32 = 2.0;
@@ -49,7 +49,7 @@ pub struct TeamConfig {
     pub gold_learn: bool,
     /// An annotator whose estimated accuracy falls below this is quarantined, in [0, 1).
     pub quarantine_below: f32,
-    /// The plasticity alarm ([`super::health`]): over the last this many gold episodes...
+    /// The plasticity alarm ([`crate::learn::labels::health`]): over the last this many gold episodes...
     #[serde(default = "default_alarm_window")]
     pub alarm_window: usize,
     /// ... the adapted policy's SR below the base policy's by more than this many points.
@@ -59,7 +59,7 @@ pub struct TeamConfig {
     #[serde(default)]
     pub freeze_on_alarm: bool,
     /// People asked about each episode before it is learned from (`--overlap K`), their
-    /// answers merged by `merge` ([`super::agreement`]); 1: one answer each.
+    /// answers merged by `merge` ([`crate::learn::labels::agreement`]); 1: one answer each.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub overlap: usize,
     #[serde(default = "majority", skip_serializing_if = "is_majority")]
@@ -133,12 +133,13 @@ impl TeamConfig {
     }
 
     /// Checked: the rate in [0, 0.5], the bound in [0, 1).
-    pub fn check(self) -> Result<TeamConfig, super::LearnError> {
-        let bad = |name: &str, value: f32, reason: &str| super::LearnError::BadSetting {
-            name: name.into(),
-            value: value.to_string(),
-            reason: reason.into(),
-        };
+    pub fn check(self) -> Result<TeamConfig, crate::learn::core::LearnError> {
+        let bad =
+            |name: &str, value: f32, reason: &str| crate::learn::core::LearnError::BadSetting {
+                name: name.into(),
+                value: value.to_string(),
+                reason: reason.into(),
+            };
         if !(0.0..=MAX_GOLD_RATE).contains(&self.gold_rate) {
             return Err(bad(
                 "gold_rate",
@@ -318,14 +319,14 @@ impl Team {
     }
 
     /// Reads back what [`Team::state`] wrote (no keys: an empty team).
-    pub fn restore(&mut self, state: &LearnerState) -> Result<(), super::LearnError> {
+    pub fn restore(&mut self, state: &LearnerState) -> Result<(), crate::learn::core::LearnError> {
         let mut members = BTreeMap::new();
         for (key, v) in state.range("team.".to_string()..) {
             let Some(name) = key.strip_prefix("team.") else {
                 break;
             };
             let [labels, right, wrong, q] = v[..] else {
-                return Err(super::LearnError::BadState(format!(
+                return Err(crate::learn::core::LearnError::BadState(format!(
                     "`{key}` has {} values, expected 4",
                     v.len()
                 )));

@@ -26,8 +26,8 @@ use serde::{Deserialize, Serialize};
 
 use std::collections::BTreeSet;
 
-use super::optim::Adam;
-use super::{LearnError, LearnerState, take};
+use crate::learn::core::optim::Adam;
+use crate::learn::core::{LearnError, LearnerState, take};
 use crate::policy::agent::Rollout;
 use crate::policy::model::Tape;
 use crate::render::describe::{InView, name_words, names_in};

@@ -4,11 +4,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::LearnError;
-use super::names::{by_name, name_of, names};
-use super::query::LabelConfig;
-use super::sgr::{RegConfig, RegKind};
-use super::team::TeamConfig;
+use crate::learn::core::LearnError;
+pub use crate::learn::core::bounds::*;
+use crate::learn::core::names::{by_name, name_of, names};
+use crate::learn::labels::query::LabelConfig;
+use crate::learn::labels::team::TeamConfig;
+use crate::learn::update::sgr::{RegConfig, RegKind};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -18,7 +19,7 @@ pub enum Method {
     Tent,
     Fstta,
     Dense,
-    /// ATENA's mixture-entropy update (see [`super::atena::Atena`]).
+    /// ATENA's mixture-entropy update (see [`crate::learn::update::atena::Atena`]).
     Atena,
 }
 
@@ -44,7 +45,11 @@ impl Method {
 impl std::str::FromStr for Method {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        by_name(&Method::ALL, s).ok_or_else(|| LearnError::UnknownMethod(s.to_string()))
+        by_name(&Method::ALL, s).ok_or_else(|| LearnError::UnknownName {
+            what: "method",
+            given: s.to_string(),
+            expected: Method::NAMES.join(", "),
+        })
     }
 }
 
@@ -123,7 +128,7 @@ pub struct LearnerConfig {
     /// their bytes.
     #[serde(default, skip_serializing_if = "LabelConfig::is_default")]
     pub labels: LabelConfig,
-    /// Beyond the paper: the memory of labelled episodes ([`super::memory`]) with the
+    /// Beyond the paper: the memory of labelled episodes ([`crate::learn::memory`]) with the
     /// weight of its evidence in logits; `None` is off, and is left out of the record, so
     /// runs without memory keep their bytes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -133,28 +138,11 @@ pub struct LearnerConfig {
     /// left out of the record) by default.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub places: bool,
-    /// Beyond the paper: gold episodes, annotator weights and quarantine ([`super::team`]);
+    /// Beyond the paper: gold episodes, annotator weights and quarantine ([`crate::learn::labels::team`]);
     /// off (no gold) and left out of the record by default.
     #[serde(default, skip_serializing_if = "TeamConfig::is_default")]
     pub team: TeamConfig,
 }
-
-/// The largest learning rate accepted. The paper's are 1e-5 to 1e-4 (Adam) and this
-/// project's default 0.003 (plain ascent); a rate of 1 already moves a clipped update by up
-/// to its whole clip norm, and larger ones only make the parameters overflow.
-pub const MAX_LR: f32 = 1.0;
-
-/// The largest gradient clip norm accepted (the paper's targets clip at 40).
-pub const MAX_CLIP: f32 = 1e4;
-
-/// The largest |alpha| accepted: the paper's SGR values lie in [-0.5, -0.1], GS's above 0.
-pub const MAX_ABS_ALPHA: f32 = 10.0;
-
-/// The memory's weight when `--memory on` gives none (logits per unit of relevance).
-pub const DEFAULT_MEMORY_WEIGHT: f32 = 3.0;
-
-/// The largest memory weight accepted.
-pub const MAX_MEMORY_WEIGHT: f32 = 20.0;
 
 /// The defaults of `feedtta adapt`: FeedTTA with SGR (p 0.05, alpha −0.2, the paper's REVERIE
 /// val-unseen setting), plain gradient ascent at lr 0.003, gamma 0.9, each episode's gradient

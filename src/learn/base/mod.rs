@@ -7,12 +7,14 @@ use std::path::{Path, PathBuf};
 
 use rand::SeedableRng;
 
-use super::pretrain::{PretrainConfig, PretrainReport, pretrain};
+pub mod pretrain;
+
 use crate::policy::agent::Agent;
 use crate::policy::checkpoint::{self, CheckpointError, CheckpointMeta, save};
 use crate::policy::model::ModelError;
 use crate::policy::{Model, ModelConfig, PolicyKind};
 use crate::world::{Split, World};
+use pretrain::{PretrainConfig, PretrainReport};
 
 #[derive(Debug, thiserror::Error)]
 pub enum BaseError {
@@ -190,7 +192,7 @@ pub fn train_base_until(
         crate::sim::DEFAULT_STEP_CAP,
     );
     let total = world.tasks(Split::Train).len() * config.epochs;
-    let (params, trained) = pretrain(world, &mut agent, &config, &mut |done, _, loss| {
+    let (params, trained) = pretrain::pretrain(world, &mut agent, &config, &mut |done, _, loss| {
         report(Training::Episodes { done, total, loss });
         !stop()
     })

@@ -15,7 +15,7 @@
 
 use std::collections::VecDeque;
 
-use super::{LearnError, LearnerState, take};
+use crate::learn::core::{LearnError, LearnerState, take};
 use crate::oracle::Feedback;
 use crate::world::TaskRef;
 

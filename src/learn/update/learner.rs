@@ -1,6 +1,6 @@
 //! The trait every test-time learner implements (the frozen base policy here; FeedTTA,
 //! Tent, FSTTA and the dense-reward baseline each in its file, built by
-//! [`super::build`]), and what they share: the optimiser stepper, the score-function
+//! [`crate::learn::update::build`]), and what they share: the optimiser stepper, the score-function
 //! gradient and the REINFORCE update.
 //!
 //! Every learner changes only the adaptable dimensions of the flat buffer (the cross-modal
@@ -11,8 +11,8 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{LearnerConfig, Optimizer};
-use super::{LearnError, LearnerState};
+use crate::learn::core::config::{LearnerConfig, Optimizer};
+use crate::learn::core::{LearnError, LearnerState};
 use crate::oracle::Feedback;
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
@@ -22,7 +22,7 @@ use crate::policy::ops::softmax_inplace;
 pub(super) struct Stepper {
     optimizer: Optimizer,
     lr: f32,
-    adam: Option<super::optim::Adam>,
+    adam: Option<crate::learn::core::optim::Adam>,
     scratch: Vec<f32>,
 }
 
@@ -31,7 +31,8 @@ impl Stepper {
         Stepper {
             optimizer,
             lr,
-            adam: (optimizer == Optimizer::Adam).then(|| super::optim::Adam::new(n, lr)),
+            adam: (optimizer == Optimizer::Adam)
+                .then(|| crate::learn::core::optim::Adam::new(n, lr)),
             scratch: vec![0.0; n],
         }
     }
@@ -85,7 +86,7 @@ pub struct Signal<'a> {
     pub dense: Option<&'a DenseReward>,
     /// Temperature the actions were drawn at (1 for greedy).
     pub temperature: f32,
-    /// How far the label's annotator is trusted ([`super::team`]): F is scaled by it. 1
+    /// How far the label's annotator is trusted ([`crate::learn::labels::team`]): F is scaled by it. 1
     /// without gold episodes, so the update is the paper's.
     pub weight: f32,
 }

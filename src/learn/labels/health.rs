@@ -1,6 +1,6 @@
 //! Whether the learner is still helping, from what needs no held-out set: the adapted
 //! policy's success on gold episodes against the base policy's on the same episodes. An
-//! alarm fires when, over the last [`super::team::TeamConfig::alarm_window`] gold episodes,
+//! alarm fires when, over the last [`crate::learn::labels::team::TeamConfig::alarm_window`] gold episodes,
 //! the adapted policy's SR is below the base policy's by more than the margin; with
 //! `--freeze-on-alarm` updates then stop until a person resumes them.
 //!
@@ -11,8 +11,8 @@
 
 use std::collections::VecDeque;
 
-use super::team::TeamConfig;
-use super::{LearnError, LearnerState, take};
+use crate::learn::core::{LearnError, LearnerState, take};
+use crate::learn::labels::team::TeamConfig;
 
 /// The health of one learner.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -2,10 +2,10 @@
 
 use rand_chacha::ChaCha8Rng;
 
-use super::LearnError;
-use super::LearnerState;
-use super::config::LearnerConfig;
-use super::learner::{Learner, Signal, Stepper, UpdateStats, entropy_step};
+use crate::learn::core::LearnError;
+use crate::learn::core::LearnerState;
+use crate::learn::core::config::LearnerConfig;
+use crate::learn::update::learner::{Learner, Signal, Stepper, UpdateStats, entropy_step};
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
 

@@ -1,13 +1,13 @@
 //! The simulated team of `adapt` (`--oracle team:A,B,…`, or one oracle weighed on gold
 //! episodes): who is asked each episode, what they answer, the label their answers make, and
 //! what the report says of them. Sessions do the same with people ([`crate::session`]);
-//! both weigh answers through the learner's own [`super::team::Team`].
+//! both weigh answers through the learner's own [`crate::learn::labels::team::Team`].
 
 use serde::Serialize;
 
-use super::agreement::{Item, Merge, PairKappa, dawid_skene, kappas, merge_last};
-use super::online::Online;
-use super::team::{MERGED, TeamConfig};
+use crate::learn::labels::agreement::{Item, Merge, PairKappa, dawid_skene, kappas, merge_last};
+use crate::learn::labels::team::{MERGED, TeamConfig};
+use crate::learn::run::online::Online;
 use crate::oracle::{Feedback, Member, OracleError, OracleSpec, OracleStats, Seen, Verdict};
 
 /// One annotator of a run, as the learner weighed them (`annotators` of the report).

@@ -8,8 +8,8 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
-use super::names::{by_name, name_of, names};
-use super::{LearnError, LearnerState, take};
+use crate::learn::core::names::{by_name, name_of, names};
+use crate::learn::core::{LearnError, LearnerState, take};
 use crate::oracle::Feedback;
 
 /// How episodes are chosen to be asked about.

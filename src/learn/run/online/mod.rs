@@ -1,5 +1,5 @@
 //! One policy learning online from a stream of episodes: the core that the headless runner
-//! ([`super::adapt`], feedback from an oracle) and a session ([`crate::session`], feedback
+//! ([`crate::learn::run::adapt`], feedback from an oracle) and a session ([`crate::session`], feedback
 //! from a person) share, so both apply exactly the same arithmetic.
 //!
 //! Randomness, all from the one recorded seed: episode `i` of the stream is rolled out with
@@ -9,7 +9,7 @@
 //! to the next is therefore the parameters, the learner's own state and that stream's
 //! position: [`OnlineState`], which is what undo restores and a checkpoint stores.
 //!
-//! Beside the learner sit what makes each label count (see [`super::query`]): the success
+//! Beside the learner sit what makes each label count (see [`crate::learn::labels::query`]): the success
 //! predictor, the asker that spends a label budget, and the buffer of labels reused by
 //! `--replay`. All three are part of [`OnlineState`] (keys of its learner map), and none
 //! draws from a generator unless reuse is on (which picks the replayed label from the
@@ -19,22 +19,24 @@
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-use super::health::{Health, Observed};
-use super::learner::{tempered_chosen, tempered_ground};
-use super::memory::Memory;
-use super::predictor::{FEATURES, Predictor, features};
-use super::query::{Asker, Query};
-use super::reuse::{Buffer, Entry};
-use super::team::{Team, UNNAMED, is_gold};
-use super::{DenseReward, LearnError, Learner, LearnerConfig, LearnerState, Method, Signal};
-use super::{Replayed, UpdateStats, build};
+use crate::learn::core::config::{LearnerConfig, Method};
+use crate::learn::core::{LearnError, LearnerState};
+use crate::learn::labels::health::{Health, Observed};
+use crate::learn::labels::predictor::{FEATURES, Predictor, features};
+use crate::learn::labels::query::{Asker, Query};
+use crate::learn::labels::team::{Team, UNNAMED, is_gold};
+use crate::learn::memory::Memory;
+use crate::learn::update::build;
+use crate::learn::update::learner::{DenseReward, Learner, Replayed, Signal, UpdateStats};
+use crate::learn::update::learner::{tempered_chosen, tempered_ground};
+use crate::learn::update::reuse::{Buffer, Entry};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
 use crate::policy::Model;
 use crate::policy::agent::{Agent, Decision, Rollout, RolloutMode, replaying};
 use crate::world::{Episode, Scene, Split, TaskRef, World};
 
-pub use super::seeds::{episode_rng, rng};
+pub use crate::learn::core::seeds::{episode_rng, rng};
 
 const LEARN_PURPOSE: u64 = 5;
 
@@ -88,7 +90,7 @@ pub struct Learned {
     pub stats: UpdateStats,
     /// The label: the answer, or the learner's own label for an episode not asked.
     pub feedback: Option<Feedback>,
-    /// The scale its update had ([`super::team`]): 1 without gold; 0 when the answer was not
+    /// The scale its update had ([`crate::learn::labels::team`]): 1 without gold; 0 when the answer was not
     /// applied (its annotator is quarantined or untrusted, or a gold answer not learned from).
     pub weight: f32,
     /// Whether the episode was gold.
@@ -131,11 +133,11 @@ pub struct Online {
     predictor: Predictor,
     asker: Asker,
     buffer: Buffer,
-    /// `--memory on`: the labelled episodes remembered ([`super::memory`]).
+    /// `--memory on`: the labelled episodes remembered ([`crate::learn::memory`]).
     memory: Option<Memory>,
     /// The annotators, weighed on gold episodes (empty without gold).
     team: Team,
-    /// The plasticity alarm, from gold episodes ([`super::health`]).
+    /// The plasticity alarm, from gold episodes ([`crate::learn::labels::health`]).
     health: Health,
 }
 
@@ -424,10 +426,10 @@ impl Online {
     /// and the label alone. An answered label also trains the predictor and, with
     /// `--replay K`, joins the reuse buffer and is followed by K updates on labels from it.
     ///
-    /// With gold episodes, an answer is first weighed ([`super::team`]): `by` (the annotator's
+    /// With gold episodes, an answer is first weighed ([`crate::learn::labels::team`]): `by` (the annotator's
     /// name) is scored on a gold episode against `truth`, and the update is scaled by their
     /// weight; an answer of weight 0 is counted but not applied (no update, predictor or
-    /// memory). While the plasticity alarm has frozen updates ([`super::health`]), no label
+    /// memory). While the plasticity alarm has frozen updates ([`crate::learn::labels::health`]), no label
     /// is applied, a person's or the predictor's.
     #[allow(clippy::too_many_arguments)]
     pub fn learn(
@@ -614,13 +616,13 @@ impl Online {
         tasks: &[TaskRef],
         mode: RolloutMode,
         rng: &mut impl rand::Rng,
-    ) -> Vec<super::Scored> {
+    ) -> Vec<crate::learn::run::evaluate::Scored> {
         tasks
             .iter()
             .map(|&task| {
                 let Played { rollout, score } =
                     self.roll_with(adapted, world, split, task, mode, rng);
-                super::Scored {
+                crate::learn::run::evaluate::Scored {
                     task,
                     rollout,
                     score,

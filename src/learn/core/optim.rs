@@ -26,7 +26,7 @@ impl Adam {
     }
 
     /// The moments and step count, for checkpoints (`t` as f32 is exact below 2^24 steps).
-    pub fn state(&self, prefix: &str, out: &mut super::LearnerState) {
+    pub fn state(&self, prefix: &str, out: &mut crate::learn::core::LearnerState) {
         out.insert(format!("{prefix}adam.m"), self.m.clone());
         out.insert(format!("{prefix}adam.v"), self.v.clone());
         out.insert(format!("{prefix}adam.t"), vec![self.t as f32]);
@@ -35,11 +35,11 @@ impl Adam {
     pub fn restore(
         &mut self,
         prefix: &str,
-        state: &super::LearnerState,
-    ) -> Result<(), super::LearnError> {
-        self.m = super::take(state, &format!("{prefix}adam.m"), Some(self.m.len()))?;
-        self.v = super::take(state, &format!("{prefix}adam.v"), Some(self.v.len()))?;
-        self.t = super::take(state, &format!("{prefix}adam.t"), Some(1))?[0] as i32;
+        state: &crate::learn::core::LearnerState,
+    ) -> Result<(), crate::learn::core::LearnError> {
+        self.m = crate::learn::core::take(state, &format!("{prefix}adam.m"), Some(self.m.len()))?;
+        self.v = crate::learn::core::take(state, &format!("{prefix}adam.v"), Some(self.v.len()))?;
+        self.t = crate::learn::core::take(state, &format!("{prefix}adam.t"), Some(1))?[0] as i32;
         Ok(())
     }
 

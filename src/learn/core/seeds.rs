@@ -1,5 +1,5 @@
 //! Every generator a run draws from, each for one purpose and derived from the run's one
-//! recorded seed (see [`super::online`] for which purpose is which): a replay builds the
+//! recorded seed (see [`crate::learn::run::online`] for which purpose is which): a replay builds the
 //! same ones. Its own file so that whoever needs a generator (the team's gold draws, the
 //! online learner, adapt) reads it here rather than from one another.
 

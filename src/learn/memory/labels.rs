@@ -42,7 +42,7 @@
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::{Arc, OnceLock};
 
-use super::{LearnError, LearnerState, take};
+use crate::learn::core::{LearnError, LearnerState, take};
 use crate::oracle::Feedback;
 use crate::policy::Encoders;
 use crate::policy::recall::{Cue, Recall, Source, walked_distances};

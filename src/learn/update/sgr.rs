@@ -5,8 +5,8 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::LearnError;
-use super::names::{by_name, name_of, names};
+use crate::learn::core::LearnError;
+use crate::learn::core::names::{by_name, name_of, names};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -39,7 +39,11 @@ impl RegKind {
 impl std::str::FromStr for RegKind {
     type Err = LearnError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        by_name(&RegKind::ALL, s).ok_or_else(|| LearnError::UnknownReg(s.to_string()))
+        by_name(&RegKind::ALL, s).ok_or_else(|| LearnError::UnknownName {
+            what: "regulariser",
+            given: s.to_string(),
+            expected: RegKind::NAMES.join(", "),
+        })
     }
 }
 
@@ -67,7 +71,7 @@ impl RegConfig {
         if !(self.p > 0.0 && self.p < 1.0) {
             return Err(LearnError::InvalidP(self.p));
         }
-        if self.alpha.is_nan() || self.alpha.abs() > crate::learn::MAX_ABS_ALPHA {
+        if self.alpha.is_nan() || self.alpha.abs() > crate::learn::core::bounds::MAX_ABS_ALPHA {
             return Err(LearnError::InvalidAlpha(self.alpha));
         }
         if self.kind == RegKind::None {

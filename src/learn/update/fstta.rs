@@ -3,12 +3,12 @@
 
 use rand_chacha::ChaCha8Rng;
 
-use super::LearnError;
-use super::LearnerState;
-use super::config::{FsttaConfig, LearnerConfig};
-use super::learner::neg_entropy_grad;
-use super::learner::{Learner, Signal, UpdateStats};
-use super::take;
+use crate::learn::core::LearnError;
+use crate::learn::core::LearnerState;
+use crate::learn::core::config::{FsttaConfig, LearnerConfig};
+use crate::learn::core::take;
+use crate::learn::update::learner::neg_entropy_grad;
+use crate::learn::update::learner::{Learner, Signal, UpdateStats};
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
 

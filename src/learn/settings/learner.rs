@@ -4,14 +4,14 @@
 //! [`LearnerSettings::config`] is the one place the values become a checked
 //! [`LearnerConfig`].
 
-use super::LearnError;
-use super::config::{
+use crate::learn::core::LearnError;
+use crate::learn::core::config::{
     BUDGET_BASELINE_DECAY, BUDGET_SELF_LABEL_CONFIDENCE, DEFAULT_MEMORY_WEIGHT, LearnerConfig,
     MAX_ABS_ALPHA, MAX_CLIP, MAX_LR, MAX_MEMORY_WEIGHT, Method, Optimizer, parse_baseline,
 };
-use super::query::{LabelConfig, Query, SelfLabel};
-use super::sgr::RegKind;
-use super::team::MAX_GOLD_RATE;
+use crate::learn::labels::query::{LabelConfig, Query, SelfLabel};
+use crate::learn::labels::team::MAX_GOLD_RATE;
+use crate::learn::update::sgr::RegKind;
 
 /// The form of a setting's value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -2,13 +2,13 @@
 
 use rand_chacha::ChaCha8Rng;
 
-use super::LearnError;
-use super::LearnerState;
-use super::config::LearnerConfig;
-use super::learner::{Learner, Reinforce, Replayed, Signal, UpdateStats};
-use super::learner::{tempered_chosen, tempered_ground};
-use super::reuse::clipped_weight;
-use super::take;
+use crate::learn::core::LearnError;
+use crate::learn::core::LearnerState;
+use crate::learn::core::config::LearnerConfig;
+use crate::learn::core::take;
+use crate::learn::update::learner::{Learner, Reinforce, Replayed, Signal, UpdateStats};
+use crate::learn::update::learner::{tempered_chosen, tempered_ground};
+use crate::learn::update::reuse::clipped_weight;
 use crate::policy::agent::Rollout;
 use crate::policy::model::{Model, Tape};
 

@@ -14,13 +14,14 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::health::Observed;
-use super::online::{Label, Online, Played, rng};
-use super::predictor::PredictorQuality;
-use super::sim_team::SimTeam;
-pub use super::sim_team::{AnnotatorReport, OverlapReport};
-use super::{LearnerConfig, UpdateStats};
-use super::{Scored, evaluate};
+use crate::learn::core::config::LearnerConfig;
+use crate::learn::labels::health::Observed;
+use crate::learn::labels::predictor::PredictorQuality;
+use crate::learn::run::evaluate::{Scored, evaluate};
+use crate::learn::run::online::{Label, Online, Played, rng};
+use crate::learn::run::sim_team::SimTeam;
+pub use crate::learn::run::sim_team::{AnnotatorReport, OverlapReport};
+use crate::learn::update::learner::UpdateStats;
 use crate::metrics::{AdaptationRates, EpisodeScore, Metrics, adaptation_rates, summarize};
 use crate::oracle::{Feedback, OracleError, OracleSpec, OracleStats, Seen, Verdict};
 use crate::policy::agent::{Agent, Rollout, RolloutMode};
@@ -157,8 +158,8 @@ pub struct StreamEpisode {
     pub votes: Vec<(String, Feedback)>,
 }
 
-use super::curves::{CurvePoint, CurveTally, HouseTally};
-pub use super::curves::{Curves, HouseCurve};
+use crate::learn::run::curves::{CurvePoint, CurveTally, HouseTally};
+pub use crate::learn::run::curves::{Curves, HouseCurve};
 
 /// Wall-clock medians. They differ run to run, so they are written only when asked for
 /// (`--timing`), keeping the report byte-identical for identical runs.
@@ -201,7 +202,7 @@ pub struct AdaptReport {
     /// With `--overlap K`: how the answers agreed and what merging them gave.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub overlap: Option<OverlapReport>,
-    /// With gold episodes: the plasticity alarm ([`super::health`]).
+    /// With gold episodes: the plasticity alarm ([`crate::learn::labels::health`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub health: Option<HealthReport>,
 }
@@ -625,7 +626,7 @@ pub fn run_adapt_observed(
         curves,
         house_curve: houses.curve(),
         memory: online.memory().map(|m| {
-            let mut state = super::LearnerState::new();
+            let mut state = crate::learn::core::LearnerState::new();
             m.state(&mut state);
             MemorySize {
                 episodes: m.len(),

@@ -18,8 +18,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::optim::{Adam, clip_norm};
-use super::{evaluate, target_object};
+use crate::learn::core::optim::{Adam, clip_norm};
+use crate::learn::run::evaluate::{evaluate, target_object};
 use crate::metrics::{Metrics, summarize};
 use crate::policy::agent::{Agent, Decision, RolloutMode};
 use crate::policy::graph::{Expert, expert_choice};

@@ -12,7 +12,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use feedtta::learn::{LearnerConfig, Signal, build};
+use feedtta::learn::{LearnerConfig, Signal, Step, build};
 use feedtta::oracle::Feedback;
 use feedtta::policy::agent::{Agent, Chooser, Decision, RolloutMode};
 use feedtta::policy::graph::{Expert, expert_choice};
@@ -153,7 +153,14 @@ fn bench_update(
                 temperature: 1.0,
                 weight: 1.0,
             };
-            black_box(learner.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut lrng))
+            let step = Step {
+                model: &model,
+                params: &mut p,
+                tape: &mut agent.tape,
+                rollout: &rollout,
+                rng: &mut lrng,
+            };
+            black_box(learner.update(step, signal))
         })
     });
 }
@@ -176,7 +183,7 @@ fn memory_benches(c: &mut Criterion) {
 
 fn memory_bench(c: &mut Criterion, spec: &str, world: &World, model: Model, params: Vec<f32>) {
     use feedtta::learn::LearnerSettings;
-    use feedtta::learn::online::{Label, Online};
+    use feedtta::learn::online::{Label, Lesson, Online};
     use feedtta::oracle::Verdict;
     let agent = Agent::new(model, world.lexicon.clone(), DEFAULT_STEP_CAP);
     let config = LearnerSettings {
@@ -202,16 +209,10 @@ fn memory_bench(c: &mut Criterion, spec: &str, world: &World, model: Model, para
             Feedback::Fail
         };
         let label = Label::Asked(Some(f));
-        online.learn(
+        online.teach(
             world,
             split,
-            task,
-            i,
-            &played.rollout,
-            &judged,
-            label,
-            truth,
-            None,
+            Lesson::new(task, i, &played.rollout, &judged, label, truth),
         );
         i += 1;
     };

@@ -3,7 +3,7 @@
 
 use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
 use feedtta::learn::pretrain::{PretrainConfig, pretrain};
-use feedtta::learn::{LearnerConfig, Method, RegKind, Signal, build};
+use feedtta::learn::{LearnerConfig, Method, RegKind, Signal, Step, build};
 use feedtta::oracle::{Feedback, OracleSpec};
 use feedtta::policy::agent::{Agent, RolloutMode};
 use feedtta::policy::{Model, ModelConfig};
@@ -175,13 +175,16 @@ fn the_goal_never_reaches_the_policy_or_the_learner() {
             temperature: 1.0,
             weight: 1.0,
         };
+        let rng = &mut ChaCha8Rng::seed_from_u64(2);
         l.update(
-            &a.model,
-            &mut p,
-            &mut a.tape,
-            &rollout,
+            Step {
+                model: &a.model,
+                params: &mut p,
+                tape: &mut a.tape,
+                rollout: &rollout,
+                rng: rng,
+            },
             signal,
-            &mut ChaCha8Rng::seed_from_u64(2),
         );
         (rollout.trajectory, p)
     };
@@ -222,7 +225,16 @@ fn every_learner_changes_only_the_adaptable_dimensions() {
                 temperature: 1.0,
                 weight: 1.0,
             };
-            l.update(&a.model, &mut p, &mut a.tape, &rollout, signal, &mut rng);
+            l.update(
+                Step {
+                    model: &a.model,
+                    params: &mut p,
+                    tape: &mut a.tape,
+                    rollout: &rollout,
+                    rng: &mut rng,
+                },
+                signal,
+            );
         }
         let mask = a.model.adaptable_mask();
         let changed = p
@@ -338,7 +350,16 @@ fn atena_sharpens_after_success_and_flattens_after_failure() {
         };
         for _ in 0..5 {
             agent.rollout(&p, scene, ep, 0, RolloutMode::Greedy, &mut rng, None);
-            l.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut rng);
+            l.update(
+                Step {
+                    model: &model,
+                    params: &mut p,
+                    tape: &mut agent.tape,
+                    rollout: &rollout,
+                    rng: &mut rng,
+                },
+                signal,
+            );
         }
         let h = mean_entropy(&mut agent, &p);
         assert_eq!(h < h0, sharper, "{feedback:?}: {h0} -> {h}");
@@ -366,7 +387,16 @@ fn a_fail_weight_scales_only_the_fail_updates() {
             temperature: 1.0,
             weight: 1.0,
         };
-        l.update(&model, &mut p, &mut agent.tape, &rollout, signal, &mut rng);
+        l.update(
+            Step {
+                model: &model,
+                params: &mut p,
+                tape: &mut agent.tape,
+                rollout: &rollout,
+                rng: &mut rng,
+            },
+            signal,
+        );
         p.iter()
             .zip(params)
             .map(|(a, b)| (a - b).abs())

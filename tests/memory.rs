@@ -6,7 +6,7 @@ use feedtta::learn::adapt::{AdaptConfig, Order, run_adapt};
 use feedtta::learn::memory::{
     Memory, PER_HOUSE, ROUTE_ELSEWHERE, SAME_START, STOP_GAIN, route_reach,
 };
-use feedtta::learn::online::{Label, Online};
+use feedtta::learn::online::{Label, Lesson, Online};
 use feedtta::learn::pretrain::{PretrainConfig, pretrain};
 use feedtta::learn::{LearnerConfig, LearnerSettings, LearnerState};
 use feedtta::oracle::{Feedback, OracleSpec, Verdict};
@@ -367,16 +367,17 @@ fn heldout_scoring_is_read_only() {
         } else {
             Feedback::Fail
         };
-        online.learn(
+        online.teach(
             w,
             split,
-            task,
-            i,
-            &played.rollout,
-            &judged,
-            Label::Asked(Some(f)),
-            truth,
-            None,
+            Lesson::new(
+                task,
+                i,
+                &played.rollout,
+                &judged,
+                Label::Asked(Some(f)),
+                truth,
+            ),
         );
     }
     let memory = online.memory().unwrap();

@@ -32,6 +32,6 @@ pub use labels::{agreement, health, predictor, query, team};
 pub use run::evaluate::{Scored, evaluate, target_object};
 pub use run::{adapt, curves, online};
 pub use settings::{Kind as SettingKind, LEARNER_SETTINGS, LearnerSettings, Setting};
-pub use update::learner::{DenseReward, Frozen, Learner, Replayed, Signal, UpdateStats};
+pub use update::learner::{DenseReward, Frozen, Learner, Replayed, Signal, Step, UpdateStats};
 pub use update::sgr::{RegConfig, RegKind};
 pub use update::{Atena, DenseReinforce, FeedTta, Fstta, Tent, build, learner, reuse, sgr};

@@ -14,8 +14,8 @@ pub(super) struct Given {
     pub(super) votes: Vec<Vote>,
 }
 
-/// One answer for [`Session::teach`].
-pub(super) struct Lesson<'a> {
+/// One answer as the session knows it (its annotator, its votes), for [`Session::teach`].
+pub(super) struct Logged<'a> {
     pub(super) task: TaskRef,
     pub(super) index: usize,
     pub(super) rollout: &'a Rollout,
@@ -179,37 +179,33 @@ impl Session {
     }
 
     /// What an answer does to the learner, as [`Session::learned`] applies it and replaying
-    /// the log applies it again: a pending resume taken up, the label learned (a merged one
-    /// weighed as the merge's, not its last voter's), each voter of a merged label counted
-    /// (and scored on gold), and the gold outcome observed for the plasticity alarm (not
-    /// logged: re-executing the answer observes it again).
+    /// the log applies it again: one call to [`Online::teach`], which owns the order (a
+    /// pending resume, the label, the voters of a merged label, the gold outcome for the
+    /// alarm). A merged label is weighed as the merge's, not its last voter's.
     pub(super) fn teach(
         online: &mut Online,
         world: &World,
         split: Split,
-        l: Lesson<'_>,
+        l: Logged<'_>,
     ) -> Learned {
-        if l.resumed {
-            online.resume();
-        }
         let by = match l.votes.is_empty() {
             true => l.annotator,
             false => Some(MERGED),
         };
+        let votes: Vec<(&str, Feedback)> = l
+            .votes
+            .iter()
+            .filter_map(|v| Some((v.annotator.as_deref()?, v.feedback?)))
+            .collect();
         // An external session's learner is `none` (see `create`): it changes nothing.
-        let learned = online.learn(
-            world, split, l.task, l.index, l.rollout, l.judged, l.label, l.truth, by,
-        );
-        for v in l.votes {
-            if let (Some(f), Some(who)) = (v.feedback, &v.annotator) {
-                let gold = learned.gold.then_some(l.truth);
-                online.count_answer(who, f, gold);
-            }
-        }
-        if let Some(base) = l.base {
-            online.observe_gold(l.index, l.truth.success, base);
-        }
-        learned
+        let lesson = Lesson {
+            base: l.base,
+            by,
+            votes: &votes,
+            resumed: l.resumed,
+            ..Lesson::new(l.task, l.index, l.rollout, l.judged, l.label, l.truth)
+        };
+        online.teach(world, split, lesson).learned
     }
 
     /// Applies `label` to pending episode `p` (the learner updates) and returns the event
@@ -236,7 +232,7 @@ impl Session {
             &mut self.online,
             &world,
             self.config.split,
-            Lesson {
+            Logged {
                 task: p.task,
                 index: p.index,
                 rollout: &p.rollout,

@@ -83,7 +83,7 @@ pub use worker::{Applied, Observer, Outcome, Publisher, Refusal, Request, Snapsh
 
 use crate::eval::ResultEntry;
 use crate::learn::adapt::{Order, plan_stream};
-use crate::learn::online::{Judged, Label, Learned, Online, OnlineState, Played};
+use crate::learn::online::{Judged, Label, Learned, Lesson, Online, OnlineState, Played};
 use crate::learn::team::{MERGED, UNNAMED};
 use crate::metrics::{EpisodeScore, score_episode};
 use crate::oracle::{Feedback, Verdict};
@@ -92,7 +92,7 @@ use crate::policy::agent::{Agent, Rollout};
 use crate::policy::checkpoint::digest;
 use crate::sim::DEFAULT_STEP_CAP;
 use crate::world::{Split, TaskRef, World};
-use answer::{Given, Lesson};
+use answer::{Given, Logged};
 use event::{step_records, trajectory_digest};
 use files::load_parts;
 use stack::is_action;

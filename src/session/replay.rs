@@ -256,7 +256,7 @@ impl Session {
             &mut self.online,
             &world,
             split,
-            super::Lesson {
+            super::Logged {
                 task,
                 index: r.index,
                 rollout: &played.rollout,

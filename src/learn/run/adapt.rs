@@ -18,7 +18,7 @@ use crate::learn::core::config::LearnerConfig;
 use crate::learn::labels::health::Observed;
 use crate::learn::labels::predictor::PredictorQuality;
 use crate::learn::run::evaluate::{Scored, evaluate};
-use crate::learn::run::online::{Label, Online, Played, rng};
+use crate::learn::run::online::{Label, Lesson, Online, Played, Taught, rng};
 use crate::learn::run::sim_team::SimTeam;
 pub use crate::learn::run::sim_team::{AnnotatorReport, OverlapReport};
 use crate::learn::update::learner::UpdateStats;
@@ -485,19 +485,19 @@ pub fn run_adapt_observed(
             };
             let labelled = online.predictor_labels() > 0;
             let name = team.learner_name(&answers);
-            let learned = online.learn(
+            let votes = team.votes(&answers);
+            let voted: Vec<(&str, Feedback)> =
+                votes.iter().map(|(n, f)| (n.as_str(), *f)).collect();
+            let Taught { learned, observed } = online.teach(
                 world,
                 split,
-                task,
-                index,
-                &rollout,
-                &judged,
-                label,
-                truth,
-                name.as_deref(),
+                Lesson {
+                    base: Some(Verdict::of(&base.score).success),
+                    by: name.as_deref(),
+                    votes: &voted,
+                    ..Lesson::new(task, index, &rollout, &judged, label, truth)
+                },
             );
-            let observed =
-                online.observe_gold(index, truth.success, Verdict::of(&base.score).success);
             if gold_episode {
                 let window = online.health().window_sr(&config.learner.team);
                 health.push(index, observed, window);
@@ -557,7 +557,7 @@ pub fn run_adapt_observed(
                 self_label: (!judged.ask).then_some(learned.feedback).flatten(),
                 annotator: team.annotator(&answers, judged.ask),
                 gold: answers.gold,
-                votes: team.votes(&answers),
+                votes,
             });
             scores.push(score);
             base_scores.push(base.score);

@@ -185,8 +185,8 @@ impl SimTeam {
         }
     }
 
-    /// After the learner took the label: each vote of a merged label is counted, and a gold
-    /// episode is put to the members not asked (every member answers gold).
+    /// After the learner took the label (and counted a merged label's votes): a gold episode
+    /// is put to the members not asked (every member answers gold).
     pub fn after_learning(
         &mut self,
         online: &mut Online,
@@ -196,11 +196,6 @@ impl SimTeam {
         truth: Verdict,
         seen: &Seen<'_>,
     ) -> Result<(), OracleError> {
-        if a.merged() {
-            for &(k, f) in &a.votes {
-                online.count_answer(&self.members[k].0, f, a.gold.then_some(truth));
-            }
-        }
         if a.gold {
             for (k, (other, oracle)) in self.members.iter_mut().enumerate() {
                 if !a.assigned.contains(&k)

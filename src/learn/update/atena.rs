@@ -1,17 +1,13 @@
 //! ATENA's update (Ko et al., NeurIPS 2025, the FeedTTA authors' follow-up): mixture
 //! entropy optimisation on episodic feedback.
 
-use rand_chacha::ChaCha8Rng;
-
 use crate::learn::core::LearnError;
 use crate::learn::core::LearnerState;
 use crate::learn::core::config::LearnerConfig;
 use crate::learn::update::learner::{
-    Learner, Replayed, Signal, Stepper, UpdateStats, entropy_step,
+    Learner, Replayed, Signal, Step, Stepper, UpdateStats, entropy_step,
 };
 use crate::oracle::Feedback;
-use crate::policy::agent::Rollout;
-use crate::policy::model::{Model, Tape};
 
 /// ATENA's mixture-entropy update, at this project's size: after a success the episode's
 /// action distributions are sharpened (one step of entropy minimisation, mean over its
@@ -39,22 +35,11 @@ impl Atena {
         }
     }
 
-    fn step(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        feedback: Feedback,
-        weight: f32,
-    ) -> UpdateStats {
-        let t_len = rollout.actions.len();
+    fn step(&mut self, step: Step<'_>, feedback: Feedback, weight: f32) -> UpdateStats {
+        let t_len = step.rollout.actions.len();
         // Ascending −H sharpens (success); ascending +H flattens (failure).
         entropy_step(
-            model,
-            params,
-            tape,
-            t_len,
+            step,
             feedback.sign() * weight / t_len.max(1) as f32,
             self.max_grad_norm,
             &mut self.grads,
@@ -64,31 +49,15 @@ impl Atena {
 }
 
 impl Learner for Atena {
-    fn update(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        signal: Signal<'_>,
-        _: &mut ChaCha8Rng,
-    ) -> UpdateStats {
+    fn update(&mut self, step: Step<'_>, signal: Signal<'_>) -> UpdateStats {
         match signal.feedback {
-            Some(f) => self.step(model, params, tape, rollout, f, signal.weight),
+            Some(f) => self.step(step, f, signal.weight),
             None => UpdateStats::default(),
         }
     }
 
-    fn replay(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        label: Replayed<'_>,
-        _: &mut ChaCha8Rng,
-    ) -> UpdateStats {
-        self.step(model, params, tape, rollout, label.feedback, 1.0)
+    fn replay(&mut self, step: Step<'_>, label: Replayed<'_>) -> UpdateStats {
+        self.step(step, label.feedback, 1.0)
     }
 
     fn state(&self) -> LearnerState {

@@ -1,14 +1,10 @@
 //! The dense-reward baseline (Table 7): REINFORCE with per-move rewards from the goal
 //! distance, the one learner that gets goal information.
 
-use rand_chacha::ChaCha8Rng;
-
 use crate::learn::core::LearnError;
 use crate::learn::core::LearnerState;
 use crate::learn::core::config::LearnerConfig;
-use crate::learn::update::learner::{Learner, Reinforce, Signal, UpdateStats};
-use crate::policy::agent::Rollout;
-use crate::policy::model::{Model, Tape};
+use crate::learn::update::learner::{Learner, Reinforce, Signal, Step, UpdateStats};
 
 /// HAMT-style dense reward (Table 7): each move is rewarded by how much it reduced the
 /// shortest-path distance to the goal, and the episode's last action by +2 on success and −2
@@ -27,15 +23,8 @@ impl DenseReinforce {
 }
 
 impl Learner for DenseReinforce {
-    fn update(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        signal: Signal<'_>,
-        rng: &mut ChaCha8Rng,
-    ) -> UpdateStats {
+    fn update(&mut self, step: Step<'_>, signal: Signal<'_>) -> UpdateStats {
+        let rollout = step.rollout;
         let Some(d) = signal.dense else {
             return UpdateStats::default();
         };
@@ -60,16 +49,7 @@ impl Learner for DenseReinforce {
             acc = rewards[t] + self.core.config.gamma * acc;
             returns[t] = acc;
         }
-        self.core.step(
-            model,
-            params,
-            tape,
-            rollout,
-            &returns,
-            terminal,
-            signal.temperature,
-            rng,
-        )
+        self.core.step(step, &returns, terminal, signal.temperature)
     }
 
     fn state(&self) -> LearnerState {

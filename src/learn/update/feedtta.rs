@@ -1,16 +1,12 @@
 //! FeedTTA's learner (Eq. 2–3 and 6): REINFORCE on the binary episodic feedback.
 
-use rand_chacha::ChaCha8Rng;
-
 use crate::learn::core::LearnError;
 use crate::learn::core::LearnerState;
 use crate::learn::core::config::LearnerConfig;
 use crate::learn::core::take;
-use crate::learn::update::learner::{Learner, Reinforce, Replayed, Signal, UpdateStats};
+use crate::learn::update::learner::{Learner, Reinforce, Replayed, Signal, Step, UpdateStats};
 use crate::learn::update::learner::{tempered_chosen, tempered_ground};
 use crate::learn::update::reuse::clipped_weight;
-use crate::policy::agent::Rollout;
-use crate::policy::model::{Model, Tape};
 
 /// FeedTTA: REINFORCE on binary episodic feedback (Eq. 2–3): the log-probability of the
 /// action at step t is weighted by γ^(T−t−1)·F; the object chosen by grounding, when the
@@ -47,15 +43,7 @@ impl FeedTta {
 }
 
 impl Learner for FeedTta {
-    fn update(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        signal: Signal<'_>,
-        rng: &mut ChaCha8Rng,
-    ) -> UpdateStats {
+    fn update(&mut self, step: Step<'_>, signal: Signal<'_>) -> UpdateStats {
         let Some(fb) = signal.feedback else {
             return UpdateStats::default();
         };
@@ -65,31 +53,15 @@ impl Learner for FeedTta {
             self.baseline = decay * self.baseline + (1.0 - decay) * f;
             f = centred;
         }
-        let weights: Vec<f32> = self.discounted(f, rollout.actions.len()).collect();
-        self.core.step(
-            model,
-            params,
-            tape,
-            rollout,
-            &weights,
-            f,
-            signal.temperature,
-            rng,
-        )
+        let weights: Vec<f32> = self.discounted(f, step.rollout.actions.len()).collect();
+        self.core.step(step, &weights, f, signal.temperature)
     }
 
     /// The label again, each decision's weight corrected by PPO's clipped ratio of its
     /// probability now to its probability then ([`clipped_weight`]); the baseline, when
     /// one is kept, centres the label but is not updated (the label was counted once).
-    fn replay(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        label: Replayed<'_>,
-        rng: &mut ChaCha8Rng,
-    ) -> UpdateStats {
+    fn replay(&mut self, step: Step<'_>, label: Replayed<'_>) -> UpdateStats {
+        let (tape, rollout) = (&*step.tape, step.rollout);
         let mut f = self.weighted(label.feedback.sign());
         if self.core.config.baseline_decay.is_some() {
             f -= self.baseline;
@@ -105,16 +77,7 @@ impl Learner for FeedTta {
                 .map_or(0.0, |now| clipped_weight(f, now / then)),
             _ => 0.0,
         };
-        self.core.step(
-            model,
-            params,
-            tape,
-            rollout,
-            &weights,
-            ground,
-            label.temperature,
-            rng,
-        )
+        self.core.step(step, &weights, ground, label.temperature)
     }
 
     fn state(&self) -> LearnerState {

@@ -1,16 +1,13 @@
 //! FSTTA (Gao et al., ICML 2024): fast–slow test-time adaptation by principal directions of
 //! the entropy gradients.
 
-use rand_chacha::ChaCha8Rng;
-
 use crate::learn::core::LearnError;
 use crate::learn::core::LearnerState;
 use crate::learn::core::config::{FsttaConfig, LearnerConfig};
 use crate::learn::core::take;
 use crate::learn::update::learner::neg_entropy_grad;
-use crate::learn::update::learner::{Learner, Signal, UpdateStats};
-use crate::policy::agent::Rollout;
-use crate::policy::model::{Model, Tape};
+use crate::learn::update::learner::{Learner, Signal, Step, UpdateStats};
+use crate::policy::Model;
 
 /// Fast–slow test-time adaptation (FSTTA, Gao et al. 2024), from the paper's description.
 ///
@@ -100,15 +97,14 @@ fn principal_direction(rows: &[Vec<f32>]) -> Option<(Vec<f32>, f32)> {
 }
 
 impl Learner for Fstta {
-    fn update(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        _: Signal<'_>,
-        _: &mut ChaCha8Rng,
-    ) -> UpdateStats {
+    fn update(&mut self, step: Step<'_>, _: Signal<'_>) -> UpdateStats {
+        let Step {
+            model,
+            params,
+            tape,
+            rollout,
+            ..
+        } = step;
         if self.anchor.is_empty() {
             self.anchor = self.dims.iter().map(|&i| params[i]).collect();
         }

@@ -110,31 +110,26 @@ pub struct UpdateStats {
     pub reversed_fraction: f32,
 }
 
+/// What one update works on: the model, the parameters it moves, the episode's forward pass
+/// and the learner's generator (SGR's masks draw from it). One struct, so a learner's
+/// signature says only what is its own (the signal or the reused label).
+pub struct Step<'a> {
+    pub model: &'a Model,
+    pub params: &'a mut [f32],
+    /// The episode's forward pass (for a reused label, its actions rolled out again).
+    pub tape: &'a mut Tape<f32>,
+    pub rollout: &'a Rollout,
+    pub rng: &'a mut ChaCha8Rng,
+}
+
 pub trait Learner: Send {
-    /// One update from the episode just rolled out (its forward pass is still on `tape`).
-    fn update(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        signal: Signal<'_>,
-        rng: &mut ChaCha8Rng,
-    ) -> UpdateStats;
+    /// One update from the episode just rolled out (its forward pass is still on the tape).
+    fn update(&mut self, step: Step<'_>, signal: Signal<'_>) -> UpdateStats;
 
     /// Another update from an earlier labelled episode (`--replay`), its stored actions
-    /// rolled out again under the current parameters on `tape`. Learners that cannot reuse
+    /// rolled out again under the current parameters on the tape. Learners that cannot reuse
     /// a label leave the parameters alone (the default).
-    #[allow(clippy::too_many_arguments)]
-    fn replay(
-        &mut self,
-        _model: &Model,
-        _params: &mut [f32],
-        _tape: &mut Tape<f32>,
-        _rollout: &Rollout,
-        _label: Replayed<'_>,
-        _rng: &mut ChaCha8Rng,
-    ) -> UpdateStats {
+    fn replay(&mut self, _step: Step<'_>, _label: Replayed<'_>) -> UpdateStats {
         UpdateStats::default()
     }
 
@@ -148,15 +143,7 @@ pub trait Learner: Send {
 /// The base policy, unchanged.
 pub struct Frozen;
 impl Learner for Frozen {
-    fn update(
-        &mut self,
-        _: &Model,
-        _: &mut [f32],
-        _: &mut Tape<f32>,
-        _: &Rollout,
-        _: Signal<'_>,
-        _: &mut ChaCha8Rng,
-    ) -> UpdateStats {
+    fn update(&mut self, _: Step<'_>, _: Signal<'_>) -> UpdateStats {
         UpdateStats::default()
     }
 
@@ -172,17 +159,14 @@ impl Learner for Frozen {
 /// Sets `tape.dlogits` to `Σ_t w_t ∇_s log π_τ(a_t | s_t)` and the grounding gradient to
 /// `w_g ∇ log π_τ(g)`, then backpropagates into `grads` (zeroed first, adaptable part only).
 /// `∇_s log softmax(s/τ)_a = (onehot(a) − softmax(s/τ)) / τ`.
-#[allow(clippy::too_many_arguments)]
 fn score_function_gradient(
-    model: &Model,
-    params: &[f32],
-    tape: &mut Tape<f32>,
-    rollout: &Rollout,
+    step: &mut Step<'_>,
     weights: &[f32],
     ground_weight: f32,
     temperature: f32,
     grads: &mut [f32],
 ) {
+    let (tape, rollout) = (&mut *step.tape, step.rollout);
     tape.zero_loss_grads();
     let mut scratch = Vec::new();
     for (t, (&a, &w)) in rollout.actions.iter().zip(weights).enumerate() {
@@ -210,7 +194,7 @@ fn score_function_gradient(
             }));
     }
     grads.fill(0.0);
-    model.backward(params, tape, grads, false);
+    step.model.backward(step.params, tape, grads, false);
 }
 
 /// The probability `softmax(s_t/τ)` gave each chosen action, from the forward pass on `tape`.
@@ -285,33 +269,25 @@ impl Reinforce {
 
     /// One update: step `t`'s log-probability weighted by `weights[t]`, the grounding
     /// decision by `ground_weight`.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn step(
         &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
+        mut step: Step<'_>,
         weights: &[f32],
         ground_weight: f32,
         temperature: f32,
-        rng: &mut ChaCha8Rng,
     ) -> UpdateStats {
         score_function_gradient(
-            model,
-            params,
-            tape,
-            rollout,
+            &mut step,
             weights,
             ground_weight,
             temperature,
             &mut self.grads,
         );
-        let mask = model.adaptable_mask();
+        let mask = step.model.adaptable_mask();
         let grad_norm = norm(mask, &self.grads);
         clip(&mut self.grads, grad_norm, self.config.max_grad_norm);
-        let reversed_fraction = self.config.reg.apply(&mut self.grads, mask, rng);
-        self.stepper.ascend(params, &self.grads, mask);
+        let reversed_fraction = self.config.reg.apply(&mut self.grads, mask, step.rng);
+        self.stepper.ascend(step.params, &self.grads, mask);
         UpdateStats {
             updated: true,
             grad_norm,
@@ -328,26 +304,22 @@ impl Reinforce {
     }
 }
 
-/// One ascent step on `scale · Σ_t −H(π(·|s_t))` over the episode's steps (Tent with
+/// One ascent step on `scale · Σ_t −H(π(·|s_t))` over the rollout's steps (Tent with
 /// `scale = 1/T`; ATENA with `±1/T` by the label), the gradient clipped to `max_norm` first.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn entropy_step(
-    model: &Model,
-    params: &mut [f32],
-    tape: &mut Tape<f32>,
-    steps: usize,
+    step: Step<'_>,
     scale: f32,
     max_norm: Option<f32>,
     grads: &mut [f32],
     stepper: &mut Stepper,
 ) -> UpdateStats {
-    neg_entropy_grad(tape, 0..steps, scale);
+    neg_entropy_grad(step.tape, 0..step.rollout.actions.len(), scale);
     grads.fill(0.0);
-    model.backward(params, tape, grads, false);
-    let mask = model.adaptable_mask();
+    step.model.backward(step.params, step.tape, grads, false);
+    let mask = step.model.adaptable_mask();
     let grad_norm = norm(mask, grads);
     clip(grads, grad_norm, max_norm);
-    stepper.ascend(params, grads, mask);
+    stepper.ascend(step.params, grads, mask);
     UpdateStats {
         updated: true,
         grad_norm,

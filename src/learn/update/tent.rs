@@ -1,13 +1,9 @@
 //! Tent, per episode: entropy minimisation of the episode's action distributions.
 
-use rand_chacha::ChaCha8Rng;
-
 use crate::learn::core::LearnError;
 use crate::learn::core::LearnerState;
 use crate::learn::core::config::LearnerConfig;
-use crate::learn::update::learner::{Learner, Signal, Stepper, UpdateStats, entropy_step};
-use crate::policy::agent::Rollout;
-use crate::policy::model::{Model, Tape};
+use crate::learn::update::learner::{Learner, Signal, Step, Stepper, UpdateStats, entropy_step};
 
 /// Tent applied per episode, as the paper does: one step of entropy minimisation of the
 /// episode's action distributions (mean over its steps) after each episode.
@@ -27,22 +23,11 @@ impl Tent {
 }
 
 impl Learner for Tent {
-    fn update(
-        &mut self,
-        model: &Model,
-        params: &mut [f32],
-        tape: &mut Tape<f32>,
-        rollout: &Rollout,
-        _: Signal<'_>,
-        _: &mut ChaCha8Rng,
-    ) -> UpdateStats {
-        let t_len = rollout.actions.len();
+    fn update(&mut self, step: Step<'_>, _: Signal<'_>) -> UpdateStats {
+        let t_len = step.rollout.actions.len();
         // Tent does not clip (its gradients are small; see `experiment methods`).
         entropy_step(
-            model,
-            params,
-            tape,
-            t_len,
+            step,
             1.0 / t_len.max(1) as f32,
             None,
             &mut self.grads,

@@ -16,27 +16,29 @@
 //! learner's stream), so with the default label settings every update is exactly the
 //! paper's.
 
-use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-use crate::learn::core::config::{LearnerConfig, Method};
+use crate::learn::core::config::LearnerConfig;
 use crate::learn::core::{LearnError, LearnerState};
-use crate::learn::labels::health::{Health, Observed};
-use crate::learn::labels::predictor::{FEATURES, Predictor, features};
-use crate::learn::labels::query::{Asker, Query};
-use crate::learn::labels::team::{Team, UNNAMED, is_gold};
+use crate::learn::labels::health::Health;
+use crate::learn::labels::predictor::{FEATURES, Predictor};
+use crate::learn::labels::query::Asker;
+use crate::learn::labels::team::{Team, is_gold};
 use crate::learn::memory::Memory;
 use crate::learn::update::build;
-use crate::learn::update::learner::{DenseReward, Learner, Replayed, Signal, UpdateStats};
-use crate::learn::update::learner::{tempered_chosen, tempered_ground};
-use crate::learn::update::reuse::{Buffer, Entry};
-use crate::metrics::{EpisodeScore, score_episode};
-use crate::oracle::{Feedback, Verdict};
+use crate::learn::update::learner::{Learner, UpdateStats};
+use crate::learn::update::reuse::Buffer;
+use crate::metrics::EpisodeScore;
+use crate::oracle::Feedback;
 use crate::policy::Model;
-use crate::policy::agent::{Agent, Decision, Rollout, RolloutMode, replaying};
-use crate::world::{Episode, Scene, Split, TaskRef, World};
+use crate::policy::agent::{Agent, Rollout, RolloutMode};
 
 pub use crate::learn::core::seeds::{episode_rng, rng};
+
+mod play;
+mod teach;
+
+pub use teach::{Lesson, Taught};
 
 const LEARN_PURPOSE: u64 = 5;
 
@@ -84,7 +86,7 @@ pub enum Label {
     Trusted(Option<Feedback>),
 }
 
-/// What [`Online::learn`] did.
+/// What the update of [`Online::teach`] did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Learned {
     pub stats: UpdateStats,
@@ -185,21 +187,6 @@ impl Online {
         &self.health
     }
 
-    /// The outcome of gold episode `index` (the adapted policy's success and the base
-    /// policy's on it) for the plasticity alarm; call after [`Online::learn`]. Nothing for
-    /// an episode that is not gold.
-    pub fn observe_gold(&mut self, index: usize, adapted: bool, base: bool) -> Observed {
-        match self.is_gold(index) {
-            true => self.health.observe(index, adapted, base, &self.config.team),
-            false => Observed::default(),
-        }
-    }
-
-    /// A person resumes updates the alarm froze.
-    pub fn resume(&mut self) {
-        self.health.resume();
-    }
-
     /// The annotators as weighed so far (empty without gold episodes).
     pub fn team(&self) -> &Team {
         &self.team
@@ -208,17 +195,6 @@ impl Online {
     /// Whether stream episode `index` is gold (its outcome known, to score its annotator).
     pub fn is_gold(&self, index: usize) -> bool {
         is_gold(self.seed, index, self.config.team.gold_rate)
-    }
-
-    /// Counts `by`'s answer without learning from it (a simulated team's members other than
-    /// the one learned from: all are shown a gold episode, K answer with `--overlap K`),
-    /// scored against `gold`'s known outcome on a gold episode. Nothing without gold
-    /// episodes.
-    pub fn count_answer(&mut self, by: &str, feedback: Feedback, gold: Option<Verdict>) {
-        if self.config.team.active() {
-            let correct = gold.map(|t| bool::from(feedback) == t.success);
-            self.team.answer(by, correct, 0.5, &self.config.team);
-        }
     }
 
     /// The memory of labelled episodes, with `--memory on`.
@@ -234,39 +210,6 @@ impl Online {
     /// Labels asked for so far.
     pub fn labels_used(&self) -> usize {
         self.asker.used()
-    }
-
-    /// The predictor's guess and the query decision for the episode [`Online::play`] just
-    /// rolled out (its forward pass on the tape), `remaining` stream episodes being left
-    /// including this one. Changes nothing: [`Online::learn`] records the decision.
-    pub fn judge(
-        &self,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-        rollout: &Rollout,
-        remaining: usize,
-    ) -> Judged {
-        let ep = world.episode(split, task).0;
-        let x = features(
-            rollout,
-            &self.agent.tape,
-            &world.scenes[ep.scene],
-            &ep.instructions[task.instruction],
-        );
-        let guess = self.predictor.predict(&x);
-        let labels = &self.config.labels;
-        let query_score = match labels.query {
-            Query::First => 0.0,
-            Query::Entropy => x[0],
-            Query::Uncertain => 1.0 - (2.0 * guess - 1.0).abs(),
-        };
-        Judged {
-            features: x,
-            guess,
-            query_score,
-            ask: self.asker.would_ask(labels, query_score, remaining),
-        }
     }
 
     pub fn params(&self) -> &[f32] {
@@ -305,330 +248,6 @@ impl Online {
         if let Some(m) = &mut self.memory {
             *m = Memory::default();
         }
-    }
-
-    fn roll(
-        &mut self,
-        adapted: bool,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-        index: usize,
-        mode: RolloutMode,
-    ) -> Played {
-        self.roll_with(
-            adapted,
-            world,
-            split,
-            task,
-            mode,
-            &mut episode_rng(self.seed, index),
-        )
-    }
-
-    /// STOP's probability at the last decision of `rollout` (an episode of `task` just
-    /// learned from) under the parameters and memory as they are now: the same actions
-    /// replayed through the policy, so "P(STOP here) 0.48 → 0.41" says what the update did
-    /// to the place that was judged. `None` when the replay no longer walks that path (the
-    /// graph policy's options moved with memory). Changes nothing but the agent's tape and
-    /// the memory's derived indexes; the caller rolls the next episode out after it.
-    pub fn stop_now(
-        &mut self,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-        index: usize,
-        rollout: &Rollout,
-    ) -> Option<f32> {
-        let (ep, scene) = world.episode(split, task);
-        let recall = self.recall(world, split, task);
-        let mut forced = replaying(rollout);
-        let again = self.agent.rollout_recalling(
-            &self.params,
-            scene,
-            ep,
-            task.instruction,
-            self.mode,
-            &mut episode_rng(self.seed, index),
-            Some(&mut forced),
-            recall.as_ref(),
-        );
-        let last = again.actions.len().checked_sub(1)?;
-        (again.path == rollout.path)
-            .then(|| self.agent.tape.step_probs(last).last().copied())
-            .flatten()
-    }
-
-    /// What memory recalls for `task` (none without memory), its derived indexes brought up
-    /// to date first.
-    fn recall(
-        &mut self,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-    ) -> Option<crate::policy::recall::Recall> {
-        let (m, weight) = (self.memory.as_mut()?, self.config.memory?);
-        m.prepare(world, split);
-        Some(m.recall(world, split, task, weight))
-    }
-
-    /// The adapted policy (reading its memory) or the base policy (no memory) on `task`,
-    /// scored against the ground truth: the one rollout behind the stream and held-out
-    /// scoring. Changes nothing but the agent's tape and the memory's derived indexes.
-    fn roll_with(
-        &mut self,
-        adapted: bool,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-        mode: RolloutMode,
-        rng: &mut impl rand::Rng,
-    ) -> Played {
-        let (ep, scene) = world.episode(split, task);
-        let recall = adapted.then(|| self.recall(world, split, task)).flatten();
-        let params = if adapted { &self.params } else { &self.base };
-        let rollout = self.agent.rollout_recalling(
-            params,
-            scene,
-            ep,
-            task.instruction,
-            mode,
-            rng,
-            None,
-            recall.as_ref(),
-        );
-        let score = score_episode(scene, ep, &rollout.path, rollout.predicted_object);
-        Played { rollout, score }
-    }
-
-    /// The base policy on stream episode `index` (in `mode`; the stream's mode for the
-    /// comparison ASR makes). Overwrites the agent's tape.
-    pub fn play_base(
-        &mut self,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-        index: usize,
-        mode: RolloutMode,
-    ) -> Played {
-        self.roll(false, world, split, task, index, mode)
-    }
-
-    /// The adapted policy on stream episode `index`; its forward pass stays on the agent's
-    /// tape for [`Online::learn`].
-    pub fn play(&mut self, world: &World, split: Split, task: TaskRef, index: usize) -> Played {
-        self.roll(true, world, split, task, index, self.mode)
-    }
-
-    /// One update from the episode [`Online::play`] just rolled out, judged by
-    /// [`Online::judge`]. `truth` reaches only the dense-reward baseline (Table 7's
-    /// comparison), with the distances to the goal; every other learner sees the trajectory
-    /// and the label alone. An answered label also trains the predictor and, with
-    /// `--replay K`, joins the reuse buffer and is followed by K updates on labels from it.
-    ///
-    /// With gold episodes, an answer is first weighed ([`crate::learn::labels::team`]): `by` (the annotator's
-    /// name) is scored on a gold episode against `truth`, and the update is scaled by their
-    /// weight; an answer of weight 0 is counted but not applied (no update, predictor or
-    /// memory). While the plasticity alarm has frozen updates ([`crate::learn::labels::health`]), no label
-    /// is applied, a person's or the predictor's.
-    #[allow(clippy::too_many_arguments)]
-    pub fn learn(
-        &mut self,
-        world: &World,
-        split: Split,
-        task: TaskRef,
-        index: usize,
-        rollout: &Rollout,
-        judged: &Judged,
-        label: Label,
-        truth: Verdict,
-        by: Option<&str>,
-    ) -> Learned {
-        let (ep, scene) = world.episode(split, task);
-        let labels = self.config.labels;
-        self.asker.record(
-            &labels,
-            judged.query_score,
-            !matches!(label, Label::NotAsked),
-        );
-        let (feedback, answered) = match label {
-            Label::Asked(f) | Label::Trusted(f) => (f, f),
-            Label::NotAsked => (labels.self_label.label(judged.guess), None),
-            Label::Withheld(_) => (None, None),
-        };
-        let gold = self.is_gold(index);
-        let mut weight = 1.0;
-        let weighed = !matches!(label, Label::Trusted(_));
-        if let (Some(f), true, true) = (answered, self.config.team.active(), weighed) {
-            let correct = gold.then(|| bool::from(f) == truth.success);
-            let team = self.config.team;
-            // How likely the predictor finds this label right: the prior of the label's weight.
-            let agree = match f {
-                Feedback::Success => judged.guess,
-                Feedback::Fail => 1.0 - judged.guess,
-            };
-            let w = self
-                .team
-                .answer(by.unwrap_or(UNNAMED), correct, agree, &team);
-            weight = if gold && !team.gold_learn { 0.0 } else { w };
-        }
-        if self.health.frozen() {
-            // Frozen by the alarm: every label kept, none applied, until a person resumes.
-            weight = 0.0;
-        }
-        if weight <= 0.0 {
-            return Learned {
-                stats: UpdateStats::default(),
-                feedback,
-                weight: 0.0,
-                gold,
-            };
-        }
-        let temperature = self.mode.temperature();
-        // What the policy did, for reusing the answer later.
-        let entry = answered
-            .filter(|_| labels.replay > 0)
-            .map(|feedback| Entry {
-                task,
-                index,
-                feedback,
-                actions: rollout.actions.clone(),
-                ground: rollout.ground_action,
-                probs: tempered_chosen(&self.agent.tape, &rollout.actions, temperature),
-                ground_prob: rollout
-                    .ground_action
-                    .and_then(|g| tempered_ground(&self.agent.tape, g, temperature)),
-            });
-        let stats = self.update(scene, ep, rollout, feedback, truth, weight);
-        if let Some(f) = answered {
-            self.predictor
-                .train(&judged.features, f == Feedback::Success);
-            if let Some(m) = &mut self.memory {
-                m.record(world, split, task, index, f, &rollout.path);
-            }
-        }
-        if let Some(entry) = entry {
-            // Taken out while its entries are replayed (each replay needs `self` mutably).
-            let mut buffer = std::mem::take(&mut self.buffer);
-            buffer.push(entry);
-            for _ in 0..labels.replay {
-                let pick = self.learn_rng.random_range(0..buffer.len());
-                if let Some(e) = buffer.get(pick) {
-                    self.reuse(world, split, e);
-                }
-            }
-            self.buffer = buffer;
-        }
-        Learned {
-            stats,
-            feedback,
-            weight,
-            gold,
-        }
-    }
-
-    fn update(
-        &mut self,
-        scene: &Scene,
-        ep: &Episode,
-        rollout: &Rollout,
-        feedback: Option<Feedback>,
-        truth: Verdict,
-        weight: f32,
-    ) -> UpdateStats {
-        let dense = (self.config.method == Method::Dense).then(|| DenseReward {
-            distances: rollout
-                .path
-                .iter()
-                .map(|&v| scene.graph.distance(v, ep.goal_viewpoint()))
-                .collect(),
-            success: truth.success,
-        });
-        let signal = Signal {
-            feedback,
-            dense: dense.as_ref(),
-            temperature: self.mode.temperature(),
-            weight,
-        };
-        self.learner.update(
-            &self.model,
-            &mut self.params,
-            &mut self.agent.tape,
-            rollout,
-            signal,
-            &mut self.learn_rng,
-        )
-    }
-
-    /// One update from reused label `e`: its actions rolled out again under the current
-    /// parameters (the simulator is deterministic, so the same path), then the learner's
-    /// replay update.
-    fn reuse(&mut self, world: &World, split: Split, e: &Entry) {
-        let (ep, scene) = world.episode(split, e.task);
-        let actions = &e.actions;
-        let mut forced = |d: &Decision<'_>| actions.get(d.step).copied();
-        // Greedy draws nothing; the generator is only the signature's.
-        let mut unused = rng(self.seed, 0);
-        // Without memory: `LearnerConfig::check` refuses reuse with it.
-        let mut rollout = self.agent.rollout(
-            &self.params,
-            scene,
-            ep,
-            e.task.instruction,
-            RolloutMode::Greedy,
-            &mut unused,
-            Some(&mut forced),
-        );
-        if rollout.actions != e.actions {
-            // Cannot happen with a deterministic simulator; a mismatched replay would
-            // credit the label to decisions it was not given for.
-            return;
-        }
-        rollout.ground_action = e.ground;
-        let label = Replayed {
-            feedback: e.feedback,
-            probs: &e.probs,
-            ground_prob: e.ground_prob,
-            temperature: self.mode.temperature(),
-        };
-        self.learner.replay(
-            &self.model,
-            &mut self.params,
-            &mut self.agent.tape,
-            &rollout,
-            label,
-            &mut self.learn_rng,
-        );
-    }
-
-    /// The agent with the adapted and the base parameters, for evaluations beside the stream.
-    pub fn parts(&mut self) -> (&mut Agent, &[f32], &[f32]) {
-        (&mut self.agent, &self.params, &self.base)
-    }
-
-    /// The adapted policy, frozen, on `tasks` (its memory read, never written), or the base
-    /// policy (no memory), each scored against the ground truth.
-    pub fn evaluate(
-        &mut self,
-        adapted: bool,
-        world: &World,
-        split: Split,
-        tasks: &[TaskRef],
-        mode: RolloutMode,
-        rng: &mut impl rand::Rng,
-    ) -> Vec<crate::learn::run::evaluate::Scored> {
-        tasks
-            .iter()
-            .map(|&task| {
-                let Played { rollout, score } =
-                    self.roll_with(adapted, world, split, task, mode, rng);
-                crate::learn::run::evaluate::Scored {
-                    task,
-                    rollout,
-                    score,
-                }
-            })
-            .collect()
     }
 
     pub fn snapshot(&self) -> OnlineState {

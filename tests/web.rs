@@ -1072,6 +1072,75 @@ async fn the_api_takes_every_learner_setting_and_refuses_unknown_ones() {
     assert!(config.contains("atena"), "{config}");
 }
 
+/// Issue 35, item 2: every session setting of the table is a field of the API and the form,
+/// with the table's defaults where none is given, and a split spelled as R2R spells it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_web_sets_every_session_setting_from_its_table() {
+    let (app, _, root) = app("session-settings");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "t1", "world": "synth:7", "split": "val_seen", "episodes": 4,
+                   "seed": 9, "rollout": "greedy", "checkpoint_every": 2}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let read = |name: &str| -> Value {
+        serde_json::from_str(
+            &std::fs::read_to_string(root.join(name).join("session.json")).unwrap(),
+        )
+        .unwrap()
+    };
+    let c = read("t1");
+    assert_eq!(c["split"], "val-seen", "{c}");
+    assert_eq!(c["episodes"], 4, "{c}");
+    assert_eq!(c["seed"], 9, "{c}");
+    assert_eq!(c["rollout"], json!("Greedy"), "{c}");
+    assert_eq!(c["checkpoint_every"], 2, "{c}");
+    // Nothing given: each row's default.
+    let defaults = feedtta::session::NewSession::default();
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "t2", "world": "synth:7", "episodes": 2}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let c = read("t2");
+    assert_eq!(c["split"], defaults.split.name(), "{c}");
+    assert_eq!(c["seed"], defaults.seed, "{c}");
+    assert_eq!(c["checkpoint_every"], defaults.checkpoint_every, "{c}");
+    // The form's fields are the same rows.
+    let form = Request::post("/sessions")
+        .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+        .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded")
+        .body(Body::from(
+            "name=t3&world=synth%3A7&split=train&episodes=2&seed=&rollout=sample%3A0.25&checkpoint_every=3",
+        ))
+        .unwrap();
+    let (s, body, _) = send(&app, form).await;
+    assert_eq!(s, StatusCode::SEE_OTHER, "{body}");
+    let c = read("t3");
+    assert_eq!(c["split"], "train", "{c}");
+    assert_eq!(c["checkpoint_every"], 3, "{c}");
+    assert_eq!(c["seed"], defaults.seed, "{c}");
+    for (field, value) in [
+        ("rollout", json!("sample:0")),
+        ("checkpoint_every", json!(0)),
+        ("split", json!("test")),
+    ] {
+        let mut body = json!({"name": "t4", "world": "synth:7", "episodes": 2});
+        body[field] = value;
+        let (s, v) = json_of(&app, post("/api/sessions", body)).await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{field}: {v}");
+        assert!(v["error"].as_str().unwrap().contains(field), "{field}: {v}");
+    }
+}
+
 /// Issue 26: the history page lists the answers, and the API changes an earlier one (one
 /// logged event); a stale page's change is refused, a predictor's answer is not a target.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

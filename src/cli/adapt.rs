@@ -30,7 +30,7 @@ pub struct AdaptArgs {
     /// Stream length (default: every stream episode once).
     #[arg(long)]
     pub episodes: Option<usize>,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = feedtta::learn::seeds::DEFAULT_SEED)]
     pub seed: u64,
     /// Write the report as JSON here.
     #[arg(long)]

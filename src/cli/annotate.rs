@@ -76,8 +76,7 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
         let settings = a.new.settings();
         settings.check().map_err(|e| UsageError(e.to_string()))?;
         let world = load_shared_world(&settings.world)?;
-        let (_, _, _, policy) =
-            load_policy(&world, &settings.world, a.new.source.policy.as_deref())?;
+        let (_, _, _, policy) = load_policy(&world, &settings.world, a.new.policy.as_deref())?;
         println!("creating session {} ({})", a.session, dir.display());
         let session = Session::create(&dir, &settings.build(policy)?)?;
         drop(world);

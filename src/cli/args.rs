@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 
-use clap::builder::PossibleValuesParser;
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use feedtta::learn::base::{self, Training};
 use feedtta::learn::settings::ON_OFF;
-use feedtta::learn::{LEARNER_SETTINGS, LearnerSettings, SettingKind};
-use feedtta::session::SessionError;
+use feedtta::learn::{LEARNER_SETTINGS, LearnError, LearnerSettings, Setting, SettingKind};
+use feedtta::session::{SESSION_SETTINGS, SessionError, SessionSettings};
 use feedtta::world::spec::PATH_FIELDS;
 use feedtta::world::{Split, World};
 
@@ -44,7 +44,7 @@ impl WorldArgs {
 #[derive(Debug, Clone, Copy, Args)]
 pub struct SplitArgs {
     /// train, val-seen or val-unseen (`val_seen`, `val_unseen` are read too).
-    #[arg(long, default_value = "val-unseen", value_parser = split_value)]
+    #[arg(long, default_value_t = Split::DEFAULT, value_parser = split_value)]
     pub split: Split,
 }
 
@@ -65,69 +65,119 @@ pub struct SourceArgs {
     pub policy: Option<PathBuf>,
 }
 
-/// The learner's settings, shared by `adapt` and the session commands: one flag per entry
-/// of [`LEARNER_SETTINGS`], with its help and default from there (so a setting added to the
-/// table is a flag here, a field of the JSON API and, if it is on the form, a form field).
-#[derive(Debug, Clone, Default)]
-pub struct LearnerArgs {
-    pub settings: LearnerSettings,
+/// One flag per row of a settings table, with its help and default from the row (so a
+/// setting added to a table is a flag here, a field of the JSON API and, if it is on the
+/// form, a form field). `check` is the table's own reading of a value.
+fn table_flags(
+    mut cmd: clap::Command,
+    table: &'static [Setting],
+    check: fn(&str, &str) -> Result<(), LearnError>,
+) -> clap::Command {
+    for s in table {
+        let name = s.name;
+        let mut arg = clap::Arg::new(name)
+            .long(s.flag)
+            .value_name(s.value_name)
+            .action(clap::ArgAction::Set)
+            .help(s.describe());
+        arg = match s.kind {
+            // An on/off setting alone means on (`--freeze-on-alarm`).
+            SettingKind::Choice(list) if list == ON_OFF => arg
+                .value_parser(PossibleValuesParser::new(list.iter().copied()))
+                .num_args(0..=1)
+                .default_missing_value("on"),
+            // `--help` lists the choices; `val_unseen` reads as `val-unseen` (the table's
+            // own reading decides).
+            SettingKind::Choice(list) => arg.value_parser(
+                PossibleValuesParser::new(list.iter().map(|&c| {
+                    let alias = c.replace('-', "_");
+                    let value = clap::builder::PossibleValue::new(c);
+                    if alias != c {
+                        value.alias(alias)
+                    } else {
+                        value
+                    }
+                }))
+                .try_map(move |v: String| match check(name, &v) {
+                    Ok(()) => Ok(v),
+                    Err(e) => Err(e.to_string()),
+                }),
+            ),
+            // Checked as the table reads it, so a bad value is a usage error (exit 2).
+            _ => arg
+                .allow_negative_numbers(true)
+                .value_parser(move |v: &str| {
+                    check(name, v)
+                        .map(|()| v.to_string())
+                        .map_err(|e| e.to_string())
+                }),
+        };
+        cmd = cmd.arg(arg);
+    }
+    cmd
 }
 
-impl clap::Args for LearnerArgs {
-    fn augment_args(mut cmd: clap::Command) -> clap::Command {
-        for s in LEARNER_SETTINGS {
-            let name = s.name;
-            let mut arg = clap::Arg::new(name)
-                .long(s.flag)
-                .value_name(s.value_name)
-                .action(clap::ArgAction::Set)
-                .help(s.describe());
-            arg = match s.kind {
-                // An on/off setting alone means on (`--freeze-on-alarm`).
-                SettingKind::Choice(list) if list == ON_OFF => arg
-                    .value_parser(PossibleValuesParser::new(list.iter().copied()))
-                    .num_args(0..=1)
-                    .default_missing_value("on"),
-                SettingKind::Choice(list) => {
-                    arg.value_parser(PossibleValuesParser::new(list.iter().copied()))
-                }
-                // Checked as the table says, so a bad value is a usage error (exit 2).
-                _ => arg
-                    .allow_negative_numbers(true)
-                    .value_parser(move |v: &str| {
-                        LearnerSettings::default()
-                            .set(name, v)
-                            .map(|()| v.to_string())
-                            .map_err(|e| e.to_string())
-                    }),
-            };
-            cmd = cmd.arg(arg);
+/// The values given for `table`'s flags, each handed to `set`.
+fn table_values(
+    m: &clap::ArgMatches,
+    table: &'static [Setting],
+    mut set: impl FnMut(&str, &str) -> Result<(), LearnError>,
+) -> Result<(), clap::Error> {
+    for s in table {
+        if let Some(v) = m.get_one::<String>(s.name) {
+            set(s.name, v).map_err(|e| {
+                clap::Error::raw(clap::error::ErrorKind::ValueValidation, format!("{e}\n"))
+            })?;
         }
-        cmd
     }
-
-    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
-        LearnerArgs::augment_args(cmd)
-    }
+    Ok(())
 }
 
-impl clap::FromArgMatches for LearnerArgs {
-    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
-        let mut settings = LearnerSettings::default();
-        for s in LEARNER_SETTINGS {
-            if let Some(v) = m.get_one::<String>(s.name) {
-                settings.set(s.name, v).map_err(|e| {
-                    clap::Error::raw(clap::error::ErrorKind::ValueValidation, format!("{e}\n"))
-                })?;
+/// Flags made from a settings table, as one `#[command(flatten)]` field.
+macro_rules! table_args {
+    ($(#[$meta:meta])* $Args:ident($Settings:ty) from $TABLE:expr) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Default)]
+        pub struct $Args {
+            pub settings: $Settings,
+        }
+
+        impl clap::Args for $Args {
+            fn augment_args(cmd: clap::Command) -> clap::Command {
+                table_flags(cmd, $TABLE, |name, v| {
+                    <$Settings>::default().set(name, v)
+                })
+            }
+
+            fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+                Self::augment_args(cmd)
             }
         }
-        Ok(LearnerArgs { settings })
-    }
 
-    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
-        *self = LearnerArgs::from_arg_matches(m)?;
-        Ok(())
-    }
+        impl clap::FromArgMatches for $Args {
+            fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
+                let mut settings = <$Settings>::default();
+                table_values(m, $TABLE, |name, v| settings.set(name, v))?;
+                Ok($Args { settings })
+            }
+
+            fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
+                *self = Self::from_arg_matches(m)?;
+                Ok(())
+            }
+        }
+    };
+}
+
+table_args! {
+    /// The learner's settings, shared by `adapt` and the session commands: one flag per row
+    /// of [`LEARNER_SETTINGS`].
+    LearnerArgs(LearnerSettings) from LEARNER_SETTINGS
+}
+
+table_args! {
+    /// A new session's own settings: one flag per row of [`SESSION_SETTINGS`].
+    SessionArgs(SessionSettings) from SESSION_SETTINGS
 }
 
 impl LearnerArgs {
@@ -147,19 +197,16 @@ impl LearnerArgs {
 /// yet) and `session new` take the same flags, and the browser's form the same fields.
 #[derive(Debug, Clone, Args)]
 pub struct NewSessionArgs {
-    /// The policy is copied into the session.
     #[command(flatten)]
-    pub source: SourceArgs,
+    pub world: WorldArgs,
+    /// Policy checkpoint, copied into the session (default: the world's cached base policy,
+    /// trained once if missing).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    #[command(flatten)]
+    pub session: SessionArgs,
     #[command(flatten)]
     pub learner: LearnerArgs,
-    /// greedy or sample:TEMPERATURE [default: sample:0.5].
-    #[arg(long)]
-    pub rollout: Option<String>,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Stream length (default: every instruction of the split once).
-    #[arg(long)]
-    pub episodes: Option<usize>,
     /// Show ground truth while labelling: SR by ground truth, the truth and base curves and
     /// your own accuracy. By default they show once every episode is answered, so a chart
     /// never tells you an answer was wrong. Recorded in the session.
@@ -170,13 +217,9 @@ pub struct NewSessionArgs {
 impl NewSessionArgs {
     pub fn settings(&self) -> feedtta::session::NewSessionSettings {
         feedtta::session::NewSessionSettings {
-            world: self.source.world.spec.clone(),
-            split: Some(self.source.split.split.name().to_string()),
+            world: self.world.spec.clone(),
             learner: self.learner.settings(),
-            rollout: self.rollout.clone(),
-            seed: self.seed,
-            episodes: self.episodes,
-            checkpoint_every: None,
+            session: self.session.settings.clone(),
             trajectories: None,
             show_truth: self.show_truth,
         }

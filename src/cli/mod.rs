@@ -82,9 +82,9 @@ fn fold_data_args(command: &mut Option<Verb>) -> Result<(), UsageError> {
             }
             a.world.fold()
         }
-        Some(Verb::Annotate(a)) => a.new.source.world.fold(),
+        Some(Verb::Annotate(a)) => a.new.world.fold(),
         Some(Verb::Session(a)) => match &mut a.command {
-            SessionCommand::New(n) => n.new.source.world.fold(),
+            SessionCommand::New(n) => n.new.world.fold(),
             _ => Ok(()),
         },
         _ => Ok(()),

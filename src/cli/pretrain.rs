@@ -24,7 +24,7 @@ pub struct PretrainArgs {
     pub lr: Option<f32>,
     #[arg(long, default_value_t = 32)]
     pub hidden: usize,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = feedtta::learn::seeds::DEFAULT_SEED)]
     pub seed: u64,
     /// How often the expert drives in the last epoch (DAgger; 1 in the first, linearly
     /// between) [default: 0.2].

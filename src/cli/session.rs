@@ -87,9 +87,6 @@ pub struct NewArgs {
     pub dir: SessionsDir,
     #[command(flatten)]
     pub new: NewSessionArgs,
-    /// Checkpoint the learner's state every K events.
-    #[arg(long, default_value_t = session::DEFAULT_CHECKPOINT_EVERY)]
-    pub checkpoint_every: usize,
     /// Label another agent's episodes: a results file in the R2R submission format
     /// (`[{"instr_id", "trajectory": [[viewpoint, heading, elevation], ...]}]`, REVERIE adds
     /// `predObjId`), shown in file order with the learner off.
@@ -244,7 +241,6 @@ fn branch(a: &BranchArgs) -> anyhow::Result<()> {
 fn new(a: &NewArgs) -> anyhow::Result<()> {
     session::validate_name(&a.name).map_err(classify)?;
     let settings = feedtta::session::NewSessionSettings {
-        checkpoint_every: Some(a.checkpoint_every),
         trajectories: a.trajectories.clone(),
         ..a.new.settings()
     };
@@ -266,11 +262,11 @@ fn new(a: &NewArgs) -> anyhow::Result<()> {
     }
     // Held until the session exists, which then shares it instead of building it again.
     let world = super::args::load_shared_world(&settings.world)?;
-    let policy = match (&a.trajectories, &a.new.source.policy) {
+    let policy = match (&a.trajectories, &a.new.policy) {
         // Another agent's episodes need no policy of ours: nothing is rolled out or learned,
         // so an untrained one stands in rather than training a base policy for nothing.
         (Some(_), None) => feedtta::learn::base::untrained_policy()?,
-        _ => load_policy(&world, &settings.world, a.new.source.policy.as_deref())?.3,
+        _ => load_policy(&world, &settings.world, a.new.policy.as_deref())?.3,
     };
     let mut s = Session::create(&dir, &settings.build(policy)?).map_err(classify)?;
     let c = s.config();

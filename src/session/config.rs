@@ -6,9 +6,10 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::SessionError;
+use super::settings::SessionSettings;
 use crate::learn::LearnerConfig;
 use crate::learn::LearnerSettings;
-use crate::policy::agent::{BadRolloutMode, RolloutMode};
+use crate::policy::agent::RolloutMode;
 use crate::world::Split;
 
 /// What session.json records: everything needed to rebuild the session from its log.
@@ -76,7 +77,8 @@ pub struct PolicyRecord {
     pub digest: String,
 }
 
-/// Settings of a new session.
+/// Settings of a new session, checked. Its [`Default`] holds the defaults of the session's
+/// own settings ([`super::SESSION_SETTINGS`] reads them for their words).
 #[derive(Debug, Clone)]
 pub struct NewSession {
     pub world: String,
@@ -93,6 +95,23 @@ pub struct NewSession {
     pub trajectories: Option<PathBuf>,
     /// Show ground truth while labelling ([`SessionConfig::show_truth`]).
     pub show_truth: bool,
+}
+
+impl Default for NewSession {
+    fn default() -> Self {
+        NewSession {
+            world: String::new(),
+            split: Split::DEFAULT,
+            policy: PathBuf::new(),
+            learner: LearnerConfig::default(),
+            rollout: crate::learn::adapt::AdaptConfig::default().rollout,
+            seed: crate::learn::seeds::DEFAULT_SEED,
+            episodes: None,
+            checkpoint_every: super::DEFAULT_CHECKPOINT_EVERY,
+            trajectories: None,
+            show_truth: false,
+        }
+    }
 }
 
 /// Whether `c` reorders or hides text: the bidirectional controls (a name that reads one
@@ -190,16 +209,10 @@ pub fn validate_name(name: &str) -> Result<(), SessionError> {
 pub struct NewSessionSettings {
     /// World spec (`synth:7`, `r2r:DIR`).
     pub world: String,
-    /// train, val-seen or val-unseen [default: val-unseen].
-    pub split: Option<String>,
     pub learner: LearnerSettings,
-    /// greedy or sample:TEMPERATURE [default: adapt's, sample:0.5].
-    pub rollout: Option<String>,
-    pub seed: u64,
-    /// Stream length [default: every instruction of the split once].
-    pub episodes: Option<usize>,
-    /// [default: [`super::DEFAULT_CHECKPOINT_EVERY`]].
-    pub checkpoint_every: Option<usize>,
+    /// The split, the stream's length, the seed, the rollout and the checkpoint interval
+    /// ([`super::SESSION_SETTINGS`]).
+    pub session: SessionSettings,
     /// Another agent's results file, labelled with the learner off.
     pub trajectories: Option<PathBuf>,
     /// Show ground truth while labelling ([`SessionConfig::show_truth`]).
@@ -207,14 +220,6 @@ pub struct NewSessionSettings {
 }
 
 impl NewSessionSettings {
-    /// The split, checked.
-    pub fn split(&self) -> Result<Split, SessionError> {
-        Ok(match &self.split {
-            Some(s) => s.parse()?,
-            None => Split::ValUnseen,
-        })
-    }
-
     /// Checks every setting, so a mistake is told before a policy is trained or loaded.
     pub fn check(&self) -> Result<(), SessionError> {
         self.build(PathBuf::new()).map(drop)
@@ -222,27 +227,16 @@ impl NewSessionSettings {
 
     /// The checked settings of a session starting from `policy`.
     pub fn build(&self, policy: PathBuf) -> Result<NewSession, SessionError> {
-        let rollout: RolloutMode = match &self.rollout {
-            Some(r) => r
-                .parse()
-                .map_err(|e: BadRolloutMode| SessionError::BadSetting(e.to_string()))?,
-            None => crate::learn::adapt::AdaptConfig::default().rollout,
-        };
-        let learner = self.learner.config()?;
-        Ok(NewSession {
+        let mut new = NewSession {
             world: self.world.clone(),
-            split: self.split()?,
             policy,
-            learner,
-            rollout,
-            seed: self.seed,
-            episodes: self.episodes,
-            checkpoint_every: self
-                .checkpoint_every
-                .unwrap_or(super::DEFAULT_CHECKPOINT_EVERY),
+            learner: self.learner.config()?,
             trajectories: self.trajectories.clone(),
             show_truth: self.show_truth,
-        })
+            ..NewSession::default()
+        };
+        self.session.apply_to(&mut new)?;
+        Ok(new)
     }
 }
 

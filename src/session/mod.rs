@@ -46,6 +46,7 @@ mod replay;
 mod report;
 mod rewind;
 mod script;
+mod settings;
 mod stack;
 mod store;
 mod tally;
@@ -75,6 +76,7 @@ pub use report::{
     export, percent,
 };
 pub use script::{Decision, ScriptLine, parse_script, read_script};
+pub use settings::{SESSION_SETTINGS, SessionSettings};
 pub use store::{CONFIG_FILE, CheckpointKey, EVENTS_FILE, TORN_FILE};
 pub use view::{
     Ending, GOLD_LAG, HistoryEntry, LastAnswer, Pace, PendingView, ROOMS_UNKNOWN, View,

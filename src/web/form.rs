@@ -12,7 +12,7 @@ use super::listing::rows;
 use super::pages::{IndexPage, render};
 use super::{ApiError, Shared, blocking};
 use crate::learn::LearnerSettings;
-use crate::session::NewSessionSettings;
+use crate::session::{NewSessionSettings, SESSION_SETTINGS, SessionSettings};
 
 /// A form field or a JSON value: the API may send `"lr": 0.001` where the form sends text.
 fn text_or_number<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
@@ -24,28 +24,23 @@ fn text_or_number<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Strin
     })
 }
 
-/// What creates a session, from the form or the API: the session's own fields, and any of
-/// the learner settings of [`crate::learn::LEARNER_SETTINGS`] by name (`"lr": 0.001` or `lr=0.001`).
+/// What creates a session, from the form or the API: its name, world, policy and whether it
+/// shows the truth, and any setting of [`crate::session::SESSION_SETTINGS`] or
+/// [`crate::learn::LEARNER_SETTINGS`] by name (`"seed": 3`, `"lr": 0.001` or `lr=0.001`).
 #[derive(Debug, Deserialize)]
 pub struct CreateRequest {
     pub name: String,
     #[serde(default)]
     pub world: Option<String>,
-    #[serde(default)]
-    pub split: Option<String>,
     /// Policy checkpoint path on the server (default: the world's base policy).
     #[serde(default)]
     pub policy: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub episodes: Option<String>,
-    #[serde(default, deserialize_with = "text_or_number")]
-    pub seed: Option<String>,
     /// Ground truth shown while labelling: the form's checkbox sends `on`, the API `true`.
     #[serde(default, deserialize_with = "text_or_number")]
     pub show_truth: Option<String>,
-    /// The learner settings given, by their names in [`crate::learn::LEARNER_SETTINGS`].
+    /// The settings given, by their names in the two tables.
     #[serde(flatten)]
-    pub learner: std::collections::BTreeMap<String, Text>,
+    pub settings: std::collections::BTreeMap<String, Text>,
 }
 
 /// A value read as [`text_or_number`] reads one.
@@ -58,19 +53,6 @@ impl<'de> Deserialize<'de> for Text {
     }
 }
 
-fn field<T: std::str::FromStr>(v: &Option<String>, name: &str) -> Result<Option<T>, ApiError>
-where
-    T::Err: std::fmt::Display,
-{
-    match v.as_deref().map(str::trim).filter(|s| !s.is_empty()) {
-        None => Ok(None),
-        Some(s) => s
-            .parse()
-            .map(Some)
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("{name} `{s}`: {e}"))),
-    }
-}
-
 /// The form's (or the JSON's) fields as the settings every front end creates sessions from.
 fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, ApiError> {
     let text = |v: &Option<String>| {
@@ -79,23 +61,21 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
             .filter(|s| !s.is_empty())
             .map(str::to_string)
     };
-    let mut learner = LearnerSettings::default();
-    for (name, value) in &req.learner {
+    let (mut learner, mut session) = (LearnerSettings::default(), SessionSettings::default());
+    for (name, value) in &req.settings {
         let Some(text) = text(&value.0) else {
             continue;
         };
-        learner
-            .set(name, &text)
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
+        match SESSION_SETTINGS.iter().any(|s| s.name == name) {
+            true => session.set(name, &text),
+            false => learner.set(name, &text),
+        }
+        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
     }
     Ok(NewSessionSettings {
         world: text(&req.world).unwrap_or_else(|| state.default_world.clone()),
-        split: text(&req.split),
         learner,
-        rollout: None,
-        seed: field(&req.seed, "seed")?.unwrap_or(0),
-        episodes: field(&req.episodes, "episodes")?,
-        checkpoint_every: None,
+        session,
         trajectories: None,
         show_truth: match text(&req.show_truth).as_deref() {
             None | Some("false" | "off" | "0") => false,

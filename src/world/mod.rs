@@ -71,12 +71,15 @@ pub enum Split {
 impl Split {
     pub const ALL: [Split; 3] = [Split::Train, Split::ValSeen, Split::ValUnseen];
 
+    /// Each split's name, in [`Split::ALL`]'s order.
+    pub const NAMES: [&'static str; 3] = ["train", "val-seen", "val-unseen"];
+
+    /// What a command or a session works on when no split is given: the paper's
+    /// test-time setting, new houses.
+    pub const DEFAULT: Split = Split::ValUnseen;
+
     pub fn name(self) -> &'static str {
-        match self {
-            Split::Train => "train",
-            Split::ValSeen => "val-seen",
-            Split::ValUnseen => "val-unseen",
-        }
+        Split::NAMES[self as usize]
     }
 
     /// The split as R2R and REVERIE name their files (`R2R_val_unseen.json`).

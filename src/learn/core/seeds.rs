@@ -6,6 +6,9 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// The seed of a run, a session or a pretraining when none is given.
+pub const DEFAULT_SEED: u64 = 0;
+
 /// A generator for one purpose, derived from the run's seed.
 pub fn rng(seed: u64, purpose: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ purpose)

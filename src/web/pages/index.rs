@@ -20,21 +20,21 @@ pub(in crate::web) struct IndexPage {
     pub(in crate::web) form: CreateForm,
 }
 
-/// The creation form's choices and defaults, made from the engine's own lists: the splits
-/// ([`crate::world::Split::ALL`]) and the learner settings marked for the form in
-/// [`crate::learn::LEARNER_SETTINGS`] (their choices, help and defaults), so a method or a
-/// setting added there appears here by itself.
+/// The creation form's fields, made from the engine's own tables: the session's settings
+/// ([`crate::session::SESSION_SETTINGS`]) and the learner's marked for the form
+/// ([`crate::learn::LEARNER_SETTINGS`]), with their choices, help and defaults, so a setting
+/// added there appears here by itself.
 pub(in crate::web) struct CreateForm {
-    pub(in crate::web) splits: Vec<&'static str>,
+    pub(in crate::web) session: Vec<FormField>,
     pub(in crate::web) learner: Vec<FormField>,
 }
 
-/// One learner setting on the form.
+/// One setting on the form.
 pub(in crate::web) struct FormField {
     pub(in crate::web) name: &'static str,
     pub(in crate::web) label: &'static str,
     pub(in crate::web) help: String,
-    /// The choices of a select; empty for a text input.
+    /// The choices of a select, its default first; empty for a text input.
     pub(in crate::web) options: Vec<&'static str>,
     /// The input's starting value (a number's default) ...
     pub(in crate::web) value: String,
@@ -44,42 +44,42 @@ pub(in crate::web) struct FormField {
     pub(in crate::web) inputmode: &'static str,
 }
 
+impl FormField {
+    fn of(s: &crate::learn::Setting) -> FormField {
+        use crate::learn::SettingKind;
+        let value = s.form_value();
+        FormField {
+            name: s.name,
+            label: s.label.unwrap_or(s.name),
+            help: s.describe(),
+            options: s.form_choices(),
+            placeholder: match value {
+                Some(_) => String::new(),
+                None => format!("({})", s.default_text()),
+            },
+            value: value.unwrap_or_default(),
+            inputmode: match s.kind {
+                SettingKind::Number => "decimal",
+                SettingKind::Count => "numeric",
+                _ => "",
+            },
+        }
+    }
+}
+
 impl Default for CreateForm {
     fn default() -> Self {
-        use crate::learn::SettingKind;
-        // val-unseen (what a session gets when none is chosen) first, then val-seen, train.
-        let splits = crate::world::Split::ALL
-            .iter()
-            .rev()
-            .map(|s| s.name())
-            .collect();
-        let learner = crate::learn::LEARNER_SETTINGS
-            .iter()
-            .filter(|s| s.on_form)
-            .map(|s| {
-                let value = s.form_value();
-                FormField {
-                    name: s.name,
-                    label: s.label.unwrap_or(s.name),
-                    help: s.describe(),
-                    options: match s.kind {
-                        SettingKind::Choice(list) => list.to_vec(),
-                        _ => Vec::new(),
-                    },
-                    placeholder: match value {
-                        Some(_) => String::new(),
-                        None => format!("({})", s.default_text()),
-                    },
-                    value: value.unwrap_or_default(),
-                    inputmode: match s.kind {
-                        SettingKind::Number => "decimal",
-                        SettingKind::Count => "numeric",
-                        _ => "",
-                    },
-                }
-            })
-            .collect();
-        CreateForm { splits, learner }
+        let fields = |table: &'static [crate::learn::Setting]| {
+            table
+                .iter()
+                .filter(|s| s.on_form)
+                .map(FormField::of)
+                .collect()
+        };
+        CreateForm {
+            session: fields(crate::session::SESSION_SETTINGS),
+            learner: fields(crate::learn::LEARNER_SETTINGS),
+        }
     }
 }
 

@@ -1,7 +1,8 @@
 //! A session command as the annotator issues it: a label (update, fsync'd append, next
 //! episode rolled out) followed by its undo (state restored from the in-memory snapshot,
 //! fsync'd append, the episode rolled out again), on the recorded session's pretrained
-//! policy in a temporary directory; then one answer with 100 and with 3,000 answers before it.
+//! policy in a temporary directory; then one answer with 100, 2,000 and 3,000 answers before
+//! it (issue 35 asks that the cost at 2,000 stay within 1.3 times the cost at 100).
 //! Run: `cargo bench --no-default-features --bench session`.
 //! The fsync makes the figure depend on the disk; `feedtta session new --script` prints the
 //! same path's median and p99 over a whole script.
@@ -50,7 +51,7 @@ fn session(c: &mut Criterion) {
     // applied, then the view the worker publishes); its undo and the view after it, which
     // put the session back as a worker would, are not timed. A cost that grows with the log
     // shows as a gap between the two.
-    for answers in [100, 3000] {
+    for answers in [100, 2000, 3000] {
         // The train split: val-unseen's 2,400 instructions are too few for 3,000 answers.
         let at = root.join(format!("long-{answers}"));
         let mut s = Session::create(&at, &settings(Split::Train)).unwrap();

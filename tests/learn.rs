@@ -182,7 +182,7 @@ fn the_goal_never_reaches_the_policy_or_the_learner() {
                 params: &mut p,
                 tape: &mut a.tape,
                 rollout: &rollout,
-                rng: rng,
+                rng,
             },
             signal,
         );

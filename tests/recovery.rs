@@ -177,10 +177,11 @@ fn new_session(dir: &Path, learner: LearnerConfig, seed: u64) -> NewSession {
     }
 }
 
-fn memory(weight: f32) -> LearnerConfig {
+fn memory(weight: f32, map: bool) -> LearnerConfig {
     LearnerSettings {
         memory: Some("on".into()),
         memory_weight: Some(weight),
+        map: map.then(|| "on".into()),
         ..LearnerSettings::default()
     }
     .config()
@@ -258,8 +259,9 @@ fn memory_sessions_on_a_real_scan_take_hundreds_of_mixed_answers_and_stay_exact(
     let dir = common::scratch("recovery", "memory-world");
     std::fs::create_dir_all(&dir).unwrap();
     write_world(&dir);
-    for (weight, seed) in [(1.0, 1), (3.0, 2), (20.0, 3)] {
-        let new = new_session(&dir, memory(weight), seed);
+    // Weight 3 with the map too (issue 34): undo, relabel, reopen and replay stay exact.
+    for (weight, seed, map) in [(1.0, 1, false), (3.0, 2, true), (20.0, 3, false)] {
+        let new = new_session(&dir, memory(weight, map), seed);
         let at = dir.join(format!("sessions/w{weight}"));
         let mut s = Session::create(&at, &new).unwrap();
         assert_eq!(s.progress(), (0, 120));

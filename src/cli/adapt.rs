@@ -213,6 +213,9 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         if config.learner.places {
             map.insert("places".into(), true.into());
         }
+        if config.learner.map {
+            map.insert("map".into(), true.into());
+        }
         if !config.learner.team.is_default() {
             map.insert("team".into(), serde_json::to_value(config.learner.team)?);
         }
@@ -385,6 +388,12 @@ pub fn adapt(args: &AdaptArgs) -> anyhow::Result<()> {
         println!(
             "  memory: {} episodes in {} houses, {} viewpoints walked, {} state values",
             m.episodes, m.houses, m.viewpoints, m.state_values
+        );
+    }
+    if let Some(m) = &report.map {
+        println!(
+            "  map: {} walks in {} houses, {} places stood at, {} state values",
+            m.walks, m.houses, m.places, m.state_values
         );
     }
     if let Some(path) = &args.house_curve {

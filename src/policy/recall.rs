@@ -62,6 +62,9 @@ pub struct Source {
     /// Whether the remembered episode started where this one starts (route instructions
     /// only; [`crate::learn::memory::SAME_START`]).
     pub same_start: bool,
+    /// The map's evidence (`--map on`): the objects seen there that the instruction names;
+    /// then `index` is the latest episode that stood there, and nobody labelled it.
+    pub saw: Option<String>,
 }
 
 /// The memory's read for one rollout.
@@ -94,6 +97,13 @@ impl Shaped {
     /// start, …` when the remembered episode started here too: episodes are numbered from
     /// 1, as both front ends number them; `place` names a viewpoint that is not here.
     pub fn describe(&self, place: &str) -> String {
+        if let Some(saw) = &self.source.saw {
+            let at = if self.here { "here" } else { place };
+            return format!(
+                "map: heading for {at}: saw {saw} there, episode {}",
+                self.source.index + 1
+            );
+        }
         let said = if self.source.success {
             "success"
         } else {
@@ -255,6 +265,7 @@ mod tests {
             success,
             word: "sink".into(),
             same_start: false,
+            saw: None,
         };
         Recall {
             cues: vec![
@@ -313,6 +324,7 @@ mod tests {
                 success: true,
                 word: "pillow".into(),
                 same_start: false,
+                saw: None,
             },
         };
         assert_eq!(

@@ -138,6 +138,11 @@ pub struct LearnerConfig {
     /// left out of the record) by default.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub places: bool,
+    /// Beyond the paper: the house as a map of what the agent saw where
+    /// ([`crate::learn::memory::map`]); off (and left out of the record) by default. Its
+    /// evidence weighs as the memory's (`memory`'s weight, or its default without memory).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub map: bool,
     /// Beyond the paper: gold episodes, annotator weights and quarantine ([`crate::learn::labels::team`]);
     /// off (no gold) and left out of the record by default.
     #[serde(default, skip_serializing_if = "TeamConfig::is_default")]
@@ -166,6 +171,7 @@ impl Default for LearnerConfig {
             labels: LabelConfig::default(),
             memory: None,
             places: false,
+            map: false,
             team: TeamConfig::default(),
         }
     }
@@ -186,6 +192,9 @@ impl LearnerConfig {
         }
         if let Some(w) = self.memory {
             memory += &format!(", memory (weight {w})");
+        }
+        if self.map {
+            memory += ", map";
         }
         let team = self.team.describe();
         if !team.is_empty() {
@@ -256,15 +265,20 @@ impl LearnerConfig {
                 reason: format!("must lie in [0, {MAX_MEMORY_WEIGHT}]"),
             });
         }
-        if self.memory.is_some() && self.labels.replay > 0 {
+        if (self.memory.is_some() || self.map) && self.labels.replay > 0 {
             // Reuse rolls stored action indices out again; memory's recalled options change
             // which option an index names, so a replayed label could credit other decisions.
+            let (which, whose) = match self.memory {
+                Some(_) => ("--memory on", "memory's"),
+                None => ("--map on", "the map's"),
+            };
             return Err(LearnError::BadSetting {
                 name: "replay".into(),
                 value: self.labels.replay.to_string(),
-                reason: "label reuse cannot be combined with --memory on (memory's recalled \
-                         options change what a stored action names)"
-                    .into(),
+                reason: format!(
+                    "label reuse cannot be combined with {which} ({whose} recalled options \
+                     change what a stored action names)"
+                ),
             });
         }
         if self.team.active() && self.labels.replay > 0 {

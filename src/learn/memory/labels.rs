@@ -426,6 +426,7 @@ impl Memory {
                     success,
                     word: word.clone(),
                     same_start: route && here,
+                    saw: None,
                 },
             });
             let (mine, other) = if success {
@@ -441,6 +442,7 @@ impl Memory {
                         success,
                         word,
                         same_start: route && here,
+                        saw: None,
                     };
                 }
                 if success {

@@ -161,6 +161,9 @@ pub struct AdaptReport {
     /// With `--memory on`: what the memory held after the stream.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory: Option<MemorySize>,
+    /// With `--map on`: what the map held after the stream.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map: Option<MapSize>,
     pub per_episode: Vec<StreamEpisode>,
     pub timing: Timing,
     /// The oracle's feedback against the ground truth (the form of Table 4).
@@ -223,6 +226,17 @@ pub struct MemorySize {
     pub viewpoints: usize,
     pub houses: usize,
     /// Values its learner state holds (`memory.*` keys, f32 each).
+    pub state_values: usize,
+}
+
+/// The map's size after a stream.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MapSize {
+    pub walks: usize,
+    /// Viewpoints stood at, over every house.
+    pub places: usize,
+    pub houses: usize,
+    /// Values its learner state holds (`map.*` keys, f32 each).
     pub state_values: usize,
 }
 
@@ -527,6 +541,16 @@ pub fn run_adapt_observed(
             MemorySize {
                 episodes: m.len(),
                 viewpoints: m.viewpoints(),
+                houses: m.houses(),
+                state_values: state.values().map(Vec::len).sum(),
+            }
+        }),
+        map: online.map().map(|m| {
+            let mut state = crate::learn::core::LearnerState::new();
+            m.state(&mut state);
+            MapSize {
+                walks: m.walks(),
+                places: m.places(),
                 houses: m.houses(),
                 state_values: state.values().map(Vec::len).sum(),
             }

@@ -245,6 +245,19 @@ settings_table! {
         // Read by `memory`'s row: a weight without memory is no memory.
         apply: |_, _| Ok(()),
     }
+    map: String {
+        flag: "map", value: "ON|OFF", kind: Kind::Choice(&ON_OFF), form: true, label: None,
+        help: "Beyond the paper: the house as a map. Per house, every viewpoint the agent \
+               stood at, the edges it walked and the objects it saw there; for an \
+               instruction that names its goal, the places whose seen objects match it become \
+               goals the graph policy can go back to",
+        bounds: None,
+        default: || "off".into(),
+        apply: |s, c| {
+            c.map = on(&s.map);
+            Ok(())
+        },
+    }
     places: String {
         flag: "places", value: "ON|OFF", kind: Kind::Choice(&ON_OFF), form: true, label: None,
         help: "Place inputs: per-viewpoint and per-appearance biases on STOP and on each \
@@ -471,6 +484,7 @@ mod tests {
             ("fail_weight", "0.5"),
             ("memory", "on"),
             ("memory_weight", "2.5"),
+            ("map", "on"),
             ("places", "on"),
             ("gold_rate", "0.05"),
             ("gold_learn", "off"),
@@ -484,11 +498,11 @@ mod tests {
             s.set(name, text).unwrap();
             assert_eq!(s.get(name).as_deref(), Some(text), "{name}");
         }
-        assert_eq!(LEARNER_SETTINGS.len(), 25);
+        assert_eq!(LEARNER_SETTINGS.len(), 26);
         let mut names: Vec<&str> = LEARNER_SETTINGS.iter().map(|s| s.name).collect();
         names.sort();
         names.dedup();
-        assert_eq!(names.len(), 25, "each setting once");
+        assert_eq!(names.len(), 26, "each setting once");
         assert!(s.set("method", "nope").is_err());
         assert!(s.set("lr", "fast").is_err());
         assert!(matches!(

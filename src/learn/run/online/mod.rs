@@ -24,7 +24,7 @@ use crate::learn::labels::health::Health;
 use crate::learn::labels::predictor::{FEATURES, Predictor};
 use crate::learn::labels::query::Asker;
 use crate::learn::labels::team::{Team, is_gold};
-use crate::learn::memory::Memory;
+use crate::learn::memory::{Map, Memory};
 use crate::learn::update::build;
 use crate::learn::update::learner::{Learner, UpdateStats};
 use crate::learn::update::reuse::Buffer;
@@ -137,6 +137,8 @@ pub struct Online {
     buffer: Buffer,
     /// `--memory on`: the labelled episodes remembered ([`crate::learn::memory`]).
     memory: Option<Memory>,
+    /// `--map on`: every walk, and what was seen where ([`crate::learn::memory::map`]).
+    map: Option<Map>,
     /// The annotators, weighed on gold episodes (empty without gold).
     team: Team,
     /// The plasticity alarm, from gold episodes ([`crate::learn::labels::health`]).
@@ -177,6 +179,7 @@ impl Online {
             asker: Asker::default(),
             buffer: Buffer::default(),
             memory: config.memory.map(|_| Memory::default()),
+            map: config.map.then(Map::default),
             team: Team::default(),
             health: Health::default(),
         }
@@ -195,6 +198,11 @@ impl Online {
     /// Whether stream episode `index` is gold (its outcome known, to score its annotator).
     pub fn is_gold(&self, index: usize) -> bool {
         is_gold(self.seed, index, self.config.team.gold_rate)
+    }
+
+    /// The map of every walk, with `--map on`.
+    pub fn map(&self) -> Option<&Map> {
+        self.map.as_ref()
     }
 
     /// The memory of labelled episodes, with `--memory on`.
@@ -248,6 +256,9 @@ impl Online {
         if let Some(m) = &mut self.memory {
             *m = Memory::default();
         }
+        if let Some(m) = &mut self.map {
+            *m = Map::default();
+        }
     }
 
     pub fn snapshot(&self) -> OnlineState {
@@ -258,6 +269,9 @@ impl Online {
             self.buffer.state(&mut learner);
         }
         if let Some(m) = &self.memory {
+            m.state(&mut learner);
+        }
+        if let Some(m) = &self.map {
             m.state(&mut learner);
         }
         self.team.state(&mut learner);
@@ -298,11 +312,20 @@ impl Online {
             }
             None => None,
         };
+        let map = match &self.map {
+            Some(_) => {
+                let mut m = Map::default();
+                m.restore(&state.learner)?;
+                Some(m)
+            }
+            None => None,
+        };
         self.learner = learner;
         self.predictor = predictor;
         self.asker = asker;
         self.buffer = buffer;
         self.memory = memory;
+        self.map = map;
         self.team = team;
         self.health = health;
         self.params.clone_from(&state.params);

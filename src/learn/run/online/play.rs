@@ -3,6 +3,7 @@
 //! and the echo of what an update did to STOP where the agent ended.
 
 use super::{Judged, Online, Played, episode_rng};
+use crate::learn::core::config::DEFAULT_MEMORY_WEIGHT;
 use crate::learn::labels::predictor::features;
 use crate::learn::labels::query::Query;
 use crate::learn::run::evaluate::Scored;
@@ -97,12 +98,28 @@ impl Online {
             .flatten()
     }
 
-    /// What memory recalls for `task` (none without memory), its derived indexes brought up
-    /// to date first.
+    /// What memory and the map recall for `task` (none without either), their derived
+    /// indexes brought up to date first.
     fn recall(&mut self, world: &World, split: Split, task: TaskRef) -> Option<Recall> {
-        let (m, weight) = (self.memory.as_mut()?, self.config.memory?);
-        m.prepare(world, split);
-        Some(m.recall(world, split, task, weight))
+        let weight = self
+            .config
+            .memory
+            .or(self.config.map.then_some(DEFAULT_MEMORY_WEIGHT))?;
+        let mut recall = match self.memory.as_mut() {
+            Some(m) => {
+                m.prepare(world, split);
+                m.recall(world, split, task, weight)
+            }
+            None => Recall {
+                weight,
+                ..Recall::default()
+            },
+        };
+        if let Some(map) = self.map.as_mut() {
+            map.prepare(world);
+            map.shape(world, split, task, &mut recall);
+        }
+        Some(recall)
     }
 
     /// The adapted policy (reading its memory) or the base policy (no memory) on `task`,

@@ -70,7 +70,8 @@ pub struct Taught {
 
 impl Online {
     /// Teaches one answer, in this order: a resume (if the person gave one) unfreezes
-    /// updates; the label is weighed and learned from ([`Online::learn`]); each vote of a
+    /// updates; the label is weighed and learned from ([`Online::learn`]); the walk joins
+    /// the map (`--map on`); each vote of a
     /// merged label is counted for its annotator (scored on a gold episode); and a gold
     /// episode's outcome, beside the base policy's, goes to the plasticity alarm. The order
     /// is part of what a replay reproduces.
@@ -81,6 +82,11 @@ impl Online {
         let learned = self.learn(
             world, split, l.task, l.index, l.rollout, l.judged, l.label, l.truth, l.by,
         );
+        // What the agent saw on its walk, whatever was said about it (and even while the
+        // alarm holds updates: an observation is not a label).
+        if let Some(map) = &mut self.map {
+            map.record(world, split, l.task, l.index, &l.rollout.path);
+        }
         let gold = learned.gold.then_some(l.truth);
         for &(who, f) in l.votes {
             self.count_answer(who, f, gold);

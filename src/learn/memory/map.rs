@@ -1,0 +1,460 @@
+//! The house as a map (`--map on`; beyond the paper): per house, every walk the agent
+//! itself made (each episode's path, labelled or not), so the viewpoints it stood at, the
+//! edges it walked with their walked lengths, and the objects it saw at each viewpoint it
+//! stood at. Never the goal, and never the simulator's graph beyond the edges walked.
+//!
+//! Why: on REVERIE the memory of labels ([`super::labels`]) remembers only where labelled
+//! episodes stopped, so an instruction asking for an object the agent once *saw* but never
+//! stopped at brings nothing back. A probe outside the project found that stopping at the
+//! remembered viewpoint whose seen objects best match the instruction (a map of what the
+//! agent saw) is worth more than the memory of labels, and that labels still add on top.
+//!
+//! How it is read ([`Map::shape`]): for an instruction that names its goal, each viewpoint
+//! the agent stood at in this house is scored by how well what it saw there covers the
+//! instruction's object words: `(1/|A|) Σ_{a∈A} max_{o seen} r(a, o)` with the world's
+//! [`Lexicon::relatedness`] (WordNet on real scans), where `A` keeps only the words that
+//! something seen anywhere in the house resembles (from [`MAP_RELEVANT`]): the
+//! instruction's verbs and "upstairs" name nothing a map could hold. Only the instruction's
+//! side counts: a place full of things would lose the symmetric overlap the memory uses for
+//! no fault of its own. Places from [`MAP_RELEVANT`] up become cues (candidate goals for the graph
+//! policy, reached along walked edges), scaled by [`MAP_GAIN`], beside the memory's: a
+//! place keeps the stronger of the two successes, and the memory's fails still count
+//! against stopping there. Route instructions (R2R's) name rooms on the way, not a goal:
+//! the map leaves them alone.
+//!
+//! The map is learner state (keys `map.*`), so undo, checkpoints, reopen and replay restore
+//! it exactly; a learner without the map writes no key at all. Each house keeps at most
+//! [`WALKS_PER_HOUSE`] walks, the oldest going first. Reading it changes nothing, which is
+//! what held-out scoring relies on.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+
+use crate::learn::core::{LearnError, LearnerState, take};
+use crate::policy::Encoders;
+use crate::policy::recall::{Cue, Recall, Source};
+use crate::world::lexicon::Concept;
+use crate::world::{InstructionStyle, Lexicon, Scene, Split, TaskRef, Vp, World};
+
+/// Walks kept per house.
+pub const WALKS_PER_HOUSE: usize = 512;
+
+/// How well a place must cover the instruction's words to be a candidate goal, and how
+/// closely a word must resemble something seen to count. Chosen on REVERIE val_seen
+/// streams, seeds 1–3, with memory and places on (stream / held-out SR: 0.5 40.09 / 40.03,
+/// 0.7 41.56 / 45.94; with gain 0.5: 0.7 40.00 / 42.83, 0.85 41.05 / 46.06): differences
+/// within a seed's spread, 0.7 the best stream.
+pub const MAP_RELEVANT: f32 = 0.7;
+
+/// A seen place's evidence relative to a labelled success's (relevance units). On the
+/// same streams (relevance 0.5): 0.5 41.44 / 45.25, 1.0 40.09 / 40.03, 1.5 40.30 / 43.69;
+/// at relevance 0.7, 0.3 40.72 / 47.27, 0.5 40.00 / 42.83, 0.7 40.69 / 45.34, 1.0 41.56 /
+/// 45.94. Within noise; 1 keeps a seen place level with a labelled success.
+pub const MAP_GAIN: f32 = 1.0;
+
+/// A cue's success within this of the best one's still counts (the memory's `MARGIN`).
+pub const MAP_MARGIN: f32 = 0.15;
+
+const PREFIX: &str = "map.";
+
+/// One walk: the stream position it was played at and every viewpoint it stood at.
+#[derive(Debug, Clone, PartialEq)]
+struct Walk {
+    index: usize,
+    path: Vec<Vp>,
+}
+
+/// What is derived from a house's walks and the world: the viewpoints stood at (with the
+/// newest walk that stood there and what was seen there, as concepts), and the walked
+/// edges. Not state: rebuilt after a restore ([`Map::prepare`]).
+#[derive(Debug, Clone, Default)]
+struct Derived {
+    /// Viewpoint → (walks that stood there, newest walk's index).
+    stood: BTreeMap<Vp, (u32, usize)>,
+    /// Each seen object's name and concept, per viewpoint stood at (filled on first stand).
+    seen: BTreeMap<Vp, Arc<[(String, Concept)]>>,
+    /// Walked edge → how many walks walked it.
+    edges: BTreeMap<(Vp, Vp), u32>,
+    walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
+}
+
+impl Derived {
+    fn of(world: &World, scene: &Scene, walks: &VecDeque<Walk>) -> Derived {
+        let mut d = Derived::default();
+        for w in walks {
+            d.add(world, scene, w);
+        }
+        d
+    }
+
+    fn add(&mut self, world: &World, scene: &Scene, w: &Walk) {
+        let mut stood: Vec<Vp> = w.path.clone();
+        stood.sort_unstable();
+        stood.dedup();
+        for v in stood {
+            let s = self.stood.entry(v).or_insert((0, w.index));
+            s.0 += 1;
+            s.1 = w.index;
+            self.seen
+                .entry(v)
+                .or_insert_with(|| seen_at(world, scene, v));
+        }
+        let walked = Arc::make_mut(&mut self.walked);
+        for (a, b) in edges_of(&w.path) {
+            let count = self.edges.entry((a, b)).or_default();
+            *count += 1;
+            if *count > 1 {
+                continue;
+            }
+            let Some(&(_, len)) = scene.graph.neighbours(a).iter().find(|e| e.0 == b) else {
+                continue;
+            };
+            for (x, y) in [(a, b), (b, a)] {
+                let list = walked.entry(x).or_default();
+                let at = list.partition_point(|e| e.0 < y);
+                list.insert(at, (y, len));
+            }
+        }
+    }
+
+    /// Forgets the oldest walk, `w` (the newest index of a place it stood at stays: a later
+    /// walk stood there, or the place goes).
+    fn pop_front(&mut self, w: &Walk) {
+        let mut stood: Vec<Vp> = w.path.clone();
+        stood.sort_unstable();
+        stood.dedup();
+        for v in stood {
+            if let Some(s) = self.stood.get_mut(&v) {
+                s.0 -= 1;
+                if s.0 == 0 {
+                    self.stood.remove(&v);
+                    self.seen.remove(&v);
+                }
+            }
+        }
+        let walked = Arc::make_mut(&mut self.walked);
+        for (a, b) in edges_of(&w.path) {
+            let Some(count) = self.edges.get_mut(&(a, b)) else {
+                continue;
+            };
+            *count -= 1;
+            if *count > 0 {
+                continue;
+            }
+            self.edges.remove(&(a, b));
+            for (x, y) in [(a, b), (b, a)] {
+                if let Some(list) = walked.get_mut(&x) {
+                    list.retain(|e| e.0 != y);
+                    if list.is_empty() {
+                        walked.remove(&x);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The names of the objects the agent sees standing at `vp` (its panorama's sightings), each
+/// once, with their concepts.
+fn seen_at(world: &World, scene: &Scene, vp: Vp) -> Arc<[(String, Concept)]> {
+    let mut names: Vec<String> = scene.sightings[vp]
+        .iter()
+        .map(|s| scene.objects[s.object].category.to_lowercase())
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+        .into_iter()
+        .map(|n| {
+            let c = world.lexicon.concept(&n);
+            (n, c)
+        })
+        .collect()
+}
+
+/// The undirected edges a path walked, each once, as (lower, higher) viewpoint.
+fn edges_of(path: &[Vp]) -> Vec<(Vp, Vp)> {
+    let mut out: Vec<(Vp, Vp)> = path
+        .windows(2)
+        .filter(|p| p[0] != p[1])
+        .map(|p| (p[0].min(p[1]), p[0].max(p[1])))
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+#[derive(Debug, Clone, Default)]
+struct House {
+    walks: VecDeque<Walk>,
+    derived: Option<Derived>,
+}
+
+/// Every house's walks.
+#[derive(Debug, Clone, Default)]
+pub struct Map {
+    houses: BTreeMap<usize, House>,
+}
+
+/// Two maps are equal when they hold the same walks (what is derived follows).
+impl PartialEq for Map {
+    fn eq(&self, other: &Map) -> bool {
+        self.houses.len() == other.houses.len()
+            && self
+                .houses
+                .iter()
+                .zip(&other.houses)
+                .all(|((a, x), (b, y))| a == b && x.walks == y.walks)
+    }
+}
+
+impl Map {
+    /// Walks kept, over every house.
+    pub fn walks(&self) -> usize {
+        self.houses.values().map(|h| h.walks.len()).sum()
+    }
+
+    /// Viewpoints stood at, over every house (what reading the map grows with).
+    pub fn places(&self) -> usize {
+        self.houses
+            .values()
+            .map(|h| {
+                let mut v: Vec<Vp> = h
+                    .walks
+                    .iter()
+                    .flat_map(|w| w.path.iter().copied())
+                    .collect();
+                v.sort_unstable();
+                v.dedup();
+                v.len()
+            })
+            .sum()
+    }
+
+    /// Houses walked in.
+    pub fn houses(&self) -> usize {
+        self.houses.len()
+    }
+
+    /// Whether house `scene` holds an edge `a`–`b` (either way): only walked edges are.
+    pub fn has_edge(&self, scene: usize, a: Vp, b: Vp) -> bool {
+        self.houses.get(&scene).is_some_and(|h| {
+            h.walks
+                .iter()
+                .any(|w| edges_of(&w.path).contains(&(a.min(b), a.max(b))))
+        })
+    }
+
+    /// The viewpoints stood at in house `scene`.
+    pub fn stood(&self, scene: usize) -> Vec<Vp> {
+        let mut v: Vec<Vp> = self
+            .houses
+            .get(&scene)
+            .into_iter()
+            .flat_map(|h| h.walks.iter().flat_map(|w| w.path.iter().copied()))
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// Keeps the walk the agent made in episode `task` of `split`, played at stream position
+    /// `index`.
+    pub fn record(
+        &mut self,
+        world: &World,
+        split: Split,
+        task: TaskRef,
+        index: usize,
+        path: &[Vp],
+    ) {
+        if path.is_empty() {
+            return;
+        }
+        self.prepare(world);
+        let scene_id = world.episode(split, task).0.scene;
+        let scene = &world.scenes[scene_id];
+        let house = self.houses.entry(scene_id).or_default();
+        let derived = house.derived.get_or_insert_with(Derived::default);
+        if house.walks.len() == WALKS_PER_HOUSE
+            && let Some(old) = house.walks.pop_front()
+        {
+            derived.pop_front(&old);
+        }
+        let w = Walk {
+            index,
+            path: path.to_vec(),
+        };
+        derived.add(world, scene, &w);
+        house.walks.push_back(w);
+    }
+
+    /// Builds what is derived for every house that lacks it (after a restore).
+    pub fn prepare(&mut self, world: &World) {
+        for (&scene, house) in &mut self.houses {
+            if house.derived.is_none() {
+                house.derived = Some(Derived::of(world, &world.scenes[scene], &house.walks));
+            }
+        }
+    }
+
+    /// Adds what the map says about instruction `task` to `recall` (the memory's read, or
+    /// an empty one): the places whose seen objects cover the instruction's words, as
+    /// cues, and the edges walked in the house. Reads the instruction and the map, never the
+    /// goal, and changes nothing; a house not [`Map::prepare`]d adds nothing.
+    pub fn shape(&self, world: &World, split: Split, task: TaskRef, recall: &mut Recall) {
+        let ep = world.episode(split, task).0;
+        let Some(derived) = self.houses.get(&ep.scene).and_then(|h| h.derived.as_ref()) else {
+            return;
+        };
+        // Every walk's edges: the memory's are those of labelled walks, a subset.
+        recall.walked = Arc::clone(&derived.walked);
+        if ep.style != InstructionStyle::GoalOriented {
+            return;
+        }
+        let all: Vec<Concept> = Encoders::object_words(&ep.instructions[task.instruction])
+            .iter()
+            .map(|w| world.lexicon.concept(w))
+            .collect();
+        // Only the words something seen in this house resembles: an instruction's verbs and
+        // its "upstairs" name nothing the map could hold, and would dilute every place alike.
+        let words: Vec<&Concept> = all
+            .iter()
+            .filter(|w| {
+                derived
+                    .seen
+                    .values()
+                    .flat_map(|s| s.iter())
+                    .any(|(_, c)| Lexicon::related(w, c) >= MAP_RELEVANT)
+            })
+            .collect();
+        if words.is_empty() {
+            return;
+        }
+        let mut cues: BTreeMap<Vp, Cue> = recall.cues.drain(..).map(|c| (c.viewpoint, c)).collect();
+        for (&vp, seen) in &derived.seen {
+            let mut matched: Vec<(f32, &str)> = Vec::new();
+            let cover = words
+                .iter()
+                .map(|w| {
+                    let (best, name) = seen
+                        .iter()
+                        .map(|(n, c)| (Lexicon::related(w, c), n.as_str()))
+                        .fold((0f32, ""), |a, b| if b.0 > a.0 { b } else { a });
+                    if best >= MAP_RELEVANT && !matched.iter().any(|m| m.1 == name) {
+                        matched.push((best, name));
+                    }
+                    best
+                })
+                .sum::<f32>()
+                / words.len() as f32;
+            let strength = MAP_GAIN * cover;
+            if cover < MAP_RELEVANT || matched.is_empty() {
+                continue;
+            }
+            matched.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let saw = matched
+                .iter()
+                .map(|m| m.1)
+                .take(3)
+                .collect::<Vec<_>>()
+                .join(", ");
+            let (_, newest) = derived.stood[&vp];
+            let source = Source {
+                index: newest,
+                success: true,
+                word: String::new(),
+                same_start: false,
+                saw: Some(saw),
+            };
+            match cues.get_mut(&vp) {
+                Some(c) if c.success >= strength => {}
+                Some(c) => {
+                    c.success = strength;
+                    if c.success >= c.fail {
+                        c.source = source;
+                    }
+                }
+                None => {
+                    cues.insert(
+                        vp,
+                        Cue {
+                            viewpoint: vp,
+                            success: strength,
+                            fail: 0.0,
+                            stop: 0.0,
+                            source,
+                        },
+                    );
+                }
+            }
+        }
+        let best = cues.values().map(|c| c.success).fold(0f32, f32::max);
+        for c in cues.values_mut() {
+            if c.success < best - MAP_MARGIN {
+                c.success = 0.0;
+            }
+            c.stop = c.success - c.fail;
+        }
+        cues.retain(|_, c| c.success > 0.0 || c.fail > 0.0);
+        recall.cues = cues.into_values().collect();
+    }
+
+    /// As learner state: per walk `[scene, index, path length]` in `map.meta`, oldest first
+    /// per house and houses in order, and the paths concatenated in `map.paths`.
+    pub fn state(&self, out: &mut LearnerState) {
+        let (mut meta, mut paths) = (Vec::new(), Vec::new());
+        for (&scene, h) in &self.houses {
+            for w in &h.walks {
+                meta.extend([scene as f32, w.index as f32, w.path.len() as f32]);
+                paths.extend(w.path.iter().map(|&v| v as f32));
+            }
+        }
+        out.insert(format!("{PREFIX}meta"), meta);
+        out.insert(format!("{PREFIX}paths"), paths);
+    }
+
+    /// From [`Map::state`]; no keys is an empty map. On error nothing has changed.
+    pub fn restore(&mut self, state: &LearnerState) -> Result<(), LearnError> {
+        let key = format!("{PREFIX}meta");
+        if !state.contains_key(&key) {
+            *self = Map::default();
+            return Ok(());
+        }
+        let bad = |what: &str| LearnError::BadState(format!("map: {what}"));
+        let meta = take(state, &key, None)?;
+        let paths = take(state, &format!("{PREFIX}paths"), None)?;
+        if !meta.len().is_multiple_of(3) {
+            return Err(bad("malformed walk table"));
+        }
+        let index = |x: f32| (x >= 0.0 && x.fract() == 0.0).then_some(x as usize);
+        let mut houses: BTreeMap<usize, House> = BTreeMap::new();
+        let mut at = 0;
+        for m in meta.chunks(3) {
+            let n = index(m[2])
+                .filter(|&n| n > 0)
+                .ok_or_else(|| bad("bad path length"))?;
+            if at + n > paths.len() {
+                return Err(bad("fewer viewpoints than the walks say"));
+            }
+            let scene = index(m[0]).ok_or_else(|| bad("bad house"))?;
+            let walks = &mut houses.entry(scene).or_default().walks;
+            if walks.len() == WALKS_PER_HOUSE {
+                return Err(bad("more walks in a house than it keeps"));
+            }
+            walks.push_back(Walk {
+                index: index(m[1]).ok_or_else(|| bad("bad index"))?,
+                path: paths[at..at + n]
+                    .iter()
+                    .map(|&v| index(v).ok_or_else(|| bad("bad viewpoint")))
+                    .collect::<Result<_, _>>()?,
+            });
+            at += n;
+        }
+        if at != paths.len() {
+            return Err(bad("more viewpoints than the walks say"));
+        }
+        self.houses = houses;
+        Ok(())
+    }
+}

@@ -82,8 +82,13 @@ fn the_map_holds_walked_edges_only_and_never_crosses_houses() {
     let split = Split::ValUnseen;
     let tasks = w.tasks(split);
     let house = |t: &TaskRef| w.episode(split, *t).0.scene;
-    let a = tasks[0];
-    let b = *tasks.iter().find(|t| house(t) != house(&a)).unwrap();
+    let goal = |t: &&TaskRef| w.episode(split, **t).0.style == InstructionStyle::GoalOriented;
+    let a = *tasks.iter().find(goal).unwrap();
+    let b = *tasks
+        .iter()
+        .filter(goal)
+        .find(|t| house(t) != house(&a))
+        .unwrap();
     let mut map = Map::default();
     let path = walk(a, split, 3);
     map.record(w, split, a, 0, &path);
@@ -117,7 +122,7 @@ fn the_map_holds_walked_edges_only_and_never_crosses_houses() {
         "{other:?}"
     );
     assert!(map.stood(house(&b)).is_empty());
-    // The same house gets the walked edges, both ways.
+    // An instruction naming its goal in the same house gets the walked edges, both ways.
     let mut same = Recall::default();
     map.shape(w, split, a, &mut same);
     assert_eq!(same.walked_from(path[1]).len(), 2);
@@ -160,15 +165,14 @@ fn a_place_the_named_object_was_seen_at_becomes_a_goal_and_says_so() {
         shaped.describe("place 7"),
         format!("map: heading for place 7: saw {saw} there, episode 4")
     );
-    // A route instruction is left alone (only the walked edges).
+    // A route instruction's read is left alone.
     if let Some(route) = tasks.iter().copied().find(|t| {
         let e = w.episode(split, *t).0;
         e.style == InstructionStyle::StepByStep && e.scene == ep.scene
     }) {
         let mut r = Recall::default();
         map.shape(w, split, route, &mut r);
-        assert!(r.cues.is_empty());
-        assert!(!r.walked.is_empty());
+        assert_eq!(r, Recall::default());
     }
 }
 

@@ -20,7 +20,8 @@
 //! policy, reached along walked edges), scaled by [`MAP_GAIN`], beside the memory's: a
 //! place keeps the stronger of the two successes, and the memory's fails still count
 //! against stopping there. Route instructions (R2R's) name rooms on the way, not a goal:
-//! the map leaves them alone.
+//! the map leaves their read alone (the memory's route rules, chosen without the map, and
+//! its walked edges), so R2R runs with `--map on` are those without it.
 //!
 //! The map is learner state (keys `map.*`), so undo, checkpoints, reopen and replay restore
 //! it exactly; a learner without the map writes no key at all. Each house keeps at most
@@ -307,11 +308,13 @@ impl Map {
         let Some(derived) = self.houses.get(&ep.scene).and_then(|h| h.derived.as_ref()) else {
             return;
         };
-        // Every walk's edges: the memory's are those of labelled walks, a subset.
-        recall.walked = Arc::clone(&derived.walked);
+        // Route instructions name the rooms on the way, not a goal; the memory's route rules
+        // were chosen without the map, so they keep their own read (R2R unchanged).
         if ep.style != InstructionStyle::GoalOriented {
             return;
         }
+        // Every walk's edges: the memory's are those of labelled walks, a subset.
+        recall.walked = Arc::clone(&derived.walked);
         let all: Vec<Concept> = Encoders::object_words(&ep.instructions[task.instruction])
             .iter()
             .map(|w| world.lexicon.concept(w))

@@ -94,15 +94,16 @@ pub struct Shaped {
 
 impl Shaped {
     /// `remembered: success here for 'pillow', episode 412`, or `… for 'pillow' from this
-    /// start, …` when the remembered episode started here too: episodes are numbered from
+    /// start, …` when the remembered episode started here too; for the map's evidence, `map:
+    /// heading for place 12: saw pillow, bed there, episode 88`. Episodes are numbered from
     /// 1, as both front ends number them; `place` names a viewpoint that is not here.
     pub fn describe(&self, place: &str) -> String {
         if let Some(saw) = &self.source.saw {
-            let at = if self.here { "here" } else { place };
-            return format!(
-                "map: heading for {at}: saw {saw} there, episode {}",
-                self.source.index + 1
-            );
+            let n = self.source.index + 1;
+            return match self.here {
+                true => format!("map: saw {saw} here, episode {n}"),
+                false => format!("map: heading for {place}: saw {saw} there, episode {n}"),
+            };
         }
         let said = if self.source.success {
             "success"

@@ -56,7 +56,7 @@ settings_table! {
         flag: "episodes", value: "N", kind: Kind::Count, form: true, label: None,
         help: "Stream length",
         bounds: Some(|| "at least 1".into()),
-        default: || "every instruction of the split once".into(),
+        default: || "the whole split".into(),
         apply: |s, n| {
             n.episodes = s.episodes.or(n.episodes);
             Ok(())

@@ -605,6 +605,39 @@ fn a_decision_shaped_by_memory_is_shown() {
     insta::assert_snapshot!("memory_shaped_120x40", shown);
 }
 
+/// Issue 34: when the map sent the agent toward a place where it saw what the instruction
+/// names, the screen says so: which place, what was seen there, in which episode. The map
+/// needs no label: every answer here is a skip.
+#[test]
+fn a_decision_shaped_by_the_map_is_shown() {
+    let learner = feedtta::learn::LearnerSettings {
+        map: Some("on".into()),
+        ..Default::default()
+    }
+    .config()
+    .unwrap();
+    let mut s = Session::create(&tmp("mapping"), &settings(80, learner)).unwrap();
+    let mut app = app_for(&s);
+    let mut shaped = None;
+    for _ in 0..80 {
+        let v = view_of(&s);
+        let Some(p) = &v.pending else { break };
+        if let Some(line) = p.memory.iter().find(|l| l.starts_with("map: ")) {
+            shaped = Some(line.clone());
+            break;
+        }
+        press(&mut app, &mut s, 'k');
+    }
+    let line = shaped.expect("the map shaped some episode within 80");
+    assert!(
+        line.contains(": saw ") && line.contains(", episode "),
+        "{line}"
+    );
+    let app = app_for(&s);
+    let shown = screen(&app, 120, 40);
+    assert!(shown.contains("map: "), "{shown}");
+}
+
 /// Issue 26: `r` lists the answers so far; ↑ chooses an earlier one and a label key changes
 /// it, through the worker's one command path, and the status says what changed.
 #[test]

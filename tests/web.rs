@@ -1141,6 +1141,47 @@ async fn the_web_sets_every_session_setting_from_its_table() {
     }
 }
 
+/// Issue 34: a decision the map shaped is said on the page and in the API, in the words the
+/// terminal uses; the map needs no label (every answer here is a skip).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_decision_shaped_by_the_map_is_on_the_page() {
+    let (app, _, _) = app("map-page");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "m1", "world": "synth:7", "episodes": 80, "map": "on"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let mut line = None;
+    for _ in 0..80 {
+        let (_, st) = json_of(&app, get("/api/sessions/m1")).await;
+        let Some(p) = st["pending"].as_object() else {
+            break;
+        };
+        let lines: Vec<String> = p["memory"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l.as_str().unwrap().to_string())
+            .collect();
+        if let Some(l) = lines.into_iter().find(|l| l.starts_with("map: ")) {
+            line = Some(l);
+            break;
+        }
+        let body = json!({"episode_id": p["episode_id"], "seq": p["seq"], "client": "t"});
+        let (s, a) = json_of(&app, post("/api/sessions/m1/skip", body)).await;
+        assert_eq!(s, StatusCode::OK, "{a}");
+    }
+    let line = line.expect("the map shaped some episode within 80");
+    assert!(line.contains(": saw "), "{line}");
+    let (s, page, _) = send(&app, get("/s/m1")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(page.contains(&line), "{line} not on the page");
+}
+
 /// Issue 26: the history page lists the answers, and the API changes an earlier one (one
 /// logged event); a stale page's change is refused, a predictor's answer is not a target.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

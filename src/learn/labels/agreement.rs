@@ -3,7 +3,7 @@
 //!
 //! Choices, as a labelling team would make them:
 //! - **Majority** counts each answer once; a tie goes to the side whose annotators weigh
-//!   more ([`crate::learn::labels::team`]), and an exact tie of weights gives no label (nothing is learned).
+//!   more ([`super::team`]), and an exact tie of weights gives no label (nothing is learned).
 //! - **Dawid–Skene** uses the one-coin model (each annotator right with probability p_j,
 //!   whatever the truth; binary labels leave little to gain from a full confusion matrix)
 //!   and the class prior π, estimated by EM over every item answered so far, with gold items

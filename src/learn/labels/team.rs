@@ -49,7 +49,7 @@ pub struct TeamConfig {
     pub gold_learn: bool,
     /// An annotator whose estimated accuracy falls below this is quarantined, in [0, 1).
     pub quarantine_below: f32,
-    /// The plasticity alarm ([`crate::learn::labels::health`]): over the last this many gold episodes...
+    /// The plasticity alarm ([`super::health`]): over the last this many gold episodes...
     #[serde(default = "default_alarm_window")]
     pub alarm_window: usize,
     /// ... the adapted policy's SR below the base policy's by more than this many points.
@@ -59,7 +59,7 @@ pub struct TeamConfig {
     #[serde(default)]
     pub freeze_on_alarm: bool,
     /// People asked about each episode before it is learned from (`--overlap K`), their
-    /// answers merged by `merge` ([`crate::learn::labels::agreement`]); 1: one answer each.
+    /// answers merged by `merge` ([`super::agreement`]); 1: one answer each.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub overlap: usize,
     #[serde(default = "majority", skip_serializing_if = "is_majority")]

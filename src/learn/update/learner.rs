@@ -1,6 +1,6 @@
 //! The trait every test-time learner implements (the frozen base policy here; FeedTTA,
 //! Tent, FSTTA and the dense-reward baseline each in its file, built by
-//! [`crate::learn::update::build`]), and what they share: the optimiser stepper, the score-function
+//! [`super::build`]), and what they share: the optimiser stepper, the score-function
 //! gradient and the REINFORCE update.
 //!
 //! Every learner changes only the adaptable dimensions of the flat buffer (the cross-modal

@@ -1,5 +1,5 @@
 //! One policy learning online from a stream of episodes: the core that the headless runner
-//! ([`crate::learn::run::adapt`], feedback from an oracle) and a session ([`crate::session`], feedback
+//! ([`super::adapt`], feedback from an oracle) and a session ([`crate::session`], feedback
 //! from a person) share, so both apply exactly the same arithmetic.
 //!
 //! Randomness, all from the one recorded seed: episode `i` of the stream is rolled out with

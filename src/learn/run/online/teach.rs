@@ -71,10 +71,9 @@ pub struct Taught {
 impl Online {
     /// Teaches one answer, in this order: a resume (if the person gave one) unfreezes
     /// updates; the label is weighed and learned from ([`Online::learn`]); the walk joins
-    /// the map (`--map on`); each vote of a
-    /// merged label is counted for its annotator (scored on a gold episode); and a gold
-    /// episode's outcome, beside the base policy's, goes to the plasticity alarm. The order
-    /// is part of what a replay reproduces.
+    /// the map (`--map on`); each vote of a merged label is counted for its annotator
+    /// (scored on a gold episode); and a gold episode's outcome, beside the base policy's,
+    /// goes to the plasticity alarm. The order is part of what a replay reproduces.
     pub fn teach(&mut self, world: &World, split: Split, l: Lesson<'_>) -> Taught {
         if l.resumed {
             self.resume();
@@ -130,11 +129,12 @@ impl Online {
     /// and the label alone. An answered label also trains the predictor and, with
     /// `--replay K`, joins the reuse buffer and is followed by K updates on labels from it.
     ///
-    /// With gold episodes, an answer is first weighed ([`crate::learn::labels::team`]): `by` (the annotator's
-    /// name) is scored on a gold episode against `truth`, and the update is scaled by their
-    /// weight; an answer of weight 0 is counted but not applied (no update, predictor or
-    /// memory). While the plasticity alarm has frozen updates ([`crate::learn::labels::health`]), no label
-    /// is applied, a person's or the predictor's.
+    /// With gold episodes, an answer is first weighed ([`crate::learn::labels::team`]): `by`
+    /// (the annotator's name) is scored on a gold episode against `truth`, and the update is
+    /// scaled by their weight; an answer of weight 0 is counted but not applied (no update,
+    /// predictor or memory). While the plasticity alarm has frozen updates
+    /// ([`crate::learn::labels::health`]), no label is applied, a person's or the
+    /// predictor's.
     #[allow(clippy::too_many_arguments)]
     fn learn(
         &mut self,

@@ -42,6 +42,7 @@
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::{Arc, OnceLock};
 
+use super::walked::Walked;
 use crate::learn::core::{LearnError, LearnerState, take};
 use crate::oracle::Feedback;
 use crate::policy::Encoders;
@@ -157,8 +158,7 @@ struct Derived {
     ids: HashMap<String, u32>,
     /// One list per episode, in the episodes' order.
     words: VecDeque<Vec<u32>>,
-    edges: HashMap<(Vp, Vp), u32>,
-    walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
+    walked: Walked,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -194,59 +194,14 @@ impl Derived {
             })
             .collect();
         self.words.push_back(ids);
-        let walked = Arc::make_mut(&mut self.walked);
-        for (a, b) in edges_of(&r.path) {
-            let count = self.edges.entry((a, b)).or_default();
-            *count += 1;
-            if *count > 1 {
-                continue;
-            }
-            let Some(&(_, w)) = scene.graph.neighbours(a).iter().find(|e| e.0 == b) else {
-                continue;
-            };
-            for (x, y) in [(a, b), (b, a)] {
-                let list = walked.entry(x).or_default();
-                let at = list.partition_point(|e| e.0 < y);
-                list.insert(at, (y, w));
-            }
-        }
+        self.walked.add(scene, &r.path);
     }
 
     /// Forgets the oldest episode, `r`.
     fn pop_front(&mut self, r: &Remembered) {
         self.words.pop_front();
-        let walked = Arc::make_mut(&mut self.walked);
-        for (a, b) in edges_of(&r.path) {
-            let Some(count) = self.edges.get_mut(&(a, b)) else {
-                continue;
-            };
-            *count -= 1;
-            if *count > 0 {
-                continue;
-            }
-            self.edges.remove(&(a, b));
-            for (x, y) in [(a, b), (b, a)] {
-                if let Some(list) = walked.get_mut(&x) {
-                    list.retain(|e| e.0 != y);
-                    if list.is_empty() {
-                        walked.remove(&x);
-                    }
-                }
-            }
-        }
+        self.walked.remove(&r.path);
     }
-}
-
-/// The undirected edges a path walked, each once per path, as (lower, higher) viewpoint.
-fn edges_of(path: &[Vp]) -> Vec<(Vp, Vp)> {
-    let mut out: Vec<(Vp, Vp)> = path
-        .windows(2)
-        .filter(|p| p[0] != p[1])
-        .map(|p| (p[0].min(p[1]), p[0].max(p[1])))
-        .collect();
-    out.sort_unstable();
-    out.dedup();
-    out
 }
 
 #[derive(Debug, Clone, Default)]
@@ -380,7 +335,7 @@ impl Memory {
         // this start, within the training routes' reach (none off the walked places).
         let reach = self.reach.get_or_init(|| route_reach(world));
         let from_start = match (route, reach) {
-            (true, Some((_, far))) => walked_distances(&derived.walked, start, *far),
+            (true, Some((_, far))) => walked_distances(derived.walked.adjacency(), start, *far),
             _ => BTreeMap::new(),
         };
         for (r, theirs) in house.episodes.iter().zip(&derived.words) {
@@ -469,7 +424,7 @@ impl Memory {
         }
         Recall {
             cues: cues.into_values().collect(),
-            walked: Arc::clone(&derived.walked),
+            walked: Arc::clone(derived.walked.adjacency()),
             weight,
         }
     }

@@ -31,6 +31,7 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
+use super::walked::Walked;
 use crate::learn::core::{LearnError, LearnerState, take};
 use crate::policy::Encoders;
 use crate::policy::recall::{Cue, Recall, Source};
@@ -65,18 +66,21 @@ struct Walk {
     path: Vec<Vp>,
 }
 
-/// What is derived from a house's walks and the world: the viewpoints stood at (with the
-/// newest walk that stood there and what was seen there, as concepts), and the walked
+/// A viewpoint stood at: how many kept walks stood there, the newest one's stream position,
+/// and the objects seen there (names and concepts).
+#[derive(Debug, Clone)]
+struct Place {
+    walks: u32,
+    newest: usize,
+    seen: Vec<(String, Concept)>,
+}
+
+/// What is derived from a house's walks and the world: the places stood at and the walked
 /// edges. Not state: rebuilt after a restore ([`Map::prepare`]).
 #[derive(Debug, Clone, Default)]
 struct Derived {
-    /// Viewpoint → (walks that stood there, newest walk's index).
-    stood: BTreeMap<Vp, (u32, usize)>,
-    /// Each seen object's name and concept, per viewpoint stood at (filled on first stand).
-    seen: BTreeMap<Vp, Arc<[(String, Concept)]>>,
-    /// Walked edge → how many walks walked it.
-    edges: BTreeMap<(Vp, Vp), u32>,
-    walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
+    places: BTreeMap<Vp, Place>,
+    walked: Walked,
 }
 
 impl Derived {
@@ -89,75 +93,44 @@ impl Derived {
     }
 
     fn add(&mut self, world: &World, scene: &Scene, w: &Walk) {
-        let mut stood: Vec<Vp> = w.path.clone();
-        stood.sort_unstable();
-        stood.dedup();
-        for v in stood {
-            let s = self.stood.entry(v).or_insert((0, w.index));
-            s.0 += 1;
-            s.1 = w.index;
-            self.seen
-                .entry(v)
-                .or_insert_with(|| seen_at(world, scene, v));
+        for v in stood_on(&w.path) {
+            let place = self.places.entry(v).or_insert_with(|| Place {
+                walks: 0,
+                newest: w.index,
+                seen: seen_at(world, scene, v),
+            });
+            place.walks += 1;
+            place.newest = w.index;
         }
-        let walked = Arc::make_mut(&mut self.walked);
-        for (a, b) in edges_of(&w.path) {
-            let count = self.edges.entry((a, b)).or_default();
-            *count += 1;
-            if *count > 1 {
-                continue;
-            }
-            let Some(&(_, len)) = scene.graph.neighbours(a).iter().find(|e| e.0 == b) else {
-                continue;
-            };
-            for (x, y) in [(a, b), (b, a)] {
-                let list = walked.entry(x).or_default();
-                let at = list.partition_point(|e| e.0 < y);
-                list.insert(at, (y, len));
-            }
-        }
+        self.walked.add(scene, &w.path);
     }
 
-    /// Forgets the oldest walk, `w` (the newest index of a place it stood at stays: a later
-    /// walk stood there, or the place goes).
+    /// Forgets the oldest walk, `w` (a place another walk stood at keeps its newest index,
+    /// which is that later walk's).
     fn pop_front(&mut self, w: &Walk) {
-        let mut stood: Vec<Vp> = w.path.clone();
-        stood.sort_unstable();
-        stood.dedup();
-        for v in stood {
-            if let Some(s) = self.stood.get_mut(&v) {
-                s.0 -= 1;
-                if s.0 == 0 {
-                    self.stood.remove(&v);
-                    self.seen.remove(&v);
+        for v in stood_on(&w.path) {
+            if let Some(place) = self.places.get_mut(&v) {
+                place.walks -= 1;
+                if place.walks == 0 {
+                    self.places.remove(&v);
                 }
             }
         }
-        let walked = Arc::make_mut(&mut self.walked);
-        for (a, b) in edges_of(&w.path) {
-            let Some(count) = self.edges.get_mut(&(a, b)) else {
-                continue;
-            };
-            *count -= 1;
-            if *count > 0 {
-                continue;
-            }
-            self.edges.remove(&(a, b));
-            for (x, y) in [(a, b), (b, a)] {
-                if let Some(list) = walked.get_mut(&x) {
-                    list.retain(|e| e.0 != y);
-                    if list.is_empty() {
-                        walked.remove(&x);
-                    }
-                }
-            }
-        }
+        self.walked.remove(&w.path);
     }
+}
+
+/// The viewpoints a path stood at, each once, in order.
+fn stood_on(path: &[Vp]) -> Vec<Vp> {
+    let mut v = path.to_vec();
+    v.sort_unstable();
+    v.dedup();
+    v
 }
 
 /// The names of the objects the agent sees standing at `vp` (its panorama's sightings), each
 /// once, with their concepts.
-fn seen_at(world: &World, scene: &Scene, vp: Vp) -> Arc<[(String, Concept)]> {
+fn seen_at(world: &World, scene: &Scene, vp: Vp) -> Vec<(String, Concept)> {
     let mut names: Vec<String> = scene.sightings[vp]
         .iter()
         .map(|s| scene.objects[s.object].category.to_lowercase())
@@ -171,18 +144,6 @@ fn seen_at(world: &World, scene: &Scene, vp: Vp) -> Arc<[(String, Concept)]> {
             (n, c)
         })
         .collect()
-}
-
-/// The undirected edges a path walked, each once, as (lower, higher) viewpoint.
-fn edges_of(path: &[Vp]) -> Vec<(Vp, Vp)> {
-    let mut out: Vec<(Vp, Vp)> = path
-        .windows(2)
-        .filter(|p| p[0] != p[1])
-        .map(|p| (p[0].min(p[1]), p[0].max(p[1])))
-        .collect();
-    out.sort_unstable();
-    out.dedup();
-    out
 }
 
 #[derive(Debug, Clone, Default)]
@@ -218,17 +179,8 @@ impl Map {
     /// Viewpoints stood at, over every house (what reading the map grows with).
     pub fn places(&self) -> usize {
         self.houses
-            .values()
-            .map(|h| {
-                let mut v: Vec<Vp> = h
-                    .walks
-                    .iter()
-                    .flat_map(|w| w.path.iter().copied())
-                    .collect();
-                v.sort_unstable();
-                v.dedup();
-                v.len()
-            })
+            .keys()
+            .map(|&scene| self.stood(scene).len())
             .sum()
     }
 
@@ -238,25 +190,23 @@ impl Map {
     }
 
     /// Whether house `scene` holds an edge `a`–`b` (either way): only walked edges are.
+    /// `false` for a house not [`Map::prepare`]d.
     pub fn has_edge(&self, scene: usize, a: Vp, b: Vp) -> bool {
-        self.houses.get(&scene).is_some_and(|h| {
-            h.walks
-                .iter()
-                .any(|w| edges_of(&w.path).contains(&(a.min(b), a.max(b))))
-        })
+        self.derived(scene).is_some_and(|d| d.walked.has(a, b))
     }
 
     /// The viewpoints stood at in house `scene`.
     pub fn stood(&self, scene: usize) -> Vec<Vp> {
-        let mut v: Vec<Vp> = self
-            .houses
-            .get(&scene)
-            .into_iter()
-            .flat_map(|h| h.walks.iter().flat_map(|w| w.path.iter().copied()))
-            .collect();
-        v.sort_unstable();
-        v.dedup();
-        v
+        let paths = self.houses.get(&scene).into_iter().flat_map(|h| &h.walks);
+        stood_on(
+            &paths
+                .flat_map(|w| w.path.iter().copied())
+                .collect::<Vec<_>>(),
+        )
+    }
+
+    fn derived(&self, scene: usize) -> Option<&Derived> {
+        self.houses.get(&scene)?.derived.as_ref()
     }
 
     /// Keeps the walk the agent made in episode `task` of `split`, played at stream position
@@ -305,7 +255,7 @@ impl Map {
     /// goal, and changes nothing; a house not [`Map::prepare`]d adds nothing.
     pub fn shape(&self, world: &World, split: Split, task: TaskRef, recall: &mut Recall) {
         let ep = world.episode(split, task).0;
-        let Some(derived) = self.houses.get(&ep.scene).and_then(|h| h.derived.as_ref()) else {
+        let Some(derived) = self.derived(ep.scene) else {
             return;
         };
         // Route instructions name the rooms on the way, not a goal; the memory's route rules
@@ -314,43 +264,46 @@ impl Map {
             return;
         }
         // Every walk's edges: the memory's are those of labelled walks, a subset.
-        recall.walked = Arc::clone(&derived.walked);
+        recall.walked = Arc::clone(derived.walked.adjacency());
         let all: Vec<Concept> = Encoders::object_words(&ep.instructions[task.instruction])
             .iter()
             .map(|w| world.lexicon.concept(w))
             .collect();
+        // Each place's best match for each word, related once: the seen object closest to
+        // the word, and how close.
+        let best: Vec<Vec<(f32, &str)>> = derived
+            .places
+            .values()
+            .map(|place| {
+                all.iter()
+                    .map(|w| {
+                        place
+                            .seen
+                            .iter()
+                            .map(|(n, c)| (Lexicon::related(w, c), n.as_str()))
+                            .fold((0f32, ""), |a, b| if b.0 > a.0 { b } else { a })
+                    })
+                    .collect()
+            })
+            .collect();
         // Only the words something seen in this house resembles: an instruction's verbs and
         // its "upstairs" name nothing the map could hold, and would dilute every place alike.
-        let words: Vec<&Concept> = all
-            .iter()
-            .filter(|w| {
-                derived
-                    .seen
-                    .values()
-                    .flat_map(|s| s.iter())
-                    .any(|(_, c)| Lexicon::related(w, c) >= MAP_RELEVANT)
-            })
+        let words: Vec<usize> = (0..all.len())
+            .filter(|&k| best.iter().any(|row| row[k].0 >= MAP_RELEVANT))
             .collect();
         if words.is_empty() {
             return;
         }
         let mut cues: BTreeMap<Vp, Cue> = recall.cues.drain(..).map(|c| (c.viewpoint, c)).collect();
-        for (&vp, seen) in &derived.seen {
+        for ((&vp, place), row) in derived.places.iter().zip(&best) {
             let mut matched: Vec<(f32, &str)> = Vec::new();
-            let cover = words
-                .iter()
-                .map(|w| {
-                    let (best, name) = seen
-                        .iter()
-                        .map(|(n, c)| (Lexicon::related(w, c), n.as_str()))
-                        .fold((0f32, ""), |a, b| if b.0 > a.0 { b } else { a });
-                    if best >= MAP_RELEVANT && !matched.iter().any(|m| m.1 == name) {
-                        matched.push((best, name));
-                    }
-                    best
-                })
-                .sum::<f32>()
-                / words.len() as f32;
+            for &k in &words {
+                let (r, name) = row[k];
+                if r >= MAP_RELEVANT && !matched.iter().any(|m| m.1 == name) {
+                    matched.push((r, name));
+                }
+            }
+            let cover = words.iter().map(|&k| row[k].0).sum::<f32>() / words.len() as f32;
             let strength = MAP_GAIN * cover;
             if cover < MAP_RELEVANT || matched.is_empty() {
                 continue;
@@ -362,9 +315,8 @@ impl Map {
                 .take(3)
                 .collect::<Vec<_>>()
                 .join(", ");
-            let (_, newest) = derived.stood[&vp];
             let source = Source {
-                index: newest,
+                index: place.newest,
                 success: true,
                 word: String::new(),
                 same_start: false,

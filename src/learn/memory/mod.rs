@@ -4,6 +4,7 @@
 
 pub mod labels;
 pub mod map;
+mod walked;
 
 pub use labels::*;
 pub use map::Map;

@@ -252,6 +252,13 @@ pub struct OracleQuality {
     pub stats: OracleStats,
 }
 
+/// How many f32 values `write` puts into a learner state.
+fn state_values(write: impl FnOnce(&mut crate::learn::core::LearnerState)) -> usize {
+    let mut state = crate::learn::core::LearnerState::new();
+    write(&mut state);
+    state.values().map(Vec::len).sum()
+}
+
 fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
         return None;
@@ -535,25 +542,17 @@ pub fn run_adapt_observed(
         seen_base_metrics,
         curves,
         house_curve: houses.curve(),
-        memory: online.memory().map(|m| {
-            let mut state = crate::learn::core::LearnerState::new();
-            m.state(&mut state);
-            MemorySize {
-                episodes: m.len(),
-                viewpoints: m.viewpoints(),
-                houses: m.houses(),
-                state_values: state.values().map(Vec::len).sum(),
-            }
+        memory: online.memory().map(|m| MemorySize {
+            episodes: m.len(),
+            viewpoints: m.viewpoints(),
+            houses: m.houses(),
+            state_values: state_values(|s| m.state(s)),
         }),
-        map: online.map().map(|m| {
-            let mut state = crate::learn::core::LearnerState::new();
-            m.state(&mut state);
-            MapSize {
-                walks: m.walks(),
-                places: m.places(),
-                houses: m.houses(),
-                state_values: state.values().map(Vec::len).sum(),
-            }
+        map: online.map().map(|m| MapSize {
+            walks: m.walks(),
+            places: m.places(),
+            houses: m.houses(),
+            state_values: state_values(|s| m.state(s)),
         }),
         overlap: team.overlap(&config.learner.team),
         health: config.learner.team.active().then_some(health),

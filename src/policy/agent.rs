@@ -471,6 +471,21 @@ impl Agent {
             }
             stop_scores.push((here, stop));
             trace.decisions.push(sim.path().len() - 1);
+            // A candidate goal the map recalled: go there and stop.
+            let goal = self
+                .map
+                .options
+                .get(a)
+                .copied()
+                .filter(|&v| recall.is_some_and(|r| r.commit && r.go_bias(v) > 0.0));
+            if let Some(v) = goal {
+                let route = self.map.route(v).map(|(p, _)| p);
+                walk(&mut sim, route.as_deref().unwrap_or(&[]));
+                if sim.step(Action::Stop).is_err() {
+                    unreachable!("the walk never reaches the simulator's cap");
+                }
+                break;
+            }
             if a + 1 < n {
                 let route = self.map.route(self.map.options[a]).map(|(p, _)| p);
                 walk(&mut sim, route.as_deref().unwrap_or(&[]));
@@ -502,11 +517,15 @@ impl Agent {
     /// when it stood there, word matches read against the current instruction. (The
     /// simulator is deterministic, so looking again is remembering what it saw.)
     fn recall_views(&mut self, scene: &Scene, recall: &Recall) {
-        let mut best: Vec<&super::recall::Cue> =
-            recall.cues.iter().filter(|c| c.success > 0.0).collect();
+        let mut best: Vec<&super::recall::Cue> = recall
+            .cues
+            .iter()
+            .filter(|c| recall.pull(c) > 0.0)
+            .collect();
         best.sort_by(|a, b| {
-            b.success
-                .total_cmp(&a.success)
+            recall
+                .pull(b)
+                .total_cmp(&recall.pull(a))
                 .then(a.viewpoint.cmp(&b.viewpoint))
         });
         best.truncate(super::recall::RECALLED_OPTIONS);

@@ -41,6 +41,9 @@ pub struct Cue {
     pub success: f32,
     /// The same for remembered fails.
     pub fail: f32,
+    /// Every remembered label here counted, each by its relevance: successes minus fails
+    /// (the map's read weighs them as evidence, [`crate::learn::memory::map`]).
+    pub tally: f32,
     /// The evidence about stopping here: `success − fail`, weighed
     /// [`crate::learn::memory::STOP_GAIN`] times for a route instruction (whose evidence
     /// comes from this episode's start, or from routes that ended within a route's reach
@@ -62,9 +65,20 @@ pub struct Source {
     /// Whether the remembered episode started where this one starts (route instructions
     /// only; [`crate::learn::memory::SAME_START`]).
     pub same_start: bool,
-    /// The map's evidence (`--map on`): the objects seen there that the instruction names;
-    /// then `index` is the latest episode that stood there, and nobody labelled it.
-    pub saw: Option<String>,
+    /// Whether a label backs this cue (`index`, `success` and `word` are then the
+    /// strongest label's); a cue from the map alone has none.
+    pub labelled: bool,
+    /// The map's evidence (`--map on`): what was seen there that the instruction names.
+    pub saw: Option<Saw>,
+}
+
+/// What the map remembers seeing at a place that the instruction names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Saw {
+    /// The object names, the target's first ("towel, sink").
+    pub objects: String,
+    /// Stream position (0-based) of the latest episode that stood there.
+    pub episode: usize,
 }
 
 /// The memory's read for one rollout.
@@ -77,6 +91,10 @@ pub struct Recall {
     pub walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
     /// How many logits one unit of relevance is worth.
     pub weight: f32,
+    /// Whether choosing a recalled place means going there and stopping (the map's read,
+    /// `--map on`): the place is a candidate goal, as DUET's global planner takes one, not
+    /// a waypoint to decide again at. Off, the memory's places are waypoints.
+    pub commit: bool,
 }
 
 /// A decision the memory shaped: the option chosen (or STOP, declined) carried memory's
@@ -99,11 +117,24 @@ impl Shaped {
     /// 1, as both front ends number them; `place` names a viewpoint that is not here.
     pub fn describe(&self, place: &str) -> String {
         if let Some(saw) = &self.source.saw {
-            let n = self.source.index + 1;
-            return match self.here {
-                true => format!("map: saw {saw} here, episode {n}"),
-                false => format!("map: heading for {place}: saw {saw} there, episode {n}"),
+            let (what, n) = (&saw.objects, saw.episode + 1);
+            let seen = match self.here {
+                true => format!("map: saw {what} here, episode {n}"),
+                false => format!("map: heading for {place}: saw {what} there, episode {n}"),
             };
+            if !self.source.labelled {
+                return seen;
+            }
+            let said = if self.source.success {
+                "success"
+            } else {
+                "fail"
+            };
+            let mut label = format!("; {said} there");
+            if !self.source.word.is_empty() {
+                label += &format!(" for '{}'", self.source.word);
+            }
+            return format!("{seen}{label}, episode {}", self.source.index + 1);
         }
         let said = if self.source.success {
             "success"
@@ -148,7 +179,16 @@ impl Recall {
 
     /// The offset memory adds to going to `vp` as a destination (graph policy).
     pub fn go_bias(&self, vp: Vp) -> f32 {
-        self.cue(vp).map_or(0.0, |c| self.weight * c.success)
+        self.cue(vp).map_or(0.0, |c| self.weight * self.pull(c))
+    }
+
+    /// How strongly `cue` draws the agent to its place: its success evidence, or, where
+    /// going there is stopping there ([`Recall::commit`]), the success minus the fails.
+    pub fn pull(&self, cue: &Cue) -> f32 {
+        match self.commit {
+            true => cue.stop,
+            false => cue.success,
+        }
     }
 
     pub fn walked_from(&self, vp: Vp) -> &[(Vp, f64)] {
@@ -266,6 +306,7 @@ mod tests {
             success,
             word: "sink".into(),
             same_start: false,
+            labelled: true,
             saw: None,
         };
         Recall {
@@ -274,6 +315,7 @@ mod tests {
                     viewpoint: 2,
                     success: 0.8,
                     fail: 0.0,
+                    tally: 0.8,
                     stop: 0.8,
                     source: src(true),
                 },
@@ -281,12 +323,14 @@ mod tests {
                     viewpoint: 3,
                     success: 0.0,
                     fail: 0.6,
+                    tally: -0.6,
                     stop: -0.6,
                     source: src(false),
                 },
             ],
             walked: Arc::new(walked),
             weight: 2.0,
+            commit: false,
         }
     }
 
@@ -325,6 +369,7 @@ mod tests {
                 success: true,
                 word: "pillow".into(),
                 same_start: false,
+                labelled: true,
                 saw: None,
             },
         };

@@ -375,15 +375,18 @@ impl Memory {
                 viewpoint: r.stop(),
                 success: 0.0,
                 fail: 0.0,
+                tally: 0.0,
                 stop: 0.0,
                 source: Source {
                     index: r.index,
                     success,
                     word: word.clone(),
                     same_start: route && here,
+                    labelled: true,
                     saw: None,
                 },
             });
+            cue.tally += if success { rho } else { -rho };
             let (mine, other) = if success {
                 (cue.success, cue.fail)
             } else {
@@ -397,6 +400,7 @@ impl Memory {
                         success,
                         word,
                         same_start: route && here,
+                        labelled: true,
                         saw: None,
                     };
                 }
@@ -426,6 +430,7 @@ impl Memory {
             cues: cues.into_values().collect(),
             walked: Arc::clone(derived.walked.adjacency()),
             weight,
+            commit: false,
         }
     }
 

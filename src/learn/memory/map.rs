@@ -34,7 +34,7 @@ use std::sync::Arc;
 use super::walked::Walked;
 use crate::learn::core::{LearnError, LearnerState, take};
 use crate::policy::Encoders;
-use crate::policy::recall::{Cue, Recall, Source};
+use crate::policy::recall::{Cue, Recall, Saw, Source};
 use crate::world::lexicon::Concept;
 use crate::world::{InstructionStyle, Lexicon, Scene, Split, TaskRef, Vp, World};
 
@@ -56,6 +56,22 @@ pub const MAP_GAIN: f32 = 1.0;
 
 /// A cue's success within this of the best one's still counts (the memory's `MARGIN`).
 pub const MAP_MARGIN: f32 = 0.15;
+
+/// How much of a place's cover is the target word's match ([`target_word`]); the rest is
+/// the other words', weighed by how few places they pick out. On REVERIE val_seen streams,
+/// seeds 1–3, the map alone (`--method none --map on`, going to a recalled place meaning
+/// stopping there): the mean over every kept word, 35.97 / 37.31 stream / held-out SR;
+/// half the target's, 39.91 / 42.38. The best-scored place saw the goal in 31 % of the
+/// episodes before, 42 % after (seed 1, counted outside the learner).
+pub const TARGET_SHARE: f32 = 0.5;
+
+/// What one fully relevant label at a place is worth against a place that saw everything
+/// the instruction names: a place's evidence is `cover + LABEL_GAIN · Σ ±relevance` over
+/// every label there (success +, fail −), so labels count. On the same streams with places
+/// and memory on: 0.5 48.27 / 58.03, 1 49.63 / 57.52, 2 48.15 / 53.08; with only the
+/// strongest label of each side, as the memory reads them, 43.59 / 48.83 (fails ignored
+/// when choosing where to go) and 40.33 / 44.04 (fails against it).
+pub const LABEL_GAIN: f32 = 1.0;
 
 const PREFIX: &str = "map.";
 
@@ -118,6 +134,19 @@ impl Derived {
         }
         self.walked.remove(&w.path);
     }
+}
+
+/// The word naming what the instruction asks for, as an index into `names`: the first of
+/// `words` (those something seen in the house resembles) in the instruction's last clause
+/// that has one. REVERIE's instructions say where, then what: "go to the bathroom with the
+/// striped wall *and* bring me the towel next to the sink". A clause is split at " and ";
+/// without any, the whole instruction is one clause ("clean the sink in the bathroom").
+fn target_word(text: &str, names: &[String], words: &[usize]) -> Option<usize> {
+    text.to_lowercase().rsplit(" and ").find_map(|clause| {
+        Encoders::object_words(clause)
+            .iter()
+            .find_map(|w| words.iter().copied().find(|&k| names[k] == *w))
+    })
 }
 
 /// The viewpoints a path stood at, each once, in order.
@@ -265,10 +294,9 @@ impl Map {
         }
         // Every walk's edges: the memory's are those of labelled walks, a subset.
         recall.walked = Arc::clone(derived.walked.adjacency());
-        let all: Vec<Concept> = Encoders::object_words(&ep.instructions[task.instruction])
-            .iter()
-            .map(|w| world.lexicon.concept(w))
-            .collect();
+        let text = &ep.instructions[task.instruction];
+        let names = Encoders::object_words(text);
+        let all: Vec<Concept> = names.iter().map(|w| world.lexicon.concept(w)).collect();
         // Each place's best match for each word, related once: the seen object closest to
         // the word, and how close.
         let best: Vec<Vec<(f32, &str)>> = derived
@@ -288,71 +316,85 @@ impl Map {
             .collect();
         // Only the words something seen in this house resembles: an instruction's verbs and
         // its "upstairs" name nothing the map could hold, and would dilute every place alike.
-        let words: Vec<usize> = (0..all.len())
-            .filter(|&k| best.iter().any(|row| row[k].0 >= MAP_RELEVANT))
-            .collect();
-        if words.is_empty() {
+        let relevant = |k: usize| best.iter().filter(|row| row[k].0 >= MAP_RELEVANT).count();
+        let words: Vec<usize> = (0..all.len()).filter(|&k| relevant(k) > 0).collect();
+        let Some(target) = target_word(text, &names, &words) else {
             return;
-        }
+        };
+        // The other words tell one place holding the target from another, each by how few
+        // places it picks out (inverse document frequency over this house's places): "wall"
+        // and "door" are seen nearly everywhere.
+        let context: Vec<(usize, f32)> = words
+            .iter()
+            .filter(|&&k| k != target)
+            .map(|&k| (k, ((best.len() + 1) as f32 / relevant(k) as f32).ln()))
+            .collect();
+        let context_total: f32 = context.iter().map(|c| c.1).sum();
         let mut cues: BTreeMap<Vp, Cue> = recall.cues.drain(..).map(|c| (c.viewpoint, c)).collect();
+        let mut covers: BTreeMap<Vp, f32> = BTreeMap::new();
         for ((&vp, place), row) in derived.places.iter().zip(&best) {
-            let mut matched: Vec<(f32, &str)> = Vec::new();
-            for &k in &words {
-                let (r, name) = row[k];
-                if r >= MAP_RELEVANT && !matched.iter().any(|m| m.1 == name) {
-                    matched.push((r, name));
-                }
-            }
-            let cover = words.iter().map(|&k| row[k].0).sum::<f32>() / words.len() as f32;
-            let strength = MAP_GAIN * cover;
-            if cover < MAP_RELEVANT || matched.is_empty() {
+            let (hit, name) = row[target];
+            if hit < MAP_RELEVANT {
                 continue;
             }
-            matched.sort_by(|a, b| b.0.total_cmp(&a.0));
-            let saw = matched
-                .iter()
-                .map(|m| m.1)
-                .take(3)
-                .collect::<Vec<_>>()
-                .join(", ");
-            let source = Source {
-                index: place.newest,
-                success: true,
-                word: String::new(),
-                same_start: false,
-                saw: Some(saw),
+            let around = match context_total > 0.0 {
+                true => context.iter().map(|&(k, w)| w * row[k].0).sum::<f32>() / context_total,
+                false => hit,
+            };
+            let cover = MAP_GAIN * (TARGET_SHARE * hit + (1.0 - TARGET_SHARE) * around);
+            covers.insert(vp, cover);
+            let mut saw = vec![name];
+            for &(k, _) in &context {
+                let (r, n) = row[k];
+                if r >= MAP_RELEVANT && !saw.contains(&n) && saw.len() < 3 {
+                    saw.push(n);
+                }
+            }
+            let saw = Saw {
+                objects: saw.join(", "),
+                episode: place.newest,
             };
             match cues.get_mut(&vp) {
-                Some(c) if c.success >= strength => {}
-                Some(c) => {
-                    c.success = strength;
-                    if c.success >= c.fail {
-                        c.source = source;
-                    }
-                }
+                Some(c) => c.source.saw = Some(saw),
                 None => {
                     cues.insert(
                         vp,
                         Cue {
                             viewpoint: vp,
-                            success: strength,
+                            success: 0.0,
                             fail: 0.0,
+                            tally: 0.0,
                             stop: 0.0,
-                            source,
+                            source: Source {
+                                index: place.newest,
+                                success: true,
+                                word: String::new(),
+                                same_start: false,
+                                labelled: false,
+                                saw: Some(saw),
+                            },
                         },
                     );
                 }
             }
         }
-        let best = cues.values().map(|c| c.success).fold(0f32, f32::max);
+        // Each place's evidence: what was seen there, and every label there counted by how
+        // closely its instruction names the same things (several successes make a place
+        // likely; one fail lowers it without erasing what was seen).
         for c in cues.values_mut() {
-            if c.success < best - MAP_MARGIN {
-                c.success = 0.0;
-            }
-            c.stop = c.success - c.fail;
+            let cover = covers.get(&c.viewpoint).copied().unwrap_or(0.0);
+            c.stop = cover + LABEL_GAIN * c.tally;
         }
-        cues.retain(|_, c| c.success > 0.0 || c.fail > 0.0);
+        let best = cues.values().map(|c| c.stop).fold(0f32, f32::max);
+        for c in cues.values_mut() {
+            if c.stop > 0.0 && c.stop < best - MAP_MARGIN {
+                c.stop = 0.0;
+            }
+            c.success = c.stop.max(0.0);
+        }
+        cues.retain(|_, c| c.stop != 0.0);
         recall.cues = cues.into_values().collect();
+        recall.commit = true;
     }
 
     /// As learner state: per walk `[scene, index, path length]` in `map.meta`, oldest first

@@ -152,9 +152,15 @@ fn a_place_the_named_object_was_seen_at_becomes_a_goal_and_says_so() {
     assert!(!r.cues.is_empty(), "{r:?}");
     let best = r.best_success().unwrap();
     assert!(ep.path.contains(&best.viewpoint));
-    let saw = best.source.saw.as_deref().unwrap();
-    assert!(!saw.is_empty());
-    assert_eq!(best.source.index, 3);
+    let saw = best.source.saw.as_ref().unwrap();
+    assert!(!saw.objects.is_empty());
+    assert_eq!(saw.episode, 3);
+    assert!(!best.source.labelled);
+    assert!(
+        r.commit,
+        "a place the map recalls is a goal to go to and stop at"
+    );
+    let saw = &saw.objects;
     let shaped = feedtta::policy::recall::Shaped {
         decision: 0,
         viewpoint: best.viewpoint,
@@ -299,4 +305,115 @@ fn a_run_with_the_map_is_deterministic_and_off_writes_nothing_of_it() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("--map on"), "{e}");
+}
+
+/// A goal instruction in `world()` and the map after an earlier walk along its reference
+/// path (the agent's own walk, as far as the map knows), with what the map recalls.
+fn recalled_goal() -> (TaskRef, Map, Recall) {
+    let w = world();
+    let split = Split::ValUnseen;
+    let goal = w
+        .tasks(split)
+        .into_iter()
+        .find(|t| w.episode(split, *t).0.style == InstructionStyle::GoalOriented)
+        .unwrap();
+    let mut map = Map::default();
+    map.record(w, split, goal, 3, &w.episode(split, goal).0.path);
+    let mut r = Recall {
+        weight: 3.0,
+        ..Recall::default()
+    };
+    map.shape(w, split, goal, &mut r);
+    (goal, map, r)
+}
+
+#[test]
+fn labels_at_a_place_count_as_evidence_and_a_fail_lowers_without_erasing() {
+    let w = world();
+    let split = Split::ValUnseen;
+    let (goal, map, seen) = recalled_goal();
+    let place = seen.best_success().unwrap().clone();
+    let cover = place.stop;
+    assert!(cover > 0.0 && place.fail == 0.0, "{place:?}");
+    // The memory's read with labels counted there: `tally` is Σ ±relevance.
+    let with = |tally: f32| {
+        let mut r = Recall {
+            weight: 3.0,
+            ..Recall::default()
+        };
+        r.cues.push(feedtta::policy::recall::Cue {
+            tally,
+            success: tally.max(0.0),
+            fail: (-tally).max(0.0),
+            stop: tally,
+            source: feedtta::policy::recall::Source {
+                labelled: true,
+                success: tally > 0.0,
+                ..place.source.clone()
+            },
+            ..place.clone()
+        });
+        map.shape(w, split, goal, &mut r);
+        r
+    };
+    // Two successes there weigh more than one, and more than seeing alone.
+    let one = with(1.0).cue(place.viewpoint).unwrap().stop;
+    let two = with(2.0).cue(place.viewpoint).unwrap().stop;
+    assert!(cover < one && one < two, "{cover} {one} {two}");
+    // One weak fail lowers the place and it is still a goal; fails that outweigh what was
+    // seen there turn it into a place not to stop at.
+    let weak = with(-0.2 * cover);
+    let c = weak.cue(place.viewpoint).unwrap();
+    assert!(c.stop > 0.0 && c.stop < cover, "{c:?}");
+    assert!(weak.go_bias(place.viewpoint) > 0.0);
+    let strong = with(-2.0 * cover);
+    let c = strong.cue(place.viewpoint).unwrap();
+    assert!(
+        c.stop < 0.0 && strong.go_bias(place.viewpoint) < 0.0,
+        "{c:?}"
+    );
+    assert!(strong.stop_bias(place.viewpoint) < 0.0);
+    // The description names both what was seen and the label.
+    let shaped = feedtta::policy::recall::Shaped {
+        decision: 0,
+        viewpoint: place.viewpoint,
+        here: false,
+        source: with(1.0).cue(place.viewpoint).unwrap().source.clone(),
+    };
+    let line = shaped.describe("place 7");
+    assert!(
+        line.starts_with("map: heading for place 7: saw ") && line.contains("; success there"),
+        "{line}"
+    );
+}
+
+#[test]
+fn choosing_a_place_the_map_recalls_goes_there_and_stops() {
+    let w = world();
+    let split = Split::ValUnseen;
+    let (goal, _, mut r) = recalled_goal();
+    let (ep, scene) = w.episode(split, goal);
+    // A recalled place away from the start, the only one, and so strong that the policy's
+    // own scores cannot outweigh it.
+    r.cues.retain(|c| c.viewpoint != ep.start() && c.stop > 0.0);
+    r.cues.truncate(1);
+    let place = r.cues[0].viewpoint;
+    r.weight = 1e3;
+    let mut agent = agent();
+    let params = base();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let rollout = agent.rollout_recalling(
+        &params,
+        scene,
+        ep,
+        goal.instruction,
+        RolloutMode::Greedy,
+        &mut rng,
+        None,
+        Some(&r),
+    );
+    assert_eq!(rollout.path.last(), Some(&place), "{:?}", rollout.path);
+    assert_eq!(rollout.actions.len(), 1, "one decision: go there and stop");
+    assert_eq!(rollout.shaped.len(), 1);
+    assert!(!rollout.shaped[0].here);
 }

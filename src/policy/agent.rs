@@ -4,6 +4,9 @@
 //! the instruction text; the episode's goal is never passed in. Whether to ground an object at
 //! the end is the task type (a REVERIE-style instruction asks for an object), not the goal.
 
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -87,6 +90,10 @@ pub struct Rollout {
     pub options: Vec<Vec<Vp>>,
     /// The decisions memory shaped ([`crate::policy::recall`]); empty without memory.
     pub shaped: Vec<Shaped>,
+    /// The walked edges memory or the map knew in this house before this episode (both
+    /// directions; empty without either): what front ends draw as the remembered map,
+    /// apart from this walk.
+    pub remembered: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
 }
 
 /// What a [`Chooser`] is shown at each decision.
@@ -247,7 +254,10 @@ impl Agent {
     ) -> Rollout {
         let mut sim = self.begin(params, scene, episode, k, self.step_cap);
         let model = &self.model;
-        let mut trace = Trace::default();
+        let mut trace = Trace {
+            remembered: recall.map(|r| Arc::clone(&r.walked)).unwrap_or_default(),
+            ..Trace::default()
+        };
         let mut cand_vps = Vec::new();
         let toward = recall.and_then(Recall::toward);
         while !sim.is_done() {
@@ -379,6 +389,7 @@ impl Agent {
             ground_action,
             options: trace.options,
             shaped: trace.shaped,
+            remembered: trace.remembered,
         }
     }
 
@@ -407,7 +418,10 @@ impl Agent {
             self.map.remember(r, &self.views);
         }
         let model = &self.model;
-        let mut trace = Trace::default();
+        let mut trace = Trace {
+            remembered: recall.map(|r| Arc::clone(&r.walked)).unwrap_or_default(),
+            ..Trace::default()
+        };
         let mut cand_vps = Vec::new();
         // STOP probability where each decision was made (DUET's stop scores).
         let mut stop_scores: Vec<(Vp, f32)> = Vec::new();
@@ -553,6 +567,7 @@ struct Trace {
     chosen_probs: Vec<f32>,
     options: Vec<Vec<Vp>>,
     shaped: Vec<Shaped>,
+    remembered: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
 }
 
 /// Memory shaped a decision at `here` through STOP: STOP was chosen with a remembered

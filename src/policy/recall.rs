@@ -17,6 +17,8 @@
 //!   stands gets `+ weight · stop` of the cue there (success minus fail, the evidence from
 //!   this start weighed [`crate::learn::memory::STOP_GAIN`] times), so a remembered fail for
 //!   the same words counts against stopping there;
+//!   With the map ([`Recall::commit`]) a recalled place is a goal: going there is stopping
+//!   there, and its pull is the evidence for stopping (success minus fails);
 //! - local policy: the neighbour that is the next hop of the shortest walked route toward
 //!   the strongest remembered success gets `+ weight · success`, and STOP as above.
 //!
@@ -388,5 +390,19 @@ mod tests {
             s.describe("the hall"),
             "remembered: success at the hall from this start, episode 412"
         );
+        // The map's evidence: what was seen there, and the label there when one backs it.
+        s.source.same_start = false;
+        s.source.word = "pillow".into();
+        s.source.saw = Some(Saw {
+            objects: "pillow, bed".into(),
+            episode: 87,
+        });
+        assert_eq!(
+            s.describe("place 12"),
+            "map: heading for place 12: saw pillow, bed there, episode 88; success there for 'pillow', episode 412"
+        );
+        s.source.labelled = false;
+        s.here = true;
+        assert_eq!(s.describe("x"), "map: saw pillow, bed here, episode 88");
     }
 }

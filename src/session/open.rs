@@ -116,6 +116,7 @@ impl Session {
             ground_action: None,
             options: Vec::new(),
             shaped: Vec::new(),
+            remembered: Default::default(),
         };
         let score = score_episode(scene, ep, &rollout.path, predicted);
         Some(Played { rollout, score })

@@ -14,21 +14,35 @@ const WIDTH: f64 = 460.0;
 /// probabilities (STOP's last).
 pub type Frontier<'a> = (usize, &'a [Vp], &'a [f32]);
 
+/// What an episode's maps draw besides the house.
+#[derive(Debug, Clone, Copy)]
+pub struct Layers<'a> {
+    pub path: &'a [Vp],
+    pub expert: &'a [Vp],
+    pub goal: Vp,
+    pub reveal: bool,
+    pub places: &'a [Vp],
+    pub remembered: &'a [[Vp; 2]],
+}
+
 /// One SVG per floor the agent's path (or, revealed, the expert's) touches: graph, rooms,
 /// the path with a marker per step (`data-step`, for the scrubber), start and end; the
 /// expert path and goal only when `reveal`. For the graph policy, each decision's frontier
 /// with its probabilities, shown with the step it was decided at, each labelled by its
 /// number in `places` ([`crate::session::PendingView::places`]) and never over another label.
 /// A scale bar at the bottom left.
-pub fn episode_maps(
-    scene: &Scene,
-    path: &[Vp],
-    expert: &[Vp],
-    goal: Vp,
-    reveal: bool,
-    frontiers: &[Frontier<'_>],
-    places: &[Vp],
-) -> String {
+///
+/// With memory or the map, the walked edges known before this episode (`remembered`) are
+/// drawn as a broad pale band under the path, and a legend tells the two apart.
+pub fn episode_maps(scene: &Scene, layers: &Layers<'_>, frontiers: &[Frontier<'_>]) -> String {
+    let Layers {
+        path,
+        expert,
+        goal,
+        reveal,
+        places,
+        remembered,
+    } = *layers;
     let map = TopDown::new(scene);
     let mut floors: Vec<u8> = path.iter().map(|&v| scene.viewpoints[v].floor).collect();
     if reveal {
@@ -98,6 +112,15 @@ pub fn episode_maps(
                     r#"<circle class="goal" cx="{x:.1}" cy="{y:.1}" r="7"/><text class="mark" x="{:.1}" y="{:.1}">G</text>"#,
                     x + 8.0,
                     y - 6.0
+                );
+            }
+        }
+        for &[a, b] in remembered {
+            if on_floor(a) && on_floor(b) {
+                let ((ax, ay), (bx, by)) = (pos(a), pos(b));
+                let _ = write!(
+                    out,
+                    r#"<line class="remembered" x1="{ax:.1}" y1="{ay:.1}" x2="{bx:.1}" y2="{by:.1}"/>"#
                 );
             }
         }
@@ -176,6 +199,12 @@ pub fn episode_maps(
                     y + 12.0
                 );
             }
+        }
+        if !remembered.is_empty() {
+            let _ = write!(
+                out,
+                r#"<g class="legend"><line class="remembered" x1="8" y1="10" x2="26" y2="10"/><text x="30" y="14">remembered from earlier walks</text><line class="path" x1="8" y1="26" x2="26" y2="26"/><text x="30" y="30">this walk</text></g>"#
+            );
         }
         // The scale bar: a round length near a fifth of the width.
         let len = crate::plot::scale_length(WIDTH / 5.0 / k);

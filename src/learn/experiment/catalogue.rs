@@ -220,6 +220,16 @@ pub fn variants(name: &str, base: &AdaptConfig) -> Result<Vec<Variant>, Experime
                     LearnerSettings {
                         memory: Some("on".into()),
                         places: Some("on".into()),
+                        ..rule("uncertain", confident.clone(), "ema:0.9", 0)
+                    },
+                ),
+                // The house as a map (issue 34) beside the memory: the map keeps every walk,
+                // labelled or not, so a budget bounds only what the labels add to it.
+                (
+                    "default with --budget, memory + map",
+                    LearnerSettings {
+                        memory: Some("on".into()),
+                        map: Some("on".into()),
                         ..rule("uncertain", confident, "ema:0.9", 0)
                     },
                 ),

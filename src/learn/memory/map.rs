@@ -9,19 +9,28 @@
 //! remembered viewpoint whose seen objects best match the instruction (a map of what the
 //! agent saw) is worth more than the memory of labels, and that labels still add on top.
 //!
-//! How it is read ([`Map::shape`]): for an instruction that names its goal, each viewpoint
-//! the agent stood at in this house is scored by how well what it saw there covers the
-//! instruction's object words: `(1/|A|) Σ_{a∈A} max_{o seen} r(a, o)` with the world's
-//! [`Lexicon::relatedness`] (WordNet on real scans), where `A` keeps only the words that
-//! something seen anywhere in the house resembles (from [`MAP_RELEVANT`]): the
-//! instruction's verbs and "upstairs" name nothing a map could hold. Only the instruction's
-//! side counts: a place full of things would lose the symmetric overlap the memory uses for
-//! no fault of its own. Places from [`MAP_RELEVANT`] up become cues (candidate goals for the graph
-//! policy, reached along walked edges), scaled by [`MAP_GAIN`], beside the memory's: a
-//! place keeps the stronger of the two successes, and the memory's fails still count
-//! against stopping there. Route instructions (R2R's) name rooms on the way, not a goal:
-//! the map leaves their read alone (the memory's route rules, chosen without the map, and
-//! its walked edges), so R2R runs with `--map on` are those without it.
+//! How it is read ([`Map::shape`]): for an instruction that names its goal, the words that
+//! something seen anywhere in the house resembles (from [`MAP_RELEVANT`], by the world's
+//! [`Lexicon::relatedness`], WordNet on real scans) are kept: the instruction's verbs and
+//! "upstairs" name nothing a map could hold. One of them is the target ([`target_word`]:
+//! the first kept word of the instruction's last clause). A place the agent stood at is a
+//! candidate goal when something seen there resembles the target from [`MAP_RELEVANT`];
+//! its cover is [`TARGET_SHARE`] of that match and the rest the other words' matches, each
+//! weighed by how few of the house's places it picks out, scaled by [`MAP_GAIN`]. Only the
+//! instruction's side counts: a place full of things does not lose for what else it holds.
+//!
+//! Then the labels, as evidence with counts: the memory's read brings every label at a
+//! place, counted by how closely its instruction names the same things (`Cue::tally`, Σ of
+//! ±relevance), and a place's evidence is `cover + LABEL_GAIN · tally`. Several successes
+//! for related words make a place likely; one fail lowers it without erasing what was seen
+//! there; fails that outweigh it make it a place not to stop at. The places within
+//! [`MAP_MARGIN`] of the best are the goals, and going to one is stopping there
+//! ([`Recall::commit`]), as DUET's global planner picks a node to stop at, reached along
+//! walked edges. The learner's update applies to that decision as to any other.
+//!
+//! Route instructions (R2R's) name rooms on the way, not a goal: the map leaves their read
+//! alone (the memory's route rules, chosen without the map, and its walked edges), so R2R
+//! runs with `--map on` are those without it.
 //!
 //! The map is learner state (keys `map.*`), so undo, checkpoints, reopen and replay restore
 //! it exactly; a learner without the map writes no key at all. Each house keeps at most

@@ -55,6 +55,10 @@ pub struct PendingView {
     /// heading then): what a screen marks on the panorama and names in the policy's line,
     /// so drawing asks the simulator nothing.
     pub candidates: Vec<Vec<crate::sim::Candidate>>,
+    /// The walked edges known in this house before this episode (each once, the lower
+    /// viewpoint first; empty without memory or the map): the remembered map, drawn apart
+    /// from this walk.
+    pub remembered: Vec<[Vp; 2]>,
     /// The house's rooms have names (synthetic houses; Matterport scans as loaded here do
     /// not), so a place can be told by its room.
     pub rooms_known: bool,
@@ -278,6 +282,12 @@ impl View {
                 },
                 guess: (!session.is_external()).then_some(p.judged.guess),
                 memory: Vec::new(),
+                remembered: p
+                    .rollout
+                    .remembered
+                    .iter()
+                    .flat_map(|(&a, to)| to.iter().filter(move |e| a < e.0).map(move |e| [a, e.0]))
+                    .collect(),
                 rule: ep.goal.rule(),
                 rooms_known: !scene.regions.is_empty(),
                 places: Vec::new(),

@@ -28,10 +28,14 @@ pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect
     let here = p.path[step];
     let floor = scene.viewpoints[here].floor;
     // Revealing changes what the map means: its title says so, even where G sits under @.
-    let title = match app.reveal {
+    let mut title = match app.reveal {
         Reveal::Shown => format!(" map · floor {} · goal shown: G, cyan path ", floor + 1),
         _ => format!(" map · floor {} ", floor + 1),
     };
+    // Earlier walks (memory, the map) apart from this one: blue under the yellow walk.
+    if !p.remembered.is_empty() {
+        title += "· blue: remembered ";
+    }
     let block = Block::default().borders(Borders::ALL).title(title);
     let inner = block.inner(area);
     frame.render_widget(block, area);
@@ -103,6 +107,14 @@ pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect
             }
             for e in &fm.edges {
                 ctx.draw(&CLine::new(e[0][0], e[0][1], e[1][0], e[1][1], Color::Gray));
+            }
+            // In the house's layer: a cell the remembered map crosses turns blue and keeps
+            // the walls' dots (a layer above would replace them).
+            for &[a, b] in &p.remembered {
+                if on_floor(a) && on_floor(b) {
+                    let (a, b) = (pos(a), pos(b));
+                    ctx.draw(&CLine::new(a.0, a.1, b.0, b.1, Color::Blue));
+                }
             }
             ctx.layer();
             let segment = |ctx: &mut ratatui::widgets::canvas::Context, path: &[usize], c| {

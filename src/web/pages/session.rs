@@ -176,9 +176,15 @@ pub async fn session_show(
         let frontiers: Vec<svg::Frontier<'_>> = (0..p.path.len())
             .filter_map(|t| p.frontier_at(t).map(|(f, q)| (t, f, q)))
             .collect();
-        page.maps = svg::episode_maps(
-            scene, &p.path, &p.expert, p.goal, reveal, &frontiers, &p.places,
-        );
+        let layers = svg::Layers {
+            path: &p.path,
+            expert: &p.expert,
+            goal: p.goal,
+            reveal,
+            places: &p.places,
+            remembered: &p.remembered,
+        };
+        page.maps = svg::episode_maps(scene, &layers, &frontiers);
         let goal_at = match p.place(p.goal) {
             Some(k) => format!("place {k} (G on the map)"),
             None => "G on the map".to_string(),

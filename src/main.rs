@@ -15,9 +15,23 @@ fn main() -> std::process::ExitCode {
     match cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", chain(&e));
             let usage = e.downcast_ref::<cli::UsageError>().is_some();
             std::process::ExitCode::from(if usage { 2 } else { 1 })
         }
     }
+}
+
+/// The error and its causes, each once: a library error that already names its cause
+/// ("path: No such file or directory") is not followed by that cause again.
+fn chain(e: &anyhow::Error) -> String {
+    let mut said = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !said.ends_with(&c) {
+            said += ": ";
+            said += &c;
+        }
+    }
+    said
 }

@@ -636,6 +636,12 @@ fn a_decision_shaped_by_the_map_is_shown() {
     let app = app_for(&s);
     let shown = screen(&app, 120, 40);
     assert!(shown.contains("map: "), "{shown}");
+    // The remembered map is drawn apart from this walk, and the map's title says how.
+    let v = view_of(&s);
+    let p = v.pending.as_ref().unwrap();
+    assert!(!p.remembered.is_empty());
+    assert!(p.remembered.iter().all(|[a, b]| a < b));
+    assert!(shown.contains("violet: remembered"), "{shown}");
 }
 
 /// Issue 26: `r` lists the answers so far; ↑ chooses an earlier one and a label key changes

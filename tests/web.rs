@@ -1180,6 +1180,12 @@ async fn a_decision_shaped_by_the_map_is_on_the_page() {
     let (s, page, _) = send(&app, get("/s/m1")).await;
     assert_eq!(s, StatusCode::OK);
     assert!(page.contains(&line), "{line} not on the page");
+    // The map tells what earlier walks remembered from this one.
+    assert!(
+        page.contains(r#"class="remembered""#),
+        "no remembered edge drawn"
+    );
+    assert!(page.contains("remembered from earlier walks"), "no legend");
 }
 
 /// Issue 26: the history page lists the answers, and the API changes an earlier one (one

@@ -115,8 +115,10 @@ pub fn episode_maps(scene: &Scene, layers: &Layers<'_>, frontiers: &[Frontier<'_
                 );
             }
         }
+        let mut remembered_here = false;
         for &[a, b] in remembered {
             if on_floor(a) && on_floor(b) {
+                remembered_here = true;
                 let ((ax, ay), (bx, by)) = (pos(a), pos(b));
                 let _ = write!(
                     out,
@@ -200,10 +202,10 @@ pub fn episode_maps(scene: &Scene, layers: &Layers<'_>, frontiers: &[Frontier<'_
                 );
             }
         }
-        if !remembered.is_empty() {
+        if remembered_here {
             let _ = write!(
                 out,
-                r#"<g class="legend"><line class="remembered" x1="8" y1="10" x2="26" y2="10"/><text x="30" y="14">remembered from earlier walks</text><line class="path" x1="8" y1="26" x2="26" y2="26"/><text x="30" y="30">this walk</text></g>"#
+                r#"<g class="legend"><rect x="2" y="2" width="204" height="36" rx="3"/><line class="remembered" x1="8" y1="12" x2="26" y2="12"/><text x="32" y="16">remembered from earlier walks</text><line class="path" x1="8" y1="28" x2="26" y2="28"/><text x="32" y="32">this walk</text></g>"#
             );
         }
         // The scale bar: a round length near a fifth of the width.

@@ -386,6 +386,7 @@ impl Memory {
                     saw: None,
                 },
             });
+            // Every label counts by its relevance (the map's read, `Cue::tally`).
             cue.tally += if success { rho } else { -rho };
             let (mine, other) = if success {
                 (cue.success, cue.fail)

@@ -79,7 +79,11 @@ pub const TARGET_SHARE: f32 = 0.5;
 /// every label there (success +, fail −), so labels count. On the same streams with places
 /// and memory on: 0.5 48.27 / 58.03, 1 49.63 / 57.52, 2 48.15 / 53.08; with only the
 /// strongest label of each side, as the memory reads them, 43.59 / 48.83 (fails ignored
-/// when choosing where to go) and 40.33 / 44.04 (fails against it).
+/// when choosing where to go) and 40.33 / 44.04 (fails against it). Each label weighed by
+/// its relevance as is: only from 0.5 up, 44.42 / 51.06; by relevance², 48.07 / 54.86; by
+/// √relevance, 45.50 / 48.27; all alike, 42.74 / 45.45. Beside it, a margin of 0.3 or 0.05
+/// instead of [`MAP_MARGIN`] (48.33 / 58.14, 48.88 / 57.28) and a memory weight of 5 (50.02 /
+/// 55.85): within the seeds' spread, not adopted.
 pub const LABEL_GAIN: f32 = 1.0;
 
 const PREFIX: &str = "map.";

@@ -22,6 +22,9 @@ fn fit_bounds(b: [f64; 4], cols: u16, rows: u16) -> [f64; 4] {
     [cx - hw, cy - hh, cx + hw, cy + hh]
 }
 
+/// The remembered map's colour (xterm 141, a light violet): no other mark uses it.
+const REMEMBERED: Color = Color::Indexed(141);
+
 pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect) {
     let scene = &app.world.scenes[p.scene];
     let step = app.step.min(p.path.len().saturating_sub(1));
@@ -32,9 +35,10 @@ pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect
         Reveal::Shown => format!(" map · floor {} · goal shown: G, cyan path ", floor + 1),
         _ => format!(" map · floor {} ", floor + 1),
     };
-    // Earlier walks (memory, the map) apart from this one: blue under the yellow walk.
+    // Earlier walks (memory, the map) apart from this one: violet under the yellow walk
+    // (the terminal's own blue is dark on black; this one reads on dark and light alike).
     if !p.remembered.is_empty() {
-        title += "· blue: remembered ";
+        title += "· violet: remembered ";
     }
     let block = Block::default().borders(Borders::ALL).title(title);
     let inner = block.inner(area);
@@ -108,12 +112,12 @@ pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect
             for e in &fm.edges {
                 ctx.draw(&CLine::new(e[0][0], e[0][1], e[1][0], e[1][1], Color::Gray));
             }
-            // In the house's layer: a cell the remembered map crosses turns blue and keeps
+            // In the house's layer: a cell the remembered map crosses turns violet and keeps
             // the walls' dots (a layer above would replace them).
             for &[a, b] in &p.remembered {
                 if on_floor(a) && on_floor(b) {
                     let (a, b) = (pos(a), pos(b));
-                    ctx.draw(&CLine::new(a.0, a.1, b.0, b.1, Color::Blue));
+                    ctx.draw(&CLine::new(a.0, a.1, b.0, b.1, REMEMBERED));
                 }
             }
             ctx.layer();

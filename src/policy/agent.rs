@@ -395,7 +395,8 @@ impl Agent {
 
     /// The graph policy's rollout ([`super::graph`]): decisions over the map's frontier and
     /// STOP, each walked along the shortest known route; the end is the visited viewpoint
-    /// with the highest STOP probability.
+    /// with the highest STOP probability, or a goal the map recalled ([`Recall::commit`]),
+    /// which the rollout walks to and stops at once it is chosen.
     #[allow(clippy::too_many_arguments)]
     fn rollout_graph(
         &mut self,

@@ -16,9 +16,9 @@
 //!   which may pass through walked places), scored `+ weight · success`; STOP where the agent
 //!   stands gets `+ weight · stop` of the cue there (success minus fail, the evidence from
 //!   this start weighed [`crate::learn::memory::STOP_GAIN`] times), so a remembered fail for
-//!   the same words counts against stopping there;
-//!   With the map ([`Recall::commit`]) a recalled place is a goal: going there is stopping
-//!   there, and its pull is the evidence for stopping (success minus fails);
+//!   the same words counts against stopping there. With the map ([`Recall::commit`]) a
+//!   recalled place is a goal: going there is stopping there, and what draws the agent to
+//!   it is the evidence for stopping there (success minus fails);
 //! - local policy: the neighbour that is the next hop of the shortest walked route toward
 //!   the strongest remembered success gets `+ weight · success`, and STOP as above.
 //!

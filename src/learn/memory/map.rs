@@ -1,7 +1,9 @@
 //! The house as a map (`--map on`; beyond the paper): per house, every walk the agent
 //! itself made (each episode's path, labelled or not), so the viewpoints it stood at, the
-//! edges it walked with their walked lengths, and the objects it saw at each viewpoint it
-//! stood at. Never the goal, and never the simulator's graph beyond the edges walked.
+//! edges it walked with their walked lengths, and what it saw at each viewpoint it stood at:
+//! the objects, and the room where the house names its rooms (synthetic houses; the
+//! Matterport3D scans as loaded here have no room names). Never the goal, and never the
+//! simulator's graph beyond the edges walked.
 //!
 //! Why: on REVERIE the memory of labels ([`super::labels`]) remembers only where labelled
 //! episodes stopped, so an instruction asking for an object the agent once *saw* but never
@@ -50,20 +52,22 @@ use crate::world::{InstructionStyle, Lexicon, Scene, Split, TaskRef, Vp, World};
 /// Walks kept per house.
 pub const WALKS_PER_HOUSE: usize = 512;
 
-/// How well a place must cover the instruction's words to be a candidate goal, and how
-/// closely a word must resemble something seen to count. Chosen on REVERIE val_seen
-/// streams, seeds 1–3, with memory and places on (stream / held-out SR: 0.5 40.09 / 40.03,
-/// 0.7 41.56 / 45.94; with gain 0.5: 0.7 40.00 / 42.83, 0.85 41.05 / 46.06): differences
-/// within a seed's spread, 0.7 the best stream.
+/// How closely something seen must resemble a word for the word to count, and the target
+/// for a place to be a goal. Chosen with the first map (which needed every word's mean
+/// match to reach it too) on REVERIE val_seen streams, seeds 1–3, with memory and places on
+/// (stream / held-out SR: 0.5 40.09 / 40.03, 0.7 41.56 / 45.94; with gain 0.5: 0.7 40.00 /
+/// 42.83, 0.85 41.05 / 46.06): differences within a seed's spread, 0.7 the best stream.
 pub const MAP_RELEVANT: f32 = 0.7;
 
-/// A seen place's evidence relative to a labelled success's (relevance units). On the
-/// same streams (relevance 0.5): 0.5 41.44 / 45.25, 1.0 40.09 / 40.03, 1.5 40.30 / 43.69;
-/// at relevance 0.7, 0.3 40.72 / 47.27, 0.5 40.00 / 42.83, 0.7 40.69 / 45.34, 1.0 41.56 /
-/// 45.94. Within noise; 1 keeps a seen place level with a labelled success.
+/// A seen place's evidence relative to a labelled success's (relevance units). Chosen
+/// with the first map on the same streams (relevance 0.5): 0.5 41.44 / 45.25, 1.0 40.09 /
+/// 40.03, 1.5 40.30 / 43.69; at relevance 0.7, 0.3 40.72 / 47.27, 0.5 40.00 / 42.83, 0.7
+/// 40.69 / 45.34, 1.0 41.56 / 45.94. Within noise; 1 keeps a seen place level with a
+/// labelled success.
 pub const MAP_GAIN: f32 = 1.0;
 
-/// A cue's success within this of the best one's still counts (the memory's `MARGIN`).
+/// A place whose evidence is within this of the best one's is still a goal (the memory's
+/// `MARGIN`).
 pub const MAP_MARGIN: f32 = 0.15;
 
 /// How much of a place's cover is the target word's match ([`target_word`]); the rest is
@@ -96,7 +100,7 @@ struct Walk {
 }
 
 /// A viewpoint stood at: how many kept walks stood there, the newest one's stream position,
-/// and the objects seen there (names and concepts).
+/// and what was seen there, objects and the room where it has a name (names and concepts).
 #[derive(Debug, Clone)]
 struct Place {
     walks: u32,
@@ -177,6 +181,10 @@ fn seen_at(world: &World, scene: &Scene, vp: Vp) -> Vec<(String, Concept)> {
         .iter()
         .map(|s| scene.objects[s.object].category.to_lowercase())
         .collect();
+    // The room it stood in, where the house names its rooms (synthetic houses; the agent
+    // sees the room there). On synth:7 seeds 1–3, memory + map 58.91 / 50.62 without it,
+    // 61.55 / 54.44 with it; the map alone 45.69 / 45.28 and 52.53 / 57.57.
+    names.extend(scene.region_of(vp).map(|r| r.kind.to_lowercase()));
     names.sort();
     names.dedup();
     names

@@ -642,6 +642,9 @@ fn a_decision_shaped_by_the_map_is_shown() {
     assert!(!p.remembered.is_empty());
     assert!(p.remembered.iter().all(|[a, b]| a < b));
     assert!(shown.contains("violet: remembered"), "{shown}");
+    // In a small terminal the key keeps its words; the title gives way.
+    let small = screen(&app, 80, 24);
+    assert!(small.contains("violet: remembered"), "{small}");
 }
 
 /// Issue 26: `r` lists the answers so far; ↑ chooses an earlier one and a label key changes

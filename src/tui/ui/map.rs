@@ -37,8 +37,20 @@ pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect
     };
     // Earlier walks (memory, the map) apart from this one: violet under the yellow walk
     // (the terminal's own blue is dark on black; this one reads on dark and light alike).
+    // Where the title would be cut, the key keeps its words and the title gives way.
     if !p.remembered.is_empty() {
         title += "· violet: remembered ";
+        let fits = |t: &str| t.chars().count() + 2 <= area.width as usize;
+        if app.reveal != Reveal::Shown && !fits(&title) {
+            let n = floor + 1;
+            title = [
+                format!(" floor {n} · violet: remembered "),
+                format!(" fl {n} · violet: remembered "),
+            ]
+            .into_iter()
+            .find(|t| fits(t))
+            .unwrap_or_else(|| " violet: remembered ".to_string());
+        }
     }
     let block = Block::default().borders(Borders::ALL).title(title);
     let inner = block.inner(area);

@@ -171,17 +171,28 @@ fn bench_update(
 /// val_unseen (goal instructions) and R2R val_unseen (route instructions, whose recall also
 /// walks the house's walked graph from the start) with `FEEDTTA_DATA`, else synth:7 (both
 /// kinds).
+///
+/// The same with `--map on` beside it on the first world (every walk of those episodes on
+/// the map, up to its 512 walks a house).
 fn memory_benches(c: &mut Criterion) {
     let (spec, world, model, params) = graph_policy();
-    memory_bench(c, &spec, &world, model.clone(), params.clone());
+    memory_bench(c, &spec, &world, model.clone(), params.clone(), false);
+    memory_bench(c, &spec, &world, model.clone(), params.clone(), true);
     if let Ok(d) = std::env::var("FEEDTTA_DATA") {
         let spec = format!("r2r:{d}/r2r");
         let world = World::from_spec(&spec).unwrap();
-        memory_bench(c, &spec, &world, model, params);
+        memory_bench(c, &spec, &world, model, params, false);
     }
 }
 
-fn memory_bench(c: &mut Criterion, spec: &str, world: &World, model: Model, params: Vec<f32>) {
+fn memory_bench(
+    c: &mut Criterion,
+    spec: &str,
+    world: &World,
+    model: Model,
+    params: Vec<f32>,
+    map: bool,
+) {
     use feedtta::learn::LearnerSettings;
     use feedtta::learn::online::{Label, Lesson, Online};
     use feedtta::oracle::Verdict;
@@ -189,6 +200,7 @@ fn memory_bench(c: &mut Criterion, spec: &str, world: &World, model: Model, para
     let config = LearnerSettings {
         memory: Some("on".into()),
         places: Some("on".into()),
+        map: map.then(|| "on".into()),
         ..LearnerSettings::default()
     }
     .config()
@@ -220,10 +232,15 @@ fn memory_bench(c: &mut Criterion, spec: &str, world: &World, model: Model, para
         step(&mut online);
     }
     let size = online.memory().map_or(0, |m| m.len());
-    c.bench_function(
-        &format!("learn/memory: recall + rollout + update + remember ({size} remembered, {spec})"),
-        |b| b.iter(|| step(black_box(&mut online))),
-    );
+    let name = match map {
+        false => format!(
+            "learn/memory: recall + rollout + update + remember ({size} remembered, {spec})"
+        ),
+        true => format!(
+            "learn/memory + map: recall + rollout + update + remember ({size} remembered, {spec})"
+        ),
+    };
+    c.bench_function(&name, |b| b.iter(|| step(black_box(&mut online))));
 }
 
 criterion_group!(learn, benches, graph_benches, memory_benches);

@@ -486,7 +486,11 @@ impl Agent {
             }
             stop_scores.push((here, stop));
             trace.decisions.push(sim.path().len() - 1);
-            // A candidate goal the map recalled: go there and stop.
+            // A candidate goal the map recalled: go there and stop. On REVERIE val_seen
+            // streams, seeds 1–3 (places + memory + map): going there to decide again, 41.56 /
+            // 45.94 stream / held-out SR; stopping there, 43.59 / 48.83 (before labels
+            // counted); with labels counted, stopping there always 49.63 / 57.52, only from
+            // evidence 0.8 up 48.72 / 52.93, from 1.0 up 45.32 / 50.98.
             let goal = self
                 .map
                 .options

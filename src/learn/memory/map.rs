@@ -87,7 +87,8 @@ pub const TARGET_SHARE: f32 = 0.5;
 /// its relevance as is: only from 0.5 up, 44.42 / 51.06; by relevance², 48.07 / 54.86; by
 /// √relevance, 45.50 / 48.27; all alike, 42.74 / 45.45. Beside it, a margin of 0.3 or 0.05
 /// instead of [`MAP_MARGIN`] (48.33 / 58.14, 48.88 / 57.28) and a memory weight of 5 (50.02 /
-/// 55.85): within the seeds' spread, not adopted.
+/// 55.85): within the seeds' spread, not adopted. With `--oracle noisy:0.8`: 1 42.28 /
+/// 45.89, 0.5 44.06 / 44.67, so a smaller gain does not make noisy labels safer.
 pub const LABEL_GAIN: f32 = 1.0;
 
 const PREFIX: &str = "map.";

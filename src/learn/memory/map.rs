@@ -301,9 +301,12 @@ impl Map {
     }
 
     /// Adds what the map says about instruction `task` to `recall` (the memory's read, or
-    /// an empty one): the places whose seen objects cover the instruction's words, as
-    /// cues, and the edges walked in the house. Reads the instruction and the map, never the
-    /// goal, and changes nothing; a house not [`Map::prepare`]d adds nothing.
+    /// an empty one): the places where something seen resembles the instruction's target,
+    /// as cues whose `stop` is the place's evidence (what was seen plus the labels there,
+    /// counted) and whose `success` is its positive part; the edges walked in the house;
+    /// and [`Recall::commit`], so going to a place is stopping there. Reads the instruction
+    /// and the map, never the goal, and changes nothing; a house not [`Map::prepare`]d adds
+    /// nothing.
     pub fn shape(&self, world: &World, split: Split, task: TaskRef, recall: &mut Recall) {
         let ep = world.episode(split, task).0;
         let Some(derived) = self.derived(ep.scene) else {

@@ -184,7 +184,9 @@ fn seen_at(world: &World, scene: &Scene, vp: Vp) -> Vec<(String, Concept)> {
         .collect();
     // The room it stood in, where the house names its rooms (synthetic houses; the agent
     // sees the room there). On synth:7 seeds 1–3, memory + map 58.91 / 50.62 without it,
-    // 61.55 / 54.44 with it; the map alone 45.69 / 45.28 and 52.53 / 57.57.
+    // 61.55 / 54.44 with it; the map alone 45.69 / 45.28 and 52.53 / 57.57. A category's
+    // head noun beside it ("chair" for "dining chair") was tried on REVERIE val_seen, seeds
+    // 1–3: 49.33 / 55.73 against 49.63 / 57.52 with places and memory, not adopted.
     names.extend(scene.region_of(vp).map(|r| r.kind.to_lowercase()));
     names.sort();
     names.dedup();

@@ -4,7 +4,6 @@
 //! the instruction text; the episode's goal is never passed in. Whether to ground an object at
 //! the end is the task type (a REVERIE-style instruction asks for an object), not the goal.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use rand::RngExt;
@@ -13,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::features::{Encoders, StepObs};
 use super::graph::TopoMap;
 use super::model::{Model, PolicyKind, Tape};
-use super::recall::{Recall, Shaped};
+use super::recall::{Adjacency, Recall, Shaped};
 use crate::sim::{Action, Sim, Trajectory, observe};
 use crate::world::{Episode, InstructionStyle, Lexicon, Scene, Vp};
 
@@ -93,7 +92,7 @@ pub struct Rollout {
     /// The walked edges memory or the map knew in this house before this episode (both
     /// directions; empty without either): what front ends draw as the remembered map,
     /// apart from this walk.
-    pub remembered: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
+    pub remembered: Arc<Adjacency>,
 }
 
 /// What a [`Chooser`] is shown at each decision.
@@ -234,10 +233,18 @@ impl Agent {
         recall: Option<&Recall>,
     ) -> Rollout {
         let recall = recall.filter(|r| !r.is_empty() || !r.walked.is_empty());
-        if self.model.kind() == PolicyKind::Graph {
-            return self.rollout_graph(params, scene, episode, k, mode, rng, chooser, recall);
+        let mut rollout = match self.model.kind() {
+            PolicyKind::Graph => {
+                self.rollout_graph(params, scene, episode, k, mode, rng, chooser, recall)
+            }
+            PolicyKind::Local => {
+                self.rollout_local(params, scene, episode, k, mode, rng, chooser, recall)
+            }
+        };
+        if let Some(r) = recall {
+            rollout.remembered = Arc::clone(&r.walked);
         }
-        self.rollout_local(params, scene, episode, k, mode, rng, chooser, recall)
+        rollout
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -254,10 +261,7 @@ impl Agent {
     ) -> Rollout {
         let mut sim = self.begin(params, scene, episode, k, self.step_cap);
         let model = &self.model;
-        let mut trace = Trace {
-            remembered: recall.map(|r| Arc::clone(&r.walked)).unwrap_or_default(),
-            ..Trace::default()
-        };
+        let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
         let toward = recall.and_then(Recall::toward);
         while !sim.is_done() {
@@ -389,7 +393,7 @@ impl Agent {
             ground_action,
             options: trace.options,
             shaped: trace.shaped,
-            remembered: trace.remembered,
+            remembered: Arc::default(),
         }
     }
 
@@ -419,10 +423,7 @@ impl Agent {
             self.map.remember(r, &self.views);
         }
         let model = &self.model;
-        let mut trace = Trace {
-            remembered: recall.map(|r| Arc::clone(&r.walked)).unwrap_or_default(),
-            ..Trace::default()
-        };
+        let mut trace = Trace::default();
         let mut cand_vps = Vec::new();
         // STOP probability where each decision was made (DUET's stop scores).
         let mut stop_scores: Vec<(Vp, f32)> = Vec::new();
@@ -497,31 +498,29 @@ impl Agent {
                 .get(a)
                 .copied()
                 .filter(|&v| recall.is_some_and(|r| r.commit && r.go_bias(v) > 0.0));
-            if let Some(v) = goal {
-                let route = self.map.route(v).map(|(p, _)| p);
-                walk(&mut sim, route.as_deref().unwrap_or(&[]));
-                if sim.step(Action::Stop).is_err() {
-                    unreachable!("the walk never reaches the simulator's cap");
+            let end = match goal {
+                Some(v) => v,
+                None => {
+                    if a + 1 < n {
+                        let route = self.map.route(self.map.options[a]).map(|(p, _)| p);
+                        walk(&mut sim, route.as_deref().unwrap_or(&[]));
+                        if trace.actions.len() < self.step_cap {
+                            continue;
+                        }
+                        // Capped: this viewpoint was never scored, so the end is among the
+                        // others.
+                        self.map.stand(scene, sim.state().viewpoint);
+                    }
+                    stop_scores
+                        .iter()
+                        .fold(None::<(Vp, f32)>, |b, &(v, p)| match b {
+                            Some((_, bp)) if bp >= p => b,
+                            _ => Some((v, p)),
+                        })
+                        .map_or(here, |(v, _)| v)
                 }
-                break;
-            }
-            if a + 1 < n {
-                let route = self.map.route(self.map.options[a]).map(|(p, _)| p);
-                walk(&mut sim, route.as_deref().unwrap_or(&[]));
-                if trace.actions.len() < self.step_cap {
-                    continue;
-                }
-                // Capped: this viewpoint was never scored, so the end is among the others.
-                self.map.stand(scene, sim.state().viewpoint);
-            }
-            let best = stop_scores
-                .iter()
-                .fold(None::<(Vp, f32)>, |b, &(v, p)| match b {
-                    Some((_, bp)) if bp >= p => b,
-                    _ => Some((v, p)),
-                })
-                .map_or(here, |(v, _)| v);
-            let route = self.map.route(best).map(|(p, _)| p);
+            };
+            let route = self.map.route(end).map(|(p, _)| p);
             walk(&mut sim, route.as_deref().unwrap_or(&[]));
             if sim.step(Action::Stop).is_err() {
                 unreachable!("the walk never reaches the simulator's cap");
@@ -572,7 +571,6 @@ struct Trace {
     chosen_probs: Vec<f32>,
     options: Vec<Vec<Vp>>,
     shaped: Vec<Shaped>,
-    remembered: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
 }
 
 /// Memory shaped a decision at `here` through STOP: STOP was chosen with a remembered

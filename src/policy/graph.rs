@@ -22,7 +22,7 @@
 //! viewpoint whose STOP probability was highest when the agent stood there, walking back if
 //! it is not here, as DUET does: so going one node too far costs nothing.
 
-use std::collections::{BTreeMap, BinaryHeap, HashMap};
+use std::collections::{BinaryHeap, HashMap};
 use std::sync::Arc;
 
 use super::features::{CAND_FIXED, GRAPH_CAND_EXTRA, StepObs};
@@ -62,7 +62,7 @@ pub struct TopoMap {
     /// With memory ([`Recall`]): the edges walked in earlier episodes of this house, which
     /// routes may follow; and the remembered successes offered as options beyond the
     /// frontier, each with its view as the agent saw it when it stood there.
-    walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
+    walked: Arc<super::recall::Adjacency>,
     recalled: Vec<(Vp, Node)>,
     /// The options of the last decision, STOP excluded: the frontier, then the recalled
     /// places reachable now.

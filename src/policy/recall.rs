@@ -83,6 +83,10 @@ pub struct Saw {
     pub episode: usize,
 }
 
+/// Each walked viewpoint's walked neighbours with the edge's length, both directions, each
+/// list sorted: what the memory and the map know of a house's graph.
+pub type Adjacency = BTreeMap<Vp, Vec<(Vp, f64)>>;
+
 /// The memory's read for one rollout.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recall {
@@ -90,7 +94,7 @@ pub struct Recall {
     pub cues: Vec<Cue>,
     /// Walked edges of this house, both directions, each viewpoint's list sorted (shared
     /// with the memory, which keeps it up to date).
-    pub walked: Arc<BTreeMap<Vp, Vec<(Vp, f64)>>>,
+    pub walked: Arc<Adjacency>,
     /// How many logits one unit of relevance is worth.
     pub weight: f32,
     /// Whether choosing a recalled place means going there and stopping (the map's read,
@@ -118,47 +122,30 @@ impl Shaped {
     /// heading for place 12: saw pillow, bed there, episode 88`. Episodes are numbered from
     /// 1, as both front ends number them; `place` names a viewpoint that is not here.
     pub fn describe(&self, place: &str) -> String {
-        if let Some(saw) = &self.source.saw {
+        let s = &self.source;
+        let said = if s.success { "success" } else { "fail" };
+        let word = match s.word.is_empty() {
+            true => String::new(),
+            false => format!(" for '{}'", s.word),
+        };
+        let label = s.index + 1;
+        if let Some(saw) = &s.saw {
             let (what, n) = (&saw.objects, saw.episode + 1);
             let seen = match self.here {
                 true => format!("map: saw {what} here, episode {n}"),
                 false => format!("map: heading for {place}: saw {what} there, episode {n}"),
             };
-            if !self.source.labelled {
-                return seen;
-            }
-            let said = if self.source.success {
-                "success"
-            } else {
-                "fail"
+            return match s.labelled {
+                true => format!("{seen}; {said} there{word}, episode {label}"),
+                false => seen,
             };
-            let mut label = format!("; {said} there");
-            if !self.source.word.is_empty() {
-                label += &format!(" for '{}'", self.source.word);
-            }
-            return format!("{seen}{label}, episode {}", self.source.index + 1);
         }
-        let said = if self.source.success {
-            "success"
-        } else {
-            "fail"
+        let at = match self.here {
+            true => "here".to_string(),
+            false => format!("at {place}"),
         };
-        let at = if self.here {
-            "here".to_string()
-        } else {
-            format!("at {place}")
-        };
-        let mut why = String::new();
-        if !self.source.word.is_empty() {
-            why += &format!(" for '{}'", self.source.word);
-        }
-        if self.source.same_start {
-            why += " from this start";
-        }
-        format!(
-            "remembered: {said} {at}{why}, episode {}",
-            self.source.index + 1
-        )
+        let start = if s.same_start { " from this start" } else { "" };
+        format!("remembered: {said} {at}{word}{start}, episode {label}")
     }
 }
 
@@ -228,11 +215,7 @@ impl Recall {
 /// Walked distances from `from` to every walked viewpoint within `limit` of it (Dijkstra
 /// over the walked edges only; walked edges are undirected, so these are distances *to*
 /// `from` too).
-pub fn walked_distances(
-    walked: &BTreeMap<Vp, Vec<(Vp, f64)>>,
-    from: Vp,
-    limit: f64,
-) -> BTreeMap<Vp, f64> {
+pub fn walked_distances(walked: &Adjacency, from: Vp, limit: f64) -> BTreeMap<Vp, f64> {
     let mut dist = BTreeMap::new();
     dist.insert(from, 0.0);
     let mut heap = BinaryHeap::new();
@@ -298,7 +281,7 @@ mod tests {
     use super::*;
 
     fn recall() -> Recall {
-        let mut walked: BTreeMap<Vp, Vec<(Vp, f64)>> = BTreeMap::new();
+        let mut walked = Adjacency::new();
         for (a, b, w) in [(0, 1, 1.0), (1, 2, 1.0), (2, 3, 1.0), (0, 3, 5.0)] {
             walked.entry(a).or_default().push((b, w));
             walked.entry(b).or_default().push((a, w));

@@ -275,11 +275,12 @@ impl Map {
         if path.is_empty() {
             return;
         }
-        self.prepare(world);
         let scene_id = world.episode(split, task).0.scene;
         let scene = &world.scenes[scene_id];
         let house = self.houses.entry(scene_id).or_default();
-        let derived = house.derived.get_or_insert_with(Derived::default);
+        let derived = house
+            .derived
+            .get_or_insert_with(|| Derived::of(world, scene, &house.walks));
         if house.walks.len() == WALKS_PER_HOUSE
             && let Some(old) = house.walks.pop_front()
         {
@@ -343,8 +344,10 @@ impl Map {
             .collect();
         // Only the words something seen in this house resembles: an instruction's verbs and
         // its "upstairs" name nothing the map could hold, and would dilute every place alike.
-        let relevant = |k: usize| best.iter().filter(|row| row[k].0 >= MAP_RELEVANT).count();
-        let words: Vec<usize> = (0..all.len()).filter(|&k| relevant(k) > 0).collect();
+        let relevant: Vec<usize> = (0..all.len())
+            .map(|k| best.iter().filter(|row| row[k].0 >= MAP_RELEVANT).count())
+            .collect();
+        let words: Vec<usize> = (0..all.len()).filter(|&k| relevant[k] > 0).collect();
         let Some(target) = target_word(text, &names, &words) else {
             return;
         };
@@ -354,11 +357,20 @@ impl Map {
         let context: Vec<(usize, f32)> = words
             .iter()
             .filter(|&&k| k != target)
-            .map(|&k| (k, ((best.len() + 1) as f32 / relevant(k) as f32).ln()))
+            .map(|&k| (k, ((best.len() + 1) as f32 / relevant[k] as f32).ln()))
             .collect();
         let context_total: f32 = context.iter().map(|c| c.1).sum();
-        let mut cues: BTreeMap<Vp, Cue> = recall.cues.drain(..).map(|c| (c.viewpoint, c)).collect();
-        let mut covers: BTreeMap<Vp, f32> = BTreeMap::new();
+        // Each place's evidence: every label there counted by how closely its instruction
+        // names the same things (several successes make a place likely; one fail lowers it
+        // without erasing what was seen), and what was seen there, added below.
+        let mut cues: BTreeMap<Vp, Cue> = recall
+            .cues
+            .drain(..)
+            .map(|mut c| {
+                c.stop = LABEL_GAIN * c.tally;
+                (c.viewpoint, c)
+            })
+            .collect();
         for ((&vp, place), row) in derived.places.iter().zip(&best) {
             let (hit, name) = row[target];
             if hit < MAP_RELEVANT {
@@ -369,7 +381,6 @@ impl Map {
                 false => hit,
             };
             let cover = MAP_GAIN * (TARGET_SHARE * hit + (1.0 - TARGET_SHARE) * around);
-            covers.insert(vp, cover);
             let mut saw = vec![name];
             for &(k, _) in &context {
                 let (r, n) = row[k];
@@ -381,36 +392,23 @@ impl Map {
                 objects: saw.join(", "),
                 episode: place.newest,
             };
-            match cues.get_mut(&vp) {
-                Some(c) => c.source.saw = Some(saw),
-                None => {
-                    cues.insert(
-                        vp,
-                        Cue {
-                            viewpoint: vp,
-                            success: 0.0,
-                            fail: 0.0,
-                            tally: 0.0,
-                            stop: 0.0,
-                            source: Source {
-                                index: place.newest,
-                                success: true,
-                                word: String::new(),
-                                same_start: false,
-                                labelled: false,
-                                saw: Some(saw),
-                            },
-                        },
-                    );
-                }
-            }
-        }
-        // Each place's evidence: what was seen there, and every label there counted by how
-        // closely its instruction names the same things (several successes make a place
-        // likely; one fail lowers it without erasing what was seen).
-        for c in cues.values_mut() {
-            let cover = covers.get(&c.viewpoint).copied().unwrap_or(0.0);
-            c.stop = cover + LABEL_GAIN * c.tally;
+            let c = cues.entry(vp).or_insert_with(|| Cue {
+                viewpoint: vp,
+                success: 0.0,
+                fail: 0.0,
+                tally: 0.0,
+                stop: 0.0,
+                source: Source {
+                    index: place.newest,
+                    success: true,
+                    word: String::new(),
+                    same_start: false,
+                    labelled: false,
+                    saw: None,
+                },
+            });
+            c.stop += cover;
+            c.source.saw = Some(saw);
         }
         let best = cues.values().map(|c| c.stop).fold(0f32, f32::max);
         for c in cues.values_mut() {

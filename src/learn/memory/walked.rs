@@ -3,14 +3,11 @@
 //! shared with every recall (an `Arc`), copied only when a walk changes it while a recall
 //! still holds it.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::sync::Arc;
 
+use crate::policy::recall::Adjacency;
 use crate::world::{Scene, Vp};
-
-/// Each walked viewpoint's walked neighbours with the edge's length, both directions, each
-/// list sorted.
-pub type Adjacency = BTreeMap<Vp, Vec<(Vp, f64)>>;
 
 #[derive(Debug, Clone, Default)]
 pub(super) struct Walked {

@@ -10,6 +10,7 @@ pub mod io;
 pub mod learn;
 pub mod metrics;
 pub mod oracle;
+pub mod people;
 pub mod plot;
 pub mod policy;
 #[cfg(feature = "rerun")]

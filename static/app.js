@@ -6,6 +6,8 @@
 function annotatorField(say) {
   const who = document.getElementById("annotator");
   const cookie = document.cookie.split("; ").find((c) => c.startsWith("feedtta_annotator="));
+  // Signed in with a key: the server names the person, and the box cannot be changed.
+  if (who && who.readOnly) return function () { return who.value; };
   if (who && cookie) who.value = decodeURIComponent(cookie.slice("feedtta_annotator=".length));
   if (who) {
     who.addEventListener("change", () => {

@@ -516,7 +516,13 @@ fn external_trajectories_are_labelled_with_the_learner_off_and_replay_exactly() 
     let files = SessionFiles::read(&sdir).unwrap();
     let mut out = Vec::new();
     assert_eq!(
-        export(&files, feedtta::session::ExportFormat::Jsonl, &mut out).unwrap(),
+        export(
+            &files,
+            feedtta::session::ExportFormat::Jsonl,
+            true,
+            &mut out
+        )
+        .unwrap(),
         2
     );
     let text = String::from_utf8(out).unwrap();

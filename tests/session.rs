@@ -443,7 +443,8 @@ fn export_writes_one_record_per_label_in_effect() {
     let f = SessionFiles::read(&dir).unwrap();
     let labelled = f.summary().labelled;
     let mut out = Vec::new();
-    let n = feedtta::session::export(&f, feedtta::session::ExportFormat::Jsonl, &mut out).unwrap();
+    let n = feedtta::session::export(&f, feedtta::session::ExportFormat::Jsonl, true, &mut out)
+        .unwrap();
     assert_eq!(n, labelled);
     let text = String::from_utf8(out).unwrap();
     for line in text.lines() {
@@ -453,7 +454,7 @@ fn export_writes_one_record_per_label_in_effect() {
         assert!(j["answered_at"].as_str().unwrap().ends_with('Z'));
     }
     let mut csv = Vec::new();
-    feedtta::session::export(&f, feedtta::session::ExportFormat::Csv, &mut csv).unwrap();
+    feedtta::session::export(&f, feedtta::session::ExportFormat::Csv, true, &mut csv).unwrap();
     let csv = String::from_utf8(csv).unwrap();
     assert!(csv.starts_with("session,seq,index,instr_id"));
     assert_eq!(csv.lines().count(), labelled + 1);
@@ -1354,7 +1355,7 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
     // The export carries the gold flag and the weight.
     let files = SessionFiles::read(&dir).unwrap();
     let mut out = Vec::new();
-    feedtta::session::export(&files, feedtta::session::ExportFormat::Csv, &mut out).unwrap();
+    feedtta::session::export(&files, feedtta::session::ExportFormat::Csv, true, &mut out).unwrap();
     let csv = String::from_utf8(out).unwrap();
     assert!(
         csv.lines()
@@ -1534,7 +1535,7 @@ fn two_people_answer_each_episode_and_the_learner_updates_once() {
     assert!(a.pairs[0].kappa.unwrap() < 1.0);
     let files = SessionFiles::read(&dir).unwrap();
     let mut out = Vec::new();
-    feedtta::session::export(&files, feedtta::session::ExportFormat::Csv, &mut out).unwrap();
+    feedtta::session::export(&files, feedtta::session::ExportFormat::Csv, true, &mut out).unwrap();
     let csv = String::from_utf8(out).unwrap();
     assert!(csv.contains("ana:success bo:success"), "{csv}");
     drop(s);

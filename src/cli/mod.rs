@@ -14,6 +14,7 @@ mod replay;
 mod rerun;
 mod serve;
 mod session;
+mod user;
 mod world;
 
 use clap::{Parser, Subcommand};
@@ -57,6 +58,8 @@ pub enum Verb {
     Replay(replay::ReplayArgs),
     /// Write a session's labels as a feedback dataset (jsonl or csv).
     Export(replay::ExportArgs),
+    /// The people who may use a server's sessions: add (a key and a role), list, revoke.
+    User(user::UserArgs),
 }
 
 /// Folds `--connectivity`/`--bbox` into the `--world` spec of whichever command has one.
@@ -105,6 +108,7 @@ pub fn run(mut cli: Cli) -> anyhow::Result<()> {
         Some(Verb::Session(a)) => session::run(&a),
         Some(Verb::Replay(a)) => replay::replay(&a),
         Some(Verb::Export(a)) => replay::export(&a),
+        Some(Verb::User(a)) => user::run(&a),
         Some(Verb::Annotate(a)) => annotate::annotate(&a),
         None => annotate::annotate(&annotate::AnnotateArgs::defaults()),
     }

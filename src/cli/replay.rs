@@ -114,7 +114,7 @@ pub fn export(a: &ExportArgs) -> anyhow::Result<()> {
     let n = match &a.out {
         Some(path) => {
             let mut buf = Vec::new();
-            let n = session::export(&files, format, &mut buf)?;
+            let n = session::export(&files, format, true, &mut buf)?;
             feedtta::policy::checkpoint::write_atomic(path, &buf)?;
             eprintln!("wrote {n} labelled episodes to {}", path.display());
             n
@@ -122,7 +122,7 @@ pub fn export(a: &ExportArgs) -> anyhow::Result<()> {
         None => {
             let stdout = std::io::stdout();
             let mut lock = stdout.lock();
-            let n = session::export(&files, format, &mut lock)?;
+            let n = session::export(&files, format, true, &mut lock)?;
             lock.flush()?;
             n
         }

@@ -62,7 +62,7 @@ use std::time::Instant;
 pub use annotators::{TeamMember, team_of};
 pub use config::{
     BranchRecord, ExternalRecord, NewSession, NewSessionSettings, PolicyRecord, SessionConfig,
-    TRAJECTORIES_FILE, validate_label, validate_name,
+    TRAJECTORIES_FILE, name_key, validate_label, validate_name,
 };
 pub use error::SessionError;
 pub use event::{

@@ -207,7 +207,35 @@ impl Summary {
         for m in &mut self.annotators {
             m.accuracy = None;
         }
+        // Gold episodes are episodes whose truth is known: their SR over the alarm's window
+        // tells it (the alarm itself, and whether updates are frozen, stay).
+        self.curves.gold_sr.clear();
+        self.curves.gold_base_sr.clear();
+        if let Some(h) = self.health.as_mut() {
+            h.gold_sr = None;
+            h.base_sr = None;
+        }
         self.truth_hidden = true;
+    }
+
+    /// What an annotator may read (issue 36): no truth whether or not the session shows
+    /// it, their own record alone with its gold answers as of [`super::GOLD_LAG`] answers
+    /// ago (told at once, a change would say which episode was gold), and no agreement
+    /// between people. `answers` are the session's answers in effect.
+    pub fn for_annotator(
+        &mut self,
+        me: Option<&str>,
+        config: &super::SessionConfig,
+        answers: &[&Event],
+    ) {
+        self.hide_truth();
+        let me = me.unwrap_or(crate::learn::team::UNNAMED);
+        let own: Vec<super::TeamMember> = std::mem::take(&mut self.annotators)
+            .into_iter()
+            .filter(|m| m.name == me)
+            .collect();
+        self.annotators = super::view::lagged(config, answers, own);
+        self.agreement = None;
     }
 
     /// The per-house learning curve in words, one line per bin: `3–4: 12 episodes, labels
@@ -356,9 +384,13 @@ fn csv_field(s: &str) -> String {
 
 /// Writes one record per labelled episode in effect (skips and undone answers are not
 /// labels); returns how many.
+/// Writes `files`' labels as a feedback dataset. Without `truth` the ground truth, whether
+/// an episode was gold and each person's gold accuracy are left out (empty in CSV, `null`
+/// or `false` in JSON lines): an export for someone who may not see them.
 pub fn export(
     files: &SessionFiles,
     format: ExportFormat,
+    truth: bool,
     out: &mut dyn Write,
 ) -> std::io::Result<usize> {
     if format == ExportFormat::Csv {
@@ -398,11 +430,11 @@ pub fn export(
             revealed_goal: r.revealed_goal,
             shown_at: iso8601(r.shown_ms),
             answered_at: iso8601(e.time_ms),
-            ground_truth_success: r.truth.as_ref().map(|t| t.success),
-            gold: r.gold,
+            ground_truth_success: r.truth.as_ref().map(|t| t.success).filter(|_| truth),
+            gold: r.gold && truth,
             withheld: r.withheld,
             weight: r.update.weight.unwrap_or(1.0),
-            annotator_gold_accuracy: gold_of(e.annotator.as_deref()),
+            annotator_gold_accuracy: gold_of(e.annotator.as_deref()).filter(|_| truth),
             votes: &r.votes,
         };
         match format {

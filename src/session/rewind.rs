@@ -318,6 +318,36 @@ impl Session {
             .filter(|e| e.action == Action::Revert)
     }
 
+    /// Whose answer `command` would take back or change, where that is someone's: an undo's
+    /// (the last answer a person gave, or the revert it takes back), a relabel's target's.
+    /// `None` for every other command, and for an undo of the issuer's own vote (it finds
+    /// theirs by name). What a front end checks when a person may change only their own.
+    pub fn changes_whose(&self, command: &Command) -> Option<String> {
+        let owner = |e: &Event| e.annotator.clone().unwrap_or_else(|| UNNAMED.to_string());
+        match command {
+            Command::Undo { .. } => {
+                if !self.pending_vote_events().is_empty() {
+                    return None;
+                }
+                if let Some(r) = self.undoable_revert() {
+                    return Some(owner(r));
+                }
+                self.stack
+                    .iter()
+                    .map(|s| s.of(&self.events))
+                    .rfind(|e| !e.is_auto())
+                    .map(owner)
+            }
+            Command::Relabel { target, .. } => self
+                .stack
+                .iter()
+                .map(|s| s.of(&self.events))
+                .find(|e| e.seq == *target && !e.is_auto())
+                .map(owner),
+            _ => None,
+        }
+    }
+
     /// An undo or a relabel names the state it was issued against by the next `seq`.
     pub(super) fn check_seq(&self, what: &'static str, seq: u64) -> Result<(), SessionError> {
         match seq == self.next_seq() {

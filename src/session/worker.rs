@@ -32,6 +32,9 @@ pub struct Request {
     pub command: Command,
     /// Chosen by the client (one per browser tab); identifies retries of the same request.
     pub client: Option<String>,
+    /// The issuer may take back or change only this person's answers (an annotator's own;
+    /// see [`Session::changes_whose`]); `None`: anyone's.
+    pub only: Option<String>,
 }
 
 impl From<Command> for Request {
@@ -39,6 +42,7 @@ impl From<Command> for Request {
         Request {
             command,
             client: None,
+            only: None,
         }
     }
 }
@@ -73,6 +77,10 @@ pub enum Refusal {
     /// A command that does not apply (a revert past the end, nothing to retract).
     #[error("{0}")]
     Bad(String),
+    /// The command would change another person's answer, and its issuer may change only
+    /// their own.
+    #[error("{0}")]
+    NotYours(String),
     #[error("{0}")]
     Failed(String),
     /// The disk is full: nothing was written, the answer can be sent again later.
@@ -416,6 +424,18 @@ impl Worker {
 }
 
 fn apply(session: &mut Session, request: Request) -> Outcome {
+    if let Some(me) = &request.only
+        && let Some(owner) = session.changes_whose(&request.command)
+        && &owner != me
+    {
+        let what = match request.command {
+            Command::Undo { .. } => "undo",
+            _ => "change",
+        };
+        return Err(Refusal::NotYours(format!(
+            "that answer is {owner}'s: {me} may {what} only their own (a reviewer may change anyone's)"
+        )));
+    }
     match session.apply_from(request.command.clone(), request.client.clone()) {
         Ok(event) => {
             let event = event.clone();

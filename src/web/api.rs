@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Extension, Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -13,17 +13,20 @@ use serde_json::json;
 
 use super::form::{CreateRequest, create};
 use super::listing::{files, listing};
-use super::{ApiError, Shared, blocking, live};
+use super::{ApiError, Caller, Shared, blocking, live};
 use crate::oracle::Feedback;
+use crate::people::Role;
 use crate::session::{Applied, Request, View, Worker};
 use crate::session::{Command, EpisodeRef, ExportFormat, export};
 
 pub async fn api_sessions_list(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let root = state.hub.root().to_path_buf();
+    let hide = caller.hides_truth(false);
     let rows = blocking(move || {
-        listing(&root).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
+        listing(&root, hide).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))
     })
     .await?;
     let sessions: Vec<serde_json::Value> = rows
@@ -43,15 +46,22 @@ pub(super) fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, Ap
 
 pub async fn api_sessions_create(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     body: Result<Json<CreateRequest>, JsonRejection>,
 ) -> Result<Response, ApiError> {
     let req = json_body(body)?;
-    let name = create(&state, req).await?;
+    let name = create(&state, &caller, req).await?;
     let live = live(&state, &name).await?;
-    Ok((StatusCode::CREATED, Json(state_json(&live.snapshot().view))).into_response())
+    Ok((
+        StatusCode::CREATED,
+        Json(state_json(&live.snapshot().view, &caller)),
+    )
+        .into_response())
 }
 
-fn state_json(view: &View) -> serde_json::Value {
+/// A session's state as `caller` may read it: the truth figures only where they may.
+fn state_json(view: &View, caller: &Caller) -> serde_json::Value {
+    let hidden = caller.hides_truth(view.truth_hidden);
     let pending = view.pending.as_ref().map(|p| {
         json!({
             "episode_id": p.episode.id,
@@ -74,18 +84,19 @@ fn state_json(view: &View) -> serde_json::Value {
         "pending": pending,
         "predictor_busy": view.predictor_busy,
         "feedback_sr": view.feedback_sr,
-        "sr": view.ground_truth_sr,
-        "base_sr": view.base_sr,
-        "truth_hidden": view.truth_hidden,
+        "sr": view.ground_truth_sr.filter(|_| !hidden),
+        "base_sr": view.base_sr.filter(|_| !hidden),
+        "truth_hidden": hidden,
     })
 }
 
 pub async fn api_session_show(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let live = live(&state, &name).await?;
-    Ok(Json(state_json(&live.snapshot().view)))
+    Ok(Json(state_json(&live.snapshot().view, &caller)))
 }
 
 #[derive(Debug, Deserialize)]
@@ -145,9 +156,16 @@ pub(super) async fn apply(
     name: &str,
     command: Command,
     client: Option<String>,
+    only: Option<String>,
 ) -> Result<(Arc<Worker>, Applied), ApiError> {
     let live = live(state, name).await?;
-    let applied = live.submit(Request { command, client }).await?;
+    let applied = live
+        .submit(Request {
+            command,
+            client,
+            only,
+        })
+        .await?;
     // Problems that lost nothing (a checkpoint not written): the server's console is where
     // its operator looks.
     for w in &applied.warnings {
@@ -158,6 +176,7 @@ pub(super) async fn apply(
 
 async fn submit(
     state: &Shared,
+    caller: &Caller,
     name: &str,
     command: Command,
     client: Option<String>,
@@ -167,13 +186,13 @@ async fn submit(
         Applied {
             event, repeated, ..
         },
-    ) = apply(state, name, command, client).await?;
+    ) = apply(state, name, command, client, caller.own_only()).await?;
     let view = live.snapshot().view;
     Ok(Json(json!({
         "event": { "seq": event.seq, "action": event.action, "episode_id": event.episode_id,
                    "params_digest": event.params_digest },
         "repeated": repeated,
-        "state": state_json(&view),
+        "state": state_json(&view, caller),
     })))
 }
 
@@ -187,13 +206,9 @@ fn checked(b: &AnswerBody) -> Result<EpisodeRef, ApiError> {
     })
 }
 
-/// Who answered: the annotator the request names, else "web".
-fn annotator(a: Option<String>) -> Option<String> {
-    a.or(Some("web".into()))
-}
-
 pub async fn api_feedback_create(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
     body: Result<Json<AnswerBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
@@ -212,17 +227,20 @@ pub async fn api_feedback_create(
             ));
         }
     };
+    // Shown by this server's page, whatever the client says.
+    let revealed_goal = b.revealed_goal || state.was_revealed(&name, episode.seq);
     let command = Command::Feedback {
         episode,
         feedback,
-        annotator: annotator(b.annotator),
-        revealed_goal: b.revealed_goal,
+        annotator: caller.acting(b.annotator)?,
+        revealed_goal,
     };
-    submit(&state, &name, command, b.client).await
+    submit(&state, &caller, &name, command, b.client).await
 }
 
 pub async fn api_skip_create(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
     body: Result<Json<AnswerBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
@@ -230,13 +248,14 @@ pub async fn api_skip_create(
     let episode = checked(&b)?;
     let command = Command::Skip {
         episode,
-        annotator: annotator(b.annotator),
+        annotator: caller.acting(b.annotator)?,
     };
-    submit(&state, &name, command, b.client).await
+    submit(&state, &caller, &name, command, b.client).await
 }
 
 pub async fn api_undo_create(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
     body: Result<Json<UndoBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
@@ -245,13 +264,14 @@ pub async fn api_undo_create(
     check_text("annotator", &b.annotator)?;
     let command = Command::Undo {
         seq: b.seq,
-        annotator: annotator(b.annotator),
+        annotator: caller.acting(b.annotator)?,
     };
-    submit(&state, &name, command, b.client).await
+    submit(&state, &caller, &name, command, b.client).await
 }
 
 pub async fn api_relabel_create(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
     body: Result<Json<RelabelBody>, JsonRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
@@ -273,17 +293,31 @@ pub async fn api_relabel_create(
         seq: b.seq,
         target: b.target,
         feedback,
-        annotator: annotator(b.annotator),
+        annotator: caller.acting(b.annotator)?,
     };
-    submit(&state, &name, command, b.client).await
+    submit(&state, &caller, &name, command, b.client).await
+}
+
+/// A session's summary as `caller` may read it: an annotator's without the truth, with
+/// their own record only (lagged) and no agreement; a reviewer's without the truth where
+/// the session hides it (every summary does while a person labels, see
+/// [`crate::session::Summary::hide_truth`]).
+fn summary_for(f: &crate::session::SessionFiles, caller: &Caller) -> crate::session::Summary {
+    let mut s = f.summary();
+    if caller.role == Role::Annotator {
+        let answers: Vec<_> = f.answers().collect();
+        s.for_annotator(caller.name.as_deref(), &f.config, &answers);
+    }
+    s
 }
 
 pub async fn api_metrics_show(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let f = files(&state, &name).await?;
-    let mut s = serde_json::to_value(f.summary())
+    let mut s = serde_json::to_value(summary_for(&f, &caller))
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
     if let Some(o) = s.as_object_mut() {
         o.remove("curves");
@@ -293,10 +327,11 @@ pub async fn api_metrics_show(
 
 pub async fn api_curves_show(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let f = files(&state, &name).await?;
-    Ok(Json(json!(f.summary().curves)))
+    Ok(Json(json!(summary_for(&f, &caller).curves)))
 }
 
 #[derive(Deserialize)]
@@ -305,11 +340,15 @@ pub struct ExportQuery {
     format: Option<String>,
 }
 
+/// A reviewer's or an admin's: an export is every person's answers. The truth and gold
+/// travel with it for an admin, and for a reviewer once the session shows the truth.
 pub async fn api_export_show(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
     Query(q): Query<ExportQuery>,
 ) -> Result<Response, ApiError> {
+    caller.require(Role::Reviewer, "exporting a session's labels")?;
     let format: ExportFormat = q
         .format
         .as_deref()
@@ -317,8 +356,9 @@ pub async fn api_export_show(
         .parse()
         .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
     let f = files(&state, &name).await?;
+    let truth = caller.exports_truth(f.summary().truth_hidden);
     let mut out = Vec::new();
-    export(&f, format, &mut out)
+    export(&f, format, truth, &mut out)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
     let (kind, ext) = match format {
         ExportFormat::Csv => ("text/csv; charset=utf-8", "csv"),

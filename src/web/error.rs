@@ -93,6 +93,7 @@ impl From<Refusal> for ApiError {
                 ApiError::new(StatusCode::CONFLICT, &r)
             }
             Refusal::Bad(_) => ApiError::new(StatusCode::BAD_REQUEST, &r),
+            Refusal::NotYours(_) => ApiError::new(StatusCode::FORBIDDEN, &r),
             Refusal::NoSpace(_) => ApiError::new(StatusCode::INSUFFICIENT_STORAGE, &r),
             // The session was reopened from its log: the page shows what happened and
             // reloads the session as it now is.

@@ -3,15 +3,16 @@
 
 use std::sync::Arc;
 
-use axum::extract::{Form, State};
+use axum::extract::{Extension, Form, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Redirect, Response};
 use serde::Deserialize;
 
 use super::listing::rows;
 use super::pages::{IndexPage, render};
-use super::{ApiError, Shared, blocking};
+use super::{ApiError, Caller, Shared, blocking};
 use crate::learn::LearnerSettings;
+use crate::people::Role;
 use crate::session::{NewSessionSettings, SESSION_SETTINGS, SessionSettings};
 
 /// A form field or a JSON value: the API may send `"lr": 0.001` where the form sends text.
@@ -90,16 +91,26 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
     })
 }
 
-pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String, ApiError> {
-    state.take_creation().map_err(|wait| {
-        ApiError::new(
-            StatusCode::TOO_MANY_REQUESTS,
-            format!(
-                "too many sessions created in the last minute (at most {}); try again in {wait} s",
-                state.options.creates_per_minute
-            ),
-        )
-    })?;
+/// 429: more than `--creates-per-minute` sessions made (created or branched) in a minute.
+pub(super) fn too_many_creations(state: &Shared, wait: u64) -> ApiError {
+    ApiError::new(
+        StatusCode::TOO_MANY_REQUESTS,
+        format!(
+            "too many sessions created in the last minute (at most {}); try again in {wait} s",
+            state.options.creates_per_minute
+        ),
+    )
+}
+
+pub(super) async fn create(
+    state: &Shared,
+    caller: &Caller,
+    req: CreateRequest,
+) -> Result<String, ApiError> {
+    caller.require(Role::Admin, "creating a session")?;
+    state
+        .take_creation()
+        .map_err(|wait| too_many_creations(state, wait))?;
     let settings = settings(state, &req)?;
     settings
         .check()
@@ -151,13 +162,15 @@ pub(super) async fn create(state: &Shared, req: CreateRequest) -> Result<String,
 
 pub async fn sessions_create_form(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Form(req): Form<CreateRequest>,
 ) -> Result<Response, ApiError> {
-    match create(&state, req).await {
+    match create(&state, &caller, req).await {
         Ok(name) => Ok(Redirect::to(&format!("/s/{name}")).into_response()),
         Err(e) => {
             let s = Arc::clone(&state);
-            let rows = blocking(move || Ok(rows(&s))).await?;
+            let hide = caller.role == Role::Annotator;
+            let rows = blocking(move || Ok(rows(&s, hide))).await?;
             let message = e.body["error"].as_str().map(str::to_string);
             let page = render(&IndexPage::new(rows, state.default_world.clone(), message))?;
             Ok((e.status, page).into_response())

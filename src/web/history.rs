@@ -2,11 +2,11 @@
 //! (`POST /api/sessions/{name}/relabel`, [`crate::session::Command::Relabel`]).
 
 use askama::Template;
-use axum::extract::{Path, State};
+use axum::extract::{Extension, Path, State};
 use axum::response::{IntoResponse, Response};
 
 use super::pages::{cookie_annotator, render};
-use super::{ApiError, Shared, live};
+use super::{ApiError, Caller, Shared, live};
 
 /// One row of the history.
 struct Row {
@@ -17,8 +17,10 @@ struct Row {
     episode_id: String,
     answer: &'static str,
     annotator: String,
-    /// The answers it can be changed to (none for the predictor's).
+    /// The answers it can be changed to (none for the predictor's, nor for someone else's
+    /// when the reader may change only their own).
     options: Vec<&'static str>,
+    auto: bool,
     redone: bool,
 }
 
@@ -26,6 +28,8 @@ struct Row {
 #[template(path = "history.html")]
 struct HistoryPage {
     name: String,
+    /// The person a key signed in (see the session page).
+    signed_in: Option<String>,
     next_seq: u64,
     rows: Vec<Row>,
     last_event: String,
@@ -34,11 +38,14 @@ struct HistoryPage {
 pub async fn history_show(
     State(state): State<Shared>,
     Path(name): Path<String>,
+    Extension(caller): Extension<Caller>,
     headers: axum::http::HeaderMap,
 ) -> Result<Response, ApiError> {
     let live = live(&state, &name).await?;
     let view = live.snapshot().view;
-    let me = cookie_annotator(&headers);
+    let me = caller.name.clone().or_else(|| cookie_annotator(&headers));
+    // An annotator may change only their own answers; a reviewer anyone's.
+    let mine = |a: Option<&str>| caller.own_only().is_none_or(|me| a == Some(me.as_str()));
     let rows = view
         .history
         .iter()
@@ -54,19 +61,21 @@ pub async fn history_show(
                     (Some(a), Some(m)) if a == m => format!("{a} (you)"),
                     (a, _) => a.unwrap_or("someone").to_string(),
                 },
-                options: match e.auto {
+                options: match e.auto || !mine(e.annotator.as_deref()) {
                     true => Vec::new(),
                     false => ["success", "fail", "skip"]
                         .into_iter()
                         .filter(|o| *o != answer)
                         .collect(),
                 },
+                auto: e.auto,
                 redone: e.redone,
             }
         })
         .collect();
     Ok(render(&HistoryPage {
         name: view.session.clone(),
+        signed_in: caller.name.clone(),
         next_seq: view.next_seq,
         rows,
         last_event: view.last_event.clone().unwrap_or_default(),

@@ -30,6 +30,15 @@ pub enum HubError {
     TooManyOpen(usize),
 }
 
+/// An open-session place held ([`Hub::hold_place`]), given back when dropped.
+pub struct Place<'a>(&'a Hub);
+
+impl Drop for Place<'_> {
+    fn drop(&mut self) {
+        self.0.release();
+    }
+}
+
 /// One session as the server knows it: open on a worker or not, when it was last used,
 /// and where its snapshots are published (kept across closing and reopening, so a page's
 /// live-refresh stream does not keep the session open).
@@ -85,6 +94,13 @@ impl Hub {
 
     fn release(&self) {
         self.open.fetch_sub(1, Ordering::SeqCst);
+    }
+
+    /// One of the open-session places, held until the guard is dropped: for work that
+    /// costs what an open session does without being one (a branch re-executing a log).
+    pub fn hold_place(&self) -> Result<Place<'_>, HubError> {
+        self.reserve()?;
+        Ok(Place(self))
     }
 
     pub fn root(&self) -> &Path {

@@ -30,18 +30,21 @@ impl Row {
     }
 }
 
-/// Every session under the sessions directory (blocking: it reads each one's files).
+/// Every session under the sessions directory (blocking: it reads each one's files), the
+/// truth left out of every row when `hide_truth` (an annotator's listing).
 pub(super) fn listing(
     root: &std::path::Path,
+    hide_truth: bool,
 ) -> Result<Vec<Result<Row, String>>, crate::session::SessionError> {
     Ok(crate::session::list(root)?
         .into_iter()
         .map(|r| {
             r.map(|files| {
                 let s = files.summary();
+                let hidden = s.truth_hidden || hide_truth;
                 Row {
-                    sr: s.metrics.as_ref().map(|m| m.sr),
-                    truth_hidden: s.truth_hidden,
+                    sr: s.metrics.as_ref().map(|m| m.sr).filter(|_| !hidden),
+                    truth_hidden: hidden,
                     name: s.name,
                     world: s.world,
                     split: s.split,
@@ -57,8 +60,8 @@ pub(super) fn listing(
 }
 
 /// The index's rows; an unreadable sessions directory is shown, not hidden as "no sessions".
-pub(super) fn rows(state: &Shared) -> Vec<Result<Row, String>> {
-    listing(state.hub.root()).unwrap_or_else(|e| {
+pub(super) fn rows(state: &Shared, hide_truth: bool) -> Vec<Result<Row, String>> {
+    listing(state.hub.root(), hide_truth).unwrap_or_else(|e| {
         eprintln!("listing sessions: {e}");
         vec![Err("the sessions directory could not be read".to_string())]
     })

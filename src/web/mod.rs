@@ -2,16 +2,21 @@
 //! templates in `templates/`, CSS and JS from `static/` (embedded, so the server works from
 //! any directory and offline), and a JSON API beside the pages.
 //!
-//! Every request needs the server's token: `Authorization: Bearer TOKEN` (API clients), the
-//! `feedtta_token` cookie (browsers; HttpOnly, SameSite=Strict, set when a page is opened
-//! with `?token=`), or `?token=` itself. Comparison is constant-time. Responses carry a strict
-//! Content-Security-Policy (no inline script, nothing from another origin).
+//! Every request needs the server's token (an admin's) or a person's key (`feedtta user add`,
+//! [`crate::people`]): `Authorization: Bearer KEY` (API clients), a cookie (browsers;
+//! `feedtta_token` or `feedtta_key`, HttpOnly, SameSite=Strict, lasting
+//! [`SIGN_IN_SECONDS`], set when a page is opened with `?token=` or `?key=`, the sign-in
+//! link), or that query itself on a page. Comparison is constant-time. A browser without a
+//! working one gets a sign-in page. What each role may do is in [`caller`]; a handler asks
+//! the request's [`Caller`]. Responses carry a strict Content-Security-Policy (no inline
+//! script, nothing from another origin).
 //!
 //! Handlers never block the runtime: a session lives on its learner thread ([`hub`]) and a
 //! handler only sends it a command and awaits the answer; opening, creating and rendering
 //! run on blocking tasks.
 
 mod api;
+pub mod caller;
 mod error;
 mod form;
 mod history;
@@ -34,6 +39,7 @@ use axum::response::{IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
 
 use crate::session::Worker;
+pub use caller::Caller;
 pub use error::{ApiError, DISK_FULL, SERVER_FAULT};
 pub use hub::{Hub, HubError, ObserverFactory};
 
@@ -41,6 +47,9 @@ pub use hub::{Hub, HubError, ObserverFactory};
 pub const MAX_BODY: usize = 16 * 1024;
 
 const COOKIE: &str = "feedtta_token";
+
+/// The cookie a person's key is kept in after their sign-in link is opened.
+const KEY_COOKIE: &str = "feedtta_key";
 
 /// Resolves the policy a new session starts from: the world's base policy when the request
 /// names none. Given by the binary (which may train it once); blocking. The flag is set
@@ -118,6 +127,8 @@ impl Default for ServeOptions {
 pub struct AppState {
     pub hub: Hub,
     token: String,
+    /// The people's keys, beside the sessions.
+    keys: caller::Keys,
     pub resolver: Box<PolicyResolver>,
     /// Where requests may make the server read from.
     pub places: places::Places,
@@ -130,7 +141,13 @@ pub struct AppState {
     streams: std::sync::atomic::AtomicUsize,
     /// When the sessions of the last minute were created (for `creates_per_minute`).
     creations: std::sync::Mutex<std::collections::VecDeque<std::time::Instant>>,
+    /// Per session, the sequence numbers of the last episodes whose goal a page of this
+    /// server showed ([`AppState::revealed`]).
+    reveals: std::sync::Mutex<std::collections::HashMap<String, std::collections::VecDeque<u64>>>,
 }
+
+/// Episodes per session whose reveal is remembered: more than tabs a person keeps open.
+const REVEALS_KEPT: usize = 32;
 
 /// One live-refresh stream counted against [`ServeOptions::max_streams`] while it lives.
 pub(crate) struct StreamGuard(Shared);
@@ -191,6 +208,7 @@ impl AppState {
             options.data_dir.as_deref(),
         );
         Arc::new(AppState {
+            keys: caller::Keys::new(&root),
             hub: Hub::new(root, observer, options.max_open_sessions),
             token,
             resolver,
@@ -200,7 +218,26 @@ impl AppState {
             stopping: tokio::sync::watch::channel(false).0,
             streams: std::sync::atomic::AtomicUsize::new(0),
             creations: std::sync::Mutex::new(std::collections::VecDeque::new()),
+            reveals: std::sync::Mutex::new(std::collections::HashMap::new()),
         })
+    }
+
+    /// A page showed the goal of session `name`'s episode answered as event `seq`: the
+    /// answer records it whatever its client says (issue 36).
+    pub(crate) fn revealed(&self, name: &str, seq: u64) {
+        let mut r = self.reveals.lock().unwrap_or_else(|p| p.into_inner());
+        let seqs = r.entry(name.to_string()).or_default();
+        if !seqs.contains(&seq) {
+            if seqs.len() == REVEALS_KEPT {
+                seqs.pop_front();
+            }
+            seqs.push_back(seq);
+        }
+    }
+
+    pub(crate) fn was_revealed(&self, name: &str, seq: u64) -> bool {
+        let r = self.reveals.lock().unwrap_or_else(|p| p.into_inner());
+        r.get(name).is_some_and(|s| s.contains(&seq))
     }
 
     /// Counts one session creation against `creates_per_minute`, or says how many seconds
@@ -248,10 +285,11 @@ pub fn token_eq(a: &str, b: &str) -> bool {
     diff == 0
 }
 
-fn query_token(uri: &Uri) -> Option<String> {
+/// The value of `name=` in the query, if any.
+fn query_value(uri: &Uri, name: &str) -> Option<String> {
     uri.query()?
         .split('&')
-        .find_map(|kv| kv.strip_prefix("token="))
+        .find_map(|kv| kv.strip_prefix(name)?.strip_prefix('='))
         .map(|t| t.to_string())
 }
 
@@ -263,12 +301,17 @@ fn bearer_token(headers: &HeaderMap) -> Option<String> {
         .map(|v| v.trim().to_string())
 }
 
-fn cookie_tokens(headers: &HeaderMap) -> Vec<String> {
+/// The values of the cookie `name` (a browser may send one per path).
+fn cookie_values(headers: &HeaderMap, name: &str) -> Vec<String> {
     let mut out = Vec::new();
     for c in headers.get_all(header::COOKIE) {
         if let Ok(c) = c.to_str() {
             for part in c.split(';') {
-                if let Some(v) = part.trim().strip_prefix("feedtta_token=") {
+                if let Some(v) = part
+                    .trim()
+                    .strip_prefix(name)
+                    .and_then(|v| v.strip_prefix('='))
+                {
                     out.push(v.to_string());
                 }
             }
@@ -309,74 +352,142 @@ fn forbidden(why: &str) -> Response {
     (StatusCode::FORBIDDEN, format!("403: {why}\n")).into_response()
 }
 
-async fn auth(State(state): State<Shared>, request: Request, next: Next) -> Response {
+/// How long a sign-in lasts in a browser: the cookie's `Max-Age`. A working day, so a
+/// shared machine left signed in does not stay so, and a person signs in once a day from
+/// their link.
+pub const SIGN_IN_SECONDS: u64 = 12 * 3600;
+
+/// Whose credential this is: the server's token, or a person's key.
+fn caller_of(state: &AppState, credential: &str) -> Option<Caller> {
+    if token_eq(credential, &state.token) {
+        return Some(Caller::token());
+    }
+    state.keys.find(credential)
+}
+
+async fn auth(State(state): State<Shared>, mut request: Request, next: Next) -> Response {
     let peer = request
         .extensions()
         .get::<axum::extract::ConnectInfo<listen::Peer>>()
         .map(|c| c.0.clone());
-    let mut response = check_token(&state, request, next).await;
-    if response.status() == StatusCode::UNAUTHORIZED {
-        // A client without the token gets one answer per connection: it cannot hold a
-        // connection open by asking again.
-        response
-            .headers_mut()
-            .insert(header::CONNECTION, HeaderValue::from_static("close"));
-    } else if let Some(p) = peer {
+    let caller = match check_credentials(&state, &request) {
+        Ok(c) => c,
+        Err(response) => {
+            let mut response = *response;
+            if response.status() == StatusCode::UNAUTHORIZED {
+                // A client without a credential gets one answer per connection: it cannot
+                // hold a connection open by asking again.
+                response
+                    .headers_mut()
+                    .insert(header::CONNECTION, HeaderValue::from_static("close"));
+            }
+            return response;
+        }
+    };
+    // Proven from the first authorised request head on, not from its response: a request
+    // in flight (a relabel, a training create) is never evicted for strangers.
+    if let Some(p) = peer {
         p.prove();
     }
-    response
+    request.extensions_mut().insert(caller);
+    next.run(request).await
 }
 
-async fn check_token(state: &Shared, request: Request, next: Next) -> Response {
+/// The caller a request's credential names, or the response that refuses it (or, for a
+/// sign-in link, sets the cookie and sends the browser on).
+fn check_credentials(state: &Shared, request: &Request) -> Result<Caller, Box<Response>> {
     let reading = matches!(
         *request.method(),
         axum::http::Method::GET | axum::http::Method::HEAD
     );
     let headers = request.headers();
-    let bearer = bearer_token(headers).is_some_and(|t| token_eq(&t, &state.token));
-    if bearer {
-        return next.run(request).await;
+    if let Some(t) = bearer_token(headers) {
+        return caller_of(state, &t).ok_or_else(|| Box::new(unauthorised(request, true)));
     }
-    if cookie_tokens(headers)
+    let cookies: Vec<String> = [COOKIE, KEY_COOKIE]
         .iter()
-        .any(|t| token_eq(t, &state.token))
-    {
+        .flat_map(|name| cookie_values(headers, name))
+        .collect();
+    if let Some(caller) = cookies.iter().find_map(|c| caller_of(state, c)) {
         // A cookie goes with every request the browser makes, a forged one from another
         // site included: state changes need proof that the page is ours.
         if !reading && !same_origin(headers) {
-            return forbidden("cross-site request refused (Origin / Sec-Fetch-Site)");
+            return Err(Box::new(forbidden(
+                "cross-site request refused (Origin / Sec-Fetch-Site)",
+            )));
         }
-        return next.run(request).await;
+        return Ok(caller);
     }
-    // `?token=` only opens pages: on anything else it would let a link change state.
-    if reading
-        && let Some(t) = query_token(request.uri())
-        && token_eq(&t, &state.token)
-    {
-        // Keep the token out of the address bar and history: a cookie from now on.
-        let rest: Vec<&str> = request
-            .uri()
-            .query()
-            .unwrap_or("")
-            .split('&')
-            .filter(|kv| !kv.is_empty() && !kv.starts_with("token="))
-            .collect();
-        let path = local_path(request.uri().path());
-        let path = match rest.is_empty() {
-            true => path,
-            false => format!("{path}?{}", rest.join("&")),
-        };
-        let cookie = format!("{COOKIE}={t}; HttpOnly; SameSite=Strict; Path=/");
-        let mut response = Redirect::to(&path).into_response();
-        if let Ok(v) = HeaderValue::from_str(&cookie) {
-            response.headers_mut().insert(header::SET_COOKIE, v);
+    // `?token=` and `?key=` only open pages: on anything else a link could change state.
+    if reading {
+        for field in ["token", "key"] {
+            if let Some(t) = query_value(request.uri(), field)
+                && let Some(caller) = caller_of(state, &t)
+            {
+                // The token to its cookie, a person's key to theirs, whichever field
+                // carried it (the sign-in page has one field for both).
+                let cookie = match caller.name {
+                    None => COOKIE,
+                    Some(_) => KEY_COOKIE,
+                };
+                return Err(Box::new(signed_in(request, cookie, &t)));
+            }
         }
-        return response;
+    }
+    Err(Box::new(unauthorised(request, !cookies.is_empty())))
+}
+
+/// A sign-in link opened: the credential goes into a cookie with an expiry, and the browser
+/// is sent to the same address without it (out of the address bar and history).
+fn signed_in(request: &Request, cookie: &str, credential: &str) -> Response {
+    let rest: Vec<&str> = request
+        .uri()
+        .query()
+        .unwrap_or("")
+        .split('&')
+        .filter(|kv| !kv.is_empty() && !kv.starts_with("token=") && !kv.starts_with("key="))
+        .collect();
+    let path = local_path(request.uri().path());
+    let path = match rest.is_empty() {
+        true => path,
+        false => format!("{path}?{}", rest.join("&")),
+    };
+    let cookie = format!(
+        "{cookie}={credential}; HttpOnly; SameSite=Strict; Path=/; Max-Age={SIGN_IN_SECONDS}"
+    );
+    let mut response = Redirect::to(&path).into_response();
+    if let Ok(v) = HeaderValue::from_str(&cookie) {
+        response.headers_mut().insert(header::SET_COOKIE, v);
+    }
+    response
+}
+
+/// 401: a browser asking for a page gets the sign-in page (its sign-in lapsed, or it never
+/// had one); anything else a line of text.
+fn unauthorised(request: &Request, had_credential: bool) -> Response {
+    let wants_page = request
+        .headers()
+        .get(header::ACCEPT)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|a| a.contains("text/html"));
+    if wants_page && matches!(*request.method(), axum::http::Method::GET) {
+        let page = pages::SignInPage {
+            lapsed: had_credential,
+            action: local_path(request.uri().path()),
+        };
+        if let Ok(html) = askama::Template::render(&page) {
+            return (
+                StatusCode::UNAUTHORIZED,
+                [(header::WWW_AUTHENTICATE, "Bearer")],
+                axum::response::Html(html),
+            )
+                .into_response();
+        }
     }
     (
         StatusCode::UNAUTHORIZED,
         [(header::WWW_AUTHENTICATE, "Bearer")],
-        "401: missing or wrong token (open the URL the server printed, or send Authorization: Bearer TOKEN)\n",
+        "401: missing, wrong or revoked key or token (open your sign-in link, or send Authorization: Bearer KEY)\n",
     )
         .into_response()
 }
@@ -513,6 +624,15 @@ pub fn router(state: Shared) -> Router {
             "/api/sessions/{name}/resume",
             post(rewind::api_resume_create),
         )
+        .route(
+            "/api/sessions/{name}/retract",
+            post(rewind::api_retract_create),
+        )
+        .route(
+            "/api/sessions/{name}/reapply",
+            post(rewind::api_reapply_create),
+        )
+        .route("/s/{name}/retract", post(rewind::retract_form))
         .route("/s/{name}/resume", post(rewind::resume_form))
         .route("/api/sessions/{name}/metrics", get(api::api_metrics_show))
         .route("/api/sessions/{name}/curves", get(api::api_curves_show))
@@ -545,9 +665,11 @@ mod tests {
             HeaderValue::from_static("a=b; feedtta_token=t2"),
         );
         assert_eq!(bearer_token(&h).as_deref(), Some("t1"));
-        assert_eq!(cookie_tokens(&h), ["t2"]);
-        let uri: Uri = "/s/x?step=2&token=t3".parse().unwrap();
-        assert_eq!(query_token(&uri).as_deref(), Some("t3"));
+        assert_eq!(cookie_values(&h, COOKIE), ["t2"]);
+        assert!(cookie_values(&h, KEY_COOKIE).is_empty());
+        let uri: Uri = "/s/x?step=2&token=t3&key=k4&keys=no".parse().unwrap();
+        assert_eq!(query_value(&uri, "token").as_deref(), Some("t3"));
+        assert_eq!(query_value(&uri, "key").as_deref(), Some("k4"));
     }
 
     /// Issue 14, item 7.

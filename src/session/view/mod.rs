@@ -219,13 +219,26 @@ pub const GOLD_LAG: usize = 10;
 /// Each person as [`View::own_line`] tells them: gold answers and weight as of
 /// [`GOLD_LAG`] answers ago, the rest (labels, quarantine) as now.
 fn own_records(session: &Session, now: Vec<super::TeamMember>) -> Vec<super::TeamMember> {
-    if !session.config().learner.team.active() {
+    let answers: Vec<&super::Event> = match session.config().learner.team.active() {
+        true => session.answers().collect(),
         // No gold episodes: nothing to lag, and no second pass over the answers.
+        false => return now,
+    };
+    lagged(session.config(), &answers, now)
+}
+
+/// `now` (each person's record over `answers`, the answers in effect) with the gold answers
+/// and weight as of [`GOLD_LAG`] answers ago: what a person may be told of themselves.
+pub(crate) fn lagged(
+    config: &super::SessionConfig,
+    answers: &[&super::Event],
+    now: Vec<super::TeamMember>,
+) -> Vec<super::TeamMember> {
+    if !config.learner.team.active() {
         return now;
     }
-    let answers: Vec<&super::Event> = session.answers().collect();
     let before = &answers[..answers.len().saturating_sub(GOLD_LAG)];
-    let then = super::team_of(session.config(), before);
+    let then = super::team_of(config, before);
     now.into_iter()
         .map(|mut m| {
             let old = then.iter().find(|t| t.name == m.name);

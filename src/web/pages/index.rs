@@ -3,12 +3,12 @@
 use std::sync::Arc;
 
 use askama::Template;
-use axum::extract::State;
+use axum::extract::{Extension, State};
 use axum::response::Html;
 
 use super::render;
 use crate::web::listing::{Row, rows};
-use crate::web::{ApiError, Shared, blocking};
+use crate::web::{ApiError, Caller, Shared, blocking};
 
 #[derive(Template)]
 #[template(path = "index.html")]
@@ -18,6 +18,8 @@ pub(in crate::web) struct IndexPage {
     pub(in crate::web) default_world: String,
     pub(in crate::web) message: Option<String>,
     pub(in crate::web) form: CreateForm,
+    /// The reader may create sessions (an admin): else the form is not shown.
+    pub(in crate::web) can_create: bool,
 }
 
 /// The creation form's fields, made from the engine's own tables: the session's settings
@@ -94,12 +96,19 @@ impl IndexPage {
             default_world,
             message,
             form: CreateForm::default(),
+            can_create: true,
         }
     }
 }
 
-pub async fn sessions_index(State(state): State<Shared>) -> Result<Html<String>, ApiError> {
+pub async fn sessions_index(
+    State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
+) -> Result<Html<String>, ApiError> {
     let s = Arc::clone(&state);
-    let rows = blocking(move || Ok(rows(&s))).await?;
-    render(&IndexPage::new(rows, state.default_world.clone(), None))
+    let hide = caller.hides_truth(false);
+    let rows = blocking(move || Ok(rows(&s, hide))).await?;
+    let mut page = IndexPage::new(rows, state.default_world.clone(), None);
+    page.can_create = caller.role >= crate::people::Role::Admin;
+    render(&page)
 }

@@ -11,12 +11,14 @@ use crate::session::SessionCurves;
 
 mod index;
 mod session;
+mod signin;
 mod stream;
 mod summary;
 
 pub(super) use index::IndexPage;
 pub use index::sessions_index;
 pub use session::{panorama_show, session_show};
+pub(super) use signin::SignInPage;
 pub use stream::events_stream;
 pub use summary::summary_show;
 
@@ -49,7 +51,7 @@ fn charts(c: &SessionCurves, truth_hidden: bool) -> (String, String) {
     }
     // The plasticity signals (with gold episodes): gold SR over the alarm's window beside
     // the base policy's on the same episodes, and how often the predictor disagreed.
-    if c.gold_sr.iter().any(Option::is_some) {
+    if !truth_hidden && c.gold_sr.iter().any(Option::is_some) {
         raw.push(("s-gold", "gold", c.gold_sr.clone()));
         raw.push(("s-goldbase", "gold base", c.gold_base_sr.clone()));
     }
@@ -121,6 +123,7 @@ mod tests {
             default_world: evil.into(),
             message: Some(evil.into()),
             form: CreateForm::default(),
+            can_create: true,
         };
         let html = page.render().unwrap();
         // Issue 25: the form lists every method of the engine's one list, atena included,

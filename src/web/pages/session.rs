@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use askama::Template;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Extension, Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -14,7 +14,7 @@ use crate::render::describe::{InView, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
 use crate::session::Ending;
 use crate::sim::observe;
-use crate::web::{ApiError, Shared, blocking, live, svg};
+use crate::web::{ApiError, Caller, Shared, blocking, live, svg};
 use crate::web::{pct, truth_text};
 
 /// One step of the pending episode as the page lists it.
@@ -35,6 +35,8 @@ struct WordPiece {
 #[template(path = "session.html")]
 struct SessionPage {
     name: String,
+    /// The person a key signed in: the page's name box shows them and cannot be changed.
+    signed_in: Option<String>,
     world: String,
     split: String,
     learner: String,
@@ -89,9 +91,10 @@ pub async fn session_show(
     State(state): State<Shared>,
     Path(name): Path<String>,
     Query(q): Query<PageQuery>,
+    Extension(caller): Extension<Caller>,
     headers: axum::http::HeaderMap,
 ) -> Result<Response, ApiError> {
-    let me = cookie_annotator(&headers);
+    let me = caller.name.clone().or_else(|| cookie_annotator(&headers));
     let live = match live(&state, &name).await {
         Ok(l) => l,
         // A person opened this page: a line of text, not the API's JSON.
@@ -105,10 +108,12 @@ pub async fn session_show(
     let reveal = q.reveal == Some(1);
     let revealed = matches!(q.reveal, Some(1 | 2));
     let world = Arc::clone(live.world());
-    let (sr_chart, l1_chart) = charts(&view.curves, view.truth_hidden);
+    let hidden = caller.hides_truth(view.truth_hidden);
+    let (sr_chart, l1_chart) = charts(&view.curves, hidden);
     let (answered, episodes) = view.progress;
     let mut page = SessionPage {
         name: view.session.clone(),
+        signed_in: caller.name.clone(),
         world: view.world_name.clone(),
         split: view.split.to_string(),
         learner: view.learner.clone(),
@@ -129,8 +134,8 @@ pub async fn session_show(
         sr_chart,
         l1_chart,
         feedback_sr: pct(view.feedback_sr),
-        sr: truth_text(view.truth_hidden, view.ground_truth_sr),
-        base_sr: truth_text(view.truth_hidden, view.base_sr),
+        sr: truth_text(hidden, view.ground_truth_sr),
+        base_sr: truth_text(hidden, view.base_sr),
         last_update: view
             .last_update_us
             .map_or("–".into(), |u| format!("{:.2} ms", u / 1e3)),
@@ -163,9 +168,14 @@ pub async fn session_show(
             .filter(|h| h.alarm_at.is_some() || h.frozen)
             .map(|h| h.line())
             .unwrap_or_default(),
-        frozen: view.health.as_ref().is_some_and(|h| h.frozen),
+        // Resuming is a reviewer's: an annotator sees the alarm, not the button.
+        frozen: view.health.as_ref().is_some_and(|h| h.frozen)
+            && caller.role >= crate::people::Role::Reviewer,
     };
     if let Some(p) = &view.pending {
+        if revealed {
+            state.revealed(&view.session, p.episode.seq);
+        }
         let scene = &world.scenes[p.scene];
         page.episode_id = p.episode.id.clone();
         page.scan = p.scan.clone();

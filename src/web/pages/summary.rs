@@ -1,13 +1,14 @@
 //! The summary page: progress, metrics, the people, the curves, and the rewinds.
 
 use askama::Template;
-use axum::extract::{Path, State};
+use axum::extract::{Extension, Path, State};
 use axum::response::{IntoResponse, Response};
 
 use super::{TRUTH_LATER, charts, render};
+use crate::people::Role;
 use crate::web::listing::files;
 use crate::web::pct;
-use crate::web::{ApiError, Shared};
+use crate::web::{ApiError, Caller, Shared};
 
 #[derive(Template)]
 #[template(path = "summary.html")]
@@ -21,16 +22,28 @@ struct SummaryPage {
     house_chart: String,
     /// Each person as the learner weighs them.
     annotators: Vec<String>,
+    /// The people a reviewer may retract, and whether their answers are withheld now
+    /// (retracted or quarantined: the button applies them again).
+    people: Vec<(String, bool)>,
     /// Events logged, and the seq the next gets (what the revert form names).
     events: usize,
     next_seq: usize,
+    /// What the reader may do here: rewind (an admin), retract and export (a reviewer).
+    admin: bool,
+    reviewer: bool,
 }
 
 pub async fn summary_show(
     State(state): State<Shared>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
 ) -> Result<Response, ApiError> {
-    let s = files(&state, &name).await?.summary();
+    let f = files(&state, &name).await?;
+    let mut s = f.summary();
+    if caller.role == Role::Annotator {
+        let answers: Vec<_> = f.answers().collect();
+        s.for_annotator(caller.name.as_deref(), &f.config, &answers);
+    }
     let metric = |m: &Option<crate::metrics::Metrics>| {
         m.as_ref().map_or("–".to_string(), |m| {
             format!(
@@ -122,8 +135,15 @@ pub async fn summary_show(
         houses: s.house_lines(),
         house_chart,
         annotators: s.annotators.iter().map(|m| m.line()).collect(),
+        people: s
+            .annotators
+            .iter()
+            .map(|m| (m.name.clone(), m.withheld > 0 || m.quarantined_at.is_some()))
+            .collect(),
         events: s.events,
         next_seq: s.events + 1,
+        admin: caller.role >= Role::Admin,
+        reviewer: caller.role >= Role::Reviewer,
     })?
     .into_response())
 }

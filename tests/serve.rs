@@ -728,3 +728,166 @@ fn aliases_of_a_world_find_its_cached_base_policy() {
     );
     assert!(stop(server.child).success());
 }
+
+/// A session `name` in `root` with `answers` answers (the ground truth's), for work that
+/// re-executes a long log (a branch, a relabel of the first answer).
+fn long_session(root: &Path, name: &str, answers: usize) {
+    let script = root.join(format!("{name}.script"));
+    std::fs::create_dir_all(root).unwrap();
+    std::fs::write(&script, "gt\n".repeat(answers)).unwrap();
+    let out = feedtta()
+        .args(["session", "new", name, "--world", "synth:7", "--seed", "2"])
+        .args(["--episodes", &answers.to_string()])
+        .arg("--policy")
+        .arg(shipped_policy())
+        .arg("--sessions")
+        .arg(root)
+        .arg("--script")
+        .arg(&script)
+        .output()
+        .unwrap();
+    succeeded(&out);
+}
+
+/// Issue 36, item 5: branches count against `--creates-per-minute` as creations do.
+#[test]
+fn branches_respect_the_creation_cap() {
+    let root = scratch("serve", "branchcap");
+    new_session(&root, "src");
+    let server = start(&root, &["--creates-per-minute", "3"]);
+    let url = format!("{}/api/sessions/src/branch", server.base);
+    let codes: Vec<u16> = (0..40)
+        .map(|i| {
+            call(
+                "POST",
+                &url,
+                Some(json!({"at": 0, "name": format!("b{i}")})),
+            )
+            .0
+        })
+        .collect();
+    assert_eq!(codes.iter().filter(|&&c| c == 201).count(), 3, "{codes:?}");
+    assert_eq!(codes.iter().filter(|&&c| c == 429).count(), 37, "{codes:?}");
+    let made = std::fs::read_dir(&root)
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.path().join("session.json").exists())
+        .count();
+    assert_eq!(made, 4, "the source and three branches");
+    assert!(stop(server.child).success());
+}
+
+/// Issue 36, item 4: kill -9 during a dozen concurrent branches leaves no name half-taken:
+/// after a restart every name is a whole session or free, and a create under any works.
+#[test]
+fn a_kill_during_concurrent_branches_leaves_no_half_taken_name() {
+    let root = scratch("serve", "branchkill");
+    long_session(&root, "src", 300);
+    copy_policy(&root);
+    let mut server = start(&root, &[]);
+    let addr = server.base.trim_start_matches("http://").to_string();
+    let mut conns = Vec::new();
+    for i in 0..12 {
+        let mut c = TcpStream::connect(&addr).unwrap();
+        let body = json!({"at": 300, "name": format!("k{i}")}).to_string();
+        write!(
+            c,
+            "POST /api/sessions/src/branch HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        )
+        .unwrap();
+        conns.push(c);
+    }
+    std::thread::sleep(Duration::from_millis(400));
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+    drop(conns);
+    let server = start(&root, &[]);
+    for entry in std::fs::read_dir(&root).unwrap().filter_map(Result::ok) {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        assert!(
+            !name.starts_with(".making-"),
+            "{name}: left after the restart"
+        );
+        if entry.path().is_dir() && !name.starts_with('.') {
+            assert!(
+                entry.path().join("session.json").exists(),
+                "{name}: half-made"
+            );
+        }
+    }
+    let mut opened = false;
+    for i in 0..12 {
+        let name = format!("k{i}");
+        let whole = root.join(&name).join("session.json").exists();
+        match whole {
+            // One whole branch opened (each re-executes 300 events): it replays.
+            true if !opened => {
+                opened = true;
+                let (s, v) = call("GET", &format!("{}/api/sessions/{name}", server.base), None);
+                assert_eq!(s, 200, "{name}: {v}");
+            }
+            true => {}
+            false => {
+                let (s, v) = call("GET", &format!("{}/api/sessions/{name}", server.base), None);
+                assert_eq!(s, 404, "{name}: {v}");
+                let (s, v) = call(
+                    "POST",
+                    &format!("{}/api/sessions", server.base),
+                    Some(json!({"name": name, "world": "synth:7", "episodes": 3,
+                                "policy": "base.safetensors"})),
+                );
+                assert_eq!(s, 201, "{name}: {v}");
+            }
+        }
+    }
+    assert!(stop(server.child).success());
+}
+
+/// Issue 36, item 7: 200 connections that never show a credential, beside an authorised
+/// relabel, branch and create in flight: every one of the three is answered (a connection
+/// is proven from its first authorised request head, not its response).
+#[test]
+fn strangers_do_not_abort_authorised_requests_in_flight() {
+    raise_fd_limit(4096);
+    let root = scratch("serve", "inflight");
+    long_session(&root, "src", 300);
+    copy_policy(&root);
+    let server = start(&root, &["--max-unproven", "128"]);
+    let addr = server.base.trim_start_matches("http://").to_string();
+    let (_, st) = call("GET", &format!("{}/api/sessions/src", server.base), None);
+    let next = st["next_seq"].as_u64().unwrap();
+    let requests = [
+        (
+            "/api/sessions/src/relabel",
+            json!({"seq": next, "target": 1, "feedback": "skip"}),
+        ),
+        ("/api/sessions/src/branch", json!({"at": 300, "name": "br"})),
+        (
+            "/api/sessions",
+            json!({"name": "made", "world": "synth:7", "episodes": 3, "policy": "base.safetensors"}),
+        ),
+    ];
+    let answered = std::thread::scope(|s| {
+        let handles: Vec<_> = requests
+            .iter()
+            .map(|(path, body)| {
+                let url = format!("{}{path}", server.base);
+                s.spawn(move || call("POST", &url, Some(body.clone())).0)
+            })
+            .collect();
+        std::thread::sleep(Duration::from_millis(50));
+        let strangers: Vec<TcpStream> = (0..200)
+            .map(|_| TcpStream::connect(&addr).unwrap())
+            .collect();
+        let codes: Vec<u16> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+        drop(strangers);
+        codes
+    });
+    assert_eq!(
+        answered,
+        [200, 201, 201],
+        "every authorised request answered"
+    );
+    assert!(stop(server.child).success());
+}

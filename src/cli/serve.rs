@@ -140,6 +140,11 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
     };
     let root = a.dir.root();
     std::fs::create_dir_all(&root).with_context(|| format!("creating {}", root.display()))?;
+    // What creations and branches cut short (kill -9, a full disk) left: no name stays
+    // half-taken.
+    for line in feedtta::session::set_aside_half_made(&root)? {
+        println!("{line}");
+    }
     // One training at a time (it takes both cores), shared by every request waiting for
     // that world, and at most --max-trainings-queued worlds waiting.
     let trainings = std::sync::Arc::new(Trainings::bounded(1, a.max_trainings_queued));

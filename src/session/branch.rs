@@ -22,32 +22,29 @@ impl Session {
     pub fn branch(src: &Path, at: usize, dir: &Path) -> Result<Session, SessionError> {
         let files = SessionFiles::read(src)?;
         if at > files.events.len() {
+            // The session's name, not where it lives: a server's client is told this too.
             return Err(SessionError::BadSetting(format!(
-                "--at {at}: {} has {} events",
-                src.display(),
+                "--at {at}: session `{}` has {} events",
+                files.config.name,
                 files.events.len()
             )));
         }
         // The prefix must stand on its own (an undo names an answer before it).
         effective(&files.events[..at], &src.join(EVENTS_FILE))?;
         let name = super::config::name_of_dir(dir)?;
-        if dir.exists() {
+        if dir.join(super::CONFIG_FILE).exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
-        if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(store::io(parent))?;
-        }
-        std::fs::create_dir(dir).map_err(store::io(dir))?;
-        let written = write_branch(src, &files, at, dir, name);
-        if written.is_err() {
-            let _ = std::fs::remove_dir_all(dir);
-        }
-        written?;
+        // Built aside and renamed into place, as a creation is (see [`super::making`]).
+        let aside = super::making::Aside::new(dir)?;
+        write_branch(src, &files, at, &aside.dir, name)?;
+        aside.finish(dir)?;
         Session::open(dir)
     }
 }
 
-/// The branch's files: the source's copies, the log's first `at` lines, session.json last.
+/// The branch's files in `dir` (aside, locked): the source's copies, the log's first `at`
+/// lines, session.json last.
 fn write_branch(
     src: &Path,
     files: &SessionFiles,
@@ -55,7 +52,6 @@ fn write_branch(
     dir: &Path,
     name: String,
 ) -> Result<(), SessionError> {
-    let _lock = store::lock(dir)?;
     let policy = Path::new(store::POLICY_FILE);
     let mut copies = vec![policy.to_path_buf(), checkpoint::meta_path(policy)];
     if files.config.external.is_some() {

@@ -3,7 +3,6 @@
 //! last; and on any failure, nothing left behind.
 
 use std::path::Path;
-use std::sync::Arc;
 
 use super::{
     CONFIG_FILE, EVENTS_FILE, ExternalRecord, MAX_CHECKPOINT_EVERY, NewSession, PolicyRecord,
@@ -75,74 +74,21 @@ impl Session {
             None => world.tasks(new.split).len(),
         };
         let episodes = new.episodes.unwrap_or(available).min(available);
-        if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(store::io(parent))?;
-        }
-        // Whether this call made the directory: only then may a failure remove it.
-        let fresh = match std::fs::create_dir(dir) {
-            Ok(()) => true,
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => false,
-            Err(e) => return Err(store::io(dir)(e)),
-        };
-        // The lock first, then the check: of two creators of one name, exactly one gets on,
-        // and the other touches nothing (the directory may be the winner's by now).
-        // A second handle on the lock keeps it held through the clean-up below (the first
-        // goes into the store, and with it on an error).
-        let locked =
-            store::lock(dir).and_then(|lock| Ok((lock.try_clone().map_err(store::io(dir))?, lock)));
-        let (guard, lock) = match locked {
-            Ok(l) => l,
-            // Another creator holds it: the directory is theirs now, leave it alone.
-            Err(e @ SessionError::Locked { .. }) => return Err(e),
-            Err(e) => {
-                // The lock file could not be written (a full disk): a directory this call
-                // made goes again, rather than staying behind holding an empty `lock`.
-                if fresh {
-                    let _ = std::fs::remove_dir_all(dir);
-                }
-                return Err(e);
-            }
-        };
-        if dir.join(CONFIG_FILE).exists() {
-            return Err(SessionError::Exists(dir.to_path_buf()));
-        }
-        let written = Session::write_new(
-            dir, new, name, lock, world, learner, model, params, meta, external, episodes,
-        );
-        if written.is_err() {
-            // A failed create leaves nothing behind (a full disk, say): the directory if
-            // this call made it, else the files it wrote.
-            if fresh {
-                let _ = std::fs::remove_dir_all(dir);
-            } else {
-                for f in [
-                    store::POLICY_FILE.to_string(),
-                    checkpoint::meta_path(Path::new(store::POLICY_FILE))
-                        .display()
-                        .to_string(),
-                    TRAJECTORIES_FILE.to_string(),
-                    EVENTS_FILE.to_string(),
-                    CONFIG_FILE.to_string(),
-                ] {
-                    let _ = std::fs::remove_file(dir.join(f));
-                }
-            }
-        }
-        drop(guard);
-        let mut session = written?;
-        session.set_settle_limit(settle_limit);
-        session.advance();
+        // Built aside and renamed into place: a creation cut short leaves no half-made
+        // directory under the name (see [`super::making`]).
+        let aside = super::making::Aside::new(dir)?;
+        Session::write_new(
+            &aside.dir, new, name, learner, &model, &params, &meta, external, episodes,
+        )?;
+        aside.finish(dir)?;
+        let mut session = Session::open_bounded(dir, settle_limit)?;
         // The first episodes are always asked (the asker's warm-up), but the rule is the
-        // session's to apply, not this function's to assume.
-        if let Err(e) = session.settle() {
-            session
-                .warnings
-                .push(format!("the predictor's answer to the first episode: {e}"));
-        }
+        // session's to apply (opening settles what is owed), not this function's to assume.
+        session.warnings.extend(session.resume.warnings.drain(..));
         Ok(session)
     }
 
-    /// The files of a new session, written under its lock: the policy copy, the results
+    /// The files of a new session, in `dir` (aside, locked): the policy copy, the results
     /// file's copy, an empty log, and session.json last (it is what makes the directory a
     /// session).
     #[allow(clippy::too_many_arguments)]
@@ -150,17 +96,15 @@ impl Session {
         dir: &Path,
         new: &NewSession,
         name: String,
-        lock: std::fs::File,
-        world: Arc<World>,
         learner: LearnerConfig,
-        model: Model,
-        params: Vec<f32>,
-        meta: checkpoint::CheckpointMeta,
+        model: &Model,
+        params: &[f32],
+        meta: &checkpoint::CheckpointMeta,
         external: Option<(Vec<u8>, Vec<ResultEntry>)>,
         episodes: usize,
-    ) -> Result<Session, SessionError> {
+    ) -> Result<(), SessionError> {
         let copy = dir.join(store::POLICY_FILE);
-        checkpoint::save(&copy, &model, &params, &meta)?;
+        checkpoint::save(&copy, model, params, meta)?;
         let external_record = match &external {
             Some((bytes, entries)) => {
                 let file = dir.join(TRAJECTORIES_FILE);
@@ -201,22 +145,9 @@ impl Session {
             branched_from: None,
         };
         // The log exists before session.json names the directory a session.
-        let log = store::Log {
-            events: Vec::new(),
-            good_len: 0,
-            torn: None,
-        };
-        let store = store::Store::open(dir, lock, &log)?;
-        store::write_config(dir, &config)?;
-        let entries = external.map(|(_, e)| e);
-        Ok(Session::assemble(
-            dir,
-            config,
-            world,
-            model,
-            params,
-            entries,
-            Some(store),
-        ))
+        let log = dir.join(EVENTS_FILE);
+        let f = std::fs::File::create(&log).map_err(store::io(&log))?;
+        f.sync_all().map_err(store::io(&log))?;
+        store::write_config(dir, &config)
     }
 }

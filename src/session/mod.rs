@@ -41,6 +41,7 @@ mod create;
 mod error;
 mod event;
 mod files;
+mod making;
 mod open;
 mod replay;
 mod report;
@@ -70,6 +71,7 @@ pub use event::{
     UpdateRecord, Vote, iso8601, now_ms,
 };
 pub use files::{SessionFiles, list};
+pub use making::set_aside_half_made;
 pub use replay::{EventObserver, ReplayReport, replay};
 pub use report::{
     Agreement, AnnotatorStats, ExportFormat, HealthSummary, SessionCurves, Summary, WeightChange,

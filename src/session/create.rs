@@ -84,7 +84,7 @@ impl Session {
         let mut session = Session::open_bounded(dir, settle_limit)?;
         // The first episodes are always asked (the asker's warm-up), but the rule is the
         // session's to apply (opening settles what is owed), not this function's to assume.
-        session.warnings.extend(session.resume.warnings.drain(..));
+        session.warnings.append(&mut session.resume.warnings);
         Ok(session)
     }
 

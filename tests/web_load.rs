@@ -2,6 +2,8 @@
 //! at the same time; every answer goes through HTTP, the session's learner thread, the
 //! fsync'd log. Reports throughput and p50/p99 feedback latency; checks every log.
 //!
+//! The human-pace test signs every person in with a key of their own (issue 36).
+//!
 //! Bounded in count and time. Figures for the README come from the release build:
 //! `cargo test --release --no-default-features --test web_load -- --nocapture`
 //! (`FEEDTTA_LOAD_SESSIONS` and `FEEDTTA_LOAD_LABELS` change the size: 50 and 20 by default).
@@ -22,7 +24,18 @@ fn env_or(name: &str, default: usize) -> usize {
 }
 
 fn call(agent: &ureq::Agent, method: &str, url: &str, body: Option<Value>) -> (u16, Value) {
-    let auth = format!("Bearer {TOKEN}");
+    call_as(agent, TOKEN, method, url, body)
+}
+
+/// [`call`] with `key` (a person's, or the token).
+fn call_as(
+    agent: &ureq::Agent,
+    key: &str,
+    method: &str,
+    url: &str,
+    body: Option<Value>,
+) -> (u16, Value) {
+    let auth = format!("Bearer {key}");
     let result = match body {
         Some(b) => agent.post(url).header("Authorization", &auth).send_json(&b),
         None => agent.get(url).header("Authorization", &auth).call(),
@@ -313,6 +326,26 @@ fn annotators_at_human_pace_get_answers_fast() {
             });
         }
     });
+    // Each of the two people on a session signs in with a key of their own (issue 36): the
+    // server finds it among every person's on each request.
+    let key = |i: usize, k: usize| {
+        let mut b = [0u8; 32];
+        b[..8].copy_from_slice(&(i as u64).to_le_bytes());
+        b[8] = k as u8;
+        b[31] = 0xa5;
+        feedtta::people::key_from(&b)
+    };
+    for i in 0..sessions {
+        for k in 0..2 {
+            feedtta::people::Roster::add(
+                &root,
+                &format!("ann-{i}-{k}"),
+                feedtta::people::Role::Annotator,
+                &key(i, k),
+            )
+            .unwrap();
+        }
+    }
     // Strangers without the token hold connections open all along.
     let strangers = idle_strangers(&base, env_or("FEEDTTA_PACE_STRANGERS", 1000));
     println!(
@@ -325,7 +358,7 @@ fn annotators_at_human_pace_get_answers_fast() {
     let runs: Vec<(Vec<Duration>, u64)> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..sessions)
             .map(|i| {
-                let (base, ready, clock) = (base.clone(), &ready, &clock);
+                let (base, ready, clock, key) = (base.clone(), &ready, &clock, &key);
                 s.spawn(move || {
                     // One connection per annotator, kept alive, as a browser tab has.
                     let agent = new_agent();
@@ -352,12 +385,12 @@ fn annotators_at_human_pace_get_answers_fast() {
                         let p = &st["pending"];
                         let body = json!({"episode_id": p["episode_id"], "seq": p["seq"],
                                           "feedback": if lat.len() % 3 == 0 { "success" } else { "fail" },
-                                          "client": format!("pace-{i}"),
-                                          // Two people take turns on each session.
-                                          "annotator": format!("ann-{}", lat.len() % 2)});
+                                          "client": format!("pace-{i}")});
+                        // Two people take turns on each session, each with their key.
+                        let who = key(i, lat.len() % 2);
                         let t = Instant::now();
                         let (status, v) =
-                            call(&agent, "POST", &format!("{url}/feedback"), Some(body));
+                            call_as(&agent, &who, "POST", &format!("{url}/feedback"), Some(body));
                         lat.push(t.elapsed());
                         if std::env::var_os("FEEDTTA_PACE_TRACE").is_some() && t.elapsed() > Duration::from_millis(20) {
                             eprintln!(

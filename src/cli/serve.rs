@@ -57,9 +57,13 @@ pub struct ServeArgs {
     /// Opening or creating one more is answered 503 until one closes (see --idle-close).
     #[arg(long, default_value_t = 256)]
     pub max_open_sessions: usize,
-    /// Sessions created per minute; more are answered 429.
+    /// Sessions created (or branched) per minute; more are answered 429.
     #[arg(long, default_value_t = 60, value_name = "N")]
     pub creates_per_minute: usize,
+    /// Relabels, retracts and reapplies per session per minute (each re-makes every later
+    /// answer); more are answered 429.
+    #[arg(long, default_value_t = 30, value_name = "N")]
+    pub relabels_per_minute: usize,
     /// Worlds whose base policy may wait to be trained (one trains at a time); a request
     /// for one more is answered 503.
     #[arg(long, default_value_t = 4, value_name = "N")]
@@ -240,6 +244,7 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
             .unwrap_or_else(|| 128.min(budget.connections / 2)),
         max_open_sessions: budget.open_sessions,
         creates_per_minute: a.creates_per_minute.max(1),
+        relabels_per_minute: a.relabels_per_minute.max(1),
     };
     anyhow::ensure!(
         options.max_streams < options.limits.max_connections,

@@ -132,15 +132,60 @@ fn is_blank_letter(c: char) -> bool {
     )
 }
 
-/// What a name looks like, for comparing names: NFKC (fullwidth `ｐ` is `p`, a no-break
-/// space a space), lower-cased, trimmed, then the UTS 39 skeleton (Cyrillic `е` is `e`).
-/// Two names with one key read the same to a person.
+/// What a name looks like, for comparing names: compatibility-decomposed (fullwidth `ｐ` is
+/// `p`, a no-break space a space) with its combining marks dropped (`ŕ` is `r`, a struck
+/// `p̶` is `p`), small capitals as their letters (`ᴘʀᴇᴅɪᴄᴛᴏʀ`), lower-cased, trimmed, then
+/// the UTS 39 skeleton lower-cased (Cyrillic `е` is `e`, `0` is `o`). Two names with one
+/// key read the same to a person.
 pub fn name_key(name: &str) -> String {
     use unicode_normalization::UnicodeNormalization;
-    let folded: String = name.nfkc().collect::<String>().to_lowercase();
+    use unicode_normalization::char::is_combining_mark;
+    let folded: String = name
+        .nfkd()
+        .filter(|c| !is_combining_mark(*c))
+        .map(small_capital)
+        .collect::<String>()
+        .to_lowercase();
     let skeleton: String =
         unicode_security::confusable_detection::skeleton(folded.trim()).collect();
-    skeleton.trim().to_string()
+    skeleton.to_lowercase().trim().to_string()
+}
+
+/// The letter a small capital stands for (the skeleton leaves most of them as they are).
+fn small_capital(c: char) -> char {
+    match c {
+        '\u{1D00}' => 'a',
+        '\u{0299}' => 'b',
+        '\u{1D04}' => 'c',
+        '\u{1D05}' => 'd',
+        '\u{1D07}' => 'e',
+        '\u{A730}' => 'f',
+        '\u{0262}' => 'g',
+        '\u{029C}' => 'h',
+        '\u{026A}' => 'i',
+        '\u{1D0A}' => 'j',
+        '\u{1D0B}' => 'k',
+        '\u{029F}' => 'l',
+        '\u{1D0D}' => 'm',
+        '\u{0274}' => 'n',
+        '\u{1D0F}' => 'o',
+        '\u{1D18}' => 'p',
+        '\u{0280}' => 'r',
+        '\u{A731}' => 's',
+        '\u{1D1B}' => 't',
+        '\u{1D1C}' => 'u',
+        '\u{1D20}' => 'v',
+        '\u{1D21}' => 'w',
+        '\u{028F}' => 'y',
+        '\u{1D22}' => 'z',
+        c => c,
+    }
+}
+
+/// Whether `name` reads as [`crate::learn::team::MERGED`], the session's own name for the
+/// label several people's answers merge into (`Merged`, `mеrged`, `ｍｅｒｇｅｄ`).
+pub fn is_merged_name(name: &str) -> bool {
+    name_key(name) == name_key(crate::learn::team::MERGED)
 }
 
 /// Whether `name` reads as [`super::PREDICTOR`], the session's own name for the episodes it
@@ -255,10 +300,24 @@ mod tests {
             "pr\u{435}dictor",
             "\u{ff50}\u{ff52}\u{ff45}\u{ff44}\u{ff49}\u{ff43}\u{ff54}\u{ff4f}\u{ff52}",
             "PREDICTOR",
+            // Issue 36, item 8: small capitals, a digit, combining marks.
+            "\u{1D18}\u{0280}\u{1D07}\u{1D05}\u{026A}\u{1D04}\u{1D1B}\u{1D0F}\u{0280}",
+            "predict0r",
+            "predicto\u{155}",
+            "p\u{336}redictor",
         ] {
             let e = validate_label("annotator", name).unwrap_err().to_string();
             assert!(e.contains("reads as"), "{name:?}: {e}");
         }
+        for name in [
+            "merged",
+            "Merged",
+            "m\u{435}rged",
+            "\u{ff4d}\u{ff45}\u{ff52}\u{ff47}\u{ff45}\u{ff44}",
+        ] {
+            assert!(is_merged_name(name), "{name:?}");
+        }
+        assert!(!is_merged_name("merge") && !is_merged_name("emerged"));
         for name in [
             "\u{3164}",
             "\u{2800}\u{2800}",

@@ -288,7 +288,7 @@ impl Session {
         client: Option<String>,
     ) -> Result<&Event, SessionError> {
         if !matches!(command, Command::Auto { .. }) {
-            if command.annotator() == Some(MERGED) {
+            if command.annotator().is_some_and(config::is_merged_name) {
                 return Err(SessionError::BadSetting(format!(
                     "annotator `{MERGED}` is the session's own, for the label several people's \
                      answers merge into; choose another name"

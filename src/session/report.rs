@@ -366,12 +366,12 @@ const FORMULA_STARTS: [char; 10] = [
     '=', '+', '-', '@', '\t', '\r', '\u{FF1D}', '\u{FF0B}', '\u{FF0D}', '\u{FF20}',
 ];
 
-/// One CSV cell. A cell a spreadsheet would run as a formula (starting, after any spaces,
-/// with one of [`FORMULA_STARTS`]) gets a `'` in front, so an annotator named
+/// One CSV cell. A cell a spreadsheet would run as a formula (starting, after any
+/// whitespace, a no-break or an ideographic space included, with one of [`FORMULA_STARTS`]) gets a `'` in front, so an annotator named
 /// `=HYPERLINK(...)` stays text. A cell holding any separator a spreadsheet may split on
 /// (`,`, `;` in locales with a decimal comma, a tab) or a quote or line break is quoted.
 fn csv_field(s: &str) -> String {
-    let s = match s.trim_start_matches(' ').starts_with(FORMULA_STARTS) {
+    let s = match s.trim_start().starts_with(FORMULA_STARTS) {
         true => format!("'{s}"),
         false => s.to_string(),
     };
@@ -383,10 +383,9 @@ fn csv_field(s: &str) -> String {
 }
 
 /// Writes one record per labelled episode in effect (skips and undone answers are not
-/// labels); returns how many.
-/// Writes `files`' labels as a feedback dataset. Without `truth` the ground truth, whether
-/// an episode was gold and each person's gold accuracy are left out (empty in CSV, `null`
-/// or `false` in JSON lines): an export for someone who may not see them.
+/// labels); returns how many. Without `truth` the ground truth, whether an episode was gold
+/// and each person's gold accuracy are left out (empty in CSV, `null` or `false` in JSON
+/// lines): an export for someone who may not see them.
 pub fn export(
     files: &SessionFiles,
     format: ExportFormat,
@@ -511,5 +510,8 @@ mod tests {
         assert_eq!(csv_field("\u{FF0B}1"), "'\u{FF0B}1");
         assert_eq!(csv_field(" =1+1"), "' =1+1");
         assert_eq!(csv_field("a\tb"), "\"a\tb\"");
+        // Issue 36, item 8: a no-break or an ideographic space before it.
+        assert_eq!(csv_field("\u{a0}=1+1"), "'\u{a0}=1+1");
+        assert_eq!(csv_field("\u{3000}=1+1"), "'\u{3000}=1+1");
     }
 }

@@ -269,6 +269,19 @@ pub async fn api_undo_create(
     submit(&state, &caller, &name, command, b.client).await
 }
 
+/// 429 beyond `relabels_per_minute` changes that re-make `name`'s answers this minute.
+pub(super) fn remake_allowed(state: &Shared, name: &str) -> Result<(), ApiError> {
+    state.take_remake(name).map_err(|wait| {
+        ApiError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            format!(
+                "too many changes to earlier answers of `{name}` in the last minute (at most {}; each re-makes every later answer); try again in {wait} s",
+                state.options.relabels_per_minute
+            ),
+        )
+    })
+}
+
 pub async fn api_relabel_create(
     State(state): State<Shared>,
     Extension(caller): Extension<Caller>,
@@ -289,6 +302,7 @@ pub async fn api_relabel_create(
             ));
         }
     };
+    remake_allowed(&state, &name)?;
     let command = Command::Relabel {
         seq: b.seq,
         target: b.target,

@@ -103,6 +103,10 @@ pub struct ServeOptions {
     pub max_open_sessions: usize,
     /// Sessions created per minute; more are answered 429.
     pub creates_per_minute: usize,
+    /// Changes that re-make a session's later answers (relabel, retract, reapply) per
+    /// session per minute; more are answered 429. Each re-executes every answer after the
+    /// one it changes.
+    pub relabels_per_minute: usize,
 }
 
 impl Default for ServeOptions {
@@ -120,6 +124,7 @@ impl Default for ServeOptions {
             max_streams: 128,
             max_open_sessions: 256,
             creates_per_minute: 60,
+            relabels_per_minute: 30,
         }
     }
 }
@@ -141,6 +146,10 @@ pub struct AppState {
     streams: std::sync::atomic::AtomicUsize,
     /// When the sessions of the last minute were created (for `creates_per_minute`).
     creations: std::sync::Mutex<std::collections::VecDeque<std::time::Instant>>,
+    /// Per session, when its answers were last re-made (for `relabels_per_minute`).
+    remakes: std::sync::Mutex<
+        std::collections::HashMap<String, std::collections::VecDeque<std::time::Instant>>,
+    >,
     /// Per session, the sequence numbers of the last episodes whose goal a page of this
     /// server showed ([`AppState::revealed`]).
     reveals: std::sync::Mutex<std::collections::HashMap<String, std::collections::VecDeque<u64>>>,
@@ -219,6 +228,7 @@ impl AppState {
             streams: std::sync::atomic::AtomicUsize::new(0),
             creations: std::sync::Mutex::new(std::collections::VecDeque::new()),
             reveals: std::sync::Mutex::new(std::collections::HashMap::new()),
+            remakes: std::sync::Mutex::new(std::collections::HashMap::new()),
         })
     }
 
@@ -243,20 +253,21 @@ impl AppState {
     /// Counts one session creation against `creates_per_minute`, or says how many seconds
     /// until one is allowed again.
     pub(crate) fn take_creation(&self) -> Result<(), u64> {
-        let now = std::time::Instant::now();
-        let minute = std::time::Duration::from_secs(60);
         let mut q = self.creations.lock().unwrap_or_else(|p| p.into_inner());
-        while q.front().is_some_and(|t| now.duration_since(*t) >= minute) {
-            q.pop_front();
-        }
-        if q.len() >= self.options.creates_per_minute.max(1) {
-            let wait = q
-                .front()
-                .map_or(minute, |t| minute - now.duration_since(*t));
-            return Err(wait.as_secs().max(1));
-        }
-        q.push_back(now);
-        Ok(())
+        take_one(&mut q, self.options.creates_per_minute)
+    }
+
+    /// Counts one change that re-makes session `name`'s answers against
+    /// `relabels_per_minute`, or says how many seconds until one is allowed again.
+    pub(crate) fn take_remake(&self, name: &str) -> Result<(), u64> {
+        let mut m = self.remakes.lock().unwrap_or_else(|p| p.into_inner());
+        // Sessions nobody changed in the last minute are forgotten, so the map stays small.
+        let minute = std::time::Duration::from_secs(60);
+        m.retain(|_, q| q.back().is_some_and(|t| t.elapsed() < minute));
+        take_one(
+            m.entry(name.to_string()).or_default(),
+            self.options.relabels_per_minute,
+        )
     }
 
     /// Ends every event stream (call on shutdown, before waiting for connections to close).
@@ -270,6 +281,27 @@ impl AppState {
 }
 
 pub type Shared = Arc<AppState>;
+
+/// One more in a sliding minute holding at most `per_minute` (`q`: when each was taken), or
+/// the seconds until there is room.
+fn take_one(
+    q: &mut std::collections::VecDeque<std::time::Instant>,
+    per_minute: usize,
+) -> Result<(), u64> {
+    let now = std::time::Instant::now();
+    let minute = std::time::Duration::from_secs(60);
+    while q.front().is_some_and(|t| now.duration_since(*t) >= minute) {
+        q.pop_front();
+    }
+    if q.len() >= per_minute.max(1) {
+        let wait = q
+            .front()
+            .map_or(minute, |t| minute - now.duration_since(*t));
+        return Err(wait.as_secs().max(1));
+    }
+    q.push_back(now);
+    Ok(())
+}
 
 /// Equal-length byte strings compared without an early exit, so the time taken does not say
 /// how much of a guessed token was right.
@@ -670,6 +702,18 @@ mod tests {
         let uri: Uri = "/s/x?step=2&token=t3&key=k4&keys=no".parse().unwrap();
         assert_eq!(query_value(&uri, "token").as_deref(), Some("t3"));
         assert_eq!(query_value(&uri, "key").as_deref(), Some("k4"));
+    }
+
+    /// Issue 36, item 4: relabels per session are bounded as creations are.
+    #[test]
+    fn a_sliding_minute_holds_at_most_its_count() {
+        let mut q = std::collections::VecDeque::new();
+        for _ in 0..3 {
+            assert!(take_one(&mut q, 3).is_ok());
+        }
+        let wait = take_one(&mut q, 3).unwrap_err();
+        assert!((1..=60).contains(&wait), "{wait}");
+        assert_eq!(q.len(), 3, "a refusal takes no place");
     }
 
     /// Issue 14, item 7.

@@ -88,10 +88,42 @@ impl Places {
         let root = self.data_dir.as_ref().ok_or_else(refused)?;
         let roots = std::slice::from_ref(root);
         for (_, p) in paths {
-            Places::inside(roots, p).ok_or_else(refused)?;
+            if Places::inside(roots, p).is_some() {
+                continue;
+            }
+            // Missing, but inside the data directory by its name alone: said as such, as
+            // a wrong path there that exists is said by the world's loader (issue 36,
+            // item 8). The folder is the server's to offer; outside it, one answer still.
+            if let Some(rel) = lexically_under(root, p) {
+                return Err(ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    format!(
+                        "world: `{}` is not in the server's data directory (--data-dir)",
+                        rel.display()
+                    ),
+                ));
+            }
+            return Err(refused());
         }
         Ok(())
     }
+}
+
+/// `p` relative to `root` when, with its `.` and `..` resolved by name (no link followed),
+/// it lies under it.
+fn lexically_under(root: &Path, p: &Path) -> Option<PathBuf> {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for c in p.components() {
+        match c {
+            Component::ParentDir => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            c => out.push(c),
+        }
+    }
+    out.strip_prefix(root).ok().map(Path::to_path_buf)
 }
 
 #[cfg(test)]
@@ -140,6 +172,22 @@ mod tests {
             assert_eq!(passwd.body, etc.body, "{field}");
             assert!(!passwd.body.to_string().contains("/etc"), "{field}");
         }
+        // Inside the data directory, a missing folder is named as one (issue 36, item 8),
+        // and `..` out of it is outside.
+        let root = canonical(&data).unwrap();
+        let missing = places
+            .world(&format!("r2r:{}", root.join("r2r-typo").display()))
+            .unwrap_err();
+        assert!(
+            missing.body["error"]
+                .as_str()
+                .unwrap()
+                .contains("`r2r-typo`")
+        );
+        let escape = places
+            .world(&format!("r2r:{}", root.join("../no/such").display()))
+            .unwrap_err();
+        assert_eq!(escape.body, etc.body);
         let none = Places::new(&sessions, &cache, None);
         assert!(
             none.world(&format!("r2r:{}", data.join("r2r").display()))

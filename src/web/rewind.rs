@@ -263,6 +263,7 @@ async fn retract(
     check_text("annotator", &b.annotator)?;
     check_text("subject", &Some(b.subject.clone()))?;
     let annotator = caller.acting(b.annotator)?;
+    super::api::remake_allowed(state, name)?;
     let command = match withhold {
         true => Command::Retract {
             seq: b.seq,

@@ -105,7 +105,10 @@ pub enum PeopleError {
     BadRole(String),
     #[error("{0}")]
     BadName(String),
-    #[error("`{name}` reads as `{taken}`, who is already on the roster")]
+    #[error("{}", match name == taken {
+        true => format!("`{name}` is already on the roster"),
+        false => format!("`{name}` reads as `{taken}`, who is already on the roster"),
+    })]
     Taken { name: String, taken: String },
     #[error("nobody named `{0}` is on the roster")]
     Unknown(String),

@@ -87,6 +87,12 @@ function annotatorField(say) {
         reload();
         return;
       }
+      // Signed out meanwhile (the sign-in lapsed, the key was revoked): the page, loaded
+      // again, is the sign-in page saying which.
+      if (response.status === 401) {
+        window.location.reload();
+        return;
+      }
       let detail = "";
       let recovered = false;
       try {

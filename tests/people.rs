@@ -207,7 +207,7 @@ async fn an_annotator_key_reads_no_truth_or_gold_from_any_endpoint() {
     for line in text.lines() {
         let r: Value = serde_json::from_str(line).unwrap();
         assert!(r["ground_truth_success"].is_null(), "{line}");
-        assert_eq!(r["gold"], false, "{line}");
+        assert!(r["gold"].is_null(), "{line}");
         assert!(r["annotator_gold_accuracy"].is_null(), "{line}");
     }
     // The admin's export carries them.
@@ -414,6 +414,54 @@ async fn a_revoked_key_fails_at_once_and_a_link_signs_in_with_an_expiry() {
     assert!(
         body.contains("value=\"ana\" readonly"),
         "the name box is the key's person"
+    );
+    // Another person's link in the same browser signs that person in instead (one
+    // browser, one person), and a key pasted with spaces or as the whole link signs in too.
+    let r = Request::get(format!("/s/g?key={}", t.bo))
+        .header(header::COOKIE, jar.clone())
+        .body(Body::empty())
+        .unwrap();
+    let r = t.app.clone().oneshot(r).await.unwrap();
+    assert_eq!(r.status(), StatusCode::SEE_OTHER);
+    let set: Vec<String> = r
+        .headers()
+        .get_all(header::SET_COOKIE)
+        .iter()
+        .map(|v| v.to_str().unwrap().to_string())
+        .collect();
+    assert!(
+        set.iter()
+            .any(|c| c.starts_with(&format!("feedtta_key={}", t.bo))),
+        "{set:?}"
+    );
+    let pasted = format!(
+        "key=  http://127.0.0.1:8080/?key={}%20&next=%2Fs%2Fg",
+        t.rev
+    );
+    let r = Request::post("/signin")
+        .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded")
+        .header("sec-fetch-site", "same-origin")
+        .body(Body::from(pasted))
+        .unwrap();
+    let r = t.app.clone().oneshot(r).await.unwrap();
+    assert_eq!(r.status(), StatusCode::SEE_OTHER);
+    assert_eq!(r.headers()[header::LOCATION], "/s/g");
+    let wrong = Request::post("/signin")
+        .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded")
+        .header("sec-fetch-site", "same-origin")
+        .body(Body::from("key=nope"))
+        .unwrap();
+    let r = t.app.clone().oneshot(wrong).await.unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    let body = r.into_body().collect().await.unwrap().to_bytes();
+    assert!(String::from_utf8_lossy(&body).contains("not one this server knows"));
+    let r = Request::get("/signout").body(Body::empty()).unwrap();
+    let r = t.app.clone().oneshot(r).await.unwrap();
+    assert!(
+        r.headers()
+            .get_all(header::SET_COOKIE)
+            .iter()
+            .all(|v| v.to_str().unwrap().contains("Max-Age=0"))
     );
     Roster::revoke(&t.root, "ana").unwrap();
     let (s, _) = call(&t.app, &t.ana, "GET", "/api/sessions/g", None).await;

@@ -1297,7 +1297,14 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
         assert_eq!(r.update.weight, Some(0.0));
     }
     let view = feedtta::session::View::of(&s);
-    assert!(view.own_line(Some("bo")).unwrap().contains("quarantined"));
+    // Told as of GOLD_LAG answers ago and without the label it came at (issue 36: either
+    // would say which episode was gold).
+    let told = view.own_line(Some("bo")).unwrap();
+    assert!(
+        told.contains("quarantined") && told.contains("as of 10 answers ago"),
+        "{told}"
+    );
+    assert!(!told.contains(&format!("label {q}")), "{told}");
     // One's own gold record on screen lags, so it never says which episode was gold.
     let shown = view.annotators.iter().find(|m| m.name == "ana").unwrap();
     let answers: Vec<&Event> = s.answers().collect();

@@ -26,7 +26,9 @@ pub struct ServeArgs {
     pub addr: SocketAddr,
     #[command(flatten)]
     pub dir: SessionsDir,
-    /// Access token for every request (default: a random one, printed with the URL).
+    /// The admin's access token (default: a random one, printed with the URL). People get
+    /// keys of their own with roles: `feedtta user add NAME --role annotator|reviewer|admin`
+    /// (kept in SESSIONS/.people.json, read again whenever it changes).
     #[arg(long, env = "FEEDTTA_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
     /// World the creation form offers first.
@@ -49,7 +51,7 @@ pub struct ServeArgs {
     /// sessions' files).
     #[arg(long, default_value_t = 512)]
     pub max_connections: usize,
-    /// Of those, connections that have not yet made a request with the token; beyond it the
+    /// Of those, connections that have not yet made a request with a key or the token; beyond it the
     /// oldest of them is closed (default: a quarter of --max-connections).
     #[arg(long, value_name = "N")]
     pub max_unproven: Option<usize>,
@@ -148,6 +150,15 @@ pub fn serve(a: &ServeArgs) -> anyhow::Result<()> {
     // half-taken.
     for line in feedtta::session::set_aside_half_made(&root)? {
         println!("{line}");
+    }
+    match feedtta::people::Roster::load(&root) {
+        Ok(r) if r.people().is_empty() => {}
+        Ok(r) => println!(
+            "{} people with keys on the roster (`feedtta user list --sessions {}`)",
+            r.people().len(),
+            root.display()
+        ),
+        Err(e) => eprintln!("warning: {e}; no person's key is accepted until it is fixed"),
     }
     // One training at a time (it takes both cores), shared by every request waiting for
     // that world, and at most --max-trainings-queued worlds waiting.

@@ -50,9 +50,24 @@ pub struct ListArgs {
 
 #[derive(Debug, Args)]
 pub struct RevokeArgs {
+    /// The person's name, as `user list` shows it.
     pub name: String,
     #[command(flatten)]
     pub dir: SessionsDir,
+}
+
+/// The sessions directory, which must exist: a typo in `--sessions` would otherwise make a
+/// roster no server reads, and print a link that never works.
+fn existing(dir: &SessionsDir) -> anyhow::Result<std::path::PathBuf> {
+    let root = dir.root();
+    if !root.is_dir() {
+        return Err(UsageError(format!(
+            "no sessions directory {} (give the one `feedtta serve --sessions` uses; `serve` makes it)",
+            root.display()
+        ))
+        .into());
+    }
+    Ok(root)
 }
 
 /// 256 random bits from the operating system.
@@ -75,11 +90,19 @@ pub fn run(a: &UserArgs) -> anyhow::Result<()> {
             if a.addr.is_empty() || a.addr.chars().any(|c| c.is_whitespace() || c == '?') {
                 return Err(UsageError(format!("--addr `{}`: expected HOST:PORT", a.addr)).into());
             }
+            let host = a.addr.split("://").last().unwrap_or_default();
+            if host.starts_with("0.0.0.0") || host.starts_with("[::]") {
+                return Err(UsageError(format!(
+                    "--addr `{}` is where a server listens, not an address a browser opens: give the host name or IP people reach the server at (`--addr lab.example:8080`)",
+                    a.addr
+                ))
+                .into());
+            }
             let base = match a.addr.contains("://") {
                 true => a.addr.trim_end_matches('/').to_string(),
                 false => format!("http://{}", a.addr),
             };
-            let root = a.dir.root();
+            let root = existing(&a.dir)?;
             let key = random_key()?;
             let person = Roster::add(&root, &a.name, role, &key)
                 .map_err(|e| UsageError(format!("user add: {e}")))?;
@@ -92,10 +115,14 @@ pub fn run(a: &UserArgs) -> anyhow::Result<()> {
             println!("sign-in link (holds the key; shown only now, send it to them alone):");
             println!("  {base}/?key={key}");
             println!("API clients send: Authorization: Bearer {key}");
+            println!(
+                "(the link's address is --addr, {}: give the one people reach the server at)",
+                a.addr
+            );
             Ok(())
         }
         UserCommand::List(a) => {
-            let root = a.dir.root();
+            let root = existing(&a.dir)?;
             let roster = Roster::load(&root)?;
             if roster.people().is_empty() {
                 println!(

@@ -206,9 +206,12 @@ impl TeamMember {
             let right = (a / 100.0 * self.gold_answers as f64).round() as usize;
             format!("gold {right} of {} right", self.gold_answers)
         });
-        if let Some(q) = self.quarantined_at {
+        // Told as of GOLD_LAG answers ago, and without the label it came at: either would
+        // say which episode was gold (issue 36).
+        let lag = super::GOLD_LAG;
+        if self.quarantined_at.is_some() {
             return Some(format!(
-                "quarantined at your label {q}{}: your answers are kept, not learned from",
+                "quarantined{} as of {lag} answers ago: your answers are kept, not learned from",
                 gold.map(|g| format!(" ({g})")).unwrap_or_default()
             ));
         }
@@ -218,7 +221,7 @@ impl TeamMember {
                 self.withheld
             ));
         }
-        gold.map(|g| format!("{g} · weight {:.2}", self.weight))
+        gold.map(|g| format!("{g} · weight {:.2}, as of {lag} answers ago", self.weight))
     }
 }
 

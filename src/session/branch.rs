@@ -38,8 +38,8 @@ impl Session {
         // Built aside and renamed into place, as a creation is (see [`super::making`]).
         let aside = super::making::Aside::new(dir)?;
         write_branch(src, &files, at, &aside.dir, name)?;
-        aside.finish(dir)?;
-        Session::open(dir)
+        let lock = aside.finish(dir)?;
+        Session::open_with(dir, None, Some(lock))
     }
 }
 

@@ -80,8 +80,8 @@ impl Session {
         Session::write_new(
             &aside.dir, new, name, learner, &model, &params, &meta, external, episodes,
         )?;
-        aside.finish(dir)?;
-        let mut session = Session::open_bounded(dir, settle_limit)?;
+        let lock = aside.finish(dir)?;
+        let mut session = Session::open_with(dir, settle_limit, Some(lock))?;
         // The first episodes are always asked (the asker's warm-up), but the rule is the
         // session's to apply (opening settles what is owed), not this function's to assume.
         session.warnings.append(&mut session.resume.warnings);

@@ -47,7 +47,8 @@ impl SessionFiles {
     }
 }
 
-/// The sessions under `root` (directories with a session.json), by name.
+/// The sessions under `root` (directories with a session.json), by name; not the hidden
+/// ones (`.making-*`, a session being built aside, nor `.half-made-*`).
 pub fn list(root: &Path) -> Result<Vec<Result<SessionFiles, SessionError>>, SessionError> {
     let rd = match std::fs::read_dir(root) {
         Ok(rd) => rd,
@@ -56,6 +57,7 @@ pub fn list(root: &Path) -> Result<Vec<Result<SessionFiles, SessionError>>, Sess
     };
     let mut dirs: Vec<PathBuf> = rd
         .filter_map(Result::ok)
+        .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
         .map(|e| e.path())
         .filter(|p| p.join(CONFIG_FILE).exists())
         .collect();

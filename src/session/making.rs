@@ -52,9 +52,10 @@ impl Aside {
         Ok(a)
     }
 
-    /// Renames the directory to `dir`: refused, and nothing changed, when a session (or
-    /// anything but an empty directory) is there already.
-    pub(super) fn finish(mut self, dir: &Path) -> Result<(), SessionError> {
+    /// Renames the directory to `dir` and gives its lock, still held (it moved with the
+    /// directory): refused, and nothing changed, when a session (or anything but an empty
+    /// directory) is there already.
+    pub(super) fn finish(mut self, dir: &Path) -> Result<std::fs::File, SessionError> {
         if dir.join(CONFIG_FILE).exists() {
             return Err(SessionError::Exists(dir.to_path_buf()));
         }
@@ -63,8 +64,9 @@ impl Aside {
         match std::fs::rename(&self.dir, dir) {
             Ok(()) => {
                 self.done = true;
-                self.lock.take();
-                Ok(())
+                self.lock
+                    .take()
+                    .ok_or_else(|| SessionError::BadSetting("the lock was given already".into()))
             }
             Err(e)
                 if dir.is_dir()

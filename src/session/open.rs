@@ -14,9 +14,23 @@ impl Session {
     /// [`Session::open`], giving at most `settle_limit` of the predictor's answers owed
     /// (see [`Session::set_settle_limit`]).
     pub fn open_bounded(dir: &Path, settle_limit: Option<usize>) -> Result<Session, SessionError> {
+        Session::open_with(dir, settle_limit, None)
+    }
+
+    /// [`Session::open_bounded`] with the session's lock already held (`lock`: a session
+    /// just made aside and renamed into place keeps the lock it was made under, so no other
+    /// opener, and no child process forked meanwhile, comes between).
+    pub(super) fn open_with(
+        dir: &Path,
+        settle_limit: Option<usize>,
+        lock: Option<std::fs::File>,
+    ) -> Result<Session, SessionError> {
         let t0 = Instant::now();
         let config = store::read_config(dir)?;
-        let lock = store::lock(dir)?;
+        let lock = match lock {
+            Some(l) => l,
+            None => store::lock(dir)?,
+        };
         let log = store::read_log(dir)?;
         let (world, model, params, external) = load_parts(dir, &config)?;
         let mut session = Session::assemble(dir, config, world, model, params, external, None);

@@ -350,7 +350,9 @@ struct ExportRecord<'a> {
     answered_at: String,
     ground_truth_success: Option<bool>,
     /// A gold episode; kept in the log, not applied (retracted); the update's scale.
-    gold: bool,
+    /// Whether the episode was gold; `null` in an export without the truth (issue 36: a
+    /// `false` there would be wrong data).
+    gold: Option<bool>,
     withheld: bool,
     weight: f32,
     /// The annotator's share right on gold over the session, in percent.
@@ -384,8 +386,7 @@ fn csv_field(s: &str) -> String {
 
 /// Writes one record per labelled episode in effect (skips and undone answers are not
 /// labels); returns how many. Without `truth` the ground truth, whether an episode was gold
-/// and each person's gold accuracy are left out (empty in CSV, `null` or `false` in JSON
-/// lines): an export for someone who may not see them.
+/// and each person's gold accuracy are left out (empty in CSV, `null` in JSON lines): an export for someone who may not see them.
 pub fn export(
     files: &SessionFiles,
     format: ExportFormat,
@@ -430,7 +431,7 @@ pub fn export(
             shown_at: iso8601(r.shown_ms),
             answered_at: iso8601(e.time_ms),
             ground_truth_success: r.truth.as_ref().map(|t| t.success).filter(|_| truth),
-            gold: r.gold && truth,
+            gold: Some(r.gold).filter(|_| truth),
             withheld: r.withheld,
             weight: r.update.weight.unwrap_or(1.0),
             annotator_gold_accuracy: gold_of(e.annotator.as_deref()).filter(|_| truth),
@@ -460,7 +461,7 @@ pub fn export(
                     rec.pred_obj_id.unwrap_or_default().to_string(),
                     path.join(" "),
                     rec.instruction.to_string(),
-                    rec.gold.to_string(),
+                    rec.gold.map(|g| g.to_string()).unwrap_or_default(),
                     rec.withheld.to_string(),
                     rec.weight.to_string(),
                     rec.annotator_gold_accuracy

@@ -428,13 +428,17 @@ fn apply(session: &mut Session, request: Request) -> Outcome {
         && let Some(owner) = session.changes_whose(&request.command)
         && &owner != me
     {
-        let what = match request.command {
-            Command::Undo { .. } => "undo",
-            _ => "change",
+        let said = match request.command {
+            Command::Undo { .. } => format!(
+                "the last answer is {owner}'s, and {me} may take back only their own (their \
+                 earlier answers can be changed in the history; a reviewer may change anyone's)"
+            ),
+            _ => format!(
+                "that answer is {owner}'s: {me} may change only their own (a reviewer may \
+                 change anyone's)"
+            ),
         };
-        return Err(Refusal::NotYours(format!(
-            "that answer is {owner}'s: {me} may {what} only their own (a reviewer may change anyone's)"
-        )));
+        return Err(Refusal::NotYours(said));
     }
     match session.apply_from(request.command.clone(), request.client.clone()) {
         Ok(event) => {

@@ -60,7 +60,7 @@ impl Caller {
         match named {
             Some(n) if &n != me => Err(ApiError::new(
                 StatusCode::FORBIDDEN,
-                format!("this key is {me}'s: it cannot answer as {n}"),
+                format!("this key is {me}'s: it cannot act as {n}"),
             )),
             _ => Ok(Some(me.clone())),
         }

@@ -19,6 +19,9 @@ pub(super) struct Row {
     pub(super) feedback_sr: Option<f64>,
     pub(super) sr: Option<f64>,
     pub(super) truth_hidden: bool,
+    /// Listed for an annotator, who never sees the truth.
+    #[serde(skip)]
+    pub(super) never: bool,
 }
 
 impl Row {
@@ -26,7 +29,7 @@ impl Row {
         pct(self.feedback_sr)
     }
     pub(super) fn sr_text(&self) -> String {
-        super::truth_text(self.truth_hidden, self.sr)
+        super::truth_text(self.truth_hidden, self.never, self.sr)
     }
 }
 
@@ -45,6 +48,7 @@ pub(super) fn listing(
                 Row {
                     sr: s.metrics.as_ref().map(|m| m.sr).filter(|_| !hidden),
                     truth_hidden: hidden,
+                    never: hide_truth,
                     name: s.name,
                     world: s.world,
                     split: s.split,

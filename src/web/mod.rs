@@ -434,7 +434,20 @@ fn check_credentials(state: &Shared, request: &Request) -> Result<Caller, Box<Re
     );
     let headers = request.headers();
     if let Some(t) = bearer_token(headers) {
-        return caller_of(state, &t).ok_or_else(|| Box::new(unauthorised(request, true)));
+        return caller_of(state, &t).ok_or_else(|| Box::new(unauthorised(request, None)));
+    }
+    // A sign-in link (`?token=`, `?key=`) signs in whoever is signed in already, so a
+    // shared browser can change person; it only opens pages, since on anything else a link
+    // could change state.
+    if reading {
+        for field in ["token", "key"] {
+            if let Some(t) = query_value(request.uri(), field) {
+                return Err(Box::new(match caller_of(state, &t) {
+                    Some(caller) => signed_in(request, &caller, &t),
+                    None => unauthorised(request, Some(WRONG_KEY)),
+                }));
+            }
+        }
     }
     let cookies: Vec<String> = [COOKIE, KEY_COOKIE]
         .iter()
@@ -450,28 +463,70 @@ fn check_credentials(state: &Shared, request: &Request) -> Result<Caller, Box<Re
         }
         return Ok(caller);
     }
-    // `?token=` and `?key=` only open pages: on anything else a link could change state.
-    if reading {
-        for field in ["token", "key"] {
-            if let Some(t) = query_value(request.uri(), field)
-                && let Some(caller) = caller_of(state, &t)
-            {
-                // The token to its cookie, a person's key to theirs, whichever field
-                // carried it (the sign-in page has one field for both).
-                let cookie = match caller.name {
-                    None => COOKIE,
-                    Some(_) => KEY_COOKIE,
-                };
-                return Err(Box::new(signed_in(request, cookie, &t)));
-            }
+    let said = (!cookies.is_empty()).then_some(LAPSED);
+    Err(Box::new(unauthorised(request, said)))
+}
+
+/// What the sign-in page says when a cookie came and no longer works.
+const LAPSED: &str = "Your sign-in has lapsed, or its key was revoked.";
+
+/// ... and when the key given is none the server knows.
+const WRONG_KEY: &str = "That key is not one this server knows: mistyped, or revoked.";
+
+/// The key in what a person pasted into the sign-in page: the key itself, or their whole
+/// sign-in link, with the spaces a terminal's copy brings.
+fn pasted_key(text: &str) -> &str {
+    let text = text.trim();
+    match text
+        .rsplit_once("key=")
+        .or_else(|| text.rsplit_once("token="))
+    {
+        Some((_, k)) => k.split('&').next().unwrap_or(k).trim(),
+        None => text,
+    }
+}
+
+#[derive(Debug, serde::Deserialize)]
+pub struct SignInForm {
+    key: String,
+    /// The page to go on to.
+    #[serde(default)]
+    next: Option<String>,
+}
+
+/// The sign-in page's form: the key in the body (out of the address bar and history), a
+/// cookie set and the browser sent on, or the page again saying why not.
+async fn signin_create(
+    State(state): State<Shared>,
+    headers: HeaderMap,
+    axum::extract::Form(f): axum::extract::Form<SignInForm>,
+) -> Response {
+    if !same_origin(&headers) {
+        return forbidden("cross-site request refused (Origin / Sec-Fetch-Site)");
+    }
+    let next = local_path(f.next.as_deref().unwrap_or("/"));
+    let key = pasted_key(&f.key);
+    match caller_of(&state, key) {
+        Some(caller) => with_cookie(Redirect::to(&next).into_response(), &caller, key),
+        None => sign_in_page(&next, Some(WRONG_KEY)),
+    }
+}
+
+/// Forgets the browser's sign-in (both cookies) and shows the sign-in page.
+async fn signout_show() -> Response {
+    let mut r = sign_in_page("/", Some("Signed out."));
+    for c in [COOKIE, KEY_COOKIE] {
+        let gone = format!("{c}=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0");
+        if let Ok(v) = HeaderValue::from_str(&gone) {
+            r.headers_mut().append(header::SET_COOKIE, v);
         }
     }
-    Err(Box::new(unauthorised(request, !cookies.is_empty())))
+    r
 }
 
 /// A sign-in link opened: the credential goes into a cookie with an expiry, and the browser
 /// is sent to the same address without it (out of the address bar and history).
-fn signed_in(request: &Request, cookie: &str, credential: &str) -> Response {
+fn signed_in(request: &Request, caller: &Caller, credential: &str) -> Response {
     let rest: Vec<&str> = request
         .uri()
         .query()
@@ -484,44 +539,69 @@ fn signed_in(request: &Request, cookie: &str, credential: &str) -> Response {
         true => path,
         false => format!("{path}?{}", rest.join("&")),
     };
-    let cookie = format!(
-        "{cookie}={credential}; HttpOnly; SameSite=Strict; Path=/; Max-Age={SIGN_IN_SECONDS}"
-    );
-    let mut response = Redirect::to(&path).into_response();
-    if let Ok(v) = HeaderValue::from_str(&cookie) {
-        response.headers_mut().insert(header::SET_COOKIE, v);
+    with_cookie(Redirect::to(&path).into_response(), caller, credential)
+}
+
+/// `response` setting the cookie of `caller`'s credential (the token's, or a person's key's)
+/// and clearing the other's, so one browser is one person.
+fn with_cookie(mut response: Response, caller: &Caller, credential: &str) -> Response {
+    let (set, clear) = match caller.name {
+        None => (COOKIE, KEY_COOKIE),
+        Some(_) => (KEY_COOKIE, COOKIE),
+    };
+    for cookie in [
+        format!("{set}={credential}; HttpOnly; SameSite=Strict; Path=/; Max-Age={SIGN_IN_SECONDS}"),
+        format!("{clear}=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0"),
+    ] {
+        if let Ok(v) = HeaderValue::from_str(&cookie) {
+            response.headers_mut().append(header::SET_COOKIE, v);
+        }
     }
     response
 }
 
-/// 401: a browser asking for a page gets the sign-in page (its sign-in lapsed, or it never
-/// had one); anything else a line of text.
-fn unauthorised(request: &Request, had_credential: bool) -> Response {
+/// The sign-in page (401), saying `said` above the form, which goes on to `next`.
+fn sign_in_page(next: &str, said: Option<&str>) -> Response {
+    let page = pages::SignInPage {
+        said: said.unwrap_or_default().to_string(),
+        next: local_path(next),
+    };
+    match askama::Template::render(&page) {
+        Ok(html) => (
+            StatusCode::UNAUTHORIZED,
+            [(header::WWW_AUTHENTICATE, "Bearer")],
+            axum::response::Html(html),
+        )
+            .into_response(),
+        Err(e) => ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e).into_response(),
+    }
+}
+
+/// 401: a browser asking for a page gets the sign-in page (saying `said`: its sign-in
+/// lapsed, or the key given is unknown); anything else the API's JSON error.
+fn unauthorised(request: &Request, said: Option<&str>) -> Response {
     let wants_page = request
         .headers()
         .get(header::ACCEPT)
         .and_then(|v| v.to_str().ok())
         .is_some_and(|a| a.contains("text/html"));
     if wants_page && matches!(*request.method(), axum::http::Method::GET) {
-        let page = pages::SignInPage {
-            lapsed: had_credential,
-            action: local_path(request.uri().path()),
+        let next = match request.uri().query() {
+            Some(q) if !q.contains("key=") && !q.contains("token=") => {
+                format!("{}?{q}", request.uri().path())
+            }
+            _ => request.uri().path().to_string(),
         };
-        if let Ok(html) = askama::Template::render(&page) {
-            return (
-                StatusCode::UNAUTHORIZED,
-                [(header::WWW_AUTHENTICATE, "Bearer")],
-                axum::response::Html(html),
-            )
-                .into_response();
-        }
+        return sign_in_page(&next, said);
     }
-    (
+    let mut r = ApiError::new(
         StatusCode::UNAUTHORIZED,
-        [(header::WWW_AUTHENTICATE, "Bearer")],
-        "401: missing, wrong or revoked key or token (open your sign-in link, or send Authorization: Bearer KEY)\n",
+        "missing, wrong or revoked key or token (open your sign-in link, or send Authorization: Bearer KEY)",
     )
-        .into_response()
+    .into_response();
+    r.headers_mut()
+        .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+    r
 }
 
 async fn security_headers(request: Request, next: Next) -> Response {
@@ -590,13 +670,18 @@ pub(super) fn pct(x: Option<f64>) -> String {
     crate::session::percent(x, "–", " %")
 }
 
-/// A ground-truth figure, or when it shows while it is withheld (a page and the listing).
-pub(super) fn truth_text(hidden: bool, v: Option<f64>) -> String {
-    match hidden {
-        true => "at the end".to_string(),
-        false => pct(v),
+/// A ground-truth figure, or when it shows while it is withheld (a page and the listing);
+/// to an annotator (`never`), that it is not shown to them.
+pub(super) fn truth_text(hidden: bool, never: bool, v: Option<f64>) -> String {
+    match (never, hidden) {
+        (true, _) => NOT_FOR_ANNOTATORS.to_string(),
+        (false, true) => "at the end".to_string(),
+        (false, false) => pct(v),
     }
 }
+
+/// Where a ground-truth figure would be, for an annotator.
+pub(super) const NOT_FOR_ANNOTATORS: &str = "not shown to annotators";
 
 /// Serves [`router`] on `listener` under `state`'s connection limits (see [`listen`]) until
 /// `shutdown` resolves; then event streams end and connections in flight finish. The binary
@@ -670,6 +755,9 @@ pub fn router(state: Shared) -> Router {
         .route("/api/sessions/{name}/curves", get(api::api_curves_show))
         .route("/api/sessions/{name}/export", get(api::api_export_show))
         .layer(middleware::from_fn_with_state(Arc::clone(&state), auth))
+        // Signing in and out needs no credential (it is how one gets or drops one).
+        .route("/signin", post(signin_create))
+        .route("/signout", get(signout_show))
         .layer(DefaultBodyLimit::max(MAX_BODY))
         .layer(middleware::from_fn(security_headers))
         .with_state(state)
@@ -714,6 +802,14 @@ mod tests {
         let wait = take_one(&mut q, 3).unwrap_err();
         assert!((1..=60).contains(&wait), "{wait}");
         assert_eq!(q.len(), 3, "a refusal takes no place");
+    }
+
+    #[test]
+    fn a_pasted_key_is_found_in_a_link_or_among_spaces() {
+        assert_eq!(pasted_key("  ab12  "), "ab12");
+        assert_eq!(pasted_key("http://h:1/?key=ab12 "), "ab12");
+        assert_eq!(pasted_key("http://h:1/s/x?step=2&key=ab12&x=1"), "ab12");
+        assert_eq!(pasted_key("http://h:1/?token=tok"), "tok");
     }
 
     /// Issue 14, item 7.

@@ -192,7 +192,10 @@ impl TeamConfig {
             + sep
             + &format!(
                 "gold {} % ({}), quarantine below {}{}",
-                self.gold_rate * 100.0,
+                // Rounded: 0.3 as f32 is 30.000002 %.
+                format!("{:.2}", self.gold_rate * 100.0)
+                    .trim_end_matches('0')
+                    .trim_end_matches('.'),
                 if self.gold_learn {
                     "learned from"
                 } else {

@@ -206,18 +206,19 @@ pub struct View {
     /// The answers in effect, oldest first.
     pub history: Vec<HistoryEntry>,
     /// Each person as they are told about themselves: their gold record as of
-    /// [`GOLD_LAG`] answers ago (so no change points at one episode), their quarantine now.
+    /// [`GOLD_LAG`] answers ago (so no change points at one episode), their quarantine too.
     pub annotators: Vec<super::TeamMember>,
     /// With gold episodes: the plasticity alarm.
     pub health: Option<super::HealthSummary>,
 }
 
 /// A person's own gold record on screen is as it was [`GOLD_LAG`] answers ago: told at
-/// once, a change would say which episode was gold. Their quarantine is told at once.
+/// once, a change would say which episode was gold. Their quarantine too (issue 36: told at
+/// once, it said their last gold answer was wrong).
 pub const GOLD_LAG: usize = 10;
 
-/// Each person as [`View::own_line`] tells them: gold answers and weight as of
-/// [`GOLD_LAG`] answers ago, the rest (labels, quarantine) as now.
+/// Each person as [`View::own_line`] tells them: gold answers, weight and quarantine as of
+/// [`GOLD_LAG`] answers ago, the rest (labels) as now.
 fn own_records(session: &Session, now: Vec<super::TeamMember>) -> Vec<super::TeamMember> {
     let answers: Vec<&super::Event> = match session.config().learner.team.active() {
         true => session.answers().collect(),
@@ -227,8 +228,9 @@ fn own_records(session: &Session, now: Vec<super::TeamMember>) -> Vec<super::Tea
     lagged(session.config(), &answers, now)
 }
 
-/// `now` (each person's record over `answers`, the answers in effect) with the gold answers
-/// and weight as of [`GOLD_LAG`] answers ago: what a person may be told of themselves.
+/// `now` (each person's record over `answers`, the answers in effect) with the gold answers,
+/// weight and quarantine as of [`GOLD_LAG`] answers ago: what a person may be told of
+/// themselves.
 pub(crate) fn lagged(
     config: &super::SessionConfig,
     answers: &[&super::Event],
@@ -244,9 +246,9 @@ pub(crate) fn lagged(
             let old = then.iter().find(|t| t.name == m.name);
             m.gold_answers = old.map_or(0, |t| t.gold_answers);
             m.gold_accuracy = old.and_then(|t| t.gold_accuracy);
-            if m.quarantined_at.is_none() {
-                m.weight = old.map_or(1.0, |t| t.weight);
-            }
+            // The quarantine too: told at once, it says the last gold answer was wrong.
+            m.quarantined_at = old.and_then(|t| t.quarantined_at);
+            m.weight = old.map_or(1.0, |t| t.weight);
             m
         })
         .collect()

@@ -117,6 +117,7 @@ mod tests {
                     feedback_sr: None,
                     sr: None,
                     truth_hidden: false,
+                    never: false,
                 }),
                 Err(evil.into()),
             ],

@@ -109,6 +109,7 @@ pub async fn session_show(
     let revealed = matches!(q.reveal, Some(1 | 2));
     let world = Arc::clone(live.world());
     let hidden = caller.hides_truth(view.truth_hidden);
+    let never = caller.role == crate::people::Role::Annotator;
     let (sr_chart, l1_chart) = charts(&view.curves, hidden);
     let (answered, episodes) = view.progress;
     let mut page = SessionPage {
@@ -134,8 +135,8 @@ pub async fn session_show(
         sr_chart,
         l1_chart,
         feedback_sr: pct(view.feedback_sr),
-        sr: truth_text(hidden, view.ground_truth_sr),
-        base_sr: truth_text(hidden, view.base_sr),
+        sr: truth_text(hidden, never, view.ground_truth_sr),
+        base_sr: truth_text(hidden, never, view.base_sr),
         last_update: view
             .last_update_us
             .map_or("–".into(), |u| format!("{:.2} ms", u / 1e3)),

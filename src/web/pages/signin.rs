@@ -5,8 +5,9 @@ use askama::Template;
 #[derive(Template)]
 #[template(path = "signin.html")]
 pub struct SignInPage {
-    /// A key or token came and failed (lapsed, revoked, wrong), rather than none.
-    pub lapsed: bool,
-    /// Where the form sends the key: the page that was asked for.
-    pub action: String,
+    /// Why it is shown (a sign-in lapsed, a key unknown, signed out); empty: it was asked
+    /// for without any.
+    pub said: String,
+    /// Where the browser goes once signed in: the page that was asked for.
+    pub next: String,
 }

@@ -22,9 +22,9 @@ struct SummaryPage {
     house_chart: String,
     /// Each person as the learner weighs them.
     annotators: Vec<String>,
-    /// The people a reviewer may retract, and whether their answers are withheld now
-    /// (retracted or quarantined: the button applies them again).
-    people: Vec<(String, bool)>,
+    /// The people a reviewer may retract: name, whether their answers are withheld now
+    /// (retracted or quarantined: the button applies them again), and whether by quarantine.
+    people: Vec<(String, bool, bool)>,
     /// Events logged, and the seq the next gets (what the revert form names).
     events: usize,
     next_seq: usize,
@@ -77,7 +77,10 @@ pub async fn summary_show(
         ),
         ("feedback SR".to_string(), pct(s.feedback_sr)),
     ];
-    if s.truth_hidden {
+    if caller.role == Role::Annotator {
+        let said = crate::web::NOT_FOR_ANNOTATORS;
+        lines.push(("ground truth".to_string(), said.to_string()));
+    } else if s.truth_hidden {
         lines.push(("ground truth".to_string(), TRUTH_LATER.to_string()));
     } else {
         lines.push(("adapted (ground truth)".to_string(), metric(&s.metrics)));
@@ -138,7 +141,10 @@ pub async fn summary_show(
         people: s
             .annotators
             .iter()
-            .map(|m| (m.name.clone(), m.withheld > 0 || m.quarantined_at.is_some()))
+            .map(|m| {
+                let quarantined = m.quarantined_at.is_some();
+                (m.name.clone(), m.withheld > 0 || quarantined, quarantined)
+            })
             .collect(),
         events: s.events,
         next_seq: s.events + 1,

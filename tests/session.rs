@@ -1614,3 +1614,53 @@ fn the_summary_kept_per_answer_equals_the_summary_folded_from_the_files() {
         same(&s);
     }
 }
+
+/// Issue 36, item 4: a relabel of event 1 writes a small log line (the changed answer and
+/// the digest of a file beside the log holding the answers it made again), and everything
+/// reads it back whole: reopening, the files-only summary, replay and a branch.
+#[test]
+fn a_relabel_of_the_first_answer_writes_a_small_line() {
+    let n = std::env::var("FEEDTTA_RELABEL_ANSWERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(if cfg!(debug_assertions) { 120 } else { 1000 });
+    let dir = tmp("relabel-small");
+    let mut s = Session::create(&dir, &settings(n + 5, 50, 6)).unwrap();
+    run(&mut s, &"gt\n".repeat(n));
+    let log = dir.join(EVENTS_FILE);
+    let before = std::fs::metadata(&log).unwrap().len();
+    let seq = s.next_seq();
+    let e = s
+        .apply(Command::Relabel {
+            seq,
+            target: 1,
+            feedback: None,
+            annotator: Some("rev".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(e.redo.len(), n, "in memory, every answer made again");
+    let line = std::fs::metadata(&log).unwrap().len() - before;
+    eprintln!("a relabel of event 1 of {n} answers: {line} bytes in the log");
+    assert!(line < 64 * 1024, "{line} bytes");
+    assert!(dir.join(format!("remade/{}.jsonl", e.seq)).exists());
+    let (digest, summary) = (s.params_digest(), s.summary());
+    drop(s);
+    let files = SessionFiles::read(&dir).unwrap();
+    assert_eq!(files.events.last().unwrap().redo.len(), n);
+    assert_eq!(files.summary().curves.curves, summary.curves.curves);
+    let s = Session::open(&dir).unwrap();
+    assert_eq!(s.params_digest(), digest);
+    drop(s);
+    let report = feedtta::session::replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(report.final_params_digest, digest);
+    let b = Session::branch(&dir, files.events.len(), &tmp("relabel-small-branch")).unwrap();
+    assert_eq!(b.params_digest(), digest);
+    // A damaged file of re-made answers is named, and the log is left as it was.
+    let side = dir.join(format!("remade/{}.jsonl", e.seq));
+    let mut bytes = std::fs::read(&side).unwrap();
+    bytes[10] ^= 1;
+    std::fs::write(&side, &bytes).unwrap();
+    let err = SessionFiles::read(&dir).unwrap_err().to_string();
+    assert!(err.contains("remade/") && err.contains("digest"), "{err}");
+}

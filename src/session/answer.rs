@@ -306,6 +306,7 @@ impl Session {
             subject: None,
             vote: None,
             redo: Vec::new(),
+            remade: None,
         }
     }
 }

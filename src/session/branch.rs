@@ -74,6 +74,20 @@ fn write_branch(
         .take(at)
         .last()
         .map_or(0, |(i, _)| i + 1);
+    // The re-made answers the prefix's relabels keep beside the log (`remade/SEQ.jsonl`).
+    let remade = src.join(store::REMADE_DIR);
+    if remade.is_dir() {
+        let to = dir.join(store::REMADE_DIR);
+        std::fs::create_dir_all(&to).map_err(store::io(&to))?;
+        for e in files.events[..at].iter().filter(|e| e.redo.len() > 1) {
+            let name = format!("{}.jsonl", e.seq);
+            let from = remade.join(&name);
+            if from.exists() {
+                let bytes = std::fs::read(&from).map_err(store::io(&from))?;
+                checkpoint::write_atomic(&to.join(&name), &bytes)?;
+            }
+        }
+    }
     let path = dir.join(EVENTS_FILE);
     let mut f = std::fs::File::create(&path).map_err(store::io(&path))?;
     f.write_all(&text[..end]).map_err(store::io(&path))?;

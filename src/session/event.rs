@@ -141,6 +141,7 @@ impl Event {
             record: None,
             client: None,
             redo: Vec::new(),
+            remade: None,
         }
     }
 
@@ -401,6 +402,21 @@ pub struct Event {
     /// from there on ([`super::Slot`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub redo: Vec<Event>,
+    /// Where the log line leaves the re-made answers after the first (issue 36: a relabel
+    /// of event 1 in a 1,000-answer session was a 2.5 MB line): their own file beside the
+    /// log, with its digest. Read back into `redo` as the log is read, so every reader sees
+    /// the whole event; `None` in memory and for lines written whole.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remade: Option<RemadeFile>,
+}
+
+/// A file of re-made answers ([`Event::remade`]): its path in the session's directory,
+/// how many answers it holds, and the digest of its bytes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RemadeFile {
+    pub file: String,
+    pub answers: usize,
+    pub digest: String,
 }
 
 /// One person's answer to an episode several are asked about.

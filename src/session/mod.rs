@@ -67,8 +67,8 @@ pub use config::{
 };
 pub use error::SessionError;
 pub use event::{
-    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, StepRecord, TruthRecord,
-    UpdateRecord, Vote, iso8601, now_ms,
+    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, RemadeFile, StepRecord,
+    TruthRecord, UpdateRecord, Vote, iso8601, now_ms,
 };
 pub use files::{SessionFiles, list};
 pub use making::set_aside_half_made;

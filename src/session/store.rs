@@ -9,6 +9,8 @@
 //!   events.jsonl.torn      bytes of torn final lines set aside on reopening (if any)
 //!   checkpoints/SEQ.safetensors
 //!                          the learner's state after event SEQ, every K events
+//!   remade/SEQ.jsonl       the answers relabel (retract, reapply) SEQ made again, after
+//!                          the first: its log line holds that one and this file's digest
 //!   lock                   held (flock) by the process that has the session open
 //! ```
 //!
@@ -34,6 +36,15 @@ pub const TORN_FILE: &str = "events.jsonl.torn";
 pub const POLICY_FILE: &str = "policy.safetensors";
 pub const LOCK_FILE: &str = "lock";
 pub const CHECKPOINT_DIR: &str = "checkpoints";
+pub const REMADE_DIR: &str = "remade";
+
+/// A change re-making more answers than this keeps all but the first in their own file
+/// ([`super::Event::remade`]): a relabel near the end of a session stays one line (under
+/// 64 KB), one near its start stays small.
+const REMADE_IN_LINE_MAX: usize = 8;
+
+/// ... and keeps this many in its line: the answer it changed.
+const REMADE_IN_LINE: usize = 1;
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SessionError + '_ {
     move |source| SessionError::Io {
@@ -132,6 +143,13 @@ pub fn read_log(dir: &Path) -> Result<Log, SessionError> {
                 event.seq
             )));
         }
+        let mut event = event;
+        if let Some(r) = event.remade.take() {
+            event.redo.extend(read_remade(dir, &r).map_err(|e| match e {
+                SessionError::Io { .. } | SessionError::Corrupt { .. } => e,
+                other => corrupt(other.to_string()),
+            })?);
+        }
         events.push(event);
     }
     Ok(Log {
@@ -139,6 +157,53 @@ pub fn read_log(dir: &Path) -> Result<Log, SessionError> {
         good_len: good_len as u64,
         torn,
     })
+}
+
+/// The answers a [`super::RemadeFile`] holds, checked against its digest and count.
+fn read_remade(dir: &Path, r: &super::RemadeFile) -> Result<Vec<Event>, SessionError> {
+    // Only a file in remade/ by its bare name: a log line cannot point elsewhere.
+    let name = Path::new(&r.file);
+    let inside = name.parent() == Some(Path::new(REMADE_DIR))
+        && name
+            .file_name()
+            .is_some_and(|n| !n.to_string_lossy().starts_with('.'));
+    let path = dir.join(name);
+    if !inside {
+        return Err(SessionError::BadFile {
+            path: dir.join(EVENTS_FILE),
+            reason: format!("re-made answers named outside {REMADE_DIR}/: `{}`", r.file),
+        });
+    }
+    let bytes = std::fs::read(&path).map_err(io(&path))?;
+    if digest_bytes(bytes.iter().copied()) != r.digest {
+        return Err(SessionError::BadFile {
+            path,
+            reason: "its digest is not the one its log line records (changed or damaged)".into(),
+        });
+    }
+    let mut out = Vec::with_capacity(r.answers);
+    for (i, line) in bytes
+        .split(|&b| b == b'\n')
+        .filter(|l| !l.is_empty())
+        .enumerate()
+    {
+        let event: Event = std::str::from_utf8(line)
+            .ok()
+            .and_then(|t| serde_json::from_str(t).ok())
+            .ok_or_else(|| SessionError::Corrupt {
+                path: path.clone(),
+                line: i + 1,
+                reason: "not an event".into(),
+            })?;
+        out.push(event);
+    }
+    if out.len() != r.answers {
+        return Err(SessionError::BadFile {
+            path,
+            reason: format!("{} answers, its log line says {}", out.len(), r.answers),
+        });
+    }
+    Ok(out)
 }
 
 /// The open, locked event log of a session being written.
@@ -232,11 +297,40 @@ impl Store {
     /// line is cut again so the next append does not glue onto it.
     pub fn append(&mut self, event: &Event) -> Result<(), SessionError> {
         let path = self.dir.join(EVENTS_FILE);
-        let mut line = serde_json::to_vec(event).map_err(|e| SessionError::Corrupt {
-            path: path.clone(),
-            line: event.seq as usize,
-            reason: e.to_string(),
-        })?;
+        let encode = |e: &Event| {
+            serde_json::to_vec(e).map_err(|err| SessionError::Corrupt {
+                path: path.clone(),
+                line: event.seq as usize,
+                reason: err.to_string(),
+            })
+        };
+        // Re-made answers past the first go to their own file, written (and synced) before
+        // the line that names it: a crash between leaves a file no line names, nothing more.
+        let mut side = None;
+        let mut line = match event.redo.len() > REMADE_IN_LINE_MAX {
+            false => encode(event)?,
+            true => {
+                let mut bytes = Vec::new();
+                for r in &event.redo[REMADE_IN_LINE..] {
+                    bytes.extend(encode(r)?);
+                    bytes.push(b'\n');
+                }
+                let file = format!("{REMADE_DIR}/{}.jsonl", event.seq);
+                let at = self.dir.join(&file);
+                let folder = self.dir.join(REMADE_DIR);
+                std::fs::create_dir_all(&folder).map_err(io(&folder))?;
+                write_atomic(&at, &bytes).map_err(SessionError::from)?;
+                side = Some(at);
+                let mut short = event.clone();
+                short.redo.truncate(REMADE_IN_LINE);
+                short.remade = Some(super::RemadeFile {
+                    file,
+                    answers: event.redo.len() - REMADE_IN_LINE,
+                    digest: digest_bytes(bytes.iter().copied()),
+                });
+                encode(&short)?
+            }
+        };
         line.push(b'\n');
         let result = self
             .events
@@ -250,6 +344,9 @@ impl Store {
             Err(e) => {
                 let _ = self.events.set_len(self.len);
                 let _ = self.seek_end();
+                if let Some(at) = side {
+                    let _ = std::fs::remove_file(at);
+                }
                 Err(io(&path)(e))
             }
         }

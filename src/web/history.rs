@@ -28,8 +28,9 @@ struct Row {
 #[template(path = "history.html")]
 struct HistoryPage {
     name: String,
-    /// The person a key signed in (see the session page).
+    /// The person a key signed in (see the session page), and their role.
     signed_in: Option<String>,
+    role: &'static str,
     next_seq: u64,
     rows: Vec<Row>,
     last_event: String,
@@ -76,6 +77,7 @@ pub async fn history_show(
     Ok(render(&HistoryPage {
         name: view.session.clone(),
         signed_in: caller.name.clone(),
+        role: caller.role.name(),
         next_seq: view.next_seq,
         rows,
         last_event: view.last_event.clone().unwrap_or_default(),

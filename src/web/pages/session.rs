@@ -37,6 +37,8 @@ struct SessionPage {
     name: String,
     /// The person a key signed in: the page's name box shows them and cannot be changed.
     signed_in: Option<String>,
+    /// Their role, said beside the name.
+    role: &'static str,
     world: String,
     split: String,
     learner: String,
@@ -115,6 +117,7 @@ pub async fn session_show(
     let mut page = SessionPage {
         name: view.session.clone(),
         signed_in: caller.name.clone(),
+        role: caller.role.name(),
         world: view.world_name.clone(),
         split: view.split.to_string(),
         learner: view.learner.clone(),

@@ -115,6 +115,13 @@ async fn answer(app: &Router, key: &str, feedback: &str, extra: Value) -> (Statu
     call(app, key, "POST", "/api/sessions/g/feedback", Some(body)).await
 }
 
+/// An undo by `key`, naming the state as it now is.
+async fn undo(app: &Router, key: &str) -> (StatusCode, Value) {
+    let (_, next) = pending(app, key).await;
+    let body = json!({"seq": next});
+    call(app, key, "POST", "/api/sessions/g/undo", Some(body)).await
+}
+
 /// Every field of `v`, at any depth, named like something the truth or gold says (a
 /// person's own gold record, lagged, is theirs to see: not listed).
 fn truth_fields(v: &Value, at: &str, out: &mut Vec<String>) {
@@ -239,28 +246,13 @@ async fn a_key_acts_only_as_its_person_and_within_its_role() {
     let (s, _) = answer(&t.app, &t.bo, "fail", json!({"annotator": "bo"})).await;
     assert_eq!(s, StatusCode::OK);
     // bo may not undo ana's answer (bo's is the last, so first: bo undoes theirs)...
-    let (_, next) = pending(&t.app, &t.bo).await;
-    let (s, v) = call(
-        &t.app,
-        &t.bo,
-        "POST",
-        "/api/sessions/g/undo",
-        Some(json!({"seq": next})),
-    )
-    .await;
+    let (s, v) = undo(&t.app, &t.bo).await;
     assert_eq!(s, StatusCode::OK, "bo undoes their own: {v}");
     // ... and now the last answer is ana's.
-    let (_, next) = pending(&t.app, &t.bo).await;
-    let (s, v) = call(
-        &t.app,
-        &t.bo,
-        "POST",
-        "/api/sessions/g/undo",
-        Some(json!({"seq": next})),
-    )
-    .await;
+    let (s, v) = undo(&t.app, &t.bo).await;
     assert_eq!(s, StatusCode::FORBIDDEN, "{v}");
     assert!(v["error"].as_str().unwrap().contains("ana's"), "{v}");
+    let (_, next) = pending(&t.app, &t.bo).await;
     // Nor relabel it; the reviewer may, and the new label is the reviewer's (it is their
     // judgement, and counts toward their record, not ana's).
     let relabel = |seq| json!({"seq": seq, "target": first, "feedback": "fail"});

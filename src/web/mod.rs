@@ -505,10 +505,19 @@ async fn signin_create(
         return forbidden("cross-site request refused (Origin / Sec-Fetch-Site)");
     }
     let next = local_path(f.next.as_deref().unwrap_or("/"));
-    let key = pasted_key(&f.key);
-    match caller_of(&state, key) {
-        Some(caller) => with_cookie(Redirect::to(&next).into_response(), &caller, key),
-        None => sign_in_page(&next, Some(WRONG_KEY)),
+    // As pasted (a token may hold `key=`), else the key found in it.
+    let found = [f.key.trim(), pasted_key(&f.key)]
+        .into_iter()
+        .find_map(|k| caller_of(&state, k).map(|c| (c, k)));
+    match found {
+        Some((caller, key)) => with_cookie(Redirect::to(&next).into_response(), &caller, key),
+        None => {
+            // As any refused credential: one answer per connection.
+            let mut r = sign_in_page(&next, Some(WRONG_KEY));
+            r.headers_mut()
+                .insert(header::CONNECTION, HeaderValue::from_static("close"));
+            r
+        }
     }
 }
 

@@ -252,6 +252,16 @@ async fn a_key_acts_only_as_its_person_and_within_its_role() {
     let (s, v) = undo(&t.app, &t.bo).await;
     assert_eq!(s, StatusCode::FORBIDDEN, "{v}");
     assert!(v["error"].as_str().unwrap().contains("ana's"), "{v}");
+    // bo's page does not offer it; ana's does.
+    let undo_button = |page: &Value| {
+        let page = page.as_str().unwrap_or_default();
+        let at = page.find("id=\"undo\"").expect("an undo button");
+        page[at..at + 40].contains("disabled")
+    };
+    let (_, page) = call(&t.app, &t.bo, "GET", "/s/g", None).await;
+    assert!(undo_button(&page), "bo's undo waits");
+    let (_, page) = call(&t.app, &t.ana, "GET", "/s/g", None).await;
+    assert!(!undo_button(&page), "ana's undo works");
     let (_, next) = pending(&t.app, &t.bo).await;
     // Nor relabel it; the reviewer may, and the new label is the reviewer's (it is their
     // judgement, and counts toward their record, not ana's).

@@ -124,7 +124,17 @@ pub async fn session_show(
         answered,
         episodes,
         next_seq: view.next_seq,
-        can_undo: view.can_undo,
+        // An annotator may undo only their own: the button waits while the last answer is
+        // someone else's (their own vote on the pending episode always can be).
+        can_undo: view.can_undo
+            && caller.own_only().is_none_or(|me| {
+                let voted = view
+                    .pending
+                    .as_ref()
+                    .is_some_and(|p| p.voted.iter().any(|n| *n == me));
+                let last = view.history.iter().rev().find(|e| !e.auto);
+                voted || last.is_some_and(|e| e.annotator.as_deref() == Some(me.as_str()))
+            }),
         episode_id: String::new(),
         scan: String::new(),
         instruction: String::new(),

@@ -131,7 +131,7 @@ pub async fn session_show(
                 let voted = view
                     .pending
                     .as_ref()
-                    .is_some_and(|p| p.voted.iter().any(|n| *n == me));
+                    .is_some_and(|p| p.voted.contains(&me));
                 let last = view.history.iter().rev().find(|e| !e.auto);
                 voted || last.is_some_and(|e| e.annotator.as_deref() == Some(me.as_str()))
             }),

@@ -136,10 +136,25 @@ pub fn run(a: &UserArgs) -> anyhow::Result<()> {
             Ok(())
         }
         UserCommand::Revoke(a) => {
-            let root = a.dir.root();
-            let p = Roster::revoke(&root, &a.name)
-                .map_err(|e| UsageError(format!("user revoke: {e}")))?;
-            println!("revoked {} ({}): their key no longer works", p.name, p.role);
+            let root = existing(&a.dir)?;
+            let p = Roster::revoke(&root, &a.name).map_err(|e| {
+                // `ANA` for `ana`: say whom they may have meant.
+                let key = feedtta::session::name_key(&a.name);
+                let near = Roster::load(&root).ok().and_then(|r| {
+                    r.people()
+                        .iter()
+                        .find(|p| feedtta::session::name_key(&p.name) == key)
+                        .map(|p| p.name.clone())
+                });
+                match near {
+                    Some(n) => UsageError(format!("user revoke: {e} (did you mean `{n}`?)")),
+                    None => UsageError(format!("user revoke: {e}")),
+                }
+            })?;
+            println!(
+                "revoked {} ({}): their key fails from the server's next request; to give them a new one, `feedtta user add {} --role {}`",
+                p.name, p.role, p.name, p.role
+            );
             Ok(())
         }
     }

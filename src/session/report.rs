@@ -235,6 +235,11 @@ impl Summary {
             .filter(|m| m.name == me)
             .collect();
         self.annotators = super::view::lagged(config, answers, own);
+        // Where a quarantine came says which gold answer was wrong: its weight (0) tells
+        // the quarantine, as the session page does.
+        for m in &mut self.annotators {
+            m.quarantined_at = None;
+        }
         self.agreement = None;
     }
 

@@ -60,7 +60,10 @@ impl Caller {
         match named {
             Some(n) if &n != me => Err(ApiError::new(
                 StatusCode::FORBIDDEN,
-                format!("this key is {me}'s: it cannot act as {n}"),
+                format!(
+                    "this key is {me}'s: it cannot act as {n} (a page left open while this \
+                     browser signed in as {me}? reload it)"
+                ),
             )),
             _ => Ok(Some(me.clone())),
         }

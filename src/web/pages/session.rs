@@ -128,10 +128,7 @@ pub async fn session_show(
         // someone else's (their own vote on the pending episode always can be).
         can_undo: view.can_undo
             && caller.own_only().is_none_or(|me| {
-                let voted = view
-                    .pending
-                    .as_ref()
-                    .is_some_and(|p| p.voted.contains(&me));
+                let voted = view.pending.as_ref().is_some_and(|p| p.voted.contains(&me));
                 let last = view.history.iter().rev().find(|e| !e.auto);
                 voted || last.is_some_and(|e| e.annotator.as_deref() == Some(me.as_str()))
             }),

@@ -112,7 +112,20 @@ pub async fn summary_show(
         lines.push(("  over the last 50".to_string(), line(&a.last_50)));
     }
     if let Some(h) = &s.health {
-        lines.push(("plasticity".to_string(), h.line()));
+        let line = match caller.role {
+            // Gold SR is the truth on gold episodes.
+            Role::Annotator => format!(
+                "gold SR {}{}",
+                crate::web::NOT_FOR_ANNOTATORS,
+                if h.frozen {
+                    " · updates frozen until a reviewer resumes them"
+                } else {
+                    ""
+                }
+            ),
+            _ => h.line(),
+        };
+        lines.push(("plasticity".to_string(), line));
     }
     if let Some(a) = &s.agreement {
         lines.push(("agreement".to_string(), a.line()));
@@ -137,7 +150,21 @@ pub async fn summary_show(
         l1_chart,
         houses: s.house_lines(),
         house_chart,
-        annotators: s.annotators.iter().map(|m| m.line()).collect(),
+        // An annotator reads their own record as their session page tells it (lagged, no
+        // label where a quarantine came), not the reviewers' line.
+        annotators: s
+            .annotators
+            .iter()
+            .map(|m| match caller.role {
+                Role::Annotator => format!(
+                    "{}: {} labels{}",
+                    m.name,
+                    m.labels,
+                    m.own_line().map(|l| format!(" · {l}")).unwrap_or_default()
+                ),
+                _ => m.line(),
+            })
+            .collect(),
         people: s
             .annotators
             .iter()

@@ -1300,21 +1300,40 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
     // Told as of GOLD_LAG answers ago and without the label it came at (issue 36: either
     // would say which episode was gold).
     let told = view.own_line(Some("bo")).unwrap();
-    assert!(
-        told.contains("quarantined") && told.contains("as of 10 answers ago"),
+    assert!(told.contains("as of 10 of your answers ago"), "{told}");
+    assert!(!told.contains(&format!("label {q}")), "{told}");
+    let bo_answers = s
+        .answers()
+        .filter(|e| e.annotator.as_deref() == Some("bo"))
+        .count();
+    // Said once ten of bo's own answers came after it, not before.
+    assert_eq!(
+        told.contains("quarantined"),
+        view.annotators
+            .iter()
+            .any(|m| m.name == "bo" && m.quarantined_at.is_some()),
         "{told}"
     );
-    assert!(!told.contains(&format!("label {q}")), "{told}");
+    assert!(bo_answers > 0);
     // One's own gold record on screen lags, so it never says which episode was gold.
     let shown = view.annotators.iter().find(|m| m.name == "ana").unwrap();
     let answers: Vec<&Event> = s.answers().collect();
     let lag = feedtta::session::GOLD_LAG;
-    let recent_gold = answers[answers.len() - lag..]
+    // ... as it was before their own last GOLD_LAG answers (issue 36: others' answers do
+    // not move it).
+    let theirs: Vec<&&Event> = answers
         .iter()
-        .filter(|e| e.annotator.as_deref() == Some("ana") && e.record.as_ref().unwrap().gold)
+        .filter(|e| e.annotator.as_deref() == Some("ana"))
+        .collect();
+    let recent_gold = theirs[theirs.len() - lag..]
+        .iter()
+        .filter(|e| e.record.as_ref().unwrap().gold)
         .count();
     assert_eq!(shown.gold_answers + recent_gold, ana.gold_answers);
-    assert!(view.own_line(Some("ana")).unwrap().contains("weight 1.00"));
+    // Nothing to tell until a gold answer lies before their own last GOLD_LAG.
+    let line = view.own_line(Some("ana"));
+    assert_eq!(line.is_some(), shown.gold_answers > 0, "{line:?}");
+    assert!(line.is_none_or(|l| l.contains("weight 1.00")));
     let before = s.params_digest();
     drop(s);
     let mut s = Session::open(&dir).unwrap();

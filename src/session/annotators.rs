@@ -211,7 +211,7 @@ impl TeamMember {
         let lag = super::GOLD_LAG;
         if self.quarantined_at.is_some() {
             return Some(format!(
-                "quarantined{} as of {lag} answers ago: your answers are kept, not learned from",
+                "quarantined{} as of {lag} of your answers ago: your answers are kept, not learned from",
                 gold.map(|g| format!(" ({g})")).unwrap_or_default()
             ));
         }
@@ -221,7 +221,12 @@ impl TeamMember {
                 self.withheld
             ));
         }
-        gold.map(|g| format!("{g} · weight {:.2}, as of {lag} answers ago", self.weight))
+        gold.map(|g| {
+            format!(
+                "{g} · weight {:.2}, as of {lag} of your answers ago",
+                self.weight
+            )
+        })
     }
 }
 

@@ -229,8 +229,8 @@ fn own_records(session: &Session, now: Vec<super::TeamMember>) -> Vec<super::Tea
 }
 
 /// `now` (each person's record over `answers`, the answers in effect) with the gold answers,
-/// weight and quarantine as of [`GOLD_LAG`] answers ago: what a person may be told of
-/// themselves.
+/// weight and quarantine as they were before that person's own last [`GOLD_LAG`] answers:
+/// what a person may be told of themselves.
 pub(crate) fn lagged(
     config: &super::SessionConfig,
     answers: &[&super::Event],
@@ -239,10 +239,19 @@ pub(crate) fn lagged(
     if !config.learner.team.active() {
         return now;
     }
-    let before = &answers[..answers.len().saturating_sub(GOLD_LAG)];
-    let then = super::team_of(config, before);
+    // Each person's record as it was before their own last GOLD_LAG answers: others'
+    // answers do not move it (they would tick it while its reader does nothing).
     now.into_iter()
         .map(|mut m| {
+            let mine: Vec<usize> = (0..answers.len())
+                .filter(|&i| answers[i].annotator.as_deref() == Some(m.name.as_str()))
+                .collect();
+            // Up to the first of their last GOLD_LAG answers (none of theirs before it: 0).
+            let cut = match mine.len().checked_sub(GOLD_LAG) {
+                Some(k) => mine.get(k).copied().unwrap_or(answers.len()),
+                None => 0,
+            };
+            let then = super::team_of(config, &answers[..cut]);
             let old = then.iter().find(|t| t.name == m.name);
             m.gold_answers = old.map_or(0, |t| t.gold_answers);
             m.gold_accuracy = old.and_then(|t| t.gold_accuracy);

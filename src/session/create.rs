@@ -1,6 +1,7 @@
 //! Making a new session: every setting checked and the world, learner and policy loaded
-//! before anything is written; then, under the session's lock, its files, session.json
-//! last; and on any failure, nothing left behind.
+//! before anything is written; then its files, session.json last, in a locked directory
+//! beside the sessions that is renamed into place ([`super::making`]); on any failure,
+//! nothing left behind and the name still free.
 
 use std::path::Path;
 

@@ -133,6 +133,21 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PeopleError + '_ {
     }
 }
 
+/// Equal-length byte strings compared without an early exit, so the time taken does not say
+/// how much of a guessed token (or key digest) was right. The server's token is compared
+/// with it too ([`crate::web`]).
+pub fn token_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let diff = a
+        .iter()
+        .zip(b)
+        .fold(0u8, |acc, (x, y)| acc | std::hint::black_box(x ^ y));
+    diff == 0
+}
+
 /// SHA-256 of `key`, hex.
 fn hash(key: &str) -> String {
     use sha2::Digest;
@@ -187,11 +202,17 @@ impl Roster {
         let h = hash(key);
         let mut found = None;
         for p in &self.people {
-            if crate::web::token_eq(&p.key_sha256, &h) {
+            if token_eq(&p.key_sha256, &h) {
                 found = Some(p);
             }
         }
         found
+    }
+
+    /// The person whose name reads as `name` ([`name_key`]: `Ana`, a Cyrillic `а`), if any.
+    pub fn reading_as(&self, name: &str) -> Option<&Person> {
+        let key = name_key(name);
+        self.people.iter().find(|p| name_key(&p.name) == key)
     }
 
     /// Adds `name` with `role` and `key` (see [`key_from`]) to the roster in `root`.
@@ -209,11 +230,7 @@ impl Roster {
             )));
         }
         Roster::change(root, |r| {
-            if let Some(p) = r
-                .people
-                .iter()
-                .find(|p| name_key(&p.name) == name_key(name))
-            {
+            if let Some(p) = r.reading_as(name) {
                 return Err(PeopleError::Taken {
                     name: name.to_string(),
                     taken: p.name.clone(),

@@ -139,13 +139,9 @@ pub fn run(a: &UserArgs) -> anyhow::Result<()> {
             let root = existing(&a.dir)?;
             let p = Roster::revoke(&root, &a.name).map_err(|e| {
                 // `ANA` for `ana`: say whom they may have meant.
-                let key = feedtta::session::name_key(&a.name);
-                let near = Roster::load(&root).ok().and_then(|r| {
-                    r.people()
-                        .iter()
-                        .find(|p| feedtta::session::name_key(&p.name) == key)
-                        .map(|p| p.name.clone())
-                });
+                let near = Roster::load(&root)
+                    .ok()
+                    .and_then(|r| r.reading_as(&a.name).map(|p| p.name.clone()));
                 match near {
                     Some(n) => UsageError(format!("user revoke: {e} (did you mean `{n}`?)")),
                     None => UsageError(format!("user revoke: {e}")),

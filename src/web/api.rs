@@ -12,7 +12,7 @@ use serde::Deserialize;
 use serde_json::json;
 
 use super::form::{CreateRequest, create};
-use super::listing::{files, listing};
+use super::listing::{files, listing, summary_for};
 use super::{ApiError, Caller, Shared, blocking, live};
 use crate::oracle::Feedback;
 use crate::people::Role;
@@ -310,19 +310,6 @@ pub async fn api_relabel_create(
         annotator: caller.acting(b.annotator)?,
     };
     submit(&state, &caller, &name, command, b.client).await
-}
-
-/// A session's summary as `caller` may read it: an annotator's without the truth, with
-/// their own record only (lagged) and no agreement; a reviewer's without the truth where
-/// the session hides it (every summary does while a person labels, see
-/// [`crate::session::Summary::hide_truth`]).
-fn summary_for(f: &crate::session::SessionFiles, caller: &Caller) -> crate::session::Summary {
-    let mut s = f.summary();
-    if caller.role == Role::Annotator {
-        let answers: Vec<_> = f.answers().collect();
-        s.for_annotator(caller.name.as_deref(), &f.config, &answers);
-    }
-    s
 }
 
 pub async fn api_metrics_show(

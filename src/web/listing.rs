@@ -86,3 +86,19 @@ pub(super) async fn files(state: &Shared, name: &str) -> Result<SessionFiles, Ap
     })
     .await
 }
+
+/// A session's summary as `caller` may read it: an annotator's without the truth, with
+/// their own record only (lagged) and no agreement; a reviewer's without the truth where
+/// the session hides it (every summary does while a person labels, see
+/// [`crate::session::Summary::hide_truth`]).
+pub(super) fn summary_for(
+    f: &crate::session::SessionFiles,
+    caller: &super::Caller,
+) -> crate::session::Summary {
+    let mut s = f.summary();
+    if caller.role == crate::people::Role::Annotator {
+        let answers: Vec<_> = f.answers().collect();
+        s.for_annotator(caller.name.as_deref(), &f.config, &answers);
+    }
+    s
+}

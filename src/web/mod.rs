@@ -303,19 +303,7 @@ fn take_one(
     Ok(())
 }
 
-/// Equal-length byte strings compared without an early exit, so the time taken does not say
-/// how much of a guessed token was right.
-pub fn token_eq(a: &str, b: &str) -> bool {
-    let (a, b) = (a.as_bytes(), b.as_bytes());
-    if a.len() != b.len() {
-        return false;
-    }
-    let diff = a
-        .iter()
-        .zip(b)
-        .fold(0u8, |acc, (x, y)| acc | std::hint::black_box(x ^ y));
-    diff == 0
-}
+pub use crate::people::token_eq;
 
 /// The value of `name=` in the query, if any.
 fn query_value(uri: &Uri, name: &str) -> Option<String> {

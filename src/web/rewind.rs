@@ -83,7 +83,7 @@ async fn branch(
         .take_creation()
         .map_err(|wait| super::form::too_many_creations(state, wait))?;
     // Re-executing the log holds a session's place while it runs.
-    let place = state.hub.hold_place()?;
+    let _place = state.hub.hold_place()?;
     blocking(move || match Session::branch(&src, b.at, &dir) {
         // Closed at once: the hub opens it when someone asks for it.
         Ok(_) => Ok(b.name),
@@ -93,7 +93,6 @@ async fn branch(
         Err(e) => Err(ApiError::from(HubError::Session(e))),
     })
     .await
-    .inspect(|_| drop(place))
 }
 
 pub async fn api_revert_create(

@@ -6,7 +6,7 @@ use axum::response::{IntoResponse, Response};
 
 use super::{TRUTH_LATER, charts, render};
 use crate::people::Role;
-use crate::web::listing::files;
+use crate::web::listing::{files, summary_for};
 use crate::web::pct;
 use crate::web::{ApiError, Caller, Shared};
 
@@ -38,12 +38,7 @@ pub async fn summary_show(
     Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
 ) -> Result<Response, ApiError> {
-    let f = files(&state, &name).await?;
-    let mut s = f.summary();
-    if caller.role == Role::Annotator {
-        let answers: Vec<_> = f.answers().collect();
-        s.for_annotator(caller.name.as_deref(), &f.config, &answers);
-    }
+    let s = summary_for(&files(&state, &name).await?, &caller);
     let metric = |m: &Option<crate::metrics::Metrics>| {
         m.as_ref().map_or("–".to_string(), |m| {
             format!(

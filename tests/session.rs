@@ -1683,3 +1683,119 @@ fn a_relabel_of_the_first_answer_writes_a_small_line() {
     let err = SessionFiles::read(&dir).unwrap_err().to_string();
     assert!(err.contains("remade/") && err.contains("digest"), "{err}");
 }
+
+/// Issue 37: a change of an earlier label rebuilds the learner, and a later episode rolled
+/// out again may walk elsewhere than where its answerer judged it. Exactly those answers
+/// wait to be judged again (learned from as skips), so the session is digest-equal to one
+/// where they were skipped; judging one again takes it out of the queue; undo, reopen and
+/// replay are exact.
+#[test]
+fn a_relabel_that_moves_later_walks_queues_exactly_those_to_be_judged_again() {
+    // A learning rate that moves walks within a dozen answers.
+    let lr = 0.05;
+    let make = |dir: &Path| {
+        let mut n = settings(14, 4, 3);
+        n.learner.lr = lr;
+        Session::create(dir, &n).unwrap()
+    };
+    let answers = "success\nfail\nsuccess\nsuccess\nfail\nsuccess\nsuccess\nfail\nsuccess\nsuccess\nfail\nsuccess\n";
+    let changed_dir = tmp("judge-again");
+    let mut changed = make(&changed_dir);
+    run(&mut changed, answers);
+    let walks_before: Vec<(u64, String)> = changed
+        .answers()
+        .map(|e| (e.seq, e.record.as_ref().unwrap().walk()))
+        .collect();
+    let seq = changed.next_seq();
+    let e = changed
+        .apply(Command::Relabel {
+            seq,
+            target: 1,
+            feedback: Some(Feedback::Fail),
+            annotator: Some("test".into()),
+        })
+        .cloned()
+        .unwrap();
+    assert!(e.judge_again);
+    // The queue is exactly the later answers whose walk moved.
+    let moved: Vec<u64> = e.redo[1..]
+        .iter()
+        .filter(|x| {
+            let before = &walks_before.iter().find(|(s, _)| *s == x.seq).unwrap().1;
+            x.record.as_ref().unwrap().walk() != *before
+        })
+        .map(|x| x.seq)
+        .collect();
+    let queued: Vec<u64> = changed.judge_again().iter().map(|e| e.seq).collect();
+    assert_eq!(queued, moved);
+    assert!(!queued.is_empty() && queued.len() < 11, "{queued:?}");
+    for x in changed.judge_again() {
+        let r = x.record.as_ref().unwrap();
+        assert_eq!(r.feedback, None, "learned from as a skip");
+        assert!(!r.update.updated);
+        assert!(r.stale.is_some());
+    }
+    let view = feedtta::session::View::of(&changed);
+    assert_eq!(
+        view.judge_again().map(|h| h.seq).collect::<Vec<_>>(),
+        queued
+    );
+    let said = view.last_event.clone().unwrap();
+    assert!(
+        said.contains("wait") && said.contains("judged again"),
+        "{said}"
+    );
+    // Digest-equal to a session where the queued answers were skipped.
+    let mut direct = make(&tmp("judge-again-direct"));
+    let words: Vec<&str> = answers.lines().collect();
+    for (k, w) in words.iter().enumerate() {
+        let seq = k as u64 + 1;
+        let w = match (k, queued.contains(&seq)) {
+            (0, _) => "fail",
+            (_, true) => "skip",
+            _ => w,
+        };
+        run(&mut direct, &format!("{w}\n"));
+    }
+    assert_eq!(changed.params_digest(), direct.params_digest());
+    let pending = |s: &Session| s.pending().map(|p| p.trajectory_digest.clone());
+    assert_eq!(pending(&changed), pending(&direct));
+    // An answer after it and its undo leave the queue as it was.
+    run(&mut changed, "success\nundo\n");
+    let ids = |s: &Session| s.judge_again().iter().map(|e| e.seq).collect::<Vec<_>>();
+    assert_eq!(ids(&changed), queued);
+    assert_eq!(changed.params_digest(), direct.params_digest());
+    // Judged again on its new walk: out of the queue and learned from (its new walk is
+    // the one it was judged on, so it is an answer as any other).
+    let first = queued[0];
+    let seq = changed.next_seq();
+    let e = changed
+        .apply(Command::Relabel {
+            seq,
+            target: first,
+            feedback: Some(Feedback::Success),
+            annotator: Some("test".into()),
+        })
+        .cloned()
+        .unwrap();
+    assert!(!ids(&changed).contains(&first));
+    let judged = e.redo[0].record.as_ref().unwrap();
+    assert_eq!(judged.feedback, Some(Feedback::Success));
+    assert!(judged.stale.is_none() && judged.update.updated);
+    let queued = ids(&changed);
+    // Reopen and replay agree.
+    let digest = changed.params_digest();
+    drop(changed);
+    let reopened = Session::open(&changed_dir).unwrap();
+    assert_eq!(reopened.params_digest(), digest);
+    assert_eq!(
+        reopened
+            .judge_again()
+            .iter()
+            .map(|e| e.seq)
+            .collect::<Vec<_>>(),
+        queued
+    );
+    let r = replay(&changed_dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, digest);
+}

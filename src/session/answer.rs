@@ -291,6 +291,7 @@ impl Session {
             gold: learned.gold,
             resumed,
             votes,
+            stale: None,
         };
         Event {
             seq: self.next_seq(),
@@ -307,6 +308,7 @@ impl Session {
             vote: None,
             redo: Vec::new(),
             remade: None,
+            judge_again: false,
         }
     }
 }

@@ -142,7 +142,16 @@ impl Event {
             client: None,
             redo: Vec::new(),
             remade: None,
+            judge_again: false,
         }
+    }
+
+    /// A relabel, a retract or a reapply: an event that makes answers again ([`Event::redo`]).
+    pub fn is_remake(&self) -> bool {
+        matches!(
+            self.action,
+            Action::Relabel | Action::Retract | Action::Reapply
+        )
     }
 
     /// Whether this answer is kept in the log but not applied (its annotator retracted).
@@ -408,6 +417,23 @@ pub struct Event {
     /// the whole event; `None` in memory and for lines written whole.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub remade: Option<RemadeFile>,
+    /// For a relabel, retract or reapply: a re-made answer whose episode now walks
+    /// elsewhere is not learned from with the verdict given on the old walk; it waits to be
+    /// judged again ([`EpisodeRecord::stale`]). Events logged before this rule (issue 37)
+    /// kept the old verdicts, and re-execute as they were made.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub judge_again: bool,
+}
+
+/// A verdict given on a walk the episode no longer takes: a change of an earlier answer
+/// rebuilt the learner, and the episode rolled out again went elsewhere. Kept to show (the
+/// judge-again queue says what was said), never learned from; `walk` is the digest of the
+/// walk it was given on ([`walk_digest`]), so a later change that brings that walk back
+/// applies it again.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StaleVerdict {
+    pub feedback: Feedback,
+    pub walk: String,
 }
 
 /// A file of re-made answers ([`Event::remade`]): its path in the session's directory,
@@ -511,6 +537,40 @@ pub struct EpisodeRecord {
     /// With `--overlap K`: the K answers merged into `feedback`, in the order given.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub votes: Vec<Vote>,
+    /// Waiting to be judged again: learned from as a skip, with the verdict given on the
+    /// walk it no longer takes ([`StaleVerdict`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stale: Option<StaleVerdict>,
+}
+
+impl EpisodeRecord {
+    /// The digest of what a person judges of this episode: where it went and what it
+    /// grounded ([`walk_digest`]).
+    pub fn walk(&self) -> String {
+        walk_digest(&self.trajectory, self.predicted_object.as_deref())
+    }
+}
+
+/// Digest of a walk as a person sees it: the viewpoints with their headings and
+/// elevations, and the object grounded at the end. Unlike the trajectory digest it leaves
+/// out the policy's distributions, which any change of the learner moves: the same walk
+/// under other weights is the same walk to the person who judged it.
+pub fn walk_digest(trajectory: &Trajectory, object: Option<&str>) -> String {
+    let mut bytes = Vec::new();
+    for p in &trajectory.trajectory {
+        bytes.extend_from_slice(p.0.as_bytes());
+        bytes.extend_from_slice(&p.1.to_le_bytes());
+        bytes.extend_from_slice(&p.2.to_le_bytes());
+    }
+    // The object with its length, so no walk's bytes run into another's.
+    match object {
+        Some(o) => {
+            bytes.extend_from_slice(&(o.len() as u64).to_le_bytes());
+            bytes.extend_from_slice(o.as_bytes());
+        }
+        None => bytes.extend_from_slice(&u64::MAX.to_le_bytes()),
+    }
+    digest_bytes(bytes)
 }
 
 pub fn now_ms() -> u64 {

@@ -67,8 +67,8 @@ pub use config::{
 };
 pub use error::SessionError;
 pub use event::{
-    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, RemadeFile, StepRecord,
-    TruthRecord, UpdateRecord, Vote, iso8601, now_ms,
+    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, RemadeFile, StaleVerdict,
+    StepRecord, TruthRecord, UpdateRecord, Vote, iso8601, now_ms, walk_digest,
 };
 pub use files::{SessionFiles, list};
 pub use making::set_aside_half_made;
@@ -192,6 +192,9 @@ pub struct Session {
     /// The summary's fold of the answers in effect, caught up when a summary is asked for
     /// (behind a lock: asking reads the session, [`Session::summary`] takes `&self`).
     tally: std::sync::Mutex<tally::Tally>,
+    /// A re-execution of a remake logged before the judge-again rule
+    /// ([`Event::judge_again`] false): its later answers keep their verdicts, as they did.
+    legacy_remake: bool,
 }
 
 /// How many of the predictor's answers a worker gives at a time: one command (a person's

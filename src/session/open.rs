@@ -107,6 +107,7 @@ impl Session {
             warnings: Vec::new(),
             last_stop: None,
             settle_limit: None,
+            legacy_remake: false,
             external: external.map(Arc::new),
             tally: Default::default(),
         }

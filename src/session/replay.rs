@@ -91,6 +91,8 @@ pub fn replay(
         }
         let command = Command::again(logged, s.pending.as_ref().map(|p| &p.episode))
             .ok_or_else(|| divergence("an answer after the stream's end".into()))?;
+        // A remake logged before the judge-again rule re-executes under the rule it was made by.
+        s.legacy_remake = logged.is_remake() && !logged.judge_again;
         // One event at a time: the predictor's answers are in the log as their own lines.
         let at = s
             .step(command, logged.client.clone())

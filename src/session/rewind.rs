@@ -156,11 +156,13 @@ impl Session {
             Change::Reapply(x) => (Action::Reapply, Some(x.clone())),
         };
         // Its digest is the last re-made answer's, set once they are all made.
+        let judge_again = !self.legacy_remake;
         self.events.push(Event {
             annotator: annotator.clone(),
             undone: Some(first.seq),
             subject,
             client: client.clone(),
+            judge_again,
             ..Event::marker(
                 seq,
                 action,
@@ -212,12 +214,33 @@ impl Session {
                     self.learned(&p, Label::NotAsked, by)
                 }
                 (_, false, _) => {
-                    let label = match (withheld, trusted) {
-                        (true, _) => Label::Withheld(given),
-                        (false, true) => Label::Trusted(given),
-                        (false, false) => Label::Asked(given),
+                    // A withheld answer is not learned from whatever it walks.
+                    let verdict = match judge_again && !withheld {
+                        true => verdict_now(o, &p, &self.world, self.config.split),
+                        false => Ok(given),
                     };
-                    self.learned(&p, label, as_given)
+                    match verdict {
+                        Ok(given) => {
+                            let label = match (withheld, trusted) {
+                                (true, _) => Label::Withheld(given),
+                                (false, true) => Label::Trusted(given),
+                                (false, false) => Label::Asked(given),
+                            };
+                            self.learned(&p, label, as_given)
+                        }
+                        // Learned from as a skip (the votes were on the old walk too).
+                        Err(stale) => {
+                            let by = Given {
+                                votes: Vec::new(),
+                                ..as_given
+                            };
+                            let mut e = self.learned(&p, Label::Asked(None), by);
+                            if let Some(r) = e.record.as_mut() {
+                                r.stale = Some(stale);
+                            }
+                            e
+                        }
+                    }
                 }
             };
             if !e.is_finite() || !self.online.params().iter().all(|x| x.is_finite()) {
@@ -238,6 +261,16 @@ impl Session {
         }
         self.events[at].params_digest = digest(self.online.params());
         Ok(())
+    }
+
+    /// The answers in effect waiting to be judged again ([`EpisodeRecord::stale`]), oldest
+    /// first: what both front ends show before the next episode.
+    pub fn judge_again(&self) -> Vec<&Event> {
+        self.stack
+            .iter()
+            .map(|s| s.of(&self.events))
+            .filter(|e| e.record.as_ref().is_some_and(|r| r.stale.is_some()))
+            .collect()
     }
 
     /// [`Command::Revert`]: the answers in effect after event `to`, in effect again.
@@ -457,5 +490,36 @@ impl Session {
         self.after_event();
         self.advance();
         Ok(self.events.len() - 1)
+    }
+}
+
+/// The verdict that applies to answer `o` made again as pending episode `p`: the one given
+/// (or, for an answer waiting to be judged again, the one given on its old walk) if `p`
+/// walks where that verdict was given, else the verdict kept aside as stale. A skip has no
+/// verdict to go stale.
+fn verdict_now(
+    o: &Event,
+    p: &Pending,
+    world: &World,
+    split: Split,
+) -> Result<Option<Feedback>, StaleVerdict> {
+    let Some(r) = o.record.as_deref() else {
+        return Ok(None);
+    };
+    let (feedback, walk) = match &r.stale {
+        Some(s) => (s.feedback, s.walk.clone()),
+        None => match r.feedback {
+            Some(f) => (f, r.walk()),
+            None => return Ok(None),
+        },
+    };
+    let (_, scene) = world.episode(split, p.task);
+    let object = p
+        .rollout
+        .predicted_object
+        .map(|i| scene.objects[i].id.as_str());
+    match walk_digest(&p.rollout.trajectory, object) == walk {
+        true => Ok(Some(feedback)),
+        false => Err(StaleVerdict { feedback, walk }),
     }
 }

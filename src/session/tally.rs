@@ -5,6 +5,8 @@
 //! behind the answers already folded (an undo, a relabel, a revert, a line not stored) folds
 //! them again from the first.
 
+use std::sync::Arc;
+
 use super::annotators::{AgreementTally, TeamTally};
 use super::report::{AnnotatorStats, HealthSummary, SessionCurves, Summary};
 use super::{Action, EpisodeRecord, Event, HistoryEntry, SessionConfig, Slot};
@@ -94,6 +96,16 @@ impl Tally {
                 annotator: e.annotator.as_deref().map(Into::into),
                 auto: e.is_auto(),
                 redone: slot.redo.is_some(),
+                instruction: e
+                    .record
+                    .as_ref()
+                    .map_or("".into(), |r| r.instruction.as_str().into()),
+                stale: e
+                    .record
+                    .as_ref()
+                    .and_then(|r| r.stale.as_ref())
+                    .map(|s| s.feedback),
+                record: e.record.as_deref().cloned().map(Arc::new),
             });
         }
     }

@@ -170,6 +170,13 @@ pub struct HistoryEntry {
     pub auto: bool,
     /// Made anew by a relabel (the changed answer and those after it).
     pub redone: bool,
+    pub instruction: Arc<str>,
+    /// Waiting to be judged again: the verdict given on the walk it no longer takes
+    /// ([`super::StaleVerdict`]); `feedback` is then `None`.
+    pub stale: Option<Feedback>,
+    /// The answer as logged, to watch again ([`PendingView::of_answer`]). Shared: the
+    /// history is copied into every view.
+    pub record: Option<Arc<super::EpisodeRecord>>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -205,6 +212,8 @@ pub struct View {
     pub last_event: Option<String>,
     /// The answers in effect, oldest first.
     pub history: Vec<HistoryEntry>,
+    /// How many people answer each episode (`--overlap K`).
+    pub overlap: usize,
     /// Each person as they are told about themselves: their gold record as of
     /// [`GOLD_LAG`] answers ago (so no change points at one episode), their quarantine too.
     pub annotators: Vec<super::TeamMember>,
@@ -263,6 +272,124 @@ pub(crate) fn lagged(
         .collect()
 }
 
+/// What a screen draws of one walk, from the pending rollout or from an answer's record.
+struct Walk<'a> {
+    path: Vec<Vp>,
+    headings: Vec<f64>,
+    steps: &'a [StepRecord],
+    /// The graph policy's options at each decision, where the rollout kept them.
+    options: &'a [Vec<Vp>],
+    predicted_object: Option<String>,
+    guess: Option<f32>,
+    remembered: Vec<[Vp; 2]>,
+    shaped: &'a [crate::policy::recall::Shaped],
+    voted: Vec<String>,
+}
+
+/// Episode `task` (stream position `index`) walked as `walk`, as a screen draws it; `at` is
+/// the split and how many people answer each episode.
+fn episode_view(
+    world: &World,
+    (split, overlap): (Split, usize),
+    episode: EpisodeRef,
+    index: usize,
+    task: crate::world::TaskRef,
+    walk: Walk<'_>,
+) -> PendingView {
+    let (ep, scene) = world.episode(split, task);
+    let frontiers = match walk.steps.first().and_then(|s| s.at) {
+        Some(_) if !walk.options.is_empty() => walk.options.to_vec(),
+        Some(_) => {
+            let at: Vec<usize> = walk.steps.iter().filter_map(|s| s.at).collect();
+            crate::policy::graph::TopoMap::frontiers(scene, &walk.path, &at)
+        }
+        None => Vec::new(),
+    };
+    let candidates = walk
+        .path
+        .iter()
+        .zip(&walk.headings)
+        .map(|(&v, &h)| crate::sim::candidates_at(scene, v, h))
+        .collect();
+    // The path's viewpoints, the frontiers', then each path viewpoint's neighbours (the
+    // panorama's markers): every place a screen can point at has one number.
+    let neighbours = walk
+        .path
+        .iter()
+        .flat_map(|&v| scene.graph.neighbours(v).iter().map(|n| n.0));
+    let mut places: Vec<Vp> = Vec::new();
+    for v in walk
+        .path
+        .iter()
+        .chain(frontiers.iter().flatten())
+        .copied()
+        .chain(neighbours)
+    {
+        if !places.contains(&v) {
+            places.push(v);
+        }
+    }
+    PendingView {
+        episode,
+        index,
+        scene: ep.scene,
+        scan: ep.scan.clone(),
+        instruction: ep.instructions[task.instruction].clone(),
+        memory: memory_lines(scene, walk.shaped, &places),
+        places,
+        path: walk.path,
+        headings: walk.headings,
+        steps: walk.steps.to_vec(),
+        frontiers,
+        predicted_object: walk.predicted_object,
+        expert: ep.path.clone(),
+        goal: ep.goal_viewpoint(),
+        goal_object: match &ep.goal {
+            Goal::Object { object, .. } => Some(scene.objects[*object].category.clone()),
+            Goal::Viewpoint => None,
+        },
+        guess: walk.guess,
+        remembered: walk.remembered,
+        rule: ep.goal.rule(),
+        rooms_known: !scene.regions.is_empty(),
+        candidates,
+        voted: walk.voted,
+        overlap,
+    }
+}
+
+impl PendingView {
+    /// An answer in effect (`entry`, from [`View::history`]) as it walked, to watch again:
+    /// what it was judged on, or for one waiting to be judged again its new walk. What
+    /// memory did there is not kept with an answer, so `memory` and the remembered map are
+    /// empty. `None` when the record does not fit `world` (another world's session).
+    pub fn of_answer(world: &World, view: &View, entry: &HistoryEntry) -> Option<PendingView> {
+        let r = entry.record.as_deref()?;
+        let (split, task) = world.find_task(&r.episode_id).ok()?;
+        if split != view.split {
+            return None;
+        }
+        let (_, scene) = world.episode(split, task);
+        let walk = Walk {
+            path: r.trajectory.viewpoints(scene).ok()?,
+            headings: r.trajectory.trajectory.iter().map(|t| t.1).collect(),
+            steps: &r.steps,
+            options: &[],
+            predicted_object: r.predicted_object.clone(),
+            guess: r.success_estimate,
+            remembered: Vec::new(),
+            shaped: &[],
+            voted: r.votes.iter().filter_map(|v| v.annotator.clone()).collect(),
+        };
+        let episode = EpisodeRef {
+            id: r.episode_id.clone(),
+            seq: entry.seq,
+        };
+        let at = (split, view.overlap);
+        Some(episode_view(world, at, episode, r.index, task, walk))
+    }
+}
+
 impl View {
     pub fn of(session: &Session) -> View {
         let world: &Arc<World> = session.world();
@@ -270,13 +397,7 @@ impl View {
         let summary = session.summary();
         let predictor_busy = session.owes();
         let pending = session.pending().filter(|_| !predictor_busy).map(|p| {
-            let (ep, scene) = world.episode(config.split, p.task);
-            let mut view = PendingView {
-                episode: p.episode.clone(),
-                index: p.index,
-                scene: ep.scene,
-                scan: ep.scan.clone(),
-                instruction: ep.instructions[p.task.instruction].clone(),
+            let walk = Walk {
                 path: p.rollout.path.clone(),
                 headings: p
                     .rollout
@@ -285,71 +406,28 @@ impl View {
                     .iter()
                     .map(|t| t.1)
                     .collect(),
-                steps: p.steps.clone(),
-                frontiers: match p.steps.first().and_then(|s| s.at) {
-                    Some(_) if !p.rollout.options.is_empty() => p.rollout.options.clone(),
-                    Some(_) => {
-                        let at: Vec<usize> = p.steps.iter().filter_map(|s| s.at).collect();
-                        crate::policy::graph::TopoMap::frontiers(scene, &p.rollout.path, &at)
-                    }
-                    None => Vec::new(),
-                },
-                predicted_object: p
-                    .rollout
-                    .predicted_object
-                    .map(|o| scene.objects[o].id.clone()),
-                expert: ep.path.clone(),
-                goal: ep.goal_viewpoint(),
-                goal_object: match &ep.goal {
-                    Goal::Object { object, .. } => Some(scene.objects[*object].category.clone()),
-                    Goal::Viewpoint => None,
-                },
+                steps: &p.steps,
+                options: &p.rollout.options,
+                predicted_object: p.rollout.predicted_object.map(|o| {
+                    let (_, scene) = world.episode(config.split, p.task);
+                    scene.objects[o].id.clone()
+                }),
                 guess: (!session.is_external()).then_some(p.judged.guess),
-                memory: Vec::new(),
                 remembered: p
                     .rollout
                     .remembered
                     .iter()
                     .flat_map(|(&a, to)| to.iter().filter(move |e| a < e.0).map(move |e| [a, e.0]))
                     .collect(),
-                rule: ep.goal.rule(),
-                rooms_known: !scene.regions.is_empty(),
-                places: Vec::new(),
-                candidates: p
-                    .rollout
-                    .path
-                    .iter()
-                    .zip(&p.rollout.trajectory.trajectory)
-                    .map(|(&v, t)| crate::sim::candidates_at(scene, v, t.1))
-                    .collect(),
+                shaped: &p.rollout.shaped,
                 voted: session
                     .pending_votes()
                     .into_iter()
                     .filter_map(|v| v.annotator)
                     .collect(),
-                overlap: config.learner.team.overlap,
             };
-            // The path's viewpoints, the frontiers', then each path viewpoint's neighbours
-            // (the panorama's markers): every place a screen can point at has one number.
-            let neighbours = view
-                .path
-                .iter()
-                .flat_map(|&v| scene.graph.neighbours(v).iter().map(|n| n.0));
-            let mut places: Vec<Vp> = Vec::new();
-            for v in view
-                .path
-                .iter()
-                .chain(view.frontiers.iter().flatten())
-                .copied()
-                .chain(neighbours)
-            {
-                if !places.contains(&v) {
-                    places.push(v);
-                }
-            }
-            view.memory = memory_lines(scene, &p.rollout.shaped, &places);
-            view.places = places;
-            view
+            let at = (config.split, config.learner.team.overlap);
+            episode_view(world, at, p.episode.clone(), p.index, p.task, walk)
         });
         // From the newest: the predictor's answers after a person's last, that answer, and
         // the one before it (whose weights it started from).
@@ -415,18 +493,10 @@ impl View {
                 ),
                 (super::Action::Relabel, Some(r)) => {
                     let later = e.redo.len().saturating_sub(1);
-                    // Against what each answerer saw: the episode as first logged.
+                    // Those whose episodes now walk elsewhere wait to be judged again.
                     let moved = e.redo[1.min(e.redo.len())..]
                         .iter()
-                        .filter(|x| {
-                            let first = usize::try_from(x.seq)
-                                .ok()
-                                .and_then(|k| events.get(k.checked_sub(1)?));
-                            let digest = |y: &super::Event| {
-                                y.record.as_ref().map(|r| r.trajectory_digest.clone())
-                            };
-                            first.is_some_and(|f| digest(f) != digest(x))
-                        })
+                        .filter(|x| x.record.as_ref().is_some_and(|r| r.stale.is_some()))
                         .count();
                     let mut out = format!(
                         "event {}: changed {}'s {} on {} (event {}) to {}",
@@ -445,7 +515,8 @@ impl View {
                     }
                     if moved > 0 {
                         out += &format!(
-                            ", {moved} of their episodes now walk{} differently",
+                            "; {moved} of them now walk{} elsewhere and wait{} to be judged again",
+                            if moved == 1 { "s" } else { "" },
                             if moved == 1 { "s" } else { "" }
                         );
                     }
@@ -477,9 +548,17 @@ impl View {
             curves: summary.curves,
             last_event,
             history: session.history(),
+            overlap: config.learner.team.overlap,
             annotators: own_records(session, summary.annotators),
             health: summary.health,
         }
+    }
+
+    /// The answers waiting to be judged again, oldest first: a change of an earlier answer
+    /// re-rolled their episodes, which now walk elsewhere ([`super::StaleVerdict`]). Both
+    /// front ends show them before the next episode.
+    pub fn judge_again(&self) -> impl Iterator<Item = &HistoryEntry> {
+        self.history.iter().filter(|e| e.stale.is_some())
     }
 
     /// With several people per episode, what the pending one waits for: `you answered; waiting

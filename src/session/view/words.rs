@@ -176,20 +176,30 @@ impl HistoryEntry {
     /// `success`, `fail`, `skip`, or `passed` (the predictor's skip).
     pub fn answer(&self) -> &'static str {
         match self.feedback {
+            _ if self.stale.is_some() => "judge again",
             None if self.auto => "passed",
             answer => Feedback::word(answer),
         }
     }
 
-    /// `12 · 3183_1 · success · alice`.
+    /// `12 · 3183_1 · success · alice`; `12 · 3183_1 · judge again (success on its old
+    /// walk) · alice`.
     pub fn describe(&self) -> String {
+        let answer = match self.stale {
+            Some(f) => format!("judge again ({} on its old walk)", Feedback::word(Some(f))),
+            None => self.answer().to_string(),
+        };
         format!(
             "{} · {} · {} · {}{}",
             self.index + 1,
             self.episode_id,
-            self.answer(),
+            answer,
             self.annotator.as_deref().unwrap_or("someone"),
-            if self.redone { " (applied again)" } else { "" }
+            if self.redone && self.stale.is_none() {
+                " (applied again)"
+            } else {
+                ""
+            }
         )
     }
 }

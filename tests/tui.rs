@@ -515,12 +515,12 @@ fn instruction_words_naming_what_is_in_view_are_highlighted() {
 
 /// A graph policy's session: the map shows the frontier with the options' probabilities and
 /// the line under the scrubber names the likeliest frontier nodes.
-#[test]
-fn a_graph_policy_shows_its_frontier() {
+/// A session on synth:7 with an untrained graph policy (its frontier and place names).
+fn graph_session(name: &str) -> Session {
     use feedtta::policy::checkpoint::{CheckpointMeta, save};
     use feedtta::policy::{Model, ModelConfig, PolicyKind};
     use rand::SeedableRng;
-    let dir = tmp("graph-frontier");
+    let dir = tmp(name);
     std::fs::create_dir_all(&dir).unwrap();
     let model = Model::new(ModelConfig {
         kind: PolicyKind::Graph,
@@ -536,14 +536,19 @@ fn a_graph_policy_shows_its_frontier() {
         &CheckpointMeta::new(&model, &params, "synth:7"),
     )
     .unwrap();
-    let s = Session::create(
+    Session::create(
         &dir.join("session"),
         &NewSession {
             policy: checkpoint,
             ..settings(5, LearnerConfig::default())
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn a_graph_policy_shows_its_frontier() {
+    let s = graph_session("graph-frontier");
     let app = app_for(&s);
     let shown = screen(&app, 120, 40);
     assert!(shown.contains("frontier nodes + STOP"), "{shown}");
@@ -692,4 +697,249 @@ fn gold_sr_is_drawn_on_the_chart() {
     let text = screen(&app, 200, 55);
     assert!(text.contains("gold SR (window)"), "{text}");
     assert!(text.contains("weight 1.00"), "{text}");
+}
+
+/// Issue 37: the history stays open while the next episode plays (it closed by itself, and
+/// the next `f`, meant for an earlier answer, labelled the episode behind it); a key typed
+/// in it changes the chosen answer or closes it, never answers the pending episode.
+#[test]
+fn the_history_stays_open_through_playback_and_never_answers_the_episode_behind() {
+    let mut s = session("history-open", 8);
+    let mut app = app_for(&s);
+    for c in ['s', 'f', 's', 'f'] {
+        press(&mut app, &mut s, c);
+    }
+    // The new episode plays; the history opens over it.
+    assert!(app.playing());
+    assert_eq!(press(&mut app, &mut s, 'r'), None);
+    for _ in 0..60 {
+        app.on_tick();
+    }
+    assert!(matches!(app.mode, Mode::History { .. }), "{:?}", app.mode);
+    // A reply that brings another episode (a second window answered) keeps it open too.
+    let c = s.command_for(feedtta::session::Decision::Skip, Some("other".into()));
+    s.apply(c.unwrap()).unwrap();
+    app.on_reply(Reply::View(Box::new(view_of(&s))));
+    for _ in 0..60 {
+        app.on_tick();
+    }
+    assert!(matches!(app.mode, Mode::History { .. }), "{:?}", app.mode);
+    let shown = screen(&app, 120, 40);
+    // Each entry with its instruction.
+    let first = s.answers().next().unwrap();
+    let words: Vec<&str> = first
+        .record
+        .as_ref()
+        .unwrap()
+        .instruction
+        .split_whitespace()
+        .take(3)
+        .collect();
+    assert!(shown.contains(&words.join(" ")), "{shown}");
+    app.on_key(KeyEvent::new(KeyCode::Up, KeyModifiers::NONE));
+    let pending = s.next_seq();
+    match press(&mut app, &mut s, 'f') {
+        Some(Outgoing::Command(Command::Relabel { target, .. })) => assert_eq!(target, 3),
+        other => panic!("the key answered something else: {other:?}"),
+    }
+    assert!(
+        s.events()
+            .iter()
+            .all(|e| e.seq < pending || e.action == Action::Relabel)
+    );
+}
+
+/// Issue 37: Enter on an answer in the history opens its episode to watch again (its own
+/// walk, from its record); a label key there changes it and the history opens again.
+#[test]
+fn an_answer_is_watched_again_from_the_history_before_it_is_changed() {
+    let mut s = session("rewatch", 6);
+    let mut app = app_for(&s);
+    for c in ['s', 'f', 'k'] {
+        press(&mut app, &mut s, c);
+    }
+    press(&mut app, &mut s, 'r');
+    app.on_key(KeyEvent::new(KeyCode::Up, KeyModifiers::NONE));
+    app.on_key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE));
+    let second = s.answers().nth(1).unwrap().clone();
+    let shown = app.shown.as_ref().expect("an episode shown");
+    assert_eq!(shown.episode.id, second.episode_id);
+    let r = second.record.as_ref().unwrap();
+    assert_eq!(shown.path.len(), r.trajectory.trajectory.len());
+    assert_eq!(shown.steps, r.steps);
+    let text = screen(&app, 120, 40);
+    assert!(text.contains("answer 2 again"), "{text}");
+    assert!(text.contains("fail by tester"), "{text}");
+    // Esc goes back to the history on the same answer.
+    app.on_key(KeyEvent::new(KeyCode::Esc, KeyModifiers::NONE));
+    assert!(
+        matches!(app.mode, Mode::History { selected: 1, .. }),
+        "{:?}",
+        app.mode
+    );
+    app.on_key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE));
+    match press(&mut app, &mut s, 's') {
+        Some(Outgoing::Command(Command::Relabel {
+            target, feedback, ..
+        })) => assert_eq!((target, feedback), (2, Some(Feedback::Success))),
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        matches!(app.mode, Mode::History { selected: 1, .. }),
+        "{:?}",
+        app.mode
+    );
+    assert!(app.rewatch.is_none());
+}
+
+/// Issue 37: answers whose episodes walk elsewhere after a change wait to be judged again,
+/// shown before the next episode with what was said of the old walk; a label key judges
+/// the new walk (a relabel of that answer).
+#[test]
+fn answers_waiting_to_be_judged_again_are_shown_first() {
+    let mut learner = LearnerConfig::default();
+    learner.lr = 0.05;
+    let mut n = settings(14, learner);
+    n.seed = 3;
+    let mut s = Session::create(&tmp("judge-again-tui"), &n).unwrap();
+    let mut app = app_for(&s);
+    for c in "sfssfssfssfs".chars() {
+        press(&mut app, &mut s, c);
+    }
+    press(&mut app, &mut s, 'r');
+    for _ in 0..11 {
+        app.on_key(KeyEvent::new(KeyCode::Up, KeyModifiers::NONE));
+    }
+    press(&mut app, &mut s, 'f');
+    let queued: Vec<u64> = s.judge_again().iter().map(|e| e.seq).collect();
+    assert!(!queued.is_empty());
+    app.on_key(KeyEvent::new(KeyCode::Esc, KeyModifiers::NONE));
+    let first = s.judge_again()[0].clone();
+    assert_eq!(app.shown.as_ref().unwrap().episode.id, first.episode_id);
+    let text = screen(&app, 120, 40);
+    assert!(
+        text.contains(&format!("judge again: {} waiting", queued.len())),
+        "{text}"
+    );
+    insta::assert_snapshot!("judge_again_120x40", text);
+    match press(&mut app, &mut s, 'k') {
+        Some(Outgoing::Command(Command::Relabel {
+            target, feedback, ..
+        })) => assert_eq!((target, feedback), (queued[0], None)),
+        other => panic!("{other:?}"),
+    }
+    assert!(!s.judge_again().iter().any(|e| e.seq == queued[0]));
+}
+
+/// The rows of a drawn screen where text runs into the edge of its frame (the screen's
+/// edge or a box's side): the last cell before the edge a letter or a digit, and the one
+/// before it too, so a word was (or may have been) cut there. Pictures (braille, blocks,
+/// box lines) are not text.
+fn cut_lines(app: &App, w: u16, h: u16) -> Vec<String> {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| ui::draw(f, app)).unwrap();
+    let buf = t.backend().buffer().clone();
+    let edge = |c: &str| matches!(c, "│" | "┌" | "┐" | "└" | "┘" | "├" | "┤" | "┬" | "┴");
+    let letter = |c: &str| c.chars().next().is_some_and(|c| c.is_alphanumeric());
+    let digit = |c: &str| c.chars().next().is_some_and(|c| c.is_ascii_digit());
+    // With an overlay open, only its inside: what it covers is cut by it, not by a rule.
+    let rows: Vec<Vec<&str>> = (0..h)
+        .map(|y| (0..w).map(|x| buf[(x, y)].symbol()).collect())
+        .collect();
+    let overlay = rows.iter().enumerate().find_map(|(y, r)| {
+        let line = r.concat();
+        let x0 = r
+            .iter()
+            .zip(r.iter().skip(1))
+            .position(|(a, b)| *a == "┌" && *b == " ")
+            .filter(|_| line.contains("┌ history") || line.contains("┌ help"))?;
+        let x1 = (x0 + 1..r.len()).find(|&x| r[x] == "┐")?;
+        let y1 = (y + 1..rows.len()).find(|&y1| rows[y1][x0] == "└")?;
+        Some((x0, x1, y, y1))
+    });
+    let mut out = Vec::new();
+    for y in 0..h {
+        let row = &rows[y as usize];
+        for x in 1..w as usize {
+            if let Some((x0, x1, y0, y1)) = overlay
+                && !((y as usize) > y0 && (y as usize) < y1 && x > x0 && x < x1)
+            {
+                continue;
+            }
+            let screen_edge = x + 1 == w as usize;
+            let at_edge = screen_edge || edge(row[x + 1]);
+            // A chart's axis numbers stand against its axis by design.
+            let text = |c: &str| letter(c) && (screen_edge || !digit(c));
+            if at_edge && text(row[x]) && letter(row[x - 1]) {
+                out.push(format!("row {y} col {x}: {}", row.concat()));
+            }
+        }
+    }
+    out
+}
+
+/// Issue 37: at 80×24, 100×30 and 120×40, on synth and with a graph policy, and in the
+/// history and help overlays, no line of text is cut against its frame: each wraps or is
+/// shortened by rule (whole parts dropped from the end, a word cut with `…`), and the
+/// learner line, the ETA and the status stay in view.
+#[test]
+fn no_line_is_cut_mid_word_at_the_usual_sizes() {
+    let mut s = session("no-cut", 6);
+    let mut app = app_for(&s);
+    for c in ['s', 'f'] {
+        press(&mut app, &mut s, c);
+    }
+    let mut cut = Vec::new();
+    for (w, h) in [(80, 24), (100, 30), (120, 40)] {
+        cut.extend(
+            cut_lines(&app, w, h)
+                .into_iter()
+                .map(|l| format!("{w}x{h} {l}")),
+        );
+        let text = screen(&app, w, h);
+        assert!(text.contains("min for the"), "{w}x{h}: the ETA\n{text}");
+    }
+    press(&mut app, &mut s, 'r');
+    for (w, h) in [(80, 24), (100, 30), (120, 40)] {
+        cut.extend(
+            cut_lines(&app, w, h)
+                .into_iter()
+                .map(|l| format!("history {w}x{h} {l}")),
+        );
+    }
+    // An answer watched again: its banner fits too.
+    app.on_key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE));
+    for (w, h) in [(80, 24), (100, 30), (120, 40)] {
+        cut.extend(
+            cut_lines(&app, w, h)
+                .into_iter()
+                .map(|l| format!("rewatch {w}x{h} {l}")),
+        );
+    }
+    app.on_key(KeyEvent::new(KeyCode::Esc, KeyModifiers::NONE));
+    app.on_key(KeyEvent::new(KeyCode::Esc, KeyModifiers::NONE));
+    app.on_key(key('?'));
+    for (w, h) in [(80, 24), (100, 30), (120, 40)] {
+        cut.extend(
+            cut_lines(&app, w, h)
+                .into_iter()
+                .map(|l| format!("help {w}x{h} {l}")),
+        );
+        let text = screen(&app, w, h);
+        assert!(
+            text.contains("Any key closes this help."),
+            "{w}x{h}: the help's end\n{text}"
+        );
+    }
+    let mut g = graph_session("no-cut-graph");
+    let mut app = app_for(&g);
+    press(&mut app, &mut g, 'f');
+    for (w, h) in [(80, 24), (100, 30), (120, 40)] {
+        cut.extend(
+            cut_lines(&app, w, h)
+                .into_iter()
+                .map(|l| format!("graph {w}x{h} {l}")),
+        );
+    }
+    assert!(cut.is_empty(), "cut lines:\n{}", cut.join("\n"));
 }

@@ -34,6 +34,8 @@ pub struct Tally {
     answered: usize,
     person: usize,
     labelled: usize,
+    /// A person's answers waiting to be judged again (neither a label nor a skip).
+    waiting: usize,
     successes: usize,
     predicted: usize,
     self_labelled: usize,
@@ -112,7 +114,11 @@ impl Tally {
 
     /// A person's answers folded: labels, skips, and how long each took.
     pub fn pace(&self) -> (usize, usize, &[u64]) {
-        (self.labelled, self.person - self.labelled, &self.times)
+        (
+            self.labelled,
+            self.person - self.labelled - self.waiting,
+            &self.times,
+        )
     }
 
     /// Every answer folded, in stream order.
@@ -194,6 +200,7 @@ impl Tally {
             false => {
                 self.person += 1;
                 self.labelled += usize::from(r.feedback.is_some());
+                self.waiting += usize::from(r.stale.is_some());
                 self.successes += usize::from(r.feedback == Some(Feedback::Success));
                 &mut self.person_pairs
             }

@@ -11,7 +11,7 @@ use crate::oracle::Feedback;
 use crate::render::describe::InView;
 use crate::render::panorama::{TileLabel, tile_labels};
 use crate::render::{PanoramaOptions, RgbImage, TopDown, render_panorama};
-use crate::session::{Command, Outcome, View};
+use crate::session::{Command, HistoryEntry, Outcome, PendingView, View};
 use crate::sim::observe;
 use crate::world::World;
 
@@ -61,6 +61,29 @@ pub enum Mode {
     /// The answers so far over either, `selected` (an index into [`View::history`]) to be
     /// changed by a label key.
     History { selected: usize, playing: bool },
+}
+
+/// Which episode the screen shows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Showing<'a> {
+    /// The pending episode (or, with none, the predictor at work or the end).
+    Pending,
+    /// An answer waiting to be judged again ([`View::judge_again`]): `left` of them, this
+    /// the oldest. Shown before the next episode; a label key judges it.
+    JudgeAgain {
+        entry: &'a HistoryEntry,
+        left: usize,
+    },
+    /// An earlier answer opened from the history to watch again before changing it.
+    Rewatch(&'a HistoryEntry),
+}
+
+/// An earlier answer on screen instead of the pending episode: its `seq`, and the history's
+/// choice to go back to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rewatch {
+    pub seq: u64,
+    pub selected: usize,
 }
 
 /// Whether the expert path and goal are drawn.
@@ -120,6 +143,11 @@ pub struct App {
     pub in_view: InView,
     /// The top-down geometry of the pending episode's scene.
     pub topdown: Option<(usize, TopDown)>,
+    /// An earlier answer opened from the history ([`Showing::Rewatch`]).
+    pub rewatch: Option<Rewatch>,
+    /// The episode drawn ([`App::showing`]): the pending one, or an answer's walk rebuilt
+    /// from its record. Made once per reply or choice, not per frame.
+    pub shown: Option<PendingView>,
 }
 
 impl App {
@@ -141,6 +169,59 @@ impl App {
             pano_labels: Vec::new(),
             in_view: InView::default(),
             topdown: None,
+            rewatch: None,
+            shown: None,
+        }
+    }
+
+    /// Which episode the screen shows: one opened from the history, else the oldest answer
+    /// waiting to be judged again, else the pending one.
+    pub fn showing(&self) -> Showing<'_> {
+        let Some(view) = &self.view else {
+            return Showing::Pending;
+        };
+        if let Some(r) = self.rewatch
+            && let Some(e) = view.history.iter().find(|e| e.seq == r.seq)
+        {
+            return Showing::Rewatch(e);
+        }
+        let mut queue = view.judge_again();
+        match queue.next() {
+            Some(entry) => Showing::JudgeAgain {
+                entry,
+                left: 1 + queue.count(),
+            },
+            None => Showing::Pending,
+        }
+    }
+
+    /// Makes [`App::shown`] the episode [`App::showing`] names; a different one than before
+    /// is watched from its start.
+    fn reshow(&mut self) {
+        let id =
+            |p: &Option<PendingView>| p.as_ref().map(|p| (p.episode.seq, p.episode.id.clone()));
+        let before = id(&self.shown);
+        let shown = match (self.showing(), &self.view) {
+            (_, None) => None,
+            (Showing::Pending, Some(v)) => v.pending.clone(),
+            (Showing::JudgeAgain { entry, .. } | Showing::Rewatch(entry), Some(v)) => {
+                PendingView::of_answer(&self.world, v, entry)
+            }
+        };
+        self.shown = shown;
+        if id(&self.shown) != before {
+            // A new showing: watch it from the start, over any overlay (playback never
+            // closes one).
+            self.step = 0;
+            let play = self.shown.as_ref().is_some_and(|p| p.path.len() > 1);
+            self.mode = match (self.mode, play) {
+                (Mode::Help { .. }, playing) => Mode::Help { playing },
+                (Mode::History { selected, .. }, playing) => Mode::History { selected, playing },
+                (_, true) => Mode::Playing,
+                (_, false) => Mode::Watching,
+            };
+            self.reveal = Reveal::Hidden;
+            self.show_guess = false;
         }
     }
 
@@ -165,10 +246,7 @@ impl App {
     }
 
     fn path_len(&self) -> usize {
-        self.view
-            .as_ref()
-            .and_then(|v| v.pending.as_ref())
-            .map_or(0, |p| p.path.len())
+        self.shown.as_ref().map_or(0, |p| p.path.len())
     }
 
     /// Handles one key; returns what the caller must do (send a command, quit).
@@ -188,6 +266,18 @@ impl App {
         }
         if let Mode::History { selected, playing } = self.mode {
             return self.on_history_key(key, intent, selected, playing);
+        }
+        // From an answer watched again, Esc or the history key goes back to the history.
+        let back =
+            key.code == ratatui::crossterm::event::KeyCode::Esc || intent == Some(Intent::History);
+        if back && let Some(r) = self.rewatch.take() {
+            self.mode = Mode::History {
+                selected: r.selected,
+                playing: false,
+            };
+            self.reshow();
+            self.refresh();
+            return None;
         }
         let intent = intent?;
         self.message = None;
@@ -304,18 +394,35 @@ impl App {
             self.mode = Mode::History { selected, playing };
             return None;
         }
+        if key.code == KeyCode::Enter {
+            let seq = self.view.as_ref()?.history.get(selected)?.seq;
+            self.rewatch = Some(Rewatch { seq, selected });
+            self.mode = Mode::Watching;
+            self.reshow();
+            self.refresh();
+            return None;
+        }
         let feedback = match intent {
             Some(Intent::Quit) => return Some(Outgoing::Quit),
             Some(Intent::Success) => Some(Feedback::Success),
             Some(Intent::Fail) => Some(Feedback::Fail),
             Some(Intent::Skip) => None,
+            // Esc, r or any other key closes the history; none answers the episode behind.
             _ => {
                 close(self);
                 return None;
             }
         };
         let view = self.view.as_ref()?;
-        let entry = view.history.get(selected)?;
+        let entry = view.history.get(selected)?.clone();
+        close(self);
+        self.relabel(&entry, feedback)
+    }
+
+    /// A label key on an earlier answer (from the history, a rewatch, the judge-again
+    /// queue): that answer changed to `feedback`.
+    fn relabel(&mut self, entry: &HistoryEntry, feedback: Option<Feedback>) -> Option<Outgoing> {
+        let view = self.view.as_ref()?;
         if self.busy() {
             self.message = Some("updating… wait for the last answer".into());
             return None;
@@ -325,7 +432,8 @@ impl App {
                 Some("the predictor's answer: change the person's answer before it instead".into());
             return None;
         }
-        if entry.feedback == feedback {
+        // One waiting to be judged again takes any answer, even the one it had.
+        if entry.feedback == feedback && entry.stale.is_none() {
             self.message = Some("that is already its answer".into());
             return None;
         }
@@ -335,11 +443,36 @@ impl App {
             feedback,
             annotator: self.annotator.clone(),
         };
-        close(self);
         self.send(command)
     }
 
     fn answer(&mut self, intent: Intent) -> Option<Outgoing> {
+        let feedback = match intent {
+            Intent::Success => Some(Feedback::Success),
+            Intent::Fail => Some(Feedback::Fail),
+            _ => None,
+        };
+        match self.showing() {
+            Showing::Pending => {}
+            Showing::JudgeAgain { entry, .. } => {
+                let entry = entry.clone();
+                return self.relabel(&entry, feedback);
+            }
+            // Changed from where it was watched; the history opens again on it.
+            Showing::Rewatch(entry) => {
+                let entry = entry.clone();
+                let out = self.relabel(&entry, feedback);
+                if out.is_some()
+                    && let Some(r) = self.rewatch.take()
+                {
+                    self.mode = Mode::History {
+                        selected: r.selected,
+                        playing: false,
+                    };
+                }
+                return out;
+            }
+        }
         let view = self.view.as_ref()?;
         if self.busy() {
             self.message = Some("updating… wait for the last answer".into());
@@ -382,27 +515,19 @@ impl App {
             Reply::View(v) => (v, None),
             Reply::Error { message, view } => (view, Some(message)),
         };
-        let old = self
-            .view
-            .as_ref()
-            .and_then(|v| v.pending.as_ref())
-            .map(|p| p.episode.seq);
-        let new = view.pending.as_ref().map(|p| p.episode.seq);
         self.awaiting = None;
         self.message = message;
-        if old != new {
-            // A new showing: watch it from the start.
-            self.step = 0;
-            let play = view.pending.as_ref().is_some_and(|p| p.path.len() > 1);
-            self.mode = match (self.mode, play) {
-                (Mode::Help { .. }, playing) => Mode::Help { playing },
-                (_, true) => Mode::Playing,
-                (_, false) => Mode::Watching,
-            };
-            self.reveal = Reveal::Hidden;
-            self.show_guess = false;
-        }
         self.view = Some(*view);
+        // An answer opened to watch again that is no longer in effect (undone) closes.
+        if let Some(r) = self.rewatch
+            && !self
+                .view
+                .as_ref()
+                .is_some_and(|v| v.history.iter().any(|e| e.seq == r.seq))
+        {
+            self.rewatch = None;
+        }
+        self.reshow();
         self.refresh();
     }
 
@@ -416,8 +541,13 @@ impl App {
             self.step += 1;
         }
         if self.step >= last {
+            // The end of the walk stops the playing, never the overlay over it.
             self.mode = match self.mode {
                 Mode::Help { .. } => Mode::Help { playing: false },
+                Mode::History { selected, .. } => Mode::History {
+                    selected,
+                    playing: false,
+                },
                 _ => Mode::Watching,
             };
         }
@@ -426,7 +556,7 @@ impl App {
 
     /// Brings the cached pictures up to date with the state (drawing reads them only).
     fn refresh(&mut self) {
-        let Some(p) = self.view.as_ref().and_then(|v| v.pending.as_ref()) else {
+        let Some(p) = self.shown.as_ref() else {
             self.pano = None;
             return;
         };

@@ -85,9 +85,7 @@ impl Intent {
             Intent::Reveal => "reveal the expert path and the goal (recorded)",
             Intent::Guess => "show / hide the success predictor's guess before answering",
             Intent::Around => "the panorama's full 360° / the forward half, larger",
-            Intent::History => {
-                "the answers so far: ↑/↓ choose one, s/f/k change it (the learner is rebuilt)"
-            }
+            Intent::History => "the answers so far: watch one again, change it",
             Intent::Resume => "resume the updates the plasticity alarm froze",
             Intent::Prev => "previous step",
             Intent::Next => "next step",

@@ -283,12 +283,18 @@ impl Goal {
             Goal::Viewpoint => {
                 "success = the agent stops within 3 m (walking) of where the instruction ends"
             }
+            // The truth also needs the object grounded (`Verdict::of`: success and RGS).
             Goal::Object { .. } => {
-                "success = the agent stops where the object the instruction names is in view"
+                "success = it stops where the object named is in view and points at that object (its box is outlined)"
             }
         }
     }
 }
+
+/// How an episode that ran out of steps counts, in words ([`crate::metrics::score_episode`]
+/// scores every walk where it ended, stopped or not, as R2R's and REVERIE's evaluation
+/// scripts score a trajectory's last viewpoint).
+pub const STEP_LIMIT_RULE: &str = "out of steps: judged where it ended";
 
 /// How an instruction is phrased.
 #[derive(Debug, Copy, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]

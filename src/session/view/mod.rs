@@ -87,6 +87,9 @@ pub struct LastAnswer {
     /// STOP's probability where the episode ended, before the update and after it
     /// ([`Session::last_stop`]).
     pub stop: Option<(f32, Option<f32>)>,
+    /// Whether the policy chose STOP where the episode ended (`false`: out of steps);
+    /// `None` without its decisions (another agent's episodes).
+    pub stopped: Option<bool>,
 }
 
 /// How an episode ended, at its last path step: the rule both front ends put in words.
@@ -455,6 +458,9 @@ impl View {
             let updated = record.filter(|r| r.update.updated);
             LastAnswer {
                 stop: session.last_stop(),
+                stopped: record
+                    .and_then(|r| r.steps.last())
+                    .map(|s| s.action + 1 == s.probs.len()),
                 annotator: e.annotator.clone(),
                 weight_change: updated.zip(before).map(|(r, b)| r.weight_l1 - b),
                 grad_norm: updated.map(|r| r.update.grad_norm),

@@ -11,22 +11,46 @@ impl LastAnswer {
             (Some(d), Some(g)) => format!("weights L1 {d:+.4} (gradient {g:.3})"),
             _ => "no update".to_string(),
         };
-        match self.stop {
-            Some((b, Some(a))) => format!("P(STOP here) {b:.2} → {a:.2}; {weights}"),
-            Some((b, None)) => {
-                format!("P(STOP here) was {b:.2}, now it walks elsewhere; {weights}")
-            }
+        match self.stop_words() {
+            Some(w) => format!("{w}; {weights}"),
             None => weights,
         }
+    }
+
+    /// What the update did to stopping where the episode ended, in words that say whether
+    /// that went the label's way; for a walk that ran out of steps, that there was no STOP to
+    /// change (its STOP probability there says nothing). `None` without a label or a STOP.
+    fn stop_words(&self) -> Option<String> {
+        let f = self.feedback?;
+        if !self.stopped? {
+            return Some("it ran out of steps: no STOP to change".into());
+        }
+        let (b, after) = self.stop?;
+        Some(match (f, after) {
+            (Feedback::Success, Some(a)) if a >= b => {
+                format!("P(STOP here) {b:.2} → {a:.2}, more likely to stop here again")
+            }
+            (Feedback::Fail, Some(a)) if a <= b => {
+                format!("P(STOP here) {b:.2} → {a:.2}, less likely to stop here again")
+            }
+            // A reversed share of the gradient (SGR) or a shared weight can move it back.
+            (_, Some(a)) => format!("P(STOP here) {b:.2} → {a:.2}, against the label"),
+            (Feedback::Success, None) => {
+                format!("P(STOP here) was {b:.2}; replayed now, it stops elsewhere")
+            }
+            (Feedback::Fail, None) => {
+                format!("P(STOP here) was {b:.2}; replayed now, it walks elsewhere, as a fail asks")
+            }
+        })
     }
 
     /// [`LastAnswer::effect`] in a few characters: `STOP 0.48→0.41`, else the weights'
     /// change (the chart's title has the change since the start).
     pub fn effect_short(&self) -> String {
-        match (self.stop, self.weight_change) {
-            (Some((b, Some(a))), _) => format!("STOP {b:.2}→{a:.2}"),
-            (_, Some(d)) => format!("L1 {d:+.4}"),
-            (_, None) => "no update".to_string(),
+        match (self.stop, self.weight_change, self.stopped) {
+            (Some((b, Some(a))), _, Some(true)) => format!("STOP {b:.2}→{a:.2}"),
+            (_, Some(d), _) => format!("L1 {d:+.4}"),
+            (_, None, _) => "no update".to_string(),
         }
     }
 
@@ -59,6 +83,19 @@ impl LastAnswer {
 }
 
 impl PendingView {
+    /// The success rule as both front ends put it under the instruction: the goal's rule,
+    /// how this walk counts if it ran out of steps, and what the scan does not know.
+    pub fn rule_parts(&self) -> Vec<&'static str> {
+        let mut parts = vec![self.rule];
+        if self.ending() == Ending::StepLimit {
+            parts.push(crate::world::STEP_LIMIT_RULE);
+        }
+        if !self.rooms_known {
+            parts.push(super::ROOMS_UNKNOWN);
+        }
+        parts
+    }
+
     /// The number people know viewpoint `vp` by in this episode ([`PendingView::places`]).
     pub fn place(&self, vp: Vp) -> Option<usize> {
         self.places.iter().position(|&v| v == vp).map(|k| k + 1)
@@ -232,6 +269,53 @@ pub fn memory_lines(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn answered(feedback: Feedback, stop: (f32, Option<f32>), stopped: bool) -> LastAnswer {
+        LastAnswer {
+            episode_id: "1_0".into(),
+            annotator: None,
+            feedback: Some(feedback),
+            guess: None,
+            predicted_after: 0,
+            labelled_after: 0,
+            weight_change: Some(0.01),
+            grad_norm: Some(0.5),
+            stop: Some(stop),
+            stopped: Some(stopped),
+        }
+    }
+
+    /// Issue 37: "STOP 0.00 → 0.00" after every step-limit ending, and "now it walks
+    /// elsewhere" after a success, said little; the words now follow the label.
+    #[test]
+    fn the_echo_agrees_with_the_label_and_says_nothing_of_stop_at_the_step_limit() {
+        let e = answered(Feedback::Success, (0.0, Some(0.0)), false).effect();
+        assert!(
+            e.starts_with("it ran out of steps: no STOP to change"),
+            "{e}"
+        );
+        assert!(!e.contains("0.00 →"), "{e}");
+        assert_eq!(
+            answered(Feedback::Fail, (0.0, Some(0.0)), false).effect_short(),
+            "L1 +0.0100"
+        );
+        let e = answered(Feedback::Success, (0.4, Some(0.5)), true).effect();
+        assert!(
+            e.contains("0.40 → 0.50, more likely to stop here again"),
+            "{e}"
+        );
+        let e = answered(Feedback::Fail, (0.4, Some(0.3)), true).effect();
+        assert!(e.contains("less likely to stop here again"), "{e}");
+        let e = answered(Feedback::Success, (0.4, Some(0.3)), true).effect();
+        assert!(e.contains("against the label"), "{e}");
+        let e = answered(Feedback::Success, (0.4, None), true).effect();
+        assert!(
+            e.contains("it stops elsewhere") && !e.contains("as a fail asks"),
+            "{e}"
+        );
+        let e = answered(Feedback::Fail, (0.4, None), true).effect();
+        assert!(e.contains("as a fail asks"), "{e}");
+    }
 
     #[test]
     fn the_pace_says_labels_and_skips_apart_and_when_the_asking_ends() {

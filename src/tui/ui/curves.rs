@@ -76,14 +76,15 @@ pub(super) fn draw_figures(frame: &mut Frame, view: &View, area: Rect) {
             pct(view.base_sr)
         ),
     });
+    // What the learner did with the last answer matters more than the truth's figures.
+    if let Some(a) = &view.last_answer {
+        parts.insert(2, format!("learner: {}", a.effect()));
+    }
     let change = view.curves.weight_change();
     parts.push(format!("weights {}", change.latest()));
-    if let Some(a) = &view.last_answer {
-        parts.push(format!("learner: {}", a.effect()));
-    }
     frame.render_widget(
         Paragraph::new(Line::styled(
-            parts.join(" · "),
+            super::fit_parts(&parts, area.width as usize),
             Style::new().fg(Color::Gray),
         )),
         area,

@@ -12,17 +12,7 @@ use crate::tui::keys::Intent;
 
 pub(super) fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let w = 76.min(area.width);
-    let h = 25.min(area.height);
-    let r = Rect::new(
-        area.x + (area.width - w) / 2,
-        area.y + (area.height - h) / 2,
-        w,
-        h,
-    );
-    let mut lines = vec![Line::from(
-        "Watch the episode, then say whether the agent did what the instruction asked.",
-    )];
-    lines.push(Line::from(""));
+    let mut lines = Vec::new();
     for i in Intent::ALL {
         lines.push(Line::from(vec![
             Span::styled(format!("{:>12}  ", app.keys.label(i)), Style::new().bold()),
@@ -34,11 +24,29 @@ pub(super) fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
         "Keys are remapped in {}",
         app.keys.path.display()
     )));
+    lines.push(Line::from(
+        "Every label is saved before the next episode shows.",
+    ));
     lines.push(Line::from(format!(
-        "Every label is saved before the next episode shows. Resume: feedtta annotate --session {}",
+        "Resume: feedtta annotate --session {}",
         view.session
     )));
     lines.push(Line::from("Any key closes this help."));
+    // The line on what to judge, where the keys leave it room (one line each, no wrap).
+    if lines.len() as u16 + 4 <= area.height {
+        lines.insert(0, Line::from(""));
+        lines.insert(
+            0,
+            Line::from("Watch the episode; then judge whether the agent did what it was asked."),
+        );
+    }
+    let h = (lines.len() as u16 + 2).min(area.height);
+    let r = Rect::new(
+        area.x + (area.width - w) / 2,
+        area.y + (area.height - h) / 2,
+        w,
+        h,
+    );
     frame.render_widget(Clear, r);
     frame.render_widget(
         Paragraph::new(lines)

@@ -25,6 +25,8 @@ pub(super) fn draw_history(frame: &mut Frame, app: &App, view: &View, selected: 
     );
     let rows = h.saturating_sub(4) as usize;
     let first = (selected + 1).saturating_sub(rows);
+    // Inside the border, a space either side.
+    let inner = w.saturating_sub(4) as usize;
     let mut lines: Vec<Line> = view
         .history
         .iter()
@@ -32,22 +34,44 @@ pub(super) fn draw_history(frame: &mut Frame, app: &App, view: &View, selected: 
         .skip(first)
         .take(rows)
         .map(|(i, e)| {
-            let style = match (i == selected, e.auto) {
-                (true, _) => Style::new().black().on_cyan(),
-                (false, true) => Style::new().fg(Color::DarkGray),
-                (false, false) => Style::new(),
+            let style = match (i == selected, e.auto, e.stale.is_some()) {
+                (true, _, _) => Style::new().black().on_cyan(),
+                (false, true, _) => Style::new().fg(Color::DarkGray),
+                (false, false, true) => Style::new().fg(Color::Yellow),
+                (false, false, false) => Style::new(),
             };
-            Line::styled(format!(" {} ", e.describe()), style)
+            // Who said what, then as much of the instruction as fits, cut at a word.
+            let said = format!(
+                "{:>3} {:<11} {:<8} ",
+                e.index + 1,
+                e.answer(),
+                e.annotator.as_deref().unwrap_or("someone")
+            );
+            let room = inner.saturating_sub(said.chars().count());
+            Line::styled(
+                format!(" {said}{} ", super::fit_words(&e.instruction, room)),
+                style,
+            )
         })
         .collect();
     lines.push(Line::from(""));
-    lines.push(Line::styled(
+    let keys = [
+        "↑/↓ choose".to_string(),
+        "Enter watch it again".to_string(),
         format!(
-            "↑/↓ choose · {} success · {} fail · {} skip: change it (later answers are applied again) · any other key closes",
+            "{}/{}/{} change it",
             app.keys.label(Intent::Success),
             app.keys.label(Intent::Fail),
             app.keys.label(Intent::Skip)
         ),
+        "Esc closes".to_string(),
+    ];
+    lines.push(Line::styled(
+        super::fit_parts(&keys, inner + 2),
+        Style::new().fg(Color::Gray),
+    ));
+    lines.push(Line::styled(
+        super::fit_words("A change makes the later answers again.", inner + 2),
         Style::new().fg(Color::Gray),
     ));
     frame.render_widget(Clear, r);

@@ -19,7 +19,7 @@ use ratatui::style::{Color, Modifier, Style, Stylize};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Paragraph, Wrap};
 
-use super::app::{App, Mode};
+use super::app::{App, Mode, Showing};
 use super::keys::Intent;
 use curves::{draw_curves, draw_figures};
 use header::draw_header;
@@ -72,17 +72,24 @@ pub fn draw(frame: &mut Frame, app: &App) {
     };
     let status_h = if area.width < 150 { 2 } else { 1 };
     // Memory's lines go under the instruction, one row each (at most two).
-    let memory = view.pending.as_ref().map_or(&[][..], |p| &p.memory[..]);
+    let memory = app.shown.as_ref().map_or(&[][..], |p| &p.memory[..]);
     let memory_h = memory.len().min(if compact { 1 } else { 2 }) as u16;
     // The instruction's rows: as many as it wraps to, at most three.
-    let instr_h = view.pending.as_ref().map_or(3, |p| {
-        let chars = "Instruction: ".len() + p.instruction.chars().count();
-        (chars as u16).div_ceil(area.width.max(1)).clamp(1, 3)
+    let instr_h = app.shown.as_ref().map_or(3, |p| {
+        let text = format!("Instruction: {}", p.instruction);
+        rows_of(&text, area.width.saturating_sub(1)).clamp(1, 3)
     });
+    // The rule's rows: as many as it wraps to (it is never cut).
+    let rule_h = app.shown.as_ref().map_or(1, |p| {
+        rows_of(&p.rule_parts().join(" · "), area.width.saturating_sub(1)).clamp(1, 3)
+    });
+    // An earlier answer on screen says so above its instruction, in one row.
+    let banner = banner(app, area.width);
+    let banner_h = u16::from(banner.is_some());
     let [header, gauge, instr, main, steps, curves, status] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(1),
-        Constraint::Length(instr_h + 1 + memory_h),
+        Constraint::Length(banner_h + instr_h + rule_h + memory_h),
         Constraint::Min(8),
         Constraint::Length(3),
         Constraint::Length(curves_h),
@@ -90,7 +97,7 @@ pub fn draw(frame: &mut Frame, app: &App) {
     ])
     .areas(area);
     draw_header(frame, app, view, header, gauge);
-    match &view.pending {
+    match &app.shown {
         Some(p) => {
             // The words naming something in view at this step stand out (a reading aid).
             let mut text = vec!["Instruction: ".bold()];
@@ -106,21 +113,29 @@ pub fn draw(frame: &mut Frame, app: &App) {
                 });
             }
             let text = Line::from(text);
-            let [instr, rule, remembered] = Layout::vertical([
+            let [top, instr, rule, remembered] = Layout::vertical([
+                Constraint::Length(banner_h),
                 Constraint::Min(1),
-                Constraint::Length(1),
+                Constraint::Length(rule_h),
                 Constraint::Length(memory_h),
             ])
             .areas(instr);
-            frame.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), instr);
-            // The rule a label answers, always in view: without it a label is a guess.
-            let mut rule_text = p.rule.to_string();
-            if !p.rooms_known {
-                rule_text = format!("{rule_text} · {}", crate::session::ROOMS_UNKNOWN);
+            if let Some(b) = banner {
+                frame.render_widget(Paragraph::new(b), top);
             }
             frame.render_widget(
-                Paragraph::new(Line::styled(rule_text, Style::new().fg(Color::Gray))),
-                rule,
+                Paragraph::new(text).wrap(Wrap { trim: true }),
+                margin(instr),
+            );
+            // The rule a label answers, always in view and whole: without it a label is a
+            // guess.
+            frame.render_widget(
+                Paragraph::new(Line::styled(
+                    p.rule_parts().join(" · "),
+                    Style::new().fg(Color::Gray),
+                ))
+                .wrap(Wrap { trim: true }),
+                margin(rule),
             );
             let lines: Vec<Line> = memory
                 .iter()
@@ -148,6 +163,143 @@ pub fn draw(frame: &mut Frame, app: &App) {
         Mode::History { selected, .. } => draw_history(frame, app, view, selected, area),
         _ => {}
     }
+}
+
+/// What the screen says above an earlier answer's instruction, in one row of `width`: that
+/// it waits to be judged again, and what was said of its old walk; or that it is watched
+/// again from the history.
+fn banner(app: &App, width: u16) -> Option<Line<'static>> {
+    let k = |i: Intent| app.keys.label(i);
+    let keys = format!(
+        "{}/{}/{}",
+        k(Intent::Success),
+        k(Intent::Fail),
+        k(Intent::Skip)
+    );
+    let (tag, style, said) = match app.showing() {
+        Showing::Pending => return None,
+        Showing::JudgeAgain { entry, left } => (
+            format!(" judge again: {left} waiting "),
+            Style::new().black().on_yellow(),
+            vec![
+                format!("answer {} now walks elsewhere", entry.index + 1),
+                format!(
+                    "you said {} of its old walk",
+                    crate::oracle::Feedback::word(entry.stale)
+                ),
+                format!("{keys}: judge this walk"),
+            ],
+        ),
+        Showing::Rewatch(entry) => (
+            format!(" answer {} again ", entry.index + 1),
+            Style::new().black().on_cyan(),
+            vec![
+                format!(
+                    "{} by {}",
+                    entry.answer(),
+                    entry.annotator.as_deref().unwrap_or("someone")
+                ),
+                format!("{keys} changes it"),
+                "Esc back to the history".to_string(),
+            ],
+        ),
+    };
+    let room = (width as usize).saturating_sub(tag.chars().count() + 2);
+    Some(Line::from(vec![
+        Span::styled(tag, style),
+        Span::raw(" "),
+        Span::raw(fit_parts(&said, room)),
+    ]))
+}
+
+/// As many of `parts` as fit in `width`, joined by ` · `, the first cut at a word when
+/// even it does not fit: what matters most goes first, and nothing ends mid-word.
+pub fn fit_parts<S: AsRef<str>>(parts: &[S], width: usize) -> String {
+    let mut out = String::new();
+    for p in parts {
+        let p = p.as_ref();
+        let next = match out.is_empty() {
+            true => p.to_string(),
+            false => format!("{out} · {p}"),
+        };
+        if next.chars().count() > width {
+            // The part that does not fit: its first words, if a few fit.
+            let room = match out.is_empty() {
+                true => width,
+                false => width.saturating_sub(out.chars().count() + 3),
+            };
+            if out.is_empty() || room >= 12 {
+                let part = fit_words(p, room);
+                out = match out.is_empty() {
+                    true => part,
+                    false => format!("{out} · {part}"),
+                };
+            }
+            break;
+        }
+        out = next;
+    }
+    out
+}
+
+/// The rows `text` takes wrapped at words in `width` columns (as the paragraphs here wrap).
+fn rows_of(text: &str, width: u16) -> u16 {
+    let width = width.max(1) as usize;
+    let (mut rows, mut used) = (1u16, 0usize);
+    for word in text.split_whitespace() {
+        let n = word.chars().count();
+        match used {
+            0 => used = n,
+            _ if used + 1 + n <= width => used += 1 + n,
+            _ => {
+                rows += 1;
+                used = n;
+            }
+        }
+        // A word longer than a row takes rows of its own.
+        while used > width {
+            rows += 1;
+            used -= width;
+        }
+    }
+    rows
+}
+
+/// `area` less its last column: wrapped text then never runs into the screen's edge, so a
+/// line that fills its row cannot be mistaken for one cut.
+fn margin(area: Rect) -> Rect {
+    Rect {
+        width: area.width.saturating_sub(1),
+        ..area
+    }
+}
+
+/// `text` in at most `width` characters, cut after a whole word with `…` when it does not
+/// fit (a word longer than the room is cut with `…`): nothing on screen ends mid-word.
+pub fn fit_words(text: &str, width: usize) -> String {
+    if text.chars().count() <= width {
+        return text.to_string();
+    }
+    if width == 0 {
+        return String::new();
+    }
+    let mut out = String::new();
+    for word in text.split_whitespace() {
+        let next = match out.is_empty() {
+            true => word.to_string(),
+            false => format!("{out} {word}"),
+        };
+        // Room for the ellipsis after it.
+        if next.chars().count() + 1 > width {
+            break;
+        }
+        out = next;
+    }
+    if out.is_empty() {
+        // Not even the first word fits: its first letters.
+        out = text.chars().take(width - 1).collect();
+    }
+    out.trim_end_matches([',', ';', ':']).to_string() + "…"
 }
 
 fn pct(x: Option<f64>) -> String {

@@ -30,7 +30,10 @@ pub(super) fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
     ];
     if let Some(m) = &app.message {
         spans.push(Span::styled(
-            format!("  {m}"),
+            format!(
+                "  {}",
+                super::fit_words(m, (area.width as usize).saturating_sub(2))
+            ),
             Style::new().fg(Color::LightRed),
         ));
     } else if let Some(view) = &app.view {
@@ -39,9 +42,14 @@ pub(super) fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
             (Some(a), _) => Some(a.describe(app.annotator.as_deref())),
             (None, e) => e.clone(),
         };
+        // Its own row where the keys take the first: cut at a word, never mid-word.
         if let Some(t) = text {
+            let room = match area.height >= 2 {
+                true => area.width as usize,
+                false => (area.width as usize).saturating_sub(54),
+            };
             spans.push(Span::styled(
-                format!("  {t}"),
+                format!("  {}", super::fit_words(&t, room.saturating_sub(2))),
                 Style::new().fg(Color::DarkGray),
             ));
         }

@@ -27,15 +27,26 @@ pub(super) fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Re
         };
         scrub.push(Span::styled(sym, style));
     }
-    if let Some(u) = uncertain {
-        scrub.push(Span::raw(format!(
-            "   uncertainty zone (highest entropy): step {} H {:.2}",
-            u + 1,
-            p.decision_at(u).map_or(0.0, |d| p.steps[d].entropy)
-        )));
-    }
-    if app.playing() {
+    // After the dots, what fits of: playing, the least sure step (long words first).
+    let width = area.width as usize;
+    let mut used = 12 + n;
+    if app.playing() && used + 12 < width {
         scrub.push(Span::styled("   ▶ playing", Style::new().fg(Color::Green)));
+        used += 12;
+    }
+    if let Some(u) = uncertain {
+        let h = p.decision_at(u).map_or(0.0, |d| p.steps[d].entropy);
+        let long = format!(
+            "   uncertainty zone (highest entropy): step {} H {h:.2}",
+            u + 1
+        );
+        let short = format!("   least sure: step {} (H {h:.2})", u + 1);
+        if let Some(t) = [long, short]
+            .into_iter()
+            .find(|t| used + t.chars().count() < width)
+        {
+            scrub.push(Span::raw(t));
+        }
     }
     let frontier = p.frontier_at(step);
     let dist = match p.decision_at(step).map(|d| &p.steps[d]) {
@@ -46,11 +57,12 @@ pub(super) fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Re
             let nodes = frontier.map_or(&[][..], |(f, _)| f);
             let mut order: Vec<usize> = (0..s.probs.len()).collect();
             order.sort_by(|&a, &b| s.probs[b].total_cmp(&s.probs[a]));
-            let mut spans = vec![Span::raw(format!(
+            let spans = vec![Span::raw(format!(
                 "policy over {} frontier nodes + STOP (H {:.2} nats): ",
                 nodes.len(),
                 s.entropy
             ))];
+            let mut entries = Vec::new();
             for &i in order.iter().take(4) {
                 // The ring and number the map draws it with, and its room when known.
                 let name = match (nodes.get(i), nodes.get(i).and_then(|&v| p.place(v))) {
@@ -65,14 +77,19 @@ pub(super) fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Re
                 } else {
                     Style::new()
                 };
-                spans.push(Span::styled(format!("{name} {:.2}  ", s.probs[i]), style));
+                entries.push((
+                    s.probs[i],
+                    i == s.action,
+                    vec![Span::styled(format!("{name} {:.2}  ", s.probs[i]), style)],
+                ));
             }
-            Line::from(spans)
+            fit_entries(spans, entries, width)
         }
         Some(s) => {
             let scene = &app.world.scenes[p.scene];
             let pano = p.candidates.get(step).map_or(&[][..], Vec::as_slice);
-            let mut spans = vec![Span::raw(format!("policy (H {:.2} nats): ", s.entropy))];
+            let spans = vec![Span::raw(format!("policy (H {:.2} nats): ", s.entropy))];
+            let mut entries = Vec::new();
             for (i, &q) in s.probs.iter().enumerate() {
                 let name = if i + 1 == s.probs.len() {
                     "STOP".to_string()
@@ -93,10 +110,16 @@ pub(super) fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Re
                 } else {
                     Style::new()
                 };
-                spans.push(Span::styled(format!("{name} {q:.2}"), style));
-                spans.push(Span::styled(format!("{bar:<1} "), style.fg(Color::Cyan)));
+                entries.push((
+                    q,
+                    i == s.action,
+                    vec![
+                        Span::styled(format!("{name} {q:.2}"), style),
+                        Span::styled(format!("{bar:<1} "), style.fg(Color::Cyan)),
+                    ],
+                ));
             }
-            Line::from(spans)
+            fit_entries(spans, entries, width)
         }
         // Another agent's trajectory (an external session) carries no distributions.
         None if p.steps.is_empty() => {
@@ -107,34 +130,87 @@ pub(super) fn draw_steps(frame: &mut Frame, app: &App, p: &PendingView, area: Re
         }
         None => Line::from("no decision at this position (step limit reached)"),
     };
-    let mut keys = vec![Span::styled(
-        format!(
-            "{}/{} step  {} play  {} reveal goal  {} predictor's guess  —  judge: did the agent follow the instruction?",
-            app.keys.label(Intent::Prev),
-            app.keys.label(Intent::Next),
-            app.keys.label(Intent::Play),
-            app.keys.label(Intent::Reveal),
-            app.keys.label(Intent::Guess),
-        ),
-        Style::new().fg(Color::DarkGray),
-    )];
+    let k = |i: Intent| app.keys.label(i);
+    let mut parts = vec![
+        format!("{}/{} step", k(Intent::Prev), k(Intent::Next)),
+        format!("{} play", k(Intent::Play)),
+        format!("{} reveal goal", k(Intent::Reveal)),
+        format!("{} predictor's guess", k(Intent::Guess)),
+        "judge: did the agent follow the instruction?".to_string(),
+    ];
+    let mut room = width.saturating_sub(1);
+    let mut guess_span = None;
     if app.show_guess {
         let guess = p
             .guess
             .map_or("none for another agent's episodes".into(), |g| {
                 format!("{:.0} % success", 100.0 * g)
             });
-        keys.insert(
-            0,
-            Span::styled(
-                format!("predictor's guess: {guess}  "),
-                Style::new().fg(Color::Cyan).bold(),
-            ),
-        );
+        let said = format!("predictor's guess: {guess}  ");
+        room = room.saturating_sub(said.chars().count());
+        guess_span = Some(Span::styled(said, Style::new().fg(Color::Cyan).bold()));
     }
+    // The question goes first where the keys do not all fit (it is what to do).
+    if parts.join(" · ").chars().count() > room {
+        parts.rotate_right(1);
+    }
+    let mut keys: Vec<Span> = guess_span.into_iter().collect();
+    keys.push(Span::styled(
+        super::fit_parts(&parts, room),
+        Style::new().fg(Color::DarkGray),
+    ));
     let keys = Line::from(keys);
     frame.render_widget(
         Paragraph::new(vec![Line::from(scrub), dist, keys]).wrap(Wrap { trim: false }),
         area,
     );
+}
+
+/// `head`, then the entries (probability, taken, spans) that fit in `width` in their order:
+/// the least probable go first (never the one taken), and how many went is said.
+fn fit_entries(
+    head: Vec<Span<'static>>,
+    mut entries: Vec<(f32, bool, Vec<Span<'static>>)>,
+    width: usize,
+) -> Line<'static> {
+    let len = |spans: &[Span]| {
+        spans
+            .iter()
+            .map(|s| s.content.chars().count())
+            .sum::<usize>()
+    };
+    let head_len = len(&head);
+    let mut dropped = 0;
+    loop {
+        let more = match dropped {
+            0 => 0,
+            d => format!("+{d} more").len(),
+        };
+        let total = head_len + more + entries.iter().map(|e| len(&e.2)).sum::<usize>();
+        if total < width {
+            break;
+        }
+        let weakest = entries
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| !e.1)
+            .min_by(|a, b| a.1.0.total_cmp(&b.1.0))
+            .map(|(k, _)| k);
+        match weakest {
+            Some(k) => {
+                entries.remove(k);
+                dropped += 1;
+            }
+            None => break,
+        }
+    }
+    let mut spans = head;
+    spans.extend(entries.into_iter().flat_map(|e| e.2));
+    if dropped > 0 {
+        spans.push(Span::styled(
+            format!("+{dropped} more"),
+            Style::new().fg(Color::DarkGray),
+        ));
+    }
+    Line::from(spans)
 }

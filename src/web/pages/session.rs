@@ -214,10 +214,7 @@ pub async fn session_show(
             Some(o) => format!("goal: the {o}, seen from {goal_at}"),
             None => format!("goal: {goal_at}"),
         };
-        page.rule = p.rule.to_string();
-        if !p.rooms_known {
-            page.rule += &format!(" · {}", crate::session::ROOMS_UNKNOWN);
-        }
+        page.rule = p.rule_parts().join(" · ");
         let uncertain = p.uncertain_step();
         let in_view: Vec<InView> = (0..p.path.len())
             .map(|t| InView::at(scene, p.path[t], p.headings.get(t).copied().unwrap_or(0.0)))

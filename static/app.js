@@ -38,6 +38,10 @@ function annotatorField(say) {
   const revealed = root.dataset.revealed === "1";
   const shown = root.dataset.shown === "1";
   const finished = root.dataset.finished === "1";
+  // An earlier answer on the page (judged again, watched again): the buttons change it.
+  const target = root.dataset.target ? Number(root.dataset.target) : null;
+  const panoSeq = Number(root.dataset.panoSeq || seq);
+  const keep = root.dataset.keep || "";
   // One id per tab: a retried request (lost response) is recognised, another tab is not.
   let client = sessionStorage.getItem("feedtta-client");
   if (!client) {
@@ -124,12 +128,20 @@ function annotatorField(say) {
     if (finished) return;
     const a = annotator();
     if (a === null) return;
+    if (target !== null) {
+      post("relabel", { seq: seq, target: target, feedback: feedback, client: client, annotator: a });
+      return;
+    }
     post("feedback", { episode_id: episode, seq: seq, feedback: feedback, client: client, revealed_goal: revealed, annotator: a });
   }
   function skip() {
     if (finished) return;
     const a = annotator();
     if (a === null) return;
+    if (target !== null) {
+      post("relabel", { seq: seq, target: target, feedback: "skip", client: client, annotator: a });
+      return;
+    }
     post("skip", { episode_id: episode, seq: seq, client: client, annotator: a });
   }
   function undo() {
@@ -148,7 +160,7 @@ function annotatorField(say) {
     step = Math.max(0, Math.min(lastStep, t));
     if (scrub) scrub.value = String(step);
     if (label) label.textContent = "step " + (step + 1) + " / " + (lastStep + 1);
-    if (pano) pano.src = "/s/" + encodeURIComponent(name) + "/pano/" + seq + "/" + step;
+    if (pano) pano.src = "/s/" + encodeURIComponent(name) + "/pano/" + panoSeq + "/" + step;
     document.querySelectorAll("[data-step]").forEach((el) => {
       el.classList.toggle("current", Number(el.dataset.step) === step);
     });
@@ -195,7 +207,7 @@ function annotatorField(say) {
       case "k": skip(); break;
       case "u": undo(); break;
       case "g":
-        if (!finished) window.location.assign("/s/" + encodeURIComponent(name) + (shown ? "?reveal=2" : "?reveal=1"));
+        if (!finished) window.location.assign("/s/" + encodeURIComponent(name) + "?" + keep + (shown ? "reveal=2" : "reveal=1"));
         break;
       case "p": {
         const guess = document.getElementById("guess");

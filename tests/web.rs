@@ -1348,3 +1348,74 @@ async fn a_session_is_reverted_and_branched_from_the_summary() {
     assert_eq!(s, StatusCode::SEE_OTHER);
     assert_eq!(h[header::LOCATION], "/s/r4/summary");
 }
+
+/// Issue 37: after a change of an earlier answer, the answers whose episodes now walk
+/// elsewhere are shown first on the session page (a button judges the new walk, a relabel
+/// of that answer); the history lists each answer's instruction and opens it to watch
+/// again, its panorama served for the answer's event.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn answers_to_judge_again_come_first_and_any_answer_can_be_watched_again() {
+    let (app, _state, _root) = app("judge-again");
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions",
+            json!({"name": "j", "world": "synth:7", "episodes": 14, "seed": 3, "lr": 0.05}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    for feedback in "sfssfssfssfs".chars() {
+        let (_, st) = json_of(&app, get("/api/sessions/j")).await;
+        let (ep, seq) = (&st["pending"]["episode_id"], &st["pending"]["seq"]);
+        let feedback = if feedback == 's' { "success" } else { "fail" };
+        let body = json!({"episode_id": ep, "seq": seq, "feedback": feedback, "annotator": "ann"});
+        let (s, a) = json_of(&app, post("/api/sessions/j/feedback", body)).await;
+        assert_eq!(s, StatusCode::OK, "{a}");
+    }
+    // Watched again from the history: its instruction, its walk, its panorama.
+    let (_, page, _) = send(&app, get("/s/j/history")).await;
+    assert!(page.contains(r#"href="/s/j?answer=2""#), "{page}");
+    let (_, st) = json_of(&app, get("/api/sessions/j")).await;
+    let (s, page, _) = send(&app, get("/s/j?answer=2")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(
+        page.contains("Watching answer 2 again (fail by ann)"),
+        "{page}"
+    );
+    assert!(page.contains(r#"data-target="2""#), "{page}");
+    assert!(page.contains(r#"src="/s/j/pano/2/"#), "{page}");
+    let (s, png, headers) = send(&app, get("/s/j/pano/2/0")).await;
+    assert_eq!(s, StatusCode::OK, "{png}");
+    assert_eq!(headers[header::CONTENT_TYPE], "image/png");
+    let seq = st["next_seq"].as_u64().unwrap();
+    let (s, r) = json_of(
+        &app,
+        post(
+            "/api/sessions/j/relabel",
+            json!({"seq": seq, "target": 1, "feedback": "fail", "annotator": "ann"}),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    let (_, st) = json_of(&app, get("/api/sessions/j")).await;
+    let queue = st["judge_again"].as_array().unwrap();
+    assert!(!queue.is_empty(), "{st}");
+    let (_, page, _) = send(&app, get("/s/j")).await;
+    assert!(
+        page.contains(&format!("Judge again ({} waiting)", queue.len())),
+        "{page}"
+    );
+    assert!(page.contains("now walks elsewhere"), "{page}");
+    // Its buttons change that answer, not the pending episode.
+    let target = page
+        .split(r#"data-target=""#)
+        .nth(1)
+        .and_then(|t| t.split('"').next())
+        .and_then(|t| t.parse::<u64>().ok())
+        .expect("the page names the answer its buttons change");
+    assert_eq!(Some(target), queue[0]["seq"].as_u64());
+    let (_, page, _) = send(&app, get("/s/j/history")).await;
+    assert!(page.contains("judge again"), "{page}");
+    assert!(page.contains("of its old walk"), "{page}");
+}

@@ -82,6 +82,17 @@ fn state_json(view: &View, caller: &Caller) -> serde_json::Value {
         "episodes": view.progress.1,
         "next_seq": view.next_seq,
         "pending": pending,
+        // Answers whose episodes walk elsewhere since a change: a relabel of each judges
+        // its new walk (the session page shows them first).
+        "judge_again": view
+            .judge_again()
+            .map(|e| json!({
+                "seq": e.seq,
+                "episode_id": e.episode_id.as_ref(),
+                "annotator": e.annotator.as_deref(),
+                "said_of_old_walk": crate::oracle::Feedback::word(e.stale),
+            }))
+            .collect::<Vec<_>>(),
         "predictor_busy": view.predictor_busy,
         "feedback_sr": view.feedback_sr,
         "sr": view.ground_truth_sr.filter(|_| !hidden),

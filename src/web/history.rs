@@ -22,6 +22,10 @@ struct Row {
     options: Vec<&'static str>,
     auto: bool,
     redone: bool,
+    /// What the person judged: the episode's instruction.
+    instruction: String,
+    /// Waiting to be judged again: what was said of its old walk.
+    stale: Option<&'static str>,
 }
 
 #[derive(Template)]
@@ -71,6 +75,8 @@ pub async fn history_show(
                 },
                 auto: e.auto,
                 redone: e.redone,
+                instruction: e.instruction.to_string(),
+                stale: e.stale.map(|f| crate::oracle::Feedback::word(Some(f))),
             }
         })
         .collect();

@@ -12,7 +12,7 @@ use serde::Deserialize;
 use super::{charts, cookie_annotator, render};
 use crate::render::describe::{InView, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
-use crate::session::Ending;
+use crate::session::{Ending, HistoryEntry, PendingView};
 use crate::sim::observe;
 use crate::web::{ApiError, Caller, Shared, blocking, live, svg};
 use crate::web::{pct, truth_text};
@@ -81,12 +81,25 @@ struct SessionPage {
     /// The plasticity alarm, once it fired; whether it froze the updates.
     health: String,
     frozen: bool,
+    /// An earlier answer on the page instead of the pending episode (waiting to be judged
+    /// again, or opened from the history): what the page says above it, and the answer a
+    /// label changes (`data-target`: the buttons relabel it).
+    banner: String,
+    target: Option<u64>,
+    /// The event whose episode the panorama pictures are of (the pending one's next seq,
+    /// or the answer's).
+    pano_seq: u64,
+    /// `answer=SEQ&` for links that keep the answer on the page (reveal), else empty.
+    keep: String,
 }
 
 #[derive(Deserialize)]
 pub struct PageQuery {
     #[serde(default)]
     reveal: Option<u8>,
+    /// An earlier answer to watch again (from the history), by its event.
+    #[serde(default)]
+    answer: Option<u64>,
 }
 
 pub async fn session_show(
@@ -114,6 +127,39 @@ pub async fn session_show(
     let never = caller.role == crate::people::Role::Annotator;
     let (sr_chart, l1_chart) = charts(&view.curves, hidden);
     let (answered, episodes) = view.progress;
+    // What the page shows: an answer asked for, else the reader's oldest answer waiting
+    // to be judged again (an annotator's own; a reviewer's or the token's anyone's), else
+    // the pending episode.
+    let mine = |e: &HistoryEntry| {
+        caller
+            .own_only()
+            .is_none_or(|me| e.annotator.as_deref() == Some(me.as_str()))
+    };
+    let chosen = match q.answer {
+        Some(seq) => view.history.iter().find(|e| e.seq == seq && !e.auto),
+        None => view.judge_again().find(|e| mine(e)),
+    };
+    let answer_view = chosen.and_then(|e| PendingView::of_answer(&world, &view, e));
+    let chosen = chosen.filter(|_| answer_view.is_some());
+    let shown = answer_view.as_ref().or(view.pending.as_ref());
+    let banner = match chosen {
+        Some(e) if e.stale.is_some() => {
+            let waiting = view.judge_again().filter(|e| mine(e)).count();
+            format!(
+                "Judge again ({waiting} waiting): answer {} now walks elsewhere, since an earlier answer changed. On its old walk {} said {}. Your answer judges this walk.",
+                e.index + 1,
+                e.annotator.as_deref().unwrap_or("someone"),
+                crate::oracle::Feedback::word(e.stale)
+            )
+        }
+        Some(e) => format!(
+            "Watching answer {} again ({} by {}). A button changes it; the later answers are made again.",
+            e.index + 1,
+            e.answer(),
+            e.annotator.as_deref().unwrap_or("someone")
+        ),
+        None => String::new(),
+    };
     let mut page = SessionPage {
         name: view.session.clone(),
         signed_in: caller.name.clone(),
@@ -150,7 +196,7 @@ pub async fn session_show(
         last_update: view
             .last_update_us
             .map_or("–".into(), |u| format!("{:.2} ms", u / 1e3)),
-        finished: view.pending.is_none() && !view.predictor_busy,
+        finished: shown.is_none() && !view.predictor_busy,
         busy: view.predictor_busy,
         // After an answer, what the predictor had guessed for it.
         last_event: match &view.last_answer {
@@ -182,9 +228,14 @@ pub async fn session_show(
         // Resuming is a reviewer's: an annotator sees the alarm, not the button.
         frozen: view.health.as_ref().is_some_and(|h| h.frozen)
             && caller.role >= crate::people::Role::Reviewer,
+        banner,
+        target: chosen.map(|e| e.seq),
+        pano_seq: shown.map_or(view.next_seq, |p| p.episode.seq),
+        keep: chosen.map_or(String::new(), |e| format!("answer={}&", e.seq)),
     };
-    if let Some(p) = &view.pending {
-        if revealed {
+    if let Some(p) = shown {
+        // Revealing on an earlier answer's page is not recorded with the pending one.
+        if revealed && chosen.is_none() {
             state.revealed(&view.session, p.episode.seq);
         }
         let scene = &world.scenes[p.scene];
@@ -318,12 +369,19 @@ pub async fn panorama_show(
     let view = live.snapshot().view;
     let world = Arc::clone(live.world());
     let png = blocking(move || {
+        // The pending episode, or an answer in effect (watched again, judged again).
+        let answer = view
+            .history
+            .iter()
+            .find(|e| e.seq == seq)
+            .and_then(|e| crate::session::PendingView::of_answer(&world, &view, e));
         let p = view
             .pending
             .as_ref()
             .filter(|p| p.episode.seq == seq)
+            .or(answer.as_ref())
             .ok_or_else(|| {
-                ApiError::new(StatusCode::NOT_FOUND, "that episode is no longer pending")
+                ApiError::new(StatusCode::NOT_FOUND, "that episode is no longer shown")
             })?;
         let (Some(&vp), Some(&heading)) = (p.path.get(step), p.headings.get(step)) else {
             return Err(ApiError::new(StatusCode::NOT_FOUND, "no such step"));

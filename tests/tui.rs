@@ -797,8 +797,10 @@ fn an_answer_is_watched_again_from_the_history_before_it_is_changed() {
 /// the new walk (a relabel of that answer).
 #[test]
 fn answers_waiting_to_be_judged_again_are_shown_first() {
-    let mut learner = LearnerConfig::default();
-    learner.lr = 0.05;
+    let learner = LearnerConfig {
+        lr: 0.05,
+        ..LearnerConfig::default()
+    };
     let mut n = settings(14, learner);
     n.seed = 3;
     let mut s = Session::create(&tmp("judge-again-tui"), &n).unwrap();

@@ -120,17 +120,33 @@ function annotatorField(say) {
     busy = false;
   }
 
+  // The comment box's text goes with whichever answer is given (none when empty).
+  function withComment(body) {
+    const box = document.getElementById("comment");
+    const text = box ? box.value.trim() : "";
+    if (text) body.comment = text;
+    return body;
+  }
   function answer(feedback) {
     if (finished) return;
     const a = annotator();
     if (a === null) return;
-    post("feedback", { episode_id: episode, seq: seq, feedback: feedback, client: client, revealed_goal: revealed, annotator: a });
+    post("feedback", withComment({ episode_id: episode, seq: seq, feedback: feedback, client: client, revealed_goal: revealed, annotator: a }));
   }
   function skip() {
     if (finished) return;
     const a = annotator();
     if (a === null) return;
-    post("skip", { episode_id: episode, seq: seq, client: client, annotator: a });
+    post("skip", withComment({ episode_id: episode, seq: seq, client: client, annotator: a }));
+  }
+  function unsure() {
+    if (finished) return;
+    const a = annotator();
+    if (a === null) return;
+    const reason = document.getElementById("reason");
+    const body = { episode_id: episode, seq: seq, feedback: "unsure", client: client, annotator: a };
+    if (reason) body.reason = reason.value;
+    post("feedback", withComment(body));
   }
   function undo() {
     const a = annotator();
@@ -182,6 +198,7 @@ function annotatorField(say) {
   on("success", () => answer("success"));
   on("fail", () => answer("fail"));
   on("skip", skip);
+  on("unsure", unsure);
   on("undo", undo);
   // Opens where the agent stopped, as the terminal does: that is what is judged.
   if (!finished) show(lastStep);
@@ -193,6 +210,7 @@ function annotatorField(say) {
       case "s": case "y": answer("success"); break;
       case "f": case "n": answer("fail"); break;
       case "k": skip(); break;
+      case "x": unsure(); break;
       case "u": undo(); break;
       case "g":
         if (!finished) window.location.assign("/s/" + encodeURIComponent(name) + (shown ? "?reveal=2" : "?reveal=1"));

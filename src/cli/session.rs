@@ -98,7 +98,8 @@ pub struct NewArgs {
 
 #[derive(Debug, Clone, Args)]
 pub struct ScriptArgs {
-    /// File of decisions, one per line: success, fail, skip, undo or gt (see `session run`).
+    /// File of decisions, one per line: success, fail, skip, unsure[:REASON], undo or gt (see
+    /// `session run`).
     #[arg(long)]
     pub script: Option<PathBuf>,
     /// Annotator recorded for script lines that name none.
@@ -324,7 +325,7 @@ fn run_lines(s: &mut Session, lines: &[ScriptLine], annotator: &str) -> anyhow::
     // The predictor's events are the session's own: a line stands for a person's event.
     let done = s.events().iter().filter(|e| !e.is_auto()).count();
     for (line, event) in lines.iter().zip(s.events().iter().filter(|e| !e.is_auto())) {
-        if !line.decision.matches(event.action) {
+        if !line.decision.matches(event) {
             return Err(UsageError(format!(
                 "script line {} says {:?}, but event {} of the session is {:?}: not the script \
                  this session was driven by",
@@ -511,10 +512,29 @@ fn show(a: &ShowArgs) -> anyhow::Result<()> {
     }
     let sm = files.summary();
     print_summary(&sm, &dir);
+    print_notes(&files.history());
     if let Some(p) = &a.json {
         write_json(p, &sm)?;
     }
     Ok(())
+}
+
+/// The answers a person said more about: the `unsure` ones (with why) and those with a
+/// comment, each as the history shows it.
+fn print_notes(history: &[session::HistoryEntry]) {
+    let noted: Vec<&session::HistoryEntry> = history
+        .iter()
+        .filter(|e| e.unsure.is_some() || e.comment.is_some())
+        .collect();
+    if noted.is_empty() {
+        return;
+    }
+    let unsure = noted.iter().filter(|e| e.unsure.is_some()).count();
+    let comments = noted.iter().filter(|e| e.comment.is_some()).count();
+    println!("  notes           {unsure} unsure, {comments} with a comment");
+    for e in noted {
+        println!("                  {}", e.describe());
+    }
 }
 
 fn list(a: &ListArgs) -> anyhow::Result<()> {

@@ -12,6 +12,37 @@ pub(super) struct Given {
     pub(super) resumed: bool,
     /// The votes a merged label came from (`--overlap K`).
     pub(super) votes: Vec<Vote>,
+    /// The person's reason and comment, kept in the answer's record.
+    pub(super) note: Note,
+}
+
+/// What a person said beside an answer: why they were unsure (a skip with a reason) and a
+/// comment. It never reaches the learner.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(super) struct Note {
+    pub(super) unsure: Option<UnsureReason>,
+    pub(super) comment: Option<String>,
+}
+
+impl Note {
+    /// The note a command carries, its comment checked ([`validate_comment`]).
+    pub(super) fn checked(
+        unsure: Option<UnsureReason>,
+        comment: Option<String>,
+    ) -> Result<Note, SessionError> {
+        Ok(Note {
+            unsure,
+            comment: validate_comment(comment.as_deref())?,
+        })
+    }
+
+    /// The note an answer's record (or a vote) keeps.
+    pub(super) fn of(record: Option<&EpisodeRecord>) -> Note {
+        record.map_or_else(Note::default, |r| Note {
+            unsure: r.unsure,
+            comment: r.comment.clone(),
+        })
+    }
 }
 
 /// One answer as the session knows it (its annotator, its votes), for [`Session::teach`].
@@ -39,6 +70,7 @@ impl Session {
         annotator: Option<String>,
         revealed_goal: bool,
         client: Option<String>,
+        note: Note,
     ) -> Result<usize, SessionError> {
         let Some(p) = self.pending.take() else {
             return Err(if self.next_seq() == episode.seq {
@@ -96,24 +128,33 @@ impl Session {
                 Label::Asked(f) => f,
                 _ => None,
             };
-            if given.len() + 1 < k {
-                return self.vote(p, feedback, annotator, client);
-            }
-            votes = given;
-            votes.push(Vote {
+            let vote = Vote {
                 feedback,
                 annotator: Some(who),
-            });
+                unsure: note.unsure,
+                comment: note.comment.clone(),
+            };
+            if given.len() + 1 < k {
+                return self.vote(p, vote, annotator, client);
+            }
+            votes = given;
+            votes.push(vote);
             label = Label::Asked(self.merged(&p, &votes));
         }
         let before = self.online.snapshot();
         let resumed = self.resume_pending();
+        // A merged label's notes are its votes'.
+        let note = match votes.is_empty() {
+            true => note,
+            false => Note::default(),
+        };
         let given = Given {
             annotator,
             revealed_goal,
             client,
             resumed,
             votes,
+            note,
         };
         let event = self.learned(&p, label, given);
         // A person's label: what the update did to STOP where the agent ended.
@@ -217,6 +258,7 @@ impl Session {
             client,
             resumed,
             votes,
+            note,
         } = given;
         let world = Arc::clone(&self.world);
         let (ep, scene) = world.episode(self.config.split, p.task);
@@ -291,6 +333,10 @@ impl Session {
             gold: learned.gold,
             resumed,
             votes,
+            // A reason belongs to a skip; a label given on top of one (a retracted answer
+            // learned from as a skip keeps its feedback) has none.
+            unsure: note.unsure.filter(|_| feedback.is_none()),
+            comment: note.comment,
         };
         Event {
             seq: self.next_seq(),

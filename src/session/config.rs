@@ -116,7 +116,7 @@ impl Default for NewSession {
 
 /// Whether `c` reorders or hides text: the bidirectional controls (a name that reads one
 /// way and is another) and the invisible ones (zero-width characters, soft hyphen, tags).
-fn reorders_or_hides(c: char) -> bool {
+pub(super) fn reorders_or_hides(c: char) -> bool {
     matches!(c,
         '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}' | '\u{200E}' | '\u{200F}' | '\u{061C}'
         | '\u{200B}'..='\u{200D}' | '\u{2060}'..='\u{2064}' | '\u{FEFF}' | '\u{00AD}'

@@ -81,6 +81,9 @@ pub enum SessionError {
     },
     #[error("{0}")]
     BadSetting(String),
+    /// An answer's comment refused ([`super::event::validate_comment`]).
+    #[error("comment: {0}")]
+    BadComment(String),
     #[error(
         "the update from the answer to {episode} would make the parameters non-finite (learning rate {lr}); it was refused and nothing changed"
     )]

@@ -10,6 +10,8 @@ use crate::policy::checkpoint::digest_bytes;
 use crate::policy::{PolicyKind, Tape};
 use crate::sim::Trajectory;
 
+use super::SessionError;
+
 /// Names an episode as shown: its instruction id and the sequence number the event
 /// answering it will get (so each showing, even of the same episode after an undo, differs).
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -34,11 +36,18 @@ pub enum Command {
         annotator: Option<String>,
         /// Whether the annotator had the expert path and goal revealed when answering.
         revealed_goal: bool,
+        /// What the annotator wrote beside the answer ([`validate_comment`]).
+        comment: Option<String>,
     },
     /// Pass the pending episode without a label (learners that need none still update).
+    /// With a reason it is the `unsure` answer: the person looked and could not answer, and
+    /// says why. It teaches the learner exactly what a skip does; the reason is for the
+    /// people reading the log, the export and the history.
     Skip {
         episode: EpisodeRef,
         annotator: Option<String>,
+        unsure: Option<UnsureReason>,
+        comment: Option<String>,
     },
     /// Revert the last answer a person gave and its update, with the predictor's answers
     /// after it; its episode is pending again. `seq` is the sequence number the issuer saw as
@@ -96,6 +105,91 @@ pub enum Command {
 /// person may take the name.
 pub const PREDICTOR: &str = "predictor";
 
+/// Why a person answered `unsure`: a small closed set, so the reasons can be counted and
+/// filtered; anything more goes in the answer's comment (`other` says to look there).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UnsureReason {
+    /// The episode is fine but the person cannot judge whether the agent succeeded.
+    CantTell,
+    /// The episode itself is wrong (a path through a wall, a missing view, a bad graph).
+    BrokenEpisode,
+    /// The instruction does not say clearly where to go.
+    UnclearInstruction,
+    /// Another reason, in the comment.
+    Other,
+}
+
+impl UnsureReason {
+    pub const ALL: [UnsureReason; 4] = [
+        UnsureReason::CantTell,
+        UnsureReason::BrokenEpisode,
+        UnsureReason::UnclearInstruction,
+        UnsureReason::Other,
+    ];
+
+    /// The word logs, the API and exports use: `cant_tell`, `broken_episode`, ...
+    pub fn word(self) -> &'static str {
+        match self {
+            UnsureReason::CantTell => "cant_tell",
+            UnsureReason::BrokenEpisode => "broken_episode",
+            UnsureReason::UnclearInstruction => "unclear_instruction",
+            UnsureReason::Other => "other",
+        }
+    }
+
+    /// How screens show it: "can't tell", "broken episode", ...
+    pub fn label(self) -> &'static str {
+        match self {
+            UnsureReason::CantTell => "can't tell",
+            UnsureReason::BrokenEpisode => "broken episode",
+            UnsureReason::UnclearInstruction => "unclear instruction",
+            UnsureReason::Other => "other",
+        }
+    }
+
+    /// The reason a word names (also its label, `-` for `_`), or `None`.
+    pub fn parse(word: &str) -> Option<UnsureReason> {
+        let w = word.trim().to_ascii_lowercase().replace(['-', ' '], "_");
+        let w = w.replace(['\'', '\u{2019}'], "");
+        Self::ALL.into_iter().find(|r| r.word() == w)
+    }
+
+    /// The words accepted, for an error message.
+    pub fn words() -> String {
+        Self::ALL.map(UnsureReason::word).join(", ")
+    }
+}
+
+/// The longest comment an answer may carry, in characters: a note, not an essay (it is in
+/// every export line and history row).
+pub const MAX_COMMENT_CHARS: usize = 500;
+
+/// A comment as an answer keeps it: trimmed, `None` when nothing is left. Refused: longer
+/// than [`MAX_COMMENT_CHARS`], or holding a control character (a line break too: a comment is
+/// one line in the terminal, the history and a CSV cell) or one that reorders or hides text.
+pub fn validate_comment(comment: Option<&str>) -> Result<Option<String>, SessionError> {
+    let Some(text) = comment.map(str::trim).filter(|t| !t.is_empty()) else {
+        return Ok(None);
+    };
+    let n = text.chars().count();
+    if n > MAX_COMMENT_CHARS {
+        return Err(SessionError::BadComment(format!(
+            "{n} characters; at most {MAX_COMMENT_CHARS}"
+        )));
+    }
+    if let Some(c) = text
+        .chars()
+        .find(|&c| c.is_control() || super::config::reorders_or_hides(c))
+    {
+        return Err(SessionError::BadComment(format!(
+            "holds {:?} (U+{:04X}); control, bidirectional and invisible characters are refused",
+            c, c as u32
+        )));
+    }
+    Ok(Some(text.to_string()))
+}
+
 impl Event {
     /// Whether the session logged this for an episode it did not ask about.
     pub fn is_auto(&self) -> bool {
@@ -142,6 +236,24 @@ impl Event {
             client: None,
             redo: Vec::new(),
             remade: None,
+        }
+    }
+
+    /// Why its person answered `unsure` (a skip with a reason), for an answer or a vote.
+    pub fn unsure(&self) -> Option<UnsureReason> {
+        match (&self.vote, &self.record) {
+            (Some(v), _) => v.unsure,
+            (None, Some(r)) => r.unsure,
+            (None, None) => None,
+        }
+    }
+
+    /// What its person wrote beside the answer or vote.
+    pub fn comment(&self) -> Option<&str> {
+        match (&self.vote, &self.record) {
+            (Some(v), _) => v.comment.as_deref(),
+            (None, Some(r)) => r.comment.as_deref(),
+            (None, None) => None,
         }
     }
 
@@ -216,9 +328,12 @@ impl Command {
                 event.episode_id == episode.id,
                 event.action == Action::of(*feedback),
             ),
-            Command::Skip { episode, .. } => {
-                (event.episode_id == episode.id, event.action == Action::Skip)
-            }
+            Command::Skip {
+                episode, unsure, ..
+            } => (
+                event.episode_id == episode.id,
+                event.action == Action::Skip && event.unsure() == *unsure,
+            ),
             // The learner chose the action: any answer from the predictor.
             Command::Auto { episode } => (event.episode_id == episode.id, event.is_auto()),
             Command::Undo { .. } => (true, event.action == Action::Undo),
@@ -300,19 +415,29 @@ impl Command {
         }
         // A vote, or the answer the last vote merged: what that person said.
         let last_vote = event.record.as_ref().and_then(|r| r.votes.last());
-        let feedback = match (&event.vote, event.action, last_vote) {
-            (Some(v), Action::Vote, _) => v.feedback,
-            (_, _, Some(v)) => v.feedback,
-            _ => event.action.feedback(),
+        let said = match (&event.vote, event.action, last_vote) {
+            (Some(v), Action::Vote, _) | (_, _, Some(v)) => v.clone(),
+            _ => Vote {
+                feedback: event.action.feedback(),
+                annotator: None,
+                unsure: event.unsure(),
+                comment: event.comment().map(str::to_string),
+            },
         };
-        Some(match feedback {
+        Some(match said.feedback {
             Some(feedback) => Command::Feedback {
                 episode,
                 feedback,
                 annotator,
                 revealed_goal: event.record.as_ref().is_some_and(|r| r.revealed_goal),
+                comment: said.comment,
             },
-            None => Command::Skip { episode, annotator },
+            None => Command::Skip {
+                episode,
+                annotator,
+                unsure: said.unsure,
+                comment: said.comment,
+            },
         })
     }
 }
@@ -427,6 +552,12 @@ pub struct Vote {
     /// Who said it (in an answer's `votes`; a vote event has its own `annotator`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub annotator: Option<String>,
+    /// A skip with a reason: the `unsure` answer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unsure: Option<UnsureReason>,
+    /// What its person wrote beside it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub comment: Option<String>,
 }
 
 /// One step of a rollout as the policy saw it.
@@ -511,6 +642,12 @@ pub struct EpisodeRecord {
     /// With `--overlap K`: the K answers merged into `feedback`, in the order given.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub votes: Vec<Vote>,
+    /// A skip with a reason: the `unsure` answer (absent in logs from before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unsure: Option<UnsureReason>,
+    /// What the annotator wrote beside the answer ([`validate_comment`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub comment: Option<String>,
 }
 
 pub fn now_ms() -> u64 {

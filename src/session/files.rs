@@ -42,6 +42,13 @@ impl SessionFiles {
         Summary::new(&self.config, &self.events, &self.stack)
     }
 
+    /// The answers in effect as the history lists them.
+    pub fn history(&self) -> Vec<super::HistoryEntry> {
+        let mut tally = super::tally::Tally::default();
+        tally.catch_up(&self.config, &self.events, &self.stack);
+        tally.history().to_vec()
+    }
+
     pub fn answers(&self) -> impl Iterator<Item = &Event> + '_ {
         self.stack.iter().map(|s| s.of(&self.events))
     }

@@ -67,8 +67,8 @@ pub use config::{
 };
 pub use error::SessionError;
 pub use event::{
-    Action, Command, EpisodeRecord, EpisodeRef, Event, PREDICTOR, RemadeFile, StepRecord,
-    TruthRecord, UpdateRecord, Vote, iso8601, now_ms,
+    Action, Command, EpisodeRecord, EpisodeRef, Event, MAX_COMMENT_CHARS, PREDICTOR, RemadeFile,
+    StepRecord, TruthRecord, UnsureReason, UpdateRecord, Vote, iso8601, now_ms, validate_comment,
 };
 pub use files::{SessionFiles, list};
 pub use making::set_aside_half_made;
@@ -96,7 +96,7 @@ use crate::policy::agent::{Agent, Rollout};
 use crate::policy::checkpoint::digest;
 use crate::sim::DEFAULT_STEP_CAP;
 use crate::world::{Split, TaskRef, World};
-use answer::{Given, Logged};
+use answer::{Given, Logged, Note};
 use event::{step_records, trajectory_digest};
 use files::load_parts;
 use stack::is_action;
@@ -328,15 +328,20 @@ impl Session {
                 feedback,
                 annotator,
                 revealed_goal,
-            } => self.answer(
+                comment,
+            } => {
+                let note = Note::checked(None, comment)?;
+                let label = Label::Asked(Some(feedback));
+                self.answer(episode, label, annotator, revealed_goal, client, note)
+            }
+            Command::Skip {
                 episode,
-                Label::Asked(Some(feedback)),
                 annotator,
-                revealed_goal,
-                client,
-            ),
-            Command::Skip { episode, annotator } => {
-                self.answer(episode, Label::Asked(None), annotator, false, client)
+                unsure,
+                comment,
+            } => {
+                let note = Note::checked(unsure, comment)?;
+                self.answer(episode, Label::Asked(None), annotator, false, client, note)
             }
             Command::Auto { episode } => self.answer(
                 episode,
@@ -344,6 +349,7 @@ impl Session {
                 Some(PREDICTOR.to_string()),
                 false,
                 client,
+                Note::default(),
             ),
             Command::Undo { seq, annotator } => self.undo(seq, annotator, client),
             Command::Relabel {

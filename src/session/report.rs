@@ -348,7 +348,14 @@ struct ExportRecord<'a> {
     index: usize,
     scan: &'a str,
     instruction: &'a str,
-    feedback: Feedback,
+    /// `success`, `fail`, or `unsure` (a skip with a reason; bare skips are not exported).
+    feedback: &'static str,
+    /// Why it is `unsure`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reason: Option<super::UnsureReason>,
+    /// What the annotator wrote beside the answer.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    comment: Option<&'a str>,
     annotator: Option<&'a str>,
     revealed_goal: bool,
     shown_at: String,
@@ -403,7 +410,7 @@ pub fn export(
             out,
             "session,seq,index,instr_id,scan,feedback,annotator,revealed_goal,shown_at,\
              answered_at,ground_truth_success,predicted_object,path,instruction,gold,withheld,\
-             weight,annotator_gold_accuracy,votes"
+             weight,annotator_gold_accuracy,votes,reason,comment"
         )?;
     }
     // Each annotator's gold record, from the answers alone (not the whole summary).
@@ -418,8 +425,11 @@ pub fn export(
         let Some(r) = e.record.as_deref() else {
             continue;
         };
-        let Some(feedback) = r.feedback else {
-            continue;
+        // Labels, and the skips a person said why of (`unsure`); a bare skip says nothing.
+        let said = match (r.feedback, r.unsure) {
+            (Some(f), _) => Feedback::word(Some(f)),
+            (None, Some(_)) => "unsure",
+            (None, None) => continue,
         };
         let rec = ExportRecord {
             instr_id: &r.trajectory.instr_id,
@@ -430,7 +440,9 @@ pub fn export(
             index: r.index,
             scan: &r.scan,
             instruction: &r.instruction,
-            feedback,
+            feedback: said,
+            reason: r.unsure,
+            comment: r.comment.as_deref(),
             annotator: e.annotator.as_deref(),
             revealed_goal: r.revealed_goal,
             shown_at: iso8601(r.shown_ms),
@@ -455,7 +467,7 @@ pub fn export(
                     rec.index.to_string(),
                     rec.instr_id.to_string(),
                     rec.scan.to_string(),
-                    Feedback::word(Some(feedback)).into(),
+                    said.into(),
                     rec.annotator.unwrap_or_default().to_string(),
                     rec.revealed_goal.to_string(),
                     rec.shown_at.clone(),
@@ -475,11 +487,16 @@ pub fn export(
                     rec.votes
                         .iter()
                         .map(|v| {
-                            let said = Feedback::word(v.feedback);
+                            let said = match (v.feedback, v.unsure) {
+                                (None, Some(_)) => "unsure",
+                                (f, _) => Feedback::word(f),
+                            };
                             format!("{}:{said}", v.annotator.as_deref().unwrap_or_default())
                         })
                         .collect::<Vec<_>>()
                         .join(" "),
+                    rec.reason.map(|r| r.word()).unwrap_or_default().to_string(),
+                    rec.comment.unwrap_or_default().to_string(),
                 ];
                 let line: Vec<String> = fields.iter().map(|f| csv_field(f)).collect();
                 writeln!(out, "{}", line.join(","))?;

@@ -192,13 +192,16 @@ impl Session {
                 client: o.client.clone(),
                 resumed,
                 votes,
+                note: Note::of(o.record.as_deref()),
             };
             let mut e = match (k, o.is_auto(), change) {
+                // A new answer: the old one's reason and comment were about that one.
                 (0, _, Change::Relabel(feedback)) => {
                     let by = Given {
                         annotator: annotator.clone(),
                         client: client.clone(),
                         votes: Vec::new(),
+                        note: Note::default(),
                         ..as_given
                     };
                     self.learned(&p, Label::Asked(*feedback), by)

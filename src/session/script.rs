@@ -6,6 +6,9 @@
 //! success          # also: s, y, yes
 //! fail             # also: f, n, no
 //! skip             # also: k
+//! unsure           # a skip with a reason: can't tell (also: ?)
+//! unsure:broken_episode  # or another reason: cant_tell, broken_episode,
+//!                        # unclear_instruction, other
 //! undo             # also: u
 //! gt               # answer with the ground truth (a simulated perfect annotator)
 //! success ana      # an optional second word names the annotator
@@ -19,7 +22,7 @@
 
 use std::path::Path;
 
-use super::{Action, Command, Session, SessionError};
+use super::{Action, Command, Event, Session, SessionError, UnsureReason};
 use crate::oracle::{Feedback, Verdict};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -27,6 +30,8 @@ pub enum Decision {
     Success,
     Fail,
     Skip,
+    /// A skip with a reason.
+    Unsure(UnsureReason),
     Undo,
     /// The pending episode's ground truth.
     Truth,
@@ -34,12 +39,14 @@ pub enum Decision {
 
 impl Decision {
     /// Whether a logged event could have come from this decision.
-    pub fn matches(self, action: Action) -> bool {
+    pub fn matches(self, event: &Event) -> bool {
+        let action = event.action;
         match self {
             Decision::Truth => matches!(action, Action::Success | Action::Fail),
             Decision::Success => action == Action::Success,
             Decision::Fail => action == Action::Fail,
-            Decision::Skip => action == Action::Skip,
+            Decision::Skip => action == Action::Skip && event.unsure().is_none(),
+            Decision::Unsure(r) => action == Action::Skip && event.unsure() == Some(r),
             Decision::Undo => action == Action::Undo,
         }
     }
@@ -62,21 +69,34 @@ pub fn parse_script(text: &str, path: &Path) -> Result<Vec<ScriptLine>, SessionE
         }
         let mut words = content.split_whitespace();
         let word = words.next().unwrap_or_default();
-        let decision = match word.to_ascii_lowercase().as_str() {
-            "success" | "s" | "y" | "yes" => Decision::Success,
-            "fail" | "f" | "n" | "no" => Decision::Fail,
-            "skip" | "k" => Decision::Skip,
-            "undo" | "u" => Decision::Undo,
-            "gt" | "truth" => Decision::Truth,
-            _ => {
-                return Err(SessionError::Script {
-                    path: path.to_path_buf(),
-                    line: i + 1,
-                    reason: format!(
-                        "unknown decision `{word}` (expected success, fail, skip, undo or gt)"
-                    ),
-                });
-            }
+        let (head, reason) = word.split_once(':').unwrap_or((word, ""));
+        let bad = |reason: String| SessionError::Script {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason,
+        };
+        let decision = match (head.to_ascii_lowercase().as_str(), reason) {
+            ("unsure" | "?", "") => Some(Decision::Unsure(UnsureReason::CantTell)),
+            ("unsure" | "?", r) => Some(Decision::Unsure(UnsureReason::parse(r).ok_or_else(
+                || {
+                    bad(format!(
+                        "unknown reason `{r}` for unsure (expected {})",
+                        UnsureReason::words()
+                    ))
+                },
+            )?)),
+            (_, r) if !r.is_empty() => None,
+            ("success" | "s" | "y" | "yes", _) => Some(Decision::Success),
+            ("fail" | "f" | "n" | "no", _) => Some(Decision::Fail),
+            ("skip" | "k", _) => Some(Decision::Skip),
+            ("undo" | "u", _) => Some(Decision::Undo),
+            ("gt" | "truth", _) => Some(Decision::Truth),
+            _ => None,
+        };
+        let Some(decision) = decision else {
+            return Err(bad(format!(
+                "unknown decision `{word}` (expected success, fail, skip, unsure, undo or gt)"
+            )));
         };
         let annotator = words.next().map(str::to_string);
         if let Some(a) = &annotator
@@ -128,11 +148,17 @@ impl Session {
                     feedback,
                     annotator,
                     revealed_goal: false,
+                    comment: None,
                 }
             }
-            Decision::Skip => Command::Skip {
+            Decision::Skip | Decision::Unsure(_) => Command::Skip {
                 episode: episode()?,
                 annotator,
+                unsure: match decision {
+                    Decision::Unsure(r) => Some(r),
+                    _ => None,
+                },
+                comment: None,
             },
             Decision::Undo => Command::Undo {
                 seq: self.next_seq(),
@@ -169,5 +195,30 @@ mod tests {
             "{err}"
         );
         assert!(parse_script("s a b\n", p).is_err());
+    }
+
+    #[test]
+    fn unsure_takes_a_reason_after_a_colon_and_names_a_wrong_one() {
+        let p = Path::new("s.txt");
+        let lines = parse_script("unsure\n?:broken-episode ana\nunsure:other\n", p).unwrap();
+        let d: Vec<Decision> = lines.iter().map(|l| l.decision).collect();
+        assert_eq!(
+            d,
+            [
+                Decision::Unsure(UnsureReason::CantTell),
+                Decision::Unsure(UnsureReason::BrokenEpisode),
+                Decision::Unsure(UnsureReason::Other),
+            ]
+        );
+        assert_eq!(lines[1].annotator.as_deref(), Some("ana"));
+        let err = parse_script("success\nunsure:bored\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("s.txt:2:") && err.contains("bored") && err.contains("cant_tell"),
+            "{err}"
+        );
+        // A reason belongs to unsure only.
+        assert!(parse_script("skip:cant_tell\n", p).is_err());
     }
 }

@@ -91,6 +91,8 @@ impl Tally {
                 index: e.index,
                 episode_id: e.episode_id.as_str().into(),
                 feedback: e.record.as_ref().and_then(|r| r.feedback),
+                unsure: e.unsure(),
+                comment: e.comment().map(Into::into),
                 annotator: e.annotator.as_deref().map(Into::into),
                 auto: e.is_auto(),
                 redone: slot.redo.is_some(),

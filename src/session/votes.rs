@@ -9,15 +9,16 @@ impl Session {
     pub(super) fn vote(
         &mut self,
         mut p: Pending,
-        feedback: Option<Feedback>,
+        vote: Vote,
         annotator: Option<String>,
         client: Option<String>,
     ) -> Result<usize, SessionError> {
         let event = Event {
             annotator,
+            // The event names its annotator; the vote need not again.
             vote: Some(Vote {
-                feedback,
                 annotator: None,
+                ..vote
             }),
             client,
             ..Event::marker(
@@ -43,8 +44,13 @@ impl Session {
         self.pending_vote_events()
             .into_iter()
             .map(|e| Vote {
-                feedback: e.vote.as_ref().and_then(|v| v.feedback),
                 annotator: e.annotator.clone(),
+                ..e.vote.clone().unwrap_or(Vote {
+                    feedback: None,
+                    annotator: None,
+                    unsure: None,
+                    comment: None,
+                })
             })
             .collect()
     }

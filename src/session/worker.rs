@@ -481,7 +481,9 @@ fn apply(session: &mut Session, request: Request) -> Outcome {
                 },
                 SessionError::NothingToUndo => Refusal::NothingToUndo,
                 SessionError::NotAnAnswer(_) => Refusal::NotAnAnswer(e.to_string()),
-                SessionError::BadSetting(_) => Refusal::Bad(e.to_string()),
+                SessionError::BadSetting(_) | SessionError::BadComment(_) => {
+                    Refusal::Bad(e.to_string())
+                }
                 other if other.is_disk_full() => Refusal::NoSpace(other.to_string()),
                 other => Refusal::Failed(other.to_string()),
             })

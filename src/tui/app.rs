@@ -4,14 +4,14 @@
 
 use std::sync::Arc;
 
-use ratatui::crossterm::event::{KeyEvent, KeyEventKind};
+use ratatui::crossterm::event::{KeyEvent, KeyEventKind, KeyModifiers};
 
 use super::keys::{Intent, KeyMap};
 use crate::oracle::Feedback;
 use crate::render::describe::InView;
 use crate::render::panorama::{TileLabel, tile_labels};
 use crate::render::{PanoramaOptions, RgbImage, TopDown, render_panorama};
-use crate::session::{Command, Outcome, View};
+use crate::session::{Command, MAX_COMMENT_CHARS, Outcome, UnsureReason, View};
 use crate::sim::observe;
 use crate::world::World;
 
@@ -61,6 +61,10 @@ pub enum Mode {
     /// The answers so far over either, `selected` (an index into [`View::history`]) to be
     /// changed by a label key.
     History { selected: usize, playing: bool },
+    /// Choosing why the answer is `unsure`: `selected` indexes [`UnsureReason::ALL`].
+    Unsure { selected: usize, playing: bool },
+    /// Writing [`App::comment`]; `unsure` says the reason chooser comes back after.
+    Comment { playing: bool, unsure: Option<usize> },
 }
 
 /// Whether the expert path and goal are drawn.
@@ -120,6 +124,9 @@ pub struct App {
     pub in_view: InView,
     /// The top-down geometry of the pending episode's scene.
     pub topdown: Option<(usize, TopDown)>,
+    /// What the person wrote about the pending episode: it goes with their answer, and is
+    /// dropped when another episode shows.
+    pub comment: String,
 }
 
 impl App {
@@ -141,6 +148,7 @@ impl App {
             pano_labels: Vec::new(),
             in_view: InView::default(),
             topdown: None,
+            comment: String::new(),
         }
     }
 
@@ -151,7 +159,11 @@ impl App {
     pub fn playing(&self) -> bool {
         matches!(
             self.mode,
-            Mode::Playing | Mode::Help { playing: true } | Mode::History { playing: true, .. }
+            Mode::Playing
+                | Mode::Help { playing: true }
+                | Mode::History { playing: true, .. }
+                | Mode::Unsure { playing: true, .. }
+                | Mode::Comment { playing: true, .. }
         )
     }
 
@@ -188,6 +200,17 @@ impl App {
         }
         if let Mode::History { selected, playing } = self.mode {
             return self.on_history_key(key, intent, selected, playing);
+        }
+        if let Mode::Unsure { selected, playing } = self.mode {
+            return self.on_unsure_key(key, intent, selected, playing);
+        }
+        if let Mode::Comment { playing, unsure } = self.mode {
+            // Letters are the comment's; only ctrl-c still quits.
+            if intent == Some(Intent::Quit) && key.modifiers.contains(KeyModifiers::CONTROL) {
+                return Some(Outgoing::Quit);
+            }
+            self.on_comment_key(key, playing, unsure);
+            return None;
         }
         let intent = intent?;
         self.message = None;
@@ -244,7 +267,20 @@ impl App {
                     playing: self.playing(),
                 };
             }
-            Intent::Success | Intent::Fail | Intent::Skip => return self.answer(intent),
+            Intent::Success | Intent::Fail | Intent::Skip => return self.answer(intent, None),
+            Intent::Unsure | Intent::Comment => {
+                let playing = self.playing();
+                self.mode = match intent {
+                    Intent::Unsure => Mode::Unsure {
+                        selected: 0,
+                        playing,
+                    },
+                    _ => Mode::Comment {
+                        playing,
+                        unsure: None,
+                    },
+                };
+            }
             Intent::Resume => {
                 let view = self.view.as_ref()?;
                 if !view.health.as_ref().is_some_and(|h| h.frozen) {
@@ -339,7 +375,95 @@ impl App {
         self.send(command)
     }
 
-    fn answer(&mut self, intent: Intent) -> Option<Outgoing> {
+    /// Keys over the reason chooser: a digit or enter answers `unsure` with that reason, the
+    /// comment key writes a comment first, esc (any other key) closes without answering.
+    fn on_unsure_key(
+        &mut self,
+        key: KeyEvent,
+        intent: Option<Intent>,
+        selected: usize,
+        playing: bool,
+    ) -> Option<Outgoing> {
+        use ratatui::crossterm::event::KeyCode;
+        let n = UnsureReason::ALL.len();
+        let back = match playing {
+            true => Mode::Playing,
+            false => Mode::Watching,
+        };
+        let chosen = match key.code {
+            KeyCode::Up => {
+                self.mode = Mode::Unsure {
+                    selected: selected.saturating_sub(1),
+                    playing,
+                };
+                return None;
+            }
+            KeyCode::Down => {
+                self.mode = Mode::Unsure {
+                    selected: (selected + 1).min(n - 1),
+                    playing,
+                };
+                return None;
+            }
+            KeyCode::Enter => selected,
+            KeyCode::Char(c @ '1'..='9') if (c as usize - '1' as usize) < n => {
+                c as usize - '1' as usize
+            }
+            _ if intent == Some(Intent::Comment) => {
+                self.mode = Mode::Comment {
+                    playing,
+                    unsure: Some(selected),
+                };
+                return None;
+            }
+            _ => {
+                self.mode = back;
+                return (intent == Some(Intent::Quit)).then_some(Outgoing::Quit);
+            }
+        };
+        self.mode = back;
+        self.answer(Intent::Unsure, Some(UnsureReason::ALL[chosen]))
+    }
+
+    /// Keys while writing the comment: characters and backspace edit it, enter keeps it,
+    /// esc drops it.
+    fn on_comment_key(&mut self, key: KeyEvent, playing: bool, unsure: Option<usize>) {
+        use ratatui::crossterm::event::KeyCode;
+        let done = match key.code {
+            KeyCode::Enter => true,
+            KeyCode::Esc => {
+                self.comment.clear();
+                true
+            }
+            KeyCode::Backspace => {
+                self.comment.pop();
+                false
+            }
+            // The session refuses control characters; they are not typed in.
+            KeyCode::Char(c) if !c.is_control() => {
+                if self.comment.chars().count() < MAX_COMMENT_CHARS {
+                    self.comment.push(c);
+                }
+                false
+            }
+            _ => false,
+        };
+        if done {
+            self.mode = match (unsure, playing) {
+                (Some(selected), _) => Mode::Unsure { selected, playing },
+                (None, true) => Mode::Playing,
+                (None, false) => Mode::Watching,
+            };
+        }
+    }
+
+    /// The comment to send with an answer, if one was written.
+    fn comment_for_answer(&self) -> Option<String> {
+        let c = self.comment.trim();
+        (!c.is_empty()).then(|| c.to_string())
+    }
+
+    fn answer(&mut self, intent: Intent, unsure: Option<UnsureReason>) -> Option<Outgoing> {
         let view = self.view.as_ref()?;
         if self.busy() {
             self.message = Some("updating… wait for the last answer".into());
@@ -355,8 +479,14 @@ impl App {
         };
         let episode = p.episode.clone();
         let annotator = self.annotator.clone();
+        let comment = self.comment_for_answer();
         let command = match intent {
-            Intent::Skip => Command::Skip { episode, annotator },
+            Intent::Skip | Intent::Unsure => Command::Skip {
+                episode,
+                annotator,
+                unsure,
+                comment,
+            },
             _ => Command::Feedback {
                 episode,
                 feedback: if intent == Intent::Success {
@@ -366,6 +496,7 @@ impl App {
                 },
                 annotator,
                 revealed_goal: self.revealed(),
+                comment,
             },
         };
         self.send(command)
@@ -401,6 +532,7 @@ impl App {
             };
             self.reveal = Reveal::Hidden;
             self.show_guess = false;
+            self.comment.clear();
         }
         self.view = Some(*view);
         self.refresh();

@@ -20,6 +20,8 @@ pub enum Intent {
     Success,
     Fail,
     Skip,
+    Unsure,
+    Comment,
     Undo,
     Reveal,
     Guess,
@@ -36,10 +38,12 @@ pub enum Intent {
 }
 
 impl Intent {
-    pub const ALL: [Intent; 16] = [
+    pub const ALL: [Intent; 18] = [
         Intent::Success,
         Intent::Fail,
         Intent::Skip,
+        Intent::Unsure,
+        Intent::Comment,
         Intent::Undo,
         Intent::Reveal,
         Intent::Guess,
@@ -60,6 +64,8 @@ impl Intent {
             Intent::Success => "success",
             Intent::Fail => "fail",
             Intent::Skip => "skip",
+            Intent::Unsure => "unsure",
+            Intent::Comment => "comment",
             Intent::Undo => "undo",
             Intent::Reveal => "reveal",
             Intent::Guess => "guess",
@@ -81,6 +87,8 @@ impl Intent {
             Intent::Success => "label the episode a success (the learner updates)",
             Intent::Fail => "label it a failure (the learner updates)",
             Intent::Skip => "pass it without a label",
+            Intent::Unsure => "unsure: pass it and say why (can't tell, broken episode, ...)",
+            Intent::Comment => "write a comment that goes with your answer",
             Intent::Undo => "undo the last answer and its update",
             Intent::Reveal => "reveal the expert path and the goal (recorded)",
             Intent::Guess => "show / hide the success predictor's guess before answering",
@@ -105,6 +113,8 @@ impl Intent {
             Intent::Success => &[Char('s'), Char('y')],
             Intent::Fail => &[Char('f'), Char('n')],
             Intent::Skip => &[Char('k')],
+            Intent::Unsure => &[Char('x')],
+            Intent::Comment => &[Char('c')],
             Intent::Undo => &[Char('u')],
             Intent::Reveal => &[Char('g')],
             Intent::Guess => &[Char('p')],

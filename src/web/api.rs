@@ -17,7 +17,9 @@ use super::{ApiError, Caller, Shared, blocking, live};
 use crate::oracle::Feedback;
 use crate::people::Role;
 use crate::session::{Applied, Request, View, Worker};
-use crate::session::{Command, EpisodeRef, ExportFormat, export};
+use crate::session::{
+    Command, EpisodeRef, ExportFormat, UnsureReason, export, validate_comment,
+};
 
 pub async fn api_sessions_list(
     State(state): State<Shared>,
@@ -104,9 +106,18 @@ pub async fn api_session_show(
 pub struct AnswerBody {
     pub episode_id: String,
     pub seq: u64,
-    /// `success` or `fail` (feedback only).
+    /// `success`, `fail` or `unsure` (feedback only).
     #[serde(default)]
     pub feedback: Option<String>,
+    /// Why the answer is `unsure` (`cant_tell`, `broken_episode`, ...; `cant_tell` when
+    /// absent); refused with any other answer.
+    #[serde(default)]
+    pub reason: Option<String>,
+    /// A note beside any answer, a skip's too (at most
+    /// [`crate::session::MAX_COMMENT_CHARS`] characters,
+    /// one line).
+    #[serde(default)]
+    pub comment: Option<String>,
     #[serde(default)]
     pub client: Option<String>,
     #[serde(default)]
@@ -190,7 +201,8 @@ async fn submit(
     let view = live.snapshot().view;
     Ok(Json(json!({
         "event": { "seq": event.seq, "action": event.action, "episode_id": event.episode_id,
-                   "params_digest": event.params_digest },
+                   "params_digest": event.params_digest, "reason": event.unsure(),
+                   "comment": event.comment() },
         "repeated": repeated,
         "state": state_json(&view, caller),
     })))
@@ -214,19 +226,41 @@ pub async fn api_feedback_create(
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let b = json_body(body)?;
     let episode = checked(&b)?;
+    let comment = comment_of(&b)?;
+    let bad = |m: String| ApiError::new(StatusCode::BAD_REQUEST, m);
     let feedback = match b.feedback.as_deref() {
         Some("success") => Feedback::Success,
         Some("fail") => Feedback::Fail,
+        Some("unsure") => {
+            let unsure = match b.reason.as_deref() {
+                None => UnsureReason::CantTell,
+                Some(r) => UnsureReason::parse(r).ok_or_else(|| {
+                    bad(format!(
+                        "reason must be one of {}, not \"{r}\"",
+                        UnsureReason::words()
+                    ))
+                })?,
+            };
+            let command = Command::Skip {
+                episode,
+                annotator: caller.acting(b.annotator)?,
+                unsure: Some(unsure),
+                comment,
+            };
+            return submit(&state, &caller, &name, command, b.client).await;
+        }
         other => {
-            return Err(ApiError::new(
-                StatusCode::BAD_REQUEST,
-                format!(
-                    "feedback must be \"success\" or \"fail\", not {}",
-                    other.map_or("missing".to_string(), |o| format!("\"{o}\""))
-                ),
-            ));
+            return Err(bad(format!(
+                "feedback must be \"success\", \"fail\" or \"unsure\", not {}",
+                other.map_or("missing".to_string(), |o| format!("\"{o}\""))
+            )));
         }
     };
+    if b.reason.is_some() {
+        return Err(bad(
+            "a reason goes with \"feedback\": \"unsure\" only".to_string(),
+        ));
+    }
     // Shown by this server's page, whatever the client says.
     let revealed_goal = b.revealed_goal || state.was_revealed(&name, episode.seq);
     let command = Command::Feedback {
@@ -234,8 +268,14 @@ pub async fn api_feedback_create(
         feedback,
         annotator: caller.acting(b.annotator)?,
         revealed_goal,
+        comment,
     };
     submit(&state, &caller, &name, command, b.client).await
+}
+
+/// An answer's comment, checked before the session is asked (the session checks it again).
+fn comment_of(b: &AnswerBody) -> Result<Option<String>, ApiError> {
+    validate_comment(b.comment.as_deref()).map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))
 }
 
 pub async fn api_skip_create(
@@ -246,9 +286,18 @@ pub async fn api_skip_create(
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let b = json_body(body)?;
     let episode = checked(&b)?;
+    if b.reason.is_some() {
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "a skip with a reason is the unsure answer: POST feedback with \"feedback\": \"unsure\"",
+        ));
+    }
+    let comment = comment_of(&b)?;
     let command = Command::Skip {
         episode,
         annotator: caller.acting(b.annotator)?,
+        unsure: None,
+        comment,
     };
     submit(&state, &caller, &name, command, b.client).await
 }

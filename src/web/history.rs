@@ -15,7 +15,10 @@ struct Row {
     /// Stream position, 1-based.
     position: usize,
     episode_id: String,
-    answer: &'static str,
+    /// The answer with its reason: `unsure (can't tell)`.
+    verdict: String,
+    /// What its person wrote beside it (empty: nothing).
+    comment: String,
     annotator: String,
     /// The answers it can be changed to (none for the predictor's, nor for someone else's
     /// when the reader may change only their own).
@@ -57,7 +60,8 @@ pub async fn history_show(
                 seq: e.seq,
                 position: e.index + 1,
                 episode_id: e.episode_id.to_string(),
-                answer,
+                verdict: e.verdict(),
+                comment: e.comment.as_deref().unwrap_or_default().to_string(),
                 annotator: match (e.annotator.as_deref(), me.as_deref()) {
                     (Some(a), Some(m)) if a == m => format!("{a} (you)"),
                     (a, _) => a.unwrap_or("someone").to_string(),

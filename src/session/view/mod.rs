@@ -75,6 +75,8 @@ pub struct LastAnswer {
     pub annotator: Option<String>,
     /// `None`: skipped.
     pub feedback: Option<Feedback>,
+    /// A skip with a reason: the `unsure` answer.
+    pub unsure: Option<super::UnsureReason>,
     pub guess: Option<f32>,
     /// Episodes the predictor answered since (not asked), and of them those it labelled.
     pub predicted_after: usize,
@@ -165,6 +167,10 @@ pub struct HistoryEntry {
     pub episode_id: Arc<str>,
     /// `None`: skipped (or passed, by the predictor).
     pub feedback: Option<Feedback>,
+    /// A skip with a reason: the `unsure` answer.
+    pub unsure: Option<super::UnsureReason>,
+    /// What its person wrote beside it.
+    pub comment: Option<Arc<str>>,
     pub annotator: Option<Arc<str>>,
     /// The predictor's (not changeable: change the person's answer before it instead).
     pub auto: bool,
@@ -382,6 +388,7 @@ impl View {
                 grad_norm: updated.map(|r| r.update.grad_norm),
                 episode_id: e.episode_id.clone(),
                 feedback: record.and_then(|r| r.feedback),
+                unsure: e.unsure(),
                 guess: record.and_then(|r| r.success_estimate),
                 predicted_after: after.len(),
                 labelled_after: after

@@ -34,10 +34,15 @@ impl LastAnswer {
     /// labelled)`: the line both front ends show after an answer. "you" when `me` gave it,
     /// else their name: a fresh page never shows another person's answer as yours.
     pub fn describe(&self, me: Option<&str>) -> String {
-        let said = match self.feedback {
-            Some(Feedback::Success) => "said success to",
-            Some(Feedback::Fail) => "said fail to",
-            None => "skipped",
+        let unsure;
+        let said = match (self.feedback, self.unsure) {
+            (Some(Feedback::Success), _) => "said success to",
+            (Some(Feedback::Fail), _) => "said fail to",
+            (None, Some(r)) => {
+                unsure = format!("were unsure ({}) about", r.label());
+                &unsure
+            }
+            (None, None) => "skipped",
         };
         let who = match self.annotator.as_deref() {
             Some(a) if Some(a) != me => a,
@@ -173,24 +178,37 @@ pub fn duration(ms: u64) -> String {
 }
 
 impl HistoryEntry {
-    /// `success`, `fail`, `skip`, or `passed` (the predictor's skip).
+    /// `success`, `fail`, `skip`, `unsure`, or `passed` (the predictor's skip).
     pub fn answer(&self) -> &'static str {
         match self.feedback {
             None if self.auto => "passed",
+            None if self.unsure.is_some() => "unsure",
             answer => Feedback::word(answer),
         }
     }
 
-    /// `12 · 3183_1 · success · alice`.
+    /// The answer with its reason: `unsure (broken episode)`, else [`HistoryEntry::answer`].
+    pub fn verdict(&self) -> String {
+        match self.unsure.filter(|_| self.feedback.is_none()) {
+            Some(r) => format!("unsure ({})", r.label()),
+            None => self.answer().to_string(),
+        }
+    }
+
+    /// `12 · 3183_1 · success · alice`, then `· “the comment”` when there is one.
     pub fn describe(&self) -> String {
-        format!(
+        let mut out = format!(
             "{} · {} · {} · {}{}",
             self.index + 1,
             self.episode_id,
-            self.answer(),
+            self.verdict(),
             self.annotator.as_deref().unwrap_or("someone"),
             if self.redone { " (applied again)" } else { "" }
-        )
+        );
+        if let Some(c) = &self.comment {
+            out += &format!(" · “{c}”");
+        }
+        out
     }
 }
 

@@ -7,6 +7,7 @@ mod help;
 mod history;
 mod idle;
 mod map;
+mod note;
 mod panorama_view;
 mod status;
 mod steps;
@@ -27,6 +28,7 @@ use help::draw_help;
 use history::draw_history;
 use idle::{draw_finished, draw_predicting};
 use map::draw_map;
+use note::{draw_comment, draw_unsure};
 use panorama_view::draw_panorama;
 use status::draw_status;
 use steps::draw_steps;
@@ -146,6 +148,8 @@ pub fn draw(frame: &mut Frame, app: &App) {
     match app.mode {
         Mode::Help { .. } => draw_help(frame, app, view, area),
         Mode::History { selected, .. } => draw_history(frame, app, view, selected, area),
+        Mode::Unsure { selected, .. } => draw_unsure(frame, app, selected, area),
+        Mode::Comment { .. } => draw_comment(frame, app, area),
         _ => {}
     }
 }

@@ -9,8 +9,8 @@ use ratatui::widgets::{Paragraph, Wrap};
 use crate::tui::app::App;
 use crate::tui::keys::Intent;
 
-/// The status line's key spans (six keys, each a key and its name).
-const KEY_SPANS: usize = 12;
+/// The status line's key spans (seven keys, each a key and its name).
+const KEY_SPANS: usize = 14;
 
 pub(super) fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
     let k = |i: Intent| app.keys.label(i);
@@ -21,6 +21,8 @@ pub(super) fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
         Span::raw(" fail "),
         format!(" {} ", k(Intent::Skip)).black().on_gray(),
         Span::raw(" skip "),
+        format!(" {} ", k(Intent::Unsure)).black().on_yellow(),
+        Span::raw(" unsure "),
         format!(" {} ", k(Intent::Undo)).black().on_gray(),
         Span::raw(" undo "),
         format!(" {} ", k(Intent::Help)).black().on_gray(),
@@ -32,6 +34,12 @@ pub(super) fn draw_status(frame: &mut Frame, app: &App, area: Rect) {
         spans.push(Span::styled(
             format!("  {m}"),
             Style::new().fg(Color::LightRed),
+        ));
+    } else if !app.comment.trim().is_empty() {
+        // Said until the answer goes, so nobody forgets it is attached.
+        spans.push(Span::styled(
+            format!("  comment with your answer: {}", app.comment.trim()),
+            Style::new().fg(Color::Yellow),
         ));
     } else if let Some(view) = &app.view {
         // After an answer, what the predictor had guessed (never before, unless asked).

@@ -12,7 +12,7 @@ use serde::Deserialize;
 use super::{charts, cookie_annotator, render};
 use crate::render::describe::{InView, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
-use crate::session::Ending;
+use crate::session::{Ending, MAX_COMMENT_CHARS, UnsureReason};
 use crate::sim::observe;
 use crate::web::{ApiError, Caller, Shared, blocking, live, svg};
 use crate::web::{pct, truth_text};
@@ -81,6 +81,10 @@ struct SessionPage {
     /// The plasticity alarm, once it fired; whether it froze the updates.
     health: String,
     frozen: bool,
+    /// The reasons an `unsure` answer chooses from.
+    reasons: &'static [UnsureReason],
+    /// The longest comment accepted (the comment box's `maxlength`).
+    max_comment: usize,
 }
 
 #[derive(Deserialize)]
@@ -124,6 +128,8 @@ pub async fn session_show(
         answered,
         episodes,
         next_seq: view.next_seq,
+        reasons: &UnsureReason::ALL,
+        max_comment: MAX_COMMENT_CHARS,
         // An annotator may undo only their own: the button waits while the last answer is
         // someone else's (their own vote on the pending episode always can be).
         can_undo: view.can_undo

@@ -265,6 +265,7 @@ fn a_decision_shaped_by_memory_is_shown_in_chromium() {
                 feedback: Feedback::Success,
                 annotator: Some("test".into()),
                 revealed_goal: false,
+                comment: None,
             })
             .unwrap();
         }

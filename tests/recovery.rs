@@ -330,6 +330,7 @@ fn answer(w: &Worker, feedback: Feedback) -> Outcome {
             feedback,
             annotator: Some("tester".into()),
             revealed_goal: false,
+            comment: None,
         },
     )
 }

@@ -88,6 +88,7 @@ fn answers_must_name_the_pending_episode_and_are_never_applied_twice() {
         feedback: Feedback::Success,
         annotator: Some("tab-a".into()),
         revealed_goal: true,
+        comment: None,
     };
     let e = s.apply(answer(first.clone())).unwrap().clone();
     assert_eq!(
@@ -130,6 +131,8 @@ fn answers_must_name_the_pending_episode_and_are_never_applied_twice() {
                 seq,
             },
             annotator: None,
+            unsure: None,
+            comment: None,
         })
         .unwrap_err();
     assert!(
@@ -785,6 +788,8 @@ fn a_budgeted_session_asks_only_its_chosen_episodes_and_undo_takes_the_predictor
     let as_predictor = Command::Skip {
         episode: episode.clone(),
         annotator: Some("predictor".into()),
+        unsure: None,
+        comment: None,
     };
     assert!(matches!(
         t.apply(as_predictor),
@@ -1682,4 +1687,175 @@ fn a_relabel_of_the_first_answer_writes_a_small_line() {
     std::fs::write(&side, &bytes).unwrap();
     let err = SessionFiles::read(&dir).unwrap_err().to_string();
     assert!(err.contains("remade/") && err.contains("digest"), "{err}");
+}
+
+/// Issue 37, item 8: `unsure` is a skip that says why. It teaches the learner what a skip
+/// does (the same digests), keeps its reason and comment through reopening, replay, undo and
+/// a change of an earlier answer, and is exported with them.
+#[test]
+fn an_unsure_answer_is_a_skip_with_a_reason_kept_through_reopen_replay_undo_and_relabel() {
+    use feedtta::session::{EpisodeRef, ExportFormat, UnsureReason, export};
+    let dir = tmp("unsure");
+    let mut s = Session::create(&dir, &settings(8, 2, 3)).unwrap();
+    let shown = |s: &Session| -> EpisodeRef { s.pending().unwrap().episode.clone() };
+    let e = s
+        .apply(Command::Feedback {
+            episode: shown(&s),
+            feedback: Feedback::Success,
+            annotator: Some("ana".into()),
+            revealed_goal: false,
+            comment: Some("  reached the sofa  ".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(e.comment(), Some("reached the sofa"), "kept trimmed");
+    assert_eq!(e.unsure(), None);
+    let e = s
+        .apply(Command::Skip {
+            episode: shown(&s),
+            annotator: Some("ana".into()),
+            unsure: Some(UnsureReason::BrokenEpisode),
+            comment: Some("walks through a wall".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(e.action, Action::Skip);
+    assert_eq!(e.record.as_ref().unwrap().feedback, None);
+    assert_eq!(e.unsure(), Some(UnsureReason::BrokenEpisode));
+    run(&mut s, "unsure:cant_tell\nfail\n");
+    // The learner sees skips: a twin answered with plain skips has the same digests.
+    let twin_dir = tmp("unsure-twin");
+    let mut twin = Session::create(&twin_dir, &settings(8, 2, 3)).unwrap();
+    run(&mut twin, "success\nskip\nskip\nfail\n");
+    let digests = |s: &Session| -> Vec<String> {
+        s.events().iter().map(|e| e.params_digest.clone()).collect()
+    };
+    assert_eq!(digests(&s), digests(&twin));
+    let line = std::fs::read_to_string(dir.join(EVENTS_FILE)).unwrap();
+    let second: serde_json::Value = serde_json::from_str(line.lines().nth(1).unwrap()).unwrap();
+    assert_eq!(second["record"]["unsure"], "broken_episode");
+    assert_eq!(second["record"]["comment"], "walks through a wall");
+    // Reopened and replayed: the same events, the same digest.
+    let events = s.events().to_vec();
+    drop(s);
+    let mut s = Session::open(&dir).unwrap();
+    assert_eq!(s.events(), &events[..]);
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, s.params_digest());
+    // Undo of an unsure answer: the state before it, its episode pending again; given
+    // again, the same digests.
+    run(&mut s, "undo\nundo\n");
+    assert_eq!(s.params_digest(), events[1].params_digest);
+    assert_eq!(s.pending().unwrap().episode.id, events[2].episode_id);
+    run(&mut s, "unsure:cant_tell\nfail\n");
+    assert_eq!(s.params_digest(), events[3].params_digest);
+    // A change of the first answer applies the later ones again, reasons and comments kept;
+    // the changed answer's own comment was about the old answer and goes.
+    let seq = s.next_seq();
+    let e = s
+        .apply(Command::Relabel {
+            seq,
+            target: 1,
+            feedback: Some(Feedback::Fail),
+            annotator: Some("ana".into()),
+        })
+        .unwrap()
+        .clone();
+    let notes: Vec<(Option<UnsureReason>, Option<&str>)> =
+        e.redo.iter().map(|r| (r.unsure(), r.comment())).collect();
+    assert_eq!(
+        notes,
+        [
+            (None, None),
+            (
+                Some(UnsureReason::BrokenEpisode),
+                Some("walks through a wall")
+            ),
+            (Some(UnsureReason::CantTell), None),
+            (None, None),
+        ]
+    );
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, s.params_digest());
+    // The export and the history carry them.
+    let f = SessionFiles::read(&dir).unwrap();
+    let mut out = Vec::new();
+    let n = export(&f, ExportFormat::Jsonl, true, &mut out).unwrap();
+    assert_eq!(n, 4, "two labels and two unsure; no bare skip here");
+    let rows: Vec<serde_json::Value> = String::from_utf8(out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows[1]["feedback"], "unsure");
+    assert_eq!(rows[1]["reason"], "broken_episode");
+    assert_eq!(rows[1]["comment"], "walks through a wall");
+    assert!(rows[0].get("reason").is_none() && rows[0].get("comment").is_none());
+    let mut csv = Vec::new();
+    export(&f, ExportFormat::Csv, true, &mut csv).unwrap();
+    let csv = String::from_utf8(csv).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",reason,comment"));
+    let unsure_row = csv.lines().nth(2).unwrap();
+    assert!(
+        unsure_row.contains(",unsure,") && unsure_row.ends_with(",broken_episode,walks through a wall"),
+        "{unsure_row}"
+    );
+    let history = f.history();
+    assert_eq!(history[1].verdict(), "unsure (broken episode)");
+    assert_eq!(history[2].verdict(), "unsure (can't tell)");
+    assert!(history[1].describe().ends_with("· “walks through a wall”"));
+}
+
+/// A comment is a bounded line: too long, a line break or a control character is refused
+/// with an error saying which, and nothing changes.
+#[test]
+fn a_comment_too_long_or_holding_control_characters_is_refused_and_changes_nothing() {
+    use feedtta::session::MAX_COMMENT_CHARS;
+    let dir = tmp("comment-bounds");
+    let mut s = Session::create(&dir, &settings(3, 25, 1)).unwrap();
+    let with = |s: &Session, comment: &str| Command::Skip {
+        episode: s.pending().unwrap().episode.clone(),
+        annotator: None,
+        unsure: None,
+        comment: Some(comment.into()),
+    };
+    let long = "é".repeat(MAX_COMMENT_CHARS + 1);
+    for (bad, says) in [
+        (long.as_str(), "501 characters; at most 500"),
+        ("two\nlines", "U+000A"),
+        ("bell\u{7}", "U+0007"),
+        ("flip\u{202E}txt", "U+202E"),
+    ] {
+        let err = s.apply(with(&s, bad)).unwrap_err();
+        assert!(matches!(err, SessionError::BadComment(_)), "{err:?}");
+        assert!(err.to_string().starts_with("comment: ") && err.to_string().contains(says), "{err}");
+        assert!(s.events().is_empty());
+    }
+    // At the bound it is kept; a blank one is no comment.
+    let e = s.apply(with(&s, &long[2..])).unwrap().clone();
+    assert_eq!(e.comment().map(|c| c.chars().count()), Some(MAX_COMMENT_CHARS));
+    let e = s.apply(with(&s, "   ")).unwrap().clone();
+    assert_eq!(e.comment(), None);
+}
+
+/// Logs written before the `unsure` answer existed read to events that write back the same
+/// JSON: the new fields are optional and left out when absent, so old digests hold.
+#[test]
+fn old_logs_read_and_write_back_unchanged() {
+    let mut n = 0;
+    for name in ["synth7-feedtta-sgr", "synth7-adam-baseline"] {
+        let text = std::fs::read_to_string(repo().join("sessions").join(name).join(EVENTS_FILE))
+            .unwrap();
+        for line in text.lines() {
+            let raw: serde_json::Value = serde_json::from_str(line).unwrap();
+            let event: Event = serde_json::from_str(line).unwrap();
+            assert_eq!(event.unsure(), None);
+            // Through text: f32s are written at their own precision, as the log has them.
+            let back: serde_json::Value =
+                serde_json::from_str(&serde_json::to_string(&event).unwrap()).unwrap();
+            assert_eq!(back, raw, "{name}: {line}");
+            n += 1;
+        }
+    }
+    assert!(n > 10);
 }

@@ -12,7 +12,9 @@ use std::time::{Duration, Instant};
 use feedtta::learn::LearnerConfig;
 use feedtta::learn::adapt::AdaptConfig;
 use feedtta::oracle::Feedback;
-use feedtta::session::{Action, Command, NewSession, Session, SessionFiles, View, Worker};
+use feedtta::session::{
+    Action, Command, NewSession, Session, SessionFiles, UnsureReason, View, Worker,
+};
 use feedtta::tui::{App, KeyMap, Mode, Outgoing, Reply, ui};
 use feedtta::world::Split;
 use ratatui::Terminal;
@@ -132,8 +134,10 @@ fn keys_become_commands_naming_the_shown_episode() {
             feedback,
             annotator,
             revealed_goal,
+            comment,
         })) => {
             assert_eq!(episode, shown);
+            assert_eq!(comment, None, "nothing was written");
             assert_eq!(feedback, feedtta::oracle::Feedback::Success);
             assert_eq!(annotator.as_deref(), Some("tester"));
             assert!(revealed_goal);
@@ -175,6 +179,79 @@ fn keys_become_commands_naming_the_shown_episode() {
     assert_eq!(app.step, 0);
 }
 
+/// Issue 37, item 8: `x` asks why (a small choice), `c` writes a comment that goes with the
+/// answer, and the history shows both.
+#[test]
+fn unsure_asks_for_a_reason_and_a_comment_goes_with_the_answer() {
+    let mut s = session("unsure", 4);
+    let mut app = app_for(&s);
+    let shown = s.pending().unwrap().episode.clone();
+    assert_eq!(app.on_key(key('x')), None, "the reason is asked first");
+    assert!(matches!(app.mode, Mode::Unsure { selected: 0, .. }));
+    insta::assert_snapshot!("unsure_reasons_100x30", screen(&app, 100, 30));
+    // The comment key from the chooser, then back to it with the comment kept.
+    app.on_key(key('c'));
+    assert!(matches!(app.mode, Mode::Comment { .. }));
+    for c in "door is missing".chars() {
+        assert_eq!(app.on_key(key(c)), None, "letters are the comment's, q too");
+    }
+    app.on_key(KeyEvent::new(KeyCode::Backspace, KeyModifiers::NONE));
+    app.on_key(key('g'));
+    insta::assert_snapshot!("comment_100x30", screen(&app, 100, 30));
+    app.on_key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE));
+    assert!(matches!(app.mode, Mode::Unsure { .. }), "back to the reasons");
+    app.on_key(KeyEvent::new(KeyCode::Down, KeyModifiers::NONE));
+    match press_enter(&mut app, &mut s) {
+        Some(Outgoing::Command(Command::Skip {
+            episode,
+            unsure,
+            comment,
+            ..
+        })) => {
+            assert_eq!(episode, shown);
+            assert_eq!(unsure, Some(UnsureReason::BrokenEpisode));
+            assert_eq!(comment.as_deref(), Some("door is missing"));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(app.comment.is_empty(), "the next episode starts without one");
+    let e = s.events().last().unwrap();
+    assert_eq!(e.action, Action::Skip);
+    assert_eq!(e.unsure(), Some(UnsureReason::BrokenEpisode));
+    assert_eq!(e.comment(), Some("door is missing"));
+    // A comment on a label; a digit picks a reason at once; esc cancels without answering.
+    app.on_key(key('c'));
+    for c in "close call".chars() {
+        app.on_key(key(c));
+    }
+    app.on_key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE));
+    assert!(screen(&app, 100, 30).contains("comment with your answer: close call"));
+    press(&mut app, &mut s, 's');
+    assert_eq!(s.events().last().unwrap().comment(), Some("close call"));
+    app.on_key(key('x'));
+    app.on_key(KeyEvent::new(KeyCode::Esc, KeyModifiers::NONE));
+    assert!(matches!(app.mode, Mode::Watching | Mode::Playing));
+    assert_eq!(s.events().len(), 2, "esc answered nothing");
+    app.on_key(key('x'));
+    press(&mut app, &mut s, '1');
+    assert_eq!(
+        s.events().last().unwrap().unsure(),
+        Some(UnsureReason::CantTell)
+    );
+    app.on_key(key('r'));
+    insta::assert_snapshot!("history_with_notes_100x30", screen(&app, 100, 30));
+}
+
+/// [`press`] for enter.
+fn press_enter(app: &mut App, s: &mut Session) -> Option<Outgoing> {
+    let out = app.on_key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE));
+    if let Some(Outgoing::Command(cmd)) = &out {
+        s.apply(cmd.clone()).unwrap();
+        app.on_reply(Reply::View(Box::new(view_of(s))));
+    }
+    out
+}
+
 #[test]
 fn the_learner_thread_applies_commands_and_answers_with_views() {
     let s = session("worker", 5);
@@ -186,6 +263,7 @@ fn the_learner_thread_applies_commands_and_answers_with_views() {
         feedback: feedtta::oracle::Feedback::Fail,
         annotator: None,
         revealed_goal: false,
+        comment: None,
     };
     let (tx, rx) = std::sync::mpsc::channel();
     for _ in 0..2 {

@@ -1797,7 +1797,8 @@ fn an_unsure_answer_is_a_skip_with_a_reason_kept_through_reopen_replay_undo_and_
     assert!(csv.lines().next().unwrap().ends_with(",reason,comment"));
     let unsure_row = csv.lines().nth(2).unwrap();
     assert!(
-        unsure_row.contains(",unsure,") && unsure_row.ends_with(",broken_episode,walks through a wall"),
+        unsure_row.contains(",unsure,")
+            && unsure_row.ends_with(",broken_episode,walks through a wall"),
         "{unsure_row}"
     );
     let history = f.history();
@@ -1828,12 +1829,18 @@ fn a_comment_too_long_or_holding_control_characters_is_refused_and_changes_nothi
     ] {
         let err = s.apply(with(&s, bad)).unwrap_err();
         assert!(matches!(err, SessionError::BadComment(_)), "{err:?}");
-        assert!(err.to_string().starts_with("comment: ") && err.to_string().contains(says), "{err}");
+        assert!(
+            err.to_string().starts_with("comment: ") && err.to_string().contains(says),
+            "{err}"
+        );
         assert!(s.events().is_empty());
     }
     // At the bound it is kept; a blank one is no comment.
     let e = s.apply(with(&s, &long[2..])).unwrap().clone();
-    assert_eq!(e.comment().map(|c| c.chars().count()), Some(MAX_COMMENT_CHARS));
+    assert_eq!(
+        e.comment().map(|c| c.chars().count()),
+        Some(MAX_COMMENT_CHARS)
+    );
     let e = s.apply(with(&s, "   ")).unwrap().clone();
     assert_eq!(e.comment(), None);
 }
@@ -1844,8 +1851,8 @@ fn a_comment_too_long_or_holding_control_characters_is_refused_and_changes_nothi
 fn old_logs_read_and_write_back_unchanged() {
     let mut n = 0;
     for name in ["synth7-feedtta-sgr", "synth7-adam-baseline"] {
-        let text = std::fs::read_to_string(repo().join("sessions").join(name).join(EVENTS_FILE))
-            .unwrap();
+        let text =
+            std::fs::read_to_string(repo().join("sessions").join(name).join(EVENTS_FILE)).unwrap();
         for line in text.lines() {
             let raw: serde_json::Value = serde_json::from_str(line).unwrap();
             let event: Event = serde_json::from_str(line).unwrap();

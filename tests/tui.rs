@@ -199,7 +199,10 @@ fn unsure_asks_for_a_reason_and_a_comment_goes_with_the_answer() {
     app.on_key(key('g'));
     insta::assert_snapshot!("comment_100x30", screen(&app, 100, 30));
     app.on_key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE));
-    assert!(matches!(app.mode, Mode::Unsure { .. }), "back to the reasons");
+    assert!(
+        matches!(app.mode, Mode::Unsure { .. }),
+        "back to the reasons"
+    );
     app.on_key(KeyEvent::new(KeyCode::Down, KeyModifiers::NONE));
     match press_enter(&mut app, &mut s) {
         Some(Outgoing::Command(Command::Skip {
@@ -214,7 +217,10 @@ fn unsure_asks_for_a_reason_and_a_comment_goes_with_the_answer() {
         }
         other => panic!("{other:?}"),
     }
-    assert!(app.comment.is_empty(), "the next episode starts without one");
+    assert!(
+        app.comment.is_empty(),
+        "the next episode starts without one"
+    );
     let e = s.events().last().unwrap();
     assert_eq!(e.action, Action::Skip);
     assert_eq!(e.unsure(), Some(UnsureReason::BrokenEpisode));

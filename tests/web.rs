@@ -1348,3 +1348,133 @@ async fn a_session_is_reverted_and_branched_from_the_summary() {
     assert_eq!(s, StatusCode::SEE_OTHER);
     assert_eq!(h[header::LOCATION], "/s/r4/summary");
 }
+
+/// Issue 37, item 8: `"feedback": "unsure"` with a reason and a comment on any answer; bad
+/// ones are 400s saying why; the history page, the session page and the export carry them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_unsure_answer_with_a_reason_and_comments_reach_the_history_and_the_export() {
+    let (app, _state, _root) = app("unsure");
+    create(&app, "u", 5).await;
+    let (s, page, _) = send(&app, get("/s/u")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(page.contains(r#"id="unsure""#), "{page}");
+    assert!(page.contains(r#"<option value="broken_episode">broken episode</option>"#));
+    assert!(page.contains(r#"id="comment" name="comment" maxlength="500""#));
+    let pending = |app: Router| async move {
+        let (_, st) = json_of(&app, get("/api/sessions/u")).await;
+        (
+            st["pending"]["episode_id"].clone(),
+            st["pending"]["seq"].clone(),
+        )
+    };
+    let (ep, seq) = pending(app.clone()).await;
+    let refused = [
+        (
+            json!({"feedback": "unsure", "reason": "bored"}),
+            "reason must be one of cant_tell, broken_episode",
+        ),
+        (
+            json!({"feedback": "success", "reason": "cant_tell"}),
+            "a reason goes with \"feedback\": \"unsure\" only",
+        ),
+        (
+            json!({"feedback": "maybe"}),
+            "\"success\", \"fail\" or \"unsure\"",
+        ),
+        (
+            json!({"feedback": "fail", "comment": "x".repeat(501)}),
+            "comment: 501 characters; at most 500",
+        ),
+        (json!({"feedback": "fail", "comment": "a\u{0}b"}), "U+0000"),
+    ];
+    for (extra, says) in refused {
+        let mut body = json!({"episode_id": ep, "seq": seq, "annotator": "ann"});
+        body.as_object_mut()
+            .unwrap()
+            .extend(extra.as_object().unwrap().clone());
+        let (s, v) = json_of(&app, post("/api/sessions/u/feedback", body)).await;
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
+        assert!(v["error"].as_str().unwrap().contains(says), "{v}");
+    }
+    let body = json!({"episode_id": ep, "seq": seq, "feedback": "unsure", "reason": "broken_episode",
+                      "comment": "=the door is <b>missing</b>", "annotator": "ann"});
+    let (s, v) = json_of(&app, post("/api/sessions/u/feedback", body)).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["event"]["action"], "skip");
+    assert_eq!(v["event"]["reason"], "broken_episode");
+    assert_eq!(v["event"]["comment"], "=the door is <b>missing</b>");
+    // No reason: can't tell. A comment on a label and on a bare skip.
+    for (route, body) in [
+        ("feedback", json!({"feedback": "unsure"})),
+        (
+            "feedback",
+            json!({"feedback": "success", "comment": "clearly there"}),
+        ),
+        ("skip", json!({"comment": "later"})),
+    ] {
+        let (ep, seq) = pending(app.clone()).await;
+        let mut b = json!({"episode_id": ep, "seq": seq, "annotator": "ann"});
+        b.as_object_mut()
+            .unwrap()
+            .extend(body.as_object().unwrap().clone());
+        let (s, v) = json_of(&app, post(&format!("/api/sessions/u/{route}"), b)).await;
+        assert_eq!(s, StatusCode::OK, "{v}");
+    }
+    let (s, v) = json_of(
+        &app,
+        post(
+            "/api/sessions/u/skip",
+            json!({"episode_id": ep, "seq": 5, "reason": "other"}),
+        ),
+    )
+    .await;
+    assert_eq!(
+        s,
+        StatusCode::BAD_REQUEST,
+        "a skip with a reason is unsure: {v}"
+    );
+    let (_, page, _) = send(&app, get("/s/u/history")).await;
+    assert!(page.contains("unsure (broken episode)"), "{page}");
+    assert!(page.contains("unsure (can&#39;t tell)") || page.contains("unsure (can't tell)"));
+    assert!(
+        page.contains("=the door is &#60;b&#62;missing") && !page.contains("<b>missing"),
+        "escaped: {page}"
+    );
+    assert!(page.contains("clearly there"));
+    let (s, jsonl, _) = send(&app, get("/api/sessions/u/export?format=jsonl")).await;
+    assert_eq!(s, StatusCode::OK);
+    let rows: Vec<Value> = jsonl
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let said: Vec<(&str, Option<&str>, Option<&str>)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r["feedback"].as_str().unwrap(),
+                r["reason"].as_str(),
+                r["comment"].as_str(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        said,
+        [
+            (
+                "unsure",
+                Some("broken_episode"),
+                Some("=the door is <b>missing</b>")
+            ),
+            ("unsure", Some("cant_tell"), None),
+            ("success", None, Some("clearly there")),
+        ],
+        "the bare skip is not exported"
+    );
+    let (_, csv, _) = send(&app, get("/api/sessions/u/export?format=csv")).await;
+    let first = csv.lines().nth(1).unwrap();
+    // A comment starting a formula stays text.
+    assert!(
+        first.ends_with(",broken_episode,'=the door is <b>missing</b>"),
+        "{first}"
+    );
+}

@@ -64,7 +64,10 @@ pub enum Mode {
     /// Choosing why the answer is `unsure`: `selected` indexes [`UnsureReason::ALL`].
     Unsure { selected: usize, playing: bool },
     /// Writing [`App::comment`]; `unsure` says the reason chooser comes back after.
-    Comment { playing: bool, unsure: Option<usize> },
+    Comment {
+        playing: bool,
+        unsure: Option<usize>,
+    },
 }
 
 /// Whether the expert path and goal are drawn.

@@ -87,7 +87,7 @@ impl Intent {
             Intent::Success => "label the episode a success (the learner updates)",
             Intent::Fail => "label it a failure (the learner updates)",
             Intent::Skip => "pass it without a label",
-            Intent::Unsure => "unsure: pass it and say why (can't tell, broken episode, ...)",
+            Intent::Unsure => "unsure: pass it and say why (can't tell, broken, ...)",
             Intent::Comment => "write a comment that goes with your answer",
             Intent::Undo => "undo the last answer and its update",
             Intent::Reveal => "reveal the expert path and the goal (recorded)",

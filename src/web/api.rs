@@ -17,9 +17,7 @@ use super::{ApiError, Caller, Shared, blocking, live};
 use crate::oracle::Feedback;
 use crate::people::Role;
 use crate::session::{Applied, Request, View, Worker};
-use crate::session::{
-    Command, EpisodeRef, ExportFormat, UnsureReason, export, validate_comment,
-};
+use crate::session::{Command, EpisodeRef, ExportFormat, UnsureReason, export, validate_comment};
 
 pub async fn api_sessions_list(
     State(state): State<Shared>,
@@ -258,7 +256,7 @@ pub async fn api_feedback_create(
     };
     if b.reason.is_some() {
         return Err(bad(
-            "a reason goes with \"feedback\": \"unsure\" only".to_string(),
+            "a reason goes with \"feedback\": \"unsure\" only".to_string()
         ));
     }
     // Shown by this server's page, whatever the client says.

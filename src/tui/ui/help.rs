@@ -12,7 +12,8 @@ use crate::tui::keys::Intent;
 
 pub(super) fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
     let w = 76.min(area.width);
-    let h = (Intent::ALL.len() as u16 + 9).min(area.height);
+    // The keys and the lines around them, with the three that wrap at this width.
+    let h = (Intent::ALL.len() as u16 + 11).min(area.height);
     let r = Rect::new(
         area.x + (area.width - w) / 2,
         area.y + (area.height - h) / 2,

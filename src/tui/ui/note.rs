@@ -24,7 +24,9 @@ fn centred(area: Rect, w: u16, h: u16) -> Rect {
 
 /// The reasons, the chosen one highlighted, and the comment so far.
 pub(super) fn draw_unsure(frame: &mut Frame, app: &App, selected: usize, area: Rect) {
-    let mut lines = vec![Line::from("Why can you not answer? Passed without a label.")];
+    let mut lines = vec![Line::from(
+        "Why can you not answer? Passed without a label.",
+    )];
     lines.push(Line::from(""));
     for (i, r) in UnsureReason::ALL.iter().enumerate() {
         let style = match i == selected {
@@ -69,7 +71,10 @@ pub(super) fn draw_comment(frame: &mut Frame, app: &App, area: Rect) {
             Style::new().fg(Color::Gray),
         ),
     ];
-    let r = centred(area, 72, 9);
+    // Wide enough for a sentence; as tall as the comment wraps to.
+    let w = 72.min(area.width);
+    let rows = (n + 1).div_ceil(usize::from(w.saturating_sub(2)).max(1)) as u16;
+    let r = centred(area, w, rows + 6);
     frame.render_widget(Clear, r);
     frame.render_widget(
         Paragraph::new(lines)

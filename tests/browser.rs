@@ -347,3 +347,37 @@ fn two_annotators_answer_one_episode_and_the_learner_updates_once_in_chromium() 
     );
     std::fs::remove_dir_all(&root).ok();
 }
+
+/// Issue 37, item 8 (the floor): an `unsure` answer with a reason and a comment, given in
+/// the page, is in the export with both.
+#[test]
+fn an_unsure_answer_with_a_comment_given_in_chromium_lands_in_the_export() {
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let root = new_session("browser-unsure", "u", &["--episodes", "4"]);
+    let seen = seen_by(&chromium, &root, "unsure.mjs", "u");
+    assert_eq!(seen["errors"], serde_json::json!([]));
+    let episode = seen["episode"].as_str().unwrap();
+    let said = seen["said"].as_str().unwrap();
+    assert!(said.contains("unsure (broken episode)"), "{said}");
+    let row: serde_json::Value =
+        serde_json::from_str(seen["jsonl"].as_str().unwrap().lines().next().unwrap()).unwrap();
+    assert_eq!(row["instr_id"], episode);
+    assert_eq!(row["feedback"], "unsure");
+    assert_eq!(row["reason"], "broken_episode");
+    assert_eq!(row["comment"], "the door, is \"missing\"");
+    let csv = seen["csv"].as_str().unwrap();
+    let line = csv.lines().nth(1).unwrap_or_default();
+    assert!(
+        line.contains(",unsure,")
+            && line.ends_with(",broken_episode,\"the door, is \"\"missing\"\"\""),
+        "{csv}"
+    );
+    // The page's answer is the log's.
+    let log = std::fs::read_to_string(root.join("u/events.jsonl")).unwrap();
+    let e: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert_eq!(e["record"]["unsure"], "broken_episode");
+    std::fs::remove_dir_all(&root).ok();
+}

@@ -1866,3 +1866,117 @@ fn old_logs_read_and_write_back_unchanged() {
     }
     assert!(n > 10);
 }
+
+/// With several people per episode, each vote keeps its own reason and comment, the merged
+/// answer lists them, and the session replays them exactly.
+#[test]
+fn each_vote_keeps_its_own_reason_and_comment() {
+    use feedtta::session::UnsureReason;
+    let mut config = settings(6, 3, 5);
+    config.learner.team.overlap = 2;
+    let dir = tmp("overlap-notes");
+    let mut s = Session::create(&dir, &config).unwrap();
+    let episode = s.pending().unwrap().episode.clone();
+    let v = s
+        .apply(Command::Skip {
+            episode: episode.clone(),
+            annotator: Some("ana".into()),
+            unsure: Some(UnsureReason::UnclearInstruction),
+            comment: Some("which door?".into()),
+        })
+        .unwrap()
+        .clone();
+    assert_eq!(v.action, Action::Vote);
+    assert_eq!(v.unsure(), Some(UnsureReason::UnclearInstruction));
+    assert_eq!(v.comment(), Some("which door?"));
+    let pending = s.pending().unwrap().episode.clone();
+    let e = s
+        .apply(Command::Feedback {
+            episode: pending,
+            feedback: Feedback::Success,
+            annotator: Some("bo".into()),
+            revealed_goal: false,
+            comment: Some("it is the left one".into()),
+        })
+        .unwrap()
+        .clone();
+    let votes = &e.record.as_ref().unwrap().votes;
+    let notes: Vec<(Option<UnsureReason>, Option<&str>)> = votes
+        .iter()
+        .map(|v| (v.unsure, v.comment.as_deref()))
+        .collect();
+    assert_eq!(
+        notes,
+        [
+            (Some(UnsureReason::UnclearInstruction), Some("which door?")),
+            (None, Some("it is the left one")),
+        ]
+    );
+    let digest = s.params_digest();
+    drop(s);
+    let r = replay(&dir, &mut |_, _| {}, None).unwrap();
+    assert_eq!(r.final_params_digest, digest);
+    let f = SessionFiles::read(&dir).unwrap();
+    let mut csv = Vec::new();
+    feedtta::session::export(&f, feedtta::session::ExportFormat::Csv, true, &mut csv).unwrap();
+    let csv = String::from_utf8(csv).unwrap();
+    assert!(csv.contains(",ana:unsure bo:success,"), "{csv}");
+}
+
+/// Scripts say `unsure[:REASON]`; a script is told apart from one that skipped there, and
+/// `session show` lists the unsure answers with their reasons.
+#[test]
+fn scripts_answer_unsure_and_session_show_lists_them() {
+    let root = tmp("unsure-cli");
+    std::fs::create_dir_all(&root).unwrap();
+    std::fs::write(
+        root.join("s.txt"),
+        "success\nunsure:broken_episode\n? ana\nskip\n",
+    )
+    .unwrap();
+    std::fs::write(root.join("skips.txt"), "success\nskip\n").unwrap();
+    let out = common::feedtta()
+        .current_dir(&root)
+        .args([
+            "session",
+            "new",
+            "u",
+            "--world",
+            "synth:7",
+            "--episodes",
+            "6",
+        ])
+        .arg("--policy")
+        .arg(policy())
+        .args(["--script", "s.txt"])
+        .output()
+        .unwrap();
+    succeeded(&out);
+    let out = common::feedtta()
+        .current_dir(&root)
+        .args(["session", "run", "u", "--script", "skips.txt"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("script line 2 says Skip"), "{err}");
+    let out = common::feedtta()
+        .current_dir(&root)
+        .args(["session", "show", "u"])
+        .output()
+        .unwrap();
+    let text = succeeded(&out);
+    assert!(
+        text.contains("notes           2 unsure, 0 with a comment"),
+        "{text}"
+    );
+    assert!(
+        text.contains("· unsure (broken episode) · script"),
+        "{text}"
+    );
+    assert!(text.contains("· unsure (can't tell) · ana"), "{text}");
+    assert!(
+        text.contains("1 labelled: 1 success, 0 fail; 3 skipped"),
+        "unsure counts as a skip: {text}"
+    );
+}

@@ -712,3 +712,42 @@ pub(super) fn step_records(rollout: &Rollout, tape: &Tape<f32>) -> Vec<StepRecor
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unsure_reasons_read_back_from_their_words_and_their_labels() {
+        for r in UnsureReason::ALL {
+            assert_eq!(UnsureReason::parse(r.word()), Some(r));
+            assert_eq!(UnsureReason::parse(r.label()), Some(r));
+            let json = serde_json::to_string(&r).unwrap();
+            assert_eq!(json, format!("\"{}\"", r.word()));
+        }
+        assert_eq!(
+            UnsureReason::parse("Can\u{2019}t-Tell"),
+            Some(UnsureReason::CantTell)
+        );
+        assert_eq!(UnsureReason::parse("tired"), None);
+    }
+
+    #[test]
+    fn a_comment_is_one_bounded_line() {
+        assert_eq!(validate_comment(None).unwrap(), None);
+        assert_eq!(validate_comment(Some(" \t ")).unwrap(), None);
+        assert_eq!(
+            validate_comment(Some(" ok ")).unwrap().as_deref(),
+            Some("ok")
+        );
+        let at_bound = "ü".repeat(MAX_COMMENT_CHARS);
+        assert_eq!(validate_comment(Some(&at_bound)).unwrap(), Some(at_bound));
+        let long = "a".repeat(MAX_COMMENT_CHARS + 1);
+        for bad in [long.as_str(), "a\rb", "a\u{200B}b"] {
+            assert!(matches!(
+                validate_comment(Some(bad)),
+                Err(SessionError::BadComment(_))
+            ));
+        }
+    }
+}

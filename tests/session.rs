@@ -1392,12 +1392,12 @@ fn a_wrong_annotator_is_quarantined_on_gold_and_it_survives_a_restart() {
         csv.lines()
             .next()
             .unwrap()
-            .ends_with("gold,withheld,weight,annotator_gold_accuracy,votes")
+            .ends_with("gold,withheld,weight,annotator_gold_accuracy,votes,reason,comment")
     );
     // bo's answers, made again at full weight after the reapply; gold ones flagged.
     assert!(
         csv.lines()
-            .any(|l| l.contains(",bo,") && l.ends_with(",true,false,1,,")),
+            .any(|l| l.contains(",bo,") && l.ends_with(",true,false,1,,,,")),
         "{csv}"
     );
 }

@@ -58,10 +58,15 @@ impl LastAnswer {
     /// labelled)`: the line both front ends show after an answer. "you" when `me` gave it,
     /// else their name: a fresh page never shows another person's answer as yours.
     pub fn describe(&self, me: Option<&str>) -> String {
-        let said = match self.feedback {
-            Some(Feedback::Success) => "said success to",
-            Some(Feedback::Fail) => "said fail to",
-            None => "skipped",
+        let unsure;
+        let said = match (self.feedback, self.unsure) {
+            (Some(Feedback::Success), _) => "said success to",
+            (Some(Feedback::Fail), _) => "said fail to",
+            (None, Some(r)) => {
+                unsure = format!("were unsure ({}) about", r.label());
+                &unsure
+            }
+            (None, None) => "skipped",
         };
         let who = match self.annotator.as_deref() {
             Some(a) if Some(a) != me => a,
@@ -210,34 +215,46 @@ pub fn duration(ms: u64) -> String {
 }
 
 impl HistoryEntry {
-    /// `success`, `fail`, `skip`, or `passed` (the predictor's skip).
+    /// `success`, `fail`, `skip`, `unsure`, or `passed` (the predictor's skip).
     pub fn answer(&self) -> &'static str {
         match self.feedback {
             _ if self.stale.is_some() => "judge again",
             None if self.auto => "passed",
+            None if self.unsure.is_some() => "unsure",
             answer => Feedback::word(answer),
         }
     }
 
-    /// `12 · 3183_1 · success · alice`; `12 · 3183_1 · judge again (success on its old
-    /// walk) · alice`.
-    pub fn describe(&self) -> String {
-        let answer = match self.stale {
-            Some(f) => format!("judge again ({} on its old walk)", Feedback::word(Some(f))),
+    /// The answer with its reason: `unsure (broken episode)`, `judge again (success of
+    /// its old walk)`, else [`HistoryEntry::answer`].
+    pub fn verdict(&self) -> String {
+        if let Some(f) = self.stale {
+            return format!("judge again ({} of its old walk)", Feedback::word(Some(f)));
+        }
+        match self.unsure.filter(|_| self.feedback.is_none()) {
+            Some(r) => format!("unsure ({})", r.label()),
             None => self.answer().to_string(),
-        };
-        format!(
+        }
+    }
+
+    /// `12 · 3183_1 · success · alice`, then `· “the comment”` when there is one.
+    pub fn describe(&self) -> String {
+        let mut out = format!(
             "{} · {} · {} · {}{}",
             self.index + 1,
             self.episode_id,
-            answer,
+            self.verdict(),
             self.annotator.as_deref().unwrap_or("someone"),
             if self.redone && self.stale.is_none() {
                 " (applied again)"
             } else {
                 ""
             }
-        )
+        );
+        if let Some(c) = &self.comment {
+            out += &format!(" · “{c}”");
+        }
+        out
     }
 }
 
@@ -282,6 +299,7 @@ mod tests {
             grad_norm: Some(0.5),
             stop: Some(stop),
             stopped: Some(stopped),
+            unsure: None,
         }
     }
 

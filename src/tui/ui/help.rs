@@ -19,19 +19,24 @@ pub(super) fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
             Span::raw(i.describe()),
         ]));
     }
-    lines.push(Line::from(""));
-    lines.push(Line::from(format!(
-        "Keys are remapped in {}",
-        app.keys.path.display()
-    )));
-    lines.push(Line::from(
-        "Every label is saved before the next episode shows.",
-    ));
-    lines.push(Line::from(format!(
-        "Resume: feedtta annotate --session {}",
-        view.session
-    )));
-    lines.push(Line::from("Any key closes this help."));
+    // The lines under the keys, the first to go where rows are short last: "any key
+    // closes" always shows.
+    let mut footer = vec![
+        Line::from(""),
+        Line::from(format!("Keys are remapped in {}", app.keys.path.display())),
+        Line::from("Every label is saved before the next episode shows."),
+        Line::from(format!(
+            "Resume: feedtta annotate --session {}",
+            view.session
+        )),
+        Line::from("Any key closes this help."),
+    ];
+    for drop in [0, 1, 0] {
+        if lines.len() + footer.len() + 2 > area.height as usize {
+            footer.remove(drop);
+        }
+    }
+    lines.extend(footer);
     // The line on what to judge, where the keys leave it room (one line each, no wrap).
     if lines.len() as u16 + 4 <= area.height {
         lines.insert(0, Line::from(""));

@@ -12,7 +12,7 @@ use serde::Deserialize;
 use super::{charts, cookie_annotator, render};
 use crate::render::describe::{InView, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
-use crate::session::{Ending, HistoryEntry, PendingView};
+use crate::session::{Ending, HistoryEntry, MAX_COMMENT_CHARS, PendingView, UnsureReason};
 use crate::sim::observe;
 use crate::web::{ApiError, Caller, Shared, blocking, live, svg};
 use crate::web::{pct, truth_text};
@@ -91,6 +91,10 @@ struct SessionPage {
     pano_seq: u64,
     /// `answer=SEQ&` for links that keep the answer on the page (reveal), else empty.
     keep: String,
+    /// The reasons an `unsure` answer chooses from.
+    reasons: &'static [UnsureReason],
+    /// The longest comment accepted (the comment box's `maxlength`).
+    max_comment: usize,
 }
 
 #[derive(Deserialize)]
@@ -170,6 +174,8 @@ pub async fn session_show(
         answered,
         episodes,
         next_seq: view.next_seq,
+        reasons: &UnsureReason::ALL,
+        max_comment: MAX_COMMENT_CHARS,
         // An annotator may undo only their own: the button waits while the last answer is
         // someone else's (their own vote on the pending episode always can be).
         can_undo: view.can_undo

@@ -130,14 +130,16 @@ pub fn categories(
 }
 
 /// A line chart: each series `(css class, label, values)` over episodes 1..=n; `range` fixes
-/// the y axis (None: fit the data).
+/// the y axis (None: fit the data). The legend is HTML under the picture, in the page's
+/// body size (text inside the SVG shrinks with it), each entry in its series' colour.
 pub fn inline(
     title: &str,
     series: &[(&str, &str, Vec<Option<f64>>)],
     range: Option<(f64, f64)>,
 ) -> String {
-    // The left pad holds the longest y tick (`-0.00010`) right-aligned against the axis.
-    let (w, h, pad) = (360.0, 140.0, 48.0);
+    // The left pad holds the longest y tick (`-0.00010`) right-aligned against the axis;
+    // the bottom one the x tick.
+    let (w, h, pad, bottom) = (360.0, 112.0, 48.0, 20.0);
     let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
     let values = series.iter().flat_map(|s| s.2.iter().flatten().copied());
     let (lo, hi) = range.unwrap_or_else(|| {
@@ -152,25 +154,26 @@ pub fn inline(
     });
     let decimals = tick_decimals(lo, hi);
     let x = |i: usize| pad + (w - pad - 6.0) * (i as f64) / ((n.max(2) - 1) as f64);
-    let y = |v: f64| h - pad + (pad - h + 8.0) * (v - lo) / (hi - lo);
+    let y = |v: f64| h - bottom + (bottom - h + 8.0) * (v - lo) / (hi - lo);
     let mut out = format!(
-        r#"<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-label="{t}"><title>{t}</title><line class="axis" x1="{pad}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><line class="axis" x1="{pad}" y1="8" x2="{pad}" y2="{:.1}"/><text class="tick" x="{:.1}" y="{:.1}" text-anchor="end">{}</text><text class="tick" x="{:.1}" y="14" text-anchor="end">{}</text><text class="tick" x="{:.1}" y="{:.1}" text-anchor="end">{n}</text>"#,
-        h - pad,
+        r#"<figure class="chart"><svg viewBox="0 0 {w} {h}" role="img" aria-label="{t}"><title>{t}</title><line class="axis" x1="{pad}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><line class="axis" x1="{pad}" y1="8" x2="{pad}" y2="{:.1}"/><text class="tick" x="{:.1}" y="{:.1}" text-anchor="end">{}</text><text class="tick" x="{:.1}" y="14" text-anchor="end">{}</text><text class="tick" x="{:.1}" y="{:.1}" text-anchor="end">{n}</text>"#,
+        h - bottom,
         w - 6.0,
-        h - pad,
-        h - pad,
+        h - bottom,
+        h - bottom,
         // The y ticks end left of the axis (a long one never crosses it), the x tick
         // under its end.
         pad - 3.0,
-        h - pad,
+        h - bottom,
         fmt_axis(lo, decimals),
         pad - 3.0,
         fmt_axis(hi, decimals),
         w - 6.0,
-        h - pad + 12.0,
+        h - bottom + 13.0,
         t = escape(title),
     );
-    for (k, (class, label, vals)) in series.iter().enumerate() {
+    let mut legend = String::new();
+    for (class, label, vals) in series {
         let mut pts: Vec<String> = vals
             .iter()
             .enumerate()
@@ -183,14 +186,19 @@ pub fn inline(
         }
         let _ = write!(
             out,
-            r#"<polyline class="{class}" points="{}"/><text class="legend {class}" x="{:.1}" y="{:.1}">{}</text>"#,
+            r#"<polyline class="{class}" points="{}"/>"#,
             pts.join(" "),
-            pad + 6.0 + 82.0 * k as f64,
-            h - 2.0,
+        );
+        let _ = write!(
+            legend,
+            r#"<span class="key {class}">{}</span>"#,
             escape(label)
         );
     }
-    out.push_str("</svg>");
+    let _ = write!(
+        out,
+        r#"</svg><figcaption class="legend">{legend}</figcaption></figure>"#
+    );
     out
 }
 

@@ -6,6 +6,17 @@ use std::collections::BTreeSet;
 
 use crate::world::{Scene, Vp, view_direction, wrap_angle};
 
+/// The name of floor `floor` (the viewpoints' [`crate::world::Viewpoint::floor`], 0 the
+/// lowest) as people say it: `level 1` for the lowest, counting up. Floors come from the
+/// viewpoints' heights alone (the connectivity files name no levels; see the matterport
+/// loader), and REVERIE's instructions count the same way, from the lowest storey scanned,
+/// basements included: of the 4,935 REVERIE instructions that name a level by number, 92 %
+/// name the goal's floor so, against 46 % when counting from the floor at Matterport's
+/// height origin. Every surface (maps, panorama, step lines) says floors with this.
+pub fn level_name(floor: u8) -> String {
+    format!("level {}", u16::from(floor) + 1)
+}
+
 /// Objects seen from `vp`, grouped by their direction relative to `heading` (30° bins,
 /// AHEAD first, then clockwise), each as "colour category".
 pub fn seen_from(scene: &Scene, vp: Vp, heading: f64) -> Vec<(String, Vec<String>)> {

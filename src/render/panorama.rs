@@ -273,11 +273,13 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             if naming.get(&o) != Some(&view) {
                 continue;
             }
-            let label = truncate_to(name, opts.tile_width.saturating_sub(4), scale);
+            // Whole, never cut: a long name runs over the next tile (clear of the names
+            // written, or left to the words under the picture).
+            let label = name.to_string();
             let bx = (x0 + (bb[0] * sx) as i64).clamp(x0 + 2, x0 + tw - 2);
             let by = (y0 + (bb[1] * sy) as i64 + 2).clamp(y0 + 2, y0 + th - glyph_h - 3);
             let lw = super::font::text_width(&label, scale) as i64;
-            let lx = bx.min(x0 + tw - lw - 2);
+            let lx = bx.min(x0 + tw - lw - 2).min(w as i64 - lw - 2).max(2);
             let rect = [lx - k, by - k, lx + lw + k, by + glyph_h + k].map(|v| v as f64);
             if written.iter().any(|r| crate::plot::overlaps(rect, *r)) {
                 continue;
@@ -293,6 +295,7 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     img.stroke_rect(ax, ay, tw, th, AGENT);
     img.stroke_rect(ax + 1, ay + 1, tw - 2, th - 2, AGENT);
     // Candidate markers at the direction of each navigable viewpoint.
+    let mut discs: Vec<(i64, i64)> = Vec::new();
     for (i, c) in pano.candidates.iter().enumerate() {
         let (vh, ve) = view_direction(c.view);
         let dh = wrap_angle(c.heading - vh);
@@ -302,7 +305,16 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
         let bin = (c.view % 12) as i64;
         let row = (c.view / 12) as i64;
         let x = column_of_bin(bin) * tw + (px as f32 * sx) as i64;
-        let y = header + (2 - row) * th + (py as f32 * sy) as i64;
+        let mut y = header + (2 - row) * th + (py as f32 * sy) as i64;
+        // Two viewpoints in nearly one direction: the later marker moves down, below the
+        // first, so neither number hides the other (the column still says the heading).
+        while discs
+            .iter()
+            .any(|&(dx, dy): &(i64, i64)| (dx - x).abs() < 15 * k && (dy - y).abs() < 15 * k)
+        {
+            y += 15 * k;
+        }
+        discs.push((x, y));
         let taken = opts.highlight == Some(i);
         if taken {
             // The direction taken: a larger red ring around the marker.
@@ -347,9 +359,9 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
     let vp = &scene.viewpoints[pano.viewpoint];
     // No viewpoint id: Matterport's are 32 hex digits no one reads.
     let footer = format!(
-        "{}  FLOOR {}  HEADING {:.0}",
+        "{}  {}  HEADING {:.0}",
         scene.id,
-        vp.floor + 1,
+        super::describe::level_name(vp.floor).to_uppercase(),
         pano.heading.to_degrees().rem_euclid(360.0)
     );
     let place = region.map(|r| r.kind.as_str()).unwrap_or("");

@@ -36,6 +36,11 @@ pub struct CreateRequest {
     /// Policy checkpoint path on the server (default: the world's base policy).
     #[serde(default)]
     pub policy: Option<String>,
+    /// The form's free-text fields beside its world and policy pickers: typed, they win.
+    #[serde(default)]
+    pub world_text: Option<String>,
+    #[serde(default)]
+    pub policy_text: Option<String>,
     /// Ground truth shown while labelling: the form's checkbox sends `on`, the API `true`.
     #[serde(default, deserialize_with = "text_or_number")]
     pub show_truth: Option<String>,
@@ -74,7 +79,9 @@ fn settings(state: &Shared, req: &CreateRequest) -> Result<NewSessionSettings, A
         .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
     }
     Ok(NewSessionSettings {
-        world: text(&req.world).unwrap_or_else(|| state.default_world.clone()),
+        world: text(&req.world_text)
+            .or_else(|| text(&req.world))
+            .unwrap_or_else(|| state.default_world.clone()),
         learner,
         session,
         trajectories: None,
@@ -116,12 +123,13 @@ pub(super) async fn create(
         .check()
         .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e))?;
     state.places.world(&settings.world)?;
-    let policy = match req
-        .policy
-        .as_deref()
-        .map(str::trim)
-        .filter(|p| !p.is_empty())
-    {
+    let typed = |v: &Option<String>| {
+        v.as_deref()
+            .map(str::trim)
+            .filter(|p| !p.is_empty())
+            .map(str::to_string)
+    };
+    let policy = match typed(&req.policy_text).or_else(|| typed(&req.policy)).as_deref() {
         Some(p) => Some(state.places.policy(p)?),
         None => None,
     };
@@ -170,9 +178,9 @@ pub async fn sessions_create_form(
         Err(e) => {
             let s = Arc::clone(&state);
             let hide = caller.role == Role::Annotator;
-            let rows = blocking(move || Ok(rows(&s, hide))).await?;
             let message = e.body["error"].as_str().map(str::to_string);
-            let page = render(&IndexPage::new(rows, state.default_world.clone(), message))?;
+            let page = blocking(move || Ok(IndexPage::new(&s, rows(&s, hide), message))).await?;
+            let page = render(&page)?;
             Ok((e.status, page).into_response())
         }
     }

@@ -23,6 +23,7 @@ mod history;
 pub mod hub;
 pub mod listen;
 mod listing;
+mod offers;
 mod pages;
 pub mod places;
 mod rewind;

@@ -39,6 +39,11 @@ impl Places {
         }
     }
 
+    /// Where real-scan data may be read from (canonical), if anywhere.
+    pub fn data_dir(&self) -> Option<&Path> {
+        self.data_dir.as_deref()
+    }
+
     fn inside(roots: &[PathBuf], p: &Path) -> Option<PathBuf> {
         canonical(p).filter(|c| roots.iter().any(|r| c.starts_with(r)))
     }

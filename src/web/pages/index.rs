@@ -8,6 +8,7 @@ use axum::response::Html;
 
 use super::render;
 use crate::web::listing::{Row, rows};
+use crate::web::offers::Offers;
 use crate::web::{ApiError, Caller, Shared, blocking};
 
 #[derive(Template)]
@@ -16,6 +17,8 @@ pub(in crate::web) struct IndexPage {
     /// A session, or why its directory could not be read.
     pub(in crate::web) rows: Vec<Result<Row, String>>,
     pub(in crate::web) default_world: String,
+    /// The world and policy pickers' options.
+    pub(in crate::web) offers: Offers,
     pub(in crate::web) message: Option<String>,
     pub(in crate::web) form: CreateForm,
     /// The reader may create sessions (an admin): else the form is not shown.
@@ -86,14 +89,21 @@ impl Default for CreateForm {
 }
 
 impl IndexPage {
+    /// Reads the folders the pickers list: call it off the async runtime.
     pub(in crate::web) fn new(
+        state: &Shared,
         rows: Vec<Result<Row, String>>,
-        default_world: String,
         message: Option<String>,
     ) -> IndexPage {
         IndexPage {
             rows,
-            default_world,
+            default_world: state.default_world.clone(),
+            offers: Offers::of(
+                &state.places,
+                state.hub.root(),
+                &crate::learn::base::cache_dir(),
+                &state.default_world,
+            ),
             message,
             form: CreateForm::default(),
             can_create: true,
@@ -107,8 +117,13 @@ pub async fn sessions_index(
 ) -> Result<Html<String>, ApiError> {
     let s = Arc::clone(&state);
     let hide = caller.hides_truth(false);
-    let rows = blocking(move || Ok(rows(&s, hide))).await?;
-    let mut page = IndexPage::new(rows, state.default_world.clone(), None);
-    page.can_create = caller.role >= crate::people::Role::Admin;
+    let can_create = caller.role >= crate::people::Role::Admin;
+    let page = blocking(move || {
+        let rows = rows(&s, hide);
+        let mut page = IndexPage::new(&s, rows, None);
+        page.can_create = can_create;
+        Ok(page)
+    })
+    .await?;
     render(&page)
 }

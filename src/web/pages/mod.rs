@@ -122,6 +122,16 @@ mod tests {
                 Err(evil.into()),
             ],
             default_world: evil.into(),
+            offers: crate::web::offers::Offers {
+                worlds: vec![crate::web::offers::Choice {
+                    value: evil.into(),
+                    label: evil.into(),
+                }],
+                policies: vec![crate::web::offers::Choice {
+                    value: evil.into(),
+                    label: evil.into(),
+                }],
+            },
             message: Some(evil.into()),
             form: CreateForm::default(),
             can_create: true,

@@ -10,7 +10,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::{charts, cookie_annotator, render};
-use crate::render::describe::{InView, mark_words, names_in};
+use crate::render::describe::{InView, level_name, mark_words, names_in};
 use crate::render::{PanoramaOptions, render_panorama};
 use crate::session::Ending;
 use crate::sim::observe;
@@ -242,37 +242,43 @@ pub async fn session_show(
                 }
             })
             .collect();
+        // On a house of several floors, each step says its level as the maps name it.
+        let storeys = scene.viewpoints.iter().any(|v| v.floor > 0);
         page.steps = (0..p.path.len())
             .map(|t| {
-                let here = p.place_name(p.path[t]);
+                let mut here = p.place_name(p.path[t]);
+                if storeys {
+                    here += &format!(" on {}", level_name(scene.viewpoints[p.path[t]].floor));
+                }
                 let label = match p.decision_at(t).map(|d| (d, &p.steps[d])) {
                     Some((d, s)) => {
+                        // Option `i` of the decision in words: STOP is the last.
+                        let option = |i: usize| match p.frontiers.get(d) {
+                            _ if i + 1 == s.probs.len() => "STOP".to_string(),
+                            Some(f) => f.get(i).map_or("?".to_string(), |&v| p.place_name(v)),
+                            None => match scene.graph.neighbours(p.path[t]).get(i) {
+                                Some(&(v, _)) => format!("the way to {}", p.place_name(v)),
+                                None => format!("direction {}", i + 1),
+                            },
+                        };
                         let chosen = match p.frontiers.get(d) {
                             _ if s.action + 1 == s.probs.len() => "STOP".to_string(),
                             Some(f) => format!(
                                 "frontier {} of {} ({})",
                                 s.action + 1,
                                 f.len(),
-                                f.get(s.action).map_or("?".to_string(), |&v| p.place_name(v))
+                                option(s.action)
                             ),
-                            None => {
-                                let nb = scene.graph.neighbours(p.path[t]);
-                                match nb.get(s.action) {
-                                    Some(&(v, _)) => format!("the way to {}", p.place_name(v)),
-                                    None => format!("direction {}", s.action + 1),
-                                }
-                            }
+                            None => option(s.action),
                         };
-                        let probs: Vec<String> =
-                            s.probs.iter().map(|q| format!("{q:.2}")).collect();
                         format!(
-                            "step {}/{} at {here}: took {chosen}; policy [{}], entropy {:.2} nats{}",
+                            "step {}/{} at {here}: took {chosen}; policy: {}; {}{}",
                             t + 1,
                             p.path.len(),
-                            probs.join(" "),
-                            s.entropy,
+                            policy_words(&s.probs, &option),
+                            sureness(s.entropy, s.probs.len()),
                             if Some(t) == uncertain {
-                                " — uncertainty zone (highest entropy)"
+                                " — uncertainty zone (its least sure step)"
                             } else {
                                 ""
                             }
@@ -310,6 +316,34 @@ pub async fn session_show(
             .collect();
     }
     Ok(render(&page)?.into_response())
+}
+
+/// A decision's probabilities in words: the likeliest option, and the runner-up when it has
+/// a share worth saying (`62 % → place 4, next 21 % → STOP`).
+fn policy_words(probs: &[f32], option: &dyn Fn(usize) -> String) -> String {
+    let mut order: Vec<usize> = (0..probs.len()).collect();
+    order.sort_by(|&a, &b| probs[b].total_cmp(&probs[a]));
+    let pct = |i: usize| format!("{:.0} % → {}", 100.0 * probs[i], option(i));
+    match order.as_slice() {
+        [] => "no options".to_string(),
+        [first] => pct(*first),
+        [first, second, ..] if probs[*second] >= 0.05 => {
+            format!("{}, next {}", pct(*first), pct(*second))
+        }
+        [first, ..] => format!("{}, the others under 5 % each", pct(*first)),
+    }
+}
+
+/// How sure a decision was, from its entropy against the most it could be (all `n`
+/// options alike), with the nats for whoever compares steps.
+fn sureness(entropy: f32, n: usize) -> String {
+    let most = (n.max(2) as f32).ln();
+    let word = match entropy / most {
+        r if r < 0.35 => "sure",
+        r if r < 0.7 => "unsure",
+        _ => "very unsure",
+    };
+    format!("{word} (entropy {entropy:.2} nats)")
 }
 
 /// The panorama at `step` of the episode shown at event `seq`, as PNG.

@@ -139,7 +139,7 @@ pub fn inline(
 ) -> String {
     // The left pad holds the longest y tick (`-0.00010`) right-aligned against the axis;
     // the bottom one the x tick.
-    let (w, h, pad, bottom) = (360.0, 112.0, 48.0, 20.0);
+    let (w, h, pad, bottom) = (360.0, 112.0, 58.0, 20.0);
     let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
     let values = series.iter().flat_map(|s| s.2.iter().flatten().copied());
     let (lo, hi) = range.unwrap_or_else(|| {

@@ -346,3 +346,215 @@ fn two_annotators_answer_one_episode_and_the_learner_updates_once_in_chromium() 
     );
     std::fs::remove_dir_all(&root).ok();
 }
+
+/// A REVERIE scan `lab` in `dir`: a 4 × 3 grid of viewpoints 1 m apart (level 1, with
+/// diagonal edges, so frontiers crowd) and a 3 × 2 grid 3 m up (level 2) reached by a
+/// stair from `a20`; every viewpoint sees three objects, some with long names; six
+/// episodes (train and val_unseen alike), two of them ending on level 2.
+fn write_reverie_fixture(dir: &Path) {
+    use serde_json::{Value, json};
+    let mut ids = Vec::new();
+    let mut pos = Vec::new();
+    for j in 0..3 {
+        for i in 0..4 {
+            ids.push(format!("a{j}{i}"));
+            pos.push([f64::from(i), f64::from(j), 1.5]);
+        }
+    }
+    for j in 0..2 {
+        for i in 0..3 {
+            ids.push(format!("b{j}{i}"));
+            pos.push([f64::from(i), f64::from(j) + 3.0, 4.5]);
+        }
+    }
+    let near = |a: usize, b: usize| {
+        let (p, q) = (pos[a], pos[b]);
+        if (p[2] - q[2]).abs() < 0.1 {
+            (p[0] - q[0]).abs().max((p[1] - q[1]).abs()) <= 1.01
+        } else {
+            let pair = [ids[a].as_str(), ids[b].as_str()];
+            pair == ["a20", "b00"] || pair == ["b00", "a20"]
+        }
+    };
+    let entries: Vec<Value> = (0..ids.len())
+        .map(|a| {
+            let open: Vec<bool> = (0..ids.len()).map(|b| a != b && near(a, b)).collect();
+            let p = pos[a];
+            json!({"image_id": ids[a], "included": true, "visible": open, "unobstructed": open,
+                "height": 1.5,
+                "pose": [1, 0, 0, p[0], 0, 1, 0, p[1], 0, 0, 1, p[2], 0, 0, 0, 1]})
+        })
+        .collect();
+    for sub in ["connectivity", "BBox"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+    }
+    std::fs::write(
+        dir.join("connectivity/lab_connectivity.json"),
+        serde_json::to_string(&entries).unwrap(),
+    )
+    .unwrap();
+    let names = [
+        "table light",
+        "kitchen countertop",
+        "wall mounted picture frame",
+        "chair",
+        "bathroom sink",
+        "potted plant",
+    ];
+    let object_of = |k: usize| (k * 3) % names.len();
+    for (k, id) in ids.iter().enumerate() {
+        let objects: serde_json::Map<String, Value> = (0..3)
+            .map(|o| {
+                let n = (k * 3 + o) % names.len();
+                (
+                    (100 + n).to_string(),
+                    json!({"name": names[n], "visible_pos": [12 + o, 13 + o],
+                        "bbox2d": [[10, 20, 200, 100], [0, 20, 12, 40]]}),
+                )
+            })
+            .collect();
+        let file = dir.join(format!("BBox/lab_{id}.json"));
+        std::fs::write(file, json!({ id.as_str(): objects }).to_string()).unwrap();
+    }
+    let paths: [&[&str]; 6] = [
+        &["a00", "a01", "a02", "a12"],
+        &["a00", "a10", "a20", "b00", "b01"],
+        &["a03", "a13", "a23"],
+        &["a23", "a22", "a21", "a20", "b00"],
+        &["a11", "a12", "a13"],
+        &["a02", "a12", "a22"],
+    ];
+    let episodes: Vec<Value> = paths
+        .iter()
+        .enumerate()
+        .map(|(i, path)| {
+            let end = path[path.len() - 1];
+            let n = object_of(ids.iter().position(|v| v == end).unwrap());
+            let level = if end.starts_with('a') { 1 } else { 2 };
+            json!({"id": format!("{i}_{}", 100 + n), "scan": "lab", "path_id": i, "path": path,
+                "heading": 0.0, "objId": 100 + n,
+                "instructions": [format!("Go to the {} on level {level} and touch it.", names[n])]})
+        })
+        .collect();
+    for split in ["train", "val_unseen"] {
+        let file = dir.join(format!("REVERIE_{split}.json"));
+        std::fs::write(file, Value::Array(episodes.clone()).to_string()).unwrap();
+    }
+}
+
+/// Runs `layout.mjs` over the first `episodes` episodes of `session` and checks what it
+/// measured: no two markers' or names' boxes overlap at any step, legends at body size, the
+/// step lines in words, the maps named by level. Returns the measurements.
+fn laid_out_apart(chromium: &Path, root: &Path, session: &str, episodes: usize) -> serde_json::Value {
+    let shot = manifest().join(format!("target/browser-layout-{session}.png"));
+    let n = episodes.to_string();
+    let args: [&std::ffi::OsStr; 3] = [session.as_ref(), n.as_ref(), shot.as_os_str()];
+    let node = drive(chromium, root, "layout.mjs", &args).node;
+    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
+    assert!(
+        node.status.success(),
+        "layout.mjs failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&node.stderr)
+    );
+    let seen: serde_json::Value = serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
+    assert_eq!(seen["episodes"], episodes, "{seen}");
+    assert_eq!(seen["overlaps"], serde_json::json!([]), "boxes overlap: {seen}");
+    assert!(seen["boxes"].as_u64().unwrap() >= 2 * episodes as u64, "{seen}");
+    // Issue 37: the legends are the body's size, and the step lines say the policy in words.
+    assert!(seen["body_px"].as_f64().unwrap() >= 14.0, "{seen}");
+    assert_eq!(seen["legend_px"], seen["body_px"], "{seen}");
+    for line in seen["step_lines"].as_array().unwrap() {
+        let line = line.as_str().unwrap();
+        assert!(!line.contains('['), "a raw vector: {line}");
+        assert!(
+            !line.contains("took") || line.contains("policy: "),
+            "{line}"
+        );
+    }
+    for maps in seen["levels"].as_array().unwrap() {
+        let maps = maps.as_array().unwrap();
+        assert!(!maps.is_empty(), "{seen}");
+        for m in maps {
+            assert!(m.as_str().unwrap().starts_with("level "), "{seen}");
+        }
+    }
+    seen
+}
+
+/// Issue 37, item 7: on a REVERIE scan with crowded frontiers and two floors, the graph
+/// policy's markers and every name on the maps stay apart at every step, each floor's map
+/// is named by the level its instruction says, and the step lines say the policy in words.
+#[test]
+fn markers_and_names_stay_apart_on_a_reverie_scan_in_chromium() {
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let base = std::env::temp_dir().join(format!("feedtta-layout-rev-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let (data, root, cache) = (base.join("reverie"), base.join("sessions"), base.join("cache"));
+    for d in [&data, &root, &cache] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    write_reverie_fixture(&data);
+    let world = format!("reverie:{}", data.display());
+    let policy = base.join("graph.safetensors");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_feedtta"))
+            .args(args)
+            .env("FEEDTTA_CACHE", &cache)
+            .output()
+            .unwrap();
+        succeeded(&out);
+    };
+    run(&[
+        "pretrain".as_ref(),
+        "--world".as_ref(),
+        world.as_ref(),
+        "--policy-kind".as_ref(),
+        "graph".as_ref(),
+        "--epochs".as_ref(),
+        "3".as_ref(),
+        "--out".as_ref(),
+        policy.as_os_str(),
+    ]);
+    run(&[
+        "session".as_ref(),
+        "new".as_ref(),
+        "lab".as_ref(),
+        "--world".as_ref(),
+        world.as_ref(),
+        "--seed".as_ref(),
+        "3".as_ref(),
+        "--policy".as_ref(),
+        policy.as_os_str(),
+        "--sessions".as_ref(),
+        root.as_os_str(),
+    ]);
+    let seen = laid_out_apart(&chromium, &root, "lab", 6);
+    assert!(seen["frontier_steps"].as_u64().unwrap() > 0, "{seen}");
+    // The episodes whose goal is up the stair show both floors, named as the
+    // instructions count ("on level 2").
+    let levels = seen["levels"].to_string();
+    assert!(levels.contains("\"level 1 · the walk starts here"), "{levels}");
+    assert!(levels.contains("\"level 2 · the goal is here\""), "{levels}");
+    let lines = seen["step_lines"].to_string();
+    assert!(lines.contains("on level 1"), "{lines}");
+    assert!(lines.contains("policy: "), "{lines}");
+    std::fs::remove_dir_all(&base).ok();
+}
+
+/// Issue 37, item 7: the same on a synthetic house (rooms named on the map, the shipped
+/// policy).
+#[test]
+fn markers_and_names_stay_apart_on_a_synthetic_house_in_chromium() {
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let root = new_session("layout-synth", "house", &["--episodes", "6"]);
+    let seen = laid_out_apart(&chromium, &root, "house", 6);
+    assert!(seen["boxes"].as_u64().unwrap() > 6 * 4, "room names too: {seen}");
+    std::fs::remove_dir_all(&root).ok();
+}

@@ -77,6 +77,9 @@ pub fn episode_maps(scene: &Scene, layers: &Layers<'_>, frontiers: &[Frontier<'_
         if path.last().is_some_and(|&v| on_floor(v)) {
             ends.push("it ends here");
         }
+        if reveal && on_floor(goal) {
+            ends.push("the goal is here");
+        }
         let caption = match ends.is_empty() {
             true => level.clone(),
             false => format!("{level} · {}", ends.join(", ")),

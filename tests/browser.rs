@@ -445,7 +445,12 @@ fn write_reverie_fixture(dir: &Path) {
 /// Runs `layout.mjs` over the first `episodes` episodes of `session` and checks what it
 /// measured: no two markers' or names' boxes overlap at any step, legends at body size, the
 /// step lines in words, the maps named by level. Returns the measurements.
-fn laid_out_apart(chromium: &Path, root: &Path, session: &str, episodes: usize) -> serde_json::Value {
+fn laid_out_apart(
+    chromium: &Path,
+    root: &Path,
+    session: &str,
+    episodes: usize,
+) -> serde_json::Value {
     let shot = manifest().join(format!("target/browser-layout-{session}.png"));
     let n = episodes.to_string();
     let args: [&std::ffi::OsStr; 3] = [session.as_ref(), n.as_ref(), shot.as_os_str()];
@@ -456,11 +461,19 @@ fn laid_out_apart(chromium: &Path, root: &Path, session: &str, episodes: usize) 
         "layout.mjs failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&node.stderr)
     );
-    let seen: serde_json::Value = serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    let seen: serde_json::Value =
+        serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
     assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
     assert_eq!(seen["episodes"], episodes, "{seen}");
-    assert_eq!(seen["overlaps"], serde_json::json!([]), "boxes overlap: {seen}");
-    assert!(seen["boxes"].as_u64().unwrap() >= 2 * episodes as u64, "{seen}");
+    assert_eq!(
+        seen["overlaps"],
+        serde_json::json!([]),
+        "boxes overlap: {seen}"
+    );
+    assert!(
+        seen["boxes"].as_u64().unwrap() >= 2 * episodes as u64,
+        "{seen}"
+    );
     // Issue 37: the legends are the body's size, and the step lines say the policy in words.
     assert!(seen["body_px"].as_f64().unwrap() >= 14.0, "{seen}");
     assert_eq!(seen["legend_px"], seen["body_px"], "{seen}");
@@ -493,7 +506,11 @@ fn markers_and_names_stay_apart_on_a_reverie_scan_in_chromium() {
     };
     let base = std::env::temp_dir().join(format!("feedtta-layout-rev-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
-    let (data, root, cache) = (base.join("reverie"), base.join("sessions"), base.join("cache"));
+    let (data, root, cache) = (
+        base.join("reverie"),
+        base.join("sessions"),
+        base.join("cache"),
+    );
     for d in [&data, &root, &cache] {
         std::fs::create_dir_all(d).unwrap();
     }
@@ -537,8 +554,14 @@ fn markers_and_names_stay_apart_on_a_reverie_scan_in_chromium() {
     // The episodes whose goal is up the stair show both floors, named as the
     // instructions count ("on level 2").
     let levels = seen["levels"].to_string();
-    assert!(levels.contains("\"level 1 · the walk starts here"), "{levels}");
-    assert!(levels.contains("\"level 2 · the goal is here\""), "{levels}");
+    assert!(
+        levels.contains("\"level 1 · the walk starts here"),
+        "{levels}"
+    );
+    assert!(
+        levels.contains("\"level 2 · the goal is here\""),
+        "{levels}"
+    );
     let lines = seen["step_lines"].to_string();
     assert!(lines.contains("on level 1"), "{lines}");
     assert!(lines.contains("policy: "), "{lines}");
@@ -555,6 +578,9 @@ fn markers_and_names_stay_apart_on_a_synthetic_house_in_chromium() {
     };
     let root = new_session("layout-synth", "house", &["--episodes", "6"]);
     let seen = laid_out_apart(&chromium, &root, "house", 6);
-    assert!(seen["boxes"].as_u64().unwrap() > 6 * 4, "room names too: {seen}");
+    assert!(
+        seen["boxes"].as_u64().unwrap() > 6 * 4,
+        "room names too: {seen}"
+    );
     std::fs::remove_dir_all(&root).ok();
 }

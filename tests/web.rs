@@ -443,6 +443,17 @@ async fn pages_metrics_export_and_live_events() {
     assert!(summary.contains("1 / 5 answered"));
     let (_, index, _) = send(&app, get("/")).await;
     assert!(index.contains("href=\"/s/f1\""));
+    // Issue 37: the pickers offer the synthetic worlds and the session's own policy; the
+    // policies cached on this machine vary machine to machine and are left out.
+    assert!(
+        index.contains(r#"<option value="synth:7" selected>"#),
+        "{index}"
+    );
+    assert!(
+        index.contains(r#"<option value="f1/policy.safetensors">"#),
+        "{index}"
+    );
+    let index = without_cached_policies(&index);
     insta::assert_snapshot!("index_page", index);
     let (_, summary_page, _) = send(&app, get("/s/f1/summary")).await;
     // The update time differs run to run.
@@ -1347,4 +1358,71 @@ async fn a_session_is_reverted_and_branched_from_the_summary() {
     .await;
     assert_eq!(s, StatusCode::SEE_OTHER);
     assert_eq!(h[header::LOCATION], "/s/r4/summary");
+}
+
+/// `html` without the options naming the policies of this machine's cache.
+fn without_cached_policies(html: &str) -> String {
+    let mut out = String::new();
+    let mut rest = html;
+    while let Some(i) = rest.find("<option value=\"") {
+        let (before, from) = rest.split_at(i);
+        out.push_str(before);
+        let end = from
+            .find("</option>")
+            .map_or(from.len(), |e| e + "</option>".len());
+        let value = &from["<option value=\"".len()..];
+        let cached = value.starts_with("base-")
+            || value.starts_with("graph-")
+            || from[..end].contains("has a cached policy");
+        if !cached {
+            out.push_str(&from[..end]);
+        }
+        rest = &from[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Issue 37, item 7: the form's pickers send what the server listed, and a spec typed into
+/// the free-text field beside a picker wins over the picker.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_form_takes_a_picked_policy_and_a_typed_world_wins() {
+    let (app, _, _) = app("pickers");
+    let form = |body: &'static str| {
+        Request::post("/sessions")
+            .header(header::AUTHORIZATION, format!("Bearer {TOKEN}"))
+            .header(header::CONTENT_TYPE, "application/x-www-form-urlencoded")
+            .body(Body::from(body))
+            .unwrap()
+    };
+    let (s, body, _) = send(&app, form("name=p1&world=synth%3A7&episodes=2&world_text=")).await;
+    assert_eq!(s, StatusCode::SEE_OTHER, "{body}");
+    // The first session's policy is on the picker now, by the name the form sends back.
+    let (_, index, _) = send(&app, get("/")).await;
+    assert!(
+        index.contains(r#"<option value="p1/policy.safetensors">"#),
+        "{index}"
+    );
+    let (s, body, _) = send(
+        &app,
+        form("name=p2&world=synth%3A7&episodes=2&policy=p1%2Fpolicy.safetensors&policy_text="),
+    )
+    .await;
+    assert_eq!(s, StatusCode::SEE_OTHER, "{body}");
+    // A typed world is the one used: here a bad one, refused by name.
+    let (s, body, _) = send(
+        &app,
+        form("name=p3&world=synth%3A7&episodes=2&world_text=synth%3Aseven"),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(body.contains("synth:seven"), "{body}");
+    // A typed policy outside the places the server offers is refused the same way.
+    let (s, body, _) = send(
+        &app,
+        form("name=p4&world=synth%3A7&episodes=2&policy=p1%2Fpolicy.safetensors&policy_text=%2Fetc%2Fpasswd"),
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(body.contains("no such checkpoint"), "{body}");
 }

@@ -129,7 +129,10 @@ pub(super) async fn create(
             .filter(|p| !p.is_empty())
             .map(str::to_string)
     };
-    let policy = match typed(&req.policy_text).or_else(|| typed(&req.policy)).as_deref() {
+    let policy = match typed(&req.policy_text)
+        .or_else(|| typed(&req.policy))
+        .as_deref()
+    {
         Some(p) => Some(state.places.policy(p)?),
         None => None,
     };

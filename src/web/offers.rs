@@ -32,7 +32,10 @@ const MOST: usize = 40;
 const SYNTH: [(&str, &str); 5] = [
     ("synth", "synthetic houses (seed 0, every shift)"),
     ("synth:4", "synthetic houses, seed 4"),
-    ("synth:7", "synthetic houses, seed 7 (the shipped sessions')"),
+    (
+        "synth:7",
+        "synthetic houses, seed 7 (the shipped sessions')",
+    ),
     ("synth:7:none", "synthetic houses, seed 7, no shift"),
     ("synth:1", "synthetic houses, seed 1"),
 ];
@@ -94,10 +97,9 @@ impl Offers {
                 policies.push(Choice {
                     value: format!("{name}/policy.safetensors"),
                     label: match world {
-                        Some(w) => format!(
-                            "session {name}'s starting policy ({})",
-                            short(&w, places)
-                        ),
+                        Some(w) => {
+                            format!("session {name}'s starting policy ({})", short(&w, places))
+                        }
                         None => format!("session {name}'s starting policy"),
                     },
                 });
@@ -226,7 +228,12 @@ mod tests {
         let base = std::env::temp_dir().join(format!("feedtta-offers-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&base);
         let (sessions, cache, data) = (base.join("s"), base.join("c"), base.join("d"));
-        for d in [&sessions.join("lab-1"), &cache, &data.join("reverie"), &data.join("r2r")] {
+        for d in [
+            &sessions.join("lab-1"),
+            &cache,
+            &data.join("reverie"),
+            &data.join("r2r"),
+        ] {
             std::fs::create_dir_all(d).unwrap();
         }
         std::fs::write(data.join("reverie/REVERIE_val_unseen.json"), "[]").unwrap();

@@ -96,10 +96,13 @@ pub fn episode_maps(scene: &Scene, layers: &Layers<'_>, frontiers: &[Frontier<'_
         // What every label must stay clear of: the legend, the scale bar, the steps.
         let mut taken = Taken::within(WIDTH, height);
         let len = crate::plot::scale_length(WIDTH / 5.0 / k);
-        taken.push([0.0, height - 20.0, 16.0 + len * k + text_width(&format!("{len} m"), 10.0), height]);
-        let remembered_here = remembered
-            .iter()
-            .any(|&[a, b]| on_floor(a) && on_floor(b));
+        taken.push([
+            0.0,
+            height - 20.0,
+            16.0 + len * k + text_width(&format!("{len} m"), 10.0),
+            height,
+        ]);
+        let remembered_here = remembered.iter().any(|&[a, b]| on_floor(a) && on_floor(b));
         if remembered_here {
             taken.push([0.0, 0.0, 208.0, 40.0]);
         }
@@ -116,20 +119,20 @@ pub fn episode_maps(scene: &Scene, layers: &Layers<'_>, frontiers: &[Frontier<'_
             taken.push(circle_box(c.1, c.2, c.3));
         }
         let mut marks = String::new();
-        let mut mark = |taken: &mut Taken, label: &str, (x, y): (f64, f64), title: &str| {
-            match taken.place_text(label, MARK_PX, BOLD, x, y, 6.0) {
-                Some((tx, ty)) => {
-                    let _ = write!(
-                        marks,
-                        r#"<text class="mark" x="{tx:.1}" y="{ty:.1}"><title>{title}</title>{label}</text>"#
-                    );
-                }
-                None => {
-                    let _ = write!(
-                        marks,
-                        r#"<circle class="mark-dot" cx="{x:.1}" cy="{y:.1}" r="1"><title>{label}: {title}</title></circle>"#
-                    );
-                }
+        let mut mark = |taken: &mut Taken, label: &str, (x, y): (f64, f64), title: &str| match taken
+            .place_text(label, MARK_PX, BOLD, x, y, 6.0)
+        {
+            Some((tx, ty)) => {
+                let _ = write!(
+                    marks,
+                    r#"<text class="mark" x="{tx:.1}" y="{ty:.1}"><title>{title}</title>{label}</text>"#
+                );
+            }
+            None => {
+                let _ = write!(
+                    marks,
+                    r#"<circle class="mark-dot" cx="{x:.1}" cy="{y:.1}" r="1"><title>{label}: {title}</title></circle>"#
+                );
             }
         };
         if reveal && on_floor(goal) {
@@ -354,7 +357,13 @@ impl Taken {
 
     /// The first of `spots` (a text's left end on its baseline) where `text` at `px`
     /// overlaps nothing taken; taken now.
-    fn place_at(&mut self, text: &str, px: f64, wide: f64, spots: &[(f64, f64)]) -> Option<(f64, f64)> {
+    fn place_at(
+        &mut self,
+        text: &str,
+        px: f64,
+        wide: f64,
+        spots: &[(f64, f64)],
+    ) -> Option<(f64, f64)> {
         let w = text_width(text, px) * wide;
         // The glyphs' box as browsers measure it: ascent to descent of the font.
         let boxed = |(x, y): (f64, f64)| [x - 1.0, y - 0.96 * px, x + w + 1.0, y + 0.28 * px];

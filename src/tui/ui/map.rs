@@ -30,10 +30,12 @@ pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect
     let step = app.step.min(p.path.len().saturating_sub(1));
     let here = p.path[step];
     let floor = scene.viewpoints[here].floor;
+    // Named as the browser's maps and the instructions name floors.
+    let level = crate::render::describe::level_name(floor);
     // Revealing changes what the map means: its title says so, even where G sits under @.
     let mut title = match app.reveal {
-        Reveal::Shown => format!(" map · floor {} · goal shown: G, cyan path ", floor + 1),
-        _ => format!(" map · floor {} ", floor + 1),
+        Reveal::Shown => format!(" map · {level} · goal shown: G, cyan path "),
+        _ => format!(" map · {level} "),
     };
     // Earlier walks (memory, the map) apart from this one: violet under the yellow walk
     // (the terminal's own blue is dark on black; this one reads on dark and light alike).
@@ -44,8 +46,8 @@ pub(super) fn draw_map(frame: &mut Frame, app: &App, p: &PendingView, area: Rect
         if app.reveal != Reveal::Shown && !fits(&title) {
             let n = floor + 1;
             title = [
-                format!(" floor {n} · violet: remembered "),
-                format!(" fl {n} · violet: remembered "),
+                format!(" {level} · violet: remembered "),
+                format!(" lv {n} · violet: remembered "),
             ]
             .into_iter()
             .find(|t| fits(t))

@@ -385,3 +385,29 @@ pub async fn panorama_show(
     )
         .into_response())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 37: a step line says the decision in words, never as a vector.
+    #[test]
+    fn a_decision_is_said_in_words() {
+        let name = |i: usize| match i {
+            3 => "STOP".to_string(),
+            i => format!("place {}", i + 1),
+        };
+        assert_eq!(
+            policy_words(&[0.21, 0.62, 0.02, 0.15], &name),
+            "62 % → place 2, next 21 % → place 1"
+        );
+        assert_eq!(
+            policy_words(&[0.01, 0.97, 0.01, 0.01], &name),
+            "97 % → place 2, the others under 5 % each"
+        );
+        assert_eq!(policy_words(&[1.0], &name), "100 % → place 1");
+        assert_eq!(sureness(0.02, 4), "sure (entropy 0.02 nats)");
+        assert_eq!(sureness(1.30, 4), "very unsure (entropy 1.30 nats)");
+        assert!(sureness(0.7, 4).starts_with("unsure"));
+    }
+}

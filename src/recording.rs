@@ -413,7 +413,7 @@ impl Logger {
         };
         let agent = format!("world/{}/agent", scene.id);
         let expert = format!("world/{}/expert", scene.id);
-        let opts = |highlight| PanoramaOptions {
+        let opts = |highlight, vp| PanoramaOptions {
             tile_width: 48,
             tile_height: 36,
             centre_on_heading: true,
@@ -421,6 +421,7 @@ impl Logger {
             text_scale: 1,
             words: true,
             marker_labels: Vec::new(),
+            backdrop: world.skybox(scene, vp),
         };
         for (t, &vp) in e.path.iter().enumerate() {
             self.rec.set_time_sequence("step", t as i64);
@@ -452,7 +453,7 @@ impl Logger {
                 .get(t)
                 .copied()
                 .filter(|&a| a < pano.candidates.len());
-            let img = render_panorama(scene, &pano, &opts(chosen));
+            let img = render_panorama(scene, &pano, &opts(chosen, vp));
             if let Ok(png) = img.encode_png() {
                 self.rec
                     .log("panorama", &rerun::EncodedImage::from_file_contents(png))?;

@@ -33,7 +33,7 @@ pub struct WorldArgs {
 }
 
 impl WorldArgs {
-    /// Folds `--connectivity`/`--bbox`/`--wordnet` into the spec (see [`DataArgs::fold`]).
+    /// Folds `--connectivity`/`--bbox`/`--wordnet`/`--images` into the spec (see [`DataArgs::fold`]).
     pub fn fold(&mut self) -> Result<(), UsageError> {
         self.data.fold(&mut self.spec)
     }
@@ -250,6 +250,8 @@ pub struct DataArgs {
     pub bbox: Option<PathBuf>,
     #[arg(long, value_name = "DIR", help = PATH_FIELDS[2].help)]
     pub wordnet: Option<PathBuf>,
+    #[arg(long, value_name = "DIR", help = PATH_FIELDS[3].help)]
+    pub images: Option<PathBuf>,
 }
 
 impl DataArgs {
@@ -258,7 +260,7 @@ impl DataArgs {
     /// working directory.
     pub fn fold(&self, world: &mut String) -> Result<(), UsageError> {
         use feedtta::world::spec::WorldSpec;
-        let given = [&self.connectivity, &self.bbox, &self.wordnet];
+        let given = [&self.connectivity, &self.bbox, &self.wordnet, &self.images];
         let parsed = WorldSpec::parse(world).map_err(|e| UsageError(e.to_string()))?;
         let WorldSpec::Scans {
             dataset,
@@ -268,7 +270,7 @@ impl DataArgs {
         else {
             if given.iter().any(|p| p.is_some()) {
                 return Err(UsageError(format!(
-                    "--connectivity, --bbox and --wordnet apply to `r2r:DIR` and `reverie:DIR` worlds, not `{world}`"
+                    "--connectivity, --bbox, --wordnet and --images apply to `r2r:DIR` and `reverie:DIR` worlds, not `{world}`"
                 )));
             }
             return Ok(());
@@ -279,6 +281,7 @@ impl DataArgs {
             (&mut paths.connectivity, &self.connectivity),
             (&mut paths.bbox, &self.bbox),
             (&mut paths.wordnet, &self.wordnet),
+            (&mut paths.images, &self.images),
         ] {
             *part = flag.clone().or(part.take()).as_deref().map(abs);
         }

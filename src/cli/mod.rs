@@ -78,6 +78,7 @@ fn fold_data_args(command: &mut Option<Verb>) -> Result<(), UsageError> {
                 ("connectivity", &a.world.data.connectivity),
                 ("bbox", &a.world.data.bbox),
                 ("wordnet", &a.world.data.wordnet),
+                ("images", &a.world.data.images),
             ] {
                 if let Some(p) = p {
                     a.as_typed += &format!(" --{flag} {}", p.display());

@@ -78,7 +78,11 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         text_scale: (args.tile_width / 64).max(1),
         words: true,
         marker_labels: Vec::new(),
+        backdrop: world.skybox(scene, vp),
     };
+    for w in world.images.iter().flat_map(|i| i.take_warnings()) {
+        eprintln!("warning: {w}");
+    }
     let img = render_panorama(scene, &pano, &opts);
     let png = img.encode_png()?;
     std::fs::write(&args.out, &png).with_context(|| format!("writing {}", args.out.display()))?;

@@ -52,6 +52,9 @@ const NO_RERUN: &str = "this feedtta was built without Rerun support: rebuild wi
 pub struct Rec {
     #[cfg(feature = "rerun")]
     inner: Option<feedtta::recording::Recorder>,
+    /// Whose skyboxes the panoramas were drawn from: their unreadable files are said at the end.
+    #[cfg(feature = "rerun")]
+    world: Arc<World>,
     what: String,
 }
 
@@ -75,13 +78,15 @@ mod imp {
                 (None, None) => {
                     return Ok(Rec {
                         inner: None,
+                        world,
                         what: String::new(),
                     });
                 }
             };
-            let rec = Recorder::start(&target, world)?;
+            let rec = Recorder::start(&target, Arc::clone(&world))?;
             Ok(Rec {
                 inner: Some(rec),
+                world,
                 what,
             })
         }
@@ -171,6 +176,9 @@ mod imp {
                 let dropped = r.finish()?;
                 if dropped > 0 {
                     eprintln!("rerun: {dropped} episodes were dropped from the recording");
+                }
+                for w in self.world.images.iter().flat_map(|i| i.take_warnings()) {
+                    eprintln!("rerun: {w}");
                 }
                 eprintln!("rerun recording: {}", self.what);
             }

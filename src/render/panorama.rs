@@ -6,9 +6,15 @@
 //! The same function draws real scans: it needs only the viewpoint's object sightings (names
 //! and boxes, as REVERIE's `BBox` files give them); colours and room surfaces are used when
 //! the scene has them and replaced by neutral greys and name-derived colours when it does not.
+//! Given the viewpoint's skybox ([`PanoramaOptions::backdrop`], from `|images=`), each tile
+//! is the real view instead ([`super::backdrop`]) and the boxes are outlines over it, so a
+//! person can check what the names alone cannot ("the star shaped chandelier").
+
+use std::sync::Arc;
 
 use super::image::{RgbImage, contrast, shade};
 use crate::sim::Panorama;
+use crate::world::skybox::CubeMap;
 use crate::world::{
     BBox, Scene, VIEW_HEIGHT, VIEW_VFOV_DEG, VIEW_WIDTH, view_direction, wrap_angle,
 };
@@ -31,6 +37,9 @@ pub struct PanoramaOptions {
     pub words: bool,
     /// What each candidate's marker reads (the episode's place numbers); empty: 1, 2, ….
     pub marker_labels: Vec<String>,
+    /// The viewpoint's real skybox ([`crate::world::World::skybox`]): tiles show it instead
+    /// of grey walls and filled boxes. `None`: today's drawing.
+    pub backdrop: Option<Arc<CubeMap>>,
 }
 
 impl Default for PanoramaOptions {
@@ -43,6 +52,7 @@ impl Default for PanoramaOptions {
             text_scale: 1,
             words: true,
             marker_labels: Vec::new(),
+            backdrop: None,
         }
     }
 }
@@ -60,6 +70,7 @@ impl PanoramaOptions {
             text_scale: 2,
             words: true,
             marker_labels: Vec::new(),
+            backdrop: None,
         }
     }
 }
@@ -236,6 +247,22 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
         let row = (view / 12) as i64;
         let x0 = column_of_bin(bin) * tw;
         let y0 = header + (2 - row) * th;
+        if let Some(cube) = &opts.backdrop {
+            super::backdrop::draw_view(&mut img, x0, y0, tw, th, view, cube);
+            // Outlines only: the picture under a box is what the person checks.
+            for (_, _, bb, c) in view_objects(scene, pano, view) {
+                let bx = x0 + (bb[0] * sx) as i64;
+                let by = y0 + (bb[1] * sy) as i64;
+                let bw = ((bb[2] * sx) as i64).max(2 * k);
+                let bh = ((bb[3] * sy) as i64).max(2 * k);
+                for i in 0..k {
+                    img.stroke_rect(bx + i, by + i, bw - 2 * i, bh - 2 * i, c);
+                }
+                img.stroke_rect(bx - 1, by - 1, bw + 2, bh + 2, shade(c, 0.3));
+            }
+            img.stroke_rect(x0, y0, tw, th, GRID);
+            continue;
+        }
         // Room surfaces: ceiling above, walls at eye level, floor below.
         match row {
             2 => {

@@ -86,6 +86,7 @@ pub fn pano_options() -> PanoramaOptions {
         // The names and heading marks are written over the picture as text.
         words: false,
         marker_labels: Vec::new(),
+        backdrop: None,
     }
 }
 
@@ -445,9 +446,16 @@ impl App {
         let opts = PanoramaOptions {
             highlight: p.taken(scene, step).filter(|_| !p.steps.is_empty()),
             marker_labels: p.marker_labels(scene, step),
+            backdrop: self.world.skybox(scene, vp),
             ..pano_options()
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));
+        if let Some(images) = &self.world.images {
+            let unread = images.take_warnings();
+            if !unread.is_empty() {
+                self.message = Some(unread.join("; "));
+            }
+        }
         self.pano_labels = tile_labels(scene, &pano, opts.centre_on_heading);
         self.in_view = InView::at(scene, vp, heading);
     }

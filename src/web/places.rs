@@ -161,7 +161,7 @@ mod tests {
         // Every path field is sandboxed, wordnet's too, with the same answer whether the
         // path exists or not (issue 25, item 5).
         let inside = data.join("r2r").display().to_string();
-        for field in ["connectivity", "bbox", "wordnet"] {
+        for field in crate::world::spec::PATH_FIELDS.map(|f| f.name) {
             let passwd = places
                 .world(&format!("r2r:{inside}|{field}=/etc/passwd"))
                 .unwrap_err();

@@ -25,6 +25,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::graph::NavGraph;
+use super::skybox::{Rotation, Skyboxes};
 use super::wordnet::{WordNet, WordNetError};
 use super::{
     Episode, Goal, InstructionStyle, Lexicon, Lighting, ObjectAttributes, Scene, SceneObject,
@@ -64,7 +65,7 @@ pub struct PathField {
 }
 
 /// The path fields of a real-scan spec, declared once.
-pub const PATH_FIELDS: [PathField; 3] = [
+pub const PATH_FIELDS: [PathField; 4] = [
     PathField {
         name: "connectivity",
         help: "Folder of `<scan>_connectivity.json` files [default: DIR/connectivity, \
@@ -82,6 +83,13 @@ pub const PATH_FIELDS: [PathField; 3] = [
                Debian's wordnet-base) for the graph policy's word matches [default: \
                DIR/wordnet, DIR/../wordnet or /usr/share/wordnet]",
     },
+    PathField {
+        name: "images",
+        help: "Matterport3D's `v1/scans` folder, whose `<scan>/matterport_skybox_images/` hold \
+               each viewpoint's skybox (`<vp>_skybox_small.jpg` or `<vp>_skybox0_sami.jpg` … \
+               `5`): the panoramas then show the real pictures [default: none, the boxes and \
+               names of what the camera sees]",
+    },
 ];
 
 /// Where the files are. `None` picks the default next to the episode files.
@@ -93,6 +101,9 @@ pub struct DataPaths {
     /// episode folder, then Debian's `/usr/share/wordnet`. Without one, words match only
     /// themselves.
     pub wordnet: Option<PathBuf>,
+    /// Matterport3D's `v1/scans` folder (skybox images per viewpoint); no default, since
+    /// the pictures are not public and nothing depends on them but what a person is shown.
+    pub images: Option<PathBuf>,
 }
 
 impl DataPaths {
@@ -102,6 +113,7 @@ impl DataPaths {
             "connectivity" => self.connectivity.as_deref(),
             "bbox" => self.bbox.as_deref(),
             "wordnet" => self.wordnet.as_deref(),
+            "images" => self.images.as_deref(),
             _ => None,
         }
     }
@@ -111,6 +123,7 @@ impl DataPaths {
             "connectivity" => Some(&mut self.connectivity),
             "bbox" => Some(&mut self.bbox),
             "wordnet" => Some(&mut self.wordnet),
+            "images" => Some(&mut self.images),
             _ => None,
         }
     }
@@ -251,13 +264,18 @@ fn floors_by_height(positions: &[[f64; 3]]) -> Vec<u8> {
         .collect()
 }
 
-/// Reads one scan's connectivity file into viewpoints and a graph.
-fn load_scan(dir: &Path, scan: &str) -> Result<(Vec<Viewpoint>, NavGraph), WorldError> {
+/// Reads one scan's connectivity file into viewpoints, a graph and each viewpoint's pose
+/// rotation (how its skybox is turned; see [`super::skybox`]).
+fn load_scan(
+    dir: &Path,
+    scan: &str,
+) -> Result<(Vec<Viewpoint>, NavGraph, Vec<Rotation>), WorldError> {
     let path = dir.join(format!("{scan}_connectivity.json"));
     let text = std::fs::read_to_string(&path).map_err(|e| data_err(&path, e))?;
     let entries: Vec<ConnEntry> = serde_json::from_str(&text).map_err(|e| data_err(&path, e))?;
     let mut index = vec![None; entries.len()];
     let mut positions = Vec::new();
+    let mut rotations = Vec::new();
     let mut ids = Vec::new();
     for (i, e) in entries.iter().enumerate() {
         if !e.included {
@@ -274,6 +292,8 @@ fn load_scan(dir: &Path, scan: &str) -> Result<(Vec<Viewpoint>, NavGraph), World
         }
         index[i] = Some(positions.len());
         positions.push([e.pose[3], e.pose[7], e.pose[11]]);
+        let p = &e.pose;
+        rotations.push([[p[0], p[1], p[2]], [p[4], p[5], p[6]], [p[8], p[9], p[10]]]);
         ids.push(e.image_id.clone());
     }
     let mut edges = BTreeSet::new();
@@ -301,7 +321,7 @@ fn load_scan(dir: &Path, scan: &str) -> Result<(Vec<Viewpoint>, NavGraph), World
         })
         .collect();
     let edges: Vec<(usize, usize)> = edges.into_iter().collect();
-    Ok((viewpoints, NavGraph::new(positions, &edges)))
+    Ok((viewpoints, NavGraph::new(positions, &edges), rotations))
 }
 
 /// Builds the world from the episode files in `dir` (all three splits that exist).
@@ -368,8 +388,10 @@ pub fn load(
     let scans: BTreeSet<String> = records.iter().flatten().map(|r| r.scan.clone()).collect();
     let mut scenes = Vec::new();
     let mut scene_of = BTreeMap::new();
+    let mut rotations = BTreeMap::new();
     for scan in &scans {
-        let (viewpoints, graph) = load_scan(&connectivity, scan)?;
+        let (viewpoints, graph, turned) = load_scan(&connectivity, scan)?;
+        rotations.insert(scan.clone(), turned);
         scene_of.insert(scan.clone(), scenes.len());
         let n = viewpoints.len();
         scenes.push(Scene::new(
@@ -473,13 +495,26 @@ pub fn load(
         })?;
         lexicon = lexicon.with_wordnet(std::sync::Arc::new(wn));
     }
-    Ok(World::new(
+    let mut world = World::new(
         name.to_string(),
         scenes,
         split_scenes.map(|s| s.into_iter().collect()),
         episodes,
         lexicon,
-    ))
+    );
+    if let Some(images) = &paths.images {
+        if !images.is_dir() {
+            return Err(data_err(
+                images,
+                "not a directory (`images=` names Matterport3D's v1/scans folder)",
+            ));
+        }
+        world.images = Some(std::sync::Arc::new(Skyboxes::new(
+            images.clone(),
+            rotations,
+        )));
+    }
+    Ok(world)
 }
 
 /// Reads the BBox files of the loaded scans into objects and sightings; returns each

@@ -10,6 +10,7 @@
 pub mod graph;
 pub mod lexicon;
 pub mod matterport;
+pub mod skybox;
 pub mod spec;
 pub mod summary;
 pub mod synth;
@@ -347,6 +348,9 @@ pub struct World {
     /// Episodes per split, indexed like [`Split::ALL`].
     pub episodes: [Vec<Episode>; 3],
     pub lexicon: Lexicon,
+    /// The real panoramas of a real-scan world given `|images=DIR`: pictures for a person,
+    /// never an input of the policy (so a world with them trains and acts as one without).
+    pub images: Option<std::sync::Arc<skybox::Skyboxes>>,
     /// Episode id → (split, episode index), for instruction-id lookups.
     episode_index: BTreeMap<String, (Split, usize)>,
 }
@@ -374,8 +378,15 @@ impl World {
             split_scenes,
             episodes,
             lexicon,
+            images: None,
             episode_index,
         }
+    }
+
+    /// The skybox of viewpoint `vp` of `scene`, decoded, when the world has images and
+    /// the viewpoint's files read (else `None`, and the panorama draws what it draws without).
+    pub fn skybox(&self, scene: &Scene, vp: Vp) -> Option<std::sync::Arc<skybox::CubeMap>> {
+        self.images.as_ref()?.cube(scene, vp)
     }
 
     /// Builds a world from a spec: `synth`, `synth:SEED`, or `synth:SEED:SHIFTS` where

@@ -2,8 +2,10 @@
 //! with optional `|FIELD=PATH` parts. Everything that reads a spec goes through
 //! [`WorldSpec::parse`]: building the world, the cache of shared worlds and of base
 //! policies (keyed by [`WorldSpec::canonical`], so `synth:07` and `synth:+7` are the world
-//! `synth:7` and train once), the CLI's `--connectivity`/`--bbox`/`--wordnet` flags (from
-//! [`PATH_FIELDS`]) and the server's sandbox (every path of [`WorldSpec::paths`]).
+//! `synth:7` and train once; base policies by [`WorldSpec::policy_key`], which leaves out
+//! `|images=`, the pictures no policy sees), the CLI's `--connectivity`/`--bbox`/`--wordnet`/
+//! `--images` flags (from [`PATH_FIELDS`]) and the server's sandbox (every path of
+//! [`WorldSpec::paths`]).
 
 use std::path::{Path, PathBuf};
 
@@ -79,7 +81,7 @@ impl WorldSpec {
 
     /// The one spelling of this world: `synth` (seed 0, every shift), `synth:SEED`,
     /// `synth:SEED:none` or `synth:SEED:appearance+layout` (shifts in a fixed order), and
-    /// `KIND:DIR|connectivity=..|bbox=..|wordnet=..` in that order.
+    /// `KIND:DIR|connectivity=..|bbox=..|wordnet=..|images=..` in that order.
     pub fn canonical(&self) -> String {
         match self {
             WorldSpec::Synth { seed, shifts } => match (seed, shift_list(shifts)) {
@@ -92,6 +94,24 @@ impl WorldSpec {
                 dir,
                 paths,
             } => paths.spec(dataset.kind(), dir),
+        }
+    }
+
+    /// The world as far as a policy can tell: [`WorldSpec::canonical`] without `|images=`
+    /// (the pictures are for people; the policy sees boxes and names either way), so a
+    /// world with images shares its base policy with the same world without.
+    pub fn policy_key(&self) -> String {
+        match self {
+            WorldSpec::Scans {
+                dataset,
+                dir,
+                paths,
+            } => DataPaths {
+                images: None,
+                ..paths.clone()
+            }
+            .spec(dataset.kind(), dir),
+            WorldSpec::Synth { .. } => self.canonical(),
         }
     }
 
@@ -161,6 +181,11 @@ pub fn canonical(spec: &str) -> String {
     WorldSpec::parse(spec).map_or_else(|_| spec.to_string(), |s| s.canonical())
 }
 
+/// [`WorldSpec::policy_key`] of `spec`, or `spec` itself when it does not parse.
+pub fn policy_key(spec: &str) -> String {
+    WorldSpec::parse(spec).map_or_else(|_| spec.to_string(), |s| s.policy_key())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,9 +218,20 @@ mod tests {
 
     #[test]
     fn every_path_field_is_listed() {
-        let s = WorldSpec::parse("reverie:/d|connectivity=/c|bbox=/b|wordnet=/w").unwrap();
+        let s =
+            WorldSpec::parse("reverie:/d|images=/i|connectivity=/c|bbox=/b|wordnet=/w").unwrap();
         let names: Vec<&str> = s.paths().iter().map(|(f, _)| *f).collect();
-        assert_eq!(names, ["dir", "connectivity", "bbox", "wordnet"]);
+        assert_eq!(names, ["dir", "connectivity", "bbox", "wordnet", "images"]);
+        assert_eq!(
+            s.canonical(),
+            "reverie:/d|connectivity=/c|bbox=/b|wordnet=/w|images=/i"
+        );
+        // The pictures change what people see, not what a policy is trained on.
+        assert_eq!(
+            s.policy_key(),
+            "reverie:/d|connectivity=/c|bbox=/b|wordnet=/w"
+        );
+        assert_eq!(policy_key("synth:07"), "synth:7");
         // Titles name the world without its paths.
         assert_eq!(s.label(), "reverie");
         assert_eq!(WorldSpec::parse("synth:07").unwrap().label(), "synth:7");

@@ -114,8 +114,9 @@ pub fn trained_policy_path(world: &str, kind: PolicyKind) -> PathBuf {
 }
 
 pub fn base_policy_path(world: &str) -> PathBuf {
-    // Aliases (`synth:07`, `synth:+7`) share the canonical spelling's file.
-    let name: String = crate::world::spec::canonical(world)
+    // Aliases (`synth:07`, `synth:+7`) share the canonical spelling's file, and a world
+    // with `|images=` its file without them.
+    let name: String = crate::world::spec::policy_key(world)
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
         .collect();

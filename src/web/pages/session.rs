@@ -335,8 +335,13 @@ pub async fn panorama_show(
         let pano = observe(scene, vp, heading);
         let opts = PanoramaOptions {
             marker_labels: p.marker_labels(scene, step),
+            backdrop: world.skybox(scene, vp),
             ..PanoramaOptions::page(p.taken(scene, step).filter(|_| !p.steps.is_empty()))
         };
+        // The server's log says which file did not read; the page shows the boxes.
+        for w in world.images.iter().flat_map(|i| i.take_warnings()) {
+            eprintln!("session {name}: {w}");
+        }
         render_panorama(scene, &pano, &opts)
             .encode_png()
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))

@@ -346,3 +346,80 @@ fn two_annotators_answer_one_episode_and_the_learner_updates_once_in_chromium() 
     );
     std::fs::remove_dir_all(&root).ok();
 }
+
+/// Issue 37, item 1: a REVERIE session given `|images=` shows the real panorama on its page:
+/// the fixture skybox's ceiling and floor colours where the page's picture looks up and down.
+#[test]
+fn a_reverie_session_with_images_shows_the_fixtures_pixels_in_chromium() {
+    use common::scans::{FACE_RGB, Layout, direction, near, write_reverie, write_skybox};
+    let Some(chromium) = ready() else {
+        eprintln!("no chromium or playwright-core here: the browser test is skipped");
+        return;
+    };
+    let root = std::env::temp_dir().join(format!("feedtta-browser-images-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let (dir, scans, sessions) = (
+        root.join("reverie"),
+        root.join("v1/scans"),
+        root.join("sessions"),
+    );
+    std::fs::create_dir_all(&dir).unwrap();
+    write_reverie(&dir);
+    for vp in ["a", "b", "c"] {
+        write_skybox(&scans, vp, Layout::Strip, direction(45.0, 0.0));
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_feedtta"))
+        .args(["session", "new", "real", "--seed", "1", "--world"])
+        .arg(format!("reverie:{}", dir.display()))
+        .arg("--images")
+        .arg(&scans)
+        .arg("--policy")
+        .arg(manifest().join("sessions/synth7-feedtta-sgr/policy.safetensors"))
+        .arg("--sessions")
+        .arg(&sessions)
+        .output()
+        .unwrap();
+    succeeded(&out);
+    // The page's picture: 128×96 tiles under a 28-pixel header (text twice the font).
+    let (tw, th, top) = (128, 96, 28);
+    let probes: Vec<[u32; 2]> = (0..12)
+        .flat_map(|c| {
+            [
+                [c * tw + tw / 2, top + 3],
+                [c * tw + tw / 2, top + 3 * th - 3],
+            ]
+        })
+        .collect();
+    let node = drive(
+        &chromium,
+        &sessions,
+        "pano.mjs",
+        &[
+            "real".as_ref(),
+            serde_json::to_string(&probes).unwrap().as_ref(),
+        ],
+    )
+    .node;
+    let stdout = String::from_utf8_lossy(&node.stdout).into_owned();
+    assert!(
+        node.status.success(),
+        "browser script failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&node.stderr)
+    );
+    let seen: serde_json::Value =
+        serde_json::from_str(stdout.trim().lines().last().unwrap()).unwrap();
+    assert_eq!(seen["errors"], serde_json::json!([]));
+    assert_eq!(seen["size"], serde_json::json!([1536, 344]));
+    assert_eq!(seen["visible"], true);
+    let pixels: Vec<[u8; 3]> = serde_json::from_value(seen["pixels"].clone()).unwrap();
+    for (i, p) in pixels.iter().enumerate() {
+        let (what, face) = if i % 2 == 0 { ("up", 0) } else { ("down", 5) };
+        assert!(
+            near(*p, FACE_RGB[face], 30),
+            "column {} looking {what}: {p:?}, the skybox's {:?}",
+            i / 2,
+            FACE_RGB[face]
+        );
+    }
+    std::fs::remove_dir_all(&root).ok();
+}

@@ -91,21 +91,33 @@ fn a_candidate_at_a_known_heading_lands_on_the_fixtures_patch_in_both_layouts() 
         let (mx, my) = (column(90) * tw + tw / 2, top + th + th / 2);
         // Beside the number, inside the yellow disc.
         let marker = img.pixel((mx + 5) as u32, my as u32);
-        assert!(near(marker, [255, 220, 0], 0), "{layout:?}: marker {marker:?}");
+        assert!(
+            near(marker, [255, 220, 0], 0),
+            "{layout:?}: marker {marker:?}"
+        );
         for (dx, dy) in [(-10, 0), (10, 0), (0, -9)] {
             let p = img.pixel((mx + dx) as u32, (my + dy) as u32);
             assert!(near(p, TOWARD_B, 40), "{layout:?} at {dx},{dy}: {p:?}");
         }
         // Behind (heading 270°) is a wall, not the patch; straight up is face 0, down face 5.
-        let behind = img.pixel((column(270) * tw + tw / 2) as u32, (top + th + th / 2) as u32);
+        let behind = img.pixel(
+            (column(270) * tw + tw / 2) as u32,
+            (top + th + th / 2) as u32,
+        );
         assert!(!near(behind, TOWARD_B, 80), "{behind:?}");
-        assert!(FACE_RGB[1..5].iter().any(|&f| near(behind, f, 30)), "{behind:?}");
+        assert!(
+            FACE_RGB[1..5].iter().any(|&f| near(behind, f, 30)),
+            "{behind:?}"
+        );
         for col in 0..12 {
             let x = (col * tw + tw / 2) as u32;
             let up = img.pixel(x, (top + 3) as u32);
             let down = img.pixel(x, (top + 3 * th - 3) as u32);
             assert!(near(up, FACE_RGB[0], 30), "{layout:?} col {col} up {up:?}");
-            assert!(near(down, FACE_RGB[5], 30), "{layout:?} col {col} down {down:?}");
+            assert!(
+                near(down, FACE_RGB[5], 30),
+                "{layout:?} col {col} down {down:?}"
+            );
         }
     }
 }
@@ -147,13 +159,26 @@ fn both_layouts_give_the_same_picture() {
     let a = panorama(&world(&dir, Some(&strip)), "a");
     let b = panorama(&world(&dir, Some(&faces)), "a");
     assert_eq!((a.width, a.height), (b.width, b.height));
-    let diffs: Vec<u8> = a.data.iter().zip(&b.data).map(|(x, y)| x.abs_diff(*y)).collect();
+    let diffs: Vec<u8> = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .map(|(x, y)| x.abs_diff(*y))
+        .collect();
     let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
     // One JPEG of six faces and six JPEGs differ only at 8-pixel block edges' chroma.
     assert!(mean < 1.0, "mean difference {mean}");
     let without = panorama(&world(&dir, None), "a");
-    let apart = a.data.iter().zip(&without.data).filter(|(x, y)| x != y).count();
-    assert!(apart > a.data.len() / 2, "the images change most of the picture");
+    let apart = a
+        .data
+        .iter()
+        .zip(&without.data)
+        .filter(|(x, y)| x != y)
+        .count();
+    assert!(
+        apart > a.data.len() / 2,
+        "the images change most of the picture"
+    );
 }
 
 #[test]

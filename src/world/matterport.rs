@@ -15,6 +15,8 @@
 //!   colours and sizes are not in these files, so real scenes have no regions and objects
 //!   no colour: the visual encoder gets object names and boxes per view plus geometry,
 //!   nothing else; no goal and no global map.
+//! - Pictures (`|images=DIR`, optional): each included viewpoint's pose rotation (elements 0–2,
+//!   4–6, 8–10) is kept for [`super::skybox`], which turns its skybox as the simulator does.
 //! - Episodes: one per record; each instruction its own task, `<path_id>_<k>` for R2R and
 //!   `<id>_<k>` for REVERIE. R2R goals are the path's last viewpoint (success within 3 m);
 //!   REVERIE goals are `objId` (success where it is visible, grounding by id).

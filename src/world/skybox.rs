@@ -235,6 +235,9 @@ pub fn read_cube(
     Ok(CubeMap { rotation, faces })
 }
 
+/// A viewpoint (scan id, index) and its skybox as last read: `None` when it did not read.
+type Kept = ((String, Vp), Option<Arc<CubeMap>>);
+
 /// The skyboxes of one world's viewpoints: where they are, how each is turned, the few
 /// decoded lately, and which files have been reported unreadable (each once).
 pub struct Skyboxes {
@@ -243,7 +246,7 @@ pub struct Skyboxes {
     rotations: BTreeMap<String, Vec<Rotation>>,
     /// Most recent last; a viewpoint that did not read is kept as `None`, so it is not
     /// read again on every step.
-    recent: Mutex<VecDeque<((String, Vp), Option<Arc<CubeMap>>)>>,
+    recent: Mutex<VecDeque<Kept>>,
     reported: Mutex<BTreeSet<PathBuf>>,
     warnings: Mutex<Vec<String>>,
 }

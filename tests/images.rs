@@ -205,17 +205,32 @@ fn a_missing_or_corrupt_skybox_falls_back_to_the_boxes_and_is_said_once() {
     assert_ne!(panorama(&w, "a"), panorama(&plain, "a"));
 }
 
+/// A session made with images opens after they move (its panoramas say so and show the
+/// boxes); `--images` naming no folder is refused at once, by name.
 #[test]
-fn an_images_folder_that_is_not_there_is_refused_by_name() {
+fn an_images_folder_that_is_not_there_is_said_by_name() {
     let (dir, scans) = fixture("nowhere", Layout::Strip);
     let missing = scans.join("typo");
-    let err = World::from_spec(&format!(
+    let w = World::from_spec(&format!(
         "reverie:{}|images={}",
         dir.display(),
         missing.display()
     ))
-    .unwrap_err()
-    .to_string();
+    .unwrap();
+    assert_eq!(panorama(&w, "a"), panorama(&world(&dir, None), "a"));
+    let said = w.images.as_ref().unwrap().take_warnings();
+    assert_eq!(said.len(), 1, "{said:?}");
+    assert!(said[0].contains(&missing.display().to_string()), "{said:?}");
+    let run = feedtta()
+        .arg("world")
+        .arg("--world")
+        .arg(format!("reverie:{}", dir.display()))
+        .arg("--images")
+        .arg(&missing)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains(&missing.display().to_string()), "{err}");
 }
 
@@ -243,4 +258,60 @@ fn feedtta_render_draws_the_real_panorama() {
     assert!(near(p, TOWARD_B, 40), "{p:?}");
     let up = img.get_pixel(tw / 2, top + 3).0;
     assert!(near(up, FACE_RGB[0], 30), "{up:?}");
+}
+
+/// The terminal draws the real panorama in its cells (two pixels a cell, `▀`): the
+/// skybox's ceiling colour is in the top cells of the picture.
+#[test]
+fn the_terminal_shows_the_real_panorama_in_its_cells() {
+    use feedtta::session::{NewSession, Session, View};
+    use feedtta::tui::{App, KeyMap, Reply, ui};
+    use ratatui::Terminal;
+    use ratatui::backend::TestBackend;
+    use ratatui::style::Color;
+    let (dir, scans) = fixture("terminal", Layout::Faces);
+    let for_session = scratch("images", "terminal-session");
+    // Every viewpoint has the skybox, wherever the agent goes.
+    write_skybox(&scans, "c", Layout::Faces, lamp_direction());
+    let new = NewSession {
+        world: format!("reverie:{}|images={}", dir.display(), scans.display()),
+        split: feedtta::world::Split::ValUnseen,
+        policy: common::shipped_policy(),
+        learner: feedtta::learn::LearnerConfig::default(),
+        rollout: feedtta::learn::adapt::AdaptConfig::default().rollout,
+        seed: 1,
+        episodes: None,
+        checkpoint_every: 25,
+        trajectories: None,
+        show_truth: true,
+    };
+    let s = Session::create(&for_session, &new).unwrap();
+    let mut app = App::new(
+        s.world().clone(),
+        KeyMap::defaults(PathBuf::from("keys.conf")),
+        Some("tester".into()),
+        true,
+    );
+    app.on_reply(Reply::View(Box::new(View::of(&s))));
+    let (_, _, img) = app.pano.as_ref().expect("a panorama is shown");
+    // Inside the middle column's up tile (its left edge is the grid line).
+    let up = img.pixel(
+        img.width / 2 + 16,
+        header_height(&feedtta::tui::app::pano_options()) + 2,
+    );
+    assert!(near(up, FACE_RGB[0], 30), "{up:?}");
+    let mut t = Terminal::new(TestBackend::new(120, 40)).unwrap();
+    t.draw(|f| ui::draw(f, &app)).unwrap();
+    let ceiling = t
+        .backend()
+        .buffer()
+        .content
+        .iter()
+        .filter(|c| {
+            [c.fg, c.bg]
+                .iter()
+                .any(|&k| matches!(k, Color::Rgb(r, g, b) if near([r, g, b], FACE_RGB[0], 30)))
+        })
+        .count();
+    assert!(ceiling >= 24, "{ceiling} cells in the ceiling's colour");
 }

@@ -275,6 +275,12 @@ impl DataArgs {
             }
             return Ok(());
         };
+        if let Some(images) = self.images.as_ref().filter(|p| !p.is_dir()) {
+            return Err(UsageError(format!(
+                "--images {}: not a directory (Matterport3D's v1/scans folder)",
+                images.display()
+            )));
+        }
         // A flag overrides the spec's part; every path is made absolute.
         let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
         for (part, flag) in [

@@ -11,26 +11,48 @@ use crate::world::{VIEW_HEIGHT, VIEW_VFOV_DEG, VIEW_WIDTH, view_direction};
 /// texels of a 512-pixel face per pixel, so 2×2 keeps edges from crawling.
 const SUPERSAMPLE: u32 = 2;
 
+/// The camera of one view: where it looks, its right and up, and its focal length in
+/// view pixels (square pixels, as the simulator's `glm::perspective`).
+struct Camera {
+    forward: [f64; 3],
+    right: [f64; 3],
+    up: [f64; 3],
+    focal: f64,
+}
+
+impl Camera {
+    fn of(view: u8) -> Camera {
+        let (h, e) = view_direction(view);
+        let (sh, ch, se, ce) = (h.sin(), h.cos(), e.sin(), e.cos());
+        Camera {
+            forward: [sh * ce, ch * ce, se],
+            // Heading grows clockwise, so the camera's right is +90° of heading, level.
+            right: [ch, -sh, 0.0],
+            up: [-sh * se, -ch * se, ce],
+            focal: (VIEW_HEIGHT as f64 / 2.0) / (VIEW_VFOV_DEG.to_radians() / 2.0).tan(),
+        }
+    }
+
+    fn ray(&self, px: f64, py: f64) -> [f64; 3] {
+        let (x, y) = (px - VIEW_WIDTH as f64 / 2.0, VIEW_HEIGHT as f64 / 2.0 - py);
+        std::array::from_fn(|k| self.focal * self.forward[k] + x * self.right[k] + y * self.up[k])
+    }
+}
+
 /// The world direction through point (`px`, `py`) of view `view`'s 640×480 image.
 pub fn view_ray(view: u8, px: f64, py: f64) -> [f64; 3] {
-    let (h, e) = view_direction(view);
-    let focal = (VIEW_HEIGHT as f64 / 2.0) / (VIEW_VFOV_DEG.to_radians() / 2.0).tan();
-    let (sh, ch, se, ce) = (h.sin(), h.cos(), e.sin(), e.cos());
-    let forward = [sh * ce, ch * ce, se];
-    // Heading grows clockwise, so the camera's right is +90° of heading, level.
-    let right = [ch, -sh, 0.0];
-    let up = [-sh * se, -ch * se, ce];
-    let (x, y) = (px - VIEW_WIDTH as f64 / 2.0, VIEW_HEIGHT as f64 / 2.0 - py);
-    std::array::from_fn(|k| focal * forward[k] + x * right[k] + y * up[k])
+    Camera::of(view).ray(px, py)
 }
 
 /// Paints view `view` of `cube` into the `tw`×`th` tile of `img` at (`x0`, `y0`).
 pub fn draw_view(img: &mut RgbImage, x0: i64, y0: i64, tw: i64, th: i64, view: u8, cube: &CubeMap) {
+    let camera = Camera::of(view);
     let (sx, sy) = (
         VIEW_WIDTH as f64 / tw as f64,
         VIEW_HEIGHT as f64 / th as f64,
     );
     let n = SUPERSAMPLE as f64;
+    let count = (SUPERSAMPLE * SUPERSAMPLE) as f32;
     for y in 0..th {
         for x in 0..tw {
             let mut sum = [0f32; 3];
@@ -38,13 +60,12 @@ pub fn draw_view(img: &mut RgbImage, x0: i64, y0: i64, tw: i64, th: i64, view: u
                 for i in 0..SUPERSAMPLE {
                     let px = (x as f64 + (i as f64 + 0.5) / n) * sx;
                     let py = (y as f64 + (j as f64 + 0.5) / n) * sy;
-                    let c = cube.sample(view_ray(view, px, py));
+                    let c = cube.sample(camera.ray(px, py));
                     for k in 0..3 {
                         sum[k] += c[k];
                     }
                 }
             }
-            let count = (SUPERSAMPLE * SUPERSAMPLE) as f32;
             img.put(
                 x0 + x,
                 y0 + y,

@@ -504,13 +504,9 @@ pub fn load(
         episodes,
         lexicon,
     );
+    // A folder that is gone is said when a picture needs it, not refused here: a session
+    // made with images must still open after they move (the CLI refuses a mistyped one).
     if let Some(images) = &paths.images {
-        if !images.is_dir() {
-            return Err(data_err(
-                images,
-                "not a directory (`images=` names Matterport3D's v1/scans folder)",
-            ));
-        }
         world.images = Some(std::sync::Arc::new(Skyboxes::new(
             images.clone(),
             rotations,

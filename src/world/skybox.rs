@@ -307,7 +307,15 @@ impl Skyboxes {
             .get(&scene.id)
             .and_then(|r| r.get(vp))
             .copied()?;
-        match read_cube(&self.dir, &scene.id, id, rotation) {
+        let read = if self.dir.is_dir() {
+            read_cube(&self.dir, &scene.id, id, rotation)
+        } else {
+            Err(SkyboxError::Shape {
+                path: self.dir.clone(),
+                reason: "not a directory (`images=` names Matterport3D's v1/scans folder)".into(),
+            })
+        };
+        match read {
             Ok(cube) => Some(Arc::new(cube)),
             Err(e) => {
                 let path = match &e {

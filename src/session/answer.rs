@@ -36,7 +36,7 @@ impl Note {
         })
     }
 
-    /// The note an answer's record (or a vote) keeps.
+    /// The note an answer's record keeps (what a re-made answer is given again).
     pub(super) fn of(record: Option<&EpisodeRecord>) -> Note {
         record.map_or_else(Note::default, |r| Note {
             unsure: r.unsure,
@@ -333,8 +333,7 @@ impl Session {
             gold: learned.gold,
             resumed,
             votes,
-            // A reason belongs to a skip; a label given on top of one (a retracted answer
-            // learned from as a skip keeps its feedback) has none.
+            // A reason says why there is no label: never beside one.
             unsure: note.unsure.filter(|_| feedback.is_none()),
             comment: note.comment,
         };

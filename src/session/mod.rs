@@ -1,5 +1,6 @@
 //! Annotation sessions: a person (or a script) answers episodes one at a time with success,
-//! fail or skip, may undo, and the policy learns from each answer as it is given.
+//! fail, skip or unsure (a skip that says why), any of them with a comment, may undo, and the
+//! policy learns from each answer as it is given (from an unsure one as from a skip).
 //!
 //! A [`Session`] owns a world split, a policy with its learner ([`Online`], the same core
 //! the headless `adapt` runs on), an episode stream and its generators. It changes only

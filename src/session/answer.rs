@@ -333,13 +333,8 @@ impl Session {
             gold: learned.gold,
             resumed,
             votes,
-<<<<<<< HEAD
             stale: None,
-            // A reason belongs to a skip; a label given on top of one (a retracted answer
-            // learned from as a skip keeps its feedback) has none.
-=======
             // A reason says why there is no label: never beside one.
->>>>>>> unsure
             unsure: note.unsure.filter(|_| feedback.is_none()),
             comment: note.comment,
         };

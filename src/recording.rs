@@ -422,6 +422,8 @@ impl Logger {
             words: true,
             marker_labels: Vec::new(),
             backdrop: world.skybox(scene, vp),
+            // The recording's episodes do not carry the grounded object: not outlined here.
+            grounded: None,
         };
         for (t, &vp) in e.path.iter().enumerate() {
             self.rec.set_time_sequence("step", t as i64);

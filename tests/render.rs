@@ -80,3 +80,32 @@ fn topdown_paths_split_where_the_floor_changes() {
         }
     }
 }
+
+/// Issue 37: the object the agent points at is outlined (white, black rim) around each of
+/// its boxes, and nothing else changes: REVERIE's truth needs that very object.
+#[test]
+fn the_grounded_object_is_outlined_where_it_shows() {
+    let w = World::from_spec("synth:7").unwrap();
+    let ep = &w.episodes(Split::Train)[0];
+    let scene = &w.scenes[ep.scene];
+    let pano = observe(scene, ep.goal_viewpoint(), 0.0);
+    let s = &scene.sightings[ep.goal_viewpoint()][0];
+    let plain = render_panorama(scene, &pano, &PanoramaOptions::default());
+    let opts = PanoramaOptions {
+        grounded: Some(s.object),
+        ..PanoramaOptions::default()
+    };
+    let marked = render_panorama(scene, &pano, &opts);
+    let white = |img: &feedtta::render::RgbImage| {
+        img.data.chunks(3).filter(|p| p == &[255, 255, 255]).count()
+    };
+    assert!(white(&marked) > white(&plain) + 20, "an outline was drawn");
+    let changed = plain
+        .data
+        .chunks(3)
+        .zip(marked.data.chunks(3))
+        .filter(|(a, b)| a != b)
+        .count();
+    // The frames only: a few rows of pixels around the boxes, not the picture.
+    assert!(changed < plain.data.len() / 3 / 10, "{changed}");
+}

@@ -79,6 +79,8 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         words: true,
         marker_labels: Vec::new(),
         backdrop: world.skybox(scene, vp),
+        // A viewpoint drawn alone: nothing is grounded.
+        grounded: None,
     };
     for w in world.images.iter().flat_map(|i| i.take_warnings()) {
         eprintln!("warning: {w}");

@@ -40,6 +40,9 @@ pub struct PanoramaOptions {
     /// The viewpoint's real skybox ([`crate::world::World::skybox`]): tiles show it instead
     /// of grey walls and filled boxes. `None`: today's drawing.
     pub backdrop: Option<Arc<CubeMap>>,
+    /// The object the agent points at (an index into the scene's objects), outlined in
+    /// white and black wherever it shows: REVERIE's truth needs that very object.
+    pub grounded: Option<usize>,
 }
 
 impl Default for PanoramaOptions {
@@ -53,6 +56,7 @@ impl Default for PanoramaOptions {
             words: true,
             marker_labels: Vec::new(),
             backdrop: None,
+            grounded: None,
         }
     }
 }
@@ -71,6 +75,7 @@ impl PanoramaOptions {
             words: true,
             marker_labels: Vec::new(),
             backdrop: None,
+            grounded: None,
         }
     }
 }
@@ -189,6 +194,8 @@ fn band(scale: u32) -> u32 {
 const GRID: [u8; 3] = [20, 20, 20];
 const MARKER: [u8; 3] = [255, 220, 0];
 const AGENT: [u8; 3] = [230, 30, 30];
+/// The grounded object's frame: white, with a black rim, over any picture.
+const GROUNDED: [u8; 3] = [255, 255, 255];
 
 /// Image size for `opts`.
 pub fn panorama_size(opts: &PanoramaOptions) -> (u32, u32) {
@@ -285,6 +292,38 @@ pub fn render_panorama(scene: &Scene, pano: &Panorama, opts: &PanoramaOptions) -
             img.stroke_rect(bx, by, bw, bh, shade(c, 0.45));
         }
         img.stroke_rect(x0, y0, tw, th, GRID);
+    }
+    // The grounded object over every tile it shows in, in a frame no object colour has.
+    for view in (0..36u8).filter(|_| opts.grounded.is_some()) {
+        let (x0, y0) = (
+            column_of_bin((view % 12) as i64) * tw,
+            header + (2 - (view / 12) as i64) * th,
+        );
+        for (o, _, bb, _) in view_objects(scene, pano, view) {
+            if Some(o) != opts.grounded {
+                continue;
+            }
+            let bx = x0 + (bb[0] * sx) as i64;
+            let by = y0 + (bb[1] * sy) as i64;
+            let bw = ((bb[2] * sx) as i64).max(2 * k);
+            let bh = ((bb[3] * sy) as i64).max(2 * k);
+            for i in 0..2 * k {
+                img.stroke_rect(
+                    bx - 2 - i,
+                    by - 2 - i,
+                    bw + 4 + 2 * i,
+                    bh + 4 + 2 * i,
+                    GROUNDED,
+                );
+            }
+            img.stroke_rect(
+                bx - 2 - 2 * k,
+                by - 2 - 2 * k,
+                bw + 4 + 4 * k,
+                bh + 4 + 4 * k,
+                [0, 0, 0],
+            );
+        }
     }
     // Names after every tile, so none is painted over: each object once, where it is
     // largest, and a name that would overlap one already written is left out (the words

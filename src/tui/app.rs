@@ -119,6 +119,7 @@ pub fn pano_options() -> PanoramaOptions {
         words: false,
         marker_labels: Vec::new(),
         backdrop: None,
+        grounded: None,
     }
 }
 
@@ -714,6 +715,7 @@ impl App {
             highlight: p.taken(scene, step).filter(|_| !p.steps.is_empty()),
             marker_labels: p.marker_labels(scene, step),
             backdrop: self.world.skybox(scene, vp),
+            grounded: p.grounded_at(scene, step),
             ..pano_options()
         };
         self.pano = Some((p.episode.seq, step, render_panorama(scene, &pano, &opts)));

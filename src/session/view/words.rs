@@ -101,6 +101,15 @@ impl PendingView {
         parts
     }
 
+    /// The object the agent points at where the walk ends (an index into `scene`'s
+    /// objects): what the panorama outlines at the last step. `None` elsewhere.
+    pub fn grounded_at(&self, scene: &crate::world::Scene, step: usize) -> Option<usize> {
+        let id = self.predicted_object.as_ref()?;
+        (step + 1 == self.path.len())
+            .then(|| scene.objects.iter().position(|o| &o.id == id))
+            .flatten()
+    }
+
     /// The number people know viewpoint `vp` by in this episode ([`PendingView::places`]).
     pub fn place(&self, vp: Vp) -> Option<usize> {
         self.places.iter().position(|&v| v == vp).map(|k| k + 1)

@@ -200,7 +200,7 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
             .iter()
             .find(|x| &x.id == o)
             .map_or(o.as_str(), |x| x.category.as_str());
-        spans.push(Span::raw(format!(" · grounded: {name}")));
+        spans.push(Span::raw(format!(" · points at: {name} (outlined)")));
     }
     if app.reveal == Reveal::Shown
         && let Some(g) = &p.goal_object

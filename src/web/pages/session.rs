@@ -431,6 +431,7 @@ pub async fn panorama_show(
         let opts = PanoramaOptions {
             marker_labels: p.marker_labels(scene, step),
             backdrop: world.skybox(scene, vp),
+            grounded: p.grounded_at(scene, step),
             ..PanoramaOptions::page(p.taken(scene, step).filter(|_| !p.steps.is_empty()))
         };
         // The server's log says which file did not read; the page shows the boxes.

@@ -349,7 +349,7 @@ fn two_annotators_answer_one_episode_and_the_learner_updates_once_in_chromium() 
 }
 
 /// Issue 37, item 8 (the floor): an `unsure` answer with a reason and a comment, given in
-/// the page, is in the export with both.
+/// the page, is in the export with both; the history page lists it with its instruction.
 #[test]
 fn an_unsure_answer_with_a_comment_given_in_chromium_lands_in_the_export() {
     let Some(chromium) = ready() else {
@@ -368,6 +368,17 @@ fn an_unsure_answer_with_a_comment_given_in_chromium_lands_in_the_export() {
     assert_eq!(row["feedback"], "unsure");
     assert_eq!(row["reason"], "broken_episode");
     assert_eq!(row["comment"], "the door, is \"missing\"");
+    // Issue 37 (floor): the history page lists each answer's instruction, to watch again.
+    let instruction = seen["instruction"].as_str().unwrap();
+    let rows: Vec<&str> = seen["history"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    assert!(rows[0].starts_with(instruction), "{rows:?} / {instruction}");
+    assert_eq!(seen["watch"], 1);
     let csv = seen["csv"].as_str().unwrap();
     let line = csv.lines().nth(1).unwrap_or_default();
     assert!(

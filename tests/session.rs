@@ -2055,7 +2055,11 @@ fn a_relabel_that_moves_later_walks_queues_exactly_those_to_be_judged_again() {
     );
     let said = view.last_event.clone().unwrap();
     assert!(
-        said.contains("wait") && said.contains("judged again"),
+        said.starts_with(&format!(
+            "event {}: {} answers to judge again (their walks moved) · changed test's success",
+            e.seq,
+            queued.len()
+        )),
         "{said}"
     );
     // Digest-equal to a session where the queued answers were skipped.

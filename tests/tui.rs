@@ -957,7 +957,10 @@ fn cut_lines(app: &App, w: u16, h: u16) -> Vec<String> {
             // A chart's axis numbers stand against its axis by design.
             let text = |c: &str| letter(c) && (screen_edge || !digit(c));
             if at_edge && text(row[x]) && letter(row[x - 1]) {
-                out.push(format!("row {y} col {x}: {}", row.concat()));
+                out.push(format!(
+                    "row {y} col {x}: …{}",
+                    row[x.saturating_sub(40)..].concat()
+                ));
             }
         }
     }
@@ -984,6 +987,15 @@ fn no_line_is_cut_mid_word_at_the_usual_sizes() {
         );
         let text = screen(&app, w, h);
         assert!(text.contains("min for the"), "{w}x{h}: the ETA\n{text}");
+    }
+    // Where the walk ends: the caption says how, and what the agent points at.
+    app.on_key(KeyEvent::new(KeyCode::End, KeyModifiers::NONE));
+    for (w, h) in [(80, 24), (100, 30), (120, 40)] {
+        cut.extend(
+            cut_lines(&app, w, h)
+                .into_iter()
+                .map(|l| format!("end {w}x{h} {l}")),
+        );
     }
     press(&mut app, &mut s, 'r');
     for (w, h) in [(80, 24), (100, 30), (120, 40)] {
@@ -1025,6 +1037,14 @@ fn no_line_is_cut_mid_word_at_the_usual_sizes() {
             cut_lines(&app, w, h)
                 .into_iter()
                 .map(|l| format!("graph {w}x{h} {l}")),
+        );
+    }
+    app.on_key(KeyEvent::new(KeyCode::End, KeyModifiers::NONE));
+    for (w, h) in [(80, 24), (100, 30), (120, 40)] {
+        cut.extend(
+            cut_lines(&app, w, h)
+                .into_iter()
+                .map(|l| format!("graph end {w}x{h} {l}")),
         );
     }
     assert!(cut.is_empty(), "cut lines:\n{}", cut.join("\n"));

@@ -102,6 +102,14 @@ pub fn annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     let truecolor =
         std::env::var("COLORTERM").is_ok_and(|c| c.contains("truecolor") || c.contains("24bit"));
     let mut app = App::new(session.world().clone(), keys, annotator, truecolor);
+    // The help's resume line names the folder too (a new user's `--sessions` was left out).
+    app.resume = dir.parent().filter(|d| !d.as_os_str().is_empty()).map(|d| {
+        format!(
+            "feedtta annotate --sessions {} --session {}",
+            d.display(),
+            a.session
+        )
+    });
     let name = session.config().name.clone();
     let (tx, rx) = mpsc::channel::<AppEvent>();
     // The recording is fed from the learner thread, after each event is safe in the log.

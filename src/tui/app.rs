@@ -159,6 +159,9 @@ pub struct App {
     /// The episode drawn ([`App::showing`]): the pending one, or an answer's walk rebuilt
     /// from its record. Made once per reply or choice, not per frame.
     pub shown: Option<PendingView>,
+    /// The command that opens this session again, as the help says it (the binary's edge
+    /// knows the folder; `None`: the help names the session only).
+    pub resume: Option<String>,
     /// What the person wrote about the pending episode: it goes with their answer, and is
     /// dropped when another episode shows.
     pub comment: String,
@@ -186,6 +189,7 @@ impl App {
             comment: String::new(),
             rewatch: None,
             shown: None,
+            resume: None,
         }
     }
 

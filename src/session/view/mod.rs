@@ -511,9 +511,17 @@ impl View {
                         .iter()
                         .filter(|x| x.record.as_ref().is_some_and(|r| r.stale.is_some()))
                         .count();
-                    let mut out = format!(
-                        "event {}: changed {}'s {} on {} (event {}) to {}",
-                        e.seq,
+                    // What asks something of the reader first: a narrow status row keeps
+                    // the front and cuts the rest at a word.
+                    let mut out = format!("event {}: ", e.seq);
+                    if moved > 0 {
+                        out += &format!(
+                            "{moved} answer{} to judge again (their walks moved) · ",
+                            if moved == 1 { "" } else { "s" }
+                        );
+                    }
+                    out += &format!(
+                        "changed {}'s {} on {} (event {}) to {}",
                         who(r),
                         said(r),
                         r.episode_id,
@@ -524,13 +532,6 @@ impl View {
                         out += &format!(
                             " · {later} later answer{} applied again",
                             if later == 1 { "" } else { "s" }
-                        );
-                    }
-                    if moved > 0 {
-                        out += &format!(
-                            "; {moved} of them now walk{} elsewhere and wait{} to be judged again",
-                            if moved == 1 { "s" } else { "" },
-                            if moved == 1 { "s" } else { "" }
                         );
                     }
                     out

@@ -44,6 +44,23 @@ impl LastAnswer {
         })
     }
 
+    /// [`LastAnswer::effect`] for one line of figures: `STOP 0.48 → 0.41, L1 +0.0012`,
+    /// `out of steps, L1 +0.0012`, or `no update`.
+    pub fn effect_compact(&self) -> String {
+        let weights = match self.weight_change {
+            Some(d) => format!("L1 {d:+.4}"),
+            None => "no update".to_string(),
+        };
+        match (self.feedback, self.stopped, self.stop) {
+            (Some(_), Some(false), _) => format!("out of steps, {weights}"),
+            (Some(_), Some(true), Some((b, Some(a)))) => format!("STOP {b:.2} → {a:.2}, {weights}"),
+            (Some(_), Some(true), Some((b, None))) => {
+                format!("STOP was {b:.2}, now walks elsewhere, {weights}")
+            }
+            _ => weights,
+        }
+    }
+
     /// [`LastAnswer::effect`] in a few characters: `STOP 0.48→0.41`, else the weights'
     /// change (the chart's title has the change since the start).
     pub fn effect_short(&self) -> String {

@@ -78,7 +78,7 @@ pub(super) fn draw_figures(frame: &mut Frame, view: &View, area: Rect) {
     });
     // What the learner did with the last answer matters more than the truth's figures.
     if let Some(a) = &view.last_answer {
-        parts.insert(2, format!("learner: {}", a.effect()));
+        parts.insert(2, format!("learner: {}", a.effect_compact()));
     }
     let change = view.curves.weight_change();
     parts.push(format!("weights {}", change.latest()));

@@ -26,8 +26,10 @@ pub(super) fn draw_help(frame: &mut Frame, app: &App, view: &View, area: Rect) {
         Line::from(format!("Keys are remapped in {}", app.keys.path.display())),
         Line::from("Every label is saved before the next episode shows."),
         Line::from(format!(
-            "Resume: feedtta annotate --session {}",
-            view.session
+            "Resume: {}",
+            app.resume
+                .clone()
+                .unwrap_or_else(|| format!("feedtta annotate --session {}", view.session))
         )),
         Line::from("Any key closes this help."),
     ];

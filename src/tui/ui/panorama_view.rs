@@ -28,8 +28,14 @@ fn draw_panorama_words(frame: &mut Frame, app: &App, image_height: u32, half: bo
     let buf = frame.buffer_mut();
     let mut taken = vec![false; area.width as usize * area.height as usize];
     let mut put = |x: f32, y: f32, text: &str, style: Style| {
-        let (cx, cy) = (x.max(0.0) as u16, (y.max(0.0) as u16).min(area.height - 1));
-        let len = (text.chars().count() as u16).min(area.width.saturating_sub(cx));
+        // Whole, a cell clear of the frame: moved left rather than cut at the edge.
+        let n = text.chars().count() as u16;
+        if n + 1 > area.width {
+            return;
+        }
+        let cx = (x.max(0.0) as u16).min(area.width - n - 1);
+        let cy = (y.max(0.0) as u16).min(area.height - 1);
+        let len = n;
         let at = |i: u16| cy as usize * area.width as usize + (cx + i) as usize;
         if len == 0 || (0..len).any(|i| taken[at(i)]) {
             return;
@@ -57,7 +63,8 @@ fn draw_panorama_words(frame: &mut Frame, app: &App, image_height: u32, half: bo
         if l.col < first || l.col >= first + tiles {
             continue;
         }
-        let name: String = l.name.chars().take(max).collect();
+        // A name longer than its tile is shortened at a word, never cut inside one.
+        let name = super::fit_words(&l.name, max);
         let x = ((l.col - first) as f32 + l.fx) * cell_w;
         let x = x.min((l.col - first + 1) as f32 * cell_w - name.chars().count() as f32);
         let y = (header + (l.row as f32 + l.fy) * tile_h) * rows_per_px;
@@ -173,7 +180,7 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
             Ending::BestStop => {
                 "the episode ended here: the visited viewpoint it scored best for STOP"
             }
-            Ending::Stopped => "the agent stopped here (red frame: where it faces)",
+            Ending::Stopped => "the agent stopped here (red frame: it faces there)",
             Ending::External => "end of the trajectory: where the agent stopped",
             Ending::StepLimit => "end of the trajectory (step limit)",
         }
@@ -191,7 +198,7 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
         ),
         None => String::new(),
     };
-    let mut spans = vec![Span::raw(text)];
+    let mut parts = vec![text];
     if step + 1 == p.path.len()
         && let Some(o) = &p.predicted_object
     {
@@ -200,15 +207,17 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
             .iter()
             .find(|x| &x.id == o)
             .map_or(o.as_str(), |x| x.category.as_str());
-        spans.push(Span::raw(format!(" · points at: {name} (outlined)")));
+        parts.push(format!("points at: {name} (outlined)"));
     }
     if app.reveal == Reveal::Shown
         && let Some(g) = &p.goal_object
     {
-        spans.push(Span::styled(
-            format!(" · goal object: {g}"),
-            Style::new().fg(Color::Magenta),
-        ));
+        parts.push(format!("goal object: {g}"));
     }
+    // One row: what fits, whole, the rest left off (never cut mid-word).
+    let spans = vec![Span::raw(super::fit_parts(
+        &parts,
+        caption.width.saturating_sub(1) as usize,
+    ))];
     frame.render_widget(Paragraph::new(Line::from(spans)), caption);
 }

@@ -247,7 +247,7 @@ pub fn fit_parts<S: AsRef<str>>(parts: &[S], width: usize) -> String {
 }
 
 /// The rows `text` takes wrapped at words in `width` columns (as the paragraphs here wrap).
-fn rows_of(text: &str, width: u16) -> u16 {
+pub(super) fn rows_of(text: &str, width: u16) -> u16 {
     let width = width.max(1) as usize;
     let (mut rows, mut used) = (1u16, 0usize);
     for word in text.split_whitespace() {

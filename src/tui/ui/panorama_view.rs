@@ -91,8 +91,14 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
         .as_ref()
         .map_or((1, 1), |(_, _, i)| (i.width, i.height));
     let full_rows = (img.width as u32 * ih) / (iw * 2).max(1);
-    // One line stays for the objects in words; the half view may be squashed by a fifth.
-    let room = img.height.saturating_sub(1) as u32;
+    // The objects in words keep the rows they wrap to (up to three, whole): what the cells
+    // are too coarse to show, a person reads there. The half view may be squashed by a fifth.
+    let mut words = format!("seen here: {}", app.in_view.objects_line());
+    if let Some(place) = &app.in_view.place {
+        words += &format!(" — in the {place}");
+    }
+    let words_h = super::rows_of(&words, img.width.saturating_sub(1)).clamp(1, 3);
+    let room = img.height.saturating_sub(words_h) as u32;
     // The direction taken from here, when it lies behind (outside the forward half), turns
     // the full 360° on: the step's choice is never out of the picture.
     let behind = p.taken(scene, step).is_some_and(|k| {
@@ -162,6 +168,11 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
             Style::new().fg(Color::DarkGray),
         ));
     }
+    // A column short of the frame, so a full row is never mistaken for a cut one.
+    let below = Rect {
+        width: below.width.saturating_sub(1),
+        ..below
+    };
     frame.render_widget(
         Paragraph::new(Line::from(seen)).wrap(Wrap { trim: true }),
         below,
@@ -177,9 +188,7 @@ pub(super) fn draw_panorama(frame: &mut Frame, app: &App, p: &PendingView, area:
     };
     let text = match p.steps.get(step) {
         _ if step + 1 == p.path.len() => match p.ending() {
-            Ending::BestStop => {
-                "the episode ended here: the visited viewpoint it scored best for STOP"
-            }
+            Ending::BestStop => "ended here: the place it scored best for STOP",
             Ending::Stopped => "the agent stopped here (red frame: it faces there)",
             Ending::External => "end of the trajectory: where the agent stopped",
             Ending::StepLimit => "end of the trajectory (step limit)",

@@ -131,24 +131,22 @@ function annotatorField(say) {
     if (text) body.comment = text;
     return body;
   }
+  // The answer on the page is an earlier one (judged again, watched again): change it.
+  function relabelTarget(feedback, a) {
+    post("relabel", { seq: seq, target: target, feedback: feedback, client: client, annotator: a });
+  }
   function answer(feedback) {
     if (finished) return;
     const a = annotator();
     if (a === null) return;
-    if (target !== null) {
-      post("relabel", { seq: seq, target: target, feedback: feedback, client: client, annotator: a });
-      return;
-    }
+    if (target !== null) return relabelTarget(feedback, a);
     post("feedback", withComment({ episode_id: episode, seq: seq, feedback: feedback, client: client, revealed_goal: revealed, annotator: a }));
   }
   function skip() {
     if (finished) return;
     const a = annotator();
     if (a === null) return;
-    if (target !== null) {
-      post("relabel", { seq: seq, target: target, feedback: "skip", client: client, annotator: a });
-      return;
-    }
+    if (target !== null) return relabelTarget("skip", a);
     post("skip", withComment({ episode_id: episode, seq: seq, client: client, annotator: a }));
   }
   function unsure() {
@@ -156,10 +154,7 @@ function annotatorField(say) {
     const a = annotator();
     if (a === null) return;
     // On an earlier answer (judged again, watched again) unsure changes it to a skip.
-    if (target !== null) {
-      post("relabel", { seq: seq, target: target, feedback: "skip", client: client, annotator: a });
-      return;
-    }
+    if (target !== null) return relabelTarget("skip", a);
     const reason = document.getElementById("reason");
     const body = { episode_id: episode, seq: seq, feedback: "unsure", client: client, annotator: a };
     if (reason) body.reason = reason.value;

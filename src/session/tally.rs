@@ -100,15 +100,6 @@ impl Tally {
                 annotator: e.annotator.as_deref().map(Into::into),
                 auto: e.is_auto(),
                 redone: slot.redo.is_some(),
-                instruction: e
-                    .record
-                    .as_ref()
-                    .map_or("".into(), |r| r.instruction.as_str().into()),
-                stale: e
-                    .record
-                    .as_ref()
-                    .and_then(|r| r.stale.as_ref())
-                    .map(|s| s.feedback),
                 record: e.record.as_deref().cloned().map(Arc::new),
             });
         }

@@ -481,7 +481,7 @@ impl App {
             return None;
         }
         // One waiting to be judged again takes any answer, even the one it had.
-        if entry.feedback == feedback && entry.stale.is_none() {
+        if entry.feedback == feedback && entry.stale().is_none() {
             self.message = Some("that is already its answer".into());
             return None;
         }

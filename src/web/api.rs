@@ -90,7 +90,7 @@ fn state_json(view: &View, caller: &Caller) -> serde_json::Value {
                 "seq": e.seq,
                 "episode_id": e.episode_id.as_ref(),
                 "annotator": e.annotator.as_deref(),
-                "said_of_old_walk": crate::oracle::Feedback::word(e.stale),
+                "said_of_old_walk": crate::oracle::Feedback::word(e.stale()),
             }))
             .collect::<Vec<_>>(),
         "predictor_busy": view.predictor_busy,

@@ -79,8 +79,8 @@ pub async fn history_show(
                 },
                 auto: e.auto,
                 redone: e.redone,
-                instruction: e.instruction.to_string(),
-                stale: e.stale.map(|f| crate::oracle::Feedback::word(Some(f))),
+                instruction: e.instruction().to_string(),
+                stale: e.stale().map(|f| crate::oracle::Feedback::word(Some(f))),
             }
         })
         .collect();

@@ -179,12 +179,9 @@ pub struct HistoryEntry {
     pub auto: bool,
     /// Made anew by a relabel (the changed answer and those after it).
     pub redone: bool,
-    pub instruction: Arc<str>,
-    /// Waiting to be judged again: the verdict given on the walk it no longer takes
-    /// ([`super::StaleVerdict`]); `feedback` is then `None`.
-    pub stale: Option<Feedback>,
-    /// The answer as logged, to watch again ([`PendingView::of_answer`]). Shared: the
-    /// history is copied into every view.
+    /// The answer as logged, to watch again ([`PendingView::of_answer`]); its instruction
+    /// and any stale verdict are read from it. Shared: the history is copied into every
+    /// view.
     pub record: Option<Arc<super::EpisodeRecord>>,
 }
 
@@ -572,7 +569,7 @@ impl View {
     /// re-rolled their episodes, which now walk elsewhere ([`super::StaleVerdict`]). Both
     /// front ends show them before the next episode.
     pub fn judge_again(&self) -> impl Iterator<Item = &HistoryEntry> {
-        self.history.iter().filter(|e| e.stale.is_some())
+        self.history.iter().filter(|e| e.stale().is_some())
     }
 
     /// With several people per episode, what the pending one waits for: `you answered; waiting

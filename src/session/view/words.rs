@@ -241,10 +241,21 @@ pub fn duration(ms: u64) -> String {
 }
 
 impl HistoryEntry {
+    /// The instruction the answer judged (empty for a line without its record).
+    pub fn instruction(&self) -> &str {
+        self.record.as_ref().map_or("", |r| r.instruction.as_str())
+    }
+
+    /// Waiting to be judged again: the verdict given on the walk it no longer takes
+    /// ([`super::StaleVerdict`]); `feedback` is then `None`.
+    pub fn stale(&self) -> Option<Feedback> {
+        self.record.as_ref()?.stale.as_ref().map(|s| s.feedback)
+    }
+
     /// `success`, `fail`, `skip`, `unsure`, or `passed` (the predictor's skip).
     pub fn answer(&self) -> &'static str {
         match self.feedback {
-            _ if self.stale.is_some() => "judge again",
+            _ if self.stale().is_some() => "judge again",
             None if self.auto => "passed",
             None if self.unsure.is_some() => "unsure",
             answer => Feedback::word(answer),
@@ -254,7 +265,7 @@ impl HistoryEntry {
     /// The answer with its reason: `unsure (broken episode)`, `judge again (success of
     /// its old walk)`, else [`HistoryEntry::answer`].
     pub fn verdict(&self) -> String {
-        if let Some(f) = self.stale {
+        if let Some(f) = self.stale() {
             return format!("judge again ({} of its old walk)", Feedback::word(Some(f)));
         }
         match self.unsure.filter(|_| self.feedback.is_none()) {
@@ -271,7 +282,7 @@ impl HistoryEntry {
             self.episode_id,
             self.verdict(),
             self.annotator.as_deref().unwrap_or("someone"),
-            if self.redone && self.stale.is_none() {
+            if self.redone && self.stale().is_none() {
                 " (applied again)"
             } else {
                 ""

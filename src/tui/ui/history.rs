@@ -34,7 +34,7 @@ pub(super) fn draw_history(frame: &mut Frame, app: &App, view: &View, selected: 
         .skip(first)
         .take(rows)
         .map(|(i, e)| {
-            let style = match (i == selected, e.auto, e.stale.is_some()) {
+            let style = match (i == selected, e.auto, e.stale().is_some()) {
                 (true, _, _) => Style::new().black().on_cyan(),
                 (false, true, _) => Style::new().fg(Color::DarkGray),
                 (false, false, true) => Style::new().fg(Color::Yellow),
@@ -49,7 +49,7 @@ pub(super) fn draw_history(frame: &mut Frame, app: &App, view: &View, selected: 
             );
             let room = inner.saturating_sub(said.chars().count());
             Line::styled(
-                format!(" {said}{} ", super::fit_words(&e.instruction, room)),
+                format!(" {said}{} ", super::fit_words(e.instruction(), room)),
                 style,
             )
         })

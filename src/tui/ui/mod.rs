@@ -189,7 +189,7 @@ fn banner(app: &App, width: u16) -> Option<Line<'static>> {
                 format!("answer {} now walks elsewhere", entry.index + 1),
                 format!(
                     "you said {} of its old walk",
-                    crate::oracle::Feedback::word(entry.stale)
+                    crate::oracle::Feedback::word(entry.stale())
                 ),
                 format!("{keys}: judge this walk"),
             ],

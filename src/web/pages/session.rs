@@ -147,13 +147,13 @@ pub async fn session_show(
     let chosen = chosen.filter(|_| answer_view.is_some());
     let shown = answer_view.as_ref().or(view.pending.as_ref());
     let banner = match chosen {
-        Some(e) if e.stale.is_some() => {
+        Some(e) if e.stale().is_some() => {
             let waiting = view.judge_again().filter(|e| mine(e)).count();
             format!(
                 "Judge again ({waiting} waiting): answer {} now walks elsewhere, since an earlier answer changed. On its old walk {} said {}. Your answer judges this walk.",
                 e.index + 1,
                 e.annotator.as_deref().unwrap_or("someone"),
-                crate::oracle::Feedback::word(e.stale)
+                crate::oracle::Feedback::word(e.stale())
             )
         }
         Some(e) => format!(
